@@ -1,0 +1,195 @@
+"""pythonfmu slave: the half-car model as an FMI 2.0 co-simulation FMU.
+
+The slave only translates between FMI and the model core: it registers the rows of
+:mod:`variables`, checks values as they are set, and advances the core's RK4 with
+internal steps of ``dt`` inside each ``doStep``. Parameters are read at
+``exitInitializationMode`` (pythonfmu also instantiates this class at build time, so
+``__init__`` derives nothing from them).
+
+Inside the FMU the core is the package ``halfcar_core`` (a copy of ``fmu_src``'s model
+modules, named apart so that it never clashes with an installed ``fmu_src``).
+"""
+import math
+
+from pythonfmu import DefaultExperiment, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu.enums import Fmi2Status
+from xml.etree.ElementTree import Element, SubElement
+
+if __package__:  # imported as fmu_src.HalfCarSeat (development)
+    from . import model, variables
+    from .road import ROAD_BUMP, ROAD_EXTERNAL
+else:  # loaded by the FMU's binary from resources/
+    from halfcar_core import model, variables
+    from halfcar_core.road import ROAD_BUMP, ROAD_EXTERNAL
+
+_CAUSALITY = {"parameter": Fmi2Causality.parameter, "input": Fmi2Causality.input,
+              "output": Fmi2Causality.output}
+_VARIABILITY = {"parameter": Fmi2Variability.fixed, "input": Fmi2Variability.continuous,
+                "output": Fmi2Variability.continuous}
+_CAPABILITIES = {
+    "needsExecutionTool": "true",  # a Python 3 interpreter (libpython) on the host
+    "canHandleVariableCommunicationStepSize": "true",
+    "canInterpolateInputs": "false",  # inputs are extrapolated with du_f/du_r, not set derivatives
+    "canBeInstantiatedOnlyOncePerProcess": "false",
+    "canGetAndSetFMUstate": "true",
+    "canSerializeFMUstate": "true",
+    "providesDirectionalDerivative": "false",
+}
+
+
+class HalfCarSeat(Fmi2Slave):
+    """5-DOF half-car with a cubic seat spring on the paper's road bump or an external road."""
+
+    author = "halfcar-pso contributors"
+    description = ("5-DOF half vehicle with a nonlinear (cubic) seat spring, Yildiz 2019, "
+                   "RK4 with internal step dt; running ride-comfort peaks as outputs")
+    license = "MIT"
+    version = "0.1.0"
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=model.T_END, step_size=0.001)
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        for v in variables.VARIABLES:
+            setattr(self, v.name, v.start if v.start is not None else 0.0)
+            self._register(v)
+        self._y = model.ZERO_STATE
+        self._m = model.EMPTY_METRICS
+        self._a = (0.0,) * 5
+        self._p = None
+        self._r = None
+
+    # -- registration and checks -------------------------------------------------------------
+
+    def _register(self, v):
+        cls = Integer if v.integer else Real
+        kwargs = dict(causality=_CAUSALITY[v.kind], variability=_VARIABILITY[v.kind],
+                      description=v.description)
+        if v.kind == "output":
+            kwargs["getter"] = lambda name=v.name: getattr(self, name)
+            kwargs["setter"] = None
+        else:
+            kwargs["setter"] = lambda value, var=v: self._set_checked(var, value)
+        self.register_variable(cls(v.name, **kwargs))
+
+    def _set_checked(self, v, value):
+        problem = variables.check_value(v, value)
+        if problem is not None and problem.fatal:
+            # pythonfmu turns the exception into a non-OK return; the log carries the reason
+            self.log(problem.message, Fmi2Status.error)
+            raise ValueError(problem.message)
+        if problem is not None:
+            self.log(problem.message, Fmi2Status.warning)
+        setattr(self, v.name, int(value) if v.integer else float(value))
+
+    # -- FMI life cycle ----------------------------------------------------------------------
+
+    def setup_experiment(self, start_time=0.0, stop_time=None, tolerance=None):
+        self._t0 = start_time
+
+    def exit_initialization_mode(self):
+        self._p = tuple(float(getattr(self, name)) for name in model.PARAMETER_NAMES)
+        t0 = getattr(self, "_t0", 0.0) or 0.0
+        self._r = self._road_data(t0)
+        self._y = model.ZERO_STATE
+        self._m, self._a = model.start(self._p, self.road, self._r, t0)
+        self._publish(t0)
+
+    def _road_data(self, t):
+        if self.road == ROAD_BUMP:
+            return model.bump_road(self._p, V=self.V, h=self.h, wavelength=self.wavelength)
+        return (t, self.u_f, self.du_f, self.u_r, self.du_r)
+
+    def do_step(self, current_time, step_size):
+        n = max(1, math.ceil(step_size / self.dt - 1e-9))
+        if self.road == ROAD_EXTERNAL:
+            self._r = self._road_data(current_time)
+        y, m, a, ok = model.advance(self._y, self._m, self._p, self.road, self._r,
+                                    current_time, step_size / n, n)
+        if not ok:
+            self.log(f"simulation diverged in [{current_time:g}, {current_time + step_size:g}] s: "
+                     f"the state became non-finite (dt = {self.dt:g} s too large for the "
+                     f"stiffness, or non-physical parameters); outputs keep t = {current_time:g} s",
+                     Fmi2Status.error)
+            return False
+        self._y, self._m, self._a = tuple(y), tuple(m), tuple(a)
+        self._publish(current_time + step_size)
+        return True
+
+    def _publish(self, t):
+        """Set the output attributes from the state, accelerations and metrics at time ``t``."""
+        y, a = self._y, self._a
+        for name, value in zip(model.STATE_NAMES, y):
+            setattr(self, name, value)
+        for name, value in zip(model.ACCELERATION_NAMES, a):
+            setattr(self, name, value)
+        u_f, _, u_r, _ = model.road_at(self.road, self._r, t)
+        L_f, L_r, L_p = self._p[9], self._p[10], self._p[11]
+        x_p, x_wf, x_wr, x_v, theta = y[:5]
+        self.tire_defl_f = x_wf - u_f
+        self.tire_defl_r = x_wr - u_r
+        self.susp_defl_f = x_wf - (x_v - L_f * theta)
+        self.susp_defl_r = x_wr - (x_v + L_r * theta)
+        self.seat_defl = x_v - L_p * theta - x_p
+        for name, value in model.metrics_dict(self._m).items():
+            setattr(self, name, value)
+
+    # -- FMU state (canGetAndSetFMUstate, canSerializeFMUstate) ------------------------------
+
+    def _get_fmu_state(self):
+        state = {v.name: getattr(self, v.name) for v in variables.VARIABLES}
+        state.update(_y=list(self._y), _m=list(self._m), _a=list(self._a),
+                     _p=None if self._p is None else list(self._p),
+                     _r=None if self._r is None else list(self._r),
+                     _t0=getattr(self, "_t0", 0.0))
+        return state
+
+    def _set_fmu_state(self, state):
+        for name, value in state.items():
+            if name in ("_y", "_m", "_a", "_p", "_r"):
+                value = None if value is None else tuple(value)
+            setattr(self, name, value)
+
+    # -- modelDescription ------------------------------------------------------------------
+
+    def to_xml(self, model_options=dict()):
+        """pythonfmu's description, completed: units, ranges, capabilities, ModelStructure."""
+        root = super().to_xml(model_options)
+        root.find("CoSimulation").attrib.update(_CAPABILITIES)
+        _add_unit_definitions(root)
+        rows = {v.name: v for v in variables.VARIABLES}
+        outputs = []
+        for index, sv in enumerate(root.find("ModelVariables"), start=1):
+            v = rows[sv.get("name")]
+            typed = sv[0]
+            if not v.integer:
+                typed.set("unit", v.unit)
+            if v.min is not None:
+                typed.set("min", _fmt(v.min, v.integer))
+            if v.max is not None:
+                typed.set("max", _fmt(v.max, v.integer))
+            if v.kind == "output":
+                outputs.append(index)
+        structure = root.find("ModelStructure")
+        structure.clear()
+        # Outputs are computed inside doStep only: no direct feedthrough from the inputs.
+        out_node = SubElement(structure, "Outputs")
+        init_node = SubElement(structure, "InitialUnknowns")
+        for index in outputs:
+            SubElement(out_node, "Unknown", index=str(index), dependencies="")
+            SubElement(init_node, "Unknown", index=str(index))
+        return root
+
+
+def _fmt(value, integer):
+    return str(int(value)) if integer else f"{value:.16g}"
+
+
+def _add_unit_definitions(root):
+    used = sorted({v.unit for v in variables.VARIABLES if not v.integer})
+    node = Element("UnitDefinitions")
+    for unit in used:
+        u = SubElement(node, "Unit", name=unit)
+        SubElement(u, "BaseUnit", {k: str(e) for k, e in variables.UNITS[unit].items()})
+    # FMI 2.0 order: CoSimulation, UnitDefinitions, TypeDefinitions, LogCategories, ...
+    position = list(root).index(root.find("CoSimulation")) + 1
+    root.insert(position, node)

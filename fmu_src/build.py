@@ -1,0 +1,47 @@
+"""Build ``HalfCarSeat.fmu`` with pythonfmu from the slave and a copy of the model core."""
+from __future__ import annotations
+
+import shutil
+import tempfile
+from pathlib import Path
+
+HERE = Path(__file__).parent
+#: Modules of the model core that travel inside the FMU (as package ``halfcar_core``).
+CORE_MODULES = ("_jit.py", "model.py", "road.py", "variables.py")
+CORE_PACKAGE = "halfcar_core"
+FMU_NAME = "HalfCarSeat.fmu"
+DEFAULT_OUT = Path("build")
+
+
+def stage(directory: Path) -> Path:
+    """Lay out the slave script beside the ``halfcar_core`` package; return the script path."""
+    core = directory / CORE_PACKAGE
+    core.mkdir()
+    (core / "__init__.py").write_text('"""Model core of the HalfCarSeat FMU (copied from fmu_src)."""\n')
+    for name in CORE_MODULES:
+        shutil.copy2(HERE / name, core / name)
+    script = directory / "HalfCarSeat.py"
+    shutil.copy2(HERE / "HalfCarSeat.py", script)
+    return script
+
+
+def build(out: Path | str = DEFAULT_OUT) -> Path:
+    """Build the FMI 2.0 co-simulation FMU into ``out``; return its path.
+
+    The FMU is written beside its final name and renamed into place, so a failed build
+    never leaves a half-written FMU.
+    """
+    from pythonfmu import FmuBuilder
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    target = out / FMU_NAME
+    with tempfile.TemporaryDirectory(prefix="halfcar_stage_") as tmp:
+        tmp = Path(tmp)
+        (tmp / "src").mkdir()
+        script = stage(tmp / "src")
+        partial = FmuBuilder.build_FMU(script, dest=tmp / FMU_NAME,
+                                       project_files=[script.parent / CORE_PACKAGE])
+        shutil.move(str(partial), str(target.with_suffix(".fmu.part")))
+    target.with_suffix(".fmu.part").replace(target)
+    return target

@@ -1,0 +1,215 @@
+"""The 5-DOF half-car with a cubic seat spring: the one place for its equations.
+
+Paper eqs. 2-6 as written in MODEL.md (deviations from static equilibrium, no gravity),
+integrated with classical fixed-step RK4. Everything here is plain float code over
+tuples, with no knowledge of FMI: the FMU slave, the tests and the compiled kernel
+(:mod:`fmu_src.kernel`) all run this source.
+
+Conventions
+-----------
+State ``y`` (10 floats): ``x_p, x_wf, x_wr, x_v, theta, v_p, v_wf, v_wr, v_v, v_theta``.
+Parameters ``p`` (19 floats, in :data:`PARAMETER_NAMES` order).
+Road ``(road, r)``: ``road`` is :data:`~fmu_src.road.ROAD_BUMP` with
+``r = (h, omega, T, xi, 0)`` or :data:`~fmu_src.road.ROAD_EXTERNAL` with
+``r = (t0, u_f0, du_f, u_r0, du_r)``.
+Metrics ``m`` (9 floats, :data:`METRIC_NAMES` then the running sum of ``a_p**2`` and the
+sample count), updated at every internal step.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from ._jit import jitable
+from .road import ROAD_BUMP, bump, bump_constants, linear
+
+STATE_NAMES = ("x_p", "x_wf", "x_wr", "x_v", "theta", "v_p", "v_wf", "v_wr", "v_v", "v_theta")
+ACCELERATION_NAMES = ("a_p", "a_wf", "a_wr", "a_v", "a_theta")
+
+#: Order of the parameter tuple ``p``: Table 1, then the design vector of eq. 13.
+PARAMETER_NAMES = (
+    "m_wf", "m_wr", "m_v", "m_p", "I_v", "k_wf", "k_wr", "c_wf", "c_wr", "L_f", "L_r", "L_p",
+    "k_sf", "k_sr", "k_p", "k_pn", "c_sf", "c_sr", "c_p",
+)
+#: The design vector of paper eq. 13.
+DESIGN_NAMES = ("k_sf", "k_sr", "k_p", "k_pn", "c_sf", "c_sr", "c_p")
+
+#: Running metrics, in the order of the metric tuple ``m`` (before its two accumulators).
+METRIC_NAMES = (
+    "a_p_max", "a_p_absmax", "a_v_absmax", "tire_defl_f_absmax", "tire_defl_r_absmax",
+    "susp_defl_f_absmax", "susp_defl_r_absmax", "a_p_rms",
+)
+
+#: Paper Table 1 (SI units) with the un-optimized design as the design values.
+TABLE1 = {
+    "m_wf": 60.0, "m_wr": 50.0, "m_v": 700.0, "m_p": 95.0, "I_v": 1400.0,
+    "k_wf": 190e3, "k_wr": 190e3, "c_wf": 10.0, "c_wr": 10.0,
+    "L_f": 1.2, "L_r": 1.7, "L_p": 0.4,
+}
+UNOPTIMIZED = {"k_sf": 35e3, "k_sr": 35e3, "k_p": 55e3, "k_pn": 5.5e6,
+               "c_sf": 750.0, "c_sr": 750.0, "c_p": 750.0}
+#: Paper Table 2: the published optimum.
+TABLE2 = {"k_sf": 15000.0, "k_sr": 15000.0, "k_p": 105000.0, "k_pn": 2.5e6,
+          "c_sf": 1216.62, "c_sr": 99.99, "c_p": 170.34}
+#: Design box of Table 1: name -> (lower, upper).
+DESIGN_BOUNDS = {"k_sf": (15e3, 55e3), "k_sr": (15e3, 55e3), "k_p": (25e3, 105e3),
+                 "k_pn": (2.5e6, 10.5e6), "c_sf": (100.0, 1500.0), "c_sr": (100.0, 1500.0),
+                 "c_p": (100.0, 1500.0)}
+#: The paper's road (eqs. 7-8) and the default integration settings.
+ROAD = {"V": 22.2, "h": 0.05, "wavelength": 11.1}
+DT = 1e-3
+T_END = 3.0
+
+
+@jitable
+def accelerations(y, p, u_f, du_f, u_r, du_r):
+    """Accelerations ``(a_p, a_wf, a_wr, a_v, a_theta)`` of state ``y`` under road ``u``."""
+    x_p, x_wf, x_wr, x_v, theta, v_p, v_wf, v_wr, v_v, v_theta = y
+    (m_wf, m_wr, m_v, m_p, I_v, k_wf, k_wr, c_wf, c_wr, L_f, L_r, L_p,
+     k_sf, k_sr, k_p, k_pn, c_sf, c_sr, c_p) = p
+    d = x_v - x_p - L_p * theta                      # seat spring deflection
+    dd = v_v - v_p - L_p * v_theta
+    F_p = k_p * d + k_pn * d * d * d + c_p * dd      # cubic seat spring (eq. 1) and damper
+    F_f = k_sf * (x_wf - x_v + L_f * theta) + c_sf * (v_wf - v_v + L_f * v_theta)
+    F_r = k_sr * (x_wr - x_v - L_r * theta) + c_sr * (v_wr - v_v - L_r * v_theta)
+    a_p = F_p / m_p
+    a_wf = (k_wf * (u_f - x_wf) + c_wf * (du_f - v_wf) - F_f) / m_wf
+    a_wr = (k_wr * (u_r - x_wr) + c_wr * (du_r - v_wr) - F_r) / m_wr
+    a_v = (-F_p + F_f + F_r) / m_v
+    a_theta = (-F_f * L_f + F_p * L_p + F_r * L_r) / I_v
+    return a_p, a_wf, a_wr, a_v, a_theta
+
+
+@jitable
+def road_at(road, r, t):
+    """Road ``(u_f, du_f, u_r, du_r)`` at time ``t`` for road code ``road`` and its data ``r``."""
+    if road == ROAD_BUMP:
+        return bump(t, r[0], r[1], r[2], r[3])
+    return linear(t, r[0], r[1], r[2], r[3], r[4])
+
+
+@jitable
+def record(m, y, a, u_f, u_r, L_f, L_r):
+    """Metrics ``m`` updated with one sample: state ``y``, accelerations ``a``, road heights."""
+    a_p_max, a_p_absmax, a_v_absmax, tf, tr, sf, sr, sumsq, count = m
+    a_p = a[0]
+    a_v = a[3]
+    x_wf = y[1]
+    x_wr = y[2]
+    x_v = y[3]
+    theta = y[4]
+    a_p_max = max(a_p_max, a_p)
+    a_p_absmax = max(a_p_absmax, abs(a_p))
+    a_v_absmax = max(a_v_absmax, abs(a_v))
+    tf = max(tf, abs(x_wf - u_f))
+    tr = max(tr, abs(x_wr - u_r))
+    sf = max(sf, abs(x_wf - (x_v - L_f * theta)))
+    sr = max(sr, abs(x_wr - (x_v + L_r * theta)))
+    return a_p_max, a_p_absmax, a_v_absmax, tf, tr, sf, sr, sumsq + a_p * a_p, count + 1.0
+
+
+@jitable
+def derivative(y, p, u):
+    """Time derivative of the state: velocities, then accelerations."""
+    a = accelerations(y, p, u[0], u[1], u[2], u[3])
+    return (y[5], y[6], y[7], y[8], y[9], a[0], a[1], a[2], a[3], a[4])
+
+
+@jitable
+def _axpy(y, h, k):
+    """``y + h*k`` for two 10-tuples."""
+    return (y[0] + h * k[0], y[1] + h * k[1], y[2] + h * k[2], y[3] + h * k[3],
+            y[4] + h * k[4], y[5] + h * k[5], y[6] + h * k[6], y[7] + h * k[7],
+            y[8] + h * k[8], y[9] + h * k[9])
+
+
+def advance(y, m, p, road, r, t0, h, n):
+    """Take ``n`` RK4 steps of size ``h`` from ``(t0, y)``; record metrics after each step.
+
+    Returns ``(y, m, a, ok)``: the new state, the updated metrics, the accelerations at
+    the final time, and ``False`` if the state became non-finite (the caller then keeps
+    its previous state). Time is ``t0 + i*h``, not accumulated, so long runs do not drift.
+    """
+    L_f = p[9]
+    L_r = p[10]
+    h2 = 0.5 * h
+    u = road_at(road, r, t0)
+    k1 = derivative(y, p, u)
+    for i in range(n):
+        t = t0 + i * h
+        um = road_at(road, r, t + h2)
+        k2 = derivative(_axpy(y, h2, k1), p, um)
+        k3 = derivative(_axpy(y, h2, k2), p, um)
+        t1 = t0 + (i + 1) * h
+        u = road_at(road, r, t1)
+        k4 = derivative(_axpy(y, h, k3), p, u)
+        h6 = h / 6.0
+        y = (y[0] + h6 * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0]),
+             y[1] + h6 * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1]),
+             y[2] + h6 * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2]),
+             y[3] + h6 * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3]),
+             y[4] + h6 * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4]),
+             y[5] + h6 * (k1[5] + 2.0 * (k2[5] + k3[5]) + k4[5]),
+             y[6] + h6 * (k1[6] + 2.0 * (k2[6] + k3[6]) + k4[6]),
+             y[7] + h6 * (k1[7] + 2.0 * (k2[7] + k3[7]) + k4[7]),
+             y[8] + h6 * (k1[8] + 2.0 * (k2[8] + k3[8]) + k4[8]),
+             y[9] + h6 * (k1[9] + 2.0 * (k2[9] + k3[9]) + k4[9]))
+        k1 = derivative(y, p, u)           # the next step's k1 gives this sample's accelerations
+        m = record(m, y, (k1[5], k1[6], k1[7], k1[8], k1[9]), u[0], u[2], L_f, L_r)
+    ok = True
+    for v in y:
+        if not math.isfinite(v):
+            ok = False
+    return y, m, (k1[5], k1[6], k1[7], k1[8], k1[9]), ok
+
+
+ZERO_STATE = (0.0,) * 10
+EMPTY_METRICS = (-math.inf, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+def start(p, road, r, t0, y=ZERO_STATE):
+    """Metrics and accelerations of the initial sample at ``t0`` (peaks include t = 0)."""
+    u = road_at(road, r, t0)
+    a = accelerations(y, p, u[0], u[1], u[2], u[3])
+    return record(EMPTY_METRICS, y, a, u[0], u[2], p[9], p[10]), a
+
+
+def metrics_dict(m) -> dict[str, float]:
+    """The metric tuple as ``{name: value}``, with the RMS formed from its accumulators."""
+    values = list(m[:7]) + [math.sqrt(m[7] / m[8]) if m[8] > 0 else 0.0]
+    return dict(zip(METRIC_NAMES, values))
+
+
+def parameter_tuple(values: dict[str, float]) -> tuple:
+    """Parameter tuple ``p`` from Table 1 and the un-optimized design, overridden by ``values``."""
+    merged = {**TABLE1, **UNOPTIMIZED, **values}
+    return tuple(float(merged[name]) for name in PARAMETER_NAMES)
+
+
+def bump_road(p, V: float = ROAD["V"], h: float = ROAD["h"],
+              wavelength: float = ROAD["wavelength"]):
+    """Road data ``r`` for the paper's bump with the wheelbase of ``p``."""
+    omega, T, xi = bump_constants(V, wavelength, p[9], p[10])
+    return (h, omega, T, xi, 0.0)
+
+
+@dataclass(frozen=True)
+class Response:
+    """Outcome of one simulation: final state, running metrics, and whether it stayed finite."""
+    y: tuple
+    metrics: dict
+    ok: bool
+
+
+def simulate(design: dict[str, float] | None = None, t_end: float = T_END, dt: float = DT,
+             advance_fn=advance, **road) -> Response:
+    """Simulate the paper's bump from rest for ``design`` (other parameters from Table 1).
+
+    ``advance_fn`` lets a caller run the compiled kernel on the same problem.
+    """
+    p = parameter_tuple(design or {})
+    r = bump_road(p, **road)
+    m, _ = start(p, ROAD_BUMP, r, 0.0)
+    n = int(round(t_end / dt))
+    y, m, _, ok = advance_fn(ZERO_STATE, m, p, ROAD_BUMP, r, 0.0, t_end / n, n)
+    return Response(y=tuple(y), metrics=metrics_dict(m), ok=bool(ok))

@@ -1,0 +1,191 @@
+"""The FMU's variable table: names, units, descriptions, ranges and start values.
+
+One row per FMU variable, in value-reference order. The slave registers these rows and
+writes the modelDescription's units and ranges from them; the README's variable table
+is generated from the same rows (``python -m fmu_src variables``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+from . import model
+
+#: Units used by the model, as FMI 2.0 BaseUnit exponents.
+UNITS = {
+    "kg": {"kg": 1},
+    "kg.m2": {"kg": 1, "m": 2},
+    "N/m": {"kg": 1, "s": -2},
+    "N/m3": {"kg": 1, "m": -2, "s": -2},
+    "N.s/m": {"kg": 1, "s": -1},
+    "m": {"m": 1},
+    "m/s": {"m": 1, "s": -1},
+    "m/s2": {"m": 1, "s": -2},
+    "rad": {"rad": 1},
+    "rad/s": {"rad": 1, "s": -1},
+    "rad/s2": {"rad": 1, "s": -2},
+    "s": {"s": 1},
+    "1": {},
+}
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One FMU variable. ``kind`` is ``parameter``, ``input`` or ``output``."""
+    name: str
+    kind: str
+    unit: str
+    description: str
+    start: Optional[float] = None
+    min: Optional[float] = None
+    max: Optional[float] = None
+    integer: bool = False
+    #: Values must be strictly above ``min`` (FMI's min is inclusive, so this is checked in code).
+    positive: bool = False
+    #: ``min``/``max`` are a design box, not a physical limit: a value outside it (the paper's
+    #: own optimum has c_sr = 99.99 < 100) is accepted with a warning if ``physical`` allows it.
+    box: bool = False
+    #: Physical lower limit of a box variable: ``"positive"`` or ``"nonnegative"``.
+    physical: str = ""
+
+
+def _p(name, unit, description, start, min=None, max=None, positive=False):
+    return Variable(name, "parameter", unit, description, start, min, max, positive=positive)
+
+
+_TABLE1 = [
+    _p("m_wf", "kg", "Front wheel (unsprung) mass", model.TABLE1["m_wf"], 0.0, positive=True),
+    _p("m_wr", "kg", "Rear wheel (unsprung) mass", model.TABLE1["m_wr"], 0.0, positive=True),
+    _p("m_v", "kg", "Vehicle body (sprung) mass", model.TABLE1["m_v"], 0.0, positive=True),
+    _p("m_p", "kg", "Seat and passenger mass", model.TABLE1["m_p"], 0.0, positive=True),
+    _p("I_v", "kg.m2", "Body pitch moment of inertia", model.TABLE1["I_v"], 0.0, positive=True),
+    _p("k_wf", "N/m", "Front tire stiffness", model.TABLE1["k_wf"], 0.0, positive=True),
+    _p("k_wr", "N/m", "Rear tire stiffness", model.TABLE1["k_wr"], 0.0, positive=True),
+    _p("c_wf", "N.s/m", "Front tire damping", model.TABLE1["c_wf"], 0.0),
+    _p("c_wr", "N.s/m", "Rear tire damping", model.TABLE1["c_wr"], 0.0),
+    _p("L_f", "m", "Distance from the centre of gravity to the front axle", model.TABLE1["L_f"],
+       0.0, positive=True),
+    _p("L_r", "m", "Distance from the centre of gravity to the rear axle", model.TABLE1["L_r"],
+       0.0, positive=True),
+    _p("L_p", "m", "Distance from the centre of gravity forward to the seat", model.TABLE1["L_p"],
+       0.0),
+]
+
+_DESIGN_TEXT = {
+    "k_sf": ("N/m", "Front suspension stiffness (design variable)"),
+    "k_sr": ("N/m", "Rear suspension stiffness (design variable)"),
+    "k_p": ("N/m", "Seat linear spring stiffness (design variable)"),
+    "k_pn": ("N/m3", "Seat cubic spring coefficient, F = k_p d + k_pn d^3 (design variable)"),
+    "c_sf": ("N.s/m", "Front suspension damping (design variable)"),
+    "c_sr": ("N.s/m", "Rear suspension damping (design variable)"),
+    "c_p": ("N.s/m", "Seat damping (design variable)"),
+}
+_DESIGN = [
+    Variable(name, "parameter", _DESIGN_TEXT[name][0], _DESIGN_TEXT[name][1],
+             model.UNOPTIMIZED[name], *model.DESIGN_BOUNDS[name], box=True,
+             physical="positive" if name in ("k_sf", "k_sr", "k_p") else "nonnegative")
+    for name in model.DESIGN_NAMES
+]
+
+_SETTINGS = [
+    _p("V", "m/s", "Vehicle speed", model.ROAD["V"], 0.0, positive=True),
+    _p("h", "m", "Bump height (road = 1)", model.ROAD["h"]),
+    _p("wavelength", "m", "Bump length, one sine period (road = 1)", model.ROAD["wavelength"],
+       0.0, positive=True),
+    Variable("road", "parameter", "1", "Road source: 1 = paper sine bump, 0 = external inputs",
+             1, 0, 1, integer=True),
+    _p("dt", "s", "Internal RK4 step (independent of the communication step)", model.DT,
+       0.0, 0.1, positive=True),
+]
+
+_INPUTS = [
+    Variable("u_f", "input", "m", "Road height under the front tire (road = 0)", 0.0),
+    Variable("u_r", "input", "m", "Road height under the rear tire (road = 0)", 0.0),
+    Variable("du_f", "input", "m/s", "Rate of the road height under the front tire (road = 0)", 0.0),
+    Variable("du_r", "input", "m/s", "Rate of the road height under the rear tire (road = 0)", 0.0),
+]
+
+_STATE_TEXT = {
+    "x_p": ("m", "Seat vertical displacement"),
+    "x_wf": ("m", "Front wheel vertical displacement"),
+    "x_wr": ("m", "Rear wheel vertical displacement"),
+    "x_v": ("m", "Body heave displacement at the centre of gravity"),
+    "theta": ("rad", "Body pitch angle"),
+    "v_p": ("m/s", "Seat vertical velocity"),
+    "v_wf": ("m/s", "Front wheel vertical velocity"),
+    "v_wr": ("m/s", "Rear wheel vertical velocity"),
+    "v_v": ("m/s", "Body heave velocity"),
+    "v_theta": ("rad/s", "Body pitch rate"),
+    "a_p": ("m/s2", "Seat vertical acceleration"),
+    "a_wf": ("m/s2", "Front wheel vertical acceleration"),
+    "a_wr": ("m/s2", "Rear wheel vertical acceleration"),
+    "a_v": ("m/s2", "Body heave acceleration"),
+    "a_theta": ("rad/s2", "Body pitch acceleration"),
+    "tire_defl_f": ("m", "Front tire deflection x_wf - u_f"),
+    "tire_defl_r": ("m", "Rear tire deflection x_wr - u_r"),
+    "susp_defl_f": ("m", "Front suspension deflection x_wf - (x_v - L_f*theta)"),
+    "susp_defl_r": ("m", "Rear suspension deflection x_wr - (x_v + L_r*theta)"),
+    "seat_defl": ("m", "Seat spring deflection x_v - L_p*theta - x_p"),
+}
+INSTANT_NAMES = model.STATE_NAMES + model.ACCELERATION_NAMES + (
+    "tire_defl_f", "tire_defl_r", "susp_defl_f", "susp_defl_r", "seat_defl")
+_INSTANT = [Variable(n, "output", *_STATE_TEXT[n]) for n in INSTANT_NAMES]
+
+_METRIC_TEXT = {
+    "a_p_max": ("m/s2", "Signed maximum of the seat acceleration so far (eq. 12, g1)"),
+    "a_p_absmax": ("m/s2", "Maximum of |seat acceleration| so far (eq. 12)"),
+    "a_v_absmax": ("m/s2", "Maximum of |body heave acceleration| so far (eq. 12)"),
+    "tire_defl_f_absmax": ("m", "Maximum of |front tire deflection| so far (eq. 12, g2)"),
+    "tire_defl_r_absmax": ("m", "Maximum of |rear tire deflection| so far (eq. 12, g3)"),
+    "susp_defl_f_absmax": ("m", "Maximum of |front suspension deflection| so far"),
+    "susp_defl_r_absmax": ("m", "Maximum of |rear suspension deflection| so far"),
+    "a_p_rms": ("m/s2", "RMS of the seat acceleration over the internal steps so far"),
+}
+_METRICS = [Variable(n, "output", *_METRIC_TEXT[n]) for n in model.METRIC_NAMES]
+
+VARIABLES: tuple[Variable, ...] = tuple(_TABLE1 + _DESIGN + _SETTINGS + _INPUTS + _INSTANT + _METRICS)
+PARAMETERS = tuple(v for v in VARIABLES if v.kind == "parameter")
+BY_NAME = {v.name: v for v in VARIABLES}
+
+
+def allowed_range(v: Variable) -> str:
+    """Human-readable admissible range of a parameter, for error messages."""
+    lo = "(" if v.positive else "["
+    lo_val = "-inf" if v.min is None else f"{v.min:g}"
+    hi_val = "inf" if v.max is None else f"{v.max:g}"
+    hi = "]" if v.max is not None else ")"
+    return f"{lo}{lo_val}, {hi_val}{hi}"
+
+
+@dataclass(frozen=True)
+class Problem:
+    """Why a value was refused (``fatal``) or accepted with a warning."""
+    message: str
+    fatal: bool
+
+
+def check_value(v: Variable, value) -> Optional[Problem]:
+    """``None`` if ``value`` is admissible for ``v``, else the problem, naming ``v`` and its range."""
+    if v.integer:
+        if value not in (0, 1):
+            return Problem(f"{v.name} = {value} is not a known road code; "
+                           f"allowed: 0 (external inputs), 1 (paper bump)", True)
+        return None
+    if value != value or value in (float("inf"), float("-inf")):
+        return Problem(f"{v.name} = {value} is not finite; allowed range {allowed_range(v)} "
+                       f"{v.unit}", True)
+    if v.box:
+        if (v.physical == "positive" and value <= 0) or (v.physical == "nonnegative" and value < 0):
+            limit = "(0, inf)" if v.physical == "positive" else "[0, inf)"
+            return Problem(f"{v.name} = {value:g} is not physical; allowed range {limit} {v.unit}",
+                           True)
+        if value < v.min or value > v.max:
+            return Problem(f"{v.name} = {value:g} is outside its design range "
+                           f"{allowed_range(v)} {v.unit} (accepted)", False)
+        return None
+    bad = ((v.min is not None and (value < v.min or (v.positive and value <= v.min)))
+           or (v.max is not None and value > v.max))
+    if bad:
+        return Problem(f"{v.name} = {value:g} is outside the allowed range {allowed_range(v)} "
+                       f"{v.unit}", True)
+    return None

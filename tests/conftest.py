@@ -1,0 +1,13 @@
+"""Shared fixtures: the FMU is built once per test session from the working tree."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+
+@pytest.fixture(scope="session")
+def fmu_path(tmp_path_factory) -> Path:
+    """``HalfCarSeat.fmu`` (FMI 2.0 CS) freshly built by ``fmu_src.build`` into a temp folder."""
+    from fmu_src.build import build
+    return build(tmp_path_factory.mktemp("fmu"))

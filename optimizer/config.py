@@ -1,0 +1,267 @@
+"""Campaign configuration: TOML in, checked dataclasses out.
+
+Every problem is reported as a one-line :class:`ConfigError` naming the field and what
+it allows. The paper's study is the embedded default (``paper.toml`` in this package).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from .objective import Constraint, Measure, Objective, Term
+from .pso import PSOSettings
+
+DEFAULT_FMU = Path("build") / "HalfCarSeat.fmu"
+EXECUTORS = ("local", "dask", "serial")
+
+
+class ConfigError(ValueError):
+    """A campaign configuration value is missing, unknown or out of range."""
+
+
+@dataclass(frozen=True)
+class DesignVariable:
+    """One design variable: an FMU parameter searched over ``[lower, upper]``."""
+    name: str
+    lower: float
+    upper: float
+
+
+@dataclass(frozen=True)
+class FmuConfig:
+    """Which FMU, how long to simulate, fixed parameters. ``path = ""``: the project's FMU."""
+    path: str = ""
+    stop_time: float = 3.0
+    output_interval: float = 1e-3
+    parameters: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def resolved_path(self) -> Path:
+        return Path(self.path) if self.path else DEFAULT_FMU
+
+    @property
+    def is_default(self) -> bool:
+        return not self.path
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """Seed, parallelism and where results go."""
+    seed: int = 0
+    workers: int = 0
+    out: str = "runs"
+    executor: str = "local"
+    scheduler: str = ""
+
+
+@dataclass(frozen=True)
+class CampaignConfig:
+    """A whole campaign: plant, design space, objective, algorithm, run settings."""
+    name: str
+    fmu: FmuConfig
+    design: tuple[DesignVariable, ...]
+    objective: Objective
+    pso: PSOSettings
+    run: RunConfig
+    baseline: dict[str, float]
+    references: dict[str, dict[str, float]]
+
+    @property
+    def design_names(self) -> tuple[str, ...]:
+        return tuple(d.name for d in self.design)
+
+    def with_overrides(self, **overrides: Any) -> "CampaignConfig":
+        """Copy with CLI-style overrides: seed, workers, out, executor, scheduler,
+        swarm_size, iterations, fmu (path). ``None`` values are ignored."""
+        o = {k: v for k, v in overrides.items() if v is not None}
+        run = dataclasses.replace(self.run, **{k: o[k] for k in
+                                               ("seed", "workers", "out", "executor", "scheduler")
+                                               if k in o})
+        _check_run(run)
+        try:
+            pso = dataclasses.replace(self.pso, **{k: o[k] for k in ("swarm_size", "iterations")
+                                                   if k in o})
+        except ValueError as e:
+            raise ConfigError(str(e)) from None
+        fmu = dataclasses.replace(self.fmu, path=str(o["fmu"])) if "fmu" in o else self.fmu
+        return dataclasses.replace(self, run=run, pso=pso, fmu=fmu)
+
+    def to_dict(self) -> dict:
+        """The configuration as plain data (for result.json and checkpoints)."""
+        return {
+            "name": self.name,
+            "fmu": dataclasses.asdict(self.fmu),
+            "design": {d.name: [d.lower, d.upper] for d in self.design},
+            "objective": {
+                "penalty": self.objective.penalty,
+                "terms": [{"output": t.measure.output, "reduction": t.measure.reduction,
+                           "weight": t.weight} for t in self.objective.terms],
+                "constraints": [{"output": c.measure.output, "reduction": c.measure.reduction,
+                                 "limit": c.limit} for c in self.objective.constraints],
+            },
+            "pso": dataclasses.asdict(self.pso),
+            "run": dataclasses.asdict(self.run),
+            "baseline": dict(self.baseline),
+            "references": {k: dict(v) for k, v in self.references.items()},
+        }
+
+
+# -- parsing -------------------------------------------------------------------------------
+
+def _number(value: Any, where: str, *, lo: float = -math.inf, hi: float = math.inf,
+            open_lo: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ConfigError(f"{where} = {value!r} must be a finite number")
+    if value < lo or (open_lo and value <= lo) or value > hi:
+        left = "(" if open_lo else "["
+        raise ConfigError(f"{where} = {value!r} must be in {left}{lo:g}, {hi:g}]")
+    return float(value)
+
+
+def _table(d: Any, where: str, allowed: set[str]) -> dict:
+    if not isinstance(d, dict):
+        raise ConfigError(f"{where} must be a table")
+    unknown = sorted(set(d) - allowed)
+    if unknown:
+        raise ConfigError(f"{where}.{unknown[0]} is not a known key; allowed: "
+                          f"{', '.join(sorted(allowed))}")
+    return d
+
+
+def _design(d: dict) -> tuple[DesignVariable, ...]:
+    if not isinstance(d, dict) or not d:
+        raise ConfigError("design must be a table of name = [lower, upper] with at least one entry")
+    out = []
+    for name, pair in d.items():
+        where = f"design.{name}"
+        if not isinstance(pair, list) or len(pair) != 2:
+            raise ConfigError(f"{where} = {pair!r} must be [lower, upper]")
+        lo, hi = (_number(x, where) for x in pair)
+        if lo >= hi:
+            raise ConfigError(f"{where}: lower {lo:g} must be < upper {hi:g}")
+        out.append(DesignVariable(name, lo, hi))
+    return tuple(out)
+
+
+def _measure(d: dict, where: str, extra: str) -> tuple[Measure, float]:
+    _table(d, where, {"output", "reduction", extra})
+    for key in ("output", "reduction", extra):
+        if key not in d:
+            raise ConfigError(f"{where}.{key} is missing")
+    if not isinstance(d["output"], str) or not d["output"]:
+        raise ConfigError(f"{where}.output must be a variable name")
+    try:
+        m = Measure(d["output"], d["reduction"])
+    except ValueError as e:
+        raise ConfigError(f"{where}.{e}") from None
+    return m, _number(d[extra], f"{where}.{extra}")
+
+
+def _objective(d: dict) -> Objective:
+    _table(d, "objective", {"penalty", "terms", "constraints"})
+    terms = tuple(Term(*_measure(t, f"objective.terms[{i}]", "weight"))
+                  for i, t in enumerate(d.get("terms", [])))
+    if not terms:
+        raise ConfigError("objective.terms must list at least one term")
+    constraints = tuple(Constraint(*_measure(c, f"objective.constraints[{i}]", "limit"))
+                        for i, c in enumerate(d.get("constraints", [])))
+    penalty = _number(d.get("penalty", 1.0), "objective.penalty", lo=0.0)
+    return Objective(terms, constraints, penalty)
+
+
+def _pso(d: dict) -> PSOSettings:
+    fields = {f.name for f in dataclasses.fields(PSOSettings)}
+    _table(d, "pso", fields)
+    for k, v in d.items():
+        _number(v, f"pso.{k}")
+    try:
+        return PSOSettings(**d)
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+
+
+def _check_run(r: RunConfig) -> None:
+    if isinstance(r.seed, bool) or not isinstance(r.seed, int) or r.seed < 0:
+        raise ConfigError(f"run.seed = {r.seed!r} must be an integer >= 0")
+    if isinstance(r.workers, bool) or not isinstance(r.workers, int) or r.workers < 0:
+        raise ConfigError(f"run.workers = {r.workers!r} must be an integer >= 0 (0: one per core)")
+    if r.executor not in EXECUTORS:
+        raise ConfigError(f"run.executor = {r.executor!r} must be one of {', '.join(EXECUTORS)}")
+    if r.scheduler and not isinstance(r.scheduler, str):
+        raise ConfigError(f"run.scheduler = {r.scheduler!r} must be an address like tcp://host:8786")
+
+
+def _run(d: dict) -> RunConfig:
+    fields = {f.name for f in dataclasses.fields(RunConfig)}
+    _table(d, "run", fields)
+    r = RunConfig(**d)
+    _check_run(r)
+    return r
+
+
+def _fmu(d: dict) -> FmuConfig:
+    _table(d, "fmu", {"path", "stop_time", "output_interval", "parameters"})
+    params = _table(d.get("parameters", {}), "fmu.parameters", set(d.get("parameters", {})))
+    return FmuConfig(
+        path=str(d.get("path", "")),
+        stop_time=_number(d.get("stop_time", 3.0), "fmu.stop_time", lo=0.0, open_lo=True),
+        output_interval=_number(d.get("output_interval", 1e-3), "fmu.output_interval", lo=0.0,
+                                open_lo=True),
+        parameters={k: _number(v, f"fmu.parameters.{k}") for k, v in params.items()},
+    )
+
+
+def _point(d: Any, where: str, names: tuple[str, ...]) -> dict[str, float]:
+    d = _table(d, where, set(names))
+    missing = [n for n in names if n not in d]
+    if missing:
+        raise ConfigError(f"{where}.{missing[0]} is missing (every design variable needs a value)")
+    return {n: _number(d[n], f"{where}.{n}") for n in names}
+
+
+def from_dict(d: dict) -> CampaignConfig:
+    """Build and check a configuration from parsed TOML."""
+    _table(d, "config", {"name", "fmu", "design", "objective", "pso", "run", "baseline",
+                         "references"})
+    design = _design(d.get("design", {}))
+    names = tuple(v.name for v in design)
+    baseline = _point(d["baseline"], "baseline", names) if "baseline" in d else {}
+    refs = {k: _point(v, f"references.{k}", names)
+            for k, v in _table(d.get("references", {}), "references",
+                               set(d.get("references", {}))).items()}
+    if "objective" not in d:
+        raise ConfigError("objective is missing")
+    return CampaignConfig(
+        name=str(d.get("name", "campaign")),
+        fmu=_fmu(d.get("fmu", {})),
+        design=design,
+        objective=_objective(d["objective"]),
+        pso=_pso(d.get("pso", {})),
+        run=_run(d.get("run", {})),
+        baseline=baseline,
+        references=refs,
+    )
+
+
+def load(path: str | Path) -> CampaignConfig:
+    """Read a campaign TOML file."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as e:
+        raise ConfigError(f"config file {str(path)!r}: {e.strerror}") from None
+    try:
+        d = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"config file {str(path)!r}: {e}") from None
+    return from_dict(d)
+
+
+def paper() -> CampaignConfig:
+    """The paper's study, the embedded default."""
+    return from_dict(tomllib.loads(resources.files(__package__).joinpath("paper.toml").read_text()))

@@ -1,0 +1,264 @@
+"""The plant: any FMI 2.0 co-simulation FMU, driven through fmpy.
+
+Per process the FMU is extracted once and instantiated once; per evaluation it is reset,
+given its parameters, initialized, simulated and read. An FMU that exposes running-peak
+outputs named ``{output}_{reduction}`` (ours: ``a_p_absmax``) is simulated with one
+``doStep``; for any other FMU the needed output signals are sampled every
+``output_interval`` and reduced here. A failing FMI call or a non-finite result is
+returned as a failed :class:`Evaluation` with its reason, never raised.
+"""
+from __future__ import annotations
+
+import math
+import shutil
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .objective import Measure
+
+
+class PlantError(ValueError):
+    """The FMU cannot serve the requested design variables, parameters or measures."""
+
+
+@dataclass(frozen=True)
+class PlantSpec:
+    """What a worker needs to build a plant (picklable, small)."""
+    fmu_path: str
+    design_names: tuple[str, ...]
+    measures: tuple[Measure, ...]
+    parameters: tuple[tuple[str, float], ...] = ()
+    stop_time: float = 3.0
+    output_interval: float = 1e-3
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """One simulation's outcome. ``status`` is ``ok``, ``fmu_error`` or ``nonfinite``."""
+    design: dict[str, float]
+    metrics: dict[str, float]
+    status: str = "ok"
+    reason: str = ""
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+
+def _reduce(values: np.ndarray, reduction: str) -> float:
+    if reduction == "max":
+        return float(np.max(values))
+    if reduction == "min":
+        return float(np.min(values))
+    if reduction == "absmax":
+        return float(np.max(np.abs(values)))
+    return float(np.sqrt(np.mean(values ** 2)))
+
+
+@dataclass
+class ModelInfo:
+    """The parts of a modelDescription the plant uses."""
+    guid: str
+    model_identifier: str
+    variables: dict            # name -> fmpy ScalarVariable
+    fmi_version: str
+
+    @classmethod
+    def read(cls, path: str | Path) -> "ModelInfo":
+        from fmpy import read_model_description
+        try:
+            md = read_model_description(str(path))
+        except Exception as e:  # fmpy raises bare Exceptions for unreadable files
+            raise PlantError(f"fmu.path = {str(path)!r} is not a readable FMU: {e}") from None
+        if md.coSimulation is None:
+            raise PlantError(f"fmu.path = {str(path)!r} has no co-simulation interface")
+        if not md.fmiVersion.startswith("2."):
+            raise PlantError(f"fmu.path = {str(path)!r} is FMI {md.fmiVersion}; the plant drives "
+                             f"FMI 2.0 co-simulation FMUs")
+        return cls(md.guid, md.coSimulation.modelIdentifier,
+                   {v.name: v for v in md.modelVariables}, md.fmiVersion)
+
+    def running(self, measure: Measure) -> bool:
+        """Whether the FMU computes ``measure`` itself as an output."""
+        v = self.variables.get(measure.name)
+        return v is not None and v.causality == "output"
+
+    def check(self, spec: PlantSpec, bounds: dict[str, tuple[float, float]] | None = None) -> None:
+        """Raise :class:`PlantError` naming the first design variable, parameter or measure
+        the FMU cannot serve (unknown name, wrong kind, bound outside its min/max)."""
+        for where, names in (("design", spec.design_names),
+                             ("fmu.parameters", [n for n, _ in spec.parameters])):
+            for name in names:
+                v = self.variables.get(name)
+                if v is None:
+                    raise PlantError(f"{where}: {name!r} is not a variable of the FMU")
+                if v.type != "Real" or v.causality not in ("parameter", "input"):
+                    raise PlantError(f"{where}: {name!r} is a {v.causality} {v.type}, not a Real "
+                                     f"parameter")
+        for name, (lo, hi) in (bounds or {}).items():
+            v = self.variables[name]
+            vmin = -math.inf if v.min is None else float(v.min)
+            vmax = math.inf if v.max is None else float(v.max)
+            if lo < vmin or hi > vmax:
+                raise PlantError(f"design.{name}: bounds [{lo:g}, {hi:g}] leave the FMU's range "
+                                 f"[{vmin:g}, {vmax:g}]")
+        for m in spec.measures:
+            if not self.running(m):
+                v = self.variables.get(m.output)
+                if v is None or v.type != "Real":
+                    raise PlantError(f"objective: output {m.output!r} is not a Real variable of "
+                                     f"the FMU (nor is {m.name!r})")
+
+
+@dataclass
+class FmuPlant:
+    """An FMU instance kept alive across evaluations. Use as a context manager or ``close()``."""
+    spec: PlantSpec
+    info: ModelInfo | None = None
+    _dir: str = field(default="", init=False)
+    _fmu: object = field(default=None, init=False)
+    _log: list = field(default_factory=list, init=False)
+
+    def __post_init__(self):
+        from fmpy import extract
+        self.info = self.info or ModelInfo.read(self.spec.fmu_path)
+        self.info.check(self.spec)
+        self._dir = extract(self.spec.fmu_path, tempfile.mkdtemp(prefix="halfcar_fmu_"))
+        v = self.info.variables
+        self._design_vr = [v[n].valueReference for n in self.spec.design_names]
+        self._param_vr = [v[n].valueReference for n, _ in self.spec.parameters]
+        self._param_values = [float(x) for _, x in self.spec.parameters]
+        self._running = [m for m in self.spec.measures if self.info.running(m)]
+        self._sampled = [m for m in self.spec.measures if not self.info.running(m)]
+        # Every running metric the FMU offers is recorded too (for reports), not only those used.
+        extra = [n for n, var in v.items() if var.causality == "output" and var.type == "Real"
+                 and n.rsplit("_", 1)[-1] in ("max", "absmax", "rms", "min")
+                 and n not in {m.name for m in self._running}]
+        self._read_names = [m.name for m in self._running] + extra
+        self._read_vr = [v[n].valueReference for n in self._read_names]
+        self._signal_names = sorted({m.output for m in self._sampled})
+        self._signal_vr = [v[n].valueReference for n in self._signal_names]
+        self._instantiate()
+
+    # -- FMI plumbing ------------------------------------------------------------------------
+
+    def _instantiate(self) -> None:
+        from ctypes import byref
+        from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+        from fmpy.fmi1 import calloc, free
+
+        def logger(component, instance, status, category, message):
+            if status >= 1:  # warnings and worse explain failures
+                self._log.append(message.decode("utf-8", "replace") if message else "")
+
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        try:
+            from fmpy.logging import addLoggerProxy  # formats printf-style messages
+            addLoggerProxy(byref(callbacks))
+        except Exception:
+            pass
+        self._callbacks = callbacks
+        fmu = FMU2Slave(guid=self.info.guid, unzipDirectory=self._dir,
+                        modelIdentifier=self.info.model_identifier, instanceName="plant")
+        fmu.instantiate(callbacks=callbacks, loggingOn=True)
+        self._fmu = fmu
+        self._fresh = True
+
+    def _reinstantiate(self) -> None:
+        """After an error or fatal status FMI allows only freeInstance: start a new instance."""
+        try:
+            self._fmu.freeInstance()
+        except Exception:
+            pass
+        self._instantiate()
+
+    def _initialize(self, design_values: list[float]) -> None:
+        fmu = self._fmu
+        if not self._fresh:
+            fmu.reset()
+        self._fresh = False
+        fmu.setupExperiment(startTime=0.0, stopTime=self.spec.stop_time)
+        fmu.enterInitializationMode()
+        if self._param_vr:
+            fmu.setReal(self._param_vr, self._param_values)
+        fmu.setReal(self._design_vr, design_values)
+        fmu.exitInitializationMode()
+
+    # -- evaluation --------------------------------------------------------------------------
+
+    def evaluate(self, design: dict[str, float] | list[float]) -> Evaluation:
+        """Simulate one design (``{name: value}`` or values in ``design_names`` order)."""
+        from fmpy.fmi1 import FMICallException
+        if not isinstance(design, dict):
+            design = dict(zip(self.spec.design_names, map(float, design)))
+        values = [float(design[n]) for n in self.spec.design_names]
+        self._log.clear()
+        try:
+            self._initialize(values)
+            metrics = self._sampled_metrics() if self._sampled else {}
+            if not self._sampled:
+                self._fmu.doStep(currentCommunicationPoint=0.0,
+                                 communicationStepSize=self.spec.stop_time)
+            metrics.update(zip(self._read_names, self._fmu.getReal(self._read_vr)))
+        except FMICallException as e:
+            reason = " | ".join(m.strip() for m in self._log[:2]) or "no log message"
+            self._reinstantiate()
+            return Evaluation(design, {}, "fmu_error", f"{e} {reason}")
+        except Exception as e:  # a broken FMU must not end the campaign
+            self._reinstantiate()
+            return Evaluation(design, {}, "fmu_error", f"{type(e).__name__}: {e}")
+        bad = [n for n, x in metrics.items() if not math.isfinite(x)]
+        if bad:
+            return Evaluation(design, metrics, "nonfinite", f"non-finite {', '.join(bad)}")
+        return Evaluation(design, metrics)
+
+    def _sampled_metrics(self) -> dict[str, float]:
+        rows = self._sample(self._signal_vr)
+        signals = dict(zip(self._signal_names, rows.T))
+        return {m.name: _reduce(signals[m.output], m.reduction) for m in self._sampled}
+
+    def _sample(self, vrs: list[int]) -> np.ndarray:
+        """Outputs ``vrs`` at t = 0, h, 2h, ... stop_time (rows), after initialization."""
+        h = self.spec.output_interval
+        n = int(round(self.spec.stop_time / h))
+        rows = [self._fmu.getReal(vrs)]
+        for i in range(n):
+            self._fmu.doStep(currentCommunicationPoint=i * h, communicationStepSize=h)
+            rows.append(self._fmu.getReal(vrs))
+        return np.array(rows, dtype=float)
+
+    def signals(self, design: dict[str, float], outputs: list[str]) -> dict[str, np.ndarray]:
+        """Time series of ``outputs`` for one design, sampled every ``output_interval``."""
+        values = [float(design[n]) for n in self.spec.design_names]
+        vrs = [self.info.variables[n].valueReference for n in outputs]
+        self._initialize(values)
+        rows = self._sample(vrs)
+        out = {"time": np.arange(rows.shape[0]) * self.spec.output_interval}
+        out.update(zip(outputs, rows.T))
+        return out
+
+    def close(self) -> None:
+        if self._fmu is not None:
+            try:
+                self._fmu.terminate()
+            except Exception:
+                pass
+            try:
+                self._fmu.freeInstance()
+            except Exception:
+                pass
+            self._fmu = None
+        shutil.rmtree(self._dir, ignore_errors=True)
+
+    def __enter__(self) -> "FmuPlant":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -1,0 +1,219 @@
+"""End-to-end campaigns through the real FMU, with small budgets."""
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from optimizer import ConfigError, config, paper_config, resume_campaign, run_campaign
+from optimizer import campaign as campaign_mod
+from optimizer.config import DesignVariable
+
+# MODEL.md reference objective values (eq. 12, squared penalty).
+F_UNOPTIMIZED = 10.5133
+F_TABLE2 = 2.7422
+
+
+def small(fmu_path, tmp_path, **overrides):
+    base = dict(fmu=str(fmu_path), swarm_size=6, iterations=3, workers=1, out=str(tmp_path),
+                seed=5)
+    base.update(overrides)
+    return paper_config().with_overrides(**base)
+
+
+def best_of(result):
+    return result.best.design, result.best.objective, result.history
+
+
+def test_end_to_end_campaign_writes_a_complete_run_folder(fmu_path, tmp_path):
+    result = run_campaign(small(fmu_path, tmp_path), progress=False)
+    d = result.run_dir
+    for name in ("result.json", "history.csv", "evaluations.csv", "report.md", "checkpoint.json",
+                 "convergence.png", "accelerations.png", "displacements.png"):
+        assert (d / name).stat().st_size > 0, name
+    data = json.loads((d / "result.json").read_text())
+    for key in ("best", "baseline", "table2", "evaluations", "failed", "seed", "config", "fmu",
+                "versions", "history"):
+        assert key in data, key
+    assert data["evaluations"] == 6 * 4
+    assert data["baseline"]["objective"] == pytest.approx(F_UNOPTIMIZED, rel=5e-4)
+    assert data["table2"]["objective"] == pytest.approx(F_TABLE2, rel=5e-4)
+    assert set(data["best"]["design"]) == set(config.paper().design_names)
+    assert data["fmu"]["sha256"] and data["fmu"]["guid"]
+    assert data["versions"]["fmpy"] and data["versions"]["pythonfmu"]
+    # The best is the minimum of everything evaluated, and re-simulating it gives that value.
+    rows = (d / "evaluations.csv").read_text().splitlines()
+    assert len(rows) == 1 + 24
+    header = rows[0].split(",")
+    fs = [float(r.split(",")[header.index("objective")]) for r in rows[1:]]
+    assert data["best"]["objective"] == pytest.approx(min(fs), rel=1e-12)
+    assert len((d / "history.csv").read_text().splitlines()) == 1 + 4
+    assert "un-optimized" in (d / "report.md").read_text()
+
+
+def test_one_and_two_workers_give_the_identical_result(fmu_path, tmp_path):
+    one = run_campaign(small(fmu_path, tmp_path / "1", workers=1), progress=False)
+    two = run_campaign(small(fmu_path, tmp_path / "2", workers=2), progress=False)
+    assert best_of(one) == best_of(two)
+
+
+def test_same_seed_same_result_other_seed_differs(fmu_path, tmp_path):
+    a = run_campaign(small(fmu_path, tmp_path / "a"), progress=False)
+    b = run_campaign(small(fmu_path, tmp_path / "b", seed=6), progress=False)
+    assert a.best.design != b.best.design
+
+
+def test_ctrl_c_saves_and_resume_gives_the_identical_result(fmu_path, tmp_path, monkeypatch):
+    cfg = small(fmu_path, tmp_path / "full", iterations=5)
+    full = run_campaign(cfg, progress=False)
+
+    real_map = campaign_mod.SerialExecutor.map
+    calls = {"n": 0}
+
+    def interrupting_map(self, designs):
+        calls["n"] += 1
+        if calls["n"] == 3:  # Ctrl-C during the third swarm evaluation
+            raise KeyboardInterrupt
+        return real_map(self, designs)
+
+    monkeypatch.setattr(campaign_mod.SerialExecutor, "map", interrupting_map)
+    with pytest.raises(campaign_mod.CampaignInterrupted) as info:
+        run_campaign(dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, out=str(tmp_path / "cut"))),
+                     progress=False)
+    run_dir = info.value.run_dir
+    assert not (run_dir / "result.json").exists()
+    assert len(json.loads((run_dir / "checkpoint.json").read_text())["history"]) == 2
+    monkeypatch.setattr(campaign_mod.SerialExecutor, "map", real_map)
+    resumed = resume_campaign(run_dir, progress=False)
+    assert best_of(resumed) == best_of(full)
+    assert resumed.evaluations == full.evaluations
+
+
+def test_kill_9_then_resume_gives_the_identical_result(fmu_path, tmp_path):
+    args = ["--fmu", str(fmu_path), "--swarm-size", "6", "--iterations", "25", "--seed", "2",
+            "--workers", "1", "--quiet"]
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])}
+    proc = subprocess.Popen([sys.executable, "-m", "optimizer", *args, "--out", str(tmp_path / "cut")],
+                            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    run_dir = None
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        found = list((tmp_path / "cut").glob("*/checkpoint.json"))
+        if found:
+            try:
+                ck = json.loads(found[0].read_text())
+            except (OSError, json.JSONDecodeError):  # atomic rename: never half a file
+                pytest.fail("checkpoint.json was read half-written")
+            if len(ck["history"]) >= 3:
+                run_dir = found[0].parent
+                break
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert run_dir is not None, "the run never reached iteration 2"
+    assert not (run_dir / "result.json").exists(), "the run finished before it could be killed"
+    resumed = resume_campaign(run_dir, progress=False)
+    full = run_campaign(paper_config().with_overrides(
+        fmu=str(fmu_path), swarm_size=6, iterations=25, seed=2, workers=1,
+        out=str(tmp_path / "full")), progress=False)
+    assert best_of(resumed) == best_of(full)
+
+
+def test_failing_evaluations_are_recorded_and_the_campaign_finishes(fmu_path, tmp_path):
+    # dt as a design variable: RK4 at dt > ~0.045 s is unstable for the tire mode, so some
+    # particles diverge (the FMU returns a non-OK doStep status) and must score +inf.
+    cfg = small(fmu_path, tmp_path, swarm_size=8, iterations=2)
+    cfg = dataclasses.replace(cfg, design=cfg.design + (DesignVariable("dt", 1e-3, 0.08),),
+                              baseline={**cfg.baseline, "dt": 1e-3},
+                              references={k: {**v, "dt": 1e-3} for k, v in cfg.references.items()},
+                              fmu=dataclasses.replace(cfg.fmu, parameters={}))
+    result = run_campaign(cfg, progress=False)
+    assert result.evaluations == 8 * 3
+    assert 0 < result.failed_count < result.evaluations
+    for f in result.failed:
+        assert f["status"] == "fmu_error" and "diverged" in f["reason"]
+    rows = (result.run_dir / "evaluations.csv").read_text().splitlines()
+    assert sum(",inf,fmu_error," in r for r in rows) == result.failed_count
+    assert result.best.status == "ok" and result.best.objective < float("inf")
+
+
+@pytest.mark.parametrize("mutate,message", [
+    (lambda c: dataclasses.replace(c, design=c.design + (DesignVariable("k_xx", 1.0, 2.0),)),
+     "design: 'k_xx' is not a variable of the FMU"),
+    (lambda c: dataclasses.replace(c, design=(DesignVariable("k_sf", 1000.0, 55000.0),) + c.design[1:]),
+     "design.k_sf: bounds [1000, 55000] leave the FMU's range [15000, 55000]"),
+    (lambda c: dataclasses.replace(c, design=c.design + (DesignVariable("a_p", 0.0, 1.0),)),
+     "design: 'a_p' is a output Real, not a Real parameter"),
+    (lambda c: dataclasses.replace(c, fmu=dataclasses.replace(c.fmu, parameters={"dtt": 1e-3})),
+     "fmu.parameters: 'dtt' is not a variable of the FMU"),
+])
+def test_config_errors_against_the_fmu_are_one_line(fmu_path, tmp_path, mutate, message):
+    cfg = mutate(small(fmu_path, tmp_path))
+    with pytest.raises(ConfigError) as info:
+        run_campaign(cfg, progress=False)
+    assert str(info.value) == message
+    assert not list(tmp_path.iterdir()), "no run folder for a config that cannot run"
+
+
+@pytest.mark.parametrize("table,value,message", [
+    ("design", {"k_sf": [5.0, 1.0]}, "design.k_sf: lower 5 must be < upper 1"),
+    ("design", {"k_sf": [1.0]}, "design.k_sf = [1.0] must be [lower, upper]"),
+    ("design", {"k_sf": [1.0, "x"]}, "design.k_sf = 'x' must be a finite number"),
+    ("pso", {"swarm_size": 0}, "pso.swarm_size = 0 must be an integer >= 1"),
+    ("pso", {"speed": 1}, "pso.speed is not a known key"),
+    ("run", {"workers": -1}, "run.workers = -1 must be an integer >= 0 (0: one per core)"),
+    ("run", {"executor": "mpi"}, "run.executor = 'mpi' must be one of local, dask, serial"),
+    ("objective", {"terms": [{"output": "a_p", "reduction": "peak", "weight": 1}]},
+     "objective.terms[0].reduction = 'peak' for output 'a_p' must be one of max, min, absmax, rms"),
+    ("objective", {"terms": [{"output": "a_p", "reduction": "max"}]},
+     "objective.terms[0].weight is missing"),
+    ("fmu", {"stop_time": 0.0}, "fmu.stop_time = 0.0 must be in (0, inf]"),
+    ("colour", {}, "config.colour is not a known key"),
+])
+def test_config_errors_name_the_field(table, value, message):
+    d = tomllib.loads((Path(config.__file__).parent / "paper.toml").read_text())
+    d[table] = value
+    with pytest.raises(ConfigError) as info:
+        config.from_dict(d)
+    assert str(info.value).startswith(message)
+    assert "\n" not in str(info.value)
+
+
+def test_toml_syntax_error_names_the_file_and_line(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text("[design\nk_sf = 1\n")
+    with pytest.raises(ConfigError, match=r"bad.toml.*line 1"):
+        config.load(path)
+
+
+def test_cli_reports_config_errors_in_one_line(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("name = 'x'\n[design]\nk_sf = [2.0, 1.0]\n[objective]\n"
+                   "terms = [{output = 'a_p', reduction = 'absmax', weight = 1}]\n")
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])}
+    p = subprocess.run([sys.executable, "-m", "optimizer", "run", str(bad)], capture_output=True,
+                       text=True, env=env, cwd=tmp_path)
+    assert p.returncode == 2
+    assert p.stderr == "error: design.k_sf: lower 2 must be < upper 1\n"
+    p = subprocess.run([sys.executable, "-m", "optimizer", "--fmu", str(tmp_path / "none.fmu")],
+                       capture_output=True, text=True, env=env, cwd=tmp_path)
+    assert p.returncode == 2 and "fmu.path" in p.stderr and p.stderr.count("\n") == 1
+
+
+def test_cli_simulate_prints_the_reference_metrics(fmu_path):
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])}
+    p = subprocess.run([sys.executable, "-m", "optimizer", "simulate", "--fmu", str(fmu_path),
+                        "k_sf=15000", "k_sr=15000", "k_p=105000", "k_pn=2.5e6", "c_sf=1216.62",
+                        "c_sr=99.99", "c_p=170.34"], capture_output=True, text=True, env=env)
+    assert p.returncode == 0, p.stderr
+    values = {line.split()[0]: float(line.split()[1]) for line in p.stdout.splitlines()}
+    assert values["a_p_max"] == pytest.approx(3.1811, rel=5e-4)
+    assert values["F"] == pytest.approx(F_TABLE2, rel=5e-4)

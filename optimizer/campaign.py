@@ -282,12 +282,18 @@ def run(cfg: CampaignConfig, progress: bool = True) -> CampaignResult:
     """Run a whole campaign from scratch; returns its result (also written to its run folder)."""
     fmu_path = resolve_fmu(cfg)
     spec, info = check(cfg, fmu_path)
-    run_dir = new_run_dir(cfg)
-    swarm = ParticleSwarm(np.array([d.lower for d in cfg.design]),
-                          np.array([d.upper for d in cfg.design]), cfg.pso, seed=cfg.run.seed)
-    state = _Run(cfg, fmu_identity(fmu_path, info), swarm)
-    state.checkpoint(run_dir)
-    return _execute(state, spec, run_dir, progress)
+    # Workers (or the cluster connection) first: a run that cannot start leaves no folder.
+    executor = _executor(cfg, spec)
+    try:
+        run_dir = new_run_dir(cfg)
+        swarm = ParticleSwarm(np.array([d.lower for d in cfg.design]),
+                              np.array([d.upper for d in cfg.design]), cfg.pso, seed=cfg.run.seed)
+        state = _Run(cfg, fmu_identity(fmu_path, info), swarm)
+        state.checkpoint(run_dir)
+        _iterate(state, executor, run_dir, progress)
+    finally:
+        executor.close()
+    return _finish(state, spec, run_dir)
 
 
 def resume(run_dir: str | Path, progress: bool = True, workers: int | None = None) -> CampaignResult:
@@ -314,10 +320,13 @@ def resume(run_dir: str | Path, progress: bool = True, workers: int | None = Non
     return _execute(run_state, spec, run_dir, progress)
 
 
+def _executor(cfg: CampaignConfig, spec: PlantSpec):
+    return make_executor(spec, cfg.run.executor, cfg.run.workers, cfg.run.scheduler)
+
+
 def _execute(state: _Run, spec: PlantSpec, run_dir: Path, progress: bool) -> CampaignResult:
-    cfg = state.cfg
     if not state.swarm.done:
-        executor = make_executor(spec, cfg.run.executor, cfg.run.workers, cfg.run.scheduler)
+        executor = _executor(state.cfg, spec)
         try:
             _iterate(state, executor, run_dir, progress)
         finally:

@@ -1,0 +1,48 @@
+"""The paper campaign on 10 seeds: prints the README's table (not collected by pytest).
+
+    python tests/paper_seeds.py [--seeds 10] [--workers 2] [--out runs/seeds]
+
+Each seed is a full campaign (30 particles, 50 iterations, 1530 evaluations) through the
+FMU. Compares every seed's best F with the paper's Table 2 design (2.7422 on eq. 12) and
+the best known optimum 1.98867 (MODEL.md).
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+
+from optimizer import paper_config, run_campaign
+
+F_TABLE2 = 2.7422
+F_BEST_KNOWN = 1.98867
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--workers", type=int, default=0)
+    ap.add_argument("--out", default="runs/seeds")
+    args = ap.parse_args()
+    rows, fs = [], []
+    names = paper_config().design_names
+    for seed in range(args.seeds):
+        cfg = paper_config().with_overrides(seed=seed, workers=args.workers, out=args.out)
+        r = run_campaign(cfg, progress=False)
+        f = r.best.objective
+        fs.append(f)
+        gap = 100.0 * (f / F_BEST_KNOWN - 1.0)
+        rows.append(f"| {seed} | {f:.5f} | {gap:+.3f} % | {'yes' if f < F_TABLE2 else 'NO'} | "
+                    + " | ".join(f"{r.best.design[n]:.4g}" for n in names)
+                    + f" | {r.evaluations} | {r.failed_count} | {r.wall_time:.1f} |")
+    print("| seed | best F | vs 1.98867 | beats Table 2 (2.7422) | "
+          + " | ".join(names) + " | evaluations | failed | wall (s) |")
+    print("|" + "---|" * (8 + len(names)))
+    print("\n".join(rows))
+    med = statistics.median(fs)
+    print(f"\nmedian F = {med:.5f} ({100 * (med / F_BEST_KNOWN - 1):+.3f} % vs best known), "
+          f"worst = {max(fs):.5f} ({100 * (max(fs) / F_BEST_KNOWN - 1):+.3f} %), "
+          f"best = {min(fs):.5f}; seeds beating Table 2: {sum(f < F_TABLE2 for f in fs)}/{len(fs)}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,4 +1,9 @@
-"""``python -m fmu_src``: build the FMU (``--out DIR``); ``variables`` prints its variable table."""
+"""``python -m fmu_src``: build the FMUs (``--out DIR``); ``variables`` prints the variable table.
+
+``build`` (the default) writes ``HalfCarSeat.fmu`` (FMI 2.0 CS, pythonfmu) and
+``HalfCarSeat_fmi3.fmu`` (FMI 3.0 ME + CS, pythonfmu3); ``validate PATH.fmu`` checks an
+FMU across tools (see :mod:`fmu_src.validate`).
+"""
 from __future__ import annotations
 
 import argparse
@@ -16,16 +21,22 @@ def _variables_table() -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["validate"]:
+        from .validate import exit_now, main as validate_main
+        exit_now(validate_main(argv[1:]))
     parser = argparse.ArgumentParser(prog="python -m fmu_src", description=__doc__)
-    parser.add_argument("command", nargs="?", default="build", choices=["build", "variables"])
+    parser.add_argument("command", nargs="?", default="build", choices=["build", "variables", "validate"])
     parser.add_argument("--out", default="build", help="output folder for the FMU (default: build)")
     args = parser.parse_args(argv)
     if args.command == "variables":
         print(_variables_table())
         return 0
-    from .build import build
+    from .build import build, build_fmi3
     path = build(args.out)
     print(f"built {path}")
+    path3 = build_fmi3(args.out)
+    print(f"built {path3}")
     return 0
 
 

@@ -10,18 +10,21 @@ HERE = Path(__file__).parent
 CORE_MODULES = ("_jit.py", "model.py", "road.py", "variables.py")
 CORE_PACKAGE = "halfcar_core"
 FMU_NAME = "HalfCarSeat.fmu"
+#: The FMI 3.0 Model Exchange + Co-Simulation FMU (slave module ``HalfCarSeat_fmi3``).
+FMI3_FMU_NAME = "HalfCarSeat_fmi3.fmu"
+FMI3_SLAVE = "HalfCarSeat_fmi3.py"
 DEFAULT_OUT = Path("build")
 
 
-def stage(directory: Path) -> Path:
+def stage(directory: Path, slave: str = "HalfCarSeat.py") -> Path:
     """Lay out the slave script beside the ``halfcar_core`` package; return the script path."""
     core = directory / CORE_PACKAGE
     core.mkdir()
     (core / "__init__.py").write_text('"""Model core of the HalfCarSeat FMU (copied from fmu_src)."""\n')
     for name in CORE_MODULES:
         shutil.copy2(HERE / name, core / name)
-    script = directory / "HalfCarSeat.py"
-    shutil.copy2(HERE / "HalfCarSeat.py", script)
+    script = directory / slave
+    shutil.copy2(HERE / slave, script)
     return script
 
 
@@ -42,6 +45,30 @@ def build(out: Path | str = DEFAULT_OUT) -> Path:
         script = stage(tmp / "src")
         partial = FmuBuilder.build_FMU(script, dest=tmp / FMU_NAME,
                                        project_files=[script.parent / CORE_PACKAGE])
+        shutil.move(str(partial), str(target.with_suffix(".fmu.part")))
+    target.with_suffix(".fmu.part").replace(target)
+    return target
+
+
+def build_fmi3(out: Path | str = DEFAULT_OUT) -> Path:
+    """Build the FMI 3.0 Model Exchange + Co-Simulation FMU into ``out``; return its path.
+
+    Same core (``halfcar_core``) and variable table as :func:`build`; the slave module is
+    ``HalfCarSeat_fmi3`` so that both FMUs can be loaded into one interpreter. The model
+    identifier stays ``HalfCarSeat`` (binary ``binaries/x86_64-linux/HalfCarSeat.so``).
+    """
+    from pythonfmu3 import FmuBuilder as Fmu3Builder
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    target = out / FMI3_FMU_NAME
+    with tempfile.TemporaryDirectory(prefix="halfcar_stage3_") as tmp:
+        tmp = Path(tmp)
+        (tmp / "src").mkdir()
+        (tmp / "dist").mkdir()
+        script = stage(tmp / "src", FMI3_SLAVE)
+        partial = Fmu3Builder.build_FMU(script, dest=tmp / "dist",
+                                        project_files=[script.parent / CORE_PACKAGE])
         shutil.move(str(partial), str(target.with_suffix(".fmu.part")))
     target.with_suffix(".fmu.part").replace(target)
     return target

@@ -150,7 +150,7 @@ BY_NAME = {v.name: v for v in VARIABLES}
 
 def allowed_range(v: Variable) -> str:
     """Human-readable admissible range of a parameter, for error messages."""
-    lo = "(" if v.positive else "["
+    lo = "(" if v.positive or v.min is None else "["
     lo_val = "-inf" if v.min is None else f"{v.min:g}"
     hi_val = "inf" if v.max is None else f"{v.max:g}"
     hi = "]" if v.max is not None else ")"

@@ -1,0 +1,142 @@
+"""Cross-tool validation of both FMUs, and the FMI 3.0 ME derivatives against the core.
+
+The validation runs as ``python -m fmu_src validate`` in a subprocess: the checks load the
+FMU binaries (and a Python interpreter inside them) into the validating process, and the
+command's exit status must come from the checks alone.
+"""
+from __future__ import annotations
+
+import ctypes
+import math
+import random
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from fmu_src import model
+from fmu_src.road import ROAD_BUMP
+
+pytest.importorskip("pythonfmu3")
+
+#: Checks that may print SKIP, and why: libcosim reads FMI 1.0/2.0 only.
+NOT_APPLICABLE = {"fmi3": {"libcosim"}, "fmi2": set()}
+REQUIRED = {
+    "fmi2": {"fmpy-validate", "fmutool-check", "variables", "cs-bump", "libcosim", "c-host",
+             "one-process", "reset-rerun", "host-exit",
+             "capability canGetAndSetFMUstate (CS)", "capability canSerializeFMUstate (CS)",
+             "capability canHandleVariableCommunicationStepSize (CS)"},
+    "fmi3": {"fmpy-validate", "fmutool-check", "variables", "cs-bump", "cs-fmi2-vs-fmi3",
+             "me-vs-cs", "me-derivatives", "c-host", "one-process", "reset-rerun", "host-exit",
+             "capability canGetAndSetFMUState (CS)", "capability canSerializeFMUState (CS)",
+             "capability canHandleVariableCommunicationStepSize (CS)",
+             "capability canGetAndSetFMUState (ME)", "capability canSerializeFMUState (ME)"},
+}
+
+
+@pytest.fixture(scope="session")
+def fmu3_path(tmp_path_factory) -> Path:
+    """``HalfCarSeat_fmi3.fmu`` (FMI 3.0 ME + CS) freshly built into a temp folder."""
+    from fmu_src.build import build_fmi3
+    return build_fmi3(tmp_path_factory.mktemp("fmu3"))
+
+
+def _validate(*args) -> tuple[int, dict, str]:
+    proc = subprocess.run([sys.executable, "-m", "fmu_src", "validate", *map(str, args)],
+                          capture_output=True, text=True, timeout=600,
+                          cwd=Path(__file__).resolve().parents[1])
+    results = {}
+    for line in proc.stdout.splitlines():
+        status, _, rest = line.partition(" ")
+        if status in ("PASS", "FAIL", "SKIP"):
+            name, _, detail = rest.partition(": ")
+            results[name] = (status, detail)
+    return proc.returncode, results, proc.stdout + proc.stderr
+
+
+@pytest.mark.parametrize("kind", ["fmi2", "fmi3"])
+def test_validate(kind, fmu_path, fmu3_path):
+    if kind == "fmi2":
+        rc, results, text = _validate(fmu_path, "--partner", fmu3_path)
+    else:
+        rc, results, text = _validate(fmu3_path, "--reference", fmu_path)
+    failed = {n: d for n, (s, d) in results.items() if s == "FAIL"}
+    assert not failed, text
+    skipped = {n: d for n, (s, d) in results.items()
+               if s == "SKIP" and n not in NOT_APPLICABLE[kind]}
+    assert not skipped, f"checks that must run in CI were skipped: {skipped}"
+    missing = REQUIRED[kind] - {n for n, (s, _) in results.items() if s == "PASS"}
+    assert not missing, f"required checks did not pass: {missing}\n{text}"
+    assert rc == 0, text
+
+
+# -- unit level: the ME interface computes fmu_src.model.derivative --------------------------
+
+def _random_state(rng):
+    return tuple(rng.uniform(-0.05, 0.05) for _ in range(5)) + tuple(
+        rng.uniform(-0.5, 0.5) for _ in range(5))
+
+
+def test_slave_me_derivatives_equal_model():
+    """The slave class itself (no binary): derivatives, outputs and NaN peaks in ME."""
+    from fmu_src.HalfCarSeat_fmi3 import HalfCarSeat
+    slave = HalfCarSeat(instance_name="unit")
+    slave.k_p = 80000.0
+    slave.exit_initialization_mode()
+    p = model.parameter_tuple({"k_p": 80000.0})
+    r = model.bump_road(p)
+    rng = random.Random(5)
+    for _ in range(6):
+        y, t = _random_state(rng), rng.uniform(0.0, 1.0)
+        slave.set_time(t)
+        slave.set_continuous_states(list(y))
+        u = model.road_at(ROAD_BUMP, r, t)
+        assert slave.get_continuous_states() == list(y)
+        assert slave.get_continuous_state_derivatives() == list(model.derivative(y, p, u))
+        a = model.accelerations(y, p, *u)
+        assert [slave._output(n) for n in model.ACCELERATION_NAMES] == list(a)
+        assert math.isnan(slave._output("a_p_absmax"))
+
+
+def test_binary_me_derivatives_equal_model(fmu3_path, tmp_path):
+    """Through the FMU's binary (fmpy, fmi3GetContinuousStateDerivatives) at random states."""
+    import fmpy
+    from fmpy.fmi3 import FMU3Model
+    from fmu_src.validate import free_instance
+    md = fmpy.read_model_description(str(fmu3_path))
+    unzip = fmpy.extract(str(fmu3_path), str(tmp_path / "x"))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    inst = FMU3Model(guid=md.guid, unzipDirectory=unzip,
+                     modelIdentifier=md.modelExchange.modelIdentifier, instanceName="me")
+    inst.instantiate()
+    try:
+        inst.setFloat64([vr["c_p"]], [300.0])
+        inst.enterInitializationMode(startTime=0.0)
+        inst.exitInitializationMode()
+        inst.updateDiscreteStates()
+        inst.enterContinuousTimeMode()
+        assert inst.getNumberOfContinuousStates() == 10
+        p = model.parameter_tuple({"c_p": 300.0})
+        r = model.bump_road(p)
+        rng = random.Random(11)
+        for _ in range(5):
+            y, t = _random_state(rng), rng.uniform(0.0, 1.0)
+            inst.setTime(t)
+            inst.setContinuousStates((ctypes.c_double * 10)(*y), 10)
+            dx = (ctypes.c_double * 10)()
+            inst.getContinuousStateDerivatives(dx, 10)
+            assert list(dx) == list(model.derivative(y, p, model.road_at(ROAD_BUMP, r, t)))
+        inst.terminate()
+    finally:
+        free_instance(inst)  # keeps the binary loaded: see fmu_src.validate.check_host_exit
+
+
+def test_slave_cs_matches_core():
+    """CS in the slave class: one step of 3 s gives the core's running peaks."""
+    from fmu_src.HalfCarSeat_fmi3 import HalfCarSeat
+    slave = HalfCarSeat(instance_name="unit")
+    slave.exit_initialization_mode()
+    assert slave.do_step(0.0, model.T_END)
+    expect = model.simulate().metrics
+    assert {n: slave._output(n) for n in model.METRIC_NAMES} == pytest.approx(expect, rel=1e-12)

@@ -19,8 +19,8 @@ import numpy as np
 
 from . import config as config_mod
 from .config import CampaignConfig, ConfigError
-from .executor import SerialExecutor, make_executor
-from .plant import Evaluation, ModelInfo, PlantError, PlantSpec
+from .executor import make_executor
+from .plant import Evaluation, FmuPlant, ModelInfo, PlantError, PlantSpec
 from .pso import ParticleSwarm, SwarmState
 from .report import plot_convergence, plot_signals, report_markdown
 from .results import read_json, write_csv, write_json
@@ -213,7 +213,7 @@ def _finish(run: _Run, spec: PlantSpec, run_dir: Path) -> CampaignResult:
     cfg = run.cfg
     names = cfg.design_names
     best_x = run.swarm.state.gbest_x
-    plant = SerialExecutor(spec).plant
+    plant = FmuPlant(spec)
     try:
         best = _design_result(cfg, plant.evaluate(list(best_x)))
         baseline = _design_result(cfg, plant.evaluate(cfg.baseline)) if cfg.baseline else None

@@ -15,6 +15,7 @@ import pytest
 
 from optimizer import ConfigError, config, paper_config, resume_campaign, run_campaign
 from optimizer import campaign as campaign_mod
+from optimizer import executor as executor_mod
 from optimizer.config import DesignVariable
 
 # MODEL.md reference objective values (eq. 12, squared penalty).
@@ -75,7 +76,7 @@ def test_ctrl_c_saves_and_resume_gives_the_identical_result(fmu_path, tmp_path, 
     cfg = small(fmu_path, tmp_path / "full", iterations=5)
     full = run_campaign(cfg, progress=False)
 
-    real_map = campaign_mod.SerialExecutor.map
+    real_map = executor_mod.SerialExecutor.map
     calls = {"n": 0}
 
     def interrupting_map(self, designs):
@@ -84,14 +85,14 @@ def test_ctrl_c_saves_and_resume_gives_the_identical_result(fmu_path, tmp_path, 
             raise KeyboardInterrupt
         return real_map(self, designs)
 
-    monkeypatch.setattr(campaign_mod.SerialExecutor, "map", interrupting_map)
+    monkeypatch.setattr(executor_mod.SerialExecutor, "map", interrupting_map)
     with pytest.raises(campaign_mod.CampaignInterrupted) as info:
         run_campaign(dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, out=str(tmp_path / "cut"))),
                      progress=False)
     run_dir = info.value.run_dir
     assert not (run_dir / "result.json").exists()
     assert len(json.loads((run_dir / "checkpoint.json").read_text())["history"]) == 2
-    monkeypatch.setattr(campaign_mod.SerialExecutor, "map", real_map)
+    monkeypatch.setattr(executor_mod.SerialExecutor, "map", real_map)
     resumed = resume_campaign(run_dir, progress=False)
     assert best_of(resumed) == best_of(full)
     assert resumed.evaluations == full.evaluations

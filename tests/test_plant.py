@@ -1,0 +1,97 @@
+"""The FMU plant: running-peak and sampled reductions, failures as outcomes, reuse."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from fmu_src import model
+from optimizer.objective import Measure, paper_objective
+from optimizer.plant import FmuPlant, ModelInfo, PlantError, PlantSpec
+
+NAMES = model.DESIGN_NAMES
+UNOPT = [model.UNOPTIMIZED[n] for n in NAMES]
+TABLE2 = [model.TABLE2[n] for n in NAMES]
+
+
+def spec(fmu_path, measures=None, **kw):
+    return PlantSpec(str(fmu_path), NAMES, measures or paper_objective().measures, **kw)
+
+
+def without_running_outputs(fmu_path) -> ModelInfo:
+    """The FMU as a plant sees an FMU that has no ``*_max``/``*_absmax``/``*_rms`` outputs."""
+    info = ModelInfo.read(fmu_path)
+    info.variables = {n: v for n, v in info.variables.items()
+                      if n.rsplit("_", 1)[-1] not in ("max", "absmax", "rms", "min")}
+    return info
+
+
+def test_sampled_reductions_equal_the_running_peaks_on_the_same_grid(fmu_path):
+    # At a 1 ms output interval with dt = 1 ms the samples are the internal steps, so
+    # reducing sampled signals must give the FMU's own running peaks.
+    measures = paper_objective().measures + (Measure("a_p", "rms"),)
+    with FmuPlant(spec(fmu_path, measures)) as running, \
+            FmuPlant(spec(fmu_path, measures), info=without_running_outputs(fmu_path)) as sampled:
+        for design in (UNOPT, TABLE2):
+            a, b = running.evaluate(design), sampled.evaluate(design)
+            assert a.ok and b.ok
+            for m in measures:
+                assert b.metrics[m.name] == pytest.approx(a.metrics[m.name], rel=1e-9), m.name
+
+
+def test_sampled_measure_of_an_output_without_running_peak(fmu_path):
+    # seat_defl has no running peak: it is sampled; compare with the core at the same grid.
+    with FmuPlant(spec(fmu_path, (Measure("seat_defl", "absmax"),))) as plant:
+        ev = plant.evaluate(UNOPT)
+    p = model.parameter_tuple(model.UNOPTIMIZED)
+    r = model.bump_road(p)
+    y, m = model.ZERO_STATE, model.start(p, model.ROAD_BUMP, r, 0.0)[0]
+    peak = 0.0
+    for i in range(3000):
+        y, m, _, _ = model.advance(y, m, p, model.ROAD_BUMP, r, i * 1e-3, 1e-3, 1)
+        peak = max(peak, abs(y[3] - p[11] * y[4] - y[0]))
+    assert ev.metrics["seat_defl_absmax"] == pytest.approx(peak, rel=1e-12)
+
+
+def test_failures_are_outcomes_and_the_plant_recovers(fmu_path):
+    obj = paper_objective()
+    with FmuPlant(spec(fmu_path)) as plant:
+        bad = plant.evaluate([35e3, 35e3, 55e3, -1.0, 750, 750, 750])  # k_pn < 0: refused
+        assert bad.status == "fmu_error" and "k_pn = -1 is not physical" in bad.reason
+        assert obj(bad.metrics) == math.inf
+        good = plant.evaluate(UNOPT)  # a new instance after the fatal status
+        assert good.ok and obj(good.metrics) == pytest.approx(10.5133, rel=5e-4)
+    with FmuPlant(spec(fmu_path, parameters=(("dt", 0.05),))) as plant:
+        diverged = plant.evaluate(UNOPT)
+        assert diverged.status == "fmu_error" and "diverged" in diverged.reason
+
+
+def test_reuse_is_bit_identical(fmu_path):
+    with FmuPlant(spec(fmu_path)) as plant:
+        first = plant.evaluate(TABLE2).metrics
+        plant.evaluate(UNOPT)
+        assert plant.evaluate(TABLE2).metrics == first
+
+
+def test_signals_are_sampled_from_t0(fmu_path):
+    with FmuPlant(spec(fmu_path)) as plant:
+        s = plant.signals(dict(zip(NAMES, UNOPT)), ["a_p", "x_v"])
+    assert s["time"][0] == 0.0 and s["time"][-1] == pytest.approx(3.0)
+    assert len(s["a_p"]) == 3001 and np.max(s["a_p"]) == pytest.approx(6.3968, rel=5e-4)
+
+
+@pytest.mark.parametrize("kw,message", [
+    (dict(measures=(Measure("nothing", "max"),)), "objective: output 'nothing' is not a Real"),
+    (dict(parameters=(("road", 1.0),)), "fmu.parameters: 'road' is a parameter Integer"),
+])
+def test_plant_refuses_what_the_fmu_cannot_serve(fmu_path, kw, message):
+    with pytest.raises(PlantError, match=message):
+        FmuPlant(spec(fmu_path, **kw))
+
+
+def test_not_an_fmu(tmp_path):
+    bad = tmp_path / "x.fmu"
+    bad.write_bytes(b"not a zip")
+    with pytest.raises(PlantError, match="fmu.path = .* is not a readable FMU"):
+        ModelInfo.read(bad)

@@ -18,7 +18,7 @@ import pytest
 from fmu_src import model
 from fmu_src.road import ROAD_BUMP
 
-pytest.importorskip("pythonfmu3")
+import pythonfmu3  # noqa: F401  (a dependency: the FMI 3.0 FMU must be built in CI, not skipped)
 
 #: Checks that may print SKIP, and why: libcosim reads FMI 1.0/2.0 only.
 NOT_APPLICABLE = {"fmi3": {"libcosim"}, "fmi2": set()}

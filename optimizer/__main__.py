@@ -50,18 +50,23 @@ def _load(cmd: str, args: argparse.Namespace) -> config.CampaignConfig:
 
 
 def _summary(result: campaign.CampaignResult) -> str:
-    cols = [("un-optimized", result.baseline), *result.references.items(), ("optimized", result.best)]
+    """The baseline, references and optimum side by side, with the optimum's reduction."""
+    from .report import label
+    cols = [("un-optimized", result.baseline),
+            *[(label(k), v) for k, v in result.references.items()], ("optimized", result.best)]
     cols = [(n, d) for n, d in cols if d is not None]
     names = list(result.design_names) + list(dict.fromkeys(
         n for _, d in cols for n in d.metrics)) + ["F"]
     width = max(len(n) for n in names) + 2
-    lines = ["".ljust(width) + "".join(n.rjust(14) for n, _ in cols)]
+    head = "".ljust(width) + "".join(n.rjust(15) for n, _ in cols)
+    lines = [head + ("   reduction" if result.baseline else "")]
     for n in names:
-        vals = []
-        for _, d in cols:
-            v = d.objective if n == "F" else d.design.get(n, d.metrics.get(n))
-            vals.append(f"{v:14.6g}" if v is not None else " " * 14)
-        lines.append(n.ljust(width) + "".join(vals))
+        vals = [d.objective if n == "F" else d.design.get(n, d.metrics.get(n)) for _, d in cols]
+        line = n.ljust(width) + "".join(f"{v:15.6g}" if v is not None else " " * 15 for v in vals)
+        base, best = vals[0], vals[-1]
+        if result.baseline and n not in result.design_names and base and best is not None:
+            line += f"{100 * (base - best) / abs(base):11.1f} %"
+        lines.append(line)
     lines.append(f"\n{result.evaluations} evaluations ({result.failed_count} failed) in "
                  f"{result.wall_time:.1f} s; results in {result.run_dir}")
     return "\n".join(lines)

@@ -22,7 +22,7 @@ from .config import CampaignConfig, ConfigError
 from .executor import make_executor
 from .plant import Evaluation, FmuPlant, ModelInfo, PlantError, PlantSpec
 from .pso import ParticleSwarm, SwarmState
-from .report import plot_convergence, plot_signals, report_markdown
+from .report import label, plot_convergence, plot_signals, report_markdown
 from .results import read_json, write_csv, write_json
 
 CHECKPOINT = "checkpoint.json"
@@ -256,7 +256,7 @@ def _plot_responses(result: CampaignResult, plant, run_dir: Path) -> None:
     designs = {}
     if result.baseline is not None:
         designs["un-optimized"] = result.baseline.design
-    designs.update({k: v.design for k, v in result.references.items()})
+    designs.update({label(k): v.design for k, v in result.references.items()})
     designs["optimized (this run)"] = result.best.design
     figures = [("accelerations.png", "Seat and body acceleration",
                 [("a_p", "seat acc. (m/s²)"), ("a_v", "body acc. (m/s²)")]),
@@ -264,13 +264,13 @@ def _plot_responses(result: CampaignResult, plant, run_dir: Path) -> None:
                 [("x_p", "seat disp. (m)"), ("x_v", "body disp. (m)"),
                  ("theta", "pitch (rad)")])]
     for filename, title, outputs in figures:
-        outputs = [(n, label) for n, label in outputs if n in variables]
+        outputs = [(n, text) for n, text in outputs if n in variables]
         if not outputs:
             continue
         series = {}
-        for label, design in designs.items():
+        for name, design in designs.items():
             try:
-                series[label] = plant.signals(design, [n for n, _ in outputs])
+                series[name] = plant.signals(design, [n for n, _ in outputs])
             except Exception:  # a failing design simply has no curve
                 plant._reinstantiate()
         plot_signals(series, outputs, run_dir / filename, title)

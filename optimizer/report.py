@@ -9,6 +9,14 @@ import numpy as np
 from .results import atomic_write
 
 
+#: Display names of well-known reference designs.
+LABELS = {"table2": "paper Table 2"}
+
+
+def label(name: str) -> str:
+    return LABELS.get(name, name)
+
+
 def _fmt(x) -> str:
     if x is None:
         return "-"
@@ -25,8 +33,8 @@ def _reduction(new: float, old: float) -> str:
 
 def report_markdown(result) -> str:
     """A table of the baseline, the references and our optimum side by side."""
-    cols = [("un-optimized", result.baseline)] + list(result.references.items()) + \
-        [("this run", result.best)]
+    cols = [("un-optimized", result.baseline)] + \
+        [(label(k), v) for k, v in result.references.items()] + [("this run", result.best)]
     cols = [(name, d) for name, d in cols if d is not None]
     lines = [f"# Campaign `{result.config['name']}`, seed {result.seed}", "",
              f"PSO: {result.config['pso']['swarm_size']} particles, "

@@ -16,10 +16,10 @@ from pythonfmu.enums import Fmi2Status
 from xml.etree.ElementTree import Element, SubElement
 
 if __package__:  # imported as fmu_src.HalfCarSeat (development)
-    from . import model, variables
+    from . import kernel, model, variables
     from .road import ROAD_BUMP, ROAD_EXTERNAL
 else:  # loaded by the FMU's binary from resources/
-    from halfcar_core import model, variables
+    from halfcar_core import kernel, model, variables
     from halfcar_core.road import ROAD_BUMP, ROAD_EXTERNAL
 
 _CAUSALITY = {"parameter": Fmi2Causality.parameter, "input": Fmi2Causality.input,
@@ -103,8 +103,8 @@ class HalfCarSeat(Fmi2Slave):
         n = max(1, math.ceil(step_size / self.dt - 1e-9))
         if self.road == ROAD_EXTERNAL:
             self._r = self._road_data(current_time)
-        y, m, a, ok = model.advance(self._y, self._m, self._p, self.road, self._r,
-                                    current_time, step_size / n, n)
+        y, m, a, ok = kernel.advance(self._y, self._m, self._p, self.road, self._r,
+                                     current_time, step_size / n, n)
         if not ok:
             self.log(f"simulation diverged in [{current_time:g}, {current_time + step_size:g}] s: "
                      f"the state became non-finite (dt = {self.dt:g} s too large for the "

@@ -1,0 +1,189 @@
+"""The integration loop the FMU runs: numba-compiled when numba is importable, else pure Python.
+
+``advance`` is :func:`model.advance` compiled by ``numba.njit`` from the same source, or
+``model.advance`` itself when numba is missing, disabled (``HALFCAR_NUMBA=0``) or fails.
+:data:`COMPILED` says which path is active and :data:`INFO` why. Both are resolved on
+first access (module ``__getattr__``), so importing this module costs nothing and
+building the FMU never compiles.
+
+JIT cost once per machine
+-------------------------
+numba's on-disk cache (``cache=True``) is looked up in a directory derived from the
+*path* of the function's source file (``<dir>/__pycache__``, or ``NUMBA_CACHE_DIR`` plus a
+hash of ``<dir>``); the index inside it is checked against the file's contents (numba >=
+0.60: a SHA-256 of the file; older versions: mtime and size). An FMU is extracted into
+a new temporary folder for every instance, so a cache next to the extracted source
+never hits. Instead, the core sources the kernel is built from (:data:`SOURCES`) are
+copied into a stable per-user folder named by a hash of their contents::
+
+    ${XDG_CACHE_HOME:-~/.cache}/halfcar-fmu/<sha256[:16]>/halfcar_kernel_<sha256[:16]>/
+
+(``HALFCAR_CACHE_DIR`` overrides the root), imported from there as package
+``halfcar_kernel_<hash>``, and its ``advance`` is compiled with ``cache=True``. Same
+contents, same path, same fixed mtime: every later process, run, worker or FMU
+extraction on the machine loads the machine code from that folder's ``__pycache__``.
+A change to any of the sources gives a new folder, so a stale kernel is never loaded
+(numba itself would not notice a change in ``road.py`` or ``_jit.py``, only in the
+file holding ``advance``). The folder is written under a temporary name and renamed
+into place, so concurrent workers never see a half-written copy; numba writes its own
+index and data files with write-then-rename too.
+
+If the cache folder cannot be written, the kernel is compiled without the disk cache
+(paying the compile time in that process); if compilation fails, the pure-Python path
+is used. Either way the results are those of the same source.
+"""
+from __future__ import annotations
+
+import hashlib
+import importlib
+import importlib.util
+import os
+import sys
+import uuid
+from pathlib import Path
+
+from . import _jit, model
+
+#: Core modules the compiled ``advance`` is built from (``model`` imports ``_jit``, ``road``).
+SOURCES = ("_jit.py", "road.py", "model.py")
+#: mtime given to the cached copies (numba < 0.60 stamps a source by mtime and size).
+FIXED_MTIME = 946684800  # 2000-01-01T00:00:00Z
+_HERE = Path(__file__).resolve().parent
+
+_state: dict = {}
+
+
+def cache_root() -> Path:
+    """Root of the per-user kernel cache: ``HALFCAR_CACHE_DIR`` or ``$XDG_CACHE_HOME/halfcar-fmu``."""
+    explicit = os.environ.get("HALFCAR_CACHE_DIR")
+    if explicit:
+        return Path(explicit)
+    xdg = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(xdg) / "halfcar-fmu"
+
+
+def source_digest() -> str:
+    """SHA-256 (hex) over the names and contents of :data:`SOURCES`."""
+    digest = hashlib.sha256()
+    for name in SOURCES:
+        data = (_HERE / name).read_bytes()
+        digest.update(name.encode() + b"\0" + str(len(data)).encode() + b"\0" + data)
+    return digest.hexdigest()
+
+
+def _stage_sources(root: Path, key: str) -> Path:
+    """``root/<key>/halfcar_kernel_<key>``, created atomically if missing; return the package dir."""
+    name = f"halfcar_kernel_{key}"
+    final = root / key
+    package = final / name
+    if not (package / "model.py").is_file():
+        root.mkdir(parents=True, exist_ok=True)
+        tmp = root / f".{key}.tmp.{uuid.uuid4().hex[:12]}"
+        tmp_package = tmp / name
+        tmp_package.mkdir(parents=True)
+        try:
+            (tmp_package / "__init__.py").write_text(
+                '"""Compiled-kernel copy of the HalfCarSeat model core (see kernel.py)."""\n')
+            for source in SOURCES:
+                (tmp_package / source).write_bytes((_HERE / source).read_bytes())
+            for path in tmp_package.iterdir():
+                os.utime(path, (FIXED_MTIME, FIXED_MTIME))
+            try:
+                os.rename(tmp, final)  # atomic; fails if another process got there first
+            except OSError:
+                if not (package / "model.py").is_file():
+                    raise
+        finally:
+            if tmp.exists():
+                _rmtree(tmp)
+    # Never trust a folder whose contents do not match its name (edited, truncated, ...).
+    for source in SOURCES:
+        if (package / source).read_bytes() != (_HERE / source).read_bytes():
+            raise OSError(f"kernel cache {package} does not match its sources")
+    return package
+
+
+def _rmtree(path: Path) -> None:
+    import shutil
+    shutil.rmtree(path, ignore_errors=True)
+
+
+def _import_staged(package: Path):
+    """Import ``package`` (a staged copy of the core) and return its ``model`` module."""
+    name = package.name
+    if name + ".model" in sys.modules:
+        return sys.modules[name + ".model"]
+    spec = importlib.util.spec_from_file_location(
+        name, package / "__init__.py", submodule_search_locations=[str(package)])
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return importlib.import_module(name + ".model")
+
+
+#: The one signature compiled: y, m, p, road, r, t0, h, n (see :func:`model.advance`).
+def _signature(numba):
+    f8 = numba.float64
+    i8 = numba.int64
+    tup = numba.types.UniTuple
+    return (tup(f8, 10), tup(f8, 9), tup(f8, len(model.PARAMETER_NAMES)), i8, tup(f8, 5),
+            f8, f8, i8)
+
+
+def _prime(numba):
+    """Compile a trivial function (no cache) before loading the kernel from numba's cache.
+
+    Empirical workaround: when the FMU runs inside a Python host (fmpy) and the *first*
+    numba function of the process is loaded from the on-disk cache, the process aborted
+    at exit ("corrupted double-linked list" in libgfortran's fini) in about half of the
+    runs; with one real compilation first, 0 of 40. Costs about 0.4 s per process
+    (mostly numba's one-time typing set-up, which a cold compile pays anyway).
+    """
+    if os.environ.get("HALFCAR_NUMBA_PRIME", "1") != "0":
+        numba.njit("float64(float64)")(_identity)
+
+
+def _identity(x):
+    return x + 0.0
+
+
+def _compile():
+    """Resolve the active path: ``(advance, compiled, info)``."""
+    if not _jit.HAVE_NUMBA:
+        reason = ("disabled by HALFCAR_NUMBA=0" if os.environ.get("HALFCAR_NUMBA", "1") == "0"
+                  else "numba is not importable")
+        return model.advance, False, f"pure Python ({reason})"
+    try:
+        import numba
+    except ImportError as exc:  # pragma: no cover - _jit imported it already
+        return model.advance, False, f"pure Python (numba import failed: {exc})"
+    signature = _signature(numba)
+    try:
+        key = source_digest()[:16]
+        package = _stage_sources(cache_root(), key)
+        staged = _import_staged(package)
+        _prime(numba)
+        fn = numba.njit(signature, cache=True)(staged.advance)
+        return fn, True, f"numba {numba.__version__}, cached in {package}"
+    except Exception as cache_exc:  # unwritable cache, odd filesystem, ...
+        try:
+            fn = numba.njit(signature)(model.advance)
+        except Exception as exc:  # pragma: no cover - compile failure
+            return model.advance, False, f"pure Python (numba compile failed: {exc})"
+        return fn, True, f"numba {numba.__version__}, not cached ({cache_exc})"
+
+
+def load():
+    """Resolve (once per process) and return ``advance``; also sets ``COMPILED`` and ``INFO``."""
+    if not _state:
+        fn, compiled, info = _compile()
+        _state.update(advance=fn, COMPILED=compiled, INFO=info)
+        globals().update(_state)  # later attribute lookups bypass __getattr__
+    return _state["advance"]
+
+
+def __getattr__(name):
+    if name in ("advance", "COMPILED", "INFO"):
+        load()
+        return _state[name]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,0 +1,194 @@
+"""The compiled kernel (fmu_src.kernel): same results as the pure-Python path, one signature,
+and a JIT cost paid once per machine (numba's on-disk cache survives FMU re-extraction)."""
+from __future__ import annotations
+
+import json
+import math
+import os
+import random
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from fmu_src import model
+
+ROOT = Path(__file__).resolve().parents[1]
+numba = pytest.importorskip("numba")
+
+RTOL = 1e-12
+
+
+def _designs():
+    rng = random.Random(4)
+    designs = [("unoptimized", dict(model.UNOPTIMIZED)), ("table2", dict(model.TABLE2))]
+    for i in range(4):
+        designs.append((f"random{i}", {k: rng.uniform(*model.DESIGN_BOUNDS[k])
+                                       for k in model.DESIGN_NAMES}))
+    return designs
+
+
+def _close(a, b):
+    return a == b or abs(a - b) <= RTOL * max(abs(a), abs(b))
+
+
+@pytest.fixture(scope="module")
+def kernel(tmp_path_factory, monkeypatch_module):
+    monkeypatch_module.setenv("HALFCAR_CACHE_DIR", str(tmp_path_factory.mktemp("kcache")))
+    if os.environ.get("HALFCAR_NUMBA", "1") == "0":
+        pytest.skip("numba disabled by HALFCAR_NUMBA=0")
+    from fmu_src import kernel
+    kernel.load()
+    assert kernel.COMPILED, kernel.INFO
+    return kernel
+
+
+@pytest.fixture(scope="module")
+def monkeypatch_module():
+    mp = pytest.MonkeyPatch()
+    yield mp
+    mp.undo()
+
+
+@pytest.mark.parametrize("name,design", _designs(), ids=[n for n, _ in _designs()])
+def test_compiled_matches_pure_python(kernel, name, design):
+    pure = model.simulate(design)
+    fast = model.simulate(design, advance_fn=kernel.advance)
+    assert pure.ok and fast.ok
+    for key, value in pure.metrics.items():
+        assert _close(fast.metrics[key], value), (key, fast.metrics[key], value)
+    for a, b in zip(fast.y, pure.y):
+        assert _close(a, b), (a, b)
+
+
+def test_external_road_and_divergence_match(kernel):
+    p = model.parameter_tuple({})
+    r = (0.5, 0.01, 0.2, -0.01, 0.1)
+    m, _ = model.start(p, 0, r, 0.5)
+    args = (model.ZERO_STATE, m, p, 0, r, 0.5, 1e-3, 200)
+    fast, pure = kernel.advance(*args), model.advance(*args)
+    for part_fast, part_pure in zip(fast[:3], pure[:3]):
+        assert all(_close(a, b) for a, b in zip(part_fast, part_pure))
+    # a step far too large for the tire stiffness: both paths report divergence
+    design = model.parameter_tuple({})
+    rb = model.bump_road(design)
+    mb, _ = model.start(design, 1, rb, 0.0)
+    args = (model.ZERO_STATE, mb, design, 1, rb, 0.0, 0.5, 200)
+    assert kernel.advance(*args)[3] is False
+    assert model.advance(*args)[3] is False
+
+
+def test_one_signature(kernel):
+    """The slave's argument types map onto the one compiled signature: no recompilation."""
+    p = model.parameter_tuple({})
+    r = model.bump_road(p)
+    m, _ = model.start(p, 1, r, 0.0)
+    kernel.advance(model.ZERO_STATE, m, p, 1, r, 0.0, 1e-3, 10)
+    kernel.advance(model.ZERO_STATE, m, p, True, r, 0, 1e-3, 10)        # bool/int where float/int
+    kernel.advance((0,) * 10, m, p, 1, r, 0.0, 1e-3, 10)               # ints inside a tuple
+    assert len(kernel.advance.signatures) == 1
+    assert len(kernel.advance.overloads) == 1
+
+
+def _run(code: str, **env) -> dict:
+    full_env = {**os.environ, "PYTHONPATH": str(ROOT), **env}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env=full_env, timeout=300, cwd=ROOT)
+    lines = [line for line in out.stdout.splitlines() if line.startswith("{")]
+    assert lines, out.stdout + out.stderr
+    return json.loads(lines[-1])
+
+
+# A fresh process that loads the FMU with fmpy (extracted into a new temp folder), runs one
+# doStep of 3 s and prints the metrics and the kernel the FMU used. It leaves with os._exit
+# after printing: see the note on exit aborts in fmu_src/kernel.py.
+FMU_SCRIPT = r"""
+import json, os, sys
+from fmpy import read_model_description, extract
+from fmpy.fmi2 import FMU2Slave
+fmu = sys.argv[1]
+md = read_model_description(fmu)
+vr = {v.name: v.valueReference for v in md.modelVariables}
+s = FMU2Slave(guid=md.guid, unzipDirectory=extract(fmu),
+              modelIdentifier=md.coSimulation.modelIdentifier, instanceName="k")
+s.instantiate()
+s.setupExperiment(startTime=0.0)
+s.enterInitializationMode()
+design = json.loads(sys.argv[2])
+s.setReal([vr[k] for k in design], list(design.values()))
+s.exitInitializationMode()
+s.doStep(0.0, 3.0)
+names = %r
+metrics = dict(zip(names, s.getReal([vr[n] for n in names])))
+k = sys.modules["halfcar_core.kernel"]
+stats = {}
+if k.COMPILED:
+    st = k.advance.stats
+    stats = {"hits": sum(st.cache_hits.values()), "misses": sum(st.cache_misses.values())}
+print(json.dumps({"metrics": metrics, "compiled": k.COMPILED, "info": k.INFO, "stats": stats}))
+sys.stdout.flush()
+os._exit(0)
+""" % (model.METRIC_NAMES,)
+
+
+def _fmu_run(fmu_path, design, **env):
+    code = FMU_SCRIPT.replace("sys.argv[1]", repr(str(fmu_path))).replace(
+        "sys.argv[2]", repr(json.dumps(design)))
+    return _run(code, **env)
+
+
+@pytest.mark.parametrize("name,design", _designs()[:3], ids=[n for n, _ in _designs()[:3]])
+def test_fmu_paths_agree(fmu_path, tmp_path, name, design):
+    cache = str(tmp_path / "cache")
+    fast = _fmu_run(fmu_path, design, HALFCAR_CACHE_DIR=cache)
+    pure = _fmu_run(fmu_path, design, HALFCAR_CACHE_DIR=cache, HALFCAR_NUMBA="0")
+    assert fast["compiled"] is True, fast["info"]
+    assert pure["compiled"] is False and "HALFCAR_NUMBA=0" in pure["info"]
+    for key, value in pure["metrics"].items():
+        assert _close(fast["metrics"][key], value), (key, fast["metrics"][key], value)
+    ref = model.simulate(design).metrics
+    for key, value in ref.items():
+        assert _close(pure["metrics"][key], value), key
+
+
+def test_cache_survives_fmu_reextraction(fmu_path, tmp_path):
+    """First process compiles and writes the cache; a second one (new extraction) only loads."""
+    cache = tmp_path / "cache"
+    first = _fmu_run(fmu_path, model.UNOPTIMIZED, HALFCAR_CACHE_DIR=str(cache))
+    assert first["compiled"] and first["stats"] == {"hits": 0, "misses": 1}, first
+    index = list(cache.glob("*/halfcar_kernel_*/__pycache__/model.advance-*.nbi"))
+    data = list(cache.glob("*/halfcar_kernel_*/__pycache__/model.advance-*.nbc"))
+    assert len(index) == 1 and len(data) == 1, sorted(map(str, cache.rglob("*")))
+    second = _fmu_run(fmu_path, model.UNOPTIMIZED, HALFCAR_CACHE_DIR=str(cache))
+    assert second["stats"] == {"hits": 1, "misses": 0}, second
+    assert second["metrics"] == first["metrics"]
+    # the development tree shares the cache folder (same sources, same key)
+    dev = _run("import json; from fmu_src import kernel; kernel.load(); st = kernel.advance.stats;"
+               "print(json.dumps({'hits': sum(st.cache_hits.values()),"
+               " 'misses': sum(st.cache_misses.values())}))", HALFCAR_CACHE_DIR=str(cache))
+    assert dev == {"hits": 1, "misses": 0}
+
+
+def test_cache_key_follows_sources(tmp_path):
+    """The cache folder is named by the sources' hash and written atomically (no temp left)."""
+    from fmu_src import kernel
+    key = kernel.source_digest()[:16]
+    package = kernel._stage_sources(tmp_path, key)
+    assert package == tmp_path / key / f"halfcar_kernel_{key}"
+    again = kernel._stage_sources(tmp_path, key)
+    assert again == package
+    assert sorted(p.name for p in tmp_path.iterdir()) == [key]
+    for name in kernel.SOURCES:
+        assert (package / name).stat().st_mtime == kernel.FIXED_MTIME
+    (package / "model.py").write_text("# tampered\n")
+    with pytest.raises(OSError):
+        kernel._stage_sources(tmp_path, key)
+
+
+def test_pure_path_flag():
+    out = _run("import json; from fmu_src import kernel;"
+               "print(json.dumps({'c': kernel.COMPILED, 'same': kernel.advance is"
+               " __import__('fmu_src.model', fromlist=['x']).advance, 'info': kernel.INFO}))",
+               HALFCAR_NUMBA="0")
+    assert out["c"] is False and out["same"] is True and "HALFCAR_NUMBA=0" in out["info"]

@@ -133,11 +133,15 @@ def _signature(numba):
 def _prime(numba):
     """Compile a trivial function (no cache) before loading the kernel from numba's cache.
 
-    Empirical workaround: when the FMU runs inside a Python host (fmpy) and the *first*
-    numba function of the process is loaded from the on-disk cache, the process aborted
-    at exit ("corrupted double-linked list" in libgfortran's fini) in about half of the
-    runs; with one real compilation first, 0 of 40. Costs about 0.4 s per process
-    (mostly numba's one-time typing set-up, which a cold compile pays anyway).
+    Empirical, partial workaround (``HALFCAR_NUMBA_PRIME=0`` turns it off). When the FMU
+    runs inside a Python host (fmpy) and the kernel is *loaded from numba's cache* inside
+    an FMI call, the host process sometimes aborts at interpreter exit, after all work is
+    done ("corrupted double-linked list" in libgfortran's fini): measured 10/20 runs of one
+    FMU build without this primer vs 0/20 with it, but 1/20 with and 1/20 without for
+    another build. Compiling without the cache (cold, or no writable cache) gave 0/32; the
+    pure-Python path 0/24; the kernel loaded from cache in a plain Python process 0/16.
+    Root cause not found (the heap is corrupted earlier; valgrind and glibc's malloc
+    checks hide it). Costs about 30 ms on a warm start.
     """
     if os.environ.get("HALFCAR_NUMBA_PRIME", "1") != "0":
         numba.njit("float64(float64)")(_identity)

@@ -192,3 +192,14 @@ def test_pure_path_flag():
                " __import__('fmu_src.model', fromlist=['x']).advance, 'info': kernel.INFO}))",
                HALFCAR_NUMBA="0")
     assert out["c"] is False and out["same"] is True and "HALFCAR_NUMBA=0" in out["info"]
+
+
+def test_fmu_without_numba(fmu_path, tmp_path):
+    """numba unimportable in the host Python (as if not installed): the FMU runs pure Python."""
+    code = "import sys; sys.modules['numba'] = None\n" + FMU_SCRIPT.replace(
+        "sys.argv[1]", repr(str(fmu_path))).replace(
+        "sys.argv[2]", repr(json.dumps(model.TABLE2)))
+    out = _run(code, HALFCAR_CACHE_DIR=str(tmp_path / "cache"))
+    assert out["compiled"] is False and "not importable" in out["info"], out["info"]
+    ref = model.simulate(model.TABLE2).metrics
+    assert all(_close(out["metrics"][k], v) for k, v in ref.items())

@@ -1,0 +1,227 @@
+"""Benchmark of the plant: ``python tests/benchmark.py [--quick]`` prints one table.
+
+Not a test (pytest collects only ``test_*.py``). Every row is one function returning a dict;
+``main`` builds the FMU once, runs the rows and prints the table, so more rows (campaign wall
+time, workers) can be added as functions. Measurements that must not share a process (the
+pure-Python path, cold/warm JIT, RSS) run this file again as a worker: ``--worker NAME``.
+
+Rows:
+  naive      fmpy.simulate_fmu per design (default output interval), per simulation
+  plant      one evaluation through a kept-instantiated fmpy FMU2Slave: reset,
+             setupExperiment, enterInitializationMode, setReal(7 design values),
+             exitInitializationMode, doStep(0, 3 s), getReal(8 metrics); numba and pure Python
+  kernel     the compiled advance called directly, no FMI (the floor)
+  first-eval time from starting a fresh Python to the first evaluation's metrics, with an
+             empty kernel cache (cold: JIT compile) and with the cache filled (warm)
+  rss        RSS of one process after 1,000 and 10,000 plant evaluations
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import random
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from fmu_src import model  # noqa: E402
+
+METRICS = model.METRIC_NAMES
+
+
+def designs(n, seed=1):
+    rng = random.Random(seed)
+    return [[rng.uniform(*model.DESIGN_BOUNDS[k]) for k in model.DESIGN_NAMES] for _ in range(n)]
+
+
+class Plant:
+    """The FMU kept instantiated; ``evaluate(x)`` is one design evaluation (the optimizer's)."""
+
+    def __init__(self, fmu):
+        from fmpy import extract, read_model_description
+        from fmpy.fmi2 import FMU2Slave
+        md = read_model_description(fmu)
+        vr = {v.name: v.valueReference for v in md.modelVariables}
+        self.slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(fmu),
+                               modelIdentifier=md.coSimulation.modelIdentifier, instanceName="b")
+        self.slave.instantiate()
+        self.design_vr = [vr[k] for k in model.DESIGN_NAMES]
+        self.metric_vr = [vr[k] for k in METRICS]
+
+    def evaluate(self, x):
+        s = self.slave
+        s.reset()
+        s.setupExperiment(startTime=0.0)
+        s.enterInitializationMode()
+        s.setReal(self.design_vr, x)
+        s.exitInitializationMode()
+        s.doStep(0.0, model.T_END)
+        return s.getReal(self.metric_vr)
+
+
+def _median_ms(fn, xs, repeats):
+    times = []
+    for i in range(repeats):
+        x = xs[i % len(xs)]
+        t = time.perf_counter()
+        fn(x)
+        times.append(time.perf_counter() - t)
+    return 1e3 * statistics.median(times)
+
+
+def _rss_mb():
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024.0
+    return float("nan")
+
+
+# -- workers (run in a fresh process) --------------------------------------------------------
+
+def worker_plant(fmu, repeats):
+    plant = Plant(fmu)
+    xs = designs(50)
+    plant.evaluate(xs[0])  # first call: JIT load/compile
+    kernel = sys.modules["halfcar_core.kernel"]
+    ms = _median_ms(plant.evaluate, xs, repeats)
+    return {"ms": ms, "compiled": kernel.COMPILED, "info": kernel.INFO}
+
+
+def worker_first_eval(fmu, repeats):
+    t0 = float(os.environ["BENCH_T0"])
+    metrics = Plant(fmu).evaluate(designs(1)[0])
+    return {"s": time.time() - t0, "a_p_max": metrics[0]}
+
+
+def worker_rss(fmu, repeats):
+    plant = Plant(fmu)
+    xs = designs(100)
+    rss = {}
+    for i in range(1, repeats + 1):
+        plant.evaluate(xs[i % len(xs)])
+        if i in (1000, repeats):
+            rss[i] = _rss_mb()
+    return {"rss": rss}
+
+
+WORKERS = {"plant": worker_plant, "first_eval": worker_first_eval, "rss": worker_rss}
+
+
+def run_worker(name, fmu, repeats, **env):
+    full_env = {**os.environ, **env, "BENCH_T0": repr(time.time())}
+    out = subprocess.run([sys.executable, __file__, "--worker", name, "--fmu", str(fmu),
+                          "--repeats", str(repeats)], capture_output=True, text=True,
+                         env=full_env, timeout=3600)
+    lines = [ln for ln in out.stdout.splitlines() if ln.startswith("{")]
+    if not lines:
+        raise RuntimeError(f"worker {name} failed (rc {out.returncode}):\n{out.stderr[-3000:]}")
+    result = json.loads(lines[-1])
+    result["rc"] = out.returncode
+    return result
+
+
+# -- rows --------------------------------------------------------------------------------------
+
+def measure_naive(fmu, repeats):
+    """(a) fmpy.simulate_fmu per design, default output interval."""
+    from fmpy import simulate_fmu
+    xs = designs(repeats)
+    start = dict(zip(model.DESIGN_NAMES, xs[0]))
+    simulate_fmu(str(fmu), start_values=start)  # warm the kernel cache / imports
+    ms = _median_ms(lambda x: simulate_fmu(str(fmu), start_values=dict(zip(model.DESIGN_NAMES, x))),
+                    xs, repeats)
+    return {"row": "naive fmpy.simulate_fmu (per simulation)", "ms": ms}
+
+
+def measure_plant(fmu, repeats, numba=True):
+    """(b) one evaluation through the kept-instantiated FMU, in a fresh process."""
+    env = {} if numba else {"HALFCAR_NUMBA": "0"}
+    r = run_worker("plant", fmu, repeats, **env)
+    label = "numba" if r["compiled"] else "pure Python"
+    return {"row": f"plant per evaluation, {label}", "ms": r["ms"], "note": r["info"]}
+
+
+def measure_kernel(repeats):
+    """(c) the compiled advance called directly: the floor."""
+    from fmu_src import kernel
+    kernel.load()
+    xs = designs(50)
+
+    def run(x):
+        return model.simulate(dict(zip(model.DESIGN_NAMES, x)), advance_fn=kernel.advance)
+    run(xs[0])
+    return {"row": "compiled kernel direct (no FMI)", "ms": _median_ms(run, xs, repeats),
+            "note": kernel.INFO}
+
+
+def measure_first_eval(fmu):
+    """Fresh process to first metrics: empty kernel cache (cold), then filled (warm)."""
+    with tempfile.TemporaryDirectory(prefix="halfcar_bench_cache_") as cache:
+        cold = run_worker("first_eval", fmu, 1, HALFCAR_CACHE_DIR=cache)
+        warm = [run_worker("first_eval", fmu, 1, HALFCAR_CACHE_DIR=cache)["s"] for _ in range(3)]
+    pure = run_worker("first_eval", fmu, 1, HALFCAR_NUMBA="0")
+    return [{"row": "first evaluation in a fresh process, cold JIT", "ms": 1e3 * cold["s"]},
+            {"row": "first evaluation in a fresh process, warm cache (median of 3)",
+             "ms": 1e3 * statistics.median(warm)},
+            {"row": "first evaluation in a fresh process, pure Python", "ms": 1e3 * pure["s"]}]
+
+
+def measure_rss(fmu, n):
+    r = run_worker("rss", fmu, n)
+    rss = {int(k): v for k, v in r["rss"].items()}
+    growth = 100.0 * (rss[n] / rss[1000] - 1.0)
+    return {"row": f"RSS after 1k / {n // 1000}k plant evaluations (numba)",
+            "value": f"{rss[1000]:.1f} MB / {rss[n]:.1f} MB ({growth:+.2f} %)"}
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="fewer repeats")
+    parser.add_argument("--worker", choices=sorted(WORKERS))
+    parser.add_argument("--fmu")
+    parser.add_argument("--repeats", type=int, default=0)
+    args = parser.parse_args(argv)
+    if args.worker:
+        print(json.dumps(WORKERS[args.worker](args.fmu, args.repeats)))
+        sys.stdout.flush()
+        os._exit(0)  # see fmu_src/kernel.py: a numba FMU in fmpy may abort at interpreter exit
+
+    q = args.quick
+    from fmu_src.build import build
+    with tempfile.TemporaryDirectory(prefix="halfcar_bench_") as tmp:
+        fmu = build(tmp)
+        rows = [measure_naive(fmu, 3 if q else 7),
+                measure_plant(fmu, 200 if q else 1000, numba=True),
+                measure_plant(fmu, 20 if q else 100, numba=False),
+                measure_kernel(200 if q else 1000)]
+        rows += measure_first_eval(fmu)
+        rows.append(measure_rss(fmu, 10_000))
+    by = {r["row"]: r for r in rows}
+    naive = rows[0]["ms"]
+    fast, pure, floor = rows[1]["ms"], rows[2]["ms"], rows[3]["ms"]
+    print(f"{'measurement':<66} {'median':>12}")
+    for r in rows:
+        value = r.get("value") or f"{r['ms']:.3f} ms"
+        print(f"{r['row']:<66} {value:>12}")
+    print()
+    print(f"naive / plant(numba)        {naive / fast:10.1f} x")
+    print(f"plant(pure) / plant(numba)  {pure / fast:10.1f} x")
+    print(f"plant(numba) / kernel       {fast / floor:10.2f} x  (FMI overhead "
+          f"{fast - floor:.3f} ms per evaluation)")
+    print(f"targets: plant numba <= 1 ms: {fast <= 1.0}; plant pure <= 25 ms: {pure <= 25.0}")
+    for r in rows:
+        if r.get("note"):
+            print(f"  [{r['row']}] {r['note']}")
+    return by
+
+
+if __name__ == "__main__":
+    main()

@@ -146,24 +146,21 @@ class FmuPlant:
     # -- FMI plumbing ------------------------------------------------------------------------
 
     def _instantiate(self) -> None:
-        from ctypes import byref
         from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                                fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
         from fmpy.fmi1 import calloc, free
 
         def logger(component, instance, status, category, message):
             if status >= 1:  # warnings and worse explain failures
-                self._log.append(message.decode("utf-8", "replace") if message else "")
+                self._log.append((int(status), message.decode("utf-8", "replace") if message else ""))
 
         callbacks = fmi2CallbackFunctions()
         callbacks.logger = fmi2CallbackLoggerTYPE(logger)
         callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        try:
-            from fmpy.logging import addLoggerProxy  # formats printf-style messages
-            addLoggerProxy(byref(callbacks))
-        except Exception:
-            pass
+        # No fmpy.logging.addLoggerProxy: it keeps ONE process-wide target, so a second host
+        # in the process (fmpy.simulate_fmu, another plant) would redirect our messages and
+        # leave a dangling callback behind once it is freed. Messages arrive unformatted.
         self._callbacks = callbacks
         fmu = FMU2Slave(guid=self.info.guid, unzipDirectory=self._dir,
                         modelIdentifier=self.info.model_identifier, instanceName="plant")
@@ -208,7 +205,9 @@ class FmuPlant:
                                  communicationStepSize=self.spec.stop_time)
             metrics.update(zip(self._read_names, self._fmu.getReal(self._read_vr)))
         except FMICallException as e:
-            reason = " | ".join(m.strip() for m in self._log[:2]) or "no log message"
+            # The FMU's own error message first (pythonfmu adds a generic one after it).
+            ordered = sorted(self._log, key=lambda entry: -entry[0] if entry[0] < 4 else 0)
+            reason = " | ".join(m.strip() for _, m in ordered[:2]) or "no log message"
             self._reinstantiate()
             return Evaluation(design, {}, "fmu_error", f"{e} {reason}")
         except Exception as e:  # a broken FMU must not end the campaign

@@ -25,7 +25,6 @@ import math
 import os
 import subprocess
 import sys
-from ctypes import byref
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -81,11 +80,8 @@ CALLBACKS = fmi2CallbackFunctions()
 CALLBACKS.logger = fmi2CallbackLoggerTYPE(_logger)
 CALLBACKS.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
 CALLBACKS.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-try:  # fmpy's proxy formats the variadic message, as for its own default callbacks
-    from fmpy.logging import addLoggerProxy
-    addLoggerProxy(byref(CALLBACKS))
-except Exception:  # pragma: no cover
-    pass
+# No fmpy.logging.addLoggerProxy here: it keeps one process-wide target, so any later
+# fmpy.simulate_fmu or plant in this process would redirect (and later dangle) our logger.
 
 
 @dataclass

@@ -16,10 +16,10 @@ from pythonfmu.enums import Fmi2Status
 from xml.etree.ElementTree import Element, SubElement
 
 if __package__:  # imported as fmu_src.HalfCarSeat (development)
-    from . import kernel, model, variables
+    from . import binary, kernel, model, variables
     from .road import ROAD_BUMP, ROAD_EXTERNAL
 else:  # loaded by the FMU's binary from resources/
-    from halfcar_core import kernel, model, variables
+    from halfcar_core import binary, kernel, model, variables
     from halfcar_core.road import ROAD_BUMP, ROAD_EXTERNAL
 
 _CAUSALITY = {"parameter": Fmi2Causality.parameter, "input": Fmi2Causality.input,
@@ -49,6 +49,7 @@ class HalfCarSeat(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        binary.release_at_exit(kwargs.get("resources"))
         for v in variables.VARIABLES:
             setattr(self, v.name, v.start if v.start is not None else 0.0)
             self._register(v)

@@ -30,24 +30,11 @@ from pythonfmu3 import (CoSimulation, DefaultExperiment, Fmi3Causality, Fmi3Init
 from pythonfmu3.modelexchange import Fmi3UpdateDiscreteStatesResult
 
 if __package__:  # imported as fmu_src.HalfCarSeat_fmi3 (development)
-    from . import model, variables
+    from . import binary, kernel, model, variables
     from .road import ROAD_BUMP, ROAD_EXTERNAL
-    try:
-        from . import kernel
-    except ImportError:  # core without the compiled kernel: the pure-Python loop
-        kernel = None
 else:  # loaded by the FMU's binary from resources/
-    from halfcar_core import model, variables
+    from halfcar_core import binary, kernel, model, variables
     from halfcar_core.road import ROAD_BUMP, ROAD_EXTERNAL
-    try:
-        from halfcar_core import kernel
-    except ImportError:
-        kernel = None
-
-
-def _advance(*args):
-    """The FMI 2.0 FMU's integration loop: the core's kernel if it has one, else model.advance."""
-    return (model.advance if kernel is None else kernel.advance)(*args)
 
 _CAUSALITY = {"parameter": Fmi3Causality.parameter, "input": Fmi3Causality.input,
               "output": Fmi3Causality.output}
@@ -88,6 +75,7 @@ class HalfCarSeat(Fmi3SlaveBase, ModelExchange, CoSimulation):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        binary.release_at_exit(kwargs.get("resources"))
         # Fmi3SlaveBase.__init__ sets these to None on the instance, so they go here.
         self.author = "halfcar-pso contributors"
         self.description = ("5-DOF half vehicle with a nonlinear (cubic) seat spring, Yildiz 2019; "
@@ -189,7 +177,7 @@ class HalfCarSeat(Fmi3SlaveBase, ModelExchange, CoSimulation):
         n = max(1, math.ceil(step_size / self.dt - 1e-9))
         if self.road == ROAD_EXTERNAL:
             self._r = self._road_data(current_time)
-        y, m, a, ok = _advance(self._y, self._m, self._p, self.road, self._r,
+        y, m, a, ok = kernel.advance(self._y, self._m, self._p, self.road, self._r,
                                current_time, step_size / n, n)
         if not ok:
             self.log(f"simulation diverged in [{current_time:g}, {current_time + step_size:g}] s: "

@@ -8,7 +8,9 @@ checkpoint and ends with the same result as an uninterrupted run of the same see
 from __future__ import annotations
 
 import hashlib
+import json
 import math
+import os
 import platform
 import time
 from dataclasses import dataclass, field
@@ -23,9 +25,12 @@ from .executor import make_executor
 from .plant import Evaluation, FmuPlant, ModelInfo, PlantError, PlantSpec
 from .pso import ParticleSwarm, SwarmState
 from .report import label, plot_convergence, plot_signals, report_markdown
-from .results import read_json, write_csv, write_json
+from .results import jsonable, read_json, write_csv, write_json
 
 CHECKPOINT = "checkpoint.json"
+#: Every evaluation as one JSON line, appended after each iteration (the checkpoint says how
+#: many lines are valid, so a line written after the last checkpoint is ignored on resume).
+RECORDS = "evaluations.jsonl"
 
 
 class CampaignInterrupted(Exception):
@@ -154,12 +159,39 @@ class _Run:
     records: list[dict] = field(default_factory=list)
     history: list[dict] = field(default_factory=list)
     elapsed: float = 0.0
+    saved: int = 0              # records already appended to RECORDS
 
     def checkpoint(self, run_dir: Path) -> None:
+        """Append the new records, then replace the checkpoint (the commit point)."""
+        with open(run_dir / RECORDS, "a") as f:
+            f.writelines(json.dumps(jsonable(r)) + "\n" for r in self.records[self.saved:])
+            f.flush()
+            os.fsync(f.fileno())
+        self.saved = len(self.records)
         write_json(run_dir / CHECKPOINT, {
             "config": self.cfg.to_dict(), "fmu": self.fmu,
             "state": self.swarm.state.to_json() if self.swarm.state else None,
-            "records": self.records, "history": self.history, "elapsed": self.elapsed})
+            "records": self.saved, "history": self.history, "elapsed": self.elapsed},
+            indent=None)
+
+
+def _load_records(run_dir: Path, count: int) -> list[dict]:
+    """The first ``count`` records of RECORDS; the file is cut back to them."""
+    path = run_dir / RECORDS
+    records, size = [], 0
+    if count:
+        with open(path, "rb") as f:
+            for line in f:
+                if len(records) == count:
+                    break
+                records.append(json.loads(line))
+                size += len(line)
+    if len(records) != count:
+        raise ConfigError(f"run folder {str(run_dir)!r}: {RECORDS} has {len(records)} of the "
+                          f"{count} evaluations its checkpoint names")
+    if path.exists():
+        os.truncate(path, size)
+    return records
 
 
 def _record(index: int, iteration: int, particle: int, ev: Evaluation, f: float) -> dict:
@@ -263,17 +295,19 @@ def _plot_responses(result: CampaignResult, plant, run_dir: Path) -> None:
                ("displacements.png", "Seat and body displacement",
                 [("x_p", "seat disp. (m)"), ("x_v", "body disp. (m)"),
                  ("theta", "pitch (rad)")])]
+    figures = [(f, t, [(n, text) for n, text in outs if n in variables]) for f, t, outs in figures]
+    wanted = [n for _, _, outs in figures for n, _ in outs]
+    if not wanted:
+        return
+    series = {}
+    for name, design in designs.items():  # one simulation per design serves every figure
+        try:
+            series[name] = plant.signals(design, wanted)
+        except Exception:  # a failing design simply has no curve
+            plant._reinstantiate()
     for filename, title, outputs in figures:
-        outputs = [(n, text) for n, text in outputs if n in variables]
-        if not outputs:
-            continue
-        series = {}
-        for name, design in designs.items():
-            try:
-                series[name] = plant.signals(design, [n for n, _ in outputs])
-            except Exception:  # a failing design simply has no curve
-                plant._reinstantiate()
-        plot_signals(series, outputs, run_dir / filename, title)
+        if outputs:
+            plot_signals(series, outputs, run_dir / filename, title)
 
 
 # -- public API ----------------------------------------------------------------------------
@@ -316,7 +350,9 @@ def resume(run_dir: str | Path, progress: bool = True, workers: int | None = Non
     swarm = ParticleSwarm(np.array([d.lower for d in cfg.design]),
                           np.array([d.upper for d in cfg.design]), cfg.pso, seed=cfg.run.seed,
                           state=state)
-    run_state = _Run(cfg, ck["fmu"], swarm, ck["records"], ck["history"], ck.get("elapsed", 0.0))
+    records = _load_records(run_dir, ck["records"])
+    run_state = _Run(cfg, ck["fmu"], swarm, records, ck["history"], ck.get("elapsed", 0.0),
+                     saved=len(records))
     return _execute(run_state, spec, run_dir, progress)
 
 

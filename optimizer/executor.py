@@ -53,6 +53,10 @@ def _evaluate_chunk(designs: list[list[float]]) -> list[Evaluation]:
     return [_worker_plant.evaluate(d) for d in designs]
 
 
+#: Chunks per worker and batch: balances load against per-task overhead.
+CHUNKS_PER_WORKER = 2
+
+
 def _warm(_: int) -> int:
     return os.getpid()
 
@@ -71,7 +75,7 @@ class PoolExecutor:
     def map(self, designs):
         designs = [list(map(float, d)) for d in designs]
         # A few chunks per worker: small scheduling overhead, balanced load.
-        size = max(1, math.ceil(len(designs) / (self.workers * 2)))
+        size = max(1, math.ceil(len(designs) / (self.workers * CHUNKS_PER_WORKER)))
         chunks = [designs[i:i + size] for i in range(0, len(designs), size)]
         out: list[Evaluation] = []
         for part in self._pool.map(_evaluate_chunk, chunks):

@@ -22,19 +22,20 @@ def atomic_write(path: Path, data: str | bytes) -> None:
     os.replace(tmp, path)
 
 
-def _jsonable(x: Any) -> Any:
+def jsonable(x: Any) -> Any:
     """JSON has no inf/nan: write them as strings (``"inf"``), everything else as is."""
     if isinstance(x, float) and not math.isfinite(x):
         return str(x)
     if isinstance(x, dict):
-        return {k: _jsonable(v) for k, v in x.items()}
+        return {k: jsonable(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
+        return [jsonable(v) for v in x]
     return x
 
 
-def write_json(path: Path, data: Any) -> None:
-    atomic_write(path, json.dumps(_jsonable(data), indent=1, allow_nan=False) + "\n")
+def write_json(path: Path, data: Any, indent: int | None = 1) -> None:
+    """``data`` as JSON (inf/nan as strings), written atomically."""
+    atomic_write(path, json.dumps(jsonable(data), indent=indent, allow_nan=False) + "\n")
 
 
 def read_json(path: Path) -> Any:

@@ -37,6 +37,9 @@ _CAPABILITIES = {
 }
 
 
+_START = {v.name: (v.start if v.start is not None else 0.0) for v in variables.VARIABLES}
+
+
 class HalfCarSeat(Fmi2Slave):
     """5-DOF half-car with a cubic seat spring on the paper's road bump or an external road."""
 
@@ -50,37 +53,73 @@ class HalfCarSeat(Fmi2Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         binary.release_at_exit(kwargs.get("resources"))
-        for v in variables.VARIABLES:
-            setattr(self, v.name, v.start if v.start is not None else 0.0)
-            self._register(v)
+        # fmi2Reset re-creates this object, once per evaluation in an optimizer: start values
+        # are copied in one go, and the pythonfmu variable objects are made only for to_xml.
+        self.__dict__.update(_START)
         self._y = model.ZERO_STATE
         self._m = model.EMPTY_METRICS
         self._a = (0.0,) * 5
         self._p = None
         self._r = None
 
-    # -- registration and checks -------------------------------------------------------------
+    # -- variables: value reference = row index in variables.VARIABLES -----------------------
 
-    def _register(self, v):
-        cls = Integer if v.integer else Real
-        kwargs = dict(causality=_CAUSALITY[v.kind], variability=_VARIABILITY[v.kind],
-                      description=v.description)
-        if v.kind == "output":
-            kwargs["getter"] = lambda name=v.name: getattr(self, name)
-            kwargs["setter"] = None
-        else:
-            kwargs["setter"] = lambda value, var=v: self._set_checked(var, value)
-        self.register_variable(cls(v.name, **kwargs))
+    def get_real(self, vrs):
+        return [float(getattr(self, self._variable(vr, False).name)) for vr in vrs]
+
+    def set_real(self, vrs, values):
+        for vr, value in zip(vrs, values):
+            self._set_checked(self._variable(vr, False, settable=True), value)
+
+    def get_integer(self, vrs):
+        return [int(getattr(self, self._variable(vr, True).name)) for vr in vrs]
+
+    def set_integer(self, vrs, values):
+        for vr, value in zip(vrs, values):
+            self._set_checked(self._variable(vr, True, settable=True), value)
+
+    def _variable(self, vr, integer, settable=False):
+        """The row of value reference ``vr``, refusing a wrong type or setting an output."""
+        v = variables.VARIABLES[vr] if 0 <= vr < len(variables.VARIABLES) else None
+        if v is None:
+            self._fail(f"no variable has valueReference {vr}")
+        if v.integer != integer:
+            self._fail(f"variable {v.name} (valueReference {vr}) is not of type "
+                       f"{'Integer' if integer else 'Real'}")
+        if settable and v.kind == "output":
+            self._fail(f"variable {v.name} is an output and cannot be set")
+        return v
+
+    def _register_all(self):
+        """pythonfmu's variable objects, in value-reference order (for the modelDescription)."""
+        if self.vars:
+            return
+        for v in variables.VARIABLES:
+            cls = Integer if v.integer else Real
+            kwargs = dict(causality=_CAUSALITY[v.kind], variability=_VARIABILITY[v.kind],
+                          description=v.description)
+            if v.kind == "output":
+                kwargs["getter"] = lambda name=v.name: getattr(self, name)
+                kwargs["setter"] = None
+            else:
+                kwargs["setter"] = lambda value, var=v: self._set_checked(var, value)
+            self.register_variable(cls(v.name, **kwargs))
+        assert [sv.name for sv in self.vars.values()] == [v.name for v in variables.VARIABLES]
 
     def _set_checked(self, v, value):
         problem = variables.check_value(v, value)
         if problem is not None and problem.fatal:
-            # pythonfmu turns the exception into a non-OK return; the log carries the reason
-            self.log(problem.message, Fmi2Status.error)
-            raise ValueError(problem.message)
+            self._fail(problem.message)
         if problem is not None:
             self.log(problem.message, Fmi2Status.warning)
         setattr(self, v.name, int(value) if v.integer else float(value))
+
+    def _fail(self, message):
+        """Refuse the current FMI call: pythonfmu turns the exception into fmi2Fatal; the
+        log carries the reason (the exception text itself is lost by pythonfmu)."""
+        self.log(message, Fmi2Status.error)
+        binary.balance_fatal_release(self)
+        raise ValueError(message)
 
     # -- FMI life cycle ----------------------------------------------------------------------
 
@@ -154,6 +193,7 @@ class HalfCarSeat(Fmi2Slave):
 
     def to_xml(self, model_options=dict()):
         """pythonfmu's description, completed: units, ranges, capabilities, ModelStructure."""
+        self._register_all()
         root = super().to_xml(model_options)
         root.find("CoSimulation").attrib.update(_CAPABILITIES)
         _add_unit_definitions(root)

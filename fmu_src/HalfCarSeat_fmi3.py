@@ -129,12 +129,17 @@ class HalfCarSeat(Fmi3SlaveBase, ModelExchange, CoSimulation):
                           derivative=None if derivative is None else index[derivative], **kwargs)
         self.register_variable(var)
 
+    def _fail(self, message):
+        """Refuse the current FMI call: pythonfmu3 turns the exception into fmi3Fatal; the
+        log carries the reason. Its wrapper over-releases on that path, as pythonfmu's does."""
+        self.log(message, Fmi3Status.error)
+        binary.balance_fatal_release(self)
+        raise ValueError(message)
+
     def _set_checked(self, v, value):
         problem = variables.check_value(v, value)
         if problem is not None and problem.fatal:
-            # pythonfmu3 turns the exception into a non-OK return; the log carries the reason
-            self.log(problem.message, Fmi3Status.error)
-            raise ValueError(problem.message)
+            self._fail(problem.message)
         if problem is not None:
             self.log(problem.message, Fmi3Status.warning)
         setattr(self, v.name, int(value) if v.integer else float(value))
@@ -142,14 +147,11 @@ class HalfCarSeat(Fmi3SlaveBase, ModelExchange, CoSimulation):
 
     def _set_start_state(self, v, value):
         if self._p is not None:
-            message = (f"{v.name} is a continuous state: its start value can only be set before "
-                       f"fmi3ExitInitializationMode (in Model Exchange use fmi3SetContinuousStates)")
-            self.log(message, Fmi3Status.error)
-            raise ValueError(message)
+            self._fail(f"{v.name} is a continuous state: its start value can only be set "
+                       f"before fmi3ExitInitializationMode (in Model Exchange use "
+                       f"fmi3SetContinuousStates)")
         if not math.isfinite(value):
-            message = f"{v.name} = {value} is not finite"
-            self.log(message, Fmi3Status.error)
-            raise ValueError(message)
+            self._fail(f"{v.name} = {value} is not finite")
         setattr(self, v.name, float(value))
 
     # -- FMI life cycle ----------------------------------------------------------------------

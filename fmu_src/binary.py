@@ -10,13 +10,15 @@ in ``finalizePythonInterpreter``), and depending on the heap the host aborts wit
 Calling the exported ``finalizePythonInterpreter`` from a Python ``atexit`` handler, while
 the interpreter is still alive, releases the state once and leaves an empty pointer, so
 both exit-time paths become no-ops. It is safe with instances still alive (they hold
-their own references) and is only done for a binary that is already loaded.
+their own references) and is only done for a binary that is already loaded, in a Python
+host (a C host that lets the binary start Python finalizes it from that destructor).
 """
 from __future__ import annotations
 
 import atexit
 import ctypes
 import os
+import sys
 from pathlib import Path
 
 # Binaries already registered in this process (a loaded library's state is per path).
@@ -25,8 +27,13 @@ _registered: set[str] = set()
 
 def release_at_exit(resources: str | None) -> None:
     """Register the atexit release for the loaded binaries of the FMU whose resources are given."""
-    if not resources or os.name != "posix":
+    if not resources or os.name != "posix" or resources in _registered:
         return
+    if not sys.orig_argv:
+        # Python was started by the binary itself (a C host): it finalizes Python from the
+        # very destructor this works around, so a handler here would re-enter it.
+        return
+    _registered.add(resources)  # looked at once per FMU location (reset re-creates slaves)
     for lib in Path(resources).parent.glob("binaries/*/*.so"):
         key = str(lib.resolve())
         if key in _registered:
@@ -38,3 +45,19 @@ def release_at_exit(resources: str | None) -> None:
             continue
         _registered.add(key)
         atexit.register(finalize)
+
+
+def balance_fatal_release(slave) -> None:
+    """Call just before an exception leaves the slave for pythonfmu's C++ wrapper.
+
+    On that path pythonfmu 0.7 (``handle_py_exception`` -> ``cleanPyObject``) releases its
+    references to the slave, its class and its log queue without forgetting them, and
+    releases them again when the instance is freed or reset: one release too many each.
+    Without this, the slave (no reference cycles keep it alive) is freed twice and the
+    host crashes in ``fmi2FreeInstance``; with it, every reference count stays true.
+    """
+    incref = ctypes.pythonapi.Py_IncRef
+    incref.argtypes = [ctypes.py_object]
+    incref.restype = None
+    for obj in (slave, type(slave), slave.log_queue):
+        incref(obj)

@@ -7,9 +7,13 @@ pure-Python path, cold/warm JIT, RSS) run this file again as a worker: ``--worke
 
 Rows:
   naive      fmpy.simulate_fmu per design (default output interval), per simulation
-  plant      one evaluation through a kept-instantiated fmpy FMU2Slave: reset,
-             setupExperiment, enterInitializationMode, setReal(7 design values),
-             exitInitializationMode, doStep(0, 3 s), getReal(8 metrics); numba and pure Python
+  plant      one evaluation through the optimizer's plant (optimizer.plant.FmuPlant, a kept-
+             instantiated fmpy FMU2Slave): reset, setupExperiment, enterInitializationMode,
+             setReal(7 design values), exitInitializationMode, doStep(0, 3 s), getReal(8
+             metrics); numba and pure Python
+  campaign   the paper campaign (1530 evaluations) in a fresh process at 1 and 2 workers,
+             numba and pure Python: start-up (imports, worker processes, FMU extraction) plus
+             the evaluations; the report and plots are timed separately
   kernel     the compiled advance called directly, no FMI (the floor)
   first-eval time from starting a fresh Python to the first evaluation's metrics, with an
              empty kernel cache (cold: JIT compile) and with the cache filled (warm)
@@ -41,29 +45,13 @@ def designs(n, seed=1):
     return [[rng.uniform(*model.DESIGN_BOUNDS[k]) for k in model.DESIGN_NAMES] for _ in range(n)]
 
 
-class Plant:
-    """The FMU kept instantiated; ``evaluate(x)`` is one design evaluation (the optimizer's)."""
-
-    def __init__(self, fmu):
-        from fmpy import extract, read_model_description
-        from fmpy.fmi2 import FMU2Slave
-        md = read_model_description(fmu)
-        vr = {v.name: v.valueReference for v in md.modelVariables}
-        self.slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(fmu),
-                               modelIdentifier=md.coSimulation.modelIdentifier, instanceName="b")
-        self.slave.instantiate()
-        self.design_vr = [vr[k] for k in model.DESIGN_NAMES]
-        self.metric_vr = [vr[k] for k in METRICS]
-
-    def evaluate(self, x):
-        s = self.slave
-        s.reset()
-        s.setupExperiment(startTime=0.0)
-        s.enterInitializationMode()
-        s.setReal(self.design_vr, x)
-        s.exitInitializationMode()
-        s.doStep(0.0, model.T_END)
-        return s.getReal(self.metric_vr)
+def Plant(fmu):
+    """The optimizer's plant for the paper objective: ``evaluate(x)`` is one design evaluation
+    (reset, setupExperiment, enterInitializationMode, setReal, exitInitializationMode,
+    doStep(0, 3 s), getReal of the running metrics)."""
+    from optimizer.objective import paper_objective
+    from optimizer.plant import FmuPlant, PlantSpec
+    return FmuPlant(PlantSpec(str(fmu), model.DESIGN_NAMES, paper_objective().measures))
 
 
 def _median_ms(fn, xs, repeats):
@@ -98,7 +86,7 @@ def worker_plant(fmu, repeats):
 def worker_first_eval(fmu, repeats):
     t0 = float(os.environ["BENCH_T0"])
     metrics = Plant(fmu).evaluate(designs(1)[0])
-    return {"s": time.time() - t0, "a_p_max": metrics[0]}
+    return {"s": time.time() - t0, "a_p_max": metrics.metrics["a_p_max"]}
 
 
 def worker_rss(fmu, repeats):
@@ -112,7 +100,27 @@ def worker_rss(fmu, repeats):
     return {"rss": rss}
 
 
-WORKERS = {"plant": worker_plant, "first_eval": worker_first_eval, "rss": worker_rss}
+def worker_campaign(fmu, workers):
+    """The paper campaign in this fresh process: start-up + 1530 evaluations, then the report."""
+    t0 = time.perf_counter()
+    from optimizer import campaign, paper_config
+    finish = {}
+    real_finish = campaign._finish
+
+    def timed_finish(*args):
+        finish["t"] = time.perf_counter()
+        return real_finish(*args)
+    campaign._finish = timed_finish
+    with tempfile.TemporaryDirectory(prefix="halfcar_bench_run_") as out:
+        cfg = paper_config().with_overrides(fmu=str(fmu), workers=workers, out=out)
+        r = campaign.run(cfg, progress=False)
+    t1 = time.perf_counter()
+    return {"campaign_s": finish["t"] - t0, "loop_s": r.wall_time, "total_s": t1 - t0,
+            "best": r.best.objective, "evaluations": r.evaluations}
+
+
+WORKERS = {"plant": worker_plant, "first_eval": worker_first_eval, "rss": worker_rss,
+           "campaign": worker_campaign}
 
 
 def run_worker(name, fmu, repeats, **env):
@@ -182,6 +190,29 @@ def measure_rss(fmu, n):
             "value": f"{rss[1000]:.1f} MB / {rss[n]:.1f} MB ({growth:+.2f} %)"}
 
 
+def measure_campaigns(fmu, repeats_numba, repeats_pure):
+    """Paper campaign wall time at 1 and 2 workers, numba and pure Python (fresh processes)."""
+    rows, loops = [], {}
+    for numba, repeats in ((True, repeats_numba), (False, repeats_pure)):
+        env = {} if numba else {"HALFCAR_NUMBA": "0"}
+        path = "numba" if numba else "pure Python"
+        for workers in (1, 2):
+            runs = [run_worker("campaign", fmu, workers, **env) for _ in range(repeats)]
+            camp = statistics.median(r["campaign_s"] for r in runs)
+            loop = statistics.median(r["loop_s"] for r in runs)
+            total = statistics.median(r["total_s"] for r in runs)
+            loops[(numba, workers)] = loop
+            rows.append({"row": f"paper campaign, {path}, {workers} worker(s): start + 1530 evals",
+                         "ms": 1e3 * camp,
+                         "note": f"evaluation loop {loop:.2f} s, with report and plots {total:.2f} s, "
+                                 f"best F {runs[0]['best']:.5f}"})
+    for numba in (True, False):
+        eff = loops[(numba, 1)] / (2 * loops[(numba, 2)])
+        rows.append({"row": f"parallel efficiency 1 -> 2 workers ({'numba' if numba else 'pure Python'}, "
+                            f"evaluation loop)", "value": f"{100 * eff:.0f} %"})
+    return rows
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer repeats")
@@ -204,13 +235,14 @@ def main(argv=None):
                 measure_kernel(200 if q else 1000)]
         rows += measure_first_eval(fmu)
         rows.append(measure_rss(fmu, 10_000))
+        rows += measure_campaigns(fmu, 1 if q else 3, 1 if q else 2)
     by = {r["row"]: r for r in rows}
     naive = rows[0]["ms"]
     fast, pure, floor = rows[1]["ms"], rows[2]["ms"], rows[3]["ms"]
-    print(f"{'measurement':<66} {'median':>12}")
+    print(f"{'measurement':<70} {'median':>14}")
     for r in rows:
-        value = r.get("value") or f"{r['ms']:.3f} ms"
-        print(f"{r['row']:<66} {value:>12}")
+        value = r.get("value") or (f"{r['ms'] / 1e3:.2f} s" if r["ms"] >= 1e3 else f"{r['ms']:.3f} ms")
+        print(f"{r['row']:<70} {value:>14}")
     print()
     print(f"naive / plant(numba)        {naive / fast:10.1f} x")
     print(f"plant(pure) / plant(numba)  {pure / fast:10.1f} x")

@@ -95,3 +95,29 @@ def test_not_an_fmu(tmp_path):
     bad.write_bytes(b"not a zip")
     with pytest.raises(PlantError, match="fmu.path = .* is not a readable FMU"):
         ModelInfo.read(bad)
+
+
+def test_many_refused_designs_in_a_row_do_not_crash_the_host(fmu_path, tmp_path):
+    # pythonfmu 0.7 over-releases the slave on every fmi2Fatal (fmu_src/binary.py): without
+    # the balance, the second or third refused design crashes the process. Run in a child
+    # so that a crash is a failed test, not a dead test session.
+    import subprocess
+    import sys
+    script = tmp_path / "many.py"
+    script.write_text(f"""
+import gc
+from optimizer.plant import FmuPlant, PlantSpec
+from optimizer.objective import paper_objective
+spec = PlantSpec({str(fmu_path)!r}, {NAMES!r}, paper_objective().measures)
+with FmuPlant(spec) as plant:
+    for i in range(25):
+        bad = plant.evaluate([35e3, 35e3, 55e3, -1.0 - i, 750, 750, 750])
+        assert bad.status == "fmu_error", bad
+        gc.collect()
+        assert plant.evaluate({UNOPT!r}).ok
+print("ok")
+""")
+    p = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                       cwd=str(tmp_path), env={**__import__("os").environ,
+                                               "PYTHONPATH": str(__import__("pathlib").Path(__file__).parents[1])})
+    assert p.returncode == 0 and p.stdout.strip() == "ok", p.stderr[-2000:]

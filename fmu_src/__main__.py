@@ -16,7 +16,10 @@ def _variables_table() -> str:
     for v in VARIABLES:
         start = "" if v.start is None else f"{v.start:g}"
         rng = allowed_range(v) if v.kind == "parameter" else ""
-        lines.append(f"| `{v.name}` | {v.kind} | {v.unit} | {start} | {rng} | {v.description} |")
+        if v.box:
+            rng += " design box"
+        text = v.description.replace("|", "\\|")  # a literal pipe inside a Markdown cell
+        lines.append(f"| `{v.name}` | {v.kind} | {v.unit} | {start} | {rng} | {text} |")
     return "\n".join(lines)
 
 

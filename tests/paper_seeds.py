@@ -10,8 +10,12 @@ from __future__ import annotations
 
 import argparse
 import statistics
+import sys
+from pathlib import Path
 
-from optimizer import paper_config, run_campaign
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout too
+
+from optimizer import paper_config, run_campaign  # noqa: E402
 
 F_TABLE2 = 2.7422
 F_BEST_KNOWN = 1.98867

@@ -62,22 +62,31 @@ T_END = 3.0
 
 
 @jitable
-def accelerations(y, p, u_f, du_f, u_r, du_r):
-    """Accelerations ``(a_p, a_wf, a_wr, a_v, a_theta)`` of state ``y`` under road ``u``."""
+def derivative(y, p, u):
+    """Time derivative of the state ``y`` under road ``u = (u_f, du_f, u_r, du_r)``:
+    the velocities, then the accelerations ``a_p, a_wf, a_wr, a_v, a_theta`` (eqs. 1-6)."""
     x_p, x_wf, x_wr, x_v, theta, v_p, v_wf, v_wr, v_v, v_theta = y
     (m_wf, m_wr, m_v, m_p, I_v, k_wf, k_wr, c_wf, c_wr, L_f, L_r, L_p,
      k_sf, k_sr, k_p, k_pn, c_sf, c_sr, c_p) = p
+    u_f, du_f, u_r, du_r = u
     d = x_v - x_p - L_p * theta                      # seat spring deflection
     dd = v_v - v_p - L_p * v_theta
     F_p = k_p * d + k_pn * d * d * d + c_p * dd      # cubic seat spring (eq. 1) and damper
     F_f = k_sf * (x_wf - x_v + L_f * theta) + c_sf * (v_wf - v_v + L_f * v_theta)
     F_r = k_sr * (x_wr - x_v - L_r * theta) + c_sr * (v_wr - v_v - L_r * v_theta)
-    a_p = F_p / m_p
-    a_wf = (k_wf * (u_f - x_wf) + c_wf * (du_f - v_wf) - F_f) / m_wf
-    a_wr = (k_wr * (u_r - x_wr) + c_wr * (du_r - v_wr) - F_r) / m_wr
-    a_v = (-F_p + F_f + F_r) / m_v
-    a_theta = (-F_f * L_f + F_p * L_p + F_r * L_r) / I_v
-    return a_p, a_wf, a_wr, a_v, a_theta
+    return (v_p, v_wf, v_wr, v_v, v_theta,
+            F_p / m_p,                                                      # a_p
+            (k_wf * (u_f - x_wf) + c_wf * (du_f - v_wf) - F_f) / m_wf,      # a_wf
+            (k_wr * (u_r - x_wr) + c_wr * (du_r - v_wr) - F_r) / m_wr,      # a_wr
+            (-F_p + F_f + F_r) / m_v,                                       # a_v
+            (-F_f * L_f + F_p * L_p + F_r * L_r) / I_v)                     # a_theta
+
+
+@jitable
+def accelerations(y, p, u_f, du_f, u_r, du_r):
+    """Accelerations ``(a_p, a_wf, a_wr, a_v, a_theta)`` of state ``y`` under road ``u``."""
+    k = derivative(y, p, (u_f, du_f, u_r, du_r))
+    return k[5], k[6], k[7], k[8], k[9]
 
 
 @jitable
@@ -98,21 +107,32 @@ def record(m, y, a, u_f, u_r, L_f, L_r):
     x_wr = y[2]
     x_v = y[3]
     theta = y[4]
-    a_p_max = max(a_p_max, a_p)
-    a_p_absmax = max(a_p_absmax, abs(a_p))
-    a_v_absmax = max(a_v_absmax, abs(a_v))
-    tf = max(tf, abs(x_wf - u_f))
-    tr = max(tr, abs(x_wr - u_r))
-    sf = max(sf, abs(x_wf - (x_v - L_f * theta)))
-    sr = max(sr, abs(x_wr - (x_v + L_r * theta)))
+    # Comparisons rather than max()/abs() calls: this runs at every internal step.
+    if a_p > a_p_max:
+        a_p_max = a_p
+    e = a_p if a_p >= 0.0 else -a_p
+    if e > a_p_absmax:
+        a_p_absmax = e
+    e = a_v if a_v >= 0.0 else -a_v
+    if e > a_v_absmax:
+        a_v_absmax = e
+    e = x_wf - u_f
+    e = e if e >= 0.0 else -e
+    if e > tf:
+        tf = e
+    e = x_wr - u_r
+    e = e if e >= 0.0 else -e
+    if e > tr:
+        tr = e
+    e = x_wf - (x_v - L_f * theta)
+    e = e if e >= 0.0 else -e
+    if e > sf:
+        sf = e
+    e = x_wr - (x_v + L_r * theta)
+    e = e if e >= 0.0 else -e
+    if e > sr:
+        sr = e
     return a_p_max, a_p_absmax, a_v_absmax, tf, tr, sf, sr, sumsq + a_p * a_p, count + 1.0
-
-
-@jitable
-def derivative(y, p, u):
-    """Time derivative of the state: velocities, then accelerations."""
-    a = accelerations(y, p, u[0], u[1], u[2], u[3])
-    return (y[5], y[6], y[7], y[8], y[9], a[0], a[1], a[2], a[3], a[4])
 
 
 @jitable

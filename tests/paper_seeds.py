@@ -39,8 +39,8 @@ def main() -> None:
                     + " | ".join(f"{r.best.design[n]:.4g}" for n in names)
                     + f" | {r.evaluations} | {r.failed_count} | {r.wall_time:.1f} |")
     print("| seed | best F | vs 1.98867 | beats Table 2 (2.7422) | "
-          + " | ".join(names) + " | evaluations | failed | wall (s) |")
-    print("|" + "---|" * (8 + len(names)))
+          + " | ".join(names) + " | evaluations | failed | loop (s) |")
+    print("|" + "---|" * (7 + len(names)))
     print("\n".join(rows))
     med = statistics.median(fs)
     print(f"\nmedian F = {med:.5f} ({100 * (med / F_BEST_KNOWN - 1):+.3f} % vs best known), "

@@ -9,18 +9,15 @@ internal steps of ``dt`` inside each ``doStep``. Parameters are read at
 Inside the FMU the core is the package ``halfcar_core`` (a copy of ``fmu_src``'s model
 modules, named apart so that it never clashes with an installed ``fmu_src``).
 """
-import math
 
 from pythonfmu import DefaultExperiment, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Status
 from xml.etree.ElementTree import Element, SubElement
 
 if __package__:  # imported as fmu_src.HalfCarSeat (development)
-    from . import binary, kernel, model, variables
-    from .road import ROAD_BUMP, ROAD_EXTERNAL
+    from . import binary, cosim, model, variables
 else:  # loaded by the FMU's binary from resources/
-    from halfcar_core import binary, kernel, model, variables
-    from halfcar_core.road import ROAD_BUMP, ROAD_EXTERNAL
+    from halfcar_core import binary, cosim, model, variables
 
 _CAUSALITY = {"parameter": Fmi2Causality.parameter, "input": Fmi2Causality.input,
               "output": Fmi2Causality.output}
@@ -129,49 +126,18 @@ class HalfCarSeat(Fmi2Slave):
     def exit_initialization_mode(self):
         self._p = tuple(float(getattr(self, name)) for name in model.PARAMETER_NAMES)
         t0 = getattr(self, "_t0", 0.0) or 0.0
-        self._r = self._road_data(t0)
+        self._r = cosim.road_data(self, t0)
         self._y = model.ZERO_STATE
         self._m, self._a = model.start(self._p, self.road, self._r, t0)
-        self._publish(t0)
-
-    def _road_data(self, t):
-        if self.road == ROAD_BUMP:
-            return model.bump_road(self._p, V=self.V, h=self.h, wavelength=self.wavelength)
-        return (t, self.u_f, self.du_f, self.u_r, self.du_r)
+        self.__dict__.update(cosim.outputs(self, t0))
 
     def do_step(self, current_time, step_size):
-        n = max(1, math.ceil(step_size / self.dt - 1e-9))
-        if self.road == ROAD_EXTERNAL:
-            self._r = self._road_data(current_time)
-        y, m, a, ok = kernel.advance(self._y, self._m, self._p, self.road, self._r,
-                                     current_time, step_size / n, n)
-        if not ok:
-            self.log(f"simulation diverged in [{current_time:g}, {current_time + step_size:g}] s: "
-                     f"the state became non-finite (dt = {self.dt:g} s too large for the "
-                     f"stiffness, or non-physical parameters); outputs keep t = {current_time:g} s",
-                     Fmi2Status.error)
-            return False
-        self._y, self._m, self._a = tuple(y), tuple(m), tuple(a)
-        self._publish(current_time + step_size)
+        problem = cosim.step(self, current_time, step_size)
+        if problem:
+            self.log(problem, Fmi2Status.error)
+            return False  # pythonfmu reports fmi2Discard; the outputs keep current_time
+        self.__dict__.update(cosim.outputs(self, current_time + step_size))
         return True
-
-    def _publish(self, t):
-        """Set the output attributes from the state, accelerations and metrics at time ``t``."""
-        y, a = self._y, self._a
-        for name, value in zip(model.STATE_NAMES, y):
-            setattr(self, name, value)
-        for name, value in zip(model.ACCELERATION_NAMES, a):
-            setattr(self, name, value)
-        u_f, _, u_r, _ = model.road_at(self.road, self._r, t)
-        L_f, L_r, L_p = self._p[9], self._p[10], self._p[11]
-        x_p, x_wf, x_wr, x_v, theta = y[:5]
-        self.tire_defl_f = x_wf - u_f
-        self.tire_defl_r = x_wr - u_r
-        self.susp_defl_f = x_wf - (x_v - L_f * theta)
-        self.susp_defl_r = x_wr - (x_v + L_r * theta)
-        self.seat_defl = x_v - L_p * theta - x_p
-        for name, value in model.metrics_dict(self._m).items():
-            setattr(self, name, value)
 
     # -- FMU state (canGetAndSetFMUstate, canSerializeFMUstate) ------------------------------
 

@@ -30,10 +30,10 @@ from pythonfmu3 import (CoSimulation, DefaultExperiment, Fmi3Causality, Fmi3Init
 from pythonfmu3.modelexchange import Fmi3UpdateDiscreteStatesResult
 
 if __package__:  # imported as fmu_src.HalfCarSeat_fmi3 (development)
-    from . import binary, kernel, model, variables
+    from . import binary, cosim, model, variables
     from .road import ROAD_BUMP, ROAD_EXTERNAL
 else:  # loaded by the FMU's binary from resources/
-    from halfcar_core import binary, kernel, model, variables
+    from halfcar_core import binary, cosim, model, variables
     from halfcar_core.road import ROAD_BUMP, ROAD_EXTERNAL
 
 _CAUSALITY = {"parameter": Fmi3Causality.parameter, "input": Fmi3Causality.input,
@@ -164,55 +164,24 @@ class HalfCarSeat(Fmi3SlaveBase, ModelExchange, CoSimulation):
     def _begin(self, t0):
         """Initial sample at ``t0``: metrics and outputs (the state is the start state)."""
         self._t_init = t0
-        self._r = self._road_data(t0)
+        self._r = cosim.road_data(self, t0)
         self._m, self._a = model.start(self._p, self.road, self._r, t0, self._y)
         self._publish(t0)
-
-    def _road_data(self, t):
-        if self.road == ROAD_BUMP:
-            return model.bump_road(self._p, V=self.V, h=self.h, wavelength=self.wavelength)
-        return (t, self.u_f, self.du_f, self.u_r, self.du_r)
 
     def do_step(self, current_time, step_size):
         if self._m is not None and current_time != self._t_init and self._m[8] == 1.0:
             self._begin(current_time)  # first step: pythonfmu3 drops fmi3EnterInitializationMode's startTime
-        n = max(1, math.ceil(step_size / self.dt - 1e-9))
-        if self.road == ROAD_EXTERNAL:
-            self._r = self._road_data(current_time)
-        y, m, a, ok = kernel.advance(self._y, self._m, self._p, self.road, self._r,
-                               current_time, step_size / n, n)
-        if not ok:
-            self.log(f"simulation diverged in [{current_time:g}, {current_time + step_size:g}] s: "
-                     f"the state became non-finite (dt = {self.dt:g} s too large for the "
-                     f"stiffness, or non-physical parameters); outputs keep t = {current_time:g} s",
-                     Fmi3Status.error)
+        problem = cosim.step(self, current_time, step_size)
+        if problem:
+            self.log(problem, Fmi3Status.error)
             return False
-        self._y, self._m, self._a = tuple(y), tuple(m), tuple(a)
         self.time = current_time + step_size
         self._publish(self.time)
         return True
 
     def _publish(self, t):
-        """Set the output attributes from the state, accelerations and metrics at time ``t``."""
-        y, a = self._y, self._a
-        for name, value in zip(STATES, y):
-            setattr(self, name, value)
-        for name, value in zip(model.ACCELERATION_NAMES, a):
-            setattr(self, name, value)
-        u_f, _, u_r, _ = model.road_at(self.road, self._r, t)
-        L_f, L_r, L_p = self._p[9], self._p[10], self._p[11]
-        x_p, x_wf, x_wr, x_v, theta = y[:5]
-        self.tire_defl_f = x_wf - u_f
-        self.tire_defl_r = x_wr - u_r
-        self.susp_defl_f = x_wf - (x_v - L_f * theta)
-        self.susp_defl_r = x_wr - (x_v + L_r * theta)
-        self.seat_defl = x_v - L_p * theta - x_p
-        if self._me:
-            for name in model.METRIC_NAMES:
-                setattr(self, name, math.nan)
-        else:
-            for name, value in model.metrics_dict(self._m).items():
-                setattr(self, name, value)
+        """Set the output attributes at time ``t`` (no running metrics in Model Exchange)."""
+        self.__dict__.update(cosim.outputs(self, t, metrics=not self._me))
         self._dirty = False
 
     def _output(self, name):

@@ -34,6 +34,9 @@ PARAMETER_NAMES = (
 #: The design vector of paper eq. 13.
 DESIGN_NAMES = ("k_sf", "k_sr", "k_p", "k_pn", "c_sf", "c_sr", "c_p")
 
+#: Instantaneous deflections, in the order :func:`deflections` returns them.
+DEFLECTION_NAMES = ("tire_defl_f", "tire_defl_r", "susp_defl_f", "susp_defl_r", "seat_defl")
+
 #: Running metrics, in the order of the metric tuple ``m`` (before its two accumulators).
 METRIC_NAMES = (
     "a_p_max", "a_p_absmax", "a_v_absmax", "tire_defl_f_absmax", "tire_defl_r_absmax",
@@ -90,6 +93,18 @@ def accelerations(y, p, u_f, du_f, u_r, du_r):
 
 
 @jitable
+def deflections(y, p, u_f, u_r):
+    """Tire, suspension and seat deflections of state ``y`` over road heights ``u_f, u_r``."""
+    x_p, x_wf, x_wr, x_v, theta = y[0], y[1], y[2], y[3], y[4]
+    L_f, L_r, L_p = p[9], p[10], p[11]
+    return (x_wf - u_f,                       # tire_defl_f
+            x_wr - u_r,                       # tire_defl_r
+            x_wf - (x_v - L_f * theta),       # susp_defl_f
+            x_wr - (x_v + L_r * theta),       # susp_defl_r
+            x_v - L_p * theta - x_p)          # seat_defl
+
+
+@jitable
 def road_at(road, r, t):
     """Road ``(u_f, du_f, u_r, du_r)`` at time ``t`` for road code ``road`` and its data ``r``."""
     if road == ROAD_BUMP:
@@ -98,15 +113,12 @@ def road_at(road, r, t):
 
 
 @jitable
-def record(m, y, a, u_f, u_r, L_f, L_r):
+def record(m, y, a, p, u_f, u_r):
     """Metrics ``m`` updated with one sample: state ``y``, accelerations ``a``, road heights."""
     a_p_max, a_p_absmax, a_v_absmax, tf, tr, sf, sr, sumsq, count = m
     a_p = a[0]
     a_v = a[3]
-    x_wf = y[1]
-    x_wr = y[2]
-    x_v = y[3]
-    theta = y[4]
+    e_tf, e_tr, e_sf, e_sr, _ = deflections(y, p, u_f, u_r)
     # Comparisons rather than max()/abs() calls: this runs at every internal step.
     if a_p > a_p_max:
         a_p_max = a_p
@@ -116,20 +128,16 @@ def record(m, y, a, u_f, u_r, L_f, L_r):
     e = a_v if a_v >= 0.0 else -a_v
     if e > a_v_absmax:
         a_v_absmax = e
-    e = x_wf - u_f
-    e = e if e >= 0.0 else -e
+    e = e_tf if e_tf >= 0.0 else -e_tf
     if e > tf:
         tf = e
-    e = x_wr - u_r
-    e = e if e >= 0.0 else -e
+    e = e_tr if e_tr >= 0.0 else -e_tr
     if e > tr:
         tr = e
-    e = x_wf - (x_v - L_f * theta)
-    e = e if e >= 0.0 else -e
+    e = e_sf if e_sf >= 0.0 else -e_sf
     if e > sf:
         sf = e
-    e = x_wr - (x_v + L_r * theta)
-    e = e if e >= 0.0 else -e
+    e = e_sr if e_sr >= 0.0 else -e_sr
     if e > sr:
         sr = e
     return a_p_max, a_p_absmax, a_v_absmax, tf, tr, sf, sr, sumsq + a_p * a_p, count + 1.0
@@ -150,8 +158,6 @@ def advance(y, m, p, road, r, t0, h, n):
     the final time, and ``False`` if the state became non-finite (the caller then keeps
     its previous state). Time is ``t0 + i*h``, not accumulated, so long runs do not drift.
     """
-    L_f = p[9]
-    L_r = p[10]
     h2 = 0.5 * h
     u = road_at(road, r, t0)
     k1 = derivative(y, p, u)
@@ -175,7 +181,7 @@ def advance(y, m, p, road, r, t0, h, n):
              y[8] + h6 * (k1[8] + 2.0 * (k2[8] + k3[8]) + k4[8]),
              y[9] + h6 * (k1[9] + 2.0 * (k2[9] + k3[9]) + k4[9]))
         k1 = derivative(y, p, u)           # the next step's k1 gives this sample's accelerations
-        m = record(m, y, (k1[5], k1[6], k1[7], k1[8], k1[9]), u[0], u[2], L_f, L_r)
+        m = record(m, y, (k1[5], k1[6], k1[7], k1[8], k1[9]), p, u[0], u[2])
     ok = True
     for v in y:
         if not math.isfinite(v):
@@ -191,7 +197,7 @@ def start(p, road, r, t0, y=ZERO_STATE):
     """Metrics and accelerations of the initial sample at ``t0`` (peaks include t = 0)."""
     u = road_at(road, r, t0)
     a = accelerations(y, p, u[0], u[1], u[2], u[3])
-    return record(EMPTY_METRICS, y, a, u[0], u[2], p[9], p[10]), a
+    return record(EMPTY_METRICS, y, a, p, u[0], u[2]), a
 
 
 def metrics_dict(m) -> dict[str, float]:

@@ -608,7 +608,14 @@ int main(int argc, char **argv) {
         stop(&specs[m / 2], all[m]);
     }
     printf("memory_callbacks 0 %lu 0\n", memory_calls);
-    /* no dlclose(): the first library to unload would finalize the interpreter both share */
+    /* no dlclose(): the first library to unload would finalize the interpreter both share.
+       pythonfmu's binaries release their interpreter state twice at exit (a static
+       shared_ptr and a destructor function; see fmu_src/binary.py): release it once here,
+       the library that started Python last, while the process is whole. */
+    for (int i = n - 1; i >= 0; i--) {
+        void (*release)(void) = (void (*)(void))dlsym(specs[i].lib, "finalizePythonInterpreter");
+        if (release) release();
+    }
     return 0;
 }
 """

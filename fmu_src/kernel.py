@@ -130,27 +130,6 @@ def _signature(numba):
             f8, f8, i8)
 
 
-def _prime(numba):
-    """Compile a trivial function (no cache) before loading the kernel from numba's cache.
-
-    Empirical, partial workaround (``HALFCAR_NUMBA_PRIME=0`` turns it off). When the FMU
-    runs inside a Python host (fmpy) and the kernel is *loaded from numba's cache* inside
-    an FMI call, the host process sometimes aborts at interpreter exit, after all work is
-    done ("corrupted double-linked list" in libgfortran's fini): measured 10/20 runs of one
-    FMU build without this primer vs 0/20 with it, but 1/20 with and 1/20 without for
-    another build. Compiling without the cache (cold, or no writable cache) gave 0/32; the
-    pure-Python path 0/24; the kernel loaded from cache in a plain Python process 0/16.
-    Root cause not found (the heap is corrupted earlier; valgrind and glibc's malloc
-    checks hide it). Costs about 30 ms on a warm start.
-    """
-    if os.environ.get("HALFCAR_NUMBA_PRIME", "1") != "0":
-        numba.njit("float64(float64)")(_identity)
-
-
-def _identity(x):
-    return x + 0.0
-
-
 def _compile():
     """Resolve the active path: ``(advance, compiled, info)``."""
     if not _jit.HAVE_NUMBA:
@@ -166,7 +145,6 @@ def _compile():
         key = source_digest()[:16]
         package = _stage_sources(cache_root(), key)
         staged = _import_staged(package)
-        _prime(numba)
         fn = numba.njit(signature, cache=True)(staged.advance)
         return fn, True, f"numba {numba.__version__}, cached in {package}"
     except Exception as cache_exc:  # unwritable cache, odd filesystem, ...

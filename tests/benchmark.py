@@ -223,7 +223,7 @@ def main(argv=None):
     if args.worker:
         print(json.dumps(WORKERS[args.worker](args.fmu, args.repeats)))
         sys.stdout.flush()
-        os._exit(0)  # see fmu_src/kernel.py: a numba FMU in fmpy may abort at interpreter exit
+        os._exit(0)  # the result is printed; skip interpreter teardown
 
     q = args.quick
     from fmu_src.build import build

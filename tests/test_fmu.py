@@ -7,17 +7,16 @@ internal step, which test_independent.py checks against an independent scipy sol
 Two problems of pythonfmu 0.7's binary shape how these tests drive the FMU:
 
 * It turns a Python exception into ``fmi2Fatal`` and, on that path, releases its references
-  to the slave object and its log queue without forgetting them; a second fatal on the same
-  instance makes any further call (even ``fmi2FreeInstance``) crash the host. FMI 2.0 allows
-  no call after ``fmi2Fatal`` anyway, so the bad-value tests use a fresh instance per value
-  and never touch it again.
-* Its exit-time ``finalizePythonInterpreter`` reads freed memory (valgrind: "Invalid read
-  ... inside a block free'd" under ``exit``, with every build of this FMU tried). Whether that
-  aborts the host ("corrupted double-linked list", exit status 134) depends on the heap
-  layout: ``fmpy simulate`` of the FMU built from fmu_src at f97ba3a aborted in 10 of 10
-  runs, of later trees in none of 5-8. ``test_process_exit_status_of_fmpy_simulate`` runs
-  such a host in subprocesses. The module fixture keeps one instance loaded for the whole
-  module, so the binary is not unloaded and reloaded between tests.
+  to the slave object, its class and its log queue once too often; the slave balances them
+  before it raises (fmu_src/binary.py; test_plant.py refuses 25 designs in a row). FMI 2.0
+  allows no call after ``fmi2Fatal`` but ``fmi2FreeInstance``, so the bad-value tests use a
+  fresh instance per value and never touch it again.
+* Its exit-time ``finalizePythonInterpreter`` releases a static ``shared_ptr`` that exit has
+  already destroyed (valgrind: "Invalid read ... inside a block free'd"); depending on the
+  heap this aborted the host ("corrupted double-linked list", exit status 134). The slave
+  now releases that state from ``atexit`` (fmu_src/binary.py; test_exit.py checks it under
+  valgrind), and ``test_process_exit_status_of_fmpy_simulate`` runs such hosts in
+  subprocesses. The module fixture keeps one instance loaded for the whole module.
 """
 from __future__ import annotations
 

@@ -101,8 +101,8 @@ def _run(code: str, **env) -> dict:
 
 
 # A fresh process that loads the FMU with fmpy (extracted into a new temp folder), runs one
-# doStep of 3 s and prints the metrics and the kernel the FMU used. It leaves with os._exit
-# after printing: see the note on exit aborts in fmu_src/kernel.py.
+# doStep of 3 s and prints the metrics and the kernel the FMU used, then leaves with os._exit
+# (the exit path itself is tested in test_exit.py and test_fmu.py).
 FMU_SCRIPT = r"""
 import json, os, sys
 from fmpy import read_model_description, extract

@@ -96,8 +96,8 @@ class ModelInfo:
                 if v is None:
                     raise PlantError(f"{where}: {name!r} is not a variable of the FMU")
                 if v.type != "Real" or v.causality not in ("parameter", "input"):
-                    raise PlantError(f"{where}: {name!r} is a {v.causality} {v.type}, not a Real "
-                                     f"parameter")
+                    raise PlantError(f"{where}: {name!r} is not a Real parameter (it is "
+                                     f"{v.causality}, {v.type})")
         for name, (lo, hi) in (bounds or {}).items():
             v = self.variables[name]
             vmin = -math.inf if v.min is None else float(v.min)

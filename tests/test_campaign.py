@@ -152,7 +152,7 @@ def test_failing_evaluations_are_recorded_and_the_campaign_finishes(fmu_path, tm
     (lambda c: dataclasses.replace(c, design=(DesignVariable("k_sf", 1000.0, 55000.0),) + c.design[1:]),
      "design.k_sf: bounds [1000, 55000] leave the FMU's range [15000, 55000]"),
     (lambda c: dataclasses.replace(c, design=c.design + (DesignVariable("a_p", 0.0, 1.0),)),
-     "design: 'a_p' is a output Real, not a Real parameter"),
+     "design: 'a_p' is not a Real parameter (it is output, Real)"),
     (lambda c: dataclasses.replace(c, fmu=dataclasses.replace(c.fmu, parameters={"dtt": 1e-3})),
      "fmu.parameters: 'dtt' is not a variable of the FMU"),
 ])

@@ -83,7 +83,7 @@ def test_signals_are_sampled_from_t0(fmu_path):
 
 @pytest.mark.parametrize("kw,message", [
     (dict(measures=(Measure("nothing", "max"),)), "objective: output 'nothing' is not a Real"),
-    (dict(parameters=(("road", 1.0),)), "fmu.parameters: 'road' is a parameter Integer"),
+    (dict(parameters=(("road", 1.0),)), "fmu.parameters: 'road' is not a Real parameter \\(it is parameter, Integer\\)"),
 ])
 def test_plant_refuses_what_the_fmu_cannot_serve(fmu_path, kw, message):
     with pytest.raises(PlantError, match=message):

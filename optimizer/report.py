@@ -60,8 +60,13 @@ def report_markdown(result) -> str:
     metric_names = list(dict.fromkeys(n for _, d in cols for n in d.metrics))
     for name in metric_names:
         row(f"`{name}`", lambda d, n=name: d.metrics.get(n), reduce=True)
+    for i, c in enumerate(result.config["objective"]["constraints"], start=1):
+        name = f"{c['output']}_{c['reduction']}"
+        row(f"g{i} = `{name}` - {c['limit']:g}",
+            lambda d, n=name, lim=c["limit"]: d.metrics[n] - lim if n in d.metrics else None)
     row("**F** (objective)", lambda d: d.objective, reduce=True)
-    lines += ["", "Reductions are relative to the un-optimized design (positive = lower).", ""]
+    lines += ["", "Reductions are relative to the un-optimized design (positive = lower); "
+              "a constraint holds where g <= 0.", ""]
     return "\n".join(lines)
 
 

@@ -277,7 +277,9 @@ def _write_outputs(result: CampaignResult, run: _Run, plant, run_dir: Path) -> N
               ([h[k] for k in ("iteration", "evaluations", "best", "mean", "spread", "failed")]
                for h in run.history))
     write_json(run_dir / "result.json", result.to_dict())
-    plot_convergence(run.history, run_dir / "convergence.png")
+    refs = {label(k): v.objective for k, v in result.references.items()
+            if math.isfinite(v.objective)}
+    plot_convergence(run.history, run_dir / "convergence.png", refs)
     _plot_responses(result, plant, run_dir)
     (run_dir / "report.md").write_text(report_markdown(result))
 

@@ -83,12 +83,17 @@ def _save(fig, path: Path) -> None:
     atomic_write(path, buf.getvalue())
 
 
-def plot_convergence(history: list[dict], path: Path) -> None:
+def plot_convergence(history: list[dict], path: Path,
+                     references: dict[str, float] | None = None) -> None:
+    """Best and mean F per iteration; reference designs' F as dashed lines."""
     plt = _figure()
     fig, ax = plt.subplots(figsize=(6, 4))
     k = [h["iteration"] for h in history]
     ax.plot(k, [h["best"] for h in history], label="best F")
     ax.plot(k, [h["mean"] for h in history], label="swarm mean F (finite)", alpha=0.7)
+    for name, f in (references or {}).items():
+        ax.axhline(f, linestyle="--", linewidth=1, color="gray")
+        ax.annotate(f"{name}: F = {f:.4g}", (k[-1], f), ha="right", va="bottom", fontsize=8)
     ax.set_yscale("log")
     ax.set_xlabel("iteration")
     ax.set_ylabel("objective F")

@@ -9,6 +9,7 @@ A worker that dies mid-task has its chunk rerun elsewhere by the scheduler.
 """
 from __future__ import annotations
 
+import atexit
 import dataclasses
 import hashlib
 import math
@@ -24,6 +25,18 @@ from .plant import Evaluation, FmuPlant, PlantSpec
 _files: dict[str, str] = {}
 _files_lock = threading.Lock()
 _local = threading.local()
+_plants: list[FmuPlant] = []  # every thread's plants, closed when the worker process exits
+
+
+@atexit.register
+def _cleanup() -> None:
+    for plant in _plants:
+        plant.close()
+    for path in _files.values():
+        try:
+            os.remove(path)
+        except OSError:
+            pass
 
 
 def _plant(spec: PlantSpec, fmu_bytes: bytes, digest: str) -> FmuPlant:
@@ -41,6 +54,8 @@ def _plant(spec: PlantSpec, fmu_bytes: bytes, digest: str) -> FmuPlant:
                     f.write(fmu_bytes)
                 _files[digest] = path
         plant = plants[key] = FmuPlant(dataclasses.replace(spec, fmu_path=path))
+        with _files_lock:
+            _plants.append(plant)
     return plant
 
 

@@ -5,6 +5,7 @@ in the same order, so a campaign's result does not depend on where it ran.
 """
 from __future__ import annotations
 
+import atexit
 import math
 import os
 import signal
@@ -47,6 +48,8 @@ def _init_worker(spec: PlantSpec) -> None:
     global _worker_plant
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
     _worker_plant = FmuPlant(spec)
+    # Free the instance and delete the extracted FMU when the worker exits.
+    atexit.register(_worker_plant.close)
 
 
 def _evaluate_chunk(designs: list[list[float]]) -> list[Evaluation]:

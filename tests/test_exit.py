@@ -14,7 +14,7 @@ HOST = textwrap.dedent("""
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
     md = read_model_description(sys.argv[1])
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(sys.argv[1]),
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(sys.argv[1], sys.argv[2]),
                     modelIdentifier=md.coSimulation.modelIdentifier, instanceName="exit")
     fmu.instantiate()
     fmu.setupExperiment(startTime=0.0)
@@ -33,7 +33,8 @@ def test_no_invalid_access_in_the_binary_at_exit(fmu_path, tmp_path):
     script = tmp_path / "host.py"
     script.write_text(HOST)
     env = {**os.environ, "HALFCAR_NUMBA": "0"}  # keep valgrind's run short
-    p = subprocess.run(["valgrind", "--error-limit=no", sys.executable, str(script), str(fmu_path)],
+    p = subprocess.run(["valgrind", "--error-limit=no", sys.executable, str(script), str(fmu_path),
+                        str(tmp_path / "unzipped")],
                        capture_output=True, text=True, env=env, timeout=600)
     assert p.returncode == 0, p.stderr[-2000:]
     blocks = p.stderr.split("==\n")

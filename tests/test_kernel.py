@@ -104,13 +104,14 @@ def _run(code: str, **env) -> dict:
 # doStep of 3 s and prints the metrics and the kernel the FMU used, then leaves with os._exit
 # (the exit path itself is tested in test_exit.py and test_fmu.py).
 FMU_SCRIPT = r"""
-import json, os, sys
+import json, os, shutil, sys, tempfile
 from fmpy import read_model_description, extract
 from fmpy.fmi2 import FMU2Slave
 fmu = sys.argv[1]
 md = read_model_description(fmu)
 vr = {v.name: v.valueReference for v in md.modelVariables}
-s = FMU2Slave(guid=md.guid, unzipDirectory=extract(fmu),
+unzipdir = extract(fmu, tempfile.mkdtemp(prefix="halfcar_test_"))
+s = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir,
               modelIdentifier=md.coSimulation.modelIdentifier, instanceName="k")
 s.instantiate()
 s.setupExperiment(startTime=0.0)
@@ -128,6 +129,7 @@ if k.COMPILED:
     stats = {"hits": sum(st.cache_hits.values()), "misses": sum(st.cache_misses.values())}
 print(json.dumps({"metrics": metrics, "compiled": k.COMPILED, "info": k.INFO, "stats": stats}))
 sys.stdout.flush()
+shutil.rmtree(unzipdir, ignore_errors=True)  # the binary stays mapped; its file may go
 os._exit(0)
 """ % (model.METRIC_NAMES,)
 

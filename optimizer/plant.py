@@ -1,4 +1,4 @@
-"""The plant: any FMI 2.0 co-simulation FMU, driven through fmpy.
+"""The plant: any FMI 2.0 or 3.0 co-simulation FMU, driven through fmpy.
 
 Per process the FMU is extracted once and instantiated once; per evaluation it is reset,
 given its parameters, initialized, simulated and read. An FMU that exposes running-peak
@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from . import fmi
+from .fmi import REAL_TYPES
 from .objective import Measure
 
 
@@ -75,9 +77,9 @@ class ModelInfo:
             raise PlantError(f"fmu.path = {str(path)!r} is not a readable FMU: {e}") from None
         if md.coSimulation is None:
             raise PlantError(f"fmu.path = {str(path)!r} has no co-simulation interface")
-        if not md.fmiVersion.startswith("2."):
+        if not md.fmiVersion.startswith(("2.", "3.")):
             raise PlantError(f"fmu.path = {str(path)!r} is FMI {md.fmiVersion}; the plant drives "
-                             f"FMI 2.0 co-simulation FMUs")
+                             f"FMI 2.0 and 3.0 co-simulation FMUs")
         return cls(md.guid, md.coSimulation.modelIdentifier,
                    {v.name: v for v in md.modelVariables}, md.fmiVersion)
 
@@ -95,7 +97,7 @@ class ModelInfo:
                 v = self.variables.get(name)
                 if v is None:
                     raise PlantError(f"{where}: {name!r} is not a variable of the FMU")
-                if v.type != "Real" or v.causality not in ("parameter", "input"):
+                if v.type not in REAL_TYPES or v.causality not in ("parameter", "input"):
                     raise PlantError(f"{where}: {name!r} is not a Real parameter (it is "
                                      f"{v.causality}, {v.type})")
         for name, (lo, hi) in (bounds or {}).items():
@@ -108,7 +110,7 @@ class ModelInfo:
         for m in spec.measures:
             if not self.running(m):
                 v = self.variables.get(m.output)
-                if v is None or v.type != "Real":
+                if v is None or v.type not in REAL_TYPES:
                     raise PlantError(f"objective: output {m.output!r} is not a Real variable of "
                                      f"the FMU (nor is {m.name!r})")
 
@@ -134,7 +136,7 @@ class FmuPlant:
         self._running = [m for m in self.spec.measures if self.info.running(m)]
         self._sampled = [m for m in self.spec.measures if not self.info.running(m)]
         # Every running metric the FMU offers is recorded too (for reports), not only those used.
-        extra = [n for n, var in v.items() if var.causality == "output" and var.type == "Real"
+        extra = [n for n, var in v.items() if var.causality == "output" and var.type in REAL_TYPES
                  and n.rsplit("_", 1)[-1] in ("max", "absmax", "rms", "min")
                  and n not in {m.name for m in self._running}]
         self._read_names = [m.name for m in self._running] + extra
@@ -146,47 +148,21 @@ class FmuPlant:
     # -- FMI plumbing ------------------------------------------------------------------------
 
     def _instantiate(self) -> None:
-        from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
-        from fmpy.fmi1 import calloc, free
-
-        def logger(component, instance, status, category, message):
-            if status >= 1:  # warnings and worse explain failures
-                self._log.append((int(status), message.decode("utf-8", "replace") if message else ""))
-
-        callbacks = fmi2CallbackFunctions()
-        callbacks.logger = fmi2CallbackLoggerTYPE(logger)
-        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        # No fmpy.logging.addLoggerProxy: it keeps ONE process-wide target, so a second host
-        # in the process (fmpy.simulate_fmu, another plant) would redirect our messages and
-        # leave a dangling callback behind once it is freed. Messages arrive unformatted.
-        self._callbacks = callbacks
-        fmu = FMU2Slave(guid=self.info.guid, unzipDirectory=self._dir,
-                        modelIdentifier=self.info.model_identifier, instanceName="plant")
-        fmu.instantiate(callbacks=callbacks, loggingOn=True)
-        self._fmu = fmu
+        self._fmu = fmi.instantiate(self.info.fmi_version, self.info.guid,
+                                    self.info.model_identifier, self._dir, self._log)
         self._fresh = True
 
     def _reinstantiate(self) -> None:
         """After an error or fatal status FMI allows only freeInstance: start a new instance."""
-        try:
-            self._fmu.freeInstance()
-        except Exception:
-            pass
+        self._fmu.free()
         self._instantiate()
 
     def _initialize(self, design_values: list[float]) -> None:
-        fmu = self._fmu
         if not self._fresh:
-            fmu.reset()
+            self._fmu.reset()
         self._fresh = False
-        fmu.setupExperiment(startTime=0.0, stopTime=self.spec.stop_time)
-        fmu.enterInitializationMode()
-        if self._param_vr:
-            fmu.setReal(self._param_vr, self._param_values)
-        fmu.setReal(self._design_vr, design_values)
-        fmu.exitInitializationMode()
+        self._fmu.initialize(self.spec.stop_time, self._param_vr + self._design_vr,
+                             self._param_values + design_values)
 
     # -- evaluation --------------------------------------------------------------------------
 
@@ -201,9 +177,8 @@ class FmuPlant:
             self._initialize(values)
             metrics = self._sampled_metrics() if self._sampled else {}
             if not self._sampled:
-                self._fmu.doStep(currentCommunicationPoint=0.0,
-                                 communicationStepSize=self.spec.stop_time)
-            metrics.update(zip(self._read_names, self._fmu.getReal(self._read_vr)))
+                self._fmu.step(0.0, self.spec.stop_time)
+            metrics.update(zip(self._read_names, self._fmu.get(self._read_vr)))
         except FMICallException as e:
             # The FMU's own error message first (pythonfmu adds a generic one after it).
             ordered = sorted(self._log, key=lambda entry: -entry[0] if entry[0] < 4 else 0)
@@ -227,10 +202,10 @@ class FmuPlant:
         """Outputs ``vrs`` at t = 0, h, 2h, ... stop_time (rows), after initialization."""
         h = self.spec.output_interval
         n = int(round(self.spec.stop_time / h))
-        rows = [self._fmu.getReal(vrs)]
+        rows = [self._fmu.get(vrs)]
         for i in range(n):
-            self._fmu.doStep(currentCommunicationPoint=i * h, communicationStepSize=h)
-            rows.append(self._fmu.getReal(vrs))
+            self._fmu.step(i * h, h)
+            rows.append(self._fmu.get(vrs))
         return np.array(rows, dtype=float)
 
     def signals(self, design: dict[str, float], outputs: list[str]) -> dict[str, np.ndarray]:
@@ -245,14 +220,7 @@ class FmuPlant:
 
     def close(self) -> None:
         if self._fmu is not None:
-            try:
-                self._fmu.terminate()
-            except Exception:
-                pass
-            try:
-                self._fmu.freeInstance()
-            except Exception:
-                pass
+            self._fmu.free()
             self._fmu = None
         shutil.rmtree(self._dir, ignore_errors=True)
 

@@ -66,6 +66,12 @@ def test_one_and_two_workers_give_the_identical_result(fmu_path, tmp_path):
     assert best_of(one) == best_of(two)
 
 
+def test_campaign_on_the_fmi3_fmu_equals_the_fmi2_one(fmu_path, fmu3_path, tmp_path):
+    two = run_campaign(small(fmu_path, tmp_path / "2"), progress=False)
+    three = run_campaign(small(fmu3_path, tmp_path / "3"), progress=False)
+    assert best_of(two) == best_of(three)
+
+
 def test_same_seed_same_result_other_seed_differs(fmu_path, tmp_path):
     a = run_campaign(small(fmu_path, tmp_path / "a"), progress=False)
     b = run_campaign(small(fmu_path, tmp_path / "b", seed=6), progress=False)

@@ -121,3 +121,18 @@ print("ok")
                        cwd=str(tmp_path), env={**__import__("os").environ,
                                                "PYTHONPATH": str(__import__("pathlib").Path(__file__).parents[1])})
     assert p.returncode == 0 and p.stdout.strip() == "ok", p.stderr[-2000:]
+
+
+def test_an_fmi3_fmu_is_a_plant_too(fmu_path, fmu3_path):
+    # The FMI 3.0 FMU runs the same core: its running peaks equal the FMI 2.0 FMU's, bit
+    # for bit; a refused value is an outcome there too, and the plant recovers.
+    with FmuPlant(spec(fmu_path)) as two, FmuPlant(spec(fmu3_path)) as three:
+        assert three.info.fmi_version.startswith("3.")
+        for design in (UNOPT, TABLE2):
+            a, b = two.evaluate(design), three.evaluate(design)
+            assert a.ok and b.ok and a.metrics == b.metrics
+        bad = three.evaluate([35e3, 35e3, 55e3, -1.0, 750, 750, 750])
+        assert bad.status == "fmu_error" and "k_pn = -1 is not physical" in bad.reason
+        assert three.evaluate(UNOPT).metrics == two.evaluate(UNOPT).metrics
+    with FmuPlant(spec(fmu3_path, (Measure("seat_defl", "absmax"),))) as sampled:
+        assert sampled.evaluate(UNOPT).ok

@@ -35,13 +35,6 @@ REQUIRED = {
 }
 
 
-@pytest.fixture(scope="session")
-def fmu3_path(tmp_path_factory) -> Path:
-    """``HalfCarSeat_fmi3.fmu`` (FMI 3.0 ME + CS) freshly built into a temp folder."""
-    from fmu_src.build import build_fmi3
-    return build_fmi3(tmp_path_factory.mktemp("fmu3"))
-
-
 def _validate(*args) -> tuple[int, dict, str]:
     proc = subprocess.run([sys.executable, "-m", "fmu_src", "validate", *map(str, args)],
                           capture_output=True, text=True, timeout=600,

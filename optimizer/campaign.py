@@ -130,7 +130,7 @@ def fmu_identity(path: Path, info: ModelInfo) -> dict:
 def versions() -> dict:
     from importlib.metadata import PackageNotFoundError, version
     out = {"python": platform.python_version(), "numpy": np.__version__}
-    for pkg in ("fmpy", "pythonfmu", "numba", "halfcar-pso"):
+    for pkg in ("fmpy", "pythonfmu", "pythonfmu3", "numba", "dask", "distributed", "halfcar-pso"):
         try:
             out[pkg] = version(pkg)
         except PackageNotFoundError:

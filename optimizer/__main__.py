@@ -89,6 +89,9 @@ def _simulate(args: argparse.Namespace) -> int:
     from .plant import FmuPlant
     with FmuPlant(spec) as plant:
         ev = plant.evaluate(design)
+        for status, message in plant.messages:
+            if status == 1:
+                print(f"warning: {message}", file=sys.stderr)
     for n, v in design.items():
         print(f"{n:22s}{v:14.6g}")
     if not ev.ok:

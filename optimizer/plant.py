@@ -193,6 +193,11 @@ class FmuPlant:
             return Evaluation(design, metrics, "nonfinite", f"non-finite {', '.join(bad)}")
         return Evaluation(design, metrics)
 
+    @property
+    def messages(self) -> list[tuple[int, str]]:
+        """``(status, message)`` the FMU logged (warnings and worse) during the last evaluation."""
+        return list(self._log)
+
     def _sampled_metrics(self) -> dict[str, float]:
         rows = self._sample(self._signal_vr)
         signals = dict(zip(self._signal_names, rows.T))

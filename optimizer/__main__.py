@@ -4,6 +4,7 @@
     python -m optimizer run FILE.toml         # a campaign from a config file
     python -m optimizer resume RUN_DIR        # continue an interrupted run
     python -m optimizer simulate [k_sf=...]   # one design's metrics (un-optimized by default)
+    python -m optimizer config > my.toml      # the paper's config, to edit into your own
 
 Flags override the config: --seed, --swarm-size, --iterations, --workers, --out,
 --executor, --scheduler, --fmu.
@@ -22,7 +23,7 @@ def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m optimizer", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("command", nargs="?", default="paper",
-                   choices=["paper", "run", "resume", "simulate"])
+                   choices=["paper", "run", "resume", "simulate", "config"])
     p.add_argument("args", nargs="*", help="config file (run), run folder (resume), "
                                            "name=value pairs (simulate)")
     p.add_argument("--seed", type=int)
@@ -105,6 +106,9 @@ def _simulate(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_intermixed_args(argv)
+    if args.command == "config":
+        print(config.paper_text(), end="")
+        return 0
     try:
         if args.command == "simulate":
             return _simulate(args)

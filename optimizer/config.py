@@ -262,6 +262,11 @@ def load(path: str | Path) -> CampaignConfig:
     return from_dict(d)
 
 
+def paper_text() -> str:
+    """The embedded default configuration file (paper.toml), as text."""
+    return resources.files(__package__).joinpath("paper.toml").read_text()
+
+
 def paper() -> CampaignConfig:
     """The paper's study, the embedded default."""
-    return from_dict(tomllib.loads(resources.files(__package__).joinpath("paper.toml").read_text()))
+    return from_dict(tomllib.loads(paper_text()))

@@ -224,3 +224,13 @@ def test_cli_simulate_prints_the_reference_metrics(fmu_path):
     values = {line.split()[0]: float(line.split()[1]) for line in p.stdout.splitlines()}
     assert values["a_p_max"] == pytest.approx(3.1811, rel=5e-4)
     assert values["F"] == pytest.approx(F_TABLE2, rel=5e-4)
+
+
+def test_cli_config_writes_the_embedded_default_that_loads_back(tmp_path):
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])}
+    p = subprocess.run([sys.executable, "-m", "optimizer", "config"], capture_output=True,
+                       text=True, env=env)
+    assert p.returncode == 0
+    path = tmp_path / "mine.toml"
+    path.write_text(p.stdout)
+    assert config.load(path) == config.paper()

@@ -107,7 +107,9 @@ def test_ctrl_c_saves_and_resume_gives_the_identical_result(fmu_path, tmp_path, 
 def test_kill_9_then_resume_gives_the_identical_result(fmu_path, tmp_path):
     args = ["--fmu", str(fmu_path), "--swarm-size", "6", "--iterations", "25", "--seed", "2",
             "--workers", "1", "--quiet"]
-    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])}
+    # The pure-Python path (about 20 ms per evaluation) keeps the child inside its loop long
+    # enough to be killed there; both paths give bit-identical results.
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1]), "HALFCAR_NUMBA": "0"}
     proc = subprocess.Popen([sys.executable, "-m", "optimizer", *args, "--out", str(tmp_path / "cut")],
                             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     run_dir = None
@@ -127,6 +129,8 @@ def test_kill_9_then_resume_gives_the_identical_result(fmu_path, tmp_path):
     proc.wait()
     assert run_dir is not None, "the run never reached iteration 2"
     assert not (run_dir / "result.json").exists(), "the run finished before it could be killed"
+    done = len(json.loads((run_dir / "checkpoint.json").read_text())["history"])
+    assert done < 26, "the kill came after the last iteration"
     resumed = resume_campaign(run_dir, progress=False)
     full = run_campaign(paper_config().with_overrides(
         fmu=str(fmu_path), swarm_size=6, iterations=25, seed=2, workers=1,

@@ -16,8 +16,19 @@ from optimizer import dask_executor  # noqa: E402
 
 @pytest.fixture(scope="module")
 def cluster():
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  host="127.0.0.1", dashboard_address=None) as c:
+    # Workers on the pure-Python path (about 20 ms per evaluation, bit-identical results), so
+    # that a worker killed "while the second swarm is being evaluated" dies inside a task.
+    saved = os.environ.get("HALFCAR_NUMBA")
+    os.environ["HALFCAR_NUMBA"] = "0"
+    try:
+        c = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                     host="127.0.0.1", dashboard_address=None)
+    finally:
+        if saved is None:
+            os.environ.pop("HALFCAR_NUMBA")
+        else:
+            os.environ["HALFCAR_NUMBA"] = saved
+    with c:
         yield c
 
 
@@ -49,7 +60,7 @@ def test_a_killed_worker_loses_no_evaluation(fmu_path, tmp_path, cluster, monkey
         calls["n"] += 1
         if calls["n"] == 2:  # while the second swarm is being evaluated
             victim = sorted(pids)[0]
-            timer = threading.Timer(0.15, lambda: (os.kill(victim, signal.SIGKILL),
+            timer = threading.Timer(0.05, lambda: (os.kill(victim, signal.SIGKILL),
                                                    killed.append(victim)))
             timer.start()
         return real_map(self, designs)

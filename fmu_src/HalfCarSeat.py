@@ -1,8 +1,8 @@
 """pythonfmu slave: the half-car model as an FMI 2.0 co-simulation FMU.
 
-The slave only translates between FMI and the model core: it registers the rows of
-:mod:`variables`, checks values as they are set, and advances the core's RK4 with
-internal steps of ``dt`` inside each ``doStep``. Parameters are read at
+The slave only translates between FMI and the model core: its variables are the rows of
+:mod:`variables` (value reference = row), values are checked as they are set, and
+:mod:`cosim` advances the core's RK4 with internal steps of ``dt`` inside each ``doStep``. Parameters are read at
 ``exitInitializationMode`` (pythonfmu also instantiates this class at build time, so
 ``__init__`` derives nothing from them).
 
@@ -56,8 +56,9 @@ class HalfCarSeat(Fmi2Slave):
         self._y = model.ZERO_STATE
         self._m = model.EMPTY_METRICS
         self._a = (0.0,) * 5
-        self._p = None
+        self._p = None              # set at exitInitializationMode: parameters are fixed
         self._r = None
+        self._t0 = 0.0
 
     # -- variables: value reference = row index in variables.VARIABLES -----------------------
 
@@ -85,6 +86,9 @@ class HalfCarSeat(Fmi2Slave):
                        f"{'Integer' if integer else 'Real'}")
         if settable and v.kind == "output":
             self._fail(f"variable {v.name} is an output and cannot be set")
+        if settable and v.kind == "parameter" and self._p is not None:
+            self._fail(f"parameter {v.name} is fixed: set it before fmi2ExitInitializationMode "
+                       f"(or after fmi2Reset)")
         return v
 
     def _register_all(self):
@@ -125,7 +129,7 @@ class HalfCarSeat(Fmi2Slave):
 
     def exit_initialization_mode(self):
         self._p = tuple(float(getattr(self, name)) for name in model.PARAMETER_NAMES)
-        t0 = getattr(self, "_t0", 0.0) or 0.0
+        t0 = self._t0
         self._r = cosim.road_data(self, t0)
         self._y = model.ZERO_STATE
         self._m, self._a = model.start(self._p, self.road, self._r, t0)

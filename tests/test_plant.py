@@ -136,3 +136,25 @@ def test_an_fmi3_fmu_is_a_plant_too(fmu_path, fmu3_path):
         assert three.evaluate(UNOPT).metrics == two.evaluate(UNOPT).metrics
     with FmuPlant(spec(fmu3_path, (Measure("seat_defl", "absmax"),))) as sampled:
         assert sampled.evaluate(UNOPT).ok
+
+
+def test_fixed_parameters_are_refused_after_initialization(fmu_path, tmp_path):
+    # variability="fixed": a parameter set after exitInitializationMode would silently not
+    # apply, so the FMU refuses it (and says when it may be set).
+    from fmpy import extract, read_model_description
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi2 import FMU2Slave
+    md = read_model_description(str(fmu_path))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu_path), str(tmp_path / "x")),
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="fixed")
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.setReal([vr["k_sf"]], [20000.0])          # allowed in initialization mode
+    fmu.exitInitializationMode()
+    fmu.setReal([vr["u_f"]], [0.01])              # inputs may change at any time
+    with pytest.raises(FMICallException) as info:
+        fmu.setReal([vr["k_sf"]], [30000.0])
+    assert info.value.status == 4
+    fmu.freeInstance()

@@ -7,7 +7,10 @@ and so do these.
 """
 from __future__ import annotations
 
+import os
 from typing import Protocol
+
+from fmu_src.binary import release_at_exit
 
 #: fmpy's type names of 64-bit floating-point variables, FMI 2.0 and FMI 3.0.
 REAL_TYPES = ("Real", "Float64")
@@ -51,6 +54,9 @@ class Fmi2Instance:
         self._fmu = FMU2Slave(guid=guid, unzipDirectory=unzip_dir,
                               modelIdentifier=model_identifier, instanceName="plant")
         self._fmu.instantiate(callbacks=callbacks, loggingOn=True)
+        # Any pythonfmu-built FMU (not only ours) double-frees its state at exit: release it
+        # from this host's atexit instead (no-op for other FMUs).
+        release_at_exit(os.path.join(unzip_dir, "resources"))
 
     def reset(self) -> None:
         self._fmu.reset()
@@ -89,6 +95,7 @@ class Fmi3Instance:
         self._fmu = FMU3Slave(guid=guid, unzipDirectory=unzip_dir,
                               modelIdentifier=model_identifier, instanceName="plant")
         self._fmu.instantiate(loggingOn=True, logMessage=logger)
+        release_at_exit(os.path.join(unzip_dir, "resources"))
 
     def reset(self) -> None:
         self._fmu.reset()

@@ -1,0 +1,82 @@
+"""The optimizer on an FMU that is not ours: another model, other names, no running peaks.
+
+A damped oscillator ``m x'' + c x' + k x = 0``, ``x(0) = 1``, built here with pythonfmu. Its
+only output is ``x``, so the plant samples it and reduces it itself. Minimizing the RMS of
+``x`` over a long horizon minimizes the integral of ``x**2``, whose minimizer over ``c`` we
+get independently from the Lyapunov equation (scipy), not from the FMU.
+"""
+from __future__ import annotations
+
+import math
+import textwrap
+
+import numpy as np
+import pytest
+from scipy.linalg import solve_continuous_lyapunov
+from scipy.optimize import minimize_scalar
+
+from optimizer import config, run_campaign
+
+SLAVE = textwrap.dedent('''
+    from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
+
+
+    class Oscillator(Fmi2Slave):
+        description = "m x'' + c x' + k x = 0, x(0) = 1 (test FMU)"
+
+        def __init__(self, **kwargs):
+            super().__init__(**kwargs)
+            self.m, self.k, self.c, self.x, self.v = 1.0, 1.0, 0.5, 1.0, 0.0
+            for name, unit in (("m", "kg"), ("k", "N/m"), ("c", "N.s/m")):
+                self.register_variable(Real(name, causality=Fmi2Causality.parameter,
+                                            variability=Fmi2Variability.fixed))
+            self.register_variable(Real("x", causality=Fmi2Causality.output))
+
+        def do_step(self, t, h):
+            n = max(1, round(h / 1e-3))
+            dt = h / n
+            f = lambda x, v: (v, -(self.c * v + self.k * x) / self.m)
+            for _ in range(n):  # RK4
+                a1 = f(self.x, self.v)
+                a2 = f(self.x + dt / 2 * a1[0], self.v + dt / 2 * a1[1])
+                a3 = f(self.x + dt / 2 * a2[0], self.v + dt / 2 * a2[1])
+                a4 = f(self.x + dt * a3[0], self.v + dt * a3[1])
+                self.x += dt / 6 * (a1[0] + 2 * a2[0] + 2 * a3[0] + a4[0])
+                self.v += dt / 6 * (a1[1] + 2 * a2[1] + 2 * a3[1] + a4[1])
+            return True
+''')
+
+
+@pytest.fixture(scope="module")
+def oscillator(tmp_path_factory):
+    from pythonfmu import FmuBuilder
+    src = tmp_path_factory.mktemp("osc_src") / "Oscillator.py"
+    src.write_text(SLAVE)
+    return FmuBuilder.build_FMU(src, dest=tmp_path_factory.mktemp("osc"))
+
+
+def ise_optimal_damping(m: float, k: float) -> float:
+    """argmin over c of the integral of x**2 for x(0) = 1, v(0) = 0 (Lyapunov equation)."""
+    def ise(c):
+        a = np.array([[0.0, 1.0], [-k / m, -c / m]])
+        p = solve_continuous_lyapunov(a.T, -np.diag([1.0, 0.0]))
+        return p[0, 0]
+    return minimize_scalar(ise, bounds=(0.05, 10.0), method="bounded", options={"xatol": 1e-8}).x
+
+
+def test_campaign_on_a_foreign_fmu_finds_the_analytic_optimum(oscillator, tmp_path):
+    cfg = config.from_dict({
+        "name": "oscillator",
+        "fmu": {"path": str(oscillator), "stop_time": 40.0, "output_interval": 0.01,
+                "parameters": {"m": 1.0, "k": 4.0}},
+        "design": {"c": [0.1, 10.0]},
+        "objective": {"terms": [{"output": "x", "reduction": "rms", "weight": 1.0}]},
+        "pso": {"swarm_size": 8, "iterations": 12},
+        "run": {"seed": 1, "workers": 1, "out": str(tmp_path)},
+    })
+    result = run_campaign(cfg, progress=False)
+    c_star = ise_optimal_damping(1.0, 4.0)
+    assert c_star == pytest.approx(math.sqrt(4.0), rel=1e-5)   # c* = sqrt(k m)
+    assert result.best.design["c"] == pytest.approx(c_star, rel=0.02)
+    assert set(result.best.metrics) == {"x_rms"} and result.failed_count == 0
+    assert (result.run_dir / "report.md").exists()

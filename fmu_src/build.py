@@ -29,47 +29,39 @@ def stage(directory: Path, slave: str = "HalfCarSeat.py") -> Path:
     return script
 
 
-def build(out: Path | str = DEFAULT_OUT) -> Path:
-    """Build the FMI 2.0 co-simulation FMU into ``out``; return its path.
+def _build(builder, slave: str, name: str, out: Path | str) -> Path:
+    """Stage ``slave`` with the core, build it with ``builder`` and move it to ``out/name``.
 
     The FMU is written beside its final name and renamed into place, so a failed build
     never leaves a half-written FMU.
     """
-    from pythonfmu import FmuBuilder
-
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    target = out / FMU_NAME
+    target = out / name
     with tempfile.TemporaryDirectory(prefix="halfcar_stage_") as tmp:
         tmp = Path(tmp)
         (tmp / "src").mkdir()
-        script = stage(tmp / "src")
-        partial = FmuBuilder.build_FMU(script, dest=tmp / FMU_NAME,
-                                       project_files=[script.parent / CORE_PACKAGE])
+        (tmp / "dist").mkdir()
+        script = stage(tmp / "src", slave)
+        partial = builder.build_FMU(script, dest=tmp / "dist",
+                                    project_files=[script.parent / CORE_PACKAGE])
         shutil.move(str(partial), str(target.with_suffix(".fmu.part")))
     target.with_suffix(".fmu.part").replace(target)
     return target
 
 
+def build(out: Path | str = DEFAULT_OUT) -> Path:
+    """Build the FMI 2.0 co-simulation FMU (pythonfmu) into ``out``; return its path."""
+    from pythonfmu import FmuBuilder
+    return _build(FmuBuilder, "HalfCarSeat.py", FMU_NAME, out)
+
+
 def build_fmi3(out: Path | str = DEFAULT_OUT) -> Path:
-    """Build the FMI 3.0 Model Exchange + Co-Simulation FMU into ``out``; return its path.
+    """Build the FMI 3.0 Model Exchange + Co-Simulation FMU (pythonfmu3) into ``out``.
 
     Same core (``halfcar_core``) and variable table as :func:`build`; the slave module is
     ``HalfCarSeat_fmi3`` so that both FMUs can be loaded into one interpreter. The model
     identifier stays ``HalfCarSeat`` (binary ``binaries/x86_64-linux/HalfCarSeat.so``).
     """
     from pythonfmu3 import FmuBuilder as Fmu3Builder
-
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    target = out / FMI3_FMU_NAME
-    with tempfile.TemporaryDirectory(prefix="halfcar_stage3_") as tmp:
-        tmp = Path(tmp)
-        (tmp / "src").mkdir()
-        (tmp / "dist").mkdir()
-        script = stage(tmp / "src", FMI3_SLAVE)
-        partial = Fmu3Builder.build_FMU(script, dest=tmp / "dist",
-                                        project_files=[script.parent / CORE_PACKAGE])
-        shutil.move(str(partial), str(target.with_suffix(".fmu.part")))
-    target.with_suffix(".fmu.part").replace(target)
-    return target
+    return _build(Fmu3Builder, FMI3_SLAVE, FMI3_FMU_NAME, out)

@@ -30,7 +30,30 @@ class Instance(Protocol):
     def free(self) -> None: ...
 
 
-class Fmi2Instance:
+class _Slave:
+    """What both versions do alike: reset, and end (terminate, then free)."""
+    _fmu = None
+
+    def reset(self) -> None:
+        self._fmu.reset()
+
+    def free(self) -> None:
+        for call in (self._fmu.terminate, self._fmu.freeInstance):
+            try:
+                call()
+            except Exception:  # after an error status only freeInstance is allowed
+                pass
+
+
+def _recorder(log: list):
+    """A function appending ``(status, message)`` for warnings and worse to ``log``."""
+    def record(status, message) -> None:
+        if status >= 1:
+            log.append((int(status), message.decode("utf-8", "replace") if message else ""))
+    return record
+
+
+class Fmi2Instance(_Slave):
     """An FMI 2.0 co-simulation instance (fmpy ``FMU2Slave``)."""
 
     def __init__(self, guid: str, model_identifier: str, unzip_dir: str, log: list):
@@ -39,9 +62,10 @@ class Fmi2Instance:
                                fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
                                fmi2CallbackLoggerTYPE)
 
+        record = _recorder(log)
+
         def logger(component, instance, status, category, message):
-            if status >= 1:  # warnings and worse explain failures
-                log.append((int(status), message.decode("utf-8", "replace") if message else ""))
+            record(status, message)
 
         callbacks = fmi2CallbackFunctions()
         callbacks.logger = fmi2CallbackLoggerTYPE(logger)
@@ -58,9 +82,6 @@ class Fmi2Instance:
         # from this host's atexit instead (no-op for other FMUs).
         release_at_exit(os.path.join(unzip_dir, "resources"))
 
-    def reset(self) -> None:
-        self._fmu.reset()
-
     def initialize(self, stop_time, vrs, values):
         fmu = self._fmu
         fmu.setupExperiment(startTime=0.0, stopTime=stop_time)
@@ -74,31 +95,22 @@ class Fmi2Instance:
     def get(self, vrs):
         return self._fmu.getReal(vrs)
 
-    def free(self) -> None:
-        for call in (self._fmu.terminate, self._fmu.freeInstance):
-            try:
-                call()
-            except Exception:  # after an error status only freeInstance is allowed
-                pass
 
-
-class Fmi3Instance:
+class Fmi3Instance(_Slave):
     """An FMI 3.0 co-simulation instance (fmpy ``FMU3Slave``)."""
 
     def __init__(self, guid: str, model_identifier: str, unzip_dir: str, log: list):
         from fmpy.fmi3 import FMU3Slave
 
+        record = _recorder(log)
+
         def logger(env, status, category, message):
-            if status >= 1:
-                log.append((int(status), message.decode("utf-8", "replace") if message else ""))
+            record(status, message)
 
         self._fmu = FMU3Slave(guid=guid, unzipDirectory=unzip_dir,
                               modelIdentifier=model_identifier, instanceName="plant")
         self._fmu.instantiate(loggingOn=True, logMessage=logger)
         release_at_exit(os.path.join(unzip_dir, "resources"))
-
-    def reset(self) -> None:
-        self._fmu.reset()
 
     def initialize(self, stop_time, vrs, values):
         fmu = self._fmu
@@ -115,13 +127,6 @@ class Fmi3Instance:
 
     def get(self, vrs):
         return self._fmu.getFloat64(vrs)
-
-    def free(self) -> None:
-        for call in (self._fmu.terminate, self._fmu.freeInstance):
-            try:
-                call()
-            except Exception:
-                pass
 
 
 def instantiate(fmi_version: str, guid: str, model_identifier: str, unzip_dir: str,

@@ -137,6 +137,9 @@ class HalfCarSeat(Fmi3SlaveBase, ModelExchange, CoSimulation):
         raise ValueError(message)
 
     def _set_checked(self, v, value):
+        if v.kind == "parameter" and self._p is not None:
+            self._fail(f"parameter {v.name} is fixed: set it before fmi3ExitInitializationMode "
+                       f"(or after fmi3Reset)")
         problem = variables.check_value(v, value)
         if problem is not None and problem.fatal:
             self._fail(problem.message)

@@ -129,6 +129,7 @@ class HalfCarSeat(Fmi2Slave):
 
     def exit_initialization_mode(self):
         self._p = tuple(float(getattr(self, name)) for name in model.PARAMETER_NAMES)
+        self.log(cosim.kernel_note())  # once per instance (fmi2Reset makes a new slave object)
         t0 = self._t0
         self._r = cosim.road_data(self, t0)
         self._y = model.ZERO_STATE

@@ -29,9 +29,10 @@ def release_at_exit(resources: str | None) -> None:
     """Register the atexit release for the loaded binaries of the FMU whose resources are given."""
     if not resources or os.name != "posix" or resources in _registered:
         return
-    if not sys.orig_argv:
-        # Python was started by the binary itself (a C host): it finalizes Python from the
-        # very destructor this works around, so a handler here would re-enter it.
+    if _embedded():
+        # Python was started inside a C host (by pythonfmu's binary, which finalizes it from
+        # the very destructor this works around, so a handler here would re-enter it; or by
+        # the FMU's native shim, which never finalizes it and releases the state itself).
         return
     _registered.add(resources)  # looked at once per FMU location (reset re-creates slaves)
     for lib in Path(resources).parent.glob("binaries/*/*.so"):
@@ -45,6 +46,14 @@ def release_at_exit(resources: str | None) -> None:
             continue
         _registered.add(key)
         atexit.register(finalize)
+
+
+def _embedded() -> bool:
+    """True when no Python executable started this interpreter (it runs inside a C host)."""
+    orig = getattr(sys, "orig_argv", None)  # 3.10+: the executable's own command line
+    if orig is not None:
+        return not orig
+    return not getattr(sys, "argv", None) or sys.argv == [""]  # 3.8/3.9: an embedded argv
 
 
 def balance_fatal_release(slave) -> None:

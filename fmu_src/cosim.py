@@ -8,6 +8,7 @@ compute the output attributes; the slaves only translate between FMI and them.
 from __future__ import annotations
 
 import math
+import sys
 
 from . import kernel, model
 from .road import ROAD_BUMP, ROAD_EXTERNAL
@@ -18,6 +19,11 @@ def road_data(slave, t: float) -> tuple:
     if slave.road == ROAD_BUMP:
         return model.bump_road(slave._p, V=slave.V, h=slave.h, wavelength=slave.wavelength)
     return (t, slave.u_f, slave.du_f, slave.u_r, slave.du_r)
+
+
+def kernel_note() -> str:
+    """One line for the FMU's log: which integration path runs, on which Python."""
+    return f"kernel: {kernel.INFO}; Python {sys.version.split()[0]} ({sys.base_prefix})"
 
 
 def step(slave, current_time: float, step_size: float) -> str:

@@ -27,10 +27,23 @@ ME + CS ``HalfCarSeat_fmi3.fmu``), prints one line per check, ``PASS``, ``FAIL``
     libcosim (libcosimpy) runs the FMU with 1 ms steps; all outputs at 1, 2, 3 s match
     fmpy's 1 ms run to 1e-9. libcosim reads FMI 1.0/2.0 only, so the FMI 3.0 FMU skips it.
 ``c-host``
-    A C program (written here, compiled with ``cc``) ``dlopen``\\ s the FMU's binary and the
-    other FMI version's, with libpython in ``LD_PRELOAD``: one ``doStep`` of 3 s gives the
-    same ``a_p_absmax`` as fmpy, ``fmiReset`` and rerun gives it again, and two instances
-    of each FMU stepped in turn in one process equal the same configurations run alone.
+    The native host ``native/host.c`` (compiled with ``cc``; it does not link libpython)
+    runs with an empty environment (``env -i``: no ``LD_PRELOAD``, ``PATH`` or
+    ``PYTHONHOME``) and ``dlopen``\\ s the FMU's binary and the other FMI version's: one
+    ``doStep`` of 3 s gives fmpy's ``a_p_absmax`` and ``a_v_absmax`` bit for bit,
+    ``fmiReset`` and rerun gives them again, two instances of each FMU stepped in turn equal
+    the same configurations run alone; the FMU's log names its integration path.
+``c-host-me`` (FMI 3.0)
+    The same host drives Model Exchange with a fixed-step RK4 loop and an adaptive
+    Dormand-Prince loop with time events, every output flag pre-set to ``true``: both
+    terminate and their ``max|a_p|``, ``max|a_v|`` agree with the CS peaks within 0.1 %.
+``c-host-no-python``
+    ``HALFCAR_LIBPYTHON`` names a library that does not exist: instantiate returns NULL and
+    the log lists what was tried; the host exits normally.
+``c-host-other-python``
+    Each other Python 3 on the machine (``python3.X`` on PATH, pyenv's versions) is chosen
+    with ``HALFCAR_LIBPYTHON``: the FMU gives fmpy's numbers, or (older than the FMU's
+    Python code supports) is refused at instantiate with a log message.
 ``one-process``
     fmpy, one Python process: two instances with different ``k_p`` and the other FMI
     version's FMU, stepped in turn, equal their runs alone, bit for bit.
@@ -56,7 +69,6 @@ import random
 import shutil
 import subprocess
 import sys
-import sysconfig
 import tempfile
 import time
 import zipfile
@@ -64,7 +76,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Optional
 
-from . import model, variables
+from . import chost, model, shim, variables
 
 PASS, FAIL, SKIP = "PASS", "FAIL", "SKIP"
 T_END = model.T_END
@@ -450,243 +462,30 @@ def check_libcosim(ctx):
             f"<= {LIBCOSIM_TOLERANCE:g}; a_p_absmax {cosim[3][names.index('a_p_absmax')]:.12f}")
 
 
-_C_HOST = r"""
-/* Minimal non-Python FMI host, written and compiled by fmu_src.validate.
- * usage: host SPEC [SPEC], SPEC = version,library,resources,token,vr_a_p_absmax,vr_a_v_absmax,vr_k_p
- * (version 2 or 3; FMI 2.0: resources as a file:// URI, FMI 3.0: a path ending in '/').
- * Prints "<label> <spec index> <a_p_absmax> <a_v_absmax>" (%.17g) per run. */
-#define _POSIX_C_SOURCE 200809L
-#include <dlfcn.h>
-#include <stdarg.h>
-#include <stdbool.h>
-#include <stdio.h>
-#include <stdlib.h>
-#include <string.h>
-
-typedef void *inst_t;
-typedef unsigned int vr_t;
-typedef struct {
-    void (*logger)(void *, const char *, int, const char *, const char *, ...);
-    void *(*allocateMemory)(size_t, size_t);
-    void (*freeMemory)(void *);
-    void (*stepFinished)(void *, int);
-    void *componentEnvironment;
-} fmi2Callbacks;
-typedef inst_t (*fmi2Instantiate_t)(const char *, int, const char *, const char *, const fmi2Callbacks *, int, int);
-typedef int (*fmi2SetupExperiment_t)(inst_t, int, double, double, int, double);
-typedef int (*fmi2Inst_t)(inst_t);
-typedef void (*fmi2Free_t)(inst_t);
-typedef int (*fmi2DoStep_t)(inst_t, double, double, int);
-typedef int (*fmi2GetReal_t)(inst_t, const vr_t *, size_t, double *);
-typedef int (*fmi2SetReal_t)(inst_t, const vr_t *, size_t, const double *);
-typedef void (*fmi3Log_t)(void *, int, const char *, const char *);
-typedef inst_t (*fmi3InstantiateCS_t)(const char *, const char *, const char *, bool, bool, bool, bool,
-                                      const vr_t *, size_t, void *, fmi3Log_t, void *);
-typedef int (*fmi3EnterInit_t)(inst_t, bool, double, double, bool, double);
-typedef int (*fmi3Inst_t)(inst_t);
-typedef void (*fmi3Free_t)(inst_t);
-typedef int (*fmi3DoStep_t)(inst_t, double, double, bool, bool *, bool *, bool *, double *);
-typedef int (*fmi3GetF64_t)(inst_t, const vr_t *, size_t, double *, size_t);
-typedef int (*fmi3SetF64_t)(inst_t, const vr_t *, size_t, const double *, size_t);
-
-typedef struct { int version; const char *resources, *token; vr_t vr_peaks[2], vr_k_p; void *lib; } Spec;
-
-static void *sym(Spec *s, const char *name) {
-    void *f = dlsym(s->lib, name);
-    if (!f) { fprintf(stderr, "missing symbol %s: %s\n", name, dlerror()); exit(3); }
-    return f;
-}
-static void logger2(void *env, const char *name, int status, const char *cat, const char *msg, ...) {
-    va_list ap; va_start(ap, msg);
-    fprintf(stderr, "[fmi2 %s %d %s] ", name, status, cat); vfprintf(stderr, msg, ap); fputc('\n', stderr);
-    va_end(ap);
-}
-static void logger3(void *env, int status, const char *cat, const char *msg) {
-    fprintf(stderr, "[fmi3 %d %s] %s\n", status, cat, msg);
-}
-static unsigned long memory_calls = 0;  /* canNotUseMemoryManagementFunctions: must stay 0 */
-static void *counting_calloc(size_t n, size_t size) { memory_calls++; return calloc(n, size); }
-static void counting_free(void *p) { if (p) memory_calls++; free(p); }
-static const fmi2Callbacks callbacks2 = {logger2, counting_calloc, counting_free, NULL, NULL};
-static void check(int status, const char *what) {
-    if (status != 0) { fprintf(stderr, "%s returned %d\n", what, status); exit(4); }
-}
-static void init(Spec *s, inst_t c) {
-    if (s->version == 2) {
-        check(((fmi2SetupExperiment_t)sym(s, "fmi2SetupExperiment"))(c, 0, 0.0, 0.0, 1, 3.0), "fmi2SetupExperiment");
-        check(((fmi2Inst_t)sym(s, "fmi2EnterInitializationMode"))(c), "fmi2EnterInitializationMode");
-        check(((fmi2Inst_t)sym(s, "fmi2ExitInitializationMode"))(c), "fmi2ExitInitializationMode");
-    } else {
-        check(((fmi3EnterInit_t)sym(s, "fmi3EnterInitializationMode"))(c, false, 0.0, 0.0, true, 3.0),
-              "fmi3EnterInitializationMode");
-        check(((fmi3Inst_t)sym(s, "fmi3ExitInitializationMode"))(c), "fmi3ExitInitializationMode");
-    }
-}
-static inst_t start(Spec *s, const char *name, double k_p) {
-    inst_t c;
-    if (s->version == 2) {
-        c = ((fmi2Instantiate_t)sym(s, "fmi2Instantiate"))(name, 1, s->token, s->resources, &callbacks2, 0, 0);
-        if (!c) { fprintf(stderr, "fmi2Instantiate failed\n"); exit(4); }
-        if (k_p > 0) check(((fmi2SetReal_t)sym(s, "fmi2SetReal"))(c, &s->vr_k_p, 1, &k_p), "fmi2SetReal");
-    } else {
-        c = ((fmi3InstantiateCS_t)sym(s, "fmi3InstantiateCoSimulation"))(name, s->token, s->resources, false, false,
-                                                                         false, false, NULL, 0, NULL, logger3, NULL);
-        if (!c) { fprintf(stderr, "fmi3InstantiateCoSimulation failed\n"); exit(4); }
-        if (k_p > 0) check(((fmi3SetF64_t)sym(s, "fmi3SetFloat64"))(c, &s->vr_k_p, 1, &k_p, 1), "fmi3SetFloat64");
-    }
-    init(s, c);
-    return c;
-}
-static void step(Spec *s, inst_t c, double t, double h) {
-    if (s->version == 2) {
-        check(((fmi2DoStep_t)sym(s, "fmi2DoStep"))(c, t, h, 1), "fmi2DoStep");
-    } else {
-        bool event = false, terminate = false, early = false;
-        double last = 0.0;
-        check(((fmi3DoStep_t)sym(s, "fmi3DoStep"))(c, t, h, true, &event, &terminate, &early, &last), "fmi3DoStep");
-        if (terminate || early || last != t + h) { fprintf(stderr, "fmi3DoStep did not complete\n"); exit(4); }
-    }
-}
-static void report(Spec *s, inst_t c, const char *label, int index) {
-    double v[2];
-    if (s->version == 2) check(((fmi2GetReal_t)sym(s, "fmi2GetReal"))(c, s->vr_peaks, 2, v), "fmi2GetReal");
-    else check(((fmi3GetF64_t)sym(s, "fmi3GetFloat64"))(c, s->vr_peaks, 2, v, 2), "fmi3GetFloat64");
-    printf("%s %d %.17g %.17g\n", label, index, v[0], v[1]);
-    fflush(stdout);
-}
-static void reset(Spec *s, inst_t c) {
-    check(((fmi2Inst_t)sym(s, s->version == 2 ? "fmi2Reset" : "fmi3Reset"))(c), "fmiReset");
-    init(s, c);
-}
-static void stop(Spec *s, inst_t c) {
-    check(((fmi2Inst_t)sym(s, s->version == 2 ? "fmi2Terminate" : "fmi3Terminate"))(c), "fmiTerminate");
-    ((fmi2Free_t)sym(s, s->version == 2 ? "fmi2FreeInstance" : "fmi3FreeInstance"))(c);
-}
-
-#define CHUNKS 6
-#define K_P_OTHER K_P_OTHER_VALUE
-
-int main(int argc, char **argv) {
-    Spec specs[2];
-    int n = argc - 1;
-    if (n < 1 || n > 2) { fprintf(stderr, "usage: host SPEC [SPEC]\n"); return 2; }
-    for (int i = 0; i < n; i++) {
-        Spec *s = &specs[i];
-        char *f[7], *p = strdup(argv[i + 1]);
-        for (int k = 0; k < 7; k++) {
-            f[k] = p; p = strchr(p, ',');
-            if (p) *p++ = 0; else if (k < 6) { fprintf(stderr, "bad SPEC\n"); return 2; }
-        }
-        s->version = atoi(f[0]); s->resources = f[2]; s->token = f[3];
-        s->vr_peaks[0] = (vr_t)atoi(f[4]); s->vr_peaks[1] = (vr_t)atoi(f[5]); s->vr_k_p = (vr_t)atoi(f[6]);
-        s->lib = dlopen(f[1], RTLD_NOW | RTLD_LOCAL);
-        if (!s->lib) { fprintf(stderr, "dlopen %s: %s\n", f[1], dlerror()); return 3; }
-    }
-    for (int i = 0; i < n; i++) {          /* one instance, one step of 3 s; reset; again */
-        inst_t c = start(&specs[i], "single", 0.0);
-        step(&specs[i], c, 0.0, 3.0);
-        report(&specs[i], c, "single", i);
-        reset(&specs[i], c);
-        step(&specs[i], c, 0.0, 3.0);
-        report(&specs[i], c, "reset", i);
-        stop(&specs[i], c);
-    }
-    for (int i = 0; i < n; i++)            /* each configuration alone, CHUNKS steps of 0.5 s */
-        for (int k = 0; k < 2; k++) {
-            inst_t c = start(&specs[i], "solo", k ? K_P_OTHER : 0.0);
-            for (int j = 0; j < CHUNKS; j++) step(&specs[i], c, 0.5 * j, 0.5);
-            report(&specs[i], c, k ? "solo_kp" : "solo_default", i);
-            stop(&specs[i], c);
-        }
-    inst_t all[4];                         /* all at once: 2 instances per FMU, stepped in turn */
-    for (int i = 0; i < n; i++)
-        for (int k = 0; k < 2; k++) all[2 * i + k] = start(&specs[i], k ? "kp" : "default", k ? K_P_OTHER : 0.0);
-    for (int j = 0; j < CHUNKS; j++)
-        for (int m = 2 * n - 1; m >= 0; m--) step(&specs[m / 2], all[m], 0.5 * j, 0.5);
-    for (int m = 0; m < 2 * n; m++) {
-        report(&specs[m / 2], all[m], m % 2 ? "together_kp" : "together_default", m / 2);
-        stop(&specs[m / 2], all[m]);
-    }
-    printf("memory_callbacks 0 %lu 0\n", memory_calls);
-    /* no dlclose(): the first library to unload would finalize the interpreter both share.
-       pythonfmu's binaries release their interpreter state twice at exit (a static
-       shared_ptr and a destructor function; see fmu_src/binary.py): release it once here,
-       the library that started Python last, while the process is whole. */
-    for (int i = n - 1; i >= 0; i--) {
-        void (*release)(void) = (void (*)(void))dlsym(specs[i].lib, "finalizePythonInterpreter");
-        if (release) release();
-    }
-    return 0;
-}
-"""
+def _host(ctx) -> Path:
+    """The compiled native host (``native/host.c``), once per validation."""
+    if "host" not in ctx._cache:
+        try:
+            ctx._cache["host"] = chost.compile_host(ctx.workdir / "host")
+        except chost.HostError as error:
+            raise Skip(str(error))
+    return ctx._cache["host"]
 
 
-def find_libpython() -> Optional[Path]:
-    """The shared libpython of this interpreter (``LIBDIR/LDLIBRARY``, ``INSTSONAME``, ...)."""
-    libdir = sysconfig.get_config_var("LIBDIR") or ""
-    names = [sysconfig.get_config_var(k) for k in ("LDLIBRARY", "INSTSONAME")]
-    version = f"{sys.version_info.major}.{sys.version_info.minor}"
-    names += [f"libpython{version}.so.1.0", f"libpython{version}.so"]
-    dirs = [libdir, os.path.join(sys.base_prefix, "lib"),
-            os.path.join(libdir, sysconfig.get_config_var("MULTIARCH") or "")]
-    for d in dirs:
-        for n in names:
-            if n and n.endswith((".so", ".so.1.0")) and d and os.path.isfile(os.path.join(d, n)):
-                return Path(d, n)
-    return None
-
-
-def c_host_env(libpython: Path) -> dict:
-    """Environment for a C host loading a pythonfmu FMU.
-
-    ``LD_PRELOAD`` is required: the FMU binaries reference the Python C API but do not link
-    libpython (they expect to be loaded into a process that has it). ``PYTHONHOME`` (this
-    interpreter's ``sys.base_prefix``) lets the embedded interpreter find its standard
-    library even when libpython was moved after it was built; ``PYTHONPATH`` gives it this
-    environment's site-packages (numba for the compiled kernel: without it the core runs
-    its pure-Python path, same numbers).
-    """
-    env = dict(os.environ)
-    env["LD_PRELOAD"] = str(libpython)
-    env["PYTHONHOME"] = sys.base_prefix
-    paths = sysconfig.get_paths()
-    site = [paths["purelib"], paths["platlib"]]
-    env["PYTHONPATH"] = os.pathsep.join(dict.fromkeys(p for p in site if os.path.isdir(p)))
-    env.pop("PYTHONSTARTUP", None)
-    return env
-
-
-def _spec(fmu: Fmu) -> str:
-    resources = (fmu.dir / "resources").resolve()
-    where = resources.as_uri() if fmu.version == 2 else str(resources) + os.sep
-    return ",".join([str(fmu.version), str(fmu.binary), where, fmu.token,
-                     str(fmu.vr["a_p_absmax"]), str(fmu.vr["a_v_absmax"]), str(fmu.vr["k_p"])])
+def _host_spec(fmu: Fmu) -> str:
+    if not (fmu.binary.parent / shim.INNER_NAME).is_file():
+        raise Skip(f"{fmu.path.name} was built without the native shim (no C compiler at build "
+                   f"time): it loads in Python hosts only")
+    return chost.spec(fmu.version, fmu.binary, fmu.dir / "resources", fmu.token, fmu.vr)
 
 
 def check_c_host(ctx):
-    cc = shutil.which("cc") or shutil.which("gcc")
-    if cc is None:
-        raise Skip("no C compiler: apt-get install gcc (libc6-dev)")
-    libpython = find_libpython()
-    if libpython is None:
-        raise Skip("no shared libpython for this interpreter (Debian: apt-get install libpython3-dev; "
-                   "pyenv: PYTHON_CONFIGURE_OPTS=--enable-shared)")
+    """Co-simulation from a C process with an empty environment: the numbers fmpy gives."""
+    exe = _host(ctx)
     fmus = [ctx.fmu] + ([ctx.partner()] if ctx.partner() is not None else [])
-    src = ctx.workdir / "host.c"
-    exe = ctx.workdir / "host"
-    src.write_text(_C_HOST.replace("K_P_OTHER_VALUE", repr(K_P_OTHER)))
-    comp = subprocess.run([cc, "-std=c99", "-O1", "-Wall", "-Werror", "-o", str(exe), str(src), "-ldl"],
-                          capture_output=True, text=True)
-    _require(comp.returncode == 0, f"cc failed: {comp.stderr.strip()[-400:]}")
-    proc = subprocess.run([str(exe)] + [_spec(f) for f in fmus], capture_output=True, text=True,
-                          env=c_host_env(libpython), timeout=300, cwd=ctx.workdir)
-    _require(proc.returncode == 0,
-             f"host exit {proc.returncode}: {(proc.stderr or proc.stdout).strip()[-400:]}")
-    got = {}
-    for ln in proc.stdout.splitlines():
-        label, index, a_p, a_v = ln.split()
-        got[(label, int(index))] = (float(a_p), float(a_v))
-    ctx._cache["c_host"] = got
+    run = chost.run(exe, "cs", [_host_spec(f) for f in fmus], cwd=ctx.workdir)
+    _require(run.returncode == 0, f"host exit {run.returncode}: {run.tail()}")
+    got = run.values
     problems, parts = [], []
     for i, fmu in enumerate(fmus):
         fm = ctx.cs_peaks(fmu)
@@ -701,12 +500,88 @@ def check_c_host(ctx):
                 problems.append(f"{fmu.label}: {cfg} instance differs when run beside the others")
         if got[("solo_kp", i)] == got[("solo_default", i)]:
             problems.append(f"{fmu.label}: k_p = {K_P_OTHER:g} did not change the result")
-        parts.append(f"{fmu.label} a_p_absmax {single[0]!r} (= fmpy)")
+        parts.append(f"{fmu.label} max|a_p| {single[0]:.6f} max|a_v| {single[1]:.6f} (= fmpy bit for "
+                     f"bit), 3 s in {got[('seconds_first', i)][0]:.3f} s first (Python start, kernel "
+                     f"load) and {1e3 * got[('seconds_rerun', i)][0]:.2f} ms after fmiReset")
     _require(not problems, "; ".join(problems))
-    kp = got[("solo_kp", 0)][0]
-    return (f"cc + dlopen, LD_PRELOAD={libpython.name}: " + ", ".join(parts)
-            + f"; reset+rerun identical; {2 * len(fmus)} instances of {len(fmus)} FMU(s) in one "
-              f"process stepped in turn = alone (k_p {K_P_OTHER:g}: a_p_absmax {kp:.6f})")
+    ctx._cache["c_host"] = got  # the memory-callback count, for its capability check
+    _require(run.kernel, f"the FMU did not log its integration path: {run.tail()}")
+    return ("C host (no libpython linked), empty environment, no LD_PRELOAD: " + "; ".join(parts)
+            + f"; kernel: {run.kernel}; reset+rerun identical; {2 * len(fmus)} instances of "
+              f"{len(fmus)} FMU(s) in one process stepped in turn = alone")
+
+
+def check_c_host_me(ctx):
+    """FMI 3.0 Model Exchange from the C host, flags pre-set to true: terminates, matches CS."""
+    exe = _host(ctx)
+    spec = _host_spec(ctx.fmu)
+    cs = ctx.cs_peaks(ctx.reference())
+    parts, problems = [], []
+    for mode in ("me-fixed", "me-adaptive"):
+        try:
+            run = chost.run(exe, mode, [spec], cwd=ctx.workdir, timeout=120)
+        except subprocess.TimeoutExpired:
+            problems.append(f"{mode}: did not terminate in 120 s")
+            continue
+        if run.returncode != 0:
+            problems.append(f"{mode}: host exit {run.returncode}: {run.tail(300)}")
+            continue
+        a_p, a_v = run.values[("me", 0)]
+        accepted, rejected, events = run.values[("steps", 0)]
+        err = max(_rel(a_p, cs["a_p_absmax"]), _rel(a_v, cs["a_v_absmax"]))
+        if err > ME_TOLERANCE:
+            problems.append(f"{mode}: peaks {a_p:.6f}, {a_v:.6f} differ from CS by {err:.2e}")
+        parts.append(f"{mode} max|a_p| {a_p:.6f} max|a_v| {a_v:.6f} (vs CS {err:.1e}; {accepted:.0f} "
+                     f"steps, {rejected:.0f} rejected, {events:.0f} event iterations)")
+    _require(not problems, "; ".join(problems))
+    return "C host ME, every output flag pre-set to true, terminates: " + "; ".join(parts)
+
+
+def check_c_host_no_python(ctx):
+    """No usable libpython: instantiate fails with a log of what was tried; the host lives."""
+    exe = _host(ctx)
+    missing = ctx.workdir / "no-such-python" / "libpython3.so"
+    run = chost.run(exe, "cs", [_host_spec(ctx.fmu)], env={shim.OVERRIDE_ENV: str(missing)},
+                    cwd=ctx.workdir)
+    _require(run.returncode == 4, f"host exit {run.returncode} (want 4: instantiate failed, "
+                                  f"reported): {run.tail()}")
+    _require(str(missing) in run.log and "tried" in run.log and "nstantiate" in run.log,
+             f"the log does not say what was tried: {run.tail()}")
+    line = next(ln for ln in run.log.splitlines() if str(missing) in ln).strip()
+    return f"{shim.OVERRIDE_ENV}={missing.name} in another folder: instantiate returns NULL, log: {line!r}"
+
+
+def check_c_host_other_python(ctx):
+    """The FMU in the C host on every other Python 3 here: same numbers, or a clean refusal."""
+    others = chost.other_pythons()
+    if not others:
+        raise Skip("no other Python 3 with a shared libpython on this machine")
+    exe = _host(ctx)
+    spec = _host_spec(ctx.fmu)
+    want = ctx.cs_peaks(ctx.fmu)
+    want = (want["a_p_absmax"], want["a_v_absmax"])
+    oldest = shim.MIN_PYTHON[ctx.fmu.version]
+    ran, refused, problems = [], [], []
+    for version, lib in others:
+        run = chost.run(exe, "cs", [spec], env={shim.OVERRIDE_ENV: str(lib)}, cwd=ctx.workdir)
+        if tuple(map(int, version.split("."))) < oldest:
+            if run.returncode == 4 and "is not supported by this FMU" in run.log:
+                refused.append(version)
+            else:
+                problems.append(f"{version}: want a refusal at instantiate, got exit "
+                                f"{run.returncode}: {run.tail(200)}")
+        elif run.returncode != 0:
+            problems.append(f"{version}: host exit {run.returncode}: {run.tail(200)}")
+        elif run.values[("single", 0)] != want:
+            problems.append(f"{version}: max|a_p| {run.values[('single', 0)][0]!r} != fmpy {want[0]!r}")
+        else:
+            ran.append(f"{version} ({run.kernel.split(';')[0]}, "
+                       f"{1e3 * run.values[('seconds_rerun', 0)][0]:.0f} ms per 3 s)")
+    _require(not problems, "; ".join(problems))
+    _require(ran, "no other Python could run the FMU")
+    return (f"{shim.OVERRIDE_ENV} = another Python's libpython: {', '.join(ran)}: same numbers as fmpy; "
+            + (f"refused at instantiate, with a log message: {', '.join(refused)} "
+               f"(needs {oldest[0]}.{oldest[1]}+)" if refused else "none refused"))
 
 
 def check_one_process(ctx):
@@ -959,8 +834,8 @@ def check_capabilities(ctx) -> list:
             if not _advertised(value):
                 quiet.append(flag)
             elif flag == "needsExecutionTool":
-                results.append(Result(name, PASS, "a Python 3 interpreter (libpython): the c-host "
-                                                  "check supplies it by LD_PRELOAD"))
+                results.append(Result(name, PASS, "a Python 3 installation on the host: the FMU's "
+                                                  "binary finds and starts it (c-host checks)"))
             elif (kind, flag.lower()) in exercise:
                 results.append(_run(name, exercise[(kind, flag.lower())], ctx))
             else:
@@ -1049,6 +924,9 @@ CHECKS = [
     ("me-derivatives", check_me_derivatives, 3),
     ("libcosim", check_libcosim, None),
     ("c-host", check_c_host, None),
+    ("c-host-me", check_c_host_me, 3),
+    ("c-host-no-python", check_c_host_no_python, None),
+    ("c-host-other-python", check_c_host_other_python, None),
     ("one-process", check_one_process, None),
     ("reset-rerun", check_reset_rerun, None),
     ("host-exit", check_host_exit, None),

@@ -24,11 +24,12 @@ import pythonfmu3  # noqa: F401  (a dependency: the FMI 3.0 FMU must be built in
 NOT_APPLICABLE = {"fmi3": {"libcosim"}, "fmi2": set()}
 REQUIRED = {
     "fmi2": {"fmpy-validate", "fmutool-check", "variables", "cs-bump", "libcosim", "c-host",
-             "one-process", "reset-rerun", "host-exit",
+             "c-host-no-python", "c-host-other-python", "one-process", "reset-rerun", "host-exit",
              "capability canGetAndSetFMUstate (CS)", "capability canSerializeFMUstate (CS)",
              "capability canHandleVariableCommunicationStepSize (CS)"},
     "fmi3": {"fmpy-validate", "fmutool-check", "variables", "cs-bump", "cs-fmi2-vs-fmi3",
-             "me-vs-cs", "me-derivatives", "c-host", "one-process", "reset-rerun", "host-exit",
+             "me-vs-cs", "me-derivatives", "c-host", "c-host-me", "c-host-no-python",
+             "c-host-other-python", "one-process", "reset-rerun", "host-exit",
              "capability canGetAndSetFMUState (CS)", "capability canSerializeFMUState (CS)",
              "capability canHandleVariableCommunicationStepSize (CS)",
              "capability canGetAndSetFMUState (ME)", "capability canSerializeFMUState (ME)"},

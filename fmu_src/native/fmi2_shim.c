@@ -1,0 +1,148 @@
+/* The FMU's FMI 2.0 binary: a thin shim over pythonfmu's library (libpythonfmu-export.so).
+ *
+ * fmi2Instantiate makes sure a Python interpreter runs in the process (pyhost.c), loads
+ * pythonfmu's library beside this one and forwards every FMI call to it unchanged, so the
+ * FMU loads in any FMI host, Python or not, without LD_PRELOAD or environment variables.
+ * Calls with output arguments write every output first, whatever the host pre-set; the
+ * library then overwrites what it computes. Generated once from fmi2FunctionTypes.h
+ * (fmpy's copy of the standard headers), then written by hand where a call is special. */
+#define _GNU_SOURCE
+#include <dlfcn.h>
+#include <stddef.h>
+
+#include "fmi2Functions.h"
+#include "pyhost.h"
+
+/* Calls forwarded as they are: X(name, parameters, arguments). */
+#define FORWARDED(X) \
+    X(fmi2SetDebugLogging, (fmi2Component c, fmi2Boolean loggingOn, size_t nCategories, const fmi2String categories[]), (c, loggingOn, nCategories, categories)) \
+    X(fmi2SetupExperiment, (fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance, fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime), (c, toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime)) \
+    X(fmi2EnterInitializationMode, (fmi2Component c), (c)) \
+    X(fmi2ExitInitializationMode, (fmi2Component c), (c)) \
+    X(fmi2Terminate, (fmi2Component c), (c)) \
+    X(fmi2Reset, (fmi2Component c), (c)) \
+    X(fmi2GetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]), (c, vr, nvr, value)) \
+    X(fmi2GetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[]), (c, vr, nvr, value)) \
+    X(fmi2GetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[]), (c, vr, nvr, value)) \
+    X(fmi2GetString, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[]), (c, vr, nvr, value)) \
+    X(fmi2SetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]), (c, vr, nvr, value)) \
+    X(fmi2SetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[]), (c, vr, nvr, value)) \
+    X(fmi2SetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[]), (c, vr, nvr, value)) \
+    X(fmi2SetString, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[]), (c, vr, nvr, value)) \
+    X(fmi2GetFMUstate, (fmi2Component c, fmi2FMUstate* FMUstate), (c, FMUstate)) \
+    X(fmi2SetFMUstate, (fmi2Component c, fmi2FMUstate FMUstate), (c, FMUstate)) \
+    X(fmi2FreeFMUstate, (fmi2Component c, fmi2FMUstate* FMUstate), (c, FMUstate)) \
+    X(fmi2SerializedFMUstateSize, (fmi2Component c, fmi2FMUstate FMUstate, size_t* size), (c, FMUstate, size)) \
+    X(fmi2SerializeFMUstate, (fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[], size_t size), (c, FMUstate, serializedState, size)) \
+    X(fmi2DeSerializeFMUstate, (fmi2Component c, const fmi2Byte serializedState[], size_t size, fmi2FMUstate* FMUstate), (c, serializedState, size, FMUstate)) \
+    X(fmi2GetDirectionalDerivative, (fmi2Component c, const fmi2ValueReference vUnknown_ref[], size_t nUnknown, const fmi2ValueReference vKnown_ref[], size_t nKnown, const fmi2Real dvKnown[], fmi2Real dvUnknown[]), (c, vUnknown_ref, nUnknown, vKnown_ref, nKnown, dvKnown, dvUnknown)) \
+    X(fmi2EnterEventMode, (fmi2Component c), (c)) \
+    X(fmi2EnterContinuousTimeMode, (fmi2Component c), (c)) \
+    X(fmi2SetTime, (fmi2Component c, fmi2Real time), (c, time)) \
+    X(fmi2SetContinuousStates, (fmi2Component c, const fmi2Real x[], size_t nx), (c, x, nx)) \
+    X(fmi2GetDerivatives, (fmi2Component c, fmi2Real derivatives[], size_t nx), (c, derivatives, nx)) \
+    X(fmi2GetEventIndicators, (fmi2Component c, fmi2Real eventIndicators[], size_t ni), (c, eventIndicators, ni)) \
+    X(fmi2GetContinuousStates, (fmi2Component c, fmi2Real x[], size_t nx), (c, x, nx)) \
+    X(fmi2GetNominalsOfContinuousStates, (fmi2Component c, fmi2Real x_nominal[], size_t nx), (c, x_nominal, nx)) \
+    X(fmi2SetRealInputDerivatives, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer order[], const fmi2Real value[]), (c, vr, nvr, order, value)) \
+    X(fmi2GetRealOutputDerivatives, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer order[], fmi2Real value[]), (c, vr, nvr, order, value)) \
+    X(fmi2DoStep, (fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint), (c, currentCommunicationPoint, communicationStepSize, noSetFMUStatePriorToCurrentPoint)) \
+    X(fmi2CancelStep, (fmi2Component c), (c))
+
+#define POINTER(name, params, args) static name##TYPE *p_##name;
+FORWARDED(POINTER)
+static fmi2InstantiateTYPE *p_fmi2Instantiate;
+static fmi2FreeInstanceTYPE *p_fmi2FreeInstance;
+static fmi2NewDiscreteStatesTYPE *p_fmi2NewDiscreteStates;
+static fmi2CompletedIntegratorStepTYPE *p_fmi2CompletedIntegratorStep;
+static fmi2GetStatusTYPE *p_fmi2GetStatus;
+static fmi2GetRealStatusTYPE *p_fmi2GetRealStatus;
+static fmi2GetIntegerStatusTYPE *p_fmi2GetIntegerStatus;
+static fmi2GetBooleanStatusTYPE *p_fmi2GetBooleanStatus;
+static fmi2GetStringStatusTYPE *p_fmi2GetStringStatus;
+
+static void resolve(void *lib) {
+#define RESOLVE(name, params, args) p_##name = (name##TYPE *)dlsym(lib, #name);
+    FORWARDED(RESOLVE)
+    RESOLVE(fmi2Instantiate, , )
+    RESOLVE(fmi2FreeInstance, , )
+    RESOLVE(fmi2NewDiscreteStates, , )
+    RESOLVE(fmi2CompletedIntegratorStep, , )
+    RESOLVE(fmi2GetStatus, , )
+    RESOLVE(fmi2GetRealStatus, , )
+    RESOLVE(fmi2GetIntegerStatus, , )
+    RESOLVE(fmi2GetBooleanStatus, , )
+    RESOLVE(fmi2GetStringStatus, , )
+}
+
+/* A call into an instance that fmi2Instantiate never returned is the host's error. */
+#define FORWARD(name, params, args) \
+    fmi2Status name params { return p_##name ? p_##name args : fmi2Error; }
+FORWARDED(FORWARD)
+
+typedef struct {
+    const fmi2CallbackFunctions *functions;
+    fmi2String name;
+    fmi2Boolean loggingOn;
+} LogTarget;
+
+static void log_to_host(void *env, int error, const char *message) {
+    const LogTarget *t = env;
+    if (!t->functions || !t->functions->logger || (!error && !t->loggingOn)) return;
+    t->functions->logger(t->functions->componentEnvironment, t->name, error ? fmi2Error : fmi2OK,
+                         error ? "logStatusError" : "logStatusOK", "%s", message);
+}
+
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
+                              fmi2Boolean visible, fmi2Boolean loggingOn) {
+    LogTarget target = {functions, instanceName, loggingOn};
+    void *lib = pyhost_load(log_to_host, &target);
+    if (!lib) return NULL;
+    if (!p_fmi2Instantiate) resolve(lib);
+    if (!p_fmi2Instantiate) {
+        log_to_host(&target, 1, "libpythonfmu-export.so has no fmi2Instantiate");
+        return NULL;
+    }
+    return p_fmi2Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, functions, visible, loggingOn);
+}
+
+void fmi2FreeInstance(fmi2Component c) {
+    if (p_fmi2FreeInstance) p_fmi2FreeInstance(c);
+}
+
+fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info) {
+    if (info) {
+        info->newDiscreteStatesNeeded = fmi2False;
+        info->terminateSimulation = fmi2False;
+        info->nominalsOfContinuousStatesChanged = fmi2False;
+        info->valuesOfContinuousStatesChanged = fmi2False;
+        info->nextEventTimeDefined = fmi2False;
+        info->nextEventTime = 0.0;
+    }
+    return p_fmi2NewDiscreteStates ? p_fmi2NewDiscreteStates(c, info) : fmi2Error;
+}
+
+fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi2Boolean *enterEventMode, fmi2Boolean *terminateSimulation) {
+    if (enterEventMode) *enterEventMode = fmi2False;
+    if (terminateSimulation) *terminateSimulation = fmi2False;
+    return p_fmi2CompletedIntegratorStep
+               ? p_fmi2CompletedIntegratorStep(c, noSetFMUStatePriorToCurrentPoint, enterEventMode, terminateSimulation)
+               : fmi2Error;
+}
+
+/* The status queries: an answer is written even where the library refuses the query. */
+#define STATUS(name, type, none) \
+    fmi2Status name(fmi2Component c, const fmi2StatusKind s, type *value) { \
+        if (value) *value = none; \
+        return p_##name ? p_##name(c, s, value) : fmi2Error; \
+    }
+STATUS(fmi2GetStatus, fmi2Status, fmi2OK)
+STATUS(fmi2GetRealStatus, fmi2Real, 0.0)
+STATUS(fmi2GetIntegerStatus, fmi2Integer, 0)
+STATUS(fmi2GetBooleanStatus, fmi2Boolean, fmi2False)
+STATUS(fmi2GetStringStatus, fmi2String, "")

@@ -1,0 +1,394 @@
+/* A native FMI host for `python -m fmu_src validate`: a C process that does not link
+ * libpython, run with an empty environment, as Modelica tools and co-simulation engines run
+ * an FMU. It loads the FMU's binary with dlopen and drives it through the FMI C API.
+ *
+ * usage: host MODE SPEC [SPEC]
+ *   SPEC = version,library,resources,token,vr_a_p_absmax,vr_a_v_absmax,vr_k_p,vr_a_p,vr_a_v
+ *          (version 2 or 3; resources: FMI 2.0 a file:// URI, FMI 3.0 a path ending in '/')
+ *   MODE cs           co-simulation, one or two FMUs: one 3 s step, reset and again; each
+ *                     design alone in 0.5 s steps; all instances at once, stepped in turn.
+ *                     Prints "<label> <spec> <a_p_absmax> <a_v_absmax>" and the wall time
+ *                     of the first 3 s simulation ("seconds single <spec> <s>").
+ *   MODE me-fixed     FMI 3.0 Model Exchange, classical RK4 at 1 ms, time events honoured.
+ *   MODE me-adaptive  FMI 3.0 Model Exchange, Dormand-Prince 5(4) with error control
+ *                     (rtol 1e-9), steps cut at the 1 ms output points and at time events.
+ *                     Both ME modes print "me <spec> <max|a_p|> <max|a_v|>" over the output
+ *                     points and "steps <spec> <accepted> <rejected> <events>".
+ * Every output flag is pre-set to true before each call, so an FMU that leaves one
+ * unwritten is caught (an event iteration that never ends stops after MAX_EVENT_ITER).
+ * The FMU's log messages go to stderr. Exit status: 0 ok, 2 usage, 3 load, 4 FMI error. */
+#define _POSIX_C_SOURCE 200809L
+#include <dlfcn.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdbool.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "fmi2FunctionTypes.h"
+#include "fmi3FunctionTypes.h"
+
+#define T_END 3.0
+#define CHUNKS 6
+#define K_P_OTHER 105000.0
+#define ME_STEP 1e-3
+#define MAX_EVENT_ITER 100
+#define MAX_STATES 64
+
+typedef struct {
+    int version;
+    const char *resources, *token;
+    unsigned int vr_peaks[2], vr_k_p, vr_signals[2];
+    void *lib;
+} Spec;
+
+static void fail(const char *fmt, ...) {
+    va_list ap;
+    va_start(ap, fmt);
+    vfprintf(stderr, fmt, ap);
+    va_end(ap);
+    fputc('\n', stderr);
+    exit(4);
+}
+
+static void *sym(Spec *s, const char *name) {
+    void *f = dlsym(s->lib, name);
+    if (!f) {
+        fprintf(stderr, "missing symbol %s: %s\n", name, dlerror());
+        exit(3);
+    }
+    return f;
+}
+#define CALL(s, name) ((name##TYPE *)sym(s, #name))
+
+static void check(int status, const char *what) {
+    if (status != 0) fail("%s returned %d", what, status);
+}
+
+static void logger2(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status, fmi2String cat,
+                    fmi2String msg, ...) {
+    (void)env;
+    va_list ap;
+    va_start(ap, msg);
+    fprintf(stderr, "[fmi2 %s %d %s] ", name, status, cat);
+    vfprintf(stderr, msg, ap);
+    fputc('\n', stderr);
+    va_end(ap);
+}
+static void logger3(fmi3InstanceEnvironment env, fmi3Status status, fmi3String cat, fmi3String msg) {
+    (void)env;
+    fprintf(stderr, "[fmi3 %d %s] %s\n", status, cat, msg);
+}
+static unsigned long memory_calls = 0; /* canNotUseMemoryManagementFunctions: must stay 0 */
+static void *counting_calloc(size_t n, size_t size) {
+    memory_calls++;
+    return calloc(n, size);
+}
+static void counting_free(void *p) {
+    if (p) memory_calls++;
+    free(p);
+}
+static const fmi2CallbackFunctions callbacks2 = {logger2, counting_calloc, counting_free, NULL, NULL};
+
+static double now(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
+
+/* ---- co-simulation (FMI 2.0 and 3.0) ------------------------------------------------ */
+
+static void init(Spec *s, void *c) {
+    if (s->version == 2) {
+        check(CALL(s, fmi2SetupExperiment)(c, fmi2False, 0.0, 0.0, fmi2True, T_END), "fmi2SetupExperiment");
+        check(CALL(s, fmi2EnterInitializationMode)(c), "fmi2EnterInitializationMode");
+        check(CALL(s, fmi2ExitInitializationMode)(c), "fmi2ExitInitializationMode");
+    } else {
+        check(CALL(s, fmi3EnterInitializationMode)(c, fmi3False, 0.0, 0.0, fmi3True, T_END),
+              "fmi3EnterInitializationMode");
+        check(CALL(s, fmi3ExitInitializationMode)(c), "fmi3ExitInitializationMode");
+    }
+}
+
+static void *start(Spec *s, const char *name, double k_p) {
+    void *c;
+    if (s->version == 2) {
+        c = CALL(s, fmi2Instantiate)(name, fmi2CoSimulation, s->token, s->resources, &callbacks2, fmi2False,
+                                     fmi2True);
+        if (!c) fail("fmi2Instantiate failed");
+        if (k_p > 0) check(CALL(s, fmi2SetReal)(c, &s->vr_k_p, 1, &k_p), "fmi2SetReal");
+    } else {
+        c = CALL(s, fmi3InstantiateCoSimulation)(name, s->token, s->resources, fmi3False, fmi3True, fmi3False,
+                                                 fmi3False, NULL, 0, NULL, logger3, NULL);
+        if (!c) fail("fmi3InstantiateCoSimulation failed");
+        if (k_p > 0) check(CALL(s, fmi3SetFloat64)(c, &s->vr_k_p, 1, &k_p, 1), "fmi3SetFloat64");
+    }
+    init(s, c);
+    return c;
+}
+
+static void step(Spec *s, void *c, double t, double h) {
+    if (s->version == 2) {
+        check(CALL(s, fmi2DoStep)(c, t, h, fmi2True), "fmi2DoStep");
+    } else {
+        fmi3Boolean event = true, terminate = true, early = true;
+        double last = -1.0;
+        check(CALL(s, fmi3DoStep)(c, t, h, fmi3True, &event, &terminate, &early, &last), "fmi3DoStep");
+        if (event || terminate || early || last != t + h)
+            fail("fmi3DoStep: eventHandlingNeeded %d terminateSimulation %d earlyReturn %d lastSuccessfulTime %.17g",
+                 event, terminate, early, last);
+    }
+}
+
+static void get(Spec *s, void *c, const unsigned int *vr, double *v) {
+    if (s->version == 2) check(CALL(s, fmi2GetReal)(c, vr, 2, v), "fmi2GetReal");
+    else check(CALL(s, fmi3GetFloat64)(c, vr, 2, v, 2), "fmi3GetFloat64");
+}
+
+static void report(Spec *s, void *c, const char *label, int index) {
+    double v[2];
+    get(s, c, s->vr_peaks, v);
+    printf("%s %d %.17g %.17g\n", label, index, v[0], v[1]);
+    fflush(stdout);
+}
+
+static void reset(Spec *s, void *c) {
+    if (s->version == 2) check(CALL(s, fmi2Reset)(c), "fmi2Reset");
+    else check(CALL(s, fmi3Reset)(c), "fmi3Reset");
+    init(s, c);
+}
+
+static void stop(Spec *s, void *c) {
+    if (s->version == 2) {
+        check(CALL(s, fmi2Terminate)(c), "fmi2Terminate");
+        CALL(s, fmi2FreeInstance)(c);
+    } else {
+        check(CALL(s, fmi3Terminate)(c), "fmi3Terminate");
+        CALL(s, fmi3FreeInstance)(c);
+    }
+}
+
+static void cosimulation(Spec *specs, int n) {
+    for (int i = 0; i < n; i++) { /* one instance, one step of 3 s; reset; again */
+        double t0 = now();
+        void *c = start(&specs[i], "single", 0.0);
+        step(&specs[i], c, 0.0, T_END);
+        double t1 = now();
+        report(&specs[i], c, "single", i);
+        reset(&specs[i], c);
+        double t2 = now();
+        step(&specs[i], c, 0.0, T_END);
+        double t3 = now();
+        report(&specs[i], c, "reset", i);
+        printf("seconds first %d %.6f\nseconds rerun %d %.6f\n", i, t1 - t0, i, t3 - t2);
+        stop(&specs[i], c);
+    }
+    for (int i = 0; i < n; i++) /* each design alone, CHUNKS steps of 0.5 s */
+        for (int k = 0; k < 2; k++) {
+            void *c = start(&specs[i], "solo", k ? K_P_OTHER : 0.0);
+            for (int j = 0; j < CHUNKS; j++) step(&specs[i], c, 0.5 * j, 0.5);
+            report(&specs[i], c, k ? "solo_kp" : "solo_default", i);
+            stop(&specs[i], c);
+        }
+    void *all[4]; /* all at once: 2 instances per FMU, stepped in turn */
+    for (int i = 0; i < n; i++)
+        for (int k = 0; k < 2; k++) all[2 * i + k] = start(&specs[i], k ? "kp" : "default", k ? K_P_OTHER : 0.0);
+    for (int j = 0; j < CHUNKS; j++)
+        for (int m = 2 * n - 1; m >= 0; m--) step(&specs[m / 2], all[m], 0.5 * j, 0.5);
+    for (int m = 0; m < 2 * n; m++) {
+        report(&specs[m / 2], all[m], m % 2 ? "together_kp" : "together_default", m / 2);
+        stop(&specs[m / 2], all[m]);
+    }
+    printf("memory_callbacks 0 %lu 0\n", memory_calls);
+}
+
+/* ---- Model Exchange (FMI 3.0) ------------------------------------------------------ */
+
+typedef struct {
+    Spec *s;
+    void *c;
+    size_t nx;
+    bool time_event;
+    double next_event;
+    long events;
+} Me;
+
+/* Event mode until the FMU needs no more updates; every flag pre-set to true. */
+static void event_iteration(Me *m) {
+    for (int k = 0;; k++) {
+        if (k == MAX_EVENT_ITER)
+            fail("fmi3UpdateDiscreteStates: discreteStatesNeedUpdate still true after %d iterations at t = 0 "
+                 "(the FMU does not write the flag)", MAX_EVENT_ITER);
+        fmi3Boolean need = true, terminate = true, nominals = true, values = true, defined = true;
+        double next = -1.0;
+        check(CALL(m->s, fmi3UpdateDiscreteStates)(m->c, &need, &terminate, &nominals, &values, &defined, &next),
+              "fmi3UpdateDiscreteStates");
+        if (terminate) fail("fmi3UpdateDiscreteStates: terminateSimulation");
+        m->time_event = defined;
+        m->next_event = next;
+        if (!need) break;
+    }
+    m->events++;
+}
+
+static void derivative(Me *m, double t, const double *x, double *dx) {
+    check(CALL(m->s, fmi3SetTime)(m->c, t), "fmi3SetTime");
+    check(CALL(m->s, fmi3SetContinuousStates)(m->c, x, m->nx), "fmi3SetContinuousStates");
+    check(CALL(m->s, fmi3GetContinuousStateDerivatives)(m->c, dx, m->nx), "fmi3GetContinuousStateDerivatives");
+}
+
+static void rk4(Me *m, double t, double h, double *x) {
+    double k[4][MAX_STATES], y[MAX_STATES];
+    size_t n = m->nx;
+    derivative(m, t, x, k[0]);
+    for (size_t i = 0; i < n; i++) y[i] = x[i] + 0.5 * h * k[0][i];
+    derivative(m, t + 0.5 * h, y, k[1]);
+    for (size_t i = 0; i < n; i++) y[i] = x[i] + 0.5 * h * k[1][i];
+    derivative(m, t + 0.5 * h, y, k[2]);
+    for (size_t i = 0; i < n; i++) y[i] = x[i] + h * k[2][i];
+    derivative(m, t + h, y, k[3]);
+    for (size_t i = 0; i < n; i++) x[i] += h / 6.0 * (k[0][i] + 2.0 * k[1][i] + 2.0 * k[2][i] + k[3][i]);
+}
+
+/* One Dormand-Prince 5(4) attempt from (t, x) over h: x5 and the scaled error norm. */
+static double dopri(Me *m, double t, double h, const double *x, double *x5, double rtol, double atol) {
+    static const double c[7] = {0, 1.0 / 5, 3.0 / 10, 4.0 / 5, 8.0 / 9, 1, 1};
+    static const double a[7][6] = {{0},
+                                   {1.0 / 5},
+                                   {3.0 / 40, 9.0 / 40},
+                                   {44.0 / 45, -56.0 / 15, 32.0 / 9},
+                                   {19372.0 / 6561, -25360.0 / 2187, 64448.0 / 6561, -212.0 / 729},
+                                   {9017.0 / 3168, -355.0 / 33, 46732.0 / 5247, 49.0 / 176, -5103.0 / 18656},
+                                   {35.0 / 384, 0, 500.0 / 1113, 125.0 / 192, -2187.0 / 6784, 11.0 / 84}};
+    static const double e[7] = {71.0 / 57600, 0, -71.0 / 16695, 71.0 / 1920, -17253.0 / 339200, 22.0 / 525,
+                                -1.0 / 40};
+    double k[7][MAX_STATES], y[MAX_STATES];
+    size_t n = m->nx;
+    for (int s = 0; s < 7; s++) {
+        for (size_t i = 0; i < n; i++) {
+            double sum = 0.0;
+            for (int j = 0; j < s; j++) sum += a[s][j] * k[j][i];
+            y[i] = x[i] + h * sum;
+        }
+        derivative(m, t + c[s] * h, y, k[s]);
+    }
+    double norm = 0.0;
+    for (size_t i = 0; i < n; i++) {
+        x5[i] = y[i]; /* stage 7 is evaluated at the 5th-order solution (FSAL) */
+        double err = 0.0;
+        for (int s = 0; s < 7; s++) err += e[s] * k[s][i];
+        double scale = atol + rtol * fmax(fabs(x[i]), fabs(y[i]));
+        norm = fmax(norm, fabs(h * err) / scale);
+    }
+    return norm;
+}
+
+static void model_exchange(Spec *s, bool adaptive) {
+    Me m = {s, NULL, 0, false, 0.0, 0};
+    m.c = CALL(s, fmi3InstantiateModelExchange)("me", s->token, s->resources, fmi3False, fmi3True, NULL, logger3);
+    if (!m.c) fail("fmi3InstantiateModelExchange failed");
+    init(s, m.c);
+    event_iteration(&m);
+    check(CALL(s, fmi3EnterContinuousTimeMode)(m.c), "fmi3EnterContinuousTimeMode");
+    check(CALL(s, fmi3GetNumberOfContinuousStates)(m.c, &m.nx), "fmi3GetNumberOfContinuousStates");
+    if (m.nx == 0 || m.nx > MAX_STATES) fail("fmi3GetNumberOfContinuousStates: %zu", m.nx);
+    double x[MAX_STATES], x5[MAX_STATES], v[2], peak[2] = {0.0, 0.0}, t = 0.0, h = ME_STEP;
+    check(CALL(s, fmi3GetContinuousStates)(m.c, x, m.nx), "fmi3GetContinuousStates");
+    long accepted = 0, rejected = 0;
+    int points = (int)llround(T_END / ME_STEP);
+    for (int p = 0; p <= points; p++) {
+        double target = p * ME_STEP; /* output point: integrate up to it, cut at time events */
+        while (t < target - 1e-12) {
+            double end = target;
+            bool at_event = m.time_event && m.next_event > t + 1e-12 && m.next_event <= end + 1e-12;
+            if (at_event) end = m.next_event;
+            if (!adaptive) {
+                rk4(&m, t, end - t, x);
+                accepted++;
+                t = end;
+            } else {
+                double try_h = fmin(h, end - t);
+                double err = dopri(&m, t, try_h, x, x5, 1e-9, 1e-12);
+                if (err > 1.0) {
+                    rejected++;
+                    h = try_h * fmax(0.2, 0.9 * pow(err, -0.2));
+                    continue;
+                }
+                accepted++;
+                memcpy(x, x5, m.nx * sizeof *x);
+                t = (try_h == end - t) ? end : t + try_h;
+                h = try_h * fmin(5.0, 0.9 * pow(fmax(err, 1e-10), -0.2));
+                if (t < end) continue;
+            }
+            check(CALL(s, fmi3SetTime)(m.c, t), "fmi3SetTime");
+            check(CALL(s, fmi3SetContinuousStates)(m.c, x, m.nx), "fmi3SetContinuousStates");
+            fmi3Boolean enter = true, terminate = true;
+            check(CALL(s, fmi3CompletedIntegratorStep)(m.c, fmi3True, &enter, &terminate),
+                  "fmi3CompletedIntegratorStep");
+            if (terminate) fail("fmi3CompletedIntegratorStep: terminateSimulation at t = %g", t);
+            if (at_event || enter) {
+                get(s, m.c, s->vr_signals, v); /* the left limit, then the right one */
+                for (int i = 0; i < 2; i++) peak[i] = fmax(peak[i], fabs(v[i]));
+                check(CALL(s, fmi3EnterEventMode)(m.c), "fmi3EnterEventMode");
+                event_iteration(&m);
+                check(CALL(s, fmi3EnterContinuousTimeMode)(m.c), "fmi3EnterContinuousTimeMode");
+                check(CALL(s, fmi3GetContinuousStates)(m.c, x, m.nx), "fmi3GetContinuousStates");
+            }
+        }
+        check(CALL(s, fmi3SetTime)(m.c, t), "fmi3SetTime");
+        check(CALL(s, fmi3SetContinuousStates)(m.c, x, m.nx), "fmi3SetContinuousStates");
+        get(s, m.c, s->vr_signals, v);
+        for (int i = 0; i < 2; i++) peak[i] = fmax(peak[i], fabs(v[i]));
+    }
+    printf("me 0 %.17g %.17g\nsteps 0 %ld %ld %ld\n", peak[0], peak[1], accepted, rejected, m.events);
+    stop(s, m.c);
+}
+
+/* ---- command line ------------------------------------------------------------------ */
+
+static void parse(const char *text, Spec *s) {
+    char *f[9], *p = strdup(text);
+    for (int k = 0; k < 9; k++) {
+        f[k] = p;
+        p = p ? strchr(p, ',') : NULL;
+        if (p) *p++ = 0;
+        else if (k < 8) {
+            fprintf(stderr, "bad SPEC: %s\n", text);
+            exit(2);
+        }
+    }
+    s->version = atoi(f[0]);
+    s->resources = f[2];
+    s->token = f[3];
+    s->vr_peaks[0] = (unsigned)atoi(f[4]);
+    s->vr_peaks[1] = (unsigned)atoi(f[5]);
+    s->vr_k_p = (unsigned)atoi(f[6]);
+    s->vr_signals[0] = (unsigned)atoi(f[7]);
+    s->vr_signals[1] = (unsigned)atoi(f[8]);
+    s->lib = dlopen(f[1], RTLD_NOW | RTLD_LOCAL);
+    if (!s->lib) {
+        fprintf(stderr, "dlopen %s: %s\n", f[1], dlerror());
+        exit(3);
+    }
+}
+
+int main(int argc, char **argv) {
+    Spec specs[2];
+    int n = argc - 2;
+    if (argc < 3 || n > 2) {
+        fprintf(stderr, "usage: host cs|me-fixed|me-adaptive SPEC [SPEC]\n");
+        return 2;
+    }
+    for (int i = 0; i < n; i++) parse(argv[i + 2], &specs[i]);
+    if (!strcmp(argv[1], "cs")) cosimulation(specs, n);
+    else if (!strcmp(argv[1], "me-fixed") && specs[0].version == 3) model_exchange(&specs[0], false);
+    else if (!strcmp(argv[1], "me-adaptive") && specs[0].version == 3) model_exchange(&specs[0], true);
+    else {
+        fprintf(stderr, "unknown mode %s (ME needs an FMI 3.0 SPEC)\n", argv[1]);
+        return 2;
+    }
+    /* No dlclose and no finalization: the FMU's binary releases what it must at exit. */
+    return 0;
+}

@@ -1,0 +1,183 @@
+"""The FMU's native binary (``fmu_src/native``): flags, hosts with and without Python, builds.
+
+The cross-tool runs (the C host with an empty environment, Model Exchange loops, other
+Python versions, no libpython) are checks of ``python -m fmu_src validate`` and run in
+``test_validate.py``; here are the properties those runs cannot isolate.
+"""
+from __future__ import annotations
+
+import ctypes
+import os
+import shutil
+import subprocess
+import sys
+import textwrap
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from fmu_src import build, chost, shim
+
+needs_cc = pytest.mark.skipif(shim.compiler() is None, reason="no C compiler")
+
+#: A stand-in for pythonfmu3's library that computes nothing and writes no output flag,
+#: except where told to (``FAKE_NEED``), so the shim's own writes can be seen.
+FAKE_INNER = textwrap.dedent("""
+    #include "fmi3Functions.h"
+    static int dummy;
+    int fake_need = 0;
+    fmi3Instance fmi3InstantiateModelExchange(fmi3String a, fmi3String b, fmi3String c, fmi3Boolean d,
+                                              fmi3Boolean e, fmi3InstanceEnvironment f,
+                                              fmi3LogMessageCallback g) { return &dummy; }
+    fmi3Status fmi3UpdateDiscreteStates(fmi3Instance i, fmi3Boolean *need, fmi3Boolean *term,
+                                        fmi3Boolean *nom, fmi3Boolean *val, fmi3Boolean *def,
+                                        fmi3Float64 *next) {
+        if (fake_need) *need = fmi3True;
+        return fmi3OK;
+    }
+    fmi3Status fmi3CompletedIntegratorStep(fmi3Instance i, fmi3Boolean n, fmi3Boolean *enter,
+                                           fmi3Boolean *term) { return fmi3OK; }
+    fmi3Status fmi3DoStep(fmi3Instance i, fmi3Float64 t, fmi3Float64 h, fmi3Boolean n,
+                          fmi3Boolean *event, fmi3Boolean *term, fmi3Boolean *early,
+                          fmi3Float64 *last) { return fmi3OK; }
+""")
+
+
+def _cc(args):
+    proc = subprocess.run([shim.compiler(), *map(str, args)], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+
+
+@needs_cc
+def test_shim_writes_every_output_flag_whatever_the_library_and_host_preset(tmp_path):
+    platform = tmp_path / "binaries" / "x86_64-linux"
+    platform.mkdir(parents=True)
+    (tmp_path / "fake.c").write_text(FAKE_INNER)
+    _cc(["-shared", "-fPIC", f"-I{shim.fmi_headers()}", "-o", platform / shim.INNER_NAME,
+         tmp_path / "fake.c"])
+    shim.compile_shim(3, platform / "HalfCarSeat.so")
+    lib = ctypes.CDLL(str(platform / "HalfCarSeat.so"))
+    lib.fmi3InstantiateModelExchange.restype = ctypes.c_void_p
+    inst = lib.fmi3InstantiateModelExchange(b"x", b"", b"", False, False, None, None)
+    assert inst, "the shim did not forward instantiate"
+    B, D = ctypes.c_bool, ctypes.c_double
+    for preset in (True, False):
+        flags = [B(preset) for _ in range(5)]
+        nxt = D(-1.0)
+        status = lib.fmi3UpdateDiscreteStates(ctypes.c_void_p(inst), *map(ctypes.byref, flags),
+                                              ctypes.byref(nxt))
+        assert status == 0
+        assert [f.value for f in flags] == [False] * 5 and nxt.value == 0.0
+        enter, term = B(preset), B(preset)
+        lib.fmi3CompletedIntegratorStep(ctypes.c_void_p(inst), True, ctypes.byref(enter),
+                                        ctypes.byref(term))
+        assert (enter.value, term.value) == (False, False)
+        event, term, early, last = B(preset), B(preset), B(preset), D(-1.0)
+        lib.fmi3DoStep.argtypes = [ctypes.c_void_p, D, D, B] + [ctypes.c_void_p] * 4
+        lib.fmi3DoStep(inst, 1.5, 0.5, True, ctypes.byref(event), ctypes.byref(term),
+                       ctypes.byref(early), ctypes.byref(last))
+        assert (event.value, term.value, early.value) == (False, False, False)
+        assert last.value == 1.5  # the library said nothing: no progress is claimed
+    # what the library does write comes through
+    inner = ctypes.CDLL(str(platform / shim.INNER_NAME), mode=os.RTLD_NOLOAD | os.RTLD_NOW)
+    ctypes.c_int.in_dll(inner, "fake_need").value = 1
+    flags = [B(False) for _ in range(5)]
+    lib.fmi3UpdateDiscreteStates(ctypes.c_void_p(inst), *map(ctypes.byref, flags), ctypes.byref(D()))
+    assert flags[0].value is True
+
+
+def test_python_host_starts_no_interpreter(fmu_path, tmp_path):
+    """In fmpy the shim only loads pythonfmu's library: the host's own Python runs the model."""
+    script = textwrap.dedent("""
+        import sys
+        from fmpy import extract, read_model_description
+        from fmpy.fmi2 import FMU2Slave
+        md = read_model_description(sys.argv[1])
+        vr = {v.name: v.valueReference for v in md.modelVariables}
+        fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(sys.argv[1], sys.argv[2]),
+                        modelIdentifier=md.coSimulation.modelIdentifier, instanceName="py")
+        fmu.instantiate(loggingOn=True)
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        fmu.doStep(0.0, 3.0)
+        print(repr(fmu.getReal([vr["a_p_absmax"]])[0]))
+        fmu.terminate()
+        fmu.freeInstance()
+        import os; os._exit(0)
+    """)
+    proc = subprocess.run([sys.executable, "-c", script, str(fmu_path), str(tmp_path / "x")],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert "started Python" not in proc.stdout + proc.stderr
+    assert float(proc.stdout.split()[-1]) == 6.461700653389573  # fmpy's number, this process's Python
+
+
+def test_builds_are_reproducible_and_the_token_follows_the_content(tmp_path):
+    a = build.build(tmp_path / "a")
+    b = build.build(tmp_path / "b")
+    assert a.read_bytes() == b.read_bytes()
+    with zipfile.ZipFile(a) as z:
+        files = {n: z.read(n) for n in z.namelist()}
+        times = {i.date_time for i in z.infolist()}
+    assert times == {(1980, 1, 1, 0, 0, 0)}
+    md = files["modelDescription.xml"].decode()
+    assert "generationDateAndTime" not in md
+    token = md.split(' guid="')[1].split('"')[0]
+    assert token.startswith("{") and token.endswith("}")
+    changed = dict(files, **{"resources/halfcar_core/model.py": files["resources/halfcar_core/model.py"] + b"\n"})
+    again = build._stable_description(dict(files), 2).decode()
+    other = build._stable_description(changed, 2).decode()
+    assert again == md  # the token is a function of the content
+    assert other.split(' guid="')[1].split('"')[0] != token
+
+
+def test_without_a_compiler_the_build_says_so_and_the_fmu_still_runs_in_python(
+        tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(shim, "compiler", lambda: None)
+    path = build.build(tmp_path)
+    note = capsys.readouterr().err.strip().splitlines()
+    assert len(note) == 1 and "no C compiler" in note[0] and "Python hosts only" in note[0]
+    with zipfile.ZipFile(path) as z:
+        names = set(z.namelist())
+    assert f"binaries/linux64/{shim.INNER_NAME}" not in names
+    assert "resources/python.txt" not in names
+    proc = subprocess.run([sys.executable, "-c",
+                           "import sys, os; from fmpy import simulate_fmu; "
+                           "r = simulate_fmu(sys.argv[1], stop_time=3.0, step_size=3.0, output_interval=3.0, output=['a_p_absmax']); "
+                           "print(repr(float(r['a_p_absmax'][-1]))); sys.stdout.flush(); os._exit(0)",
+                           str(path)], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert float(proc.stdout.split()[-1]) == 6.461700653389573
+
+
+def test_record_names_this_interpreter():
+    text = shim.record(2)
+    fields = dict(line.split("=", 1) for line in text.splitlines() if "=" in line and not line.startswith("#"))
+    assert fields["version"] == f"{sys.version_info.major}.{sys.version_info.minor}"
+    assert Path(fields["home"]) == Path(sys.base_prefix)
+    assert fields["requires"] == "3.8" and shim.record(3).count("requires=3.9") == 1
+    if fields["libpython"]:
+        assert Path(fields["libpython"]).is_file()
+
+
+@needs_cc
+@pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind is not installed")
+def test_c_host_exit_is_clean_under_valgrind(fmu_path, tmp_path):
+    """The shim starts Python in a C host and releases pythonfmu's state once at exit."""
+    exe = chost.compile_host(tmp_path / "host")
+    unzipped = tmp_path / "fmu"
+    with zipfile.ZipFile(fmu_path) as z:
+        z.extractall(unzipped)
+    from fmpy import read_model_description
+    md = read_model_description(str(fmu_path))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    spec = chost.spec(2, unzipped / "binaries" / "linux64" / "HalfCarSeat.so", unzipped / "resources",
+                      md.guid, vr)
+    proc = subprocess.run(["valgrind", "--error-limit=no", str(exe), "cs", spec],
+                          capture_output=True, text=True, env={"HALFCAR_NUMBA": "0"}, timeout=900)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    blocks = proc.stderr.split("==\n")
+    bad = [b for b in blocks if ("Invalid" in b or "free'd" in b) and "pythonfmu" in b]
+    assert not bad, bad[0][-3000:]

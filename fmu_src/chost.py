@@ -80,13 +80,25 @@ def run(exe: Path, mode: str, specs: list[str], env: Optional[dict] = None,
     return HostRun(proc.returncode, values, proc.stderr)
 
 
-def other_pythons() -> list[tuple[str, Path]]:
-    """Other Python 3 installations on this machine with a shared libpython: (version, lib).
+@dataclass(frozen=True)
+class OtherPython:
+    """Another Python 3 installation: its ``X.Y``, its shared libpython, its executable."""
+    version: str
+    libpython: Path
+    executable: Path
+
+    @property
+    def version_info(self) -> tuple[int, int]:
+        return tuple(map(int, self.version.split(".")))
+
+
+def other_pythons() -> list[OtherPython]:
+    """Other Python 3 installations on this machine with a shared libpython.
 
     Looks for ``python3.X`` commands on PATH and pyenv's versions folder; the interpreter
     running this code is left out.
     """
-    found: dict[str, Path] = {}
+    found: dict[str, OtherPython] = {}
     candidates = [shutil.which(f"python3.{m}") for m in range(6, 15)]
     pyenv_root = Path(os.environ.get("PYENV_ROOT", Path.home() / ".pyenv")) / "versions"
     if pyenv_root.is_dir():
@@ -105,5 +117,5 @@ def other_pythons() -> list[tuple[str, Path]]:
             continue
         lib = Path(parts[1])
         if lib.is_file() and lib.name.startswith("libpython"):
-            found[parts[0]] = lib
-    return sorted(found.items(), key=lambda kv: tuple(map(int, kv[0].split("."))))
+            found[parts[0]] = OtherPython(parts[0], lib, Path(exe))
+    return sorted(found.values(), key=lambda p: p.version_info)

@@ -562,9 +562,11 @@ def check_c_host_other_python(ctx):
     want = (want["a_p_absmax"], want["a_v_absmax"])
     oldest = shim.MIN_PYTHON[ctx.fmu.version]
     ran, refused, problems = [], [], []
-    for version, lib in others:
-        run = chost.run(exe, "cs", [spec], env={shim.OVERRIDE_ENV: str(lib)}, cwd=ctx.workdir)
-        if tuple(map(int, version.split("."))) < oldest:
+    for other in others:
+        version = other.version
+        run = chost.run(exe, "cs", [spec], env={shim.OVERRIDE_ENV: str(other.libpython)},
+                        cwd=ctx.workdir)
+        if other.version_info < oldest:
             if run.returncode == 4 and "is not supported by this FMU" in run.log:
                 refused.append(version)
             else:

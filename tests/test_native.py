@@ -181,3 +181,36 @@ def test_c_host_exit_is_clean_under_valgrind(fmu_path, tmp_path):
     blocks = proc.stderr.split("==\n")
     bad = [b for b in blocks if ("Invalid" in b or "free'd" in b) and "pythonfmu" in b]
     assert not bad, bad[0][-3000:]
+
+
+HOST_PY = textwrap.dedent("""
+    import ctypes, sys
+    lib = ctypes.CDLL(sys.argv[1])
+    LOG = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_char_p)
+    seen = []
+    log = LOG(lambda env, status, category, message: seen.append((status, message.decode())))
+    f = lib.fmi3InstantiateCoSimulation
+    f.restype = ctypes.c_void_p
+    f.argtypes = [ctypes.c_char_p] * 3 + [ctypes.c_bool] * 4 + [ctypes.c_void_p, ctypes.c_size_t,
+                                                                 ctypes.c_void_p, LOG, ctypes.c_void_p]
+    inst = f(b"old", b"", sys.argv[2].encode(), False, True, False, False, None, 0, None, log, None)
+    print(inst is None, seen)
+""")
+
+
+def test_a_python_host_too_old_for_the_fmu_is_refused_at_instantiate(fmu3_path, tmp_path):
+    """A Python 3.8 host (ctypes, as fmpy does) loading the FMI 3.0 FMU, whose code needs 3.9."""
+    old = [p for p in chost.other_pythons() if p.version == "3.8"]
+    if not old:
+        pytest.skip("no Python 3.8 with a shared libpython on this machine")
+    with zipfile.ZipFile(fmu3_path) as z:
+        z.extractall(tmp_path)
+    binary = tmp_path / "binaries" / "x86_64-linux" / "HalfCarSeat.so"
+    if not (binary.parent / shim.INNER_NAME).is_file():
+        pytest.skip("FMU built without the native shim")
+    proc = subprocess.run([str(old[0].executable), "-c", HOST_PY, str(binary), str(tmp_path / "resources") + "/"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.startswith("True "), proc.stdout
+    assert "the host's Python 3.8 is not supported by this FMU (3.9 or later needed)" in proc.stdout
+    assert "Traceback" not in proc.stderr

@@ -1,0 +1,133 @@
+"""Multi-objective search: pymoo's NSGA-II driven ask/tell, like :class:`pso.ParticleSwarm`.
+
+The caller evaluates each generation anywhere (any number of workers) and tells the
+objective matrix ``F`` (minimized) and the constraint matrix ``G`` (``g <= 0`` feasible).
+A failed evaluation (``inf``/``NaN`` in its row) is told as infeasible, never as a good
+design: it gets finite stand-in objectives and a violation in an extra constraint column,
+so NSGA-II's ranking stays well defined. All randomness is pymoo's ``numpy`` Generator
+(seeded at setup), so the same seed gives the same run whatever evaluates it; the state
+is the pickled algorithm (pymoo's own checkpoint mechanism), restored bit for bit.
+Nothing here knows about FMUs.
+"""
+from __future__ import annotations
+
+import pickle
+from dataclasses import dataclass
+
+import numpy as np
+from pymoo.algorithms.moo.nsga2 import NSGA2
+from pymoo.core.evaluator import Evaluator
+from pymoo.core.problem import Problem
+from pymoo.indicators.hv import HV
+from pymoo.problems.static import StaticProblem
+
+#: Objective value a failed evaluation is told as (finite: ranking needs numbers).
+FAILED_F = 1e30
+
+
+@dataclass(frozen=True)
+class ParetoSettings:
+    """NSGA-II population size and number of generations (the initial one included)."""
+    population: int = 40
+    generations: int = 50
+
+    def __post_init__(self):
+        for name, value, low in (("population", self.population, 4),
+                                 ("generations", self.generations, 1)):
+            if int(value) != value or value < low:
+                raise ValueError(f"pareto.{name} = {value!r} must be an integer >= {low}")
+
+
+class ParetoSearch:
+    """NSGA-II over the box ``[lower, upper]`` for ``n_obj`` objectives and ``n_constr`` constraints."""
+
+    def __init__(self, lower, upper, n_obj: int, n_constr: int = 0,
+                 settings: ParetoSettings = ParetoSettings(), seed: int = 0):
+        lower, upper = np.asarray(lower, float), np.asarray(upper, float)
+        if lower.shape != upper.shape or lower.ndim != 1 or np.any(lower >= upper):
+            raise ValueError("lower and upper must be 1-D, same length, lower < upper")
+        if n_obj < 2:
+            raise ValueError(f"a Pareto search needs 2 or more objectives, got {n_obj}")
+        self.n_obj, self.n_constr = n_obj, n_constr
+        self.settings = settings
+        # one extra constraint column marks failed evaluations infeasible
+        self.problem = Problem(n_var=lower.size, n_obj=n_obj, n_ieq_constr=n_constr + 1,
+                               xl=lower, xu=upper)
+        self.algorithm = NSGA2(pop_size=settings.population, eliminate_duplicates=True)
+        self.algorithm.setup(self.problem, termination=("n_gen", settings.generations),
+                             seed=seed, verbose=False)
+        self._asked = None
+        self.history: list[dict] = []  # per generation: evaluations so far, front size
+
+    @property
+    def done(self) -> bool:
+        """True once the last generation has been told."""
+        return self._asked is None and not self.algorithm.has_next()
+
+    @property
+    def generation(self) -> int:
+        """Generations told so far."""
+        return len(self.history)
+
+    def ask(self) -> np.ndarray:
+        """Designs to evaluate next (the same ones again if asked twice before a tell)."""
+        if self._asked is None:
+            if not self.algorithm.has_next():
+                raise RuntimeError("the search has done all its generations")
+            self._asked = self.algorithm.ask()
+        return np.array(self._asked.get("X"), dtype=float)
+
+    def tell(self, F, G=None) -> None:
+        """Objectives ``F`` (n x n_obj) and constraints ``G`` (n x n_constr) of the last ask."""
+        if self._asked is None:
+            raise RuntimeError("tell() must follow ask()")
+        n = len(self._asked)
+        F = np.asarray(F, dtype=float).reshape(n, self.n_obj)
+        G = (np.zeros((n, 0)) if G is None or self.n_constr == 0
+             else np.asarray(G, dtype=float).reshape(n, self.n_constr))
+        failed = ~(np.all(np.isfinite(F), axis=1) & np.all(np.isfinite(G), axis=1))
+        F = np.where(failed[:, None], FAILED_F, F)
+        G = np.where(failed[:, None], FAILED_F, G)
+        G = np.hstack([G, np.where(failed, 1.0, -1.0)[:, None]])
+        Evaluator().eval(StaticProblem(self.problem, F=F, G=G), self._asked)
+        self.algorithm.tell(infills=self._asked)
+        self._asked = None
+        self.history.append({"generation": self.generation + 1,
+                             "evaluations": int(self.algorithm.evaluator.n_eval),
+                             "front": len(self.front()[0])})
+
+    def front(self) -> tuple[np.ndarray, np.ndarray]:
+        """The feasible non-dominated designs found so far and their objectives."""
+        opt = self.algorithm.opt
+        if opt is None or len(opt) == 0:
+            return np.zeros((0, self.problem.n_var)), np.zeros((0, self.n_obj))
+        feasible = np.asarray(opt.get("FEAS")).ravel()
+        return (np.asarray(opt.get("X"), float)[feasible],
+                np.asarray(opt.get("F"), float)[feasible])
+
+    def dumps(self) -> bytes:
+        """The whole search state (pymoo's algorithm with its Generator), for a checkpoint."""
+        return pickle.dumps((self.algorithm, self._asked, self.history))
+
+    def loads(self, blob: bytes) -> None:
+        """Continue from :meth:`dumps` of a search with the same settings."""
+        self.algorithm, self._asked, self.history = pickle.loads(blob)
+
+
+def hypervolume(F, reference) -> float:
+    """Hypervolume of the points ``F`` (minimized) dominated up to ``reference``."""
+    F = np.asarray(F, dtype=float)
+    if F.size == 0:
+        return 0.0
+    return float(HV(ref_point=np.asarray(reference, dtype=float))(F))
+
+
+def knee(F) -> int:
+    """Index of the knee of a front: the point nearest the ideal point after normalizing
+    each objective to [0, 1] over the front (a common compromise choice)."""
+    F = np.asarray(F, dtype=float)
+    if len(F) == 0:
+        raise ValueError("an empty front has no knee")
+    low, high = F.min(axis=0), F.max(axis=0)
+    span = np.where(high > low, high - low, 1.0)
+    return int(np.argmin(np.linalg.norm((F - low) / span, axis=1)))

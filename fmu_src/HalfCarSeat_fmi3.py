@@ -161,7 +161,7 @@ class HalfCarSeat(Fmi3SlaveBase, ModelExchange, CoSimulation):
 
     def exit_initialization_mode(self):
         self._p = tuple(float(getattr(self, name)) for name in model.PARAMETER_NAMES)
-        self.log(cosim.kernel_note())  # once per initialization of the instance
+        self.log(cosim.kernel_note(), debug=True)  # once per initialization; shown when loggingOn
         self._y = tuple(float(getattr(self, name)) for name in STATES)
         self._begin(self.time)
 

@@ -38,27 +38,19 @@ from fmpy.fmi2 import (FMU2Slave, calloc, fmi2CallbackAllocateMemoryTYPE,
                        fmi2CallbackLoggerTYPE, free)
 from fmpy.validation import validate_fmu
 
-from fmu_src import model
+from fmu_src import model, reference
 
-REL = 5e-4  # 0.05 %
+REL = reference.load().tolerance  # 0.05 %: the printed digits
 OK, WARNING, DISCARD, ERROR, FATAL = range(5)
 
 METRICS = ("a_p_max", "a_p_absmax", "a_v_absmax", "tire_defl_f_absmax", "tire_defl_r_absmax",
            "susp_defl_f_absmax", "susp_defl_r_absmax", "a_p_rms")
 PEAKS = METRICS[:-1]
-# MODEL.md, "Reference numbers".
-REFERENCE = {
-    "unoptimized": {"a_p_max": 6.3968, "a_p_absmax": 6.4617, "a_v_absmax": 7.3695,
-                    "tire_defl_f_absmax": 0.01661, "tire_defl_r_absmax": 0.02071},
-    "table2": {"a_p_max": 3.1811, "a_p_absmax": 3.5303, "a_v_absmax": 1.9542,
-               "tire_defl_f_absmax": 0.01173, "tire_defl_r_absmax": 0.01147},
-}
+# MODEL.md, "Reference numbers" (fmu_src/reference.toml: the one copy).
+REFERENCE = {name: {k: v for k, v in reference.load().numbers(name).items() if k != "F"}
+             for name in ("unoptimized", "table2")}
 # MODEL.md, "Parameters": the FMU's start values are the un-optimized design.
-DESIGNS = {
-    "unoptimized": {},
-    "table2": {"k_sf": 15000.0, "k_sr": 15000.0, "k_p": 105000.0, "k_pn": 2.5e6,
-               "c_sf": 1216.62, "c_sr": 99.99, "c_p": 170.34},
-}
+DESIGNS = {"unoptimized": {}, "table2": reference.load().designs["table2"]}
 
 # -- host side: logger, instances ------------------------------------------------------------
 

@@ -22,9 +22,11 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from fmu_src import reference as model_reference
 from fmu_src.model import simulate
 
-REL = 5e-4  # 0.05 %
+MODEL_MD = model_reference.load()  # MODEL.md's reference numbers and designs (the one copy)
+REL = MODEL_MD.tolerance  # 0.05 %: the printed digits
 
 # MODEL.md, "Parameters" (paper Table 1, SI units).
 TABLE1 = {"m_wf": 60.0, "m_wr": 50.0, "m_v": 700.0, "m_p": 95.0, "I_v": 1400.0,
@@ -33,10 +35,8 @@ TABLE1 = {"m_wf": 60.0, "m_wr": 50.0, "m_v": 700.0, "m_p": 95.0, "I_v": 1400.0,
 BOX = {"k_sf": (15e3, 55e3), "k_sr": (15e3, 55e3), "k_p": (25e3, 105e3),
        "k_pn": (2.5e6, 10.5e6), "c_sf": (100.0, 1500.0), "c_sr": (100.0, 1500.0),
        "c_p": (100.0, 1500.0)}
-UNOPTIMIZED = {"k_sf": 35e3, "k_sr": 35e3, "k_p": 55e3, "k_pn": 5.5e6,
-               "c_sf": 750.0, "c_sr": 750.0, "c_p": 750.0}
-TABLE2 = {"k_sf": 15000.0, "k_sr": 15000.0, "k_p": 105000.0, "k_pn": 2.5e6,
-          "c_sf": 1216.62, "c_sr": 99.99, "c_p": 170.34}
+UNOPTIMIZED = MODEL_MD.designs["unoptimized"]
+TABLE2 = MODEL_MD.designs["table2"]
 # MODEL.md, "Road": h = 0.05 m, wavelength 11.1 m, V = 22.2 m/s.
 H, WAVELENGTH, V = 0.05, 11.1, 22.2
 T_END, GRID = 3.0, 1e-3
@@ -184,10 +184,8 @@ def test_core_matches_scipy_peaks_table2(reference) -> None:
 
 def test_scipy_reproduces_model_md(reference) -> None:
     """The independent solution itself gives MODEL.md's reference table and F."""
-    table = {  # MODEL.md, "Reference numbers"
-        "unoptimized": (6.3968, 6.4617, 7.3695, 0.01661, 0.02071, 10.5133),
-        "table2": (3.1811, 3.5303, 1.9542, 0.01173, 0.01147, 2.7422),
-    }
+    names = ("a_p_max", "a_p_absmax", "a_v_absmax", "tire_defl_f_absmax", "tire_defl_r_absmax", "F")
+    table = {d: tuple(MODEL_MD.numbers(d)[n] for n in names) for d in ("unoptimized", "table2")}
     for name, (ap, apa, ava, tf, tr, F) in table.items():
         m = reference[name]
         assert m["a_p_max"] == pytest.approx(ap, rel=REL)

@@ -1,7 +1,8 @@
 """The model core (``fmu_src.model``) against MODEL.md's reference numbers, and RK4's order.
 
-Reference values are transcribed from MODEL.md ("Reference numbers"); they were measured
-there with an independent adaptive integrator sampled on the 1 ms grid. The objective F is
+Reference values are MODEL.md's ("Reference numbers", transcribed once into
+``fmu_src/reference.toml``); they were measured there with an independent adaptive integrator
+sampled on the 1 ms grid. The objective F is
 recomputed here from the metrics with eq. 12 written out, as an independent statement of it.
 
 RK4 order, as measured while writing these tests (max-norm error of the state against
@@ -25,29 +26,14 @@ import math
 
 import pytest
 
-from fmu_src import model
+from fmu_src import model, reference
 from fmu_src.road import ROAD_BUMP, ROAD_EXTERNAL
 
-REL = 5e-4  # 0.05 %
-
-# MODEL.md, "Reference numbers" (independent adaptive integrator, 1 ms sampling grid).
-REFERENCE = {
-    "unoptimized": {
-        "a_p_max": 6.3968, "a_p_absmax": 6.4617, "a_v_absmax": 7.3695,
-        "tire_defl_f_absmax": 0.01661, "tire_defl_r_absmax": 0.02071, "F": 10.5133,
-    },
-    "table2": {
-        "a_p_max": 3.1811, "a_p_absmax": 3.5303, "a_v_absmax": 1.9542,
-        "tire_defl_f_absmax": 0.01173, "tire_defl_r_absmax": 0.01147, "F": 2.7422,
-    },
-}
-# MODEL.md, "Parameters": the un-optimized design and the paper's Table 2 optimum.
-DESIGNS = {
-    "unoptimized": {"k_sf": 35e3, "k_sr": 35e3, "k_p": 55e3, "k_pn": 5.5e6,
-                    "c_sf": 750.0, "c_sr": 750.0, "c_p": 750.0},
-    "table2": {"k_sf": 15000.0, "k_sr": 15000.0, "k_p": 105000.0, "k_pn": 2.5e6,
-               "c_sf": 1216.62, "c_sr": 99.99, "c_p": 170.34},
-}
+# MODEL.md, "Reference numbers" and "Parameters" (fmu_src/reference.toml: the one copy).
+_REF = reference.load()
+REL = _REF.tolerance  # 0.05 %: the printed digits
+REFERENCE = {name: _REF.numbers(name) for name in _REF.printed}
+DESIGNS = _REF.designs
 
 
 def objective(m: dict[str, float]) -> float:

@@ -97,7 +97,7 @@ def test_binary_me_derivatives_equal_model(fmu3_path, tmp_path):
     """Through the FMU's binary (fmpy, fmi3GetContinuousStateDerivatives) at random states."""
     import fmpy
     from fmpy.fmi3 import FMU3Model
-    from fmu_src.validate import free_instance
+    from fmu_src.checks.harness import free_instance
     md = fmpy.read_model_description(str(fmu3_path))
     unzip = fmpy.extract(str(fmu3_path), str(tmp_path / "x"))
     vr = {v.name: v.valueReference for v in md.modelVariables}
@@ -123,7 +123,7 @@ def test_binary_me_derivatives_equal_model(fmu3_path, tmp_path):
             assert list(dx) == list(model.derivative(y, p, model.road_at(ROAD_BUMP, r, t)))
         inst.terminate()
     finally:
-        free_instance(inst)  # keeps the binary loaded: see fmu_src.validate.check_host_exit
+        free_instance(inst)  # keeps the binary loaded: see fmu_src.checks.tools.check_host_exit
 
 
 def test_slave_cs_matches_core():

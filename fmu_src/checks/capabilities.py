@@ -1,0 +1,173 @@
+"""Every capability flag the FMU advertises, exercised."""
+from __future__ import annotations
+
+import ctypes
+
+from .. import model
+from . import FAIL, PASS, Result, Skip, require, run_check
+from .harness import Fmu, free_instance, relative_error
+from .halfcar import K_P_OTHER, road_u
+
+
+def interface_flags(fmu: Fmu) -> dict:
+    """``{"CS"|"ME": {attribute: value}}`` of the interface elements of modelDescription.xml."""
+    from xml.etree import ElementTree
+    root = ElementTree.fromstring((fmu.dir / "modelDescription.xml").read_bytes())
+    out = {}
+    for kind, tag in (("ME", "ModelExchange"), ("CS", "CoSimulation")):
+        node = root.find(tag)
+        if node is not None:
+            out[kind] = {k: v for k, v in node.attrib.items()
+                         if k not in ("modelIdentifier", "sourceFileName")}
+    return out
+
+
+def _advertised(value: str) -> bool:
+    if value in ("true", "false"):
+        return value == "true"
+    try:
+        return float(value) != 0.0
+    except ValueError:
+        return True
+
+
+def cap_state_cs(ctx):
+    fmu = ctx.fmu
+    inst = fmu.slave()
+    try:
+        fmu.step(inst, 0.0, 1.0)
+        state = inst.getFMUState()
+        fmu.step(inst, 1.0, 2.0)
+        after = fmu.get(inst, fmu.outputs)
+        inst.setFMUState(state)
+        fmu.step(inst, 1.0, 2.0)
+        again = fmu.get(inst, fmu.outputs)
+        inst.freeFMUState(state)
+        inst.terminate()
+    finally:
+        free_instance(inst)
+    require(after == again, "continuing from the restored state gives different outputs")
+    return "getFMUState at 1 s, step to 3 s, setFMUState, step again: all outputs bit-identical"
+
+
+def cap_serialize_cs(ctx):
+    fmu = ctx.fmu
+    inst = fmu.slave()
+    try:
+        fmu.step(inst, 0.0, 1.0)
+        state = inst.getFMUState()
+        blob = inst.serializeFMUState(state)
+        inst.freeFMUState(state)
+        fmu.step(inst, 1.0, 2.0)
+        after = fmu.get(inst, fmu.outputs)
+        inst.terminate()
+    finally:
+        free_instance(inst)
+    fresh = fmu.slave({"k_p": K_P_OTHER})  # a different configuration: the state must carry it
+    try:
+        state = fresh.deserializeFMUState(blob)
+        fresh.setFMUState(state)
+        fresh.freeFMUState(state)
+        fmu.step(fresh, 1.0, 2.0)
+        again = fmu.get(fresh, fmu.outputs)
+        fresh.terminate()
+    finally:
+        free_instance(fresh)
+    require(after == again, "a fresh instance continuing from the deserialized state differs")
+    return (f"state at 1 s serialized ({len(blob)} bytes), restored into a fresh instance "
+            f"(other k_p), step to 3 s: all outputs bit-identical")
+
+
+def cap_variable_step(ctx):
+    fmu = ctx.fmu
+    pattern = (0.0007, 0.0013, 0.001, 0.0025, 0.0005, 0.004, 0.0002)
+    steps, t = [], 0.0
+    while t < model.T_END - 1e-12:
+        h = min(pattern[len(steps) % len(pattern)], model.T_END - t)
+        steps.append((t, h))
+        t += h
+    varied = fmu.run(steps=steps)
+    ref = ctx.cs_outputs(fmu)
+    rel = {n: relative_error(varied[n], ref[n]) for n in ("a_p_absmax", "a_v_absmax", "a_p_max")}
+    require(all(r < 1e-3 for r in rel.values()), f"peaks moved: {rel}")
+    return (f"{len(steps)} steps of 0.2-4 ms: a_p_absmax {varied['a_p_absmax']:.6f}, a_v_absmax "
+            f"{varied['a_v_absmax']:.6f} (rel. to one 3 s step <= {max(rel.values()):.1e})")
+
+
+def cap_state_me(ctx, serialize: bool):
+    fmu = ctx.fmu
+    p = model.parameter_tuple({})
+    r = model.bump_road(p)
+    y1 = (0.01, -0.02, 0.015, 0.005, 0.003, 0.2, -0.1, 0.3, 0.05, -0.04)
+    y2 = tuple(-v for v in y1)
+    inst = fmu.model_instance()
+    try:
+        inst.setTime(0.2)
+        inst.setContinuousStates((ctypes.c_double * 10)(*y1), 10)
+        state = inst.getFMUState()
+        blob = inst.serializeFMUState(state) if serialize else None
+        inst.setTime(0.7)
+        inst.setContinuousStates((ctypes.c_double * 10)(*y2), 10)
+        target = inst
+        if serialize:
+            inst.freeFMUState(state)
+            target = fmu.model_instance()
+            state = target.deserializeFMUState(blob)
+        target.setFMUState(state)
+        target.freeFMUState(state)
+        x = (ctypes.c_double * 10)()
+        dx = (ctypes.c_double * 10)()
+        target.getContinuousStates(x, 10)
+        target.getContinuousStateDerivatives(dx, 10)
+        t_now = target.getFloat64([fmu.vr["time"]])[0]
+        if target is not inst:
+            free_instance(target)
+    finally:
+        free_instance(inst)
+    require(list(x) == list(y1) and t_now == 0.2, f"restored state {list(x)} at t={t_now}")
+    require(list(dx) == list(model.derivative(y1, p, road_u(r, 0.2))),
+             "derivatives after restoring differ from fmu_src.model.derivative")
+    how = f"serialized ({len(blob)} bytes) into a fresh instance" if serialize else "restored"
+    return f"ME state (t = 0.2 s, 10 states) {how}: states, time and derivatives as saved"
+
+
+def cap_no_memory_functions(ctx):
+    got = ctx._cache.get("c_host")
+    if got is None:
+        raise Skip("exercised by the c-host check, which did not run")
+    calls = int(got[("memory_callbacks", 0)][0])
+    require(calls == 0, f"the FMU called the host's allocateMemory/freeMemory {calls} times")
+    return "c-host passed counting allocateMemory/freeMemory callbacks: 0 calls over all its runs"
+
+
+def check_capabilities(ctx) -> list:
+    """One check per capability the FMU advertises, per interface (read from the XML)."""
+    results = []
+    exercise = {
+        ("CS", "cangetandsetfmustate"): cap_state_cs,
+        ("CS", "canserializefmustate"): cap_serialize_cs,
+        ("CS", "canhandlevariablecommunicationstepsize"): cap_variable_step,
+        ("CS", "cannotusememorymanagementfunctions"): cap_no_memory_functions,
+        ("ME", "cangetandsetfmustate"): lambda c: cap_state_me(c, False),
+        ("ME", "canserializefmustate"): lambda c: cap_state_me(c, True),
+    }
+    for kind, flags in interface_flags(ctx.fmu).items():
+        quiet = []
+        for flag, value in flags.items():
+            name = f"capability {flag} ({kind})"
+            if not _advertised(value):
+                quiet.append(flag)
+            elif flag == "needsExecutionTool":
+                results.append(Result(name, PASS, "a Python 3 installation on the host: the FMU's "
+                                                  "binary finds and starts it (c-host checks)"))
+            elif (kind, flag.lower()) in exercise:
+                results.append(run_check(name, exercise[(kind, flag.lower())], ctx))
+            else:
+                results.append(Result(name, FAIL, f"advertised ({value}) but not exercised by "
+                                                  f"this validator"))
+        note = ("; canBeInstantiatedOnlyOncePerProcess=false: several instances per process "
+                "exercised by one-process and c-host" if "canBeInstantiatedOnlyOncePerProcess"
+                in quiet else "")
+        results.append(Result(f"capability flags ({kind})", PASS,
+                              "not advertised: " + ", ".join(quiet) + note))
+    return results

@@ -1,0 +1,219 @@
+"""This model's FMUs: variables, reference numbers, ME against CS and the core, instances."""
+from __future__ import annotations
+
+import ctypes
+import random
+
+from .. import model, reference, variables
+from . import Skip, require
+from .harness import Fmu, chunks, differing, free_instance, relative_error
+
+#: ME vs CS agreement of the peaks (relative).
+ME_TOLERANCE = 1e-3
+#: k_p of the second configuration in the independence checks (the paper's optimum).
+K_P_OTHER = 105000.0
+
+
+def check_variables(ctx):
+    fmu = ctx.fmu
+    mvs = list(fmu.md.modelVariables)
+    rows = list(variables.VARIABLES)
+    problems = []
+    if fmu.version == 3:
+        extra = [v for v in mvs if v.name not in variables.BY_NAME]
+        if [(v.name, v.causality) for v in extra] != [("time", "independent")]:
+            problems.append(f"unexpected extra variables {[v.name for v in extra]}")
+        mvs = [v for v in mvs if v.name in variables.BY_NAME]
+    if [v.name for v in mvs] != [r.name for r in rows]:
+        problems.append("variable names/order differ from fmu_src.variables")
+    for mv, row in zip(mvs, rows):
+        if mv.valueReference != rows.index(row):
+            problems.append(f"{row.name}: valueReference {mv.valueReference}")
+        if not row.integer and mv.unit != row.unit:
+            problems.append(f"{row.name}: unit {mv.unit!r} != {row.unit!r}")
+        desc = row.description
+        if fmu.version == 3 and row.name in model.METRIC_NAMES:
+            desc += " (Co-Simulation only: NaN once the FMU runs as Model Exchange)"
+        if mv.description != desc:
+            problems.append(f"{row.name}: description differs")
+        if row.kind in ("parameter", "input"):
+            start = None if mv.start is None else float(mv.start)
+            if start != float(row.start):
+                problems.append(f"{row.name}: start {mv.start} != {row.start}")
+    require(not problems, "; ".join(problems[:6]))
+    return f"{len(rows)} variables as in fmu_src/variables.py (names, units, descriptions, starts)"
+
+
+def check_cs_bump(ctx):
+    peaks = ctx.cs_peaks(ctx.fmu)
+    bad = []
+    ref = reference.load()
+    for name, printed in ref.printed["unoptimized"].items():
+        if name not in peaks:  # F is the optimizer's, not an FMU output
+            continue
+        if round(peaks[name], ref.digits("unoptimized", name)) != float(printed):
+            bad.append(f"{name} = {peaks[name]:.6g} (reference.toml {printed})")
+    require(not bad, "; ".join(bad))
+    return ("one doStep of 3 s: a_p_max %.6f, a_p_absmax %.6f, a_v_absmax %.6f, tire %.5f/%.5f m "
+            "= MODEL.md to its printed digits" % tuple(
+                peaks[n] for n in ("a_p_max", "a_p_absmax", "a_v_absmax",
+                                   "tire_defl_f_absmax", "tire_defl_r_absmax")))
+
+
+def check_cs_fmi2_vs_fmi3(ctx):
+    ref = ctx.reference()
+    a, b = ctx.cs_outputs(ctx.fmu), ctx.cs_outputs(ref)
+    diff = differing(b, a)
+    require(not diff, "outputs differ: " + ", ".join(f"{k} {a[k]!r} vs {b[k]!r}" for k in diff[:4]))
+    return (f"all {len(a)} outputs after one doStep of 3 s bit-identical to the FMI 2.0 FMU "
+            f"(a_p_absmax {a['a_p_absmax']!r})")
+
+
+def me_peaks(fmu: Fmu, rtol: float = 1e-8):
+    """Peaks of a CVode ME run sampled on the 1 ms grid (event rows dropped)."""
+    import fmpy
+    import numpy as np
+    from fmpy.fmi3 import FMU3Model
+    inst = FMU3Model(guid=fmu.token, unzipDirectory=str(fmu.dir),
+                     modelIdentifier=fmu.me.modelIdentifier, instanceName="me_peaks")
+    inst.instantiate()
+    try:
+        res = fmpy.simulate_fmu(str(fmu.dir), model_description=fmu.md, fmi_type="ModelExchange",
+                                fmu_instance=inst, solver="CVode", start_time=0.0, stop_time=model.T_END,
+                                output_interval=1e-3, relative_tolerance=rtol,
+                                output=["a_p", "a_v", "a_p_absmax"])
+    finally:
+        free_instance(inst)
+    grid = np.abs(res["time"] * 1000.0 - np.round(res["time"] * 1000.0)) < 1e-6
+    t = res["time"][grid]
+    _, first = np.unique(np.round(t * 1000.0), return_index=True)  # one row per grid point
+    rows = res[grid][first]
+    return {"a_p_absmax": float(np.abs(rows["a_p"]).max()),
+            "a_p_max": float(rows["a_p"].max()),
+            "a_v_absmax": float(np.abs(rows["a_v"]).max()),
+            "samples": len(rows), "rows": len(res),
+            "peak_outputs_nan": bool(np.isnan(res["a_p_absmax"][1:]).all())}
+
+
+def check_me_vs_cs(ctx):
+    ref = ctx.cs_peaks(ctx.reference())
+    me = me_peaks(ctx.fmu)
+    rel = {n: relative_error(me[n], ref[n]) for n in ("a_p_absmax", "a_p_max", "a_v_absmax")}
+    require(me["samples"] == round(model.T_END * 1000) + 1, f"{me['samples']} samples on the 1 ms grid")
+    require(all(r <= ME_TOLERANCE for r in rel.values()),
+             "; ".join(f"{n}: ME {me[n]:.7g} vs CS {ref[n]:.7g} ({rel[n]:.2e})" for n in rel))
+    require(me["peak_outputs_nan"], "the CS-only peak outputs are not NaN in ME")
+    return ("CVode rtol 1e-8, %d samples: " % me["samples"] + ", ".join(
+        f"{n} {me[n]:.7f} vs {ref[n]:.7f} (rel {rel[n]:.1e})" for n in rel)
+        + f" <= {ME_TOLERANCE:g}; peak outputs NaN in ME as documented")
+
+
+def road_u(r, t):
+    from ..road import ROAD_BUMP
+    return model.road_at(ROAD_BUMP, r, t)
+
+
+def check_me_derivatives(ctx, n: int = 5, seed: int = 2019):
+    fmu = ctx.fmu
+    derivs = [d.variable for d in fmu.md.derivatives]
+    require([d.derivative.name for d in derivs] == list(model.STATE_NAMES),
+             f"states {[d.derivative.name for d in derivs]}")
+    inst = fmu.model_instance()
+    try:
+        nx = inst.getNumberOfContinuousStates()
+        require(nx == 10, f"{nx} continuous states")
+        p = model.parameter_tuple({})
+        r = model.bump_road(p)
+        rng = random.Random(seed)
+        for _ in range(n):
+            y = tuple(rng.uniform(-0.05, 0.05) for _ in range(5)) + tuple(
+                rng.uniform(-0.5, 0.5) for _ in range(5))
+            t = rng.uniform(0.0, 0.8)
+            inst.setTime(t)
+            x = (ctypes.c_double * 10)(*y)
+            inst.setContinuousStates(x, 10)
+            dx = (ctypes.c_double * 10)()
+            inst.getContinuousStateDerivatives(dx, 10)
+            expect = model.derivative(y, p, road_u(r, t))
+            require(list(dx) == list(expect),
+                     f"t={t}: fmi3GetContinuousStateDerivatives {list(dx)} != {list(expect)}")
+            via_vars = inst.getFloat64([d.valueReference for d in derivs])
+            require(list(via_vars) == list(expect), f"t={t}: derivative variables differ")
+            back = (ctypes.c_double * 10)()
+            inst.getContinuousStates(back, 10)
+            require(list(back) == list(y), "fmi3GetContinuousStates does not return the states set")
+        inst.terminate()
+    finally:
+        free_instance(inst)
+    return (f"{n} random states/times: fmi3GetContinuousStateDerivatives and the 10 derivative "
+            f"variables == fmu_src.model.derivative bit for bit")
+
+
+def check_one_process(ctx):
+    fmu = ctx.fmu
+    other = ctx.partner()
+    steps = chunks(6, 0.5)
+    configs = [(fmu, {}), (fmu, {"k_p": K_P_OTHER})] + ([(other, {})] if other else [])
+    alone = [f.run(p, steps) for f, p in configs]
+    insts = [f.slave(p) for f, p in configs]
+    try:
+        for t, h in steps:
+            for (f, _), inst in zip(configs, insts):
+                f.step(inst, t, h)
+        together = [dict(zip(f.outputs, f.get(inst, f.outputs))) for (f, _), inst in zip(configs, insts)]
+    finally:
+        for inst in insts:
+            inst.terminate()
+            free_instance(inst)
+    for k, (a, b) in enumerate(zip(alone, together)):
+        diff = differing(a, b)
+        require(not diff, f"configuration {k} differs when run beside the others: {diff[:4]}")
+    require(alone[0]["a_p_absmax"] != alone[1]["a_p_absmax"], "k_p had no effect")
+    if other is None:
+        raise Skip("two instances independent, but no FMU of the other FMI version to load beside it "
+                   "(pythonfmu/pythonfmu3 missing)")
+    return (f"fmpy, 2 instances (k_p default / {K_P_OTHER:g}) + the {other.label} FMU stepped in turn: "
+            f"all outputs bit-identical to their runs alone")
+
+
+def check_reset_rerun(ctx):
+    fmu = ctx.fmu
+    notes = []
+    inst = fmu.slave()
+    try:
+        fmu.step(inst, 0.0, model.T_END)
+        first = dict(zip(fmu.outputs, fmu.get(inst, fmu.outputs)))
+        inst.reset()
+        fmu.initialize(inst)
+        fmu.step(inst, 0.0, model.T_END)
+        second = dict(zip(fmu.outputs, fmu.get(inst, fmu.outputs)))
+        inst.terminate()
+    finally:
+        free_instance(inst)
+    diff = differing(first, second)
+    require(not diff, f"CS outputs differ after reset: {diff[:4]}")
+    notes.append(f"CS: all {len(first)} outputs")
+    if fmu.me is not None:
+        import fmpy
+        import numpy as np
+        from fmpy.fmi3 import FMU3Model
+        m = FMU3Model(guid=fmu.token, unzipDirectory=str(fmu.dir),
+                      modelIdentifier=fmu.me.modelIdentifier, instanceName="me_reset")
+        m.instantiate()
+        try:
+            runs = []
+            for k in range(2):
+                if k:
+                    m.reset()
+                runs.append(fmpy.simulate_fmu(str(fmu.dir), model_description=fmu.md,
+                                              fmi_type="ModelExchange", fmu_instance=m,
+                                              stop_time=model.T_END, output_interval=1e-3,
+                                              relative_tolerance=1e-8,
+                                              output=["a_p", "a_v", "x_p", "theta"]))
+        finally:
+            free_instance(m)
+        a, b = runs
+        same = a.shape == b.shape and all(np.array_equal(a[n], b[n]) for n in a.dtype.names)
+        require(same, "ME (CVode) trajectories differ after fmi3Reset")
+        notes.append(f"ME: CVode trajectory of {len(a)} rows")
+    return "fmiReset + rerun bit-identical (" + "; ".join(notes) + ")"

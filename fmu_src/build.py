@@ -29,7 +29,6 @@ HERE = Path(__file__).parent
 CORE_MODULES = ("_jit.py", "binary.py", "cosim.py", "kernel.py", "model.py", "road.py",
                 "variables.py")
 CORE_PACKAGE = "halfcar_core"
-MODEL_IDENTIFIER = "HalfCarSeat"
 FMU_NAME = "HalfCarSeat.fmu"
 #: The FMI 3.0 Model Exchange + Co-Simulation FMU (slave module ``HalfCarSeat_fmi3``).
 FMI3_FMU_NAME = "HalfCarSeat_fmi3.fmu"
@@ -80,7 +79,8 @@ def _build(builder, slave: str, name: str, out: Path | str, version: int) -> Pat
 
 
 def finish(fmu: Path, out: Path, version: int, workdir: Path) -> Optional[str]:
-    """Write ``fmu`` as ``out`` with the native shim and reproducible metadata.
+    """Write the pythonfmu (``version`` 2) or pythonfmu3 (3) FMU ``fmu`` as ``out`` with the
+    native shim and reproducible metadata. Any pythonfmu FMU can be finished so.
 
     Returns None, or one line saying what could not be done (no C compiler: the FMU keeps
     pythonfmu's binary and loads only in Python hosts).
@@ -88,7 +88,8 @@ def finish(fmu: Path, out: Path, version: int, workdir: Path) -> Optional[str]:
     with zipfile.ZipFile(fmu) as z:
         files = {i.filename: z.read(i) for i in z.infolist() if not i.is_dir()}
     note = None
-    binary = f"binaries/{PLATFORM[version]}/{MODEL_IDENTIFIER}.so"
+    identifier = re.search(rb'modelIdentifier="([^"]+)"', files["modelDescription.xml"]).group(1).decode()
+    binary = f"binaries/{PLATFORM[version]}/{identifier}.so"
     if binary not in files:
         note = f"no {binary} in pythonfmu's FMU: native hosts not supported on this platform"
     else:

@@ -33,6 +33,7 @@ class HostRun:
     returncode: int
     values: dict = field(default_factory=dict)  # (label, index) -> tuple of floats
     log: str = ""
+    stdout: str = ""
 
     @property
     def kernel(self) -> str:
@@ -77,7 +78,7 @@ def run(exe: Path, mode: str, specs: list[str], env: Optional[dict] = None,
             values[(parts[0], int(parts[1]))] = tuple(float(p) for p in parts[2:])
         elif len(parts) == 4 and parts[0] == "seconds":
             values[(f"seconds_{parts[1]}", int(parts[2]))] = (float(parts[3]),)
-    return HostRun(proc.returncode, values, proc.stderr)
+    return HostRun(proc.returncode, values, proc.stderr, proc.stdout)
 
 
 @dataclass(frozen=True)

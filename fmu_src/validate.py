@@ -134,6 +134,7 @@ CHECKS = [
     ("me-derivatives", halfcar.check_me_derivatives, 3),
     ("libcosim", tools.check_libcosim, None),
     ("c-host", tools.check_c_host, None),
+    ("c-host-outputs", tools.check_c_host_outputs, None),
     ("c-host-me", tools.check_c_host_me, 3),
     ("c-host-no-python", tools.check_c_host_no_python, None),
     ("c-host-other-python", tools.check_c_host_other_python, None),
@@ -141,10 +142,17 @@ CHECKS = [
     ("reset-rerun", halfcar.check_reset_rerun, None),
     ("host-exit", tools.check_host_exit, None),
 ]
+#: The checks that know no model: ``--generic`` runs these on any FMU (a user's own).
+GENERIC = ("fmpy-validate", "fmutool-check", "c-host-outputs", "host-exit")
 
 
-def validate(path, reference=None, partner=None, echo: Optional[Callable[[str], None]] = print) -> list:
-    """Run every applicable check on the FMU at ``path``; return the results (echoed as they come)."""
+def validate(path, reference=None, partner=None, echo: Optional[Callable[[str], None]] = print,
+             generic: bool = False) -> list:
+    """Run every applicable check on the FMU at ``path``; return the results (echoed as they come).
+
+    ``generic``: only the checks that know no model (:data:`GENERIC`, plus the FMU state
+    round trip where advertised), for any FMU.
+    """
     results = []
 
     def emit(result):
@@ -162,25 +170,37 @@ def validate(path, reference=None, partner=None, echo: Optional[Callable[[str], 
             interfaces = " + ".join(k for k, i in (("ME", ctx.fmu.me), ("CS", ctx.fmu.cs)) if i)
             echo(f"validating {path}: {ctx.fmu.label} {interfaces}")
         for name, fn, version in CHECKS:
-            if version is not None and version != ctx.fmu.version:
+            if (version is not None and version != ctx.fmu.version) or (generic and name not in GENERIC):
                 continue
             emit(run_check(name, fn, ctx))
+        if generic:
+            if ctx.fmu.cs is not None and _advertised_state(ctx.fmu):
+                emit(run_check("state-roundtrip (CS)", capabilities.cap_state_cs, ctx))
+            return results
         for result in capabilities.check_capabilities(ctx):
             emit(result)
     return results
+
+
+def _advertised_state(fmu: Fmu) -> bool:
+    flags = capabilities.interface_flags(fmu).get("CS", {})
+    return any(k.lower() == "cangetandsetfmustate" and capabilities.advertised(v) for k, v in flags.items())
 
 
 def main(argv: Optional[list] = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m fmu_src validate",
                                      description="Check an FMU of this project across tools.")
     parser.add_argument("fmu", help="the FMU to check (HalfCarSeat.fmu or HalfCarSeat_fmi3.fmu)")
+    parser.add_argument("--generic", action="store_true",
+                        help="any FMU: only the checks that know no model (modelDescription, "
+                             "fmutool, the C host, FMU state round trip, host exit)")
     parser.add_argument("--reference", help="FMI 2.0 FMU to compare an FMI 3.0 FMU with "
                                             "(default: built from this tree)")
     parser.add_argument("--partner", help="FMI 3.0 FMU loaded beside an FMI 2.0 FMU "
                                           "(default: built from this tree)")
     args = parser.parse_args(argv)
     t0 = time.perf_counter()
-    results = validate(args.fmu, reference=args.reference, partner=args.partner)
+    results = validate(args.fmu, reference=args.reference, partner=args.partner, generic=args.generic)
     counts = {s: sum(r.status == s for r in results) for s in (PASS, FAIL, SKIP)}
     print(f"{counts[PASS]} passed, {counts[FAIL]} failed, {counts[SKIP]} skipped "
           f"in {time.perf_counter() - t0:.1f} s")

@@ -214,3 +214,33 @@ def test_a_python_host_too_old_for_the_fmu_is_refused_at_instantiate(fmu3_path, 
     assert proc.stdout.startswith("True "), proc.stdout
     assert "the host's Python 3.8 is not supported by this FMU (3.9 or later needed)" in proc.stdout
     assert "Traceback" not in proc.stderr
+
+
+def test_generic_validation_of_a_foreign_pythonfmu_fmu_before_and_after_the_shim(tmp_path):
+    """``validate --generic`` on a user's FMU: pythonfmu's own binary fails in a C host (it needs
+    a Python process); the same FMU finished by ``build.finish`` passes, = fmpy bit for bit."""
+    from pythonfmu import FmuBuilder
+    from test_foreign_fmu import SLAVE
+    src = tmp_path / "src" / "Oscillator.py"
+    src.parent.mkdir()
+    src.write_text(SLAVE)
+    raw = Path(FmuBuilder.build_FMU(src, dest=tmp_path / "raw"))
+    finished = tmp_path / "Oscillator.fmu"
+    (tmp_path / "work").mkdir()
+    assert build.finish(raw, finished, 2, tmp_path / "work") is None
+
+    def generic(path):
+        proc = subprocess.run([sys.executable, "-m", "fmu_src", "validate", "--generic", str(path)],
+                              capture_output=True, text=True, timeout=300,
+                              cwd=Path(__file__).resolve().parents[1])
+        return {ln.split(":")[0].split(" ", 1)[1]: ln.split(" ", 1)[0]
+                for ln in proc.stdout.splitlines() if ln.startswith(("PASS", "FAIL", "SKIP"))}, proc
+
+    before, proc = generic(raw)
+    assert before["c-host-outputs"] == "FAIL", proc.stdout
+    assert "without linking libpython" in proc.stdout
+    after, proc = generic(finished)
+    assert after["c-host-outputs"] == "PASS" and after["host-exit"] == "PASS", proc.stdout
+    # the validator knows no model: pythonfmu's default description of this test FMU lacks
+    # ModelStructure/InitialUnknowns, and finishing it changes nothing of that
+    assert after["fmpy-validate"] == before["fmpy-validate"] == "FAIL"

@@ -22,7 +22,7 @@ def interface_flags(fmu: Fmu) -> dict:
     return out
 
 
-def _advertised(value: str) -> bool:
+def advertised(value: str) -> bool:
     if value in ("true", "false"):
         return value == "true"
     try:
@@ -155,7 +155,7 @@ def check_capabilities(ctx) -> list:
         quiet = []
         for flag, value in flags.items():
             name = f"capability {flag} ({kind})"
-            if not _advertised(value):
+            if not advertised(value):
                 quiet.append(flag)
             elif flag == "needsExecutionTool":
                 results.append(Result(name, PASS, "a Python 3 installation on the host: the FMU's "

@@ -23,12 +23,19 @@ class Fmu:
         with zipfile.ZipFile(self.path) as zf:
             zf.extractall(self.dir)
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
-        self.outputs = [v.name for v in self.md.modelVariables if v.causality == "output"]
+        self.outputs = [v.name for v in self.md.modelVariables
+                        if v.causality == "output" and v.type in ("Real", "Float64")]
         self.cs = self.md.coSimulation
         self.me = self.md.modelExchange
         self.token = self.md.guid
         self.label = f"FMI {self.md.fmiVersion}"
         self._serial = 0
+
+    @property
+    def stop_time(self) -> float:
+        """The DefaultExperiment's stop time, else :data:`DEFAULT_STOP`."""
+        de = self.md.defaultExperiment
+        return float(de.stopTime) if de is not None and de.stopTime is not None else DEFAULT_STOP
 
     @property
     def binary(self) -> Path:

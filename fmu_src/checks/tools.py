@@ -7,8 +7,8 @@ import sys
 from pathlib import Path
 
 from .. import chost, shim
-from . import Skip, require
-from .harness import Fmu, free_instance, relative_error
+from . import Fail, Skip, require
+from .harness import Fmu, differing, free_instance, relative_error
 from .halfcar import K_P_OTHER, ME_TOLERANCE
 
 #: libcosim vs fmpy agreement of the outputs (absolute).
@@ -146,6 +146,39 @@ def check_c_host(ctx):
     return ("C host (no libpython linked), empty environment, no LD_PRELOAD: " + "; ".join(parts)
             + f"; kernel: {run.kernel}; reset+rerun identical; {2 * len(fmus)} instances of "
               f"{len(fmus)} FMU(s) in one process stepped in turn = alone")
+
+
+def check_c_host_outputs(ctx, steps: int = 100):
+    """Any co-simulation FMU in the C host, empty environment: every Float64 output equals fmpy's."""
+    fmu = ctx.fmu
+    if fmu.cs is None:
+        raise Skip("no co-simulation interface")
+    exe = _host(ctx)
+    names = fmu.outputs
+    if not names:
+        raise Skip("no Real/Float64 outputs to compare")
+    stop = fmu.stop_time
+    resources = (fmu.dir / "resources").resolve()
+    where = resources.as_uri() if fmu.version == 2 else str(resources) + "/"
+    spec = ",".join([str(fmu.version), str(fmu.binary), where, fmu.token, repr(stop), str(steps),
+                     ";".join(str(fmu.vr[n]) for n in names)])
+    run = chost.run(exe, "outputs", [spec], cwd=ctx.workdir)
+    if "undefined symbol: _Py" in run.log or "undefined symbol: Py" in run.log:
+        raise Fail("the binary calls the Python C API without linking libpython: it loads only "
+                   "into Python processes (" + run.tail(160) + ")")
+    require(run.returncode == 0, f"host exit {run.returncode}: {run.tail()}")
+    lines = [ln.split() for ln in run.stdout.splitlines() if ln.startswith("out ")]
+    got = {r: {int(i): float(v) for tag, rr, i, v in lines if tag == "out" and int(rr) == r}
+           for r in (0, 1)}
+    grid = tuple((stop * j / steps, stop * (j + 1) / steps - stop * j / steps) for j in range(steps))
+    want = fmu.run(steps=grid)
+    c_host = {n: got[0][i] for i, n in enumerate(names)}
+    diff = differing(want, c_host)
+    require(not diff, "C host differs from fmpy: " + ", ".join(
+        f"{n} {c_host[n]!r} vs {want[n]!r}" for n in diff[:4]))
+    require(got[0] == got[1], "rerun after fmiReset differs in the C host")
+    return (f"{len(names)} Float64 outputs after {steps} doSteps to {stop:g} s in a C process with an "
+            f"empty environment: = fmpy bit for bit; fmiReset + rerun identical")
 
 
 def check_c_host_me(ctx):

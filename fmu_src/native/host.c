@@ -14,6 +14,10 @@
  *                     (rtol 1e-9), steps cut at the 1 ms output points and at time events.
  *                     Both ME modes print "me <spec> <max|a_p|> <max|a_v|>" over the output
  *                     points and "steps <spec> <accepted> <rejected> <events>".
+ *   MODE outputs      any co-simulation FMU (the validator's generic check):
+ *                     SPEC = version,library,resources,token,stop,steps,vr;vr;... (Float64
+ *                     outputs); steps equal doSteps to stop, fmiReset, again. Prints
+ *                     "out <run> <index> <value>" for run 0 and 1.
  * Every output flag is pre-set to true before each call, so an FMU that leaves one
  * unwritten is caught (an event iteration that never ends stops after MAX_EVENT_ITER).
  * The FMU's log messages go to stderr. Exit status: 0 ok, 2 usage, 3 load, 4 FMI error. */
@@ -100,13 +104,15 @@ static double now(void) {
 
 /* ---- co-simulation (FMI 2.0 and 3.0) ------------------------------------------------ */
 
+static double stop_time = T_END; /* announced at initialization */
+
 static void init(Spec *s, void *c) {
     if (s->version == 2) {
-        check(CALL(s, fmi2SetupExperiment)(c, fmi2False, 0.0, 0.0, fmi2True, T_END), "fmi2SetupExperiment");
+        check(CALL(s, fmi2SetupExperiment)(c, fmi2False, 0.0, 0.0, fmi2True, stop_time), "fmi2SetupExperiment");
         check(CALL(s, fmi2EnterInitializationMode)(c), "fmi2EnterInitializationMode");
         check(CALL(s, fmi2ExitInitializationMode)(c), "fmi2ExitInitializationMode");
     } else {
-        check(CALL(s, fmi3EnterInitializationMode)(c, fmi3False, 0.0, 0.0, fmi3True, T_END),
+        check(CALL(s, fmi3EnterInitializationMode)(c, fmi3False, 0.0, 0.0, fmi3True, stop_time),
               "fmi3EnterInitializationMode");
         check(CALL(s, fmi3ExitInitializationMode)(c), "fmi3ExitInitializationMode");
     }
@@ -346,6 +352,51 @@ static void model_exchange(Spec *s, bool adaptive) {
     stop(s, m.c);
 }
 
+/* ---- any co-simulation FMU --------------------------------------------------------- */
+
+#define MAX_OUTPUTS 4096
+
+static void any_outputs(const char *text) {
+    Spec s = {0};
+    char *f[7], *p = strdup(text);
+    for (int k = 0; k < 7; k++) {
+        f[k] = p;
+        p = p ? strchr(p, ',') : NULL;
+        if (p) *p++ = 0;
+        else if (k < 6) {
+            fprintf(stderr, "bad SPEC: %s\n", text);
+            exit(2);
+        }
+    }
+    s.version = atoi(f[0]);
+    s.resources = f[2];
+    s.token = f[3];
+    stop_time = atof(f[4]);
+    int steps = atoi(f[5]);
+    static unsigned int vr[MAX_OUTPUTS];
+    static double v[MAX_OUTPUTS];
+    size_t n = 0;
+    for (char *q = f[6]; q && *q && n < MAX_OUTPUTS;) {
+        vr[n++] = (unsigned)strtoul(q, &q, 10);
+        if (*q == ';') q++;
+    }
+    s.lib = dlopen(f[1], RTLD_NOW | RTLD_LOCAL);
+    if (!s.lib) {
+        fprintf(stderr, "dlopen %s: %s\n", f[1], dlerror());
+        exit(3);
+    }
+    void *c = start(&s, "outputs", 0.0);
+    for (int run = 0; run < 2; run++) {
+        if (run) reset(&s, c);
+        for (int j = 0; j < steps; j++) step(&s, c, stop_time * j / steps,
+                                      stop_time * (j + 1) / steps - stop_time * j / steps);
+        if (s.version == 2) check(CALL((&s), fmi2GetReal)(c, vr, n, v), "fmi2GetReal");
+        else check(CALL((&s), fmi3GetFloat64)(c, vr, n, v, n), "fmi3GetFloat64");
+        for (size_t i = 0; i < n; i++) printf("out %d %zu %.17g\n", run, i, v[i]);
+    }
+    stop(&s, c);
+}
+
 /* ---- command line ------------------------------------------------------------------ */
 
 static void parse(const char *text, Spec *s) {
@@ -378,8 +429,12 @@ int main(int argc, char **argv) {
     Spec specs[2];
     int n = argc - 2;
     if (argc < 3 || n > 2) {
-        fprintf(stderr, "usage: host cs|me-fixed|me-adaptive SPEC [SPEC]\n");
+        fprintf(stderr, "usage: host cs|me-fixed|me-adaptive|outputs SPEC [SPEC]\n");
         return 2;
+    }
+    if (!strcmp(argv[1], "outputs")) {
+        any_outputs(argv[2]);
+        return 0;
     }
     for (int i = 0; i < n; i++) parse(argv[i + 2], &specs[i]);
     if (!strcmp(argv[1], "cs")) cosimulation(specs, n);

@@ -160,3 +160,34 @@ def test_sweep_points_cover_the_box(kind):
         for j in range(2):
             strata = np.floor((table[:, j] - lower[j]) / (upper[j] - lower[j]) * 16)
             assert sorted(strata) == list(range(16))
+
+
+# -- scenario combination rules, on hand-made numbers ----------------------------------------
+
+from optimizer.scenarios import Combine, Scenario, check_unique  # noqa: E402
+
+ROADS = [Scenario("B_20", weight=1.0, parameters={"road": 2, "road_class": 2, "V": 20.0}),
+         Scenario("C_20", weight=3.0, parameters={"road": 2, "road_class": 3, "V": 20.0})]
+
+
+def test_weighted_mean_max_and_named_scenario():
+    values = {"B_20": 0.4, "C_20": 0.8}
+    assert Combine("mean").apply(values, ROADS) == pytest.approx((1 * 0.4 + 3 * 0.8) / 4)
+    assert Combine("max").apply(values, ROADS) == 0.8
+    assert Combine("B_20").apply(values, ROADS) == 0.4
+
+
+def test_a_failure_in_a_read_scenario_makes_the_design_infeasible():
+    values = {"B_20": 0.4, "C_20": float("nan")}
+    assert Combine("mean").apply(values, ROADS) == math.inf
+    assert Combine("max").apply(values, ROADS) == math.inf
+    assert Combine("B_20").apply(values, ROADS) == 0.4  # the rule reads B_20 only
+
+
+def test_scenario_and_rule_errors_name_the_field():
+    with pytest.raises(ValueError, match=r"scenarios\.x\.weight = 0 must be > 0"):
+        Scenario("x", weight=0)
+    with pytest.raises(ValueError, match=r"objective\.terms\[0\]\.combine = 'D_20' must be one of mean, max, B_20, C_20"):
+        Combine("D_20").check(ROADS, "objective.terms[0]")
+    with pytest.raises(ValueError, match="used twice"):
+        check_unique([ROADS[0], ROADS[0]])

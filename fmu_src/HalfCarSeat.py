@@ -1,23 +1,30 @@
 """pythonfmu slave: the half-car model as an FMI 2.0 co-simulation FMU.
 
-The slave only translates between FMI and the model core: its variables are the rows of
-:mod:`variables` (value reference = row), values are checked as they are set, and
-:mod:`cosim` advances the core's RK4 with internal steps of ``dt`` inside each ``doStep``. Parameters are read at
-``exitInitializationMode`` (pythonfmu also instantiates this class at build time, so
-``__init__`` derives nothing from them).
+A thin FMI 2.0 layer over :class:`slave.SlaveBase`, which holds the entry guard, the state
+machine, the checks, the FMU state and the ModelStructure for both FMUs. This module maps
+pythonfmu's method names and status enum, and writes FMI 2.0's XML (units, ranges, the
+road's enumeration type, ModelStructure by index). Its variables are the rows of
+:mod:`variables` (value reference = row); :mod:`cosim` advances the core's RK4 with internal
+steps of ``dt`` inside each ``doStep``. Parameters are read at ``exitInitializationMode``
+(pythonfmu also instantiates this class at build time, so ``__init__`` derives nothing from
+them).
 
 Inside the FMU the core is the package ``halfcar_core`` (a copy of ``fmu_src``'s model
 modules, named apart so that it never clashes with an installed ``fmu_src``).
 """
 
-from pythonfmu import DefaultExperiment, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu import DefaultExperiment, Fmi2Causality, Fmi2Variability, Integer, Real
+from pythonfmu import Fmi2Slave as _PythonFmuSlave
 from pythonfmu.enums import Fmi2Status
 from xml.etree.ElementTree import Element, SubElement
 
 if __package__:  # imported as fmu_src.HalfCarSeat (development)
-    from . import binary, cosim, model, variables
+    from . import binary, model, variables
+    from . import slave
+    from .slave import SETTABLE, Mode, Refused, SlaveBase, entry
 else:  # loaded by the FMU's binary from resources/
-    from halfcar_core import binary, cosim, model, variables
+    from halfcar_core import binary, model, slave, variables
+    from halfcar_core.slave import SETTABLE, Mode, Refused, SlaveBase, entry
 
 _CAUSALITY = {"parameter": Fmi2Causality.parameter, "input": Fmi2Causality.input,
               "output": Fmi2Causality.output}
@@ -34,62 +41,113 @@ _CAPABILITIES = {
 }
 
 
-_START = {v.name: (v.start if v.start is not None else 0.0) for v in variables.VARIABLES}
+class Fmi2Slave(SlaveBase, _PythonFmuSlave):
+    """pythonfmu's Fmi2Slave under the shared slave base.
+
+    Named ``Fmi2Slave`` because pythonfmu's binary finds the slave class by matching the line
+    ``class <Name>(Fmi2Slave):`` in this file.
+    """
 
 
 class HalfCarSeat(Fmi2Slave):
     """5-DOF half-car with a cubic seat spring on the paper's road bump or an external road."""
 
-    author = "halfcar-pso contributors"
+    author = slave.AUTHOR
     description = ("5-DOF half vehicle with a nonlinear (cubic) seat spring, Yildiz 2019, "
                    "RK4 with internal step dt; running ride-comfort peaks as outputs")
-    license = "MIT"
-    version = "0.1.0"
+    license = slave.LICENSE
+    version = slave.VERSION
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=model.T_END, step_size=0.001)
+
+    STATUS_ERROR = Fmi2Status.error
+    STATUS_WARNING = Fmi2Status.warning
+    FMI_PREFIX = "fmi2"
+    START_TIME_KNOWN = True
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         binary.release_at_exit(kwargs.get("resources"))
         # fmi2Reset re-creates this object, once per evaluation in an optimizer: start values
         # are copied in one go, and the pythonfmu variable objects are made only for to_xml.
-        self.__dict__.update(_START)
-        self._y = model.ZERO_STATE
-        self._m = model.EMPTY_METRICS
-        self._a = (0.0,) * 5
-        self._p = None              # set at exitInitializationMode: parameters are fixed
-        self._r = None
-        self._t0 = 0.0
+        self._init_core()
 
     # -- variables: value reference = row index in variables.VARIABLES -----------------------
 
+    @entry()
     def get_real(self, vrs):
-        return [float(getattr(self, self._variable(vr, False).name)) for vr in vrs]
+        return self._get_values(vrs, False)
 
+    @entry(*SETTABLE)
     def set_real(self, vrs, values):
-        for vr, value in zip(vrs, values):
-            self._set_checked(self._variable(vr, False, settable=True), value)
+        self._set_values(vrs, values, False)
 
+    @entry()
     def get_integer(self, vrs):
-        return [int(getattr(self, self._variable(vr, True).name)) for vr in vrs]
+        return self._get_values(vrs, True)
 
+    @entry(*SETTABLE)
     def set_integer(self, vrs, values):
-        for vr, value in zip(vrs, values):
-            self._set_checked(self._variable(vr, True, settable=True), value)
+        self._set_values(vrs, values, True)
 
-    def _variable(self, vr, integer, settable=False):
-        """The row of value reference ``vr``, refusing a wrong type or setting an output."""
-        v = variables.VARIABLES[vr] if 0 <= vr < len(variables.VARIABLES) else None
-        if v is None:
-            self._fail(f"no variable has valueReference {vr}")
-        if v.integer != integer:
-            self._fail(f"variable {v.name} (valueReference {vr}) is not of type "
-                       f"{'Integer' if integer else 'Real'}")
-        if settable and v.kind == "output":
-            self._fail(f"variable {v.name} is an output and cannot be set")
-        if settable and v.kind == "parameter" and self._p is not None:
-            self._fail(f"parameter {v.name} is fixed: set it before fmi2ExitInitializationMode "
-                       f"(or after fmi2Reset)")
-        return v
+    @entry()
+    def get_boolean(self, vrs):
+        return self._no_variables_of("Boolean", vrs)
+
+    @entry()
+    def set_boolean(self, vrs, values):
+        self._no_variables_of("Boolean", vrs)
+
+    @entry()
+    def get_string(self, vrs):
+        return self._no_variables_of("String", vrs)
+
+    @entry()
+    def set_string(self, vrs, values):
+        self._no_variables_of("String", vrs)
+
+    def _no_variables_of(self, type_name, vrs):
+        if len(vrs):
+            raise Refused(f"this FMU has no {type_name} variables (valueReference {vrs[0]})")
+        return []
+
+    # -- FMI life cycle ----------------------------------------------------------------------
+
+    @entry(Mode.INSTANTIATED)
+    def setup_experiment(self, start_time=0.0, stop_time=None, tolerance=None):
+        self.time = float(start_time)
+
+    @entry(Mode.INSTANTIATED)
+    def enter_initialization_mode(self):
+        self._enter_initialization()
+
+    @entry(Mode.INITIALIZATION)
+    def exit_initialization_mode(self):
+        self._exit_initialization()
+
+    @entry(Mode.STEP, refused="_step_refused")
+    def do_step(self, current_time, step_size):
+        # False: pythonfmu reports fmi2Discard (it cannot return fmi2Error); the outputs and
+        # the state keep current_time.
+        return self._step(current_time, step_size) is None
+
+    def _step_refused(self):
+        return False
+
+    @entry(Mode.STEP, Mode.ERROR, Mode.TERMINATED)
+    def terminate(self):
+        self._terminate()
+
+    # -- FMU state (canGetAndSetFMUstate, canSerializeFMUstate) ------------------------------
+
+    @entry()
+    def _get_fmu_state(self):
+        return self._state()
+
+    @entry()
+    def _set_fmu_state(self, state):
+        self._restore(state)
+
+    # -- modelDescription ------------------------------------------------------------------
 
     def _register_all(self):
         """pythonfmu's variable objects, in value-reference order (for the modelDescription)."""
@@ -107,60 +165,6 @@ class HalfCarSeat(Fmi2Slave):
             self.register_variable(cls(v.name, **kwargs))
         assert [sv.name for sv in self.vars.values()] == [v.name for v in variables.VARIABLES]
 
-    def _set_checked(self, v, value):
-        problem = variables.check_value(v, value)
-        if problem is not None and problem.fatal:
-            self._fail(problem.message)
-        if problem is not None:
-            self.log(problem.message, Fmi2Status.warning)
-        setattr(self, v.name, int(value) if v.integer else float(value))
-
-    def _fail(self, message):
-        """Refuse the current FMI call: pythonfmu turns the exception into fmi2Fatal; the
-        log carries the reason (the exception text itself is lost by pythonfmu)."""
-        self.log(message, Fmi2Status.error)
-        binary.balance_fatal_release(self)
-        raise ValueError(message)
-
-    # -- FMI life cycle ----------------------------------------------------------------------
-
-    def setup_experiment(self, start_time=0.0, stop_time=None, tolerance=None):
-        self._t0 = start_time
-
-    def exit_initialization_mode(self):
-        self._p = tuple(float(getattr(self, name)) for name in model.PARAMETER_NAMES)
-        t0 = self._t0
-        self._r = cosim.road_data(self, t0)
-        self._y = model.ZERO_STATE
-        self._m, self._a = model.start(self._p, self.road, self._r, t0)
-        self.__dict__.update(cosim.outputs(self, t0))
-
-    def do_step(self, current_time, step_size):
-        problem = cosim.step(self, current_time, step_size)
-        if problem:
-            self.log(problem, Fmi2Status.error)
-            return False  # pythonfmu reports fmi2Discard; the outputs keep current_time
-        self.__dict__.update(cosim.outputs(self, current_time + step_size))
-        return True
-
-    # -- FMU state (canGetAndSetFMUstate, canSerializeFMUstate) ------------------------------
-
-    def _get_fmu_state(self):
-        state = {v.name: getattr(self, v.name) for v in variables.VARIABLES}
-        state.update(_y=list(self._y), _m=list(self._m), _a=list(self._a),
-                     _p=None if self._p is None else list(self._p),
-                     _r=None if self._r is None else list(self._r),
-                     _t0=getattr(self, "_t0", 0.0))
-        return state
-
-    def _set_fmu_state(self, state):
-        for name, value in state.items():
-            if name in ("_y", "_m", "_a", "_p", "_r"):
-                value = None if value is None else tuple(value)
-            setattr(self, name, value)
-
-    # -- modelDescription ------------------------------------------------------------------
-
     def to_xml(self, model_options=dict()):
         """pythonfmu's description, completed: units, ranges, capabilities, ModelStructure."""
         self._register_all()
@@ -168,26 +172,35 @@ class HalfCarSeat(Fmi2Slave):
         root.find("CoSimulation").attrib.update(_CAPABILITIES)
         _add_unit_definitions(root)
         rows = {v.name: v for v in variables.VARIABLES}
-        outputs = []
-        for index, sv in enumerate(root.find("ModelVariables"), start=1):
+        index = {}
+        for i, sv in enumerate(root.find("ModelVariables"), start=1):
             v = rows[sv.get("name")]
+            index[v.name] = i
             typed = sv[0]
-            if not v.integer:
+            if v.enumeration is not None:
+                # pythonfmu has no Enumeration variables: an Integer element renamed (FMI 2.0
+                # accesses enumerations through fmi2Get/SetInteger, so nothing else changes).
+                typed.tag = "Enumeration"
+                typed.set("declaredType", v.enumeration.name)
+            elif not v.integer:
                 typed.set("unit", v.unit)
             if v.min is not None:
                 typed.set("min", _fmt(v.min, v.integer))
             if v.max is not None:
                 typed.set("max", _fmt(v.max, v.integer))
-            if v.kind == "output":
-                outputs.append(index)
         structure = root.find("ModelStructure")
         structure.clear()
-        # Outputs are computed inside doStep only: no direct feedthrough from the inputs.
+        # FMI 2.0 CS: the knowns at a communication point are the inputs (slave.py derives
+        # the same dependencies for the FMI 3.0 FMU, which adds its ME knowns).
+        deps = slave.output_dependencies()
         out_node = SubElement(structure, "Outputs")
         init_node = SubElement(structure, "InitialUnknowns")
-        for index in outputs:
-            SubElement(out_node, "Unknown", index=str(index), dependencies="")
-            SubElement(init_node, "Unknown", index=str(index))
+        outputs = [v.name for v in variables.VARIABLES if v.kind == "output"]
+        for name in outputs:
+            SubElement(out_node, "Unknown", index=str(index[name]),
+                       dependencies=" ".join(str(index[k]) for k in deps.inputs[name]))
+        for name in outputs:
+            SubElement(init_node, "Unknown", index=str(index[name]))
         return root
 
 
@@ -196,11 +209,21 @@ def _fmt(value, integer):
 
 
 def _add_unit_definitions(root):
+    """UnitDefinitions and TypeDefinitions (the road's enumeration), in FMI 2.0's order:
+    CoSimulation, UnitDefinitions, TypeDefinitions, LogCategories, ..."""
     used = sorted({v.unit for v in variables.VARIABLES if not v.integer})
-    node = Element("UnitDefinitions")
+    units = Element("UnitDefinitions")
     for unit in used:
-        u = SubElement(node, "Unit", name=unit)
+        u = SubElement(units, "Unit", name=unit)
         SubElement(u, "BaseUnit", {k: str(e) for k, e in variables.UNITS[unit].items()})
-    # FMI 2.0 order: CoSimulation, UnitDefinitions, TypeDefinitions, LogCategories, ...
+    types = Element("TypeDefinitions")
+    for etype in {v.enumeration.name: v.enumeration for v in variables.VARIABLES
+                  if v.enumeration is not None}.values():
+        simple = SubElement(types, "SimpleType", name=etype.name)
+        node = SubElement(simple, "Enumeration")
+        for item in etype.items:
+            SubElement(node, "Item", name=item.name, value=str(item.value),
+                       description=item.description)
     position = list(root).index(root.find("CoSimulation")) + 1
-    root.insert(position, node)
+    root.insert(position, units)
+    root.insert(position + 1, types)

@@ -1,5 +1,8 @@
 """pythonfmu3 slave: the half-car model as an FMI 3.0 Model Exchange + Co-Simulation FMU.
 
+A thin FMI 3.0 layer over :class:`slave.SlaveBase` (entry guard, state machine, checks, FMU
+state, ModelStructure, shared with the FMI 2.0 FMU): this module maps pythonfmu3's method
+names, status enum and output flags, writes FMI 3.0's XML, and adds the Model Exchange calls.
 Same model core, same variable table (:mod:`variables`, same value references) as the
 FMI 2.0 co-simulation FMU (:mod:`HalfCarSeat`); the module is named apart so that both
 FMUs can be loaded into one Python interpreter. Inside the FMU the core is the package
@@ -24,17 +27,20 @@ start time is taken as 0 until the first ``fmi3DoStep`` (CS) or ``fmi3SetTime`` 
 """
 import math
 
-from pythonfmu3 import (CoSimulation, DefaultExperiment, Fmi3Causality, Fmi3Initial,
+from pythonfmu3 import (CoSimulation, DefaultExperiment, Enumeration, Fmi3Causality, Fmi3Initial,
                         Fmi3SlaveBase, Fmi3Status, Fmi3Variability, Float64, Int32,
                         ModelExchange, Unit)
-from pythonfmu3.modelexchange import Fmi3UpdateDiscreteStatesResult
+from pythonfmu3.fmi3slave import Fmi3StepResult
+from pythonfmu3.variable_types import EnumerationType
 
 if __package__:  # imported as fmu_src.HalfCarSeat_fmi3 (development)
-    from . import binary, cosim, model, variables
-    from .road import ROAD_BUMP, ROAD_EXTERNAL
+    from . import binary, model, slave, variables
+    from .road import ROAD_BUMP
+    from .slave import SETTABLE, Mode, Refused, SlaveBase, entry
 else:  # loaded by the FMU's binary from resources/
-    from halfcar_core import binary, cosim, model, variables
-    from halfcar_core.road import ROAD_BUMP, ROAD_EXTERNAL
+    from halfcar_core import binary, model, slave, variables
+    from halfcar_core.road import ROAD_BUMP
+    from halfcar_core.slave import SETTABLE, Mode, Refused, SlaveBase, entry
 
 _CAUSALITY = {"parameter": Fmi3Causality.parameter, "input": Fmi3Causality.input,
               "output": Fmi3Causality.output}
@@ -68,59 +74,93 @@ _CS = {**_COMMON,
 STATES = model.STATE_NAMES
 DERIVATIVE_OF = dict(zip(model.STATE_NAMES[5:] + model.ACCELERATION_NAMES, model.STATE_NAMES))
 ME_NOTE = " (Co-Simulation only: NaN once the FMU runs as Model Exchange)"
+#: Value reference of the independent variable, registered after the table's rows.
+TIME_VR = len(variables.VARIABLES)
+
+#: fmi3DoStep results. pythonfmu3 reads ``status`` and ``terminateSimulation`` from the
+#: object; it never writes eventHandlingNeeded and earlyReturn (nor lastSuccessfulTime on
+#: anything but OK), so setting them here documents the intent for a fixed wrapper.
+STEP_OK = Fmi3StepResult(status=Fmi3Status.ok, eventHandlingNeeded=False,
+                         terminateSimulation=False, earlyReturn=False)
+STEP_DISCARD = STEP_OK._replace(status=Fmi3Status.discard)
+STEP_ERROR = STEP_OK._replace(status=Fmi3Status.error)
 
 
-class HalfCarSeat(Fmi3SlaveBase, ModelExchange, CoSimulation):
+class DiscreteStatesResult:
+    """fmi3UpdateDiscreteStates' output flags, every one set on every call.
+
+    pythonfmu3 0.3.4's wrapper copies a flag only when the result has an attribute of
+    exactly the FMI name, and its own ``Fmi3UpdateDiscreteStatesResult`` misspells two of
+    them (``discreteStateNeedsUpdate``, ``nominalsOfContinuousStatesChanged``): a host that
+    pre-sets ``discreteStatesNeedUpdate = true`` then iterates forever. This class carries
+    the six FMI names only.
+    """
+    __slots__ = ("discreteStatesNeedUpdate", "terminateSimulation",
+                 "nominalContinuousStatesChanged", "valuesOfContinuousStatesChanged",
+                 "nextEventTimeDefined", "nextEventTime")
+
+    def __init__(self, nextEventTimeDefined: bool = False, nextEventTime: float = 0.0):
+        self.discreteStatesNeedUpdate = False
+        self.terminateSimulation = False
+        self.nominalContinuousStatesChanged = False
+        self.valuesOfContinuousStatesChanged = False
+        self.nextEventTimeDefined = nextEventTimeDefined
+        self.nextEventTime = nextEventTime
+
+
+class HalfCarSeat(SlaveBase, Fmi3SlaveBase, ModelExchange, CoSimulation):
     """5-DOF half-car with a cubic seat spring on the paper's road bump or an external road."""
+
+    STATUS_ERROR = Fmi3Status.error
+    STATUS_WARNING = Fmi3Status.warning
+    FMI_PREFIX = "fmi3"
+    START_TIME_KNOWN = False  # pythonfmu3 drops fmi3EnterInitializationMode's startTime
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         binary.release_at_exit(kwargs.get("resources"))
         # Fmi3SlaveBase.__init__ sets these to None on the instance, so they go here.
-        self.author = "halfcar-pso contributors"
+        self.author = slave.AUTHOR
         self.description = ("5-DOF half vehicle with a nonlinear (cubic) seat spring, Yildiz 2019; "
                             "CS: RK4 with internal step dt and running ride-comfort peaks; "
                             "ME: the ten states and their derivatives")
-        self.license = "MIT"
-        self.version = "0.1.0"
+        self.license = slave.LICENSE
+        self.version = slave.VERSION
         self.default_experiment = DefaultExperiment(start_time=0.0, stop_time=model.T_END,
                                                     step_size=0.001)
-        self.time = 0.0
+        self._init_core()
         self.register_units([Unit(name, **exps) for name, exps in variables.UNITS.items()
                              if name in {v.unit for v in variables.VARIABLES if not v.integer}])
         index = {}
         for v in variables.VARIABLES:
-            setattr(self, v.name, v.start if v.start is not None else 0.0)
             index[v.name] = len(self.vars)
             self._register(v, index)
         self.register_variable(Float64("time", causality=Fmi3Causality.independent,
                                        variability=Fmi3Variability.continuous,
                                        description="Simulation time", unit="s",
                                        getter=lambda: self.time, setter=None))
-        self._y = model.ZERO_STATE
-        self._m = model.EMPTY_METRICS
-        self._a = (0.0,) * 5
-        self._p = None
-        self._r = None
-        self._t_init = 0.0   # time of the initial sample (peaks include it)
-        self._me = False     # driven through Model Exchange
-        self._dirty = False  # ME: outputs not yet computed for the current time/state/inputs
 
-    # -- registration and checks -------------------------------------------------------------
+    # -- registration ------------------------------------------------------------------------
 
     def _register(self, v, index):
         kwargs = dict(causality=_CAUSALITY[v.kind], variability=_VARIABILITY[v.kind],
                       description=v.description + (ME_NOTE if v.name in model.METRIC_NAMES else ""))
         if v.kind == "output":
-            kwargs["getter"] = lambda name=v.name: self._output(name)
+            kwargs["getter"] = lambda name=v.name: getattr(self, name)
             if v.name in STATES:  # a continuous state: its start value may be set before init
                 kwargs["initial"] = Fmi3Initial.exact
-                kwargs["setter"] = lambda value, var=v: self._set_start_state(var, value)
-            else:
-                kwargs["setter"] = None
+            kwargs["setter"] = None
         else:
             kwargs["getter"] = lambda name=v.name: getattr(self, name)
-            kwargs["setter"] = lambda value, var=v: self._set_checked(var, value)
+            kwargs["setter"] = None
+        if v.enumeration is not None:
+            e = v.enumeration
+            etype = EnumerationType(e.name, values=())
+            for item in e.items:
+                etype.add_value(item.name, item.value, item.description)
+            self.register_variable(Enumeration(v.name, declared_type=e.name, **kwargs),
+                                   var_type=etype)
+            return
         if v.integer:
             var = Int32(v.name, **kwargs)
         else:
@@ -129,142 +169,193 @@ class HalfCarSeat(Fmi3SlaveBase, ModelExchange, CoSimulation):
                           derivative=None if derivative is None else index[derivative], **kwargs)
         self.register_variable(var)
 
-    def _fail(self, message):
-        """Refuse the current FMI call: pythonfmu3 turns the exception into fmi3Fatal; the
-        log carries the reason. Its wrapper over-releases on that path, as pythonfmu's does."""
-        self.log(message, Fmi3Status.error)
-        binary.balance_fatal_release(self)
-        raise ValueError(message)
+    # -- variables: value reference = row index in variables.VARIABLES, then time ----------
 
-    def _set_checked(self, v, value):
-        if v.kind == "parameter" and self._p is not None:
-            self._fail(f"parameter {v.name} is fixed: set it before fmi3ExitInitializationMode "
-                       f"(or after fmi3Reset)")
-        problem = variables.check_value(v, value)
-        if problem is not None and problem.fatal:
-            self._fail(problem.message)
-        if problem is not None:
-            self.log(problem.message, Fmi3Status.warning)
-        setattr(self, v.name, int(value) if v.integer else float(value))
-        self._dirty = True
+    def _type_name(self, integer):
+        return "Int64 (Enumeration)" if integer else "Float64"
+
+    @entry()
+    def get_float64(self, vrs):
+        if TIME_VR in vrs:
+            return [self.time if vr == TIME_VR else self._get_values([vr], False)[0] for vr in vrs]
+        return self._get_values(vrs, False)
+
+    @entry(*SETTABLE)
+    def set_float64(self, vrs, values):
+        if len(vrs) != len(values):
+            raise Refused(f"{len(vrs)} value references but {len(values)} values")
+        for vr, value in zip(vrs, values):
+            if vr == TIME_VR:
+                raise Refused("time is the independent variable: use fmi3SetTime")
+            v = variables.VARIABLES[vr] if 0 <= vr < len(variables.VARIABLES) else None
+            if v is not None and v.name in STATES:
+                self._set_start_state(v, value)
+            else:
+                self._set_checked(self._variable(vr, False, settable=True), value)
+
+    @entry()
+    def get_int64(self, vrs):
+        return self._get_values(vrs, True)
+
+    @entry(*SETTABLE)
+    def set_int64(self, vrs, values):
+        self._set_values(vrs, values, True)
+
+    @entry()
+    def get_int32(self, vrs):
+        return self._no_variables_of("Int32", vrs)
+
+    @entry()
+    def set_int32(self, vrs, values):
+        self._no_variables_of("Int32", vrs)
+
+    @entry()
+    def get_uint64(self, vrs):
+        return self._no_variables_of("UInt64", vrs)
+
+    @entry()
+    def set_uint64(self, vrs, values):
+        self._no_variables_of("UInt64", vrs)
+
+    @entry()
+    def get_boolean(self, vrs):
+        return self._no_variables_of("Boolean", vrs)
+
+    @entry()
+    def set_boolean(self, vrs, values):
+        self._no_variables_of("Boolean", vrs)
+
+    @entry()
+    def get_string(self, vrs):
+        return self._no_variables_of("String", vrs)
+
+    @entry()
+    def set_string(self, vrs, values):
+        self._no_variables_of("String", vrs)
+
+    def _no_variables_of(self, type_name, vrs):
+        if len(vrs):
+            raise Refused(f"this FMU has no {type_name} variables (valueReference {vrs[0]})")
+        return []
 
     def _set_start_state(self, v, value):
         if self._p is not None:
-            self._fail(f"{v.name} is a continuous state: its start value can only be set "
-                       f"before fmi3ExitInitializationMode (in Model Exchange use "
-                       f"fmi3SetContinuousStates)")
+            raise Refused(f"{v.name} is a continuous state: its start value can only be set "
+                          f"before fmi3ExitInitializationMode (in Model Exchange use "
+                          f"fmi3SetContinuousStates)")
         if not math.isfinite(value):
-            self._fail(f"{v.name} = {value} is not finite")
+            raise Refused(f"{v.name} = {value} is not finite")
         setattr(self, v.name, float(value))
+
+    @entry()
+    def _get_log_queue(self):
+        return self.log_queue
 
     # -- FMI life cycle ----------------------------------------------------------------------
 
+    @entry(Mode.INSTANTIATED)
+    def setup_experiment(self, start_time=0.0):
+        self.time = float(start_time)
+
+    @entry(Mode.INSTANTIATED)
+    def enter_initialization_mode(self):
+        self._enter_initialization()
+
+    @entry(Mode.INITIALIZATION)
     def exit_initialization_mode(self):
-        self._p = tuple(float(getattr(self, name)) for name in model.PARAMETER_NAMES)
-        self._y = tuple(float(getattr(self, name)) for name in STATES)
-        self._begin(self.time)
+        self._exit_initialization()
 
-    def _begin(self, t0):
-        """Initial sample at ``t0``: metrics and outputs (the state is the start state)."""
-        self._t_init = t0
-        self._r = cosim.road_data(self, t0)
-        self._m, self._a = model.start(self._p, self.road, self._r, t0, self._y)
-        self._publish(t0)
-
+    @entry(Mode.STEP, refused="_step_refused")
     def do_step(self, current_time, step_size):
-        if self._m is not None and current_time != self._t_init and self._m[8] == 1.0:
-            self._begin(current_time)  # first step: pythonfmu3 drops fmi3EnterInitializationMode's startTime
-        problem = cosim.step(self, current_time, step_size)
-        if problem:
-            self.log(problem, Fmi3Status.error)
-            return False
-        self.time = current_time + step_size
-        self._publish(self.time)
-        return True
+        return STEP_OK if self._step(current_time, step_size) is None else STEP_DISCARD
 
-    def _publish(self, t):
-        """Set the output attributes at time ``t`` (no running metrics in Model Exchange)."""
-        self.__dict__.update(cosim.outputs(self, t, metrics=not self._me))
-        self._dirty = False
+    def _step_refused(self):
+        return STEP_ERROR
 
-    def _output(self, name):
-        if self._dirty and self._p is not None:
-            self._refresh()
-        return getattr(self, name)
+    @entry(Mode.STEP, Mode.ERROR, Mode.TERMINATED)
+    def terminate(self):
+        self._terminate()
 
     # -- Model Exchange ----------------------------------------------------------------------
 
-    def _road_now(self):
-        """Road ``(u_f, du_f, u_r, du_r)`` at the current time (ME: inputs used as they are)."""
-        if self.road == ROAD_EXTERNAL:
-            self._r = (self.time, self.u_f, self.du_f, self.u_r, self.du_r)
-        return model.road_at(self.road, self._r, self.time)
-
-    def _refresh(self):
-        u = self._road_now()
-        self._a = tuple(model.accelerations(self._y, self._p, u[0], u[1], u[2], u[3]))
-        self._publish(self.time)
-
     def _enter_me(self):
-        if not self._me:
-            self._me = True
+        self._me = True
         self._dirty = True
 
+    @entry(Mode.INITIALIZATION, Mode.STEP)
     def set_time(self, time):
+        if not math.isfinite(time):
+            raise Refused(f"fmi3SetTime: time = {time!r} is not finite")
         self.time = float(time)
         self._enter_me()
 
+    @entry()
     def get_number_of_continuous_states(self):
         return len(STATES)
 
+    @entry()
+    def get_number_of_event_indicators(self):
+        return 0
+
+    @entry()
+    def get_event_indicators(self):
+        return []
+
+    @entry()
+    def get_nominals_of_continuous_states(self, size):
+        return [1.0] * size
+
+    @entry(Mode.STEP)
     def get_continuous_states(self):
         return list(self._y)
 
+    @entry(Mode.STEP)
     def set_continuous_states(self, values):
-        self._y = tuple(float(v) for v in values)
+        if len(values) != len(STATES):
+            raise Refused(f"fmi3SetContinuousStates: {len(values)} values for {len(STATES)} states")
+        y = tuple(float(v) for v in values)
+        if not all(math.isfinite(v) for v in y):
+            raise Refused(f"fmi3SetContinuousStates: a state is not finite: {list(y)}")
+        self._y = y
         self._enter_me()
 
+    @entry(Mode.STEP)
     def get_continuous_state_derivatives(self):
         return list(model.derivative(self._y, self._p, self._road_now()))
 
+    @entry(Mode.STEP)
     def update_discrete_states(self):
         """No discrete states; the next kink of the bump is announced as a time event."""
         self._enter_me()
-        result = Fmi3UpdateDiscreteStatesResult()
         if self.road == ROAD_BUMP and self._r is not None:
             T, xi = self._r[2], self._r[3]
             later = [t for t in (0.0, T, xi, xi + T) if t > self.time * (1 + 1e-12) + 1e-12]
             if later:
-                result.nextEventTimeDefined = True
-                result.nextEventTime = min(later)
-        return result
+                return DiscreteStatesResult(nextEventTimeDefined=True, nextEventTime=min(later))
+        return DiscreteStatesResult()
 
     # -- FMU state (canGetAndSetFMUState, canSerializeFMUState) ------------------------------
 
+    @entry()
     def _get_fmu_state(self):
-        state = {v.name: getattr(self, v.name) for v in variables.VARIABLES}
-        state.update(_y=list(self._y), _m=list(self._m), _a=list(self._a),
-                     _p=None if self._p is None else list(self._p),
-                     _r=None if self._r is None else list(self._r),
-                     time=self.time, _t_init=self._t_init, _me=self._me, _dirty=self._dirty)
-        return state
+        return self._state()
 
+    @entry()
     def _set_fmu_state(self, state):
-        for name, value in state.items():
-            if name in ("_y", "_m", "_a", "_p", "_r"):
-                value = None if value is None else tuple(value)
-            setattr(self, name, value)
+        self._restore(state)
 
     # -- modelDescription ------------------------------------------------------------------
 
     def to_xml(self, model_options=dict()):
-        """pythonfmu3's description, completed: capability flags, min/max of the variables."""
+        """pythonfmu3's description, completed: capability flags, min/max, dependencies."""
         root = super().to_xml(model_options)
         me, cs = root.find("ModelExchange"), root.find("CoSimulation")
         me.attrib.update(_ME)
         cs.attrib.update(_CS)
         rows = {v.name: v for v in variables.VARIABLES}
+        vr = {}
         for sv in root.find("ModelVariables"):
+            vr[sv.get("name")] = sv.get("valueReference")
             v = rows.get(sv.get("name"))
             if v is None:
                 continue
@@ -272,6 +363,15 @@ class HalfCarSeat(Fmi3SlaveBase, ModelExchange, CoSimulation):
                 sv.set("min", _fmt(v.min, v.integer))
             if v.max is not None:
                 sv.set("max", _fmt(v.max, v.integer))
+        # The knowns of FMI 3.0 ME: inputs, continuous states and time (slave.py derives them
+        # once; the FMI 2.0 FMU declares the same inputs).
+        deps = slave.output_dependencies()
+        names = {str(i): v.name for i, v in enumerate(variables.VARIABLES)}
+        for node in root.find("ModelStructure").findall("Output"):
+            name = names[node.get("valueReference")]
+            knowns = list(deps.inputs[name]) + list(deps.states[name])
+            refs = sorted(int(vr[k]) for k in knowns) + ([TIME_VR] if name in deps.time else [])
+            node.set("dependencies", " ".join(map(str, refs)))
         return root
 
 

@@ -15,11 +15,12 @@ def _variables_table() -> str:
     lines = ["| name | kind | unit | start | range | description |", "|---|---|---|---|---|---|"]
     for v in VARIABLES:
         start = "" if v.start is None else f"{v.start:g}"
-        rng = allowed_range(v) if v.kind == "parameter" else ""
-        if v.box:
-            rng += " design box"
+        rng = allowed_range(v) if v.kind == "parameter" and v.enumeration is None else ""
+        if v.enumeration is not None:
+            rng = ", ".join(f"{i.value} = {i.name}" for i in v.enumeration.items)
         text = v.description.replace("|", "\\|")  # a literal pipe inside a Markdown cell
-        lines.append(f"| `{v.name}` | {v.kind} | {v.unit} | {start} | {rng} | {text} |")
+        unit = v.unit or f"enumeration {v.enumeration.name}"
+        lines.append(f"| `{v.name}` | {v.kind} | {unit} | {start} | {rng} | {text} |")
     return "\n".join(lines)
 
 

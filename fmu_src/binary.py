@@ -47,15 +47,52 @@ def release_at_exit(resources: str | None) -> None:
         atexit.register(finalize)
 
 
+#: pythonfmu / pythonfmu3 over-release on a Python exception: ``PySlaveInstance::
+#: handle_py_exception`` calls ``cleanPyObject()``, which ``Py_XDECREF``s ``pClass_``,
+#: ``pInstance_`` and ``pMessages_`` without clearing them; ``~PySlaveInstance``
+#: (fmi2FreeInstance) and ``initialize`` (fmi2Reset) release them again. Upstream source:
+#: https://github.com/NTNU-IHB/PythonFMU and https://github.com/stephensmith25/PythonFMU3,
+#: ``pythonfmu-export/src/pythonfmu/PySlaveInstance.cpp``. Measured in pythonfmu 0.7.0 and
+#: pythonfmu3 0.3.4 by tests/test_guard.py::test_reference_counts_survive_a_refused_call
+#: (which fails once an installed version no longer over-releases). First fixed release of
+#: each (None: none known); from that version on the balance is not applied.
+FIXED_IN: dict[str, str | None] = {"pythonfmu": None, "pythonfmu3": None}
+
+
+def wrapper_of(slave) -> tuple[str, str]:
+    """``(package, version)`` of the pythonfmu flavour whose slave class ``slave`` extends."""
+    for cls in type(slave).__mro__:
+        package = cls.__module__.split(".")[0]
+        if package in ("pythonfmu", "pythonfmu3"):
+            from importlib import import_module
+            return package, import_module(package + "._version").__version__
+    return "", ""
+
+
+def _release(version: str) -> tuple:
+    return tuple(int(part) if part.isdigit() else 0 for part in version.split(".")[:3])
+
+
+def over_releases(package: str, version: str) -> bool:
+    """Whether the C++ wrapper of ``package`` ``version`` over-releases on an exception."""
+    if package not in FIXED_IN:
+        return False
+    fixed = FIXED_IN[package]
+    return fixed is None or _release(version) < _release(fixed)
+
+
 def balance_fatal_release(slave) -> None:
     """Call just before an exception leaves the slave for pythonfmu's C++ wrapper.
 
-    On that path pythonfmu 0.7 (``handle_py_exception`` -> ``cleanPyObject``) releases its
-    references to the slave, its class and its log queue without forgetting them, and
-    releases them again when the instance is freed or reset: one release too many each.
-    Without this, the slave (no reference cycles keep it alive) is freed twice and the
-    host crashes in ``fmi2FreeInstance``; with it, every reference count stays true.
+    On that path pythonfmu 0.7 and pythonfmu3 0.3.4 (``handle_py_exception`` ->
+    ``cleanPyObject``) release their references to the slave, its class and its log queue
+    without forgetting them, and release them again when the instance is freed or reset:
+    one release too many each. Without this, the slave (no reference cycles keep it alive)
+    is freed twice and the host crashes in ``fmi2FreeInstance``; with it, every reference
+    count stays true. Only for the wrapper versions :func:`over_releases` says need it.
     """
+    if not over_releases(*wrapper_of(slave)):
+        return
     incref = ctypes.pythonapi.Py_IncRef
     incref.argtypes = [ctypes.py_object]
     incref.restype = None

@@ -10,8 +10,9 @@ from dataclasses import dataclass
 from typing import Optional
 
 from . import model
+from .road import ROAD_BUMP, ROAD_EXTERNAL
 
-#: Units used by the model, as FMI 2.0 BaseUnit exponents.
+#: Units used by the model, as FMI BaseUnit exponents.
 UNITS = {
     "kg": {"kg": 1},
     "kg.m2": {"kg": 1, "m": 2},
@@ -25,13 +26,31 @@ UNITS = {
     "rad/s": {"rad": 1, "s": -1},
     "rad/s2": {"rad": 1, "s": -2},
     "s": {"s": 1},
-    "1": {},
 }
 
 
 @dataclass(frozen=True)
+class Item:
+    """One item of an enumeration type."""
+    name: str
+    value: int
+    description: str
+
+
+@dataclass(frozen=True)
+class EnumerationType:
+    """An FMI enumeration type: a code with named items instead of a unit."""
+    name: str
+    items: tuple[Item, ...]
+
+
+@dataclass(frozen=True)
 class Variable:
-    """One FMU variable. ``kind`` is ``parameter``, ``input`` or ``output``."""
+    """One FMU variable. ``kind`` is ``parameter``, ``input`` or ``output``.
+
+    ``min``/``max`` say where the model is valid (physically), not where a study searches:
+    a design box belongs to the study's config (``optimizer/paper.toml``, ``[design]``).
+    """
     name: str
     kind: str
     unit: str
@@ -42,11 +61,9 @@ class Variable:
     integer: bool = False
     #: Values must be strictly above ``min`` (FMI's min is inclusive, so this is checked in code).
     positive: bool = False
-    #: ``min``/``max`` are a design box, not a physical limit: a value outside it (the paper's
-    #: own optimum has c_sr = 99.99 < 100) is accepted with a warning if ``physical`` allows it.
-    box: bool = False
-    #: Physical lower limit of a box variable: ``"positive"`` or ``"nonnegative"``.
-    physical: str = ""
+    #: For an integer code: its enumeration type (FMI has no unit for integers; the type's
+    #: items say what each value means).
+    enumeration: Optional[EnumerationType] = None
 
 
 def _p(name, unit, description, start, min=None, max=None, positive=False):
@@ -80,20 +97,27 @@ _DESIGN_TEXT = {
     "c_sr": ("N.s/m", "Rear suspension damping (design variable)"),
     "c_p": ("N.s/m", "Seat damping (design variable)"),
 }
+# Physical validity: stiffnesses positive; damping and the cubic coefficient (a softening
+# seat spring is outside this model) non-negative. The paper's design box is in paper.toml.
 _DESIGN = [
-    Variable(name, "parameter", _DESIGN_TEXT[name][0], _DESIGN_TEXT[name][1],
-             model.UNOPTIMIZED[name], *model.DESIGN_BOUNDS[name], box=True,
-             physical="positive" if name in ("k_sf", "k_sr", "k_p") else "nonnegative")
+    _p(name, _DESIGN_TEXT[name][0], _DESIGN_TEXT[name][1], model.UNOPTIMIZED[name], 0.0,
+       positive=name in ("k_sf", "k_sr", "k_p"))
     for name in model.DESIGN_NAMES
 ]
+
+#: The ``road`` parameter's codes (:mod:`road`).
+ROAD_SOURCE = EnumerationType("RoadSource", (
+    Item("external", ROAD_EXTERNAL, "external inputs"),
+    Item("bump", ROAD_BUMP, "paper bump"),
+))
 
 _SETTINGS = [
     _p("V", "m/s", "Vehicle speed", model.ROAD["V"], 0.0, positive=True),
     _p("h", "m", "Bump height (road = 1)", model.ROAD["h"]),
     _p("wavelength", "m", "Bump length, one sine period (road = 1)", model.ROAD["wavelength"],
        0.0, positive=True),
-    Variable("road", "parameter", "1", "Road source: 1 = paper sine bump, 0 = external inputs",
-             1, 0, 1, integer=True),
+    Variable("road", "parameter", "", "Road source: 1 = paper sine bump, 0 = external inputs",
+             ROAD_BUMP, ROAD_EXTERNAL, ROAD_BUMP, integer=True, enumeration=ROAD_SOURCE),
     _p("dt", "s", "Internal RK4 step (independent of the communication step)", model.DT,
        0.0, 0.1, positive=True),
 ]
@@ -166,23 +190,16 @@ class Problem:
 
 def check_value(v: Variable, value) -> Optional[Problem]:
     """``None`` if ``value`` is admissible for ``v``, else the problem, naming ``v`` and its range."""
-    if v.integer:
-        if value not in (0, 1):
-            return Problem(f"{v.name} = {value} is not a known road code; "
-                           f"allowed: 0 (external inputs), 1 (paper bump)", True)
+    if v.enumeration is not None:
+        items = {item.value: item for item in v.enumeration.items}
+        if value not in items:
+            allowed = ", ".join(f"{i.value} ({i.description})" for i in items.values())
+            return Problem(f"{v.name} = {value} is not a known {v.enumeration.name} code; "
+                           f"allowed: {allowed}", True)
         return None
     if value != value or value in (float("inf"), float("-inf")):
         return Problem(f"{v.name} = {value} is not finite; allowed range {allowed_range(v)} "
                        f"{v.unit}", True)
-    if v.box:
-        if (v.physical == "positive" and value <= 0) or (v.physical == "nonnegative" and value < 0):
-            limit = "(0, inf)" if v.physical == "positive" else "[0, inf)"
-            return Problem(f"{v.name} = {value:g} is not physical; allowed range {limit} {v.unit}",
-                           True)
-        if value < v.min or value > v.max:
-            return Problem(f"{v.name} = {value:g} is outside its design range "
-                           f"{allowed_range(v)} {v.unit} (accepted)", False)
-        return None
     bad = ((v.min is not None and (value < v.min or (v.positive and value <= v.min)))
            or (v.max is not None and value > v.max))
     if bad:

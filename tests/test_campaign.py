@@ -159,8 +159,8 @@ def test_failing_evaluations_are_recorded_and_the_campaign_finishes(fmu_path, tm
 @pytest.mark.parametrize("mutate,message", [
     (lambda c: dataclasses.replace(c, design=c.design + (DesignVariable("k_xx", 1.0, 2.0),)),
      "design: 'k_xx' is not a variable of the FMU"),
-    (lambda c: dataclasses.replace(c, design=(DesignVariable("k_sf", 1000.0, 55000.0),) + c.design[1:]),
-     "design.k_sf: bounds [1000, 55000] leave the FMU's range [15000, 55000]"),
+    (lambda c: dataclasses.replace(c, design=(DesignVariable("k_sf", -1000.0, 55000.0),) + c.design[1:]),
+     "design.k_sf: bounds [-1000, 55000] leave the FMU's range [0, inf]"),
     (lambda c: dataclasses.replace(c, design=c.design + (DesignVariable("a_p", 0.0, 1.0),)),
      "design: 'a_p' is not a Real parameter (it is output, Real)"),
     (lambda c: dataclasses.replace(c, fmu=dataclasses.replace(c.fmu, parameters={"dtt": 1e-3})),

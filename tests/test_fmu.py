@@ -112,7 +112,7 @@ class Slave:
     def set(self, values: dict[str, float]) -> None:
         """Set variables one by one (Integer or Real by their declared type)."""
         for key, value in values.items():
-            if self.fmu.types[key] == "Integer":
+            if self.fmu.types[key] in ("Integer", "Enumeration"):
                 self.s.setInteger([self.fmu.vr[key]], [int(value)])
             else:
                 self.s.setReal([self.fmu.vr[key]], [float(value)])
@@ -332,14 +332,13 @@ def test_bad_value_refused_with_message(fmu: Fmu, name: str, value: float, allow
     assert run(fmu)["a_p_max"] == pytest.approx(REFERENCE["unoptimized"]["a_p_max"], rel=REL)
 
 
-def test_value_outside_design_box_but_physical_is_accepted(fmu: Fmu) -> None:
-    """The paper's own optimum has c_sr = 99.99 < 100: accepted, with a warning."""
+def test_paper_optimum_outside_its_design_box_is_a_plain_value(fmu: Fmu) -> None:
+    """The paper's own optimum has c_sr = 99.99, below its design box [100, 1500]: the FMU's
+    range is where the model is valid (damping >= 0), so it is accepted without a message."""
     s = fmu.instance()
     s.init({"c_sr": 99.99})
     assert s.s.getReal([fmu.vr["c_sr"]]) == [99.99]
-    warnings = [msg for st, msg in s.messages() if st == WARNING]
-    assert any(msg.startswith("c_sr = 99.99") and "[100, 1500]" in msg for msg in warnings)
-    assert not [msg for st, msg in s.messages() if st >= ERROR]
+    assert not s.messages()
     s.step(0.0, 3.0)
     out = s.get(METRICS)
     s.free()

@@ -58,7 +58,7 @@ def test_failures_are_outcomes_and_the_plant_recovers(fmu_path):
     obj = paper_objective()
     with FmuPlant(spec(fmu_path)) as plant:
         bad = plant.evaluate([35e3, 35e3, 55e3, -1.0, 750, 750, 750])  # k_pn < 0: refused
-        assert bad.status == "fmu_error" and "k_pn = -1 is not physical" in bad.reason
+        assert bad.status == "fmu_error" and "k_pn = -1 is outside the allowed range [0, inf)" in bad.reason
         assert obj(bad.metrics) == math.inf
         good = plant.evaluate(UNOPT)  # a new instance after the fatal status
         assert good.ok and obj(good.metrics) == pytest.approx(10.5133, rel=5e-4)
@@ -83,7 +83,7 @@ def test_signals_are_sampled_from_t0(fmu_path):
 
 @pytest.mark.parametrize("kw,message", [
     (dict(measures=(Measure("nothing", "max"),)), "objective: output 'nothing' is not a Real"),
-    (dict(parameters=(("road", 1.0),)), "fmu.parameters: 'road' is not a Real parameter \\(it is parameter, Integer\\)"),
+    (dict(parameters=(("road", 1.0),)), "fmu.parameters: 'road' is not a Real parameter \\(it is parameter, Enumeration\\)"),
 ])
 def test_plant_refuses_what_the_fmu_cannot_serve(fmu_path, kw, message):
     with pytest.raises(PlantError, match=message):
@@ -132,7 +132,7 @@ def test_an_fmi3_fmu_is_a_plant_too(fmu_path, fmu3_path):
             a, b = two.evaluate(design), three.evaluate(design)
             assert a.ok and b.ok and a.metrics == b.metrics
         bad = three.evaluate([35e3, 35e3, 55e3, -1.0, 750, 750, 750])
-        assert bad.status == "fmu_error" and "k_pn = -1 is not physical" in bad.reason
+        assert bad.status == "fmu_error" and "k_pn = -1 is outside the allowed range [0, inf)" in bad.reason
         assert three.evaluate(UNOPT).metrics == two.evaluate(UNOPT).metrics
     with FmuPlant(spec(fmu3_path, (Measure("seat_defl", "absmax"),))) as sampled:
         assert sampled.evaluate(UNOPT).ok

@@ -71,10 +71,17 @@ def _random_state(rng):
         rng.uniform(-0.5, 0.5) for _ in range(5))
 
 
+def _get(slave, name):
+    """One Float64 output of the slave class, through its FMI entry (fmi3GetFloat64)."""
+    from fmu_src import variables
+    return slave.get_float64([[v.name for v in variables.VARIABLES].index(name)])[0]
+
+
 def test_slave_me_derivatives_equal_model():
     """The slave class itself (no binary): derivatives, outputs and NaN peaks in ME."""
     from fmu_src.HalfCarSeat_fmi3 import HalfCarSeat
     slave = HalfCarSeat(instance_name="unit")
+    slave.enter_initialization_mode()
     slave.k_p = 80000.0
     slave.exit_initialization_mode()
     p = model.parameter_tuple({"k_p": 80000.0})
@@ -88,8 +95,8 @@ def test_slave_me_derivatives_equal_model():
         assert slave.get_continuous_states() == list(y)
         assert slave.get_continuous_state_derivatives() == list(model.derivative(y, p, u))
         a = model.accelerations(y, p, *u)
-        assert [slave._output(n) for n in model.ACCELERATION_NAMES] == list(a)
-        assert math.isnan(slave._output("a_p_absmax"))
+        assert [_get(slave, n) for n in model.ACCELERATION_NAMES] == list(a)
+        assert math.isnan(_get(slave, "a_p_absmax"))
 
 
 def test_binary_me_derivatives_equal_model(fmu3_path, tmp_path):
@@ -129,7 +136,8 @@ def test_slave_cs_matches_core():
     """CS in the slave class: one step of 3 s gives the core's running peaks."""
     from fmu_src.HalfCarSeat_fmi3 import HalfCarSeat
     slave = HalfCarSeat(instance_name="unit")
+    slave.enter_initialization_mode()
     slave.exit_initialization_mode()
-    assert slave.do_step(0.0, model.T_END)
+    assert slave.do_step(0.0, model.T_END).status == 0
     expect = model.simulate().metrics
-    assert {n: slave._output(n) for n in model.METRIC_NAMES} == pytest.approx(expect, rel=1e-12)
+    assert {n: _get(slave, n) for n in model.METRIC_NAMES} == pytest.approx(expect, rel=1e-12)

@@ -1,0 +1,391 @@
+"""The slave both FMUs share: FMI entry guard, state machine, checks, FMU state, ModelStructure.
+
+:mod:`HalfCarSeat` (FMI 2.0 CS, pythonfmu) and :mod:`HalfCarSeat_fmi3` (FMI 3.0 ME + CS,
+pythonfmu3) are thin classes over :class:`SlaveBase`, as the Modelica Reference-FMUs'
+``fmi2Functions.c`` / ``fmi3Functions.c`` are over one ``model.c``: they map FMI's names,
+status enums and flags, write their version's XML, and add the Model Exchange calls. What
+the FMU does lives here once:
+
+* **One entry guard** (:func:`entry`): every method that pythonfmu's or pythonfmu3's C++
+  wrapper calls on the slave is decorated with it. It checks the mode (:class:`Mode`),
+  turns a refusal (:class:`Refused`) into the error status the wrapper can express, and on
+  *every* exception that leaves for the wrapper applies the reference-count workaround of
+  :func:`binary.balance_fatal_release` first (the wrapper over-releases the slave on that
+  path; without the balance the host crashes later in ``fmi2FreeInstance``).
+* **Arguments**: value references, types, settability, the fixed-parameter rule, the
+  range checks of :mod:`variables`, and ``doStep``'s communication point and step size.
+* **FMU state** (get/set/serialize), **metadata**, and the **ModelStructure** (which knowns
+  each output depends on, :func:`output_dependencies`).
+
+Status mapping (what each wrapper lets the Python side say; the guard uses the most
+honest one):
+
+======================  ==========================  ==========================
+Python side             pythonfmu 0.7 (FMI 2.0)     pythonfmu3 0.3.4 (FMI 3.0)
+======================  ==========================  ==========================
+exception               fmi2Fatal                   fmi3Fatal
+``do_step`` -> False    fmi2Discard                 fmi3Discard
+``do_step`` -> .status  (not read)                  that status (fmi3Error)
+======================  ==========================  ==========================
+
+So a refused ``doStep`` returns fmi3Error in FMI 3.0 and fmi2Discard in FMI 2.0 (pythonfmu
+cannot return fmi2Error; Discard keeps the instance usable, which is true, where Fatal
+would claim it is corrupted); every other refused call can only raise, i.e. Fatal.
+"""
+from __future__ import annotations
+
+import enum
+import functools
+import json
+import math
+from dataclasses import dataclass
+from typing import Any, Callable, Optional
+
+from . import binary, cosim, model, variables
+from .road import ROAD_EXTERNAL
+
+AUTHOR = "halfcar-pso contributors"
+LICENSE = "MIT"
+VERSION = "0.1.0"
+
+
+class Mode(enum.Enum):
+    """The slave's FMI state machine (FMI 3.0 ME's event/continuous-time modes are ``STEP``:
+    pythonfmu3 does not tell the Python side about them)."""
+    INSTANTIATED = "instantiated"
+    INITIALIZATION = "initialization mode"
+    STEP = "initialized (step / event / continuous-time mode)"
+    TERMINATED = "terminated"
+    ERROR = "error"
+
+
+ANY_MODE = frozenset(Mode)
+#: Modes in which values may be set (parameters only before exitInitializationMode).
+SETTABLE = frozenset((Mode.INSTANTIATED, Mode.INITIALIZATION, Mode.STEP))
+
+
+class Refused(Exception):
+    """An FMI call the slave refuses: its text is logged with error status."""
+
+
+def entry(*modes: Mode, refused: Optional[str] = None) -> Callable:
+    """Decorate an FMI entry point of the slave: the one guard every wrapper call goes through.
+
+    ``modes``: where the call is allowed (default: any mode). ``refused``: name of a method
+    returning the call's "refused" result (``do_step`` has a status to return); without it a
+    refusal can only raise (the wrapper then reports Fatal) and the slave enters ``ERROR``.
+    Any other exception is a bug of ours: logged, the slave enters ``ERROR``, and it raises
+    after the reference balance. Calls from inside an entry (pythonfmu3's ``to_xml`` calls
+    the getters) are not guarded again, so the balance happens once per exception.
+    """
+    allowed = frozenset(modes) if modes else ANY_MODE
+
+    def decorate(fn: Callable) -> Callable:
+        name = fn.__name__
+
+        @functools.wraps(fn)
+        def guarded(self, *args):
+            if self._in_entry:
+                return fn(self, *args)
+            self._in_entry = True
+            try:
+                if self._mode not in allowed:
+                    raise Refused(f"{self._fmi_name(name)} is not allowed in mode "
+                                  f"'{self._mode.value}'")
+                return fn(self, *args)
+            except Refused as e:
+                self._log_error(str(e))
+                if refused is not None:
+                    return getattr(self, refused)()
+                self._mode = Mode.ERROR
+                binary.balance_fatal_release(self)
+                raise ValueError(str(e)) from None
+            except Exception as e:
+                self._mode = Mode.ERROR
+                self._log_error(f"{self._fmi_name(name)} failed: {type(e).__name__}: {e}")
+                binary.balance_fatal_release(self)
+                raise
+            finally:
+                self._in_entry = False
+
+        guarded.fmi_entry = allowed
+        return guarded
+
+    return decorate
+
+
+def _start_values() -> dict[str, Any]:
+    return {v.name: (v.start if v.start is not None else 0.0) for v in variables.VARIABLES}
+
+
+_START = _start_values()
+#: Internal fields of the FMU state besides the variables (tuples are stored as lists).
+_STATE_FIELDS = ("_y", "_m", "_a", "_p", "_r", "time", "_t_init", "_stepped", "_me", "_dirty")
+_INVALID = "__invalid_fmu_state__"
+#: doStep accepts a communication point this close to the end of the previous step: a
+#: host's k*h and our (k-1)*h + h differ in the last bits (Reference-FMUs: an epsilon too).
+TIME_TOLERANCE = 1e-12
+
+
+class SlaveBase:
+    """The FMI-facing half-car slave, independent of the FMI version.
+
+    The version class sets the class attributes below, calls :meth:`_init_core` from its
+    ``__init__`` and decorates its wrapper-facing methods with :func:`entry`.
+    """
+
+    #: Log status values of the version (``Fmi2Status.error`` ...).
+    STATUS_ERROR: Any = None
+    STATUS_WARNING: Any = None
+    #: FMI function names used in messages (``fmi2`` / ``fmi3``).
+    FMI_PREFIX = ""
+    #: pythonfmu passes setupExperiment's start time; pythonfmu3 drops it, so the FMI 3.0
+    #: slave takes the first doStep's communication point as the start.
+    START_TIME_KNOWN = True
+    _mode = Mode.INSTANTIATED
+    _in_entry = False
+
+    def _init_core(self) -> None:
+        """The freshly instantiated state (pythonfmu's reset re-creates the object)."""
+        self.__dict__.update(_START)
+        self._y = model.ZERO_STATE
+        self._m = model.EMPTY_METRICS
+        self._a = (0.0,) * 5
+        self._p = None          # parameter tuple, set at exitInitializationMode: then fixed
+        self._r = None          # road data
+        self.time = 0.0         # current time: end of the last step
+        self._t_init = 0.0      # time of the initial sample (peaks include it)
+        self._stepped = False   # a doStep has succeeded since initialization
+        self._me = False        # driven through Model Exchange (FMI 3.0)
+        self._dirty = False     # an input changed since the outputs were computed
+        self._mode = Mode.INSTANTIATED
+        self._in_entry = False
+
+    # -- messages ----------------------------------------------------------------------------
+
+    def _fmi_name(self, method: str) -> str:
+        """``do_step`` -> ``fmi2DoStep``: the FMI function a wrapper method stands for."""
+        if method.endswith("_fmu_state"):  # _get_fmu_state -> fmi2GetFMUstate / fmi3GetFMUState
+            state = "FMUstate" if self.FMI_PREFIX == "fmi2" else "FMUState"
+            return self.FMI_PREFIX + method[1:4].capitalize() + state
+        return self.FMI_PREFIX + "".join(part.capitalize() for part in method.split("_"))
+
+    def _log_error(self, message: str) -> None:
+        self.log(message, self.STATUS_ERROR)
+
+    def _log_warning(self, message: str) -> None:
+        self.log(message, self.STATUS_WARNING)
+
+    # -- variables ---------------------------------------------------------------------------
+
+    def _variable(self, vr: int, integer: bool, settable: bool = False) -> variables.Variable:
+        """The row of value reference ``vr``, refusing a wrong type or setting an output."""
+        v = variables.VARIABLES[vr] if 0 <= vr < len(variables.VARIABLES) else None
+        if v is None:
+            raise Refused(f"no variable has valueReference {vr}")
+        if v.integer != integer:
+            raise Refused(f"variable {v.name} (valueReference {vr}) is not of type "
+                          f"{self._type_name(integer)}")
+        if settable and v.kind == "output":
+            raise Refused(f"variable {v.name} is an output and cannot be set")
+        return v
+
+    def _type_name(self, integer: bool) -> str:
+        return "Integer" if integer else "Real"
+
+    def _set_checked(self, v: variables.Variable, value) -> None:
+        """Set ``v``: the fixed-parameter rule, then the range check of :mod:`variables`."""
+        if v.kind == "parameter" and self._p is not None:
+            raise Refused(f"parameter {v.name} is fixed: set it before "
+                          f"{self.FMI_PREFIX}ExitInitializationMode (or after {self.FMI_PREFIX}Reset)")
+        problem = variables.check_value(v, value)
+        if problem is not None and problem.fatal:
+            raise Refused(problem.message)
+        if problem is not None:
+            self._log_warning(problem.message)
+        setattr(self, v.name, int(value) if v.integer else float(value))
+        if v.kind == "input":
+            self._dirty = True
+
+    def _get_values(self, vrs, integer: bool) -> list:
+        """Values of ``vrs``: outputs that depend on an input just set are recomputed first."""
+        if self._dirty and self._p is not None:
+            self._refresh()
+        cast = int if integer else float
+        return [cast(getattr(self, self._variable(vr, integer).name)) for vr in vrs]
+
+    def _set_values(self, vrs, values, integer: bool) -> None:
+        if len(vrs) != len(values):
+            raise Refused(f"{len(vrs)} value references but {len(values)} values")
+        for vr, value in zip(vrs, values):
+            self._set_checked(self._variable(vr, integer, settable=True), value)
+
+    # -- life cycle --------------------------------------------------------------------------
+
+    def _enter_initialization(self) -> None:
+        self._mode = Mode.INITIALIZATION
+
+    def _exit_initialization(self) -> None:
+        self._p = tuple(float(getattr(self, name)) for name in model.PARAMETER_NAMES)
+        self._y = tuple(float(getattr(self, name)) for name in model.STATE_NAMES)
+        self._begin(self.time)
+        self._mode = Mode.STEP
+
+    def _begin(self, t0: float) -> None:
+        """Initial sample at ``t0``: metrics and outputs (the state is the start state)."""
+        self.time = t0
+        self._t_init = t0
+        self._r = cosim.road_data(self, t0)
+        self._m, self._a = model.start(self._p, self.road, self._r, t0, self._y)
+        self._publish(t0)
+
+    def _terminate(self) -> None:
+        self._mode = Mode.TERMINATED
+
+    def _step_problem(self, current_time: float, step_size: float) -> str:
+        """Why ``doStep(current_time, step_size)`` is refused, or ``""``."""
+        if not math.isfinite(step_size) or step_size <= 0.0:
+            return (f"{self.FMI_PREFIX}DoStep: communicationStepSize = {step_size!r} must be "
+                    f"finite and > 0")
+        if not math.isfinite(current_time):
+            return (f"{self.FMI_PREFIX}DoStep: currentCommunicationPoint = {current_time!r} "
+                    f"is not finite")
+        if (self._stepped or self.START_TIME_KNOWN) and \
+                abs(current_time - self.time) > TIME_TOLERANCE * max(1.0, abs(self.time)):
+            kind = ("a gap" if current_time > self.time else
+                    "a repeated step" if current_time == self._t_last else "a step back")
+            return (f"{self.FMI_PREFIX}DoStep: currentCommunicationPoint = {current_time!r} "
+                    f"is not the end of the previous step, t = {self.time!r} ({kind}; to go "
+                    f"back, restore an FMU state first)")
+        return ""
+
+    def _step(self, current_time: float, step_size: float) -> Optional[str]:
+        """Advance one communication step. ``None`` on success, else why it diverged
+        (the state stays at ``current_time``). Raises :class:`Refused` for bad arguments."""
+        problem = self._step_problem(current_time, step_size)
+        if problem:
+            raise Refused(problem)
+        if not self.START_TIME_KNOWN and not self._stepped and current_time != self._t_init:
+            self._begin(current_time)  # FMI 3.0: pythonfmu3 drops the start time
+        problem = cosim.step(self, current_time, step_size)
+        if problem:
+            self._log_error(problem)
+            return problem
+        self._t_last = current_time
+        self.time = current_time + step_size
+        self._stepped = True
+        self._publish(self.time)
+        return None
+
+    _t_last = math.nan  # start of the last successful step (names a repeated step)
+
+    # -- outputs -----------------------------------------------------------------------------
+
+    def _publish(self, t: float) -> None:
+        """Set the output attributes at time ``t`` (no running metrics in Model Exchange)."""
+        self.__dict__.update(cosim.outputs(self, t, metrics=not self._me))
+        self._dirty = False
+
+    def _road_now(self) -> tuple:
+        """Road ``(u_f, du_f, u_r, du_r)`` at the current time, the inputs taken as they are."""
+        if self.road == ROAD_EXTERNAL:
+            self._r = (self.time, self.u_f, self.du_f, self.u_r, self.du_r)
+        return model.road_at(self.road, self._r, self.time)
+
+    def _refresh(self) -> None:
+        """Outputs at the current time after an input changed (the direct feedthrough that
+        :func:`output_dependencies` declares: accelerations and tire deflections)."""
+        u = self._road_now()
+        self._a = tuple(model.accelerations(self._y, self._p, u[0], u[1], u[2], u[3]))
+        self._publish(self.time)
+
+    # -- FMU state ---------------------------------------------------------------------------
+
+    def _state(self) -> dict:
+        state = {v.name: getattr(self, v.name) for v in variables.VARIABLES}
+        for name in _STATE_FIELDS:
+            value = getattr(self, name)
+            state[name] = list(value) if isinstance(value, tuple) else value
+        state["_mode"] = self._mode.name
+        state["_t_last"] = self._t_last
+        return state
+
+    def _restore(self, state) -> None:
+        expected = set(_START) | set(_STATE_FIELDS) | {"_mode", "_t_last"}
+        if not isinstance(state, dict) or _INVALID in state or set(state) != expected:
+            reason = state.get(_INVALID) if isinstance(state, dict) else None
+            raise Refused(f"not an FMU state of this FMU{': ' + reason if reason else ''}")
+        for name, value in state.items():
+            if name in ("_y", "_m", "_a", "_p", "_r"):
+                value = None if value is None else tuple(value)
+            setattr(self, name, value)
+        self._mode = Mode[state["_mode"]]
+
+    @staticmethod
+    def _fmu_state_to_bytes(state: dict) -> bytes:
+        return json.dumps(state).encode("utf-8")
+
+    @staticmethod
+    def _fmu_state_from_bytes(data: bytes) -> dict:
+        # Called on the class, where no instance could balance the wrapper's over-release:
+        # never raise here; _set_fmu_state (an instance entry) refuses an invalid state.
+        try:
+            state = json.loads(bytes(data).decode("utf-8"))
+            return state if isinstance(state, dict) else {_INVALID: "not a JSON object"}
+        except Exception as e:  # noqa: BLE001 - any malformed input
+            return {_INVALID: f"{type(e).__name__}: {e}"}
+
+
+# -- ModelStructure --------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Dependencies:
+    """Which knowns each output depends on at the same instant (FMI's ``dependencies``)."""
+    #: output name -> names of the inputs it depends on (the knowns of FMI 2.0 CS)
+    inputs: dict
+    #: output name -> names of the continuous states it depends on (FMI 3.0 ME knowns)
+    states: dict
+    #: outputs that depend on time (through the bump road), FMI 3.0's independent variable
+    time: frozenset
+
+
+def output_dependencies() -> Dependencies:
+    """Derive the dependencies from the model functions themselves, by perturbing each known
+    at a generic point (default parameters, non-zero state and road): an output depends on a
+    known iff its value changes. The running metrics depend on the history, not on any known
+    at the same instant. Called when the modelDescription is written (plain Python: the
+    model functions are not compiled when called from Python)."""
+    p = model.parameter_tuple({})
+    y0 = (0.011, -0.007, 0.013, 0.005, 0.0031, 0.07, -0.05, 0.09, 0.02, -0.013)
+    u0 = (0.01, 0.2, -0.02, 0.3)  # u_f, du_f, u_r, du_r
+    road_inputs = ("u_f", "du_f", "u_r", "du_r")
+
+    def instant(y, u):
+        out = dict(zip(model.STATE_NAMES, y))
+        out.update(zip(model.ACCELERATION_NAMES, model.accelerations(y, p, *u)))
+        out.update(zip(model.DEFLECTION_NAMES, model.deflections(y, p, u[0], u[2])))
+        return out
+
+    base = instant(y0, u0)
+    on_states = {name: [] for name in variables.INSTANT_NAMES}
+    on_inputs = {name: [] for name in variables.INSTANT_NAMES}
+    for i, known in enumerate(model.STATE_NAMES):
+        y = list(y0)
+        y[i] += 1e-3
+        for name, value in instant(tuple(y), u0).items():
+            if value != base[name]:
+                on_states[name].append(known)
+    for i, known in enumerate(road_inputs):
+        u = list(u0)
+        u[i] += 1e-3
+        for name, value in instant(y0, tuple(u)).items():
+            if value != base[name]:
+                on_inputs[name].append(known)
+    for name in model.METRIC_NAMES:
+        on_states[name], on_inputs[name] = [], []
+    # FMI order: knowns in value-reference order
+    order = {v.name: i for i, v in enumerate(variables.VARIABLES)}
+    inputs = {k: tuple(sorted(v, key=order.get)) for k, v in on_inputs.items()}
+    states = {k: tuple(sorted(v, key=order.get)) for k, v in on_states.items()}
+    return Dependencies(inputs=inputs, states=states,
+                        time=frozenset(k for k, v in inputs.items() if v))

@@ -246,6 +246,7 @@ class HalfCarSeat(SlaveBase, Fmi3SlaveBase, ModelExchange, CoSimulation):
         if not math.isfinite(value):
             raise Refused(f"{v.name} = {value} is not finite")
         setattr(self, v.name, float(value))
+        self._y_start = tuple(float(getattr(self, name)) for name in STATES)
 
     @entry()
     def _get_log_queue(self):

@@ -120,7 +120,7 @@ def _start_values() -> dict[str, Any]:
 
 _START = _start_values()
 #: Internal fields of the FMU state besides the variables (tuples are stored as lists).
-_STATE_FIELDS = ("_y", "_m", "_a", "_p", "_r", "time", "_t_init", "_stepped", "_me", "_dirty")
+_STATE_FIELDS = ("_y", "_y_start", "_m", "_a", "_p", "_r", "time", "_t_init", "_stepped", "_me", "_dirty")
 _INVALID = "__invalid_fmu_state__"
 #: doStep accepts a communication point this close to the end of the previous step: a
 #: host's k*h and our (k-1)*h + h differ in the last bits (Reference-FMUs: an epsilon too).
@@ -149,6 +149,7 @@ class SlaveBase:
         """The freshly instantiated state (pythonfmu's reset re-creates the object)."""
         self.__dict__.update(_START)
         self._y = model.ZERO_STATE
+        self._y_start = model.ZERO_STATE  # FMI 3.0 may set the states' start values
         self._m = model.EMPTY_METRICS
         self._a = (0.0,) * 5
         self._p = None          # parameter tuple, set at exitInitializationMode: then fixed
@@ -227,7 +228,7 @@ class SlaveBase:
 
     def _exit_initialization(self) -> None:
         self._p = tuple(float(getattr(self, name)) for name in model.PARAMETER_NAMES)
-        self._y = tuple(float(getattr(self, name)) for name in model.STATE_NAMES)
+        self._y = self._y_start
         self._begin(self.time)
         self._mode = Mode.STEP
 
@@ -316,7 +317,7 @@ class SlaveBase:
             reason = state.get(_INVALID) if isinstance(state, dict) else None
             raise Refused(f"not an FMU state of this FMU{': ' + reason if reason else ''}")
         for name, value in state.items():
-            if name in ("_y", "_m", "_a", "_p", "_r"):
+            if name in ("_y", "_y_start", "_m", "_a", "_p", "_r"):
                 value = None if value is None else tuple(value)
             setattr(self, name, value)
         self._mode = Mode[state["_mode"]]

@@ -200,6 +200,26 @@ def bad_state(path, unzipdir) -> dict:
             "errors": h.errors(), "peak": _peak(path, unzipdir)}
 
 
+def fixed_parameter(path, unzipdir) -> dict:
+    """Defect 4: a parameter set after exitInitializationMode is refused in both FMUs."""
+    h = Host(path, unzipdir)
+    if h.version == "2":
+        h.s.setupExperiment(startTime=0.0)
+        h.s.enterInitializationMode()
+    else:
+        h.s.enterInitializationMode(startTime=0.0)
+    during = h.set("k_sf", 20000.0)           # allowed in initialization mode
+    h.call(h.s.exitInitializationMode)
+    value = h.get("k_sf")[0]
+    input_after = h.set("u_f", 0.01)          # inputs may change at any time
+    n = len(h.errors())
+    after = h.set("k_sf", 30000.0)
+    messages = h.errors()[n:]
+    h.free()
+    return {"during": during, "value": value, "input_after": input_after, "after": after,
+            "messages": messages, "peak": _peak(path, unzipdir)}
+
+
 if __name__ == "__main__":
     fmu, unzip, scenario, *rest = sys.argv[1:]
     unzip = extract(fmu, unzip)

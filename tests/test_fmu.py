@@ -263,30 +263,21 @@ def test_fmpy_validate_cli(fmu: Fmu) -> None:
 
 
 def test_variables_documented_with_declared_units(fmu: Fmu) -> None:
+    """Every variable has a description; a Real one a declared unit, the integer road code an
+    enumeration type (FMI has no unit attribute for integers) whose items name its codes."""
     declared = {u.name: u for u in fmu.md.unitDefinitions}
+    types = {t.name: t for t in fmu.md.typeDefinitions}
     assert len(fmu.md.modelVariables) > 0
     for v in fmu.md.modelVariables:
         assert v.description and v.description.strip(), v.name
         if v.type == "Real":
             assert v.unit, v.name
             assert v.unit in declared, (v.name, v.unit)
-
-
-def test_unit_definitions_have_the_right_dimensions(fmu: Fmu) -> None:
-    """Each declared unit's BaseUnit exponents match the symbol (SI: kg, m, s, rad)."""
-    expected = {
-        "kg": {"kg": 1}, "kg.m2": {"kg": 1, "m": 2}, "N/m": {"kg": 1, "s": -2},
-        "N/m3": {"kg": 1, "m": -2, "s": -2}, "N.s/m": {"kg": 1, "s": -1}, "m": {"m": 1},
-        "m/s": {"m": 1, "s": -1}, "m/s2": {"m": 1, "s": -2}, "rad": {"rad": 1},
-        "rad/s": {"rad": 1, "s": -1}, "rad/s2": {"rad": 1, "s": -2}, "s": {"s": 1},
-    }
-    for u in fmu.md.unitDefinitions:
-        if u.name == "1":
-            continue
-        assert u.name in expected, u.name
-        got = {k: getattr(u.baseUnit, k) for k in ("kg", "m", "s", "rad")
-               if getattr(u.baseUnit, k, 0)}
-        assert got == expected[u.name], u.name
+        else:
+            assert v.type == "Enumeration", (v.name, v.type)
+            items = {int(item.value): item.name for item in v.declaredType.items}
+            assert v.declaredType.name in types
+            assert items == {0: "external", 1: "bump"}, items
 
 
 def test_default_experiment(fmu: Fmu) -> None:

@@ -56,6 +56,8 @@ def test_nan_step_size_is_refused_and_the_host_survives(fmu, tmp_path):
 
 # -- defect 2: communication points --------------------------------------------------------------
 
+_BAD_POINTS: dict = {}
+
 @pytest.mark.parametrize("label,text", [
     ("gap", "currentCommunicationPoint = 0.6 is not the end of the previous step, t = 0.5 (a gap"),
     ("repeat", "currentCommunicationPoint = 0.0 is not the end of the previous step, t = 0.5 (a repeated step"),
@@ -65,15 +67,11 @@ def test_nan_step_size_is_refused_and_the_host_survives(fmu, tmp_path):
     ("inf", "communicationStepSize = inf must be finite and > 0"),
     ("nan time", "currentCommunicationPoint = nan is not finite"),
 ])
-def test_bad_communication_point_is_refused_with_a_message(fmu, tmp_path, label, text,
-                                                          request):
+def test_bad_communication_point_is_refused_with_a_message(fmu, tmp_path, label, text):
     kind, path = fmu
-    key = f"bad_points_{kind}"
-    cache = request.config.cache
-    r = cache.get(key + str(path), None)
-    if r is None:  # one child per FMU runs every case
-        r = child(path, tmp_path, "bad_communication_points")
-        cache.set(key + str(path), r)
+    if path not in _BAD_POINTS:  # one child per FMU (and session) runs every case
+        _BAD_POINTS[path] = child(path, tmp_path, "bad_communication_points")
+    r = _BAD_POINTS[path]
     assert r["first"] == OK
     case = r[label]
     assert case["status"] == REFUSED_STEP[kind], case

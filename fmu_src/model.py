@@ -54,10 +54,6 @@ UNOPTIMIZED = {"k_sf": 35e3, "k_sr": 35e3, "k_p": 55e3, "k_pn": 5.5e6,
 #: Paper Table 2: the published optimum.
 TABLE2 = {"k_sf": 15000.0, "k_sr": 15000.0, "k_p": 105000.0, "k_pn": 2.5e6,
           "c_sf": 1216.62, "c_sr": 99.99, "c_p": 170.34}
-#: Design box of Table 1: name -> (lower, upper).
-DESIGN_BOUNDS = {"k_sf": (15e3, 55e3), "k_sr": (15e3, 55e3), "k_p": (25e3, 105e3),
-                 "k_pn": (2.5e6, 10.5e6), "c_sf": (100.0, 1500.0), "c_sr": (100.0, 1500.0),
-                 "c_p": (100.0, 1500.0)}
 #: The paper's road (eqs. 7-8) and the default integration settings.
 ROAD = {"V": 22.2, "h": 0.05, "wavelength": 11.1}
 DT = 1e-3

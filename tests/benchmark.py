@@ -30,6 +30,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import tomllib
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -37,12 +38,15 @@ sys.path.insert(0, str(ROOT))
 
 from fmu_src import model  # noqa: E402
 
+#: The paper's design box (the study's: optimizer/paper.toml, [design]).
+DESIGN_BOX = tomllib.loads((ROOT / "optimizer" / "paper.toml").read_text())["design"]
+
 METRICS = model.METRIC_NAMES
 
 
 def designs(n, seed=1):
     rng = random.Random(seed)
-    return [[rng.uniform(*model.DESIGN_BOUNDS[k]) for k in model.DESIGN_NAMES] for _ in range(n)]
+    return [[rng.uniform(*DESIGN_BOX[k]) for k in model.DESIGN_NAMES] for _ in range(n)]
 
 
 def Plant(fmu):

@@ -8,6 +8,7 @@ import os
 import random
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 
 import pytest
@@ -15,6 +16,8 @@ import pytest
 from fmu_src import model
 
 ROOT = Path(__file__).resolve().parents[1]
+#: The paper's design box: the study's, not the model's (optimizer/paper.toml, [design]).
+DESIGN_BOX = tomllib.loads((ROOT / "optimizer" / "paper.toml").read_text())["design"]
 numba = pytest.importorskip("numba")
 
 RTOL = 1e-12
@@ -24,7 +27,7 @@ def _designs():
     rng = random.Random(4)
     designs = [("unoptimized", dict(model.UNOPTIMIZED)), ("table2", dict(model.TABLE2))]
     for i in range(4):
-        designs.append((f"random{i}", {k: rng.uniform(*model.DESIGN_BOUNDS[k])
+        designs.append((f"random{i}", {k: rng.uniform(*DESIGN_BOX[k])
                                        for k in model.DESIGN_NAMES}))
     return designs
 

@@ -220,6 +220,34 @@ def fixed_parameter(path, unzipdir) -> dict:
             "messages": messages, "peak": _peak(path, unzipdir)}
 
 
+def me_flags(path, unzipdir) -> dict:
+    """FMI 3.0 Model Exchange with every output flag pre-set to true, as the FMI 3.0
+    reference host does: what the FMU writes back (issue 8: it used to leave
+    discreteStatesNeedUpdate true, so such a host iterated forever at t = 0)."""
+    from ctypes import byref
+    from fmpy.fmi3 import FMU3Model, fmi3Boolean, fmi3Float64
+    md = read_model_description(path)
+    m = FMU3Model(guid=md.guid, unzipDirectory=unzipdir,
+                  modelIdentifier=md.modelExchange.modelIdentifier, instanceName="me")
+    m.instantiate()
+    m.enterInitializationMode(startTime=0.0)
+    m.exitInitializationMode()
+    out = {}
+    for t in (0.0, 0.7):  # before the bump's last kink, and after it
+        m.setTime(t)
+        flags = [fmi3Boolean(True) for _ in range(5)]
+        next_time = fmi3Float64(-1.0)
+        m.fmi3UpdateDiscreteStates(m.component, *[byref(f) for f in flags], byref(next_time))
+        out[f"update at {t}"] = [bool(f.value) for f in flags] + [next_time.value]
+    m.enterContinuousTimeMode()
+    enter, terminate = fmi3Boolean(True), fmi3Boolean(True)
+    m.fmi3CompletedIntegratorStep(m.component, fmi3Boolean(True), byref(enter), byref(terminate))
+    out["completed"] = [bool(enter.value), bool(terminate.value)]
+    m.terminate()
+    m.fmi3FreeInstance(m.component)
+    return out
+
+
 if __name__ == "__main__":
     fmu, unzip, scenario, *rest = sys.argv[1:]
     unzip = extract(fmu, unzip)

@@ -176,6 +176,17 @@ def test_update_discrete_states_sets_every_flag_on_every_call():
                     (False, None)]
 
 
+def test_model_exchange_writes_every_flag_a_host_pre_set(fmu3_path, tmp_path):
+    """Through the binary, every flag pre-set to true (the FMI 3.0 reference host's habit):
+    fmi3UpdateDiscreteStates writes all five flags (and the next event time while one is
+    left); fmi3CompletedIntegratorStep's flags are written by pythonfmu3's C side."""
+    r = child(fmu3_path, tmp_path, "me_flags")
+    xi = (1.2 + 1.7) / 22.2  # MODEL.md: the rear tire meets the bump first kink at xi
+    assert r["update at 0.0"] == [False, False, False, False, True, pytest.approx(xi)]
+    assert r["update at 0.7"][:5] == [False] * 5  # after xi + T: no event left
+    assert r["completed"] == [False, False]
+
+
 def test_do_step_result_carries_status_and_every_flag():
     """pythonfmu3 reads ``status`` and ``terminateSimulation`` from do_step's result (and never
     writes eventHandlingNeeded / earlyReturn itself): all are set, on success and refusal."""

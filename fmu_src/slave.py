@@ -49,14 +49,25 @@ LICENSE = "MIT"
 VERSION = "0.1.0"
 
 
-class Mode(enum.Enum):
+class Mode(enum.IntEnum):
     """The slave's FMI state machine (FMI 3.0 ME's event/continuous-time modes are ``STEP``:
-    pythonfmu3 does not tell the Python side about them)."""
-    INSTANTIATED = "instantiated"
-    INITIALIZATION = "initialization mode"
-    STEP = "initialized (step / event / continuous-time mode)"
-    TERMINATED = "terminated"
-    ERROR = "error"
+    pythonfmu3 does not tell the Python side about them). An IntEnum: the guard tests
+    membership on every call, and an IntEnum hashes in C (a plain Enum in Python)."""
+    INSTANTIATED = 0
+    INITIALIZATION = 1
+    STEP = 2
+    TERMINATED = 3
+    ERROR = 4
+
+    @property
+    def label(self) -> str:
+        """How messages name the mode."""
+        return _MODE_LABELS[self]
+
+
+_MODE_LABELS = {Mode.INSTANTIATED: "instantiated", Mode.INITIALIZATION: "initialization mode",
+                Mode.STEP: "initialized (step / event / continuous-time mode)",
+                Mode.TERMINATED: "terminated", Mode.ERROR: "error"}
 
 
 ANY_MODE = frozenset(Mode)
@@ -75,8 +86,8 @@ def entry(*modes: Mode, refused: Optional[str] = None) -> Callable:
     returning the call's "refused" result (``do_step`` has a status to return); without it a
     refusal can only raise (the wrapper then reports Fatal) and the slave enters ``ERROR``.
     Any other exception is a bug of ours: logged, the slave enters ``ERROR``, and it raises
-    after the reference balance. Calls from inside an entry (pythonfmu3's ``to_xml`` calls
-    the getters) are not guarded again, so the balance happens once per exception.
+    after the reference balance. An exception that an inner entry already balanced (pythonfmu3's
+    ``to_xml`` calls the getters) is marked, so the balance happens once per exception.
     """
     allowed = frozenset(modes) if modes else ANY_MODE
 
@@ -85,13 +96,10 @@ def entry(*modes: Mode, refused: Optional[str] = None) -> Callable:
 
         @functools.wraps(fn)
         def guarded(self, *args):
-            if self._in_entry:
-                return fn(self, *args)
-            self._in_entry = True
             try:
                 if self._mode not in allowed:
                     raise Refused(f"{self._fmi_name(name)} is not allowed in mode "
-                                  f"'{self._mode.value}'")
+                                  f"'{self._mode.label}'")
                 return fn(self, *args)
             except Refused as e:
                 self._log_error(str(e))
@@ -99,19 +107,28 @@ def entry(*modes: Mode, refused: Optional[str] = None) -> Callable:
                     return getattr(self, refused)()
                 self._mode = Mode.ERROR
                 binary.balance_fatal_release(self)
-                raise ValueError(str(e)) from None
+                # no local name for the new exception: its traceback holds this frame, and
+                # a cycle would keep the slave alive past the wrapper's last release
+                raise _balanced(ValueError(str(e))) from None
             except Exception as e:
+                if getattr(e, "balanced", False):
+                    raise
                 self._mode = Mode.ERROR
                 self._log_error(f"{self._fmi_name(name)} failed: {type(e).__name__}: {e}")
                 binary.balance_fatal_release(self)
+                e.balanced = True
                 raise
-            finally:
-                self._in_entry = False
 
         guarded.fmi_entry = allowed
         return guarded
 
     return decorate
+
+
+def _balanced(error: Exception) -> Exception:
+    """Mark ``error`` as balanced already (an outer entry must not balance it again)."""
+    error.balanced = True
+    return error
 
 
 def _start_values() -> dict[str, Any]:
@@ -143,7 +160,6 @@ class SlaveBase:
     #: slave takes the first doStep's communication point as the start.
     START_TIME_KNOWN = True
     _mode = Mode.INSTANTIATED
-    _in_entry = False
 
     def _init_core(self) -> None:
         """The freshly instantiated state (pythonfmu's reset re-creates the object)."""
@@ -160,7 +176,6 @@ class SlaveBase:
         self._me = False        # driven through Model Exchange (FMI 3.0)
         self._dirty = False     # an input changed since the outputs were computed
         self._mode = Mode.INSTANTIATED
-        self._in_entry = False
 
     # -- messages ----------------------------------------------------------------------------
 
@@ -263,9 +278,11 @@ class SlaveBase:
     def _step(self, current_time: float, step_size: float) -> Optional[str]:
         """Advance one communication step. ``None`` on success, else why it diverged
         (the state stays at ``current_time``). Raises :class:`Refused` for bad arguments."""
-        problem = self._step_problem(current_time, step_size)
-        if problem:
-            raise Refused(problem)
+        time = self.time
+        if not (0.0 < step_size < math.inf and (
+                abs(current_time - time) <= TIME_TOLERANCE * max(1.0, abs(time))
+                or not (self._stepped or self.START_TIME_KNOWN) and math.isfinite(current_time))):
+            raise Refused(self._step_problem(current_time, step_size))
         if not self.START_TIME_KNOWN and not self._stepped and current_time != self._t_init:
             self._begin(current_time)  # FMI 3.0: pythonfmu3 drops the start time
         problem = cosim.step(self, current_time, step_size)

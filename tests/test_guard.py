@@ -188,3 +188,39 @@ def test_version_gate_of_the_workaround(monkeypatch):
     assert binary.over_releases("pythonfmu", "0.7.1")
     assert not binary.over_releases("pythonfmu", "0.7.2")
     assert not binary.over_releases("pythonfmu", "0.10.0")
+
+
+def test_an_exception_is_balanced_once_however_deep(monkeypatch):
+    """pythonfmu3's to_xml calls the (guarded) getters from inside another entry: an exception
+    crossing two guards must be balanced once (twice would leak, not at all would crash)."""
+    from fmu_src import binary
+    from fmu_src.slave import Mode, Refused, SlaveBase, entry
+    balanced = []
+    monkeypatch.setattr(binary, "balance_fatal_release", balanced.append)
+
+    class Toy(SlaveBase):
+        def __init__(self):
+            self.logged = []
+
+        def log(self, msg, status=None):
+            self.logged.append(msg)
+
+        @entry()
+        def inner_bug(self):
+            raise RuntimeError("boom")
+
+        @entry()
+        def inner_refusal(self):
+            raise Refused("no")
+
+        @entry()
+        def outer(self, which):
+            getattr(self, which)()
+
+    for which, raised in (("inner_bug", RuntimeError), ("inner_refusal", ValueError)):
+        toy = Toy()
+        with pytest.raises(raised):
+            toy.outer(which)
+        assert balanced == [toy]
+        assert toy._mode == Mode.ERROR and len(toy.logged) == 1, toy.logged
+        balanced.clear()

@@ -19,8 +19,7 @@ from pythonfmu.enums import Fmi2Status
 from xml.etree.ElementTree import Element, SubElement
 
 if __package__:  # imported as fmu_src.HalfCarSeat (development)
-    from . import binary, model, variables
-    from . import slave
+    from . import binary, model, slave, variables
     from .slave import SETTABLE, Mode, Refused, SlaveBase, entry
 else:  # loaded by the FMU's binary from resources/
     from halfcar_core import binary, model, slave, variables
@@ -53,11 +52,12 @@ class HalfCarSeat(Fmi2Slave):
     """5-DOF half-car with a cubic seat spring on the paper's road bump or an external road."""
 
     author = slave.AUTHOR
-    description = ("5-DOF half vehicle with a nonlinear (cubic) seat spring, Yildiz 2019, "
-                   "RK4 with internal step dt; running ride-comfort peaks as outputs")
+    description = (slave.DESCRIPTION
+                   + ", RK4 with internal step dt; running ride-comfort peaks as outputs")
     license = slave.LICENSE
     version = slave.VERSION
-    default_experiment = DefaultExperiment(start_time=0.0, stop_time=model.T_END, step_size=0.001)
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=model.T_END,
+                                           step_size=slave.DEFAULT_STEP)
 
     STATUS_ERROR = Fmi2Status.error
     STATUS_WARNING = Fmi2Status.warning

@@ -121,13 +121,13 @@ class HalfCarSeat(SlaveBase, Fmi3SlaveBase, ModelExchange, CoSimulation):
         binary.release_at_exit(kwargs.get("resources"))
         # Fmi3SlaveBase.__init__ sets these to None on the instance, so they go here.
         self.author = slave.AUTHOR
-        self.description = ("5-DOF half vehicle with a nonlinear (cubic) seat spring, Yildiz 2019; "
-                            "CS: RK4 with internal step dt and running ride-comfort peaks; "
+        self.description = (slave.DESCRIPTION
+                            + "; CS: RK4 with internal step dt and running ride-comfort peaks; "
                             "ME: the ten states and their derivatives")
         self.license = slave.LICENSE
         self.version = slave.VERSION
         self.default_experiment = DefaultExperiment(start_time=0.0, stop_time=model.T_END,
-                                                    step_size=0.001)
+                                                    step_size=slave.DEFAULT_STEP)
         self._init_core()
         self.register_units([Unit(name, **exps) for name, exps in variables.UNITS.items()
                              if name in {v.unit for v in variables.VARIABLES if not v.integer}])

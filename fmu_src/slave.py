@@ -44,9 +44,13 @@ from typing import Any, Callable, Optional
 from . import binary, cosim, model, variables
 from .road import ROAD_EXTERNAL
 
+#: Metadata of both FMUs (each version adds what its interfaces do to DESCRIPTION).
 AUTHOR = "halfcar-pso contributors"
 LICENSE = "MIT"
 VERSION = "0.1.0"
+DESCRIPTION = "5-DOF half vehicle with a nonlinear (cubic) seat spring, Yildiz 2019"
+#: DefaultExperiment: the paper's 3 s horizon, a 1 ms communication step.
+DEFAULT_STEP = 0.001
 
 
 class Mode(enum.IntEnum):

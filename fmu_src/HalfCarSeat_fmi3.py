@@ -248,10 +248,6 @@ class HalfCarSeat(SlaveBase, Fmi3SlaveBase, ModelExchange, CoSimulation):
         setattr(self, v.name, float(value))
         self._y_start = tuple(float(getattr(self, name)) for name in STATES)
 
-    @entry()
-    def _get_log_queue(self):
-        return self.log_queue
-
     # -- FMI life cycle ----------------------------------------------------------------------
 
     @entry(Mode.INSTANTIATED)

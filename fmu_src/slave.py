@@ -190,6 +190,11 @@ class SlaveBase:
             return self.FMI_PREFIX + method[1:4].capitalize() + state
         return self.FMI_PREFIX + "".join(part.capitalize() for part in method.split("_"))
 
+    @entry()
+    def _get_log_queue(self):
+        """The wrapper fetches the message list once per instance and drains it after calls."""
+        return self.log_queue
+
     def _log_error(self, message: str) -> None:
         self.log(message, self.STATUS_ERROR)
 

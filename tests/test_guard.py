@@ -147,7 +147,6 @@ def test_every_entry_point_runs_through_the_guard(kind):
         called = _called_by_pythonfmu3()
     assert {"do_step", "set_real" if kind == "fmi2" else "set_float64"} <= called  # sanity
     unguarded = sorted(n for n in called - ON_THE_CLASS
-                       if n != "_get_log_queue" or kind == "fmi3"
                        if not hasattr(getattr(HalfCarSeat, n, None), "fmi_entry"))
     assert not unguarded
 

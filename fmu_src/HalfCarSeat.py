@@ -60,7 +60,6 @@ class HalfCarSeat(Fmi2Slave):
                                            step_size=slave.DEFAULT_STEP)
 
     STATUS_ERROR = Fmi2Status.error
-    STATUS_WARNING = Fmi2Status.warning
     FMI_PREFIX = "fmi2"
     START_TIME_KNOWN = True
 

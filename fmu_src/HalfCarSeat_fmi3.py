@@ -112,7 +112,6 @@ class HalfCarSeat(SlaveBase, Fmi3SlaveBase, ModelExchange, CoSimulation):
     """5-DOF half-car with a cubic seat spring on the paper's road bump or an external road."""
 
     STATUS_ERROR = Fmi3Status.error
-    STATUS_WARNING = Fmi3Status.warning
     FMI_PREFIX = "fmi3"
     START_TIME_KNOWN = False  # pythonfmu3 drops fmi3EnterInitializationMode's startTime
 

@@ -155,9 +155,8 @@ class SlaveBase:
     ``__init__`` and decorates its wrapper-facing methods with :func:`entry`.
     """
 
-    #: Log status values of the version (``Fmi2Status.error`` ...).
+    #: Log status of a refusal in the version's enum (``Fmi2Status.error``, ...).
     STATUS_ERROR: Any = None
-    STATUS_WARNING: Any = None
     #: FMI function names used in messages (``fmi2`` / ``fmi3``).
     FMI_PREFIX = ""
     #: pythonfmu passes setupExperiment's start time; pythonfmu3 drops it, so the FMI 3.0
@@ -198,9 +197,6 @@ class SlaveBase:
     def _log_error(self, message: str) -> None:
         self.log(message, self.STATUS_ERROR)
 
-    def _log_warning(self, message: str) -> None:
-        self.log(message, self.STATUS_WARNING)
-
     # -- variables ---------------------------------------------------------------------------
 
     def _variable(self, vr: int, integer: bool, settable: bool = False) -> variables.Variable:
@@ -224,10 +220,8 @@ class SlaveBase:
             raise Refused(f"parameter {v.name} is fixed: set it before "
                           f"{self.FMI_PREFIX}ExitInitializationMode (or after {self.FMI_PREFIX}Reset)")
         problem = variables.check_value(v, value)
-        if problem is not None and problem.fatal:
-            raise Refused(problem.message)
         if problem is not None:
-            self._log_warning(problem.message)
+            raise Refused(problem)
         setattr(self, v.name, int(value) if v.integer else float(value))
         if v.kind == "input":
             self._dirty = True
@@ -284,6 +278,8 @@ class SlaveBase:
                     f"back, restore an FMU state first)")
         return ""
 
+    _t_last = math.nan  # start of the last successful step (names a repeated step)
+
     def _step(self, current_time: float, step_size: float) -> Optional[str]:
         """Advance one communication step. ``None`` on success, else why it diverged
         (the state stays at ``current_time``). Raises :class:`Refused` for bad arguments."""
@@ -303,8 +299,6 @@ class SlaveBase:
         self._stepped = True
         self._publish(self.time)
         return None
-
-    _t_last = math.nan  # start of the last successful step (names a repeated step)
 
     # -- outputs -----------------------------------------------------------------------------
 

@@ -181,28 +181,23 @@ def allowed_range(v: Variable) -> str:
     return f"{lo}{lo_val}, {hi_val}{hi}"
 
 
-@dataclass(frozen=True)
-class Problem:
-    """Why a value was refused (``fatal``) or accepted with a warning."""
-    message: str
-    fatal: bool
+def check_value(v: Variable, value) -> Optional[str]:
+    """``None`` if ``value`` is admissible for ``v``, else why not, naming ``v`` and its range.
 
-
-def check_value(v: Variable, value) -> Optional[Problem]:
-    """``None`` if ``value`` is admissible for ``v``, else the problem, naming ``v`` and its range."""
+    Admissible means inside the model's valid range: there is no "accepted with a warning"
+    case, since a study's design box is not the FMU's business (``optimizer/paper.toml``).
+    """
     if v.enumeration is not None:
         items = {item.value: item for item in v.enumeration.items}
         if value not in items:
             allowed = ", ".join(f"{i.value} ({i.description})" for i in items.values())
-            return Problem(f"{v.name} = {value} is not a known {v.enumeration.name} code; "
-                           f"allowed: {allowed}", True)
+            return (f"{v.name} = {value} is not a known {v.enumeration.name} code; "
+                    f"allowed: {allowed}")
         return None
     if value != value or value in (float("inf"), float("-inf")):
-        return Problem(f"{v.name} = {value} is not finite; allowed range {allowed_range(v)} "
-                       f"{v.unit}", True)
+        return f"{v.name} = {value} is not finite; allowed range {allowed_range(v)} {v.unit}"
     bad = ((v.min is not None and (value < v.min or (v.positive and value <= v.min)))
            or (v.max is not None and value > v.max))
     if bad:
-        return Problem(f"{v.name} = {value:g} is outside the allowed range {allowed_range(v)} "
-                       f"{v.unit}", True)
+        return f"{v.name} = {value:g} is outside the allowed range {allowed_range(v)} {v.unit}"
     return None

@@ -20,10 +20,10 @@ from xml.etree.ElementTree import Element, SubElement
 
 if __package__:  # imported as fmu_src.HalfCarSeat (development)
     from . import binary, model, slave, variables
-    from .slave import SETTABLE, Mode, Refused, SlaveBase, entry
+    from .slave import SETTABLE, SlaveBase, entry
 else:  # loaded by the FMU's binary from resources/
     from halfcar_core import binary, model, slave, variables
-    from halfcar_core.slave import SETTABLE, Mode, Refused, SlaveBase, entry
+    from halfcar_core.slave import SETTABLE, SlaveBase, entry
 
 _CAUSALITY = {"parameter": Fmi2Causality.parameter, "input": Fmi2Causality.input,
               "output": Fmi2Causality.output}
@@ -60,6 +60,9 @@ class HalfCarSeat(Fmi2Slave):
                                            step_size=slave.DEFAULT_STEP)
 
     STATUS_ERROR = Fmi2Status.error
+    # do_step: True is fmi2OK; False is fmi2Discard, for a refused step too (pythonfmu 0.7's
+    # DoStep returns a bool: it cannot say fmi2Error). State and outputs keep current_time.
+    STEP_OK, STEP_DISCARD, STEP_ERROR = True, False, False
     FMI_PREFIX = "fmi2"
     START_TIME_KNOWN = True
 
@@ -87,64 +90,6 @@ class HalfCarSeat(Fmi2Slave):
     @entry(*SETTABLE)
     def set_integer(self, vrs, values):
         self._set_values(vrs, values, True)
-
-    @entry()
-    def get_boolean(self, vrs):
-        return self._no_variables_of("Boolean", vrs)
-
-    @entry()
-    def set_boolean(self, vrs, values):
-        self._no_variables_of("Boolean", vrs)
-
-    @entry()
-    def get_string(self, vrs):
-        return self._no_variables_of("String", vrs)
-
-    @entry()
-    def set_string(self, vrs, values):
-        self._no_variables_of("String", vrs)
-
-    def _no_variables_of(self, type_name, vrs):
-        if len(vrs):
-            raise Refused(f"this FMU has no {type_name} variables (valueReference {vrs[0]})")
-        return []
-
-    # -- FMI life cycle ----------------------------------------------------------------------
-
-    @entry(Mode.INSTANTIATED)
-    def setup_experiment(self, start_time=0.0, stop_time=None, tolerance=None):
-        self.time = float(start_time)
-
-    @entry(Mode.INSTANTIATED)
-    def enter_initialization_mode(self):
-        self._enter_initialization()
-
-    @entry(Mode.INITIALIZATION)
-    def exit_initialization_mode(self):
-        self._exit_initialization()
-
-    @entry(Mode.STEP, refused="_step_refused")
-    def do_step(self, current_time, step_size):
-        # False: pythonfmu reports fmi2Discard (it cannot return fmi2Error); the outputs and
-        # the state keep current_time.
-        return self._step(current_time, step_size) is None
-
-    def _step_refused(self):
-        return False
-
-    @entry(Mode.STEP, Mode.ERROR, Mode.TERMINATED)
-    def terminate(self):
-        self._terminate()
-
-    # -- FMU state (canGetAndSetFMUstate, canSerializeFMUstate) ------------------------------
-
-    @entry()
-    def _get_fmu_state(self):
-        return self._state()
-
-    @entry()
-    def _set_fmu_state(self, state):
-        self._restore(state)
 
     # -- modelDescription ------------------------------------------------------------------
 
@@ -183,10 +128,7 @@ class HalfCarSeat(Fmi2Slave):
                 typed.set("declaredType", v.enumeration.name)
             elif not v.integer:
                 typed.set("unit", v.unit)
-            if v.min is not None:
-                typed.set("min", _fmt(v.min, v.integer))
-            if v.max is not None:
-                typed.set("max", _fmt(v.max, v.integer))
+            typed.attrib.update(slave.range_attributes(v))
         structure = root.find("ModelStructure")
         structure.clear()
         # FMI 2.0 CS: the knowns at a communication point are the inputs (slave.py derives
@@ -201,10 +143,6 @@ class HalfCarSeat(Fmi2Slave):
         for name in outputs:
             SubElement(init_node, "Unknown", index=str(index[name]))
         return root
-
-
-def _fmt(value, integer):
-    return str(int(value)) if integer else f"{value:.16g}"
 
 
 def _add_unit_definitions(root):

@@ -80,10 +80,10 @@ TIME_VR = len(variables.VARIABLES)
 #: fmi3DoStep results. pythonfmu3 reads ``status`` and ``terminateSimulation`` from the
 #: object; it never writes eventHandlingNeeded and earlyReturn (nor lastSuccessfulTime on
 #: anything but OK), so setting them here documents the intent for a fixed wrapper.
-STEP_OK = Fmi3StepResult(status=Fmi3Status.ok, eventHandlingNeeded=False,
-                         terminateSimulation=False, earlyReturn=False)
-STEP_DISCARD = STEP_OK._replace(status=Fmi3Status.discard)
-STEP_ERROR = STEP_OK._replace(status=Fmi3Status.error)
+RESULT_OK = Fmi3StepResult(status=Fmi3Status.ok, eventHandlingNeeded=False,
+                           terminateSimulation=False, earlyReturn=False)
+RESULT_DISCARD = RESULT_OK._replace(status=Fmi3Status.discard)
+RESULT_ERROR = RESULT_OK._replace(status=Fmi3Status.error)
 
 
 class DiscreteStatesResult:
@@ -112,6 +112,7 @@ class HalfCarSeat(SlaveBase, Fmi3SlaveBase, ModelExchange, CoSimulation):
     """5-DOF half-car with a cubic seat spring on the paper's road bump or an external road."""
 
     STATUS_ERROR = Fmi3Status.error
+    STEP_OK, STEP_DISCARD, STEP_ERROR = RESULT_OK, RESULT_DISCARD, RESULT_ERROR
     FMI_PREFIX = "fmi3"
     START_TIME_KNOWN = False  # pythonfmu3 drops fmi3EnterInitializationMode's startTime
 
@@ -216,27 +217,6 @@ class HalfCarSeat(SlaveBase, Fmi3SlaveBase, ModelExchange, CoSimulation):
     def set_uint64(self, vrs, values):
         self._no_variables_of("UInt64", vrs)
 
-    @entry()
-    def get_boolean(self, vrs):
-        return self._no_variables_of("Boolean", vrs)
-
-    @entry()
-    def set_boolean(self, vrs, values):
-        self._no_variables_of("Boolean", vrs)
-
-    @entry()
-    def get_string(self, vrs):
-        return self._no_variables_of("String", vrs)
-
-    @entry()
-    def set_string(self, vrs, values):
-        self._no_variables_of("String", vrs)
-
-    def _no_variables_of(self, type_name, vrs):
-        if len(vrs):
-            raise Refused(f"this FMU has no {type_name} variables (valueReference {vrs[0]})")
-        return []
-
     def _set_start_state(self, v, value):
         if self._p is not None:
             raise Refused(f"{v.name} is a continuous state: its start value can only be set "
@@ -246,31 +226,6 @@ class HalfCarSeat(SlaveBase, Fmi3SlaveBase, ModelExchange, CoSimulation):
             raise Refused(f"{v.name} = {value} is not finite")
         setattr(self, v.name, float(value))
         self._y_start = tuple(float(getattr(self, name)) for name in STATES)
-
-    # -- FMI life cycle ----------------------------------------------------------------------
-
-    @entry(Mode.INSTANTIATED)
-    def setup_experiment(self, start_time=0.0):
-        self.time = float(start_time)
-
-    @entry(Mode.INSTANTIATED)
-    def enter_initialization_mode(self):
-        self._enter_initialization()
-
-    @entry(Mode.INITIALIZATION)
-    def exit_initialization_mode(self):
-        self._exit_initialization()
-
-    @entry(Mode.STEP, refused="_step_refused")
-    def do_step(self, current_time, step_size):
-        return STEP_OK if self._step(current_time, step_size) is None else STEP_DISCARD
-
-    def _step_refused(self):
-        return STEP_ERROR
-
-    @entry(Mode.STEP, Mode.ERROR, Mode.TERMINATED)
-    def terminate(self):
-        self._terminate()
 
     # -- Model Exchange ----------------------------------------------------------------------
 
@@ -330,16 +285,6 @@ class HalfCarSeat(SlaveBase, Fmi3SlaveBase, ModelExchange, CoSimulation):
                 return DiscreteStatesResult(nextEventTimeDefined=True, nextEventTime=min(later))
         return DiscreteStatesResult()
 
-    # -- FMU state (canGetAndSetFMUState, canSerializeFMUState) ------------------------------
-
-    @entry()
-    def _get_fmu_state(self):
-        return self._state()
-
-    @entry()
-    def _set_fmu_state(self, state):
-        self._restore(state)
-
     # -- modelDescription ------------------------------------------------------------------
 
     def to_xml(self, model_options=dict()):
@@ -355,10 +300,7 @@ class HalfCarSeat(SlaveBase, Fmi3SlaveBase, ModelExchange, CoSimulation):
             v = rows.get(sv.get("name"))
             if v is None:
                 continue
-            if v.min is not None:
-                sv.set("min", _fmt(v.min, v.integer))
-            if v.max is not None:
-                sv.set("max", _fmt(v.max, v.integer))
+            sv.attrib.update(slave.range_attributes(v))
         # The knowns of FMI 3.0 ME: inputs, continuous states and time (slave.py derives them
         # once; the FMI 2.0 FMU declares the same inputs).
         deps = slave.output_dependencies()
@@ -369,7 +311,3 @@ class HalfCarSeat(SlaveBase, Fmi3SlaveBase, ModelExchange, CoSimulation):
             refs = sorted(int(vr[k]) for k in knowns) + ([TIME_VR] if name in deps.time else [])
             node.set("dependencies", " ".join(map(str, refs)))
         return root
-
-
-def _fmt(value, integer):
-    return str(int(value)) if integer else f"{value:.16g}"

@@ -157,6 +157,11 @@ class SlaveBase:
 
     #: Log status of a refusal in the version's enum (``Fmi2Status.error``, ...).
     STATUS_ERROR: Any = None
+    #: What do_step returns: done, diverged (Discard), refused (the most honest status the
+    #: wrapper can carry; see the module docstring).
+    STEP_OK: Any = True
+    STEP_DISCARD: Any = False
+    STEP_ERROR: Any = False
     #: FMI function names used in messages (``fmi2`` / ``fmi3``).
     FMI_PREFIX = ""
     #: pythonfmu passes setupExperiment's start time; pythonfmu3 drops it, so the FMI 3.0
@@ -239,10 +244,63 @@ class SlaveBase:
         for vr, value in zip(vrs, values):
             self._set_checked(self._variable(vr, integer, settable=True), value)
 
-    # -- life cycle --------------------------------------------------------------------------
+    def _no_variables_of(self, type_name: str, vrs) -> list:
+        if len(vrs):
+            raise Refused(f"this FMU has no {type_name} variables (valueReference {vrs[0]})")
+        return []
 
-    def _enter_initialization(self) -> None:
+    # Both wrappers call these names; neither FMU has Boolean or String variables.
+
+    @entry()
+    def get_boolean(self, vrs):
+        return self._no_variables_of("Boolean", vrs)
+
+    @entry()
+    def set_boolean(self, vrs, values):
+        self._no_variables_of("Boolean", vrs)
+
+    @entry()
+    def get_string(self, vrs):
+        return self._no_variables_of("String", vrs)
+
+    @entry()
+    def set_string(self, vrs, values):
+        self._no_variables_of("String", vrs)
+
+    # -- life cycle (the wrappers' method names are the same in both versions) ----------------
+
+    @entry(Mode.INSTANTIATED)
+    def setup_experiment(self, start_time=0.0, stop_time=None, tolerance=None):
+        # pythonfmu calls this with the start time; pythonfmu3 never does (it drops it)
+        self.time = float(start_time)
+
+    @entry(Mode.INSTANTIATED)
+    def enter_initialization_mode(self):
         self._mode = Mode.INITIALIZATION
+
+    @entry(Mode.INITIALIZATION)
+    def exit_initialization_mode(self):
+        self._exit_initialization()
+
+    @entry(Mode.STEP, refused="_step_refused")
+    def do_step(self, current_time, step_size):
+        return self.STEP_OK if self._step(current_time, step_size) is None else self.STEP_DISCARD
+
+    def _step_refused(self):
+        return self.STEP_ERROR
+
+    @entry(Mode.STEP, Mode.ERROR, Mode.TERMINATED)
+    def terminate(self):
+        self._mode = Mode.TERMINATED
+
+    @entry()
+    def _get_fmu_state(self):
+        return self._state()
+
+    @entry()
+    def _set_fmu_state(self, state):
+        self._restore(state)
+
 
     def _exit_initialization(self) -> None:
         self._p = tuple(float(getattr(self, name)) for name in model.PARAMETER_NAMES)
@@ -257,9 +315,6 @@ class SlaveBase:
         self._r = cosim.road_data(self, t0)
         self._m, self._a = model.start(self._p, self.road, self._r, t0, self._y)
         self._publish(t0)
-
-    def _terminate(self) -> None:
-        self._mode = Mode.TERMINATED
 
     def _step_problem(self, current_time: float, step_size: float) -> str:
         """Why ``doStep(current_time, step_size)`` is refused, or ``""``."""
@@ -355,6 +410,12 @@ class SlaveBase:
             return state if isinstance(state, dict) else {_INVALID: "not a JSON object"}
         except Exception as e:  # noqa: BLE001 - any malformed input
             return {_INVALID: f"{type(e).__name__}: {e}"}
+
+
+def range_attributes(v: variables.Variable) -> dict[str, str]:
+    """The modelDescription's ``min``/``max`` of ``v`` (its valid range), as XML text."""
+    fmt = (lambda x: str(int(x))) if v.integer else (lambda x: f"{x:.16g}")
+    return {k: fmt(x) for k, x in (("min", v.min), ("max", v.max)) if x is not None}
 
 
 # -- ModelStructure --------------------------------------------------------------------------

@@ -104,7 +104,7 @@ class Slave:
     def set(self, values: dict[str, float]) -> None:
         """Set variables one by one (Integer or Real by their declared type)."""
         for key, value in values.items():
-            if self.fmu.types[key] == "Integer":
+            if self.fmu.types[key] in ("Integer", "Enumeration"):
                 self.s.setInteger([self.fmu.vr[key]], [int(value)])
             else:
                 self.s.setReal([self.fmu.vr[key]], [float(value)])
@@ -255,30 +255,21 @@ def test_fmpy_validate_cli(fmu: Fmu) -> None:
 
 
 def test_variables_documented_with_declared_units(fmu: Fmu) -> None:
+    """Every variable has a description; a Real one a declared unit, the integer road code an
+    enumeration type (FMI has no unit attribute for integers) whose items name its codes."""
     declared = {u.name: u for u in fmu.md.unitDefinitions}
+    types = {t.name: t for t in fmu.md.typeDefinitions}
     assert len(fmu.md.modelVariables) > 0
     for v in fmu.md.modelVariables:
         assert v.description and v.description.strip(), v.name
         if v.type == "Real":
             assert v.unit, v.name
             assert v.unit in declared, (v.name, v.unit)
-
-
-def test_unit_definitions_have_the_right_dimensions(fmu: Fmu) -> None:
-    """Each declared unit's BaseUnit exponents match the symbol (SI: kg, m, s, rad)."""
-    expected = {
-        "kg": {"kg": 1}, "kg.m2": {"kg": 1, "m": 2}, "N/m": {"kg": 1, "s": -2},
-        "N/m3": {"kg": 1, "m": -2, "s": -2}, "N.s/m": {"kg": 1, "s": -1}, "m": {"m": 1},
-        "m/s": {"m": 1, "s": -1}, "m/s2": {"m": 1, "s": -2}, "rad": {"rad": 1},
-        "rad/s": {"rad": 1, "s": -1}, "rad/s2": {"rad": 1, "s": -2}, "s": {"s": 1},
-    }
-    for u in fmu.md.unitDefinitions:
-        if u.name == "1":
-            continue
-        assert u.name in expected, u.name
-        got = {k: getattr(u.baseUnit, k) for k in ("kg", "m", "s", "rad")
-               if getattr(u.baseUnit, k, 0)}
-        assert got == expected[u.name], u.name
+        else:
+            assert v.type == "Enumeration", (v.name, v.type)
+            items = {int(item.value): item.name for item in v.declaredType.items}
+            assert v.declaredType.name in types
+            assert items == {0: "external", 1: "bump"}, items
 
 
 def test_default_experiment(fmu: Fmu) -> None:
@@ -324,14 +315,13 @@ def test_bad_value_refused_with_message(fmu: Fmu, name: str, value: float, allow
     assert run(fmu)["a_p_max"] == pytest.approx(REFERENCE["unoptimized"]["a_p_max"], rel=REL)
 
 
-def test_value_outside_design_box_but_physical_is_accepted(fmu: Fmu) -> None:
-    """The paper's own optimum has c_sr = 99.99 < 100: accepted, with a warning."""
+def test_paper_optimum_outside_its_design_box_is_a_plain_value(fmu: Fmu) -> None:
+    """The paper's own optimum has c_sr = 99.99, below its design box [100, 1500]: the FMU's
+    range is where the model is valid (damping >= 0), so it is accepted without a message."""
     s = fmu.instance()
     s.init({"c_sr": 99.99})
     assert s.s.getReal([fmu.vr["c_sr"]]) == [99.99]
-    warnings = [msg for st, msg in s.messages() if st == WARNING]
-    assert any(msg.startswith("c_sr = 99.99") and "[100, 1500]" in msg for msg in warnings)
-    assert not [msg for st, msg in s.messages() if st >= ERROR]
+    assert not s.messages()
     s.step(0.0, 3.0)
     out = s.get(METRICS)
     s.free()

@@ -71,11 +71,23 @@ def _build(builder, slave: str, name: str, out: Path | str, version: int) -> Pat
         script = stage(tmp / "src", slave)
         partial = builder.build_FMU(script, dest=tmp / "dist",
                                     project_files=[script.parent / CORE_PACKAGE])
+        _forget_staged_modules(tmp)
         note = finish(Path(partial), part, version, tmp)
     part.replace(target)
     if note:
         print(f"{target}: {note}", file=sys.stderr)
     return target
+
+
+def _forget_staged_modules(staging: Path) -> None:
+    """Drop the modules the builder imported from the staging folder (the slave and
+    ``halfcar_core``): an FMU later loaded into this process must import its own copy, not
+    find stale modules whose files are deleted with the folder."""
+    root = str(staging.resolve())
+    for name, module in list(sys.modules.items()):
+        path = getattr(module, "__file__", None) or ""
+        if path and str(Path(path).resolve()).startswith(root):
+            del sys.modules[name]
 
 
 def finish(fmu: Path, out: Path, version: int, workdir: Path) -> Optional[str]:

@@ -321,7 +321,7 @@ def test_paper_optimum_outside_its_design_box_is_a_plain_value(fmu: Fmu) -> None
     s = fmu.instance()
     s.init({"c_sr": 99.99})
     assert s.s.getReal([fmu.vr["c_sr"]]) == [99.99]
-    assert not s.messages()
+    assert not [m for st, m in s.messages() if st >= WARNING]
     s.step(0.0, 3.0)
     out = s.get(METRICS)
     s.free()

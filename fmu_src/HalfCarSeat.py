@@ -10,7 +10,8 @@ Inside the FMU the core is the package ``halfcar_core`` (a copy of ``fmu_src``'s
 modules, named apart so that it never clashes with an installed ``fmu_src``).
 """
 
-from pythonfmu import DefaultExperiment, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu import (DefaultExperiment, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real,
+                       String)
 from pythonfmu.enums import Fmi2Status
 from xml.etree.ElementTree import Element, SubElement
 
@@ -59,6 +60,7 @@ class HalfCarSeat(Fmi2Slave):
         self._p = None              # set at exitInitializationMode: parameters are fixed
         self._r = None
         self._t0 = 0.0
+        self._t_stop = None
 
     # -- variables: value reference = row index in variables.VARIABLES -----------------------
 
@@ -76,14 +78,21 @@ class HalfCarSeat(Fmi2Slave):
         for vr, value in zip(vrs, values):
             self._set_checked(self._variable(vr, True, settable=True), value)
 
-    def _variable(self, vr, integer, settable=False):
+    def get_string(self, vrs):
+        return [str(getattr(self, self._variable(vr, False, string=True).name)) for vr in vrs]
+
+    def set_string(self, vrs, values):
+        for vr, value in zip(vrs, values):
+            self._set_checked(self._variable(vr, False, settable=True, string=True), value)
+
+    def _variable(self, vr, integer, settable=False, string=False):
         """The row of value reference ``vr``, refusing a wrong type or setting an output."""
         v = variables.VARIABLES[vr] if 0 <= vr < len(variables.VARIABLES) else None
         if v is None:
             self._fail(f"no variable has valueReference {vr}")
-        if v.integer != integer:
+        if v.integer != integer or v.string != string:
             self._fail(f"variable {v.name} (valueReference {vr}) is not of type "
-                       f"{'Integer' if integer else 'Real'}")
+                       f"{'Integer' if integer else 'String' if string else 'Real'}")
         if settable and v.kind == "output":
             self._fail(f"variable {v.name} is an output and cannot be set")
         if settable and v.kind == "parameter" and self._p is not None:
@@ -96,7 +105,7 @@ class HalfCarSeat(Fmi2Slave):
         if self.vars:
             return
         for v in variables.VARIABLES:
-            cls = Integer if v.integer else Real
+            cls = Integer if v.integer else String if v.string else Real
             kwargs = dict(causality=_CAUSALITY[v.kind], variability=_VARIABILITY[v.kind],
                           description=v.description)
             if v.kind == "output":
@@ -113,7 +122,7 @@ class HalfCarSeat(Fmi2Slave):
             self._fail(problem.message)
         if problem is not None:
             self.log(problem.message, Fmi2Status.warning)
-        setattr(self, v.name, int(value) if v.integer else float(value))
+        setattr(self, v.name, variables.convert(v, value))
 
     def _fail(self, message):
         """Refuse the current FMI call: pythonfmu turns the exception into fmi2Fatal; the
@@ -126,13 +135,17 @@ class HalfCarSeat(Fmi2Slave):
 
     def setup_experiment(self, start_time=0.0, stop_time=None, tolerance=None):
         self._t0 = start_time
+        self._t_stop = stop_time
 
     def exit_initialization_mode(self):
-        self._p = tuple(float(getattr(self, name)) for name in model.PARAMETER_NAMES)
+        p = tuple(float(getattr(self, name)) for name in model.PARAMETER_NAMES)
         t0 = self._t0
-        self._r = cosim.road_data(self, t0)
-        self._y = model.ZERO_STATE
-        self._m, self._a = model.start(self._p, self.road, self._r, t0)
+        self._p = p
+        try:
+            cosim.begin(self, t0, t_stop=self._t_stop)
+        except cosim.SetupError as e:
+            self._p = None
+            self._fail(str(e))
         self.__dict__.update(cosim.outputs(self, t0))
 
     def do_step(self, current_time, step_size):
@@ -172,7 +185,7 @@ class HalfCarSeat(Fmi2Slave):
         for index, sv in enumerate(root.find("ModelVariables"), start=1):
             v = rows[sv.get("name")]
             typed = sv[0]
-            if not v.integer:
+            if not (v.integer or v.string):
                 typed.set("unit", v.unit)
             if v.min is not None:
                 typed.set("min", _fmt(v.min, v.integer))
@@ -196,11 +209,12 @@ def _fmt(value, integer):
 
 
 def _add_unit_definitions(root):
-    used = sorted({v.unit for v in variables.VARIABLES if not v.integer})
+    used = sorted({v.unit for v in variables.VARIABLES if not (v.integer or v.string)})
     node = Element("UnitDefinitions")
     for unit in used:
         u = SubElement(node, "Unit", name=unit)
-        SubElement(u, "BaseUnit", {k: str(e) for k, e in variables.UNITS[unit].items()})
+        if variables.UNITS[unit] is not None:  # None: no integer exponents (VDV's m/s^1.75)
+            SubElement(u, "BaseUnit", {k: str(e) for k, e in variables.UNITS[unit].items()})
     # FMI 2.0 order: CoSimulation, UnitDefinitions, TypeDefinitions, LogCategories, ...
     position = list(root).index(root.find("CoSimulation")) + 1
     root.insert(position, node)

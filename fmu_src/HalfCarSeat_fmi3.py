@@ -26,7 +26,7 @@ import math
 
 from pythonfmu3 import (CoSimulation, DefaultExperiment, Fmi3Causality, Fmi3Initial,
                         Fmi3SlaveBase, Fmi3Status, Fmi3Variability, Float64, Int32,
-                        ModelExchange, Unit)
+                        ModelExchange, String, Unit)
 from pythonfmu3.modelexchange import Fmi3UpdateDiscreteStatesResult
 
 if __package__:  # imported as fmu_src.HalfCarSeat_fmi3 (development)
@@ -86,8 +86,9 @@ class HalfCarSeat(Fmi3SlaveBase, ModelExchange, CoSimulation):
         self.default_experiment = DefaultExperiment(start_time=0.0, stop_time=model.T_END,
                                                     step_size=0.001)
         self.time = 0.0
-        self.register_units([Unit(name, **exps) for name, exps in variables.UNITS.items()
-                             if name in {v.unit for v in variables.VARIABLES if not v.integer}])
+        self.register_units([Unit(name, **(exps or {})) for name, exps in variables.UNITS.items()
+                             if name in {v.unit for v in variables.VARIABLES
+                                         if not (v.integer or v.string)}])
         index = {}
         for v in variables.VARIABLES:
             setattr(self, v.name, v.start if v.start is not None else 0.0)
@@ -102,6 +103,7 @@ class HalfCarSeat(Fmi3SlaveBase, ModelExchange, CoSimulation):
         self._a = (0.0,) * 5
         self._p = None
         self._r = None
+        self._y_start = model.ZERO_STATE
         self._t_init = 0.0   # time of the initial sample (peaks include it)
         self._me = False     # driven through Model Exchange
         self._dirty = False  # ME: outputs not yet computed for the current time/state/inputs
@@ -123,6 +125,8 @@ class HalfCarSeat(Fmi3SlaveBase, ModelExchange, CoSimulation):
             kwargs["setter"] = lambda value, var=v: self._set_checked(var, value)
         if v.integer:
             var = Int32(v.name, **kwargs)
+        elif v.string:
+            var = String(v.name, **kwargs)
         else:
             derivative = DERIVATIVE_OF.get(v.name)
             var = Float64(v.name, unit=v.unit,
@@ -145,7 +149,7 @@ class HalfCarSeat(Fmi3SlaveBase, ModelExchange, CoSimulation):
             self._fail(problem.message)
         if problem is not None:
             self.log(problem.message, Fmi3Status.warning)
-        setattr(self, v.name, int(value) if v.integer else float(value))
+        setattr(self, v.name, variables.convert(v, value))
         self._dirty = True
 
     def _set_start_state(self, v, value):
@@ -161,14 +165,17 @@ class HalfCarSeat(Fmi3SlaveBase, ModelExchange, CoSimulation):
 
     def exit_initialization_mode(self):
         self._p = tuple(float(getattr(self, name)) for name in model.PARAMETER_NAMES)
-        self._y = tuple(float(getattr(self, name)) for name in STATES)
+        self._y_start = tuple(float(getattr(self, name)) for name in STATES)
         self._begin(self.time)
 
     def _begin(self, t0):
-        """Initial sample at ``t0``: metrics and outputs (the state is the start state)."""
+        """Initial sample at ``t0``: state (at rest on the road plus the start state),
+        metrics and outputs."""
         self._t_init = t0
-        self._r = cosim.road_data(self, t0)
-        self._m, self._a = model.start(self._p, self.road, self._r, t0, self._y)
+        try:
+            cosim.begin(self, t0, self._y_start)
+        except cosim.SetupError as e:
+            self._fail(str(e))
         self._publish(t0)
 
     def do_step(self, current_time, step_size):
@@ -198,7 +205,7 @@ class HalfCarSeat(Fmi3SlaveBase, ModelExchange, CoSimulation):
         """Road ``(u_f, du_f, u_r, du_r)`` at the current time (ME: inputs used as they are)."""
         if self.road == ROAD_EXTERNAL:
             self._r = (self.time, self.u_f, self.du_f, self.u_r, self.du_r)
-        return model.road_at(self.road, self._r, self.time)
+        return cosim.road_now(self, self.time)
 
     def _refresh(self):
         u = self._road_now()
@@ -246,12 +253,13 @@ class HalfCarSeat(Fmi3SlaveBase, ModelExchange, CoSimulation):
         state.update(_y=list(self._y), _m=list(self._m), _a=list(self._a),
                      _p=None if self._p is None else list(self._p),
                      _r=None if self._r is None else list(self._r),
-                     time=self.time, _t_init=self._t_init, _me=self._me, _dirty=self._dirty)
+                     time=self.time, _t_init=self._t_init, _me=self._me, _dirty=self._dirty,
+                     _y_start=list(self._y_start))
         return state
 
     def _set_fmu_state(self, state):
         for name, value in state.items():
-            if name in ("_y", "_m", "_a", "_p", "_r"):
+            if name in ("_y", "_m", "_a", "_p", "_r", "_y_start"):
                 value = None if value is None else tuple(value)
             setattr(self, name, value)
 
@@ -263,6 +271,10 @@ class HalfCarSeat(Fmi3SlaveBase, ModelExchange, CoSimulation):
         me, cs = root.find("ModelExchange"), root.find("CoSimulation")
         me.attrib.update(_ME)
         cs.attrib.update(_CS)
+        for unit in root.iter("Unit"):  # no BaseUnit for a unit without integer exponents
+            if variables.UNITS.get(unit.get("name"), {}) is None:
+                for base in unit.findall("BaseUnit"):
+                    unit.remove(base)
         rows = {v.name: v for v in variables.VARIABLES}
         for sv in root.find("ModelVariables"):
             v = rows.get(sv.get("name"))

@@ -14,7 +14,7 @@ def _variables_table() -> str:
     from .variables import VARIABLES, allowed_range
     lines = ["| name | kind | unit | start | range | description |", "|---|---|---|---|---|---|"]
     for v in VARIABLES:
-        start = "" if v.start is None else f"{v.start:g}"
+        start = "" if v.start is None or v.string else f"{v.start:g}"
         rng = allowed_range(v) if v.kind == "parameter" else ""
         if v.box:
             rng += " design box"

@@ -4,20 +4,114 @@ A slave keeps its parameters and inputs as attributes named as in :mod:`variable
 its integration state in ``_p`` (parameter tuple), ``_r`` (road data), ``_y`` (state),
 ``_a`` (accelerations) and ``_m`` (metrics). These functions advance that state and
 compute the output attributes; the slaves only translate between FMI and them.
+
+Profile roads (``road`` 2 and 3) need a table: it is built from the road parameters by
+:func:`road_table`, memoized per process (see there), so the slave state stays small and
+serializable and a campaign on one road generates or reads it once per worker.
 """
 from __future__ import annotations
 
+import array
+import functools
 import math
+import os
 
-from . import kernel, model
-from .road import ROAD_BUMP, ROAD_EXTERNAL
+from . import iso8608, kernel, model
+from .road import (ROAD_BUMP, ROAD_EXTERNAL, ROAD_FILE, ROAD_ISO8608, RoadFileError,
+                   read_road_file)
+
+
+class SetupError(ValueError):
+    """The road parameters cannot be used (bad file, wheel off the file); a one-line reason."""
+
+
+# fmi2Reset re-creates the slave object (pythonfmu), so a table kept on the slave would be
+# rebuilt for every evaluation of a campaign: these memos live in the process instead. They
+# are pure functions of their (immutable) arguments, the tables are never written, and a
+# road file is keyed by its modification time and size, so an edited file is read again.
+@functools.lru_cache(maxsize=4)
+def _iso8608_table(road_class: int, seed: int) -> array.array:
+    return iso8608.table(road_class, seed)
+
+
+@functools.lru_cache(maxsize=4)
+def _file_table(path: str, mtime_ns: int, size: int) -> tuple[array.array, float, float, float]:
+    """``(tab, mean spacing, first distance, last distance)`` of a road file."""
+    f = read_road_file(path)
+    tab = array.array("d", [v for pair in zip(f.distance, f.height) for v in pair])
+    first, last = f.distance[0], f.distance[-1]
+    return tab, (last - first) / (len(f.distance) - 1), first, last
+
+
+def _file(slave) -> tuple[array.array, float, float, float]:
+    path = slave.road_file
+    try:
+        st = os.stat(path) if path else None
+    except OSError as e:
+        raise SetupError(f"road_file {path!r}: cannot be read ({e.strerror or e})") from None
+    try:
+        return _file_table(os.path.abspath(path), st.st_mtime_ns, st.st_size) if st else \
+            read_road_file(path)
+    except RoadFileError as e:
+        raise SetupError(str(e)) from None
+
+
+def road_table(slave) -> array.array:
+    """The table of the slave's road (empty for the bump and the external road)."""
+    if slave.road == ROAD_ISO8608:
+        return _iso8608_table(int(slave.road_class), int(slave.road_seed))
+    if slave.road == ROAD_FILE:
+        return _file(slave)[0]
+    return model.NO_TABLE
 
 
 def road_data(slave, t: float) -> tuple:
-    """Road data ``r`` at communication point ``t``: the bump, or the inputs held as lines."""
+    """Road data ``r`` at communication point ``t``: the bump, the inputs held as lines, or
+    a profile road's ``(x0, V, wheelbase, dx, n)``."""
     if slave.road == ROAD_BUMP:
         return model.bump_road(slave._p, V=slave.V, h=slave.h, wavelength=slave.wavelength)
-    return (t, slave.u_f, slave.du_f, slave.u_r, slave.du_r)
+    if slave.road == ROAD_EXTERNAL:
+        return (t, slave.u_f, slave.du_f, slave.u_r, slave.du_r)
+    wheelbase = slave._p[9] + slave._p[10]
+    if slave.road == ROAD_ISO8608:
+        return (float(slave.road_x0), float(slave.V), wheelbase, iso8608.DX, float(iso8608.GRID))
+    tab, dx, _, _ = _file(slave)
+    return (float(slave.road_x0), float(slave.V), wheelbase, dx, float(len(tab) // 2))
+
+
+def _check_file_range(slave, t_from: float, t_to: float) -> str:
+    """``""`` if both wheels stay on the road file over ``[t_from, t_to]``, else the reason."""
+    _, _, first, last = _file(slave)
+    x0, V, wheelbase = slave._r[0], slave._r[1], slave._r[2]
+    if x0 + V * t_from - wheelbase < first:
+        return (f"road_x0 = {x0:g} m puts the rear wheel at {x0 + V * t_from - wheelbase:g} m, "
+                f"before the start of road_file {slave.road_file!r} ({first:g} m); road_x0 must "
+                f"be at least {first + wheelbase - V * t_from:g} m (the wheelbase behind it)")
+    if x0 + V * t_to > last:
+        return (f"road_file {slave.road_file!r} ends at {last:g} m: the front wheel reaches "
+                f"{x0 + V * t_to:g} m at t = {t_to:g} s (road_x0 = {x0:g} m, V = {V:g} m/s); "
+                f"the run needs a longer file")
+    return ""
+
+
+def begin(slave, t0: float, y_start: tuple = model.ZERO_STATE,
+          t_stop: float | None = None) -> None:
+    """Initial sample at ``t0``: road data, state, metrics, accelerations.
+
+    The vehicle starts at rest on the road (:func:`model.rest_state` over the road heights
+    at ``t0``; zero for the paper's bump) plus ``y_start``. Raises :class:`SetupError` if
+    the road cannot be used (also if a road file is too short for a known ``t_stop``).
+    """
+    slave._r = road_data(slave, t0)
+    tab = road_table(slave)
+    if slave.road == ROAD_FILE:
+        problem = _check_file_range(slave, t0, t0 if t_stop is None else t_stop)
+        if problem:
+            raise SetupError(problem)
+    u = model.road_sample(slave.road, slave._r, tab, t0)
+    rest = model.rest_state(slave._p, u[0], u[2])
+    slave._y = tuple(a + b for a, b in zip(y_start, rest))
+    slave._m, slave._a = model.start(slave._p, slave.road, slave._r, tab, t0, slave._y)
 
 
 def step(slave, current_time: float, step_size: float) -> str:
@@ -29,8 +123,12 @@ def step(slave, current_time: float, step_size: float) -> str:
     n = max(1, math.ceil(step_size / slave.dt - 1e-9))
     if slave.road == ROAD_EXTERNAL:
         slave._r = road_data(slave, current_time)
+    elif slave.road == ROAD_FILE:
+        problem = _check_file_range(slave, current_time, current_time + step_size)
+        if problem:
+            return problem
     y, m, a, ok = kernel.advance(slave._y, slave._m, slave._p, slave.road, slave._r,
-                                 current_time, step_size / n, n)
+                                 road_table(slave), current_time, step_size / n, n)
     if not ok:
         return (f"simulation diverged in [{current_time:g}, {current_time + step_size:g}] s: "
                 f"the state became non-finite (dt = {slave.dt:g} s too large for the "
@@ -39,15 +137,21 @@ def step(slave, current_time: float, step_size: float) -> str:
     return ""
 
 
+def road_now(slave, t: float) -> tuple:
+    """Road ``(u_f, du_f, u_r, du_r)`` at ``t`` for the slave's road data."""
+    return model.road_sample(slave.road, slave._r, road_table(slave), t)
+
+
 def outputs(slave, t: float, metrics: bool = True) -> dict[str, float]:
-    """Output values at time ``t``: state, accelerations, deflections, running metrics."""
+    """Output values at time ``t``: state, accelerations, deflections, tire forces, metrics."""
     y = slave._y
-    u_f, _, u_r, _ = model.road_at(slave.road, slave._r, t)
+    u = road_now(slave, t)
     out = dict(zip(model.STATE_NAMES, y))
     out.update(zip(model.ACCELERATION_NAMES, slave._a))
-    out.update(zip(model.DEFLECTION_NAMES, model.deflections(y, slave._p, u_f, u_r)))
+    out.update(zip(model.DEFLECTION_NAMES, model.deflections(y, slave._p, u[0], u[2])))
+    out.update(zip(model.TIRE_FORCE_NAMES, model.tire_forces(y, slave._p, u)))
     if metrics:
-        out.update(model.metrics_dict(slave._m))
+        out.update(model.metrics_dict(slave._m, slave._p))
     else:
         out.update((name, math.nan) for name in model.METRIC_NAMES)
     return out

@@ -44,8 +44,9 @@ from pathlib import Path
 
 from . import _jit, model
 
-#: Core modules the compiled ``advance`` is built from (``model`` imports ``_jit``, ``road``).
-SOURCES = ("_jit.py", "road.py", "model.py")
+#: Core modules the compiled ``advance`` is built from (``model`` imports ``_jit``, ``road``,
+#: ``iso2631``).
+SOURCES = ("_jit.py", "road.py", "iso2631.py", "model.py")
 #: mtime given to the cached copies (numba < 0.60 stamps a source by mtime and size).
 FIXED_MTIME = 946684800  # 2000-01-01T00:00:00Z
 _HERE = Path(__file__).resolve().parent
@@ -121,13 +122,15 @@ def _import_staged(package: Path):
     return importlib.import_module(name + ".model")
 
 
-#: The one signature compiled: y, m, p, road, r, t0, h, n (see :func:`model.advance`).
+#: The one signature compiled: y, m, p, road, r, tab, t0, h, n (see :func:`model.advance`);
+#: ``tab`` is an ``array.array("d")`` (numba reads it through the buffer protocol, no numpy
+#: array is needed on the pure-Python path).
 def _signature(numba):
     f8 = numba.float64
     i8 = numba.int64
     tup = numba.types.UniTuple
-    return (tup(f8, 10), tup(f8, 9), tup(f8, len(model.PARAMETER_NAMES)), i8, tup(f8, 5),
-            f8, f8, i8)
+    return (tup(f8, 10), tup(f8, len(model.EMPTY_METRICS)), tup(f8, len(model.PARAMETER_NAMES)),
+            i8, tup(f8, 5), numba.typeof(model.NO_TABLE), f8, f8, i8)
 
 
 def _compile():

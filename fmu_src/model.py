@@ -8,20 +8,31 @@ tuples, with no knowledge of FMI: the FMU slave, the tests and the compiled kern
 Conventions
 -----------
 State ``y`` (10 floats): ``x_p, x_wf, x_wr, x_v, theta, v_p, v_wf, v_wr, v_v, v_theta``.
-Parameters ``p`` (19 floats, in :data:`PARAMETER_NAMES` order).
-Road ``(road, r)``: ``road`` is :data:`~fmu_src.road.ROAD_BUMP` with
-``r = (h, omega, T, xi, 0)`` or :data:`~fmu_src.road.ROAD_EXTERNAL` with
-``r = (t0, u_f0, du_f, u_r0, du_r)``.
-Metrics ``m`` (9 floats, :data:`METRIC_NAMES` then the running sum of ``a_p**2`` and the
-sample count), updated at every internal step.
+Parameters ``p`` (22 floats, in :data:`PARAMETER_NAMES` order: Table 1, the design, then
+gravity ``g``, ``tire_contact`` (0 bilateral, 1 unilateral) and ``susp_travel``).
+Road ``(road, r, tab)``: ``road`` is :data:`~fmu_src.road.ROAD_BUMP` with
+``r = (h, omega, T, xi, 0)``, :data:`~fmu_src.road.ROAD_EXTERNAL` with
+``r = (t0, u_f0, du_f, u_r0, du_r)``, or a profile road (ISO 8608, file) with
+``r = (x0, V, wheelbase, dx, n)`` and its table ``tab`` (see :mod:`fmu_src.road`; an empty
+array for the first two).
+Metrics ``m`` (31 floats), updated at every internal step: the paper's peaks and the
+``a_p**2`` sum and sample count (9, :data:`PEAK_SLOTS`), the eight ISO 2631-1 Wk filter
+states (:mod:`fmu_src.iso2631`), its six running measures, and eight road-holding and
+working-space accumulators (:data:`HOLDING_SLOTS`).
+
+Gravity enters only through the static tire loads (:func:`static_loads`): the equations
+stay deviations from static equilibrium, as in the paper. With ``tire_contact = 1`` the
+dynamic tire force is bounded below by minus the static load, so the total never pulls.
 """
 from __future__ import annotations
 
+import array
 import math
 from dataclasses import dataclass
 
+from . import iso2631
 from ._jit import jitable
-from .road import ROAD_BUMP, bump, bump_constants, linear
+from .road import ROAD_BUMP, ROAD_EXTERNAL, bump, bump_constants, linear, profile
 
 STATE_NAMES = ("x_p", "x_wf", "x_wr", "x_v", "theta", "v_p", "v_wf", "v_wr", "v_v", "v_theta")
 ACCELERATION_NAMES = ("a_p", "a_wf", "a_wr", "a_v", "a_theta")
@@ -30,6 +41,7 @@ ACCELERATION_NAMES = ("a_p", "a_wf", "a_wr", "a_v", "a_theta")
 PARAMETER_NAMES = (
     "m_wf", "m_wr", "m_v", "m_p", "I_v", "k_wf", "k_wr", "c_wf", "c_wr", "L_f", "L_r", "L_p",
     "k_sf", "k_sr", "k_p", "k_pn", "c_sf", "c_sr", "c_p",
+    "g", "tire_contact", "susp_travel",
 )
 #: The design vector of paper eq. 13.
 DESIGN_NAMES = ("k_sf", "k_sr", "k_p", "k_pn", "c_sf", "c_sr", "c_p")
@@ -41,7 +53,18 @@ DEFLECTION_NAMES = ("tire_defl_f", "tire_defl_r", "susp_defl_f", "susp_defl_r", 
 METRIC_NAMES = (
     "a_p_max", "a_p_absmax", "a_v_absmax", "tire_defl_f_absmax", "tire_defl_r_absmax",
     "susp_defl_f_absmax", "susp_defl_r_absmax", "a_p_rms",
+    # ISO 2631-1 (RIDE.md 3): the Wk-weighted seat acceleration and its measures
+    "a_p_w", "a_p_w_rms", "a_p_vdv", "a_p_mtvv", "a_p_w_crest",
+    # road holding and working space (RIDE.md 4)
+    "DLC_f", "DLC_r", "F_tire_f_min", "F_tire_r_min", "lift_off_time_f", "lift_off_time_r",
+    "susp_over_time_f", "susp_over_time_r",
 )
+#: Instantaneous dynamic tire forces (compression positive), as :func:`tire_forces` returns.
+TIRE_FORCE_NAMES = ("F_tire_f", "F_tire_r")
+#: Slots of the metric tuple ``m``: paper peaks and the a_p RMS accumulators, the Wk filter
+#: states, the ISO 2631-1 measures, then road holding: sums of F_t^2 front/rear, minimum
+#: total tire force front/rear, lift-off time front/rear, time beyond the travel front/rear.
+PEAK_SLOTS, FILTER_SLOTS, COMFORT_SLOTS, HOLDING_SLOTS = 9, 8, 6, 8
 
 #: Paper Table 1 (SI units) with the un-optimized design as the design values.
 TABLE1 = {
@@ -60,6 +83,9 @@ DESIGN_BOUNDS = {"k_sf": (15e3, 55e3), "k_sr": (15e3, 55e3), "k_p": (25e3, 105e3
                  "c_p": (100.0, 1500.0)}
 #: The paper's road (eqs. 7-8) and the default integration settings.
 ROAD = {"V": 22.2, "h": 0.05, "wavelength": 11.1}
+#: Beyond the paper (RIDE.md 4): gravity, the paper's bilateral tire, and an available
+#: suspension travel (not in the paper; 0.1 m, a usual rattle space for a passenger car).
+RIDE = {"g": 9.81, "tire_contact": 0, "susp_travel": 0.1}
 DT = 1e-3
 T_END = 3.0
 
@@ -70,19 +96,53 @@ def derivative(y, p, u):
     the velocities, then the accelerations ``a_p, a_wf, a_wr, a_v, a_theta`` (eqs. 1-6)."""
     x_p, x_wf, x_wr, x_v, theta, v_p, v_wf, v_wr, v_v, v_theta = y
     (m_wf, m_wr, m_v, m_p, I_v, k_wf, k_wr, c_wf, c_wr, L_f, L_r, L_p,
-     k_sf, k_sr, k_p, k_pn, c_sf, c_sr, c_p) = p
+     k_sf, k_sr, k_p, k_pn, c_sf, c_sr, c_p, g, tire_contact, susp_travel) = p
     u_f, du_f, u_r, du_r = u
     d = x_v - x_p - L_p * theta                      # seat spring deflection
     dd = v_v - v_p - L_p * v_theta
     F_p = k_p * d + k_pn * d * d * d + c_p * dd      # cubic seat spring (eq. 1) and damper
     F_f = k_sf * (x_wf - x_v + L_f * theta) + c_sf * (v_wf - v_v + L_f * v_theta)
     F_r = k_sr * (x_wr - x_v - L_r * theta) + c_sr * (v_wr - v_v - L_r * v_theta)
+    F_tf = k_wf * (u_f - x_wf) + c_wf * (du_f - v_wf)   # dynamic tire forces
+    F_tr = k_wr * (u_r - x_wr) + c_wr * (du_r - v_wr)
+    if tire_contact != 0.0:  # unilateral: the total tire force F_static + F_t cannot pull
+        F_sf, F_sr = static_loads(p)
+        if F_tf < -F_sf:
+            F_tf = -F_sf
+        if F_tr < -F_sr:
+            F_tr = -F_sr
     return (v_p, v_wf, v_wr, v_v, v_theta,
             F_p / m_p,                                                      # a_p
-            (k_wf * (u_f - x_wf) + c_wf * (du_f - v_wf) - F_f) / m_wf,      # a_wf
-            (k_wr * (u_r - x_wr) + c_wr * (du_r - v_wr) - F_r) / m_wr,      # a_wr
+            (F_tf - F_f) / m_wf,                                            # a_wf
+            (F_tr - F_r) / m_wr,                                            # a_wr
             (-F_p + F_f + F_r) / m_v,                                       # a_v
             (-F_f * L_f + F_p * L_p + F_r * L_r) / I_v)                     # a_theta
+
+
+@jitable
+def static_loads(p):
+    """Static tire loads ``(F_f, F_r)`` from gravity ``g`` (RIDE.md 4; the seat is ``L_p``
+    ahead of the centre of gravity)."""
+    m_wf, m_wr, m_v, m_p, L_f, L_r, L_p, g = p[0], p[1], p[2], p[3], p[9], p[10], p[11], p[19]
+    L = L_f + L_r
+    return (g * (m_wf + (m_v * L_r + m_p * (L_r + L_p)) / L),
+            g * (m_wr + (m_v * L_f + m_p * (L_f - L_p)) / L))
+
+
+@jitable
+def tire_forces(y, p, u):
+    """Dynamic tire forces ``(F_tf, F_tr)`` (compression positive) the model applies: the
+    spring-damper force, bounded below by minus the static load if ``tire_contact = 1``."""
+    u_f, du_f, u_r, du_r = u
+    F_tf = p[5] * (u_f - y[1]) + p[7] * (du_f - y[6])
+    F_tr = p[6] * (u_r - y[2]) + p[8] * (du_r - y[7])
+    if p[20] != 0.0:
+        F_sf, F_sr = static_loads(p)
+        if F_tf < -F_sf:
+            F_tf = -F_sf
+        if F_tr < -F_sr:
+            F_tr = -F_sr
+    return F_tf, F_tr
 
 
 @jitable
@@ -106,10 +166,18 @@ def deflections(y, p, u_f, u_r):
 
 @jitable
 def road_at(road, r, t):
-    """Road ``(u_f, du_f, u_r, du_r)`` at time ``t`` for road code ``road`` and its data ``r``."""
+    """Road ``(u_f, du_f, u_r, du_r)`` at time ``t`` for the bump or the external road."""
     if road == ROAD_BUMP:
         return bump(t, r[0], r[1], r[2], r[3])
     return linear(t, r[0], r[1], r[2], r[3], r[4])
+
+
+@jitable
+def road_sample(road, r, tab, t):
+    """Road ``(u_f, du_f, u_r, du_r)`` at time ``t`` for any road code (profiles read ``tab``)."""
+    if road == ROAD_BUMP or road == ROAD_EXTERNAL:
+        return road_at(road, r, t)
+    return profile(road, r, tab, t)
 
 
 @jitable
@@ -144,6 +212,39 @@ def record(m, y, a, p, u_f, u_r):
 
 
 @jitable
+def record_holding(c, y, p, u, h, F_sf, F_sr):
+    """Road-holding accumulators ``c`` updated with the sample ending a step of size ``h``
+    (``h = 0`` for the initial sample); ``F_sf, F_sr`` are the static loads."""
+    sum_f, sum_r, min_f, min_r, lift_f, lift_r, over_f, over_r = c
+    u_f, du_f, u_r, du_r = u
+    raw_f = p[5] * (u_f - y[1]) + p[7] * (du_f - y[6])
+    raw_r = p[6] * (u_r - y[2]) + p[8] * (du_r - y[7])
+    # The wheel is off the ground where the spring-damper total would pull; the bilateral
+    # tire (tire_contact = 0) pulls there, the unilateral one applies zero.
+    F_f, F_r = raw_f, raw_r
+    if raw_f + F_sf < 0.0:
+        lift_f += h
+        if p[20] != 0.0:
+            F_f = -F_sf
+    if raw_r + F_sr < 0.0:
+        lift_r += h
+        if p[20] != 0.0:
+            F_r = -F_sr
+    if F_f + F_sf < min_f:
+        min_f = F_f + F_sf
+    if F_r + F_sr < min_r:
+        min_r = F_r + F_sr
+    travel = p[21]
+    e = y[1] - (y[3] - p[9] * y[4])           # susp_defl_f
+    if e >= travel or -e >= travel:
+        over_f += h
+    e = y[2] - (y[3] + p[10] * y[4])          # susp_defl_r
+    if e >= travel or -e >= travel:
+        over_r += h
+    return sum_f + F_f * F_f, sum_r + F_r * F_r, min_f, min_r, lift_f, lift_r, over_f, over_r
+
+
+@jitable
 def _axpy(y, h, k):
     """``y + h*k`` for two 10-tuples."""
     return (y[0] + h * k[0], y[1] + h * k[1], y[2] + h * k[2], y[3] + h * k[3],
@@ -151,64 +252,126 @@ def _axpy(y, h, k):
             y[8] + h * k[8], y[9] + h * k[9])
 
 
-def advance(y, m, p, road, r, t0, h, n):
+@jitable
+def _rk4_combine(y, h6, k1, k2, k3, k4):
+    """``y + h/6 (k1 + 2 k2 + 2 k3 + k4)`` for 10-tuples (``h6 = h/6``)."""
+    return (y[0] + h6 * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0]),
+            y[1] + h6 * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1]),
+            y[2] + h6 * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2]),
+            y[3] + h6 * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3]),
+            y[4] + h6 * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4]),
+            y[5] + h6 * (k1[5] + 2.0 * (k2[5] + k3[5]) + k4[5]),
+            y[6] + h6 * (k1[6] + 2.0 * (k2[6] + k3[6]) + k4[6]),
+            y[7] + h6 * (k1[7] + 2.0 * (k2[7] + k3[7]) + k4[7]),
+            y[8] + h6 * (k1[8] + 2.0 * (k2[8] + k3[8]) + k4[8]),
+            y[9] + h6 * (k1[9] + 2.0 * (k2[9] + k3[9]) + k4[9]))
+
+
+def advance(y, m, p, road, r, tab, t0, h, n):
     """Take ``n`` RK4 steps of size ``h`` from ``(t0, y)``; record metrics after each step.
 
     Returns ``(y, m, a, ok)``: the new state, the updated metrics, the accelerations at
     the final time, and ``False`` if the state became non-finite (the caller then keeps
     its previous state). Time is ``t0 + i*h``, not accumulated, so long runs do not drift.
+    The Wk filter states (in ``m``) take the same RK4 step, driven by the seat
+    acceleration of the four stages.
     """
     h2 = 0.5 * h
-    u = road_at(road, r, t0)
-    k1 = derivative(y, p, u)
-    for i in range(n):
-        t = t0 + i * h
-        um = road_at(road, r, t + h2)
-        k2 = derivative(_axpy(y, h2, k1), p, um)
-        k3 = derivative(_axpy(y, h2, k2), p, um)
-        t1 = t0 + (i + 1) * h
-        u = road_at(road, r, t1)
-        k4 = derivative(_axpy(y, h, k3), p, u)
-        h6 = h / 6.0
-        y = (y[0] + h6 * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0]),
-             y[1] + h6 * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1]),
-             y[2] + h6 * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2]),
-             y[3] + h6 * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3]),
-             y[4] + h6 * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4]),
-             y[5] + h6 * (k1[5] + 2.0 * (k2[5] + k3[5]) + k4[5]),
-             y[6] + h6 * (k1[6] + 2.0 * (k2[6] + k3[6]) + k4[6]),
-             y[7] + h6 * (k1[7] + 2.0 * (k2[7] + k3[7]) + k4[7]),
-             y[8] + h6 * (k1[8] + 2.0 * (k2[8] + k3[8]) + k4[8]),
-             y[9] + h6 * (k1[9] + 2.0 * (k2[9] + k3[9]) + k4[9]))
-        k1 = derivative(y, p, u)           # the next step's k1 gives this sample's accelerations
-        m = record(m, y, (k1[5], k1[6], k1[7], k1[8], k1[9]), p, u[0], u[2])
+    decay = math.exp(-h / iso2631.TAU_MTVV)
+    wc = iso2631.step_coefficients(h)
+    F_sf, F_sr = static_loads(p)
+    peaks, w, comfort, holding = m[0:9], m[9:17], m[17:23], m[23:31]
+    k1 = derivative(y, p, road_sample(road, r, tab, t0))
+    # One loop per kind of road, the same body: a road dispatch inside the loop cost 25 %
+    # of the bump evaluation (measured), and numba does not inline a step function taking
+    # the road values as well as it inlines this.
+    if road == ROAD_BUMP or road == ROAD_EXTERNAL:
+        for i in range(n):
+            t = t0 + i * h
+            um = road_at(road, r, t + h2)
+            k2 = derivative(_axpy(y, h2, k1), p, um)
+            k3 = derivative(_axpy(y, h2, k2), p, um)
+            u = road_at(road, r, t0 + (i + 1) * h)
+            k4 = derivative(_axpy(y, h, k3), p, u)
+            w = iso2631.rk4_step(w, wc, k1[5], k2[5], k3[5], k4[5])
+            y = _rk4_combine(y, h / 6.0, k1, k2, k3, k4)
+            k1 = derivative(y, p, u)       # the next step's k1 gives this sample's accelerations
+            peaks = record(peaks, y, (k1[5], k1[6], k1[7], k1[8], k1[9]), p, u[0], u[2])
+            comfort = iso2631.record(comfort, iso2631.output(w), h, decay)
+            holding = record_holding(holding, y, p, u, h, F_sf, F_sr)
+    else:
+        for i in range(n):
+            t = t0 + i * h
+            um = profile(road, r, tab, t + h2)
+            k2 = derivative(_axpy(y, h2, k1), p, um)
+            k3 = derivative(_axpy(y, h2, k2), p, um)
+            u = profile(road, r, tab, t0 + (i + 1) * h)
+            k4 = derivative(_axpy(y, h, k3), p, u)
+            w = iso2631.rk4_step(w, wc, k1[5], k2[5], k3[5], k4[5])
+            y = _rk4_combine(y, h / 6.0, k1, k2, k3, k4)
+            k1 = derivative(y, p, u)       # the next step's k1 gives this sample's accelerations
+            peaks = record(peaks, y, (k1[5], k1[6], k1[7], k1[8], k1[9]), p, u[0], u[2])
+            comfort = iso2631.record(comfort, iso2631.output(w), h, decay)
+            holding = record_holding(holding, y, p, u, h, F_sf, F_sr)
+    m = peaks + w + comfort + holding
     ok = True
     for v in y:
+        if not math.isfinite(v):
+            ok = False
+    for v in m:  # a^4 (VDV) overflows before the state does
         if not math.isfinite(v):
             ok = False
     return y, m, (k1[5], k1[6], k1[7], k1[8], k1[9]), ok
 
 
 ZERO_STATE = (0.0,) * 10
-EMPTY_METRICS = (-math.inf, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+#: The table argument of the analytic roads (bump, external): an empty float array.
+NO_TABLE = array.array("d")
+EMPTY_METRICS = ((-math.inf, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0) + iso2631.ZERO_FILTER
+                 + iso2631.EMPTY_MEASURES + (0.0, 0.0, math.inf, math.inf, 0.0, 0.0, 0.0, 0.0))
 
 
-def start(p, road, r, t0, y=ZERO_STATE):
-    """Metrics and accelerations of the initial sample at ``t0`` (peaks include t = 0)."""
-    u = road_at(road, r, t0)
+def start(p, road, r, tab, t0, y=ZERO_STATE):
+    """Metrics and accelerations of the initial sample at ``t0`` (peaks include t = 0).
+
+    The Wk filter starts at rest (its output 0 at ``t0``)."""
+    u = road_sample(road, r, tab, t0)
     a = accelerations(y, p, u[0], u[1], u[2], u[3])
-    return record(EMPTY_METRICS, y, a, p, u[0], u[2]), a
+    e = EMPTY_METRICS
+    F_sf, F_sr = static_loads(p)
+    m = (record(e[0:9], y, a, p, u[0], u[2]) + e[9:17] + iso2631.record(e[17:23], 0.0, 0.0, 1.0)
+         + record_holding(e[23:31], y, p, u, 0.0, F_sf, F_sr))
+    return m, a
 
 
-def metrics_dict(m) -> dict[str, float]:
-    """The metric tuple as ``{name: value}``, with the RMS formed from its accumulators."""
-    values = list(m[:7]) + [math.sqrt(m[7] / m[8]) if m[8] > 0 else 0.0]
+def rest_state(p, u_f: float, u_r: float) -> tuple:
+    """The state at rest on road heights ``u_f, u_r``: wheels on the road, every spring
+    unloaded (an equilibrium of the nonlinear model too), velocities zero."""
+    L_f, L_r, L_p = p[9], p[10], p[11]
+    theta = (u_r - u_f) / (L_f + L_r)
+    x_v = u_f + L_f * theta
+    return (x_v - L_p * theta, u_f, u_r, x_v, theta, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+def metrics_dict(m, p) -> dict[str, float]:
+    """The metric tuple as ``{name: value}``, with RMS, VDV, MTVV, crest and DLC formed from
+    their accumulators (``p`` gives the static loads behind DLC)."""
+    count = m[8]
+    values = list(m[:7]) + [math.sqrt(m[7] / count) if count > 0 else 0.0]
+    values.append(iso2631.output(m[9:17]))
+    values.extend(iso2631.measures(m[17:23]))
+    F_sf, F_sr = static_loads(p)
+    sum_f, sum_r, min_f, min_r, lift_f, lift_r, over_f, over_r = m[23:31]
+    values += [math.sqrt(sum_f / count) / F_sf if count > 0 else 0.0,
+               math.sqrt(sum_r / count) / F_sr if count > 0 else 0.0,
+               min_f, min_r, lift_f, lift_r, over_f, over_r]
     return dict(zip(METRIC_NAMES, values))
 
 
 def parameter_tuple(values: dict[str, float]) -> tuple:
-    """Parameter tuple ``p`` from Table 1 and the un-optimized design, overridden by ``values``."""
-    merged = {**TABLE1, **UNOPTIMIZED, **values}
+    """Parameter tuple ``p`` from Table 1, the un-optimized design and :data:`RIDE`,
+    overridden by ``values``."""
+    merged = {**TABLE1, **UNOPTIMIZED, **RIDE, **values}
     return tuple(float(merged[name]) for name in PARAMETER_NAMES)
 
 
@@ -235,7 +398,7 @@ def simulate(design: dict[str, float] | None = None, t_end: float = T_END, dt: f
     """
     p = parameter_tuple(design or {})
     r = bump_road(p, **road)
-    m, _ = start(p, ROAD_BUMP, r, 0.0)
+    m, _ = start(p, ROAD_BUMP, r, NO_TABLE, 0.0)
     n = int(round(t_end / dt))
-    y, m, _, ok = advance_fn(ZERO_STATE, m, p, ROAD_BUMP, r, 0.0, t_end / n, n)
-    return Response(y=tuple(y), metrics=metrics_dict(m), ok=bool(ok))
+    y, m, _, ok = advance_fn(ZERO_STATE, m, p, ROAD_BUMP, r, NO_TABLE, 0.0, t_end / n, n)
+    return Response(y=tuple(y), metrics=metrics_dict(m, p), ok=bool(ok))

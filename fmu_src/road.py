@@ -3,16 +3,27 @@
 Each profile returns the road height and its exact rate under the front and the rear
 tire: ``(u_f, du_f, u_r, du_r)``. The functions are plain float code so that the pure
 Python path and the numba kernel run the same source.
+
+Profile roads (codes 2 and 3) are one track ``z(x)`` that both wheels run over:
+``u_f(t) = z(x0 + V t)``, ``u_r(t) = z(x0 + V t - (L_f + L_r))``, rates ``V dz/dx``. Their
+road data is ``r = (x0, V, wheelbase, dx, n)`` with a table ``tab`` (a flat float array):
+the ISO 8608 profile of :mod:`fmu_src.iso8608` (periodic, cubic Hermite between points
+``dx`` apart) or a measured profile read by :func:`read_road_file` (piecewise linear
+between its samples).
 """
 from __future__ import annotations
 
 import math
+import os
+from dataclasses import dataclass
 
 from ._jit import jitable
 
 #: Integer codes of the road sources (the FMU's ``road`` variable).
 ROAD_EXTERNAL = 0
 ROAD_BUMP = 1
+ROAD_ISO8608 = 2
+ROAD_FILE = 3
 
 
 @jitable
@@ -52,3 +63,114 @@ def linear(t: float, t0: float, u_f0: float, du_f: float, u_r0: float, du_r: flo
     """External road held as a line through its value and rate at the communication point ``t0``."""
     s = t - t0
     return u_f0 + du_f * s, du_f, u_r0 + du_r * s, du_r
+
+
+@jitable
+def periodic_hermite(tab, dx: float, n: int, x: float):
+    """Height and slope at ``x`` of the periodic table ``tab = z_0, s_0, z_1, s_1, ...``.
+
+    Cubic Hermite through the heights and slopes at ``k dx`` (period ``n dx``): the slope
+    returned is the exact derivative of the height returned.
+    """
+    xi = x / dx
+    k = math.floor(xi)
+    tau = xi - k
+    i = int(k) % n
+    j = i + 1 if i + 1 < n else 0
+    z0, s0, z1, s1 = tab[2 * i], tab[2 * i + 1] * dx, tab[2 * j], tab[2 * j + 1] * dx
+    t2 = tau * tau
+    t3 = t2 * tau
+    z = (2.0 * t3 - 3.0 * t2 + 1.0) * z0 + (t3 - 2.0 * t2 + tau) * s0 \
+        + (3.0 * t2 - 2.0 * t3) * z1 + (t3 - t2) * s1
+    dz = ((6.0 * t2 - 6.0 * tau) * (z0 - z1) + (3.0 * t2 - 4.0 * tau + 1.0) * s0
+          + (3.0 * t2 - 2.0 * tau) * s1) / dx
+    return z, dz
+
+
+@jitable
+def piecewise_linear(tab, dx: float, n: int, x: float):
+    """Height and slope at ``x`` of the samples ``tab = d_0, z_0, d_1, z_1, ...``.
+
+    Linear between samples (the slope is the exact derivative, constant per interval);
+    outside the samples the end value is held (the caller checks the range beforehand).
+    ``dx`` is the mean spacing: the first guess of the interval, exact for even spacing.
+    """
+    d0 = tab[0]
+    if x <= d0:
+        return tab[1], 0.0
+    if x >= tab[2 * n - 2]:
+        return tab[2 * n - 1], 0.0
+    i = int((x - d0) / dx)
+    if i > n - 2:
+        i = n - 2
+    while tab[2 * i] > x:
+        i -= 1
+    while tab[2 * i + 2] < x:
+        i += 1
+    xa, za, xb, zb = tab[2 * i], tab[2 * i + 1], tab[2 * i + 2], tab[2 * i + 3]
+    slope = (zb - za) / (xb - xa)
+    return za + slope * (x - xa), slope
+
+
+@jitable
+def profile(road: int, r, tab, t: float):
+    """Road ``(u_f, du_f, u_r, du_r)`` of a profile road at ``t``; ``r = (x0, V, wheelbase, dx, n)``."""
+    x0, V, wheelbase, dx, n = r
+    x = x0 + V * t
+    if road == ROAD_ISO8608:
+        z_f, s_f = periodic_hermite(tab, dx, int(n), x)
+        z_r, s_r = periodic_hermite(tab, dx, int(n), x - wheelbase)
+    else:
+        z_f, s_f = piecewise_linear(tab, dx, int(n), x)
+        z_r, s_r = piecewise_linear(tab, dx, int(n), x - wheelbase)
+    return z_f, V * s_f, z_r, V * s_r
+
+
+class RoadFileError(ValueError):
+    """A road file cannot be used; the message names the file, the line and the problem."""
+
+
+@dataclass(frozen=True)
+class RoadFile:
+    """A measured profile: distances (m, increasing) and heights (m), as read from CSV."""
+    path: str
+    distance: tuple[float, ...]
+    height: tuple[float, ...]
+
+
+def read_road_file(path: str) -> RoadFile:
+    """Read a CSV road file with a header naming columns ``distance`` and ``height`` (RIDE.md 2)."""
+    if not path:
+        raise RoadFileError("road_file is empty: road = 3 needs a CSV file with columns "
+                            "distance (m) and height (m)")
+    try:
+        with open(path, encoding="utf-8") as f:
+            lines = f.read().splitlines()
+    except OSError as e:
+        raise RoadFileError(f"road_file {path!r}: cannot be read ({e.strerror or e})") from None
+    header = [c.strip().strip('"').lower() for c in (lines[0] if lines else "").split(",")]
+    for name in ("distance", "height"):
+        if name not in header:
+            raise RoadFileError(f"road_file {path!r} line 1: no column {name!r} in the header "
+                                f"(need distance, height)")
+    i_d, i_h = header.index("distance"), header.index("height")
+    distance, height = [], []
+    for number, line in enumerate(lines[1:], start=2):
+        if not line.strip():
+            continue
+        cells = line.split(",")
+        try:
+            d, z = float(cells[i_d]), float(cells[i_h])
+        except (ValueError, IndexError):
+            raise RoadFileError(f"road_file {path!r} line {number}: {line.strip()!r} does not "
+                                f"hold two numbers distance, height") from None
+        if not (math.isfinite(d) and math.isfinite(z)):
+            raise RoadFileError(f"road_file {path!r} line {number}: non-finite value")
+        if distance and d <= distance[-1]:
+            raise RoadFileError(f"road_file {path!r} line {number}: distance {d:g} m does not "
+                                f"increase (previous {distance[-1]:g} m)")
+        distance.append(d)
+        height.append(z)
+    if len(distance) < 2:
+        raise RoadFileError(f"road_file {path!r}: needs at least two samples, has {len(distance)}")
+    return RoadFile(os.path.abspath(path), tuple(distance), tuple(height))

@@ -276,7 +276,7 @@ def check_variables(ctx):
     for mv, row in zip(mvs, rows):
         if mv.valueReference != rows.index(row):
             problems.append(f"{row.name}: valueReference {mv.valueReference}")
-        if not row.integer and mv.unit != row.unit:
+        if not (row.integer or row.string) and mv.unit != row.unit:
             problems.append(f"{row.name}: unit {mv.unit!r} != {row.unit!r}")
         desc = row.description
         if fmu.version == 3 and row.name in model.METRIC_NAMES:
@@ -284,8 +284,9 @@ def check_variables(ctx):
         if mv.description != desc:
             problems.append(f"{row.name}: description differs")
         if row.kind in ("parameter", "input"):
-            start = None if mv.start is None else float(mv.start)
-            if start != float(row.start):
+            convert = str if row.string else float  # road_file is a String
+            start = None if mv.start is None else convert(mv.start)
+            if start != convert(row.start):
                 problems.append(f"{row.name}: start {mv.start} != {row.start}")
     _require(not problems, "; ".join(problems[:6]))
     return f"{len(rows)} variables as in fmu_src/variables.py (names, units, descriptions, starts)"

@@ -25,6 +25,10 @@ UNITS = {
     "rad/s": {"rad": 1, "s": -1},
     "rad/s2": {"rad": 1, "s": -2},
     "s": {"s": 1},
+    "N": {"kg": 1, "m": 1, "s": -2},
+    # The vibration dose value (ISO 2631-1) has the unit m/s^1.75: no integer exponents,
+    # so the unit is declared without a BaseUnit.
+    "m/s1.75": None,
     "1": {},
 }
 
@@ -40,6 +44,10 @@ class Variable:
     min: Optional[float] = None
     max: Optional[float] = None
     integer: bool = False
+    #: A String variable (``road_file``): no unit, no range.
+    string: bool = False
+    #: Integer codes and their meaning, for the error message (``road``).
+    codes: str = ""
     #: Values must be strictly above ``min`` (FMI's min is inclusive, so this is checked in code).
     positive: bool = False
     #: ``min``/``max`` are a design box, not a physical limit: a value outside it (the paper's
@@ -92,8 +100,10 @@ _SETTINGS = [
     _p("h", "m", "Bump height (road = 1)", model.ROAD["h"]),
     _p("wavelength", "m", "Bump length, one sine period (road = 1)", model.ROAD["wavelength"],
        0.0, positive=True),
-    Variable("road", "parameter", "1", "Road source: 1 = paper sine bump, 0 = external inputs",
-             1, 0, 1, integer=True),
+    Variable("road", "parameter", "1", "Road source: 1 = paper sine bump, 0 = external inputs, "
+             "2 = ISO 8608 random road, 3 = measured road file", 1, 0, 3, integer=True,
+             codes="0 (external inputs), 1 (paper bump), 2 (ISO 8608 random road), "
+                   "3 (road file)"),
     _p("dt", "s", "Internal RK4 step (independent of the communication step)", model.DT,
        0.0, 0.1, positive=True),
 ]
@@ -141,9 +151,54 @@ _METRIC_TEXT = {
     "susp_defl_r_absmax": ("m", "Maximum of |rear suspension deflection| so far"),
     "a_p_rms": ("m/s2", "RMS of the seat acceleration over the internal steps so far"),
 }
-_METRICS = [Variable(n, "output", *_METRIC_TEXT[n]) for n in model.METRIC_NAMES]
+_METRICS = [Variable(n, "output", *_METRIC_TEXT[n]) for n in model.METRIC_NAMES[:len(_METRIC_TEXT)]]
 
-VARIABLES: tuple[Variable, ...] = tuple(_TABLE1 + _DESIGN + _SETTINGS + _INPUTS + _INSTANT + _METRICS)
+# -- roads, ride comfort and road holding (RIDE.md), appended so that the value references
+# of the variables above do not change.
+_RIDE_SETTINGS = [
+    Variable("road_class", "parameter", "1", "ISO 8608 road class 1..8 = A..H (road = 2)", 3, 1, 8,
+             integer=True),
+    Variable("road_seed", "parameter", "1", "Seed of the ISO 8608 profile's random phases (road = 2)",
+             1, 0, 2 ** 31 - 1, integer=True),
+    _p("road_x0", "m", "Front wheel's distance along the profile at t = 0; the rear wheel is "
+       "L_f + L_r behind it (road = 2, 3)", 0.0),
+    Variable("road_file", "parameter", "", "CSV road profile with columns distance (m), height (m), "
+             "linear between samples (road = 3)", "", string=True),
+    _p("g", "m/s2", "Gravitational acceleration (static tire loads)", model.RIDE["g"], 0.0,
+       positive=True),
+    Variable("tire_contact", "parameter", "1", "Tire contact: 0 = bilateral (paper, the tire can "
+             "pull), 1 = unilateral (the wheel leaves the ground)", model.RIDE["tire_contact"], 0, 1,
+             integer=True),
+    _p("susp_travel", "m", "Available suspension travel |susp_defl| (working space)",
+       model.RIDE["susp_travel"], 0.0, positive=True),
+]
+_RIDE_TEXT = {
+    "F_tire_f": ("N", "Front dynamic tire force k_wf (u_f - x_wf) + c_wf (du_f - v_wf), compression "
+                 "positive (the total is the static load plus this)"),
+    "F_tire_r": ("N", "Rear dynamic tire force k_wr (u_r - x_wr) + c_wr (du_r - v_wr), compression "
+                 "positive (the total is the static load plus this)"),
+    "a_p_w": ("m/s2", "ISO 2631-1 Wk-weighted seat acceleration"),
+    "a_p_w_rms": ("m/s2", "RMS of the Wk-weighted seat acceleration over the internal steps so far"),
+    "a_p_vdv": ("m/s1.75", "Vibration dose value (integral of a_p_w^4 dt)^(1/4) so far"),
+    "a_p_mtvv": ("m/s2", "Maximum transient vibration value so far: max of the running RMS of "
+                 "a_p_w (exponential, 1 s)"),
+    "a_p_w_crest": ("1", "Crest factor max|a_p_w| / a_p_w_rms so far"),
+    "DLC_f": ("1", "Front dynamic load coefficient rms(F_tire_f) / static load so far"),
+    "DLC_r": ("1", "Rear dynamic load coefficient rms(F_tire_r) / static load so far"),
+    "F_tire_f_min": ("N", "Minimum total front tire force (static + dynamic) so far"),
+    "F_tire_r_min": ("N", "Minimum total rear tire force (static + dynamic) so far"),
+    "lift_off_time_f": ("s", "Time the front tire force would be negative so far (wheel off the "
+                        "ground; the bilateral tire pulls instead)"),
+    "lift_off_time_r": ("s", "Time the rear tire force would be negative so far (wheel off the "
+                        "ground; the bilateral tire pulls instead)"),
+    "susp_over_time_f": ("s", "Time with |susp_defl_f| >= susp_travel so far"),
+    "susp_over_time_r": ("s", "Time with |susp_defl_r| >= susp_travel so far"),
+}
+_RIDE_OUTPUTS = [Variable(n, "output", *_RIDE_TEXT[n])
+                 for n in model.TIRE_FORCE_NAMES + model.METRIC_NAMES[len(_METRIC_TEXT):]]
+
+VARIABLES: tuple[Variable, ...] = tuple(_TABLE1 + _DESIGN + _SETTINGS + _INPUTS + _INSTANT + _METRICS
+                                        + _RIDE_SETTINGS + _RIDE_OUTPUTS)
 PARAMETERS = tuple(v for v in VARIABLES if v.kind == "parameter")
 BY_NAME = {v.name: v for v in VARIABLES}
 
@@ -166,10 +221,17 @@ class Problem:
 
 def check_value(v: Variable, value) -> Optional[Problem]:
     """``None`` if ``value`` is admissible for ``v``, else the problem, naming ``v`` and its range."""
+    if v.string:
+        if not isinstance(value, (str, bytes)):
+            return Problem(f"{v.name} = {value!r} is not a string", True)
+        return None
     if v.integer:
-        if value not in (0, 1):
-            return Problem(f"{v.name} = {value} is not a known road code; "
-                           f"allowed: 0 (external inputs), 1 (paper bump)", True)
+        if value != int(value) or not v.min <= value <= v.max:
+            if v.codes:
+                return Problem(f"{v.name} = {value} is not a known road code; allowed: {v.codes}",
+                               True)
+            return Problem(f"{v.name} = {value} is outside the allowed range "
+                           f"[{v.min:g}, {v.max:g}]", True)
         return None
     if value != value or value in (float("inf"), float("-inf")):
         return Problem(f"{v.name} = {value} is not finite; allowed range {allowed_range(v)} "
@@ -189,3 +251,12 @@ def check_value(v: Variable, value) -> Optional[Problem]:
         return Problem(f"{v.name} = {value:g} is outside the allowed range {allowed_range(v)} "
                        f"{v.unit}", True)
     return None
+
+
+def convert(v: Variable, value):
+    """``value`` as the Python type the slaves store for ``v`` (int, str or float)."""
+    if v.integer:
+        return int(value)
+    if v.string:
+        return value.decode() if isinstance(value, bytes) else str(value)
+    return float(value)

@@ -273,15 +273,20 @@ def test_variables_documented_with_declared_units(fmu: Fmu) -> None:
 
 
 def test_unit_definitions_have_the_right_dimensions(fmu: Fmu) -> None:
-    """Each declared unit's BaseUnit exponents match the symbol (SI: kg, m, s, rad)."""
+    """Each declared unit's BaseUnit exponents match the symbol (SI: kg, m, s, rad); the
+    vibration dose value's m/s^1.75 has none."""
     expected = {
         "kg": {"kg": 1}, "kg.m2": {"kg": 1, "m": 2}, "N/m": {"kg": 1, "s": -2},
         "N/m3": {"kg": 1, "m": -2, "s": -2}, "N.s/m": {"kg": 1, "s": -1}, "m": {"m": 1},
         "m/s": {"m": 1, "s": -1}, "m/s2": {"m": 1, "s": -2}, "rad": {"rad": 1},
         "rad/s": {"rad": 1, "s": -1}, "rad/s2": {"rad": 1, "s": -2}, "s": {"s": 1},
+        "N": {"kg": 1, "m": 1, "s": -2},
     }
     for u in fmu.md.unitDefinitions:
         if u.name == "1":
+            continue
+        if u.name == "m/s1.75":  # VDV: no integer exponents, so declared without a BaseUnit
+            assert u.baseUnit is None
             continue
         assert u.name in expected, u.name
         got = {k: getattr(u.baseUnit, k) for k in ("kg", "m", "s", "rad")

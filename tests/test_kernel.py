@@ -65,16 +65,16 @@ def test_compiled_matches_pure_python(kernel, name, design):
 def test_external_road_and_divergence_match(kernel):
     p = model.parameter_tuple({})
     r = (0.5, 0.01, 0.2, -0.01, 0.1)
-    m, _ = model.start(p, 0, r, 0.5)
-    args = (model.ZERO_STATE, m, p, 0, r, 0.5, 1e-3, 200)
+    m, _ = model.start(p, 0, r, model.NO_TABLE, 0.5)
+    args = (model.ZERO_STATE, m, p, 0, r, model.NO_TABLE, 0.5, 1e-3, 200)
     fast, pure = kernel.advance(*args), model.advance(*args)
     for part_fast, part_pure in zip(fast[:3], pure[:3]):
         assert all(_close(a, b) for a, b in zip(part_fast, part_pure))
     # a step far too large for the tire stiffness: both paths report divergence
     design = model.parameter_tuple({})
     rb = model.bump_road(design)
-    mb, _ = model.start(design, 1, rb, 0.0)
-    args = (model.ZERO_STATE, mb, design, 1, rb, 0.0, 0.5, 200)
+    mb, _ = model.start(design, 1, rb, model.NO_TABLE, 0.0)
+    args = (model.ZERO_STATE, mb, design, 1, rb, model.NO_TABLE, 0.0, 0.5, 200)
     assert kernel.advance(*args)[3] is False
     assert model.advance(*args)[3] is False
 
@@ -83,10 +83,11 @@ def test_one_signature(kernel):
     """The slave's argument types map onto the one compiled signature: no recompilation."""
     p = model.parameter_tuple({})
     r = model.bump_road(p)
-    m, _ = model.start(p, 1, r, 0.0)
-    kernel.advance(model.ZERO_STATE, m, p, 1, r, 0.0, 1e-3, 10)
-    kernel.advance(model.ZERO_STATE, m, p, True, r, 0, 1e-3, 10)        # bool/int where float/int
-    kernel.advance((0,) * 10, m, p, 1, r, 0.0, 1e-3, 10)               # ints inside a tuple
+    m, _ = model.start(p, 1, r, model.NO_TABLE, 0.0)
+    tab = model.NO_TABLE
+    kernel.advance(model.ZERO_STATE, m, p, 1, r, tab, 0.0, 1e-3, 10)
+    kernel.advance(model.ZERO_STATE, m, p, True, r, tab, 0, 1e-3, 10)   # bool/int where float/int
+    kernel.advance((0,) * 10, m, p, 1, r, tab, 0.0, 1e-3, 10)          # ints inside a tuple
     assert len(kernel.advance.signatures) == 1
     assert len(kernel.advance.overloads) == 1
 

@@ -119,9 +119,9 @@ def _run(design: dict[str, float], road: int, r: tuple | None, t_end: float, dt:
     p = model.parameter_tuple(design)
     if r is None:
         r = model.bump_road(p)
-    m, _ = model.start(p, road, r, 0.0)
+    m, _ = model.start(p, road, r, model.NO_TABLE, 0.0)
     n = int(round(t_end / dt))
-    y, _, _, ok = model.advance(model.ZERO_STATE, m, p, road, r, 0.0, t_end / n, n)
+    y, _, _, ok = model.advance(model.ZERO_STATE, m, p, road, r, model.NO_TABLE, 0.0, t_end / n, n)
     assert ok
     return tuple(y)
 

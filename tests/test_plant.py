@@ -46,10 +46,10 @@ def test_sampled_measure_of_an_output_without_running_peak(fmu_path):
         ev = plant.evaluate(UNOPT)
     p = model.parameter_tuple(model.UNOPTIMIZED)
     r = model.bump_road(p)
-    y, m = model.ZERO_STATE, model.start(p, model.ROAD_BUMP, r, 0.0)[0]
+    y, m = model.ZERO_STATE, model.start(p, model.ROAD_BUMP, r, model.NO_TABLE, 0.0)[0]
     peak = 0.0
     for i in range(3000):
-        y, m, _, _ = model.advance(y, m, p, model.ROAD_BUMP, r, i * 1e-3, 1e-3, 1)
+        y, m, _, _ = model.advance(y, m, p, model.ROAD_BUMP, r, model.NO_TABLE, i * 1e-3, 1e-3, 1)
         peak = max(peak, abs(y[3] - p[11] * y[4] - y[0]))
     assert ev.metrics["seat_defl_absmax"] == pytest.approx(peak, rel=1e-12)
 

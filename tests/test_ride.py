@@ -1,0 +1,493 @@
+"""Roads, ride comfort and road holding (issue 9, RIDE.md), checked against computations
+that share no code with the core: RIDE.md's printed check values, the standards' formulas
+written out here, a frequency-domain solution of the equations in matrix form (numpy),
+and a different integrator (scipy) for the unilateral tire.
+
+The FMU runs through ``fmpy.simulate_fmu`` (any variable type as a start value); the
+ISO 8608 generator and the Wk filter are also driven directly where the FMU cannot feed
+them (a sine as seat acceleration).
+"""
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+
+import fmpy
+import numpy as np
+import pytest
+from scipy import integrate, signal
+
+from fmu_src import cosim, iso2631, iso8608, model, road
+
+# -- RIDE.md, written out independently ------------------------------------------------------
+
+N0, N1, N2 = 0.1, 0.011, 2.83
+GD_N0 = {1: 16e-6, 3: 256e-6, 5: 4096e-6}          # classes A, C, E (m^3)
+SIGMA_PRINTED = {1: 3.81e-3, 3: 15.23e-3, 5: 60.9e-3}  # RIDE.md 1
+WK_PRINTED = {0.5: 0.418, 1: 0.482, 2: 0.531, 4: 0.967, 5: 1.039, 6.3: 1.054, 8: 1.036,
+              10: 0.988, 16: 0.769, 31.5: 0.405, 80: 0.132}  # RIDE.md 3
+#: One-third-octave centre frequencies from 0.5 to 80 Hz (ISO 266 preferred numbers).
+THIRD_OCTAVES = (0.5, 0.63, 0.8, 1.0, 1.25, 1.6, 2.0, 2.5, 3.15, 4.0, 5.0, 6.3, 8.0, 10.0, 12.5,
+                 16.0, 20.0, 25.0, 31.5, 40.0, 50.0, 63.0, 80.0)
+STATIC_PRINTED = (5289.0, 3589.0)  # RIDE.md 4, N
+TABLE1 = dict(m_wf=60.0, m_wr=50.0, m_v=700.0, m_p=95.0, I_v=1400.0, k_wf=190e3, k_wr=190e3,
+              c_wf=10.0, c_wr=10.0, L_f=1.2, L_r=1.7, L_p=0.4)
+UNOPT = dict(k_sf=35e3, k_sr=35e3, k_p=55e3, k_pn=5.5e6, c_sf=750.0, c_sr=750.0, c_p=750.0)
+G = 9.81
+
+
+def wk_analytic(f):
+    """RIDE.md 3: Wk = Hh Hl Ht Hs at frequency ``f`` (Hz, scalar or array)."""
+    s = 2j * np.pi * np.asarray(f, dtype=float)
+    w1, w2, w3, w4, w5, w6 = (2 * np.pi * x for x in (0.4, 100.0, 12.5, 12.5, 2.37, 3.35))
+    hh = 1 / (1 + np.sqrt(2) * w1 / s + (w1 / s) ** 2)
+    hl = 1 / (1 + np.sqrt(2) * s / w2 + (s / w2) ** 2)
+    ht = (1 + s / w3) / (1 + s / (0.63 * w4) + (s / w4) ** 2)
+    hs = (1 + s / (0.91 * w5) + (s / w5) ** 2) / (1 + s / (0.91 * w6) + (s / w6) ** 2) * (w5 / w6) ** 2
+    return hh * hl * ht * hs
+
+
+def static_loads(P):
+    L = P["L_f"] + P["L_r"]
+    return (G * (P["m_wf"] + (P["m_v"] * P["L_r"] + P["m_p"] * (P["L_r"] + P["L_p"])) / L),
+            G * (P["m_wr"] + (P["m_v"] * P["L_f"] + P["m_p"] * (P["L_f"] - P["L_p"])) / L))
+
+
+def simulate(fmu_path, start, stop, outputs, interval=None, **kw):
+    """Final values of ``outputs`` (or the whole result) of one fmpy run."""
+    res = fmpy.simulate_fmu(str(fmu_path), start_values=start, stop_time=stop,
+                            output_interval=interval or stop, output=list(outputs), **kw)
+    return res
+
+
+# -- ISO 8608 ----------------------------------------------------------------------------------
+
+def test_sigma_formula_matches_printed_values():
+    for cls, printed in SIGMA_PRINTED.items():
+        sigma = math.sqrt(GD_N0[cls] * N0 ** 2 * (1 / N1 - 1 / N2))
+        assert sigma == pytest.approx(printed, abs=0.006e-3 if cls < 5 else 0.06e-3)
+        assert iso8608.sigma2(cls) == pytest.approx(sigma ** 2, rel=1e-12)
+
+
+@pytest.mark.parametrize("road_class", [1, 3, 5])
+def test_profile_variance_is_sigma2(road_class):
+    """The tabulated heights over one period (the profile's exact mean square: the table's
+    grid resolves every harmonic) have RIDE.md's variance; their mean is zero."""
+    tab = np.frombuffer(iso8608.table(road_class, seed=7), dtype=float)
+    z = tab[0::2]
+    sigma2 = GD_N0[road_class] * N0 ** 2 * (1 / N1 - 1 / N2)
+    assert abs(z.mean()) < 1e-12
+    assert z.var() == pytest.approx(sigma2, rel=1e-9)
+
+
+def test_profile_psd_follows_gd_over_the_band():
+    """Welch PSD of a class-C profile, 4 seeds x one period (2000 m each, 65536 points),
+    segments of 4096 points (125 m, resolution 0.008 cycles/m), averaged over octave bands
+    from 1/16 to 2 cycles/m: within 5 % of the band average of Gd(n). The harmonic sum has
+    the exact variance per cell, so what scatters is the Hann window's leakage on the n^-2
+    slope and the interference of the 8 harmonics inside one Welch bin (measured: at most
+    1.4 %, in the 1/4-1/2 band)."""
+    fs = 1 / iso8608.DX
+    psds = []
+    for seed in range(4):
+        z = np.frombuffer(iso8608.table(3, seed), dtype=float)[0::2]
+        n, pxx = signal.welch(z, fs=fs, nperseg=4096)
+        psds.append(pxx)
+    pxx = np.mean(psds, axis=0)
+    edges = [1 / 16 * 2 ** k for k in range(6)]
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        sel = (n >= lo) & (n < hi)
+        measured = pxx[sel].mean()
+        expected = np.mean(256e-6 * (n[sel] / N0) ** -2.0)
+        assert measured == pytest.approx(expected, rel=0.05), (lo, hi)
+
+
+def test_same_seed_same_profile_other_seed_differs():
+    a, b = iso8608.table(3, 11), iso8608.table(3, 11)
+    assert a == b
+    c = iso8608.table(3, 12)
+    assert a != c
+    # not a shifted or scaled copy: the heights differ by more than sigma somewhere
+    diff = np.frombuffer(a)[0::2] - np.frombuffer(c)[0::2]
+    assert np.max(np.abs(diff)) > math.sqrt(iso8608.sigma2(3))
+
+
+def test_interpolated_road_equals_the_harmonic_sum():
+    """Between table points the road is cubic Hermite: its height and rate at random
+    positions equal the direct sum of the harmonics. The Hermite error of a wave k is
+    (k dx)^4/384 of its amplitude in height and about (k dx)^3/24 of k times it in slope;
+    bounds: 4x the r.m.s. of the top octave [n2/2, n2] at k = 2 pi n2 (measured: 1.8e-7 m
+    and 1.7e-5, 4.7x and 27x below)."""
+    h = np.array(iso8608.harmonics(3, 5))
+    tab = iso8608.table(3, 5)
+    rng = np.random.default_rng(1)
+    x = rng.uniform(-50.0, 4500.0, 200)  # outside one period too: the profile is periodic
+    arg = 2 * np.pi * h[:, 0][None] * x[:, None] + h[:, 2][None]
+    z = (h[:, 1][None] * np.cos(arg)).sum(1)
+    dz = (-2 * np.pi * h[:, 0][None] * h[:, 1][None] * np.sin(arg)).sum(1)
+    got = np.array([road.periodic_hermite(tab, iso8608.DX, iso8608.GRID, xi) for xi in x])
+    top = math.sqrt(GD_N0[3] * N0 ** 2 * (2 / N2 - 1 / N2))   # r.m.s. of [n2/2, n2]
+    kdx = 2 * math.pi * N2 * iso8608.DX
+    assert np.max(np.abs(got[:, 0] - z)) < 4 * top * kdx ** 4 / 384
+    assert np.max(np.abs(got[:, 1] - dz)) < 4 * top * (2 * math.pi * N2) * kdx ** 3 / 24
+
+
+# -- ISO 2631-1 Wk ------------------------------------------------------------------------------
+
+def test_analytic_wk_matches_printed_table():
+    for f, printed in WK_PRINTED.items():
+        assert abs(wk_analytic(f)) == pytest.approx(printed, abs=6e-4), f
+    assert iso2631.wk(6.3) == pytest.approx(complex(wk_analytic(6.3)), rel=1e-12)
+
+
+def _filtered_sine(f, amplitude=1.0, h=1e-3, warmup=10.0, T=20.0):
+    """Drive the core's filter step (as the model does: the input at the four RK4 stages)
+    with a sine; return (samples after the warm-up, the measures over them)."""
+    c = iso2631.step_coefficients(h)
+    decay = math.exp(-h / iso2631.TAU_MTVV)
+    w, meas = iso2631.ZERO_FILTER, iso2631.EMPTY_MEASURES
+    om = 2 * math.pi * f
+    n_warm, n = int(round(warmup / h)), int(round((warmup + T) / h))
+    out = []
+    for i in range(n):
+        t = i * h
+        u1, u2, u4 = (amplitude * math.sin(om * s) for s in (t, t + h / 2, t + h))
+        w = iso2631.rk4_step(w, c, u1, u2, u2, u4)
+        if i + 1 >= n_warm:
+            a_w = iso2631.output(w)
+            meas = iso2631.record(meas, a_w, 0.0 if i + 1 == n_warm else h, decay)
+            out.append(a_w)
+    return np.array(out), iso2631.measures(meas)
+
+
+@pytest.mark.parametrize("f", THIRD_OCTAVES)
+def test_filter_magnitude_within_half_a_percent(f):
+    """Steady sine through the implemented filter at the default dt = 1 ms: the amplitude
+    (least-squares fit over the last 20 s) is within 0.5 % of |Wk| (measured: 6e-4 relative
+    at 80 Hz, below 3e-5 up to 31.5 Hz)."""
+    y, _ = _filtered_sine(f, warmup=10.0, T=20.0)
+    t = np.arange(len(y)) * 1e-3
+    A = np.column_stack([np.sin(2 * np.pi * f * t), np.cos(2 * np.pi * f * t)])
+    coef, *_ = np.linalg.lstsq(A, y, rcond=None)
+    assert math.hypot(*coef) == pytest.approx(abs(wk_analytic(f)), rel=5e-3)
+
+
+def test_sine_check_rms_vdv_mtvv_crest():
+    """RIDE.md 3: 1 m/s^2 at 6.3 Hz gives a_w,rms = 1.054/sqrt(2) = 0.7453 and
+    VDV = 1.054 (3T/8)^(1/4) over T (here 20 s = 126 periods, after a 10 s warm-up).
+    MTVV: the exponential running mean square of a sine ripples at 2f with relative
+    amplitude 1/sqrt(1 + (4 pi f tau)^2), so MTVV = rms sqrt(1 + that); crest = sqrt 2."""
+    T = 20.0
+    _, (rms, vdv, mtvv, crest) = _filtered_sine(6.3, T=T)
+    gain = abs(wk_analytic(6.3))
+    assert rms == pytest.approx(0.7453, abs=5e-4)
+    assert rms == pytest.approx(gain / math.sqrt(2), rel=1e-4)
+    assert vdv == pytest.approx(1.054 * (3 * T / 8) ** 0.25, rel=1e-3)
+    assert vdv == pytest.approx(gain * (3 * T / 8) ** 0.25, rel=1e-4)
+    ripple = 1 / math.sqrt(1 + (4 * math.pi * 6.3 * iso2631.TAU_MTVV) ** 2)
+    assert mtvv == pytest.approx(rms * math.sqrt(1 + ripple), rel=2e-3)
+    assert crest == pytest.approx(math.sqrt(2), rel=1e-3)
+
+
+# -- random road end to end: frequency domain --------------------------------------------------
+
+def _frequency_domain(V, design, road_class=3, n_f=200_001):
+    """Stationary r.m.s. of a_p, a_w, F_tf, F_tr under an ISO 8608 road (RIDE.md 5), from
+    the linear equations (k_pn = 0) in matrix form: q = (x_p, x_wf, x_wr, x_v, theta)."""
+    P = {**TABLE1, **design}
+    M = np.diag([P["m_p"], P["m_wf"], P["m_wr"], P["m_v"], P["I_v"]])
+
+    def assemble(seat, front, rear, tire_f, tire_r):
+        A = np.zeros((5, 5))
+        for coef, g in ((seat, (-1, 0, 0, 1, -P["L_p"])), (front, (0, 1, 0, -1, P["L_f"])),
+                        (rear, (0, 0, 1, -1, -P["L_r"]))):
+            g = np.array(g, float)
+            A += coef * np.outer(g, g)
+        A[1, 1] += tire_f
+        A[2, 2] += tire_r
+        return A
+    K = assemble(P["k_p"], P["k_sf"], P["k_sr"], P["k_wf"], P["k_wr"])
+    C = assemble(P["c_p"], P["c_sf"], P["c_sr"], P["c_wf"], P["c_wr"])
+    f = np.linspace(V * N1, V * N2, n_f)
+    om = 2 * np.pi * f
+    delay = np.exp(-1j * om * (P["L_f"] + P["L_r"]) / V)
+    Z = K[None] - om[:, None, None] ** 2 * M[None] + 1j * om[:, None, None] * C[None]
+    tire_f, tire_r = P["k_wf"] + 1j * om * P["c_wf"], P["k_wr"] + 1j * om * P["c_wr"]
+    F = np.zeros((len(f), 5), complex)
+    F[:, 1], F[:, 2] = tire_f, tire_r * delay
+    X = np.linalg.solve(Z, F[..., None])[..., 0]
+    a_p = -om ** 2 * X[:, 0]
+    Gu = GD_N0[road_class] * (f / V / N0) ** -2.0 / V
+    rms = lambda H: math.sqrt(np.trapezoid(np.abs(H) ** 2 * Gu, f))  # noqa: E731
+    F_sf, F_sr = static_loads(P)
+    return {"a_p_rms": rms(a_p), "a_p_w_rms": rms(a_p * wk_analytic(f)),
+            "DLC_f": rms(tire_f * (1 - X[:, 1])) / F_sf,
+            "DLC_r": rms(tire_r * (delay - X[:, 2])) / F_sr}
+
+
+def test_static_loads_match_printed():
+    F_sf, F_sr = static_loads(TABLE1)
+    assert (round(F_sf), round(F_sr)) == STATIC_PRINTED
+    assert model.static_loads(model.parameter_tuple({})) == pytest.approx((F_sf, F_sr), rel=1e-12)
+
+
+def test_random_road_matches_frequency_domain(fmu_path):
+    """Class C at 20 m/s, k_pn = 0, one doStep over T. The ISO 8608 road is a sum of
+    harmonics with the exact variance per cell and frequencies that are multiples of
+    1/T_p (T_p = 2000 m / V = 100 s), so over whole periods the stationary mean square is
+    the frequency-domain sum exactly (no 1/sqrt(T) scatter as for a Gaussian road); what
+    remains is the start from rest, whose missing transient energy falls like 1/T. Measured:
+    -0.46 % (a_p_rms) at T = 100 s, -0.15 % at 300 s. Tolerance 0.5 % at T = 300 s, and the
+    error must shrink at least 2x from 100 s to 300 s (it is the transient, not a bias)."""
+    design = {**UNOPT, "k_pn": 0.0}
+    expected = _frequency_domain(20.0, design)
+    errors = {}
+    for T in (100.0, 300.0):
+        res = simulate(fmu_path, {"road": 2, "road_class": 3, "road_seed": 1, "V": 20.0,
+                                  **design}, T, expected)
+        errors[T] = {k: float(res[k][-1]) / v - 1 for k, v in expected.items()}
+    for k in expected:
+        assert abs(errors[300.0][k]) < 5e-3, (k, errors)
+        assert abs(errors[300.0][k]) < abs(errors[100.0][k]) / 2, (k, errors)
+
+
+# -- external road fed the same profile ---------------------------------------------------------
+
+def test_external_road_fed_the_profile_agrees_with_internal_road(fmu_path):
+    """road = 0 fed, every 0.5 ms, a class-D profile at 15 m/s computed here as the direct
+    sum of its harmonics (not the FMU's table), against road = 2, both at dt = 0.5 ms.
+    Between communication points the external mode holds each input as a line, an error
+    of u'' h^2 / 2 in the height, which the stiff tire passes straight into the tire force
+    (road content up to V n2 = 42 Hz). Measured: at most 2e-5 on the acceleration measures
+    and 1.2e-3 on the tire ones at h = 0.5 ms (4x that at 1 ms: second order, as the hold
+    predicts). Contract: 0.5 %, and the minimum total tire force within 0.5 % of the static
+    load (measured 0.16 %)."""
+    V, x0, T, h = 15.0, 123.0, 10.0, 5e-4
+    harm = np.array(iso8608.harmonics(4, 3))
+    t = np.arange(int(round(T / h)) + 1) * h
+    wheelbase = TABLE1["L_f"] + TABLE1["L_r"]
+
+    def z(x):
+        arg = 2 * np.pi * harm[:, 0][None] * x[:, None] + harm[:, 2][None]
+        return ((harm[:, 1][None] * np.cos(arg)).sum(1),
+                V * (-2 * np.pi * harm[:, 0][None] * harm[:, 1][None] * np.sin(arg)).sum(1))
+    u_f, du_f = z(x0 + V * t)
+    u_r, du_r = z(x0 + V * t - wheelbase)
+    names = ("u_f", "du_f", "u_r", "du_r")
+    signals = np.array(list(zip(t, u_f, du_f, u_r, du_r)),
+                       dtype=[("time", float)] + [(n, float) for n in names])
+    measures = ["a_p_rms", "a_p_w_rms", "a_p_vdv", "a_p_mtvv", "a_p_absmax", "a_v_absmax",
+                "DLC_f", "DLC_r", "tire_defl_f_absmax", "tire_defl_r_absmax"]
+    minima = ["F_tire_f_min", "F_tire_r_min"]
+    ext = simulate(fmu_path, {"road": 0, "dt": h}, T, measures + minima, interval=h,
+                   input=signals)
+    internal = simulate(fmu_path, {"road": 2, "road_class": 4, "road_seed": 3, "V": V,
+                                   "road_x0": x0, "dt": h}, T, measures + minima)
+    for k in measures:
+        assert float(ext[k][-1]) == pytest.approx(float(internal[k][-1]), rel=5e-3), k
+    for k, load in zip(minima, static_loads(TABLE1)):
+        assert abs(float(ext[k][-1]) - float(internal[k][-1])) < 5e-3 * load, k
+
+
+# -- unilateral tire ----------------------------------------------------------------------------
+
+def _drop_file(tmp_path: Path) -> Path:
+    """A flat road that drops 8 cm over 0.5 m at x = 20 m: the wheels leave the ground."""
+    x = np.concatenate([np.arange(0.0, 20.01, 0.25), [20.5], np.arange(21.0, 80.0, 0.25)])
+    z = np.where(x <= 20.0, 0.0, -0.08)
+    path = tmp_path / "drop.csv"
+    path.write_text("distance,height\n" + "".join(f"{a:.6f},{b:.6f}\n" for a, b in zip(x, z)))
+    return path
+
+
+def _scipy_unilateral(P, V, x0, T):
+    """The same equations written here, unilateral tire, road dropping 0.08 m linearly over
+    x in [20, 20.5], integrated by scipy's DOP853 (rtol 1e-10, max step 0.1 ms). Returns the
+    time grid and the raw front/rear total tire force (static + spring-damper)."""
+    F_sf, F_sr = static_loads(P)
+    wb = P["L_f"] + P["L_r"]
+
+    def u(x):
+        if x <= 20.0:
+            return 0.0, 0.0
+        if x >= 20.5:
+            return -0.08, 0.0
+        return -0.08 * (x - 20.0) / 0.5, -0.08 / 0.5 * V
+
+    def rhs(t, s):
+        x_p, x_wf, x_wr, x_v, th, v_p, v_wf, v_wr, v_v, v_th = s
+        (uf, duf), (ur, dur) = u(x0 + V * t), u(x0 + V * t - wb)
+        d, dd = x_v - x_p - P["L_p"] * th, v_v - v_p - P["L_p"] * v_th
+        Fp = P["k_p"] * d + P["k_pn"] * d ** 3 + P["c_p"] * dd
+        Ff = P["k_sf"] * (x_wf - x_v + P["L_f"] * th) + P["c_sf"] * (v_wf - v_v + P["L_f"] * v_th)
+        Fr = P["k_sr"] * (x_wr - x_v - P["L_r"] * th) + P["c_sr"] * (v_wr - v_v - P["L_r"] * v_th)
+        Ftf = max(P["k_wf"] * (uf - x_wf) + P["c_wf"] * (duf - v_wf), -F_sf)
+        Ftr = max(P["k_wr"] * (ur - x_wr) + P["c_wr"] * (dur - v_wr), -F_sr)
+        return [v_p, v_wf, v_wr, v_v, v_th, Fp / P["m_p"], (Ftf - Ff) / P["m_wf"],
+                (Ftr - Fr) / P["m_wr"], (-Fp + Ff + Fr) / P["m_v"],
+                (-Ff * P["L_f"] + Fp * P["L_p"] + Fr * P["L_r"]) / P["I_v"]]
+    t = np.arange(0.0, T + 1e-12, 1e-4)
+    sol = integrate.solve_ivp(rhs, (0.0, T), [0.0] * 10, method="DOP853", t_eval=t,
+                              rtol=1e-10, atol=1e-12, max_step=1e-4)
+    s = sol.y
+    raw = []
+    for i, ti in enumerate(t):
+        (uf, duf), (ur, dur) = u(x0 + V * ti), u(x0 + V * ti - wb)
+        raw.append((F_sf + P["k_wf"] * (uf - s[1, i]) + P["c_wf"] * (duf - s[6, i]),
+                    F_sr + P["k_wr"] * (ur - s[2, i]) + P["c_wr"] * (dur - s[7, i])))
+    return t, np.array(raw)
+
+
+def test_unilateral_tire_leaves_the_ground_for_the_expected_time(fmu_path, tmp_path):
+    """Over an 8 cm drop at 10 m/s both wheels leave the ground. The lift-off time (summed
+    over 1 ms samples) agrees with scipy's solution of the same equations to 3 ms per axle
+    (each contact change is seen to within a sample, and the drop gives a few episodes);
+    the total tire force never goes below zero; with the bilateral tire the force pulls."""
+    path = _drop_file(tmp_path)
+    V, x0, T = 10.0, 5.0, 3.0
+    start = {"road": 3, "road_file": str(path), "road_x0": x0, "V": V, "tire_contact": 1}
+    names = ["lift_off_time_f", "lift_off_time_r", "F_tire_f_min", "F_tire_r_min", "F_tire_f",
+             "F_tire_r"]
+    res = simulate(fmu_path, start, T, names, interval=1e-3)
+    P = {**TABLE1, **UNOPT}
+    t, raw = _scipy_unilateral(P, V, x0, T)
+    expected = [(raw[:, k] < 0).sum() * 1e-4 for k in (0, 1)]
+    assert expected[0] > 0.01 and expected[1] > 0.01  # the road does lift both wheels
+    assert float(res["lift_off_time_f"][-1]) == pytest.approx(expected[0], abs=3e-3)
+    assert float(res["lift_off_time_r"][-1]) == pytest.approx(expected[1], abs=3e-3)
+    F_sf, F_sr = static_loads(P)
+    assert float(res["F_tire_f_min"][-1]) >= 0.0 and float(res["F_tire_r_min"][-1]) >= 0.0
+    assert np.min(F_sf + res["F_tire_f"]) >= -1e-9 and np.min(F_sr + res["F_tire_r"]) >= -1e-9
+    bilateral = simulate(fmu_path, {**start, "tire_contact": 0}, T, names)
+    assert float(bilateral["F_tire_f_min"][-1]) < 0.0   # the paper's tire pulls (total < 0)
+    assert float(bilateral["lift_off_time_f"][-1]) > 0.0
+
+
+def test_unilateral_equals_bilateral_when_no_wheel_lifts(fmu_path):
+    """On the paper's bump the total tire force stays positive (RIDE.md: 18.9 mm static
+    deflection at the rear, the bump deflects it less), so the unilateral tire changes
+    nothing, and the default reproduces MODEL.md."""
+    names = list(model.METRIC_NAMES)
+    a = simulate(fmu_path, {}, 3.0, names)
+    b = simulate(fmu_path, {"tire_contact": 1}, 3.0, names)
+    assert [float(a[n][-1]) for n in names] == [float(b[n][-1]) for n in names]
+    assert float(a["a_p_max"][-1]) == pytest.approx(6.3968, rel=5e-4)
+    assert float(a["lift_off_time_r"][-1]) == 0.0 and float(a["F_tire_r_min"][-1]) > 0.0
+
+
+# -- road files ---------------------------------------------------------------------------------
+
+BAD_FILES = [  # (content, text the error must contain)
+    ("distance,z\n0,0\n1,0\n", "line 1: no column 'height'"),
+    ("distance,height\n0,0\n1,abc\n", "line 3"),
+    ("distance,height\n0,0\n2,0\n1,0\n", "line 4: distance 1 m does not increase"),
+    ("distance,height\n0,0\n", "at least two samples"),
+]
+
+
+@pytest.mark.parametrize("content,text", BAD_FILES)
+def test_bad_road_file_names_file_line_and_problem(tmp_path, content, text):
+    path = tmp_path / "bad.csv"
+    path.write_text(content)
+    with pytest.raises(road.RoadFileError) as info:
+        road.read_road_file(str(path))
+    assert str(path) in str(info.value) and text in str(info.value)
+
+
+def _slave(**values):
+    """The FMI 3.0 slave class itself (no binary), with ``values`` set as a host would."""
+    from fmu_src import variables
+    from fmu_src.HalfCarSeat_fmi3 import HalfCarSeat
+    slave = HalfCarSeat(instance_name="unit")
+    for name, value in values.items():
+        slave._set_checked(variables.BY_NAME[name], value)
+    return slave
+
+
+def test_road_file_too_short_or_wheel_before_start(tmp_path):
+    path = _drop_file(tmp_path)  # 0 .. 79.75 m
+    slave = _slave(road=3, road_file=str(path), road_x0=1.0)
+    with pytest.raises(ValueError, match=r"road_x0 = 1 m puts the rear wheel at -1.9 m.*at least 2.9"):
+        slave.exit_initialization_mode()
+    slave = _slave(road=3, road_file=str(path), road_x0=5.0, V=20.0)
+    slave.exit_initialization_mode()
+    assert slave.do_step(0.0, 3.0)            # 5 + 60 m: on the file
+    assert not slave.do_step(3.0, 1.0)        # 85 m: past its end
+    missing = _slave(road=3, road_file=str(tmp_path / "none.csv"))
+    with pytest.raises(ValueError, match="cannot be read"):
+        missing.exit_initialization_mode()
+
+
+def test_file_road_equals_iso_road_tabulated_finely(tmp_path):
+    """A road file holding the ISO 8608 profile every 5 mm (linear between samples) drives
+    the same response as road = 2 (cubic Hermite) up to the linear interpolation error
+    (relative (2 pi n dx)^2/8 at wave number n: 1e-4 at the shortest wavelength)."""
+    V, x0, T = 20.0, 10.0, 4.0
+    x = np.arange(0.0, x0 + V * T + 1.0, 0.005)
+    tab = iso8608.table(3, 2)
+    zs = [road.periodic_hermite(tab, iso8608.DX, iso8608.GRID, xi)[0] for xi in x]
+    path = tmp_path / "iso.csv"
+    path.write_text("distance,height\n" + "".join(f"{a:.17g},{b:.17g}\n" for a, b in zip(x, zs)))
+    runs = []
+    for values in ({"road": 3, "road_file": str(path)}, {"road": 2, "road_seed": 2}):
+        s = _slave(road_x0=x0, V=V, **values)
+        s.exit_initialization_mode()
+        assert s.do_step(0.0, T)
+        runs.append({n: s._output(n) for n in ("a_p_rms", "a_p_w_rms", "DLC_f", "DLC_r")})
+    for k in runs[0]:
+        assert runs[0][k] == pytest.approx(runs[1][k], rel=2e-3), k
+
+
+def test_iso_road_generated_once_and_reused_across_reset():
+    """The table is memoized per process by (class, seed): a second instance (what fmi2Reset
+    makes) does not generate it again; another seed does."""
+    cosim._iso8608_table.cache_clear()
+    for seed in (4, 4, 4, 9):
+        s = _slave(road=2, road_seed=seed)
+        s.exit_initialization_mode()
+        s.do_step(0.0, 0.1)
+    info = cosim._iso8608_table.cache_info()
+    assert info.misses == 2 and info.hits >= 2
+
+
+def test_rest_start_on_a_profile_road():
+    """Profile roads start at rest on the road (every spring unloaded): no start transient
+    in the tire forces, and the heights under both wheels are those of the profile."""
+    s = _slave(road=2, road_class=5, road_x0=37.0)
+    s.exit_initialization_mode()
+    u = cosim.road_now(s, 0.0)
+    assert s.x_wf == u[0] and s.x_wr == u[2] and u[0] != 0.0
+    assert s.tire_defl_f == 0.0 and abs(s.susp_defl_f) < 1e-15 and abs(s.seat_defl) < 1e-15
+
+
+def test_new_integer_parameters_refused_with_range():
+    for name, value, text in (("road_class", 9, "[1, 8]"), ("tire_contact", 2, "[0, 1]"),
+                              ("road", 4, "3 (road file)")):
+        with pytest.raises(ValueError, match=re.escape(text)):
+            _slave(**{name: value})
+
+
+
+def test_cli_simulate_takes_any_parameter_and_prints_the_new_measures(fmu_path, tmp_path):
+    """``python -m optimizer simulate`` sets Integer and String parameters and the run length
+    and prints every output: the same numbers as the FMU run directly."""
+    import os
+    import subprocess
+    import sys
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])}
+    path = _drop_file(tmp_path)
+    args = ["road=3", f"road_file={path}", "road_x0=5", "V=10", "tire_contact=1", "stop_time=3"]
+    p = subprocess.run([sys.executable, "-m", "optimizer", "simulate", "--fmu", str(fmu_path),
+                        *args], capture_output=True, text=True, env=env)
+    assert p.returncode == 0, p.stderr
+    printed = dict(line.split(None, 1) for line in p.stdout.splitlines())
+    direct = simulate(fmu_path, {"road": 3, "road_file": str(path), "road_x0": 5.0, "V": 10.0,
+                                 "tire_contact": 1}, 3.0, ["lift_off_time_r", "a_p_vdv", "DLC_f"])
+    for name in ("lift_off_time_r", "a_p_vdv", "DLC_f"):
+        assert float(printed[name]) == pytest.approx(float(direct[name][-1]), rel=1e-5), name
+    assert printed["road_file"].strip() == str(path)
+    p = subprocess.run([sys.executable, "-m", "optimizer", "simulate", "--fmu", str(fmu_path),
+                        "road=3", f"road_file={tmp_path / 'missing.csv'}"],
+                       capture_output=True, text=True, env=env)
+    assert p.returncode == 1 and "cannot be read" in p.stdout

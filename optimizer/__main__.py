@@ -3,7 +3,7 @@
     python -m optimizer                       # the paper campaign (embedded default config)
     python -m optimizer run FILE.toml         # a campaign from a config file
     python -m optimizer resume RUN_DIR        # continue an interrupted run
-    python -m optimizer simulate [k_sf=...]   # one design's metrics (un-optimized by default)
+    python -m optimizer simulate [name=...]   # one run: any FMU parameter (un-optimized design)
     python -m optimizer config > my.toml      # the paper's config, to edit into your own
 
 Flags override the config: --seed, --swarm-size, --iterations, --workers, --out,
@@ -74,34 +74,68 @@ def _summary(result: campaign.CampaignResult) -> str:
 
 
 def _simulate(args: argparse.Namespace) -> int:
+    """One run of the FMU: the baseline design, overridden by ``name=value`` for any FMU
+    parameter (Real, Integer or String, e.g. ``road=2 road_class=3 V=20 road_file=r.csv``;
+    ``stop_time=60`` sets the run length). Prints the parameters set and every output's
+    final value, then F of the config's objective."""
     cfg = config.paper().with_overrides(fmu=args.fmu)
-    design = dict(cfg.baseline)
-    for pair in args.args:
-        name, sep, value = pair.partition("=")
-        if not sep or name not in design:
-            raise ConfigError(f"simulate: {pair!r} must be name=value with name one of "
-                              f"{', '.join(design)}")
-        try:
-            design[name] = float(value)
-        except ValueError:
-            raise ConfigError(f"simulate: {name} = {value!r} is not a number") from None
     fmu_path = campaign.resolve_fmu(cfg)
     spec, _ = campaign.check(cfg, fmu_path)
-    from .plant import FmuPlant
-    with FmuPlant(spec) as plant:
-        ev = plant.evaluate(design)
-        for status, message in plant.messages:
+    from fmpy import read_model_description, simulate_fmu
+    md_vars = {v.name: v for v in read_model_description(str(fmu_path)).modelVariables}
+    values: dict[str, object] = dict(cfg.baseline)
+    stop_time = spec.stop_time
+    for pair in args.args:
+        name, sep, text = pair.partition("=")
+        v = md_vars.get(name)
+        if name == "stop_time" and sep:
+            stop_time = _simulate_value(name, text, "Real")
+            continue
+        if not sep or v is None or v.causality not in ("parameter", "input"):
+            raise ConfigError(f"simulate: {pair!r} must be name=value with name a parameter of "
+                              f"the FMU (or stop_time)")
+        values[name] = _simulate_value(name, text, v.type)
+    messages: list[tuple[int, str]] = []
+
+    def logger(*call):  # FMI 2.0: (env, instance, status, category, message); 3.0: (env, ...)
+        status, message = int(call[-3]), call[-1]
+        if status >= 1:
+            messages.append((status, message.decode("utf-8", "replace") if message else ""))
+    outputs = [n for n, v in md_vars.items() if v.causality == "output"]
+    try:
+        res = simulate_fmu(str(fmu_path), start_values=values, stop_time=stop_time,
+                           output_interval=stop_time, output=outputs, debug_logging=True,
+                           logger=logger)
+    except Exception as e:  # fmpy raises FMICallException or bare Exceptions
+        reason = " | ".join(m for _, m in messages if m) or str(e)
+        print(f"simulation failed: {reason}")
+        return 1
+    finally:
+        for status, message in messages:
             if status == 1:
                 print(f"warning: {message}", file=sys.stderr)
-    for n, v in design.items():
+    for n, v in values.items():
+        print(f"{n:22s}{v:>14}" if isinstance(v, str) else f"{n:22s}{v:14.6g}")
+    print(f"{'stop_time':22s}{stop_time:14.6g}")
+    final = {n: float(res[n][-1]) for n in outputs}
+    for n, v in final.items():
         print(f"{n:22s}{v:14.6g}")
-    if not ev.ok:
-        print(f"simulation failed ({ev.status}): {ev.reason}")
-        return 1
-    for n, v in ev.metrics.items():
-        print(f"{n:22s}{v:14.6g}")
-    print(f"{'F':22s}{cfg.objective(ev.metrics):14.6g}")
+    print(f"{'F':22s}{cfg.objective(final):14.6g}")
     return 0
+
+
+def _simulate_value(name: str, text: str, kind: str):
+    """``text`` as the FMU variable type ``kind`` (fmpy's type name)."""
+    try:
+        if kind in ("Integer", "Int32", "Int64", "Enumeration"):
+            return int(text)
+        if kind == "Boolean":
+            return text.lower() in ("1", "true")
+        if kind == "String":
+            return text
+        return float(text)
+    except ValueError:
+        raise ConfigError(f"simulate: {name} = {text!r} is not a valid {kind}") from None
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -67,16 +67,17 @@ def road_table(slave) -> array.array:
 
 def road_data(slave, t: float) -> tuple:
     """Road data ``r`` at communication point ``t``: the bump, the inputs held as lines, or
-    a profile road's ``(x0, V, wheelbase, dx, n)``."""
+    a profile road's ``(x0, V, wheelbase, 1/dx, n)``."""
     if slave.road == ROAD_BUMP:
         return model.bump_road(slave._p, V=slave.V, h=slave.h, wavelength=slave.wavelength)
     if slave.road == ROAD_EXTERNAL:
         return (t, slave.u_f, slave.du_f, slave.u_r, slave.du_r)
     wheelbase = slave._p[9] + slave._p[10]
     if slave.road == ROAD_ISO8608:
-        return (float(slave.road_x0), float(slave.V), wheelbase, iso8608.DX, float(iso8608.GRID))
+        return (float(slave.road_x0), float(slave.V), wheelbase, 1.0 / iso8608.DX,
+                float(iso8608.GRID))
     tab, dx, _, _ = _file(slave)
-    return (float(slave.road_x0), float(slave.V), wheelbase, dx, float(len(tab) // 2))
+    return (float(slave.road_x0), float(slave.V), wheelbase, 1.0 / dx, float(len(tab) // 2))
 
 
 def _check_file_range(slave, t_from: float, t_to: float) -> str:

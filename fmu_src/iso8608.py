@@ -68,16 +68,18 @@ def harmonics(road_class: int, seed: int) -> list[tuple[float, float, float]]:
 
 
 def table(road_class: int, seed: int) -> array.array:
-    """Interleaved ``z_0, s_0, z_1, s_1, ...``: height (m) and slope at ``x_k = k DX``, one period."""
+    """Interleaved ``z_0, d_0, z_1, d_1, ...`` at ``x_k = k DX`` over one period: height (m)
+    and slope times ``DX`` (m per table step, the form :func:`fmu_src.road.periodic_hermite`
+    reads)."""
     # Harmonic i has n_i = q / PERIOD with odd q = 2k + 1, so 2 pi n_i x_k = 2 pi q k / GRID:
     # the sums over i are one inverse DFT. Both real sums (height a_i = A e^{j phi}, slope
-    # b_i = j 2 pi n_i a_i) come from one complex transform: coefficient (a + j b)/2 at q and
+    # times DX b_i = j 2 pi n_i DX a_i) come from one complex transform: coefficient (a + j b)/2 at q and
     # (conj a + j conj b)/2 at GRID - q give Re(sum a e^{..}) + j Re(sum b e^{..}).
     coeff = [0j] * GRID
     for n, amplitude, phi in harmonics(road_class, seed):
         q = round(n * PERIOD)
         a = amplitude * cmath.exp(1j * phi)
-        b = 2j * math.pi * n * a
+        b = 2j * math.pi * n * DX * a
         coeff[q] += 0.5 * (a + 1j * b)
         coeff[GRID - q] += 0.5 * (a.conjugate() + 1j * b.conjugate())
     sums = _inverse_dft(coeff)

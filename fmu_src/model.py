@@ -13,7 +13,7 @@ gravity ``g``, ``tire_contact`` (0 bilateral, 1 unilateral) and ``susp_travel``)
 Road ``(road, r, tab)``: ``road`` is :data:`~fmu_src.road.ROAD_BUMP` with
 ``r = (h, omega, T, xi, 0)``, :data:`~fmu_src.road.ROAD_EXTERNAL` with
 ``r = (t0, u_f0, du_f, u_r0, du_r)``, or a profile road (ISO 8608, file) with
-``r = (x0, V, wheelbase, dx, n)`` and its table ``tab`` (see :mod:`fmu_src.road`; an empty
+``r = (x0, V, wheelbase, 1/dx, n)`` and its table ``tab`` (see :mod:`fmu_src.road`; an empty
 array for the first two).
 Metrics ``m`` (31 floats), updated at every internal step: the paper's peaks and the
 ``a_p**2`` sum and sample count (9, :data:`PEAK_SLOTS`), the eight ISO 2631-1 Wk filter

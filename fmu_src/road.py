@@ -6,7 +6,7 @@ Python path and the numba kernel run the same source.
 
 Profile roads (codes 2 and 3) are one track ``z(x)`` that both wheels run over:
 ``u_f(t) = z(x0 + V t)``, ``u_r(t) = z(x0 + V t - (L_f + L_r))``, rates ``V dz/dx``. Their
-road data is ``r = (x0, V, wheelbase, dx, n)`` with a table ``tab`` (a flat float array):
+road data is ``r = (x0, V, wheelbase, 1/dx, n)`` with a table ``tab`` (a flat float array):
 the ISO 8608 profile of :mod:`fmu_src.iso8608` (periodic, cubic Hermite between points
 ``dx`` apart) or a measured profile read by :func:`read_road_file` (piecewise linear
 between its samples).
@@ -66,41 +66,47 @@ def linear(t: float, t0: float, u_f0: float, du_f: float, u_r0: float, du_r: flo
 
 
 @jitable
-def periodic_hermite(tab, dx: float, n: int, x: float):
-    """Height and slope at ``x`` of the periodic table ``tab = z_0, s_0, z_1, s_1, ...``.
+def periodic_hermite(tab, inv_dx: float, n: int, x: float):
+    """Height and slope at ``x`` of the periodic table ``tab = z_0, d_0, z_1, d_1, ...``.
 
-    Cubic Hermite through the heights and slopes at ``k dx`` (period ``n dx``): the slope
-    returned is the exact derivative of the height returned.
+    Cubic Hermite through the heights ``z_k`` and slopes ``d_k / dx`` at ``k dx`` (``d_k``
+    is the slope times ``dx``: the table needs no ``dx`` then; ``inv_dx = 1/dx``; period
+    ``n dx``, ``n`` a power of two): the slope returned is the exact derivative of the
+    height returned.
     """
-    xi = x / dx
+    xi = x * inv_dx
     k = math.floor(xi)
     tau = xi - k
-    i = int(k) % n
-    j = i + 1 if i + 1 < n else 0
-    z0, s0, z1, s1 = tab[2 * i], tab[2 * i + 1] * dx, tab[2 * j], tab[2 * j + 1] * dx
-    t2 = tau * tau
-    t3 = t2 * tau
-    z = (2.0 * t3 - 3.0 * t2 + 1.0) * z0 + (t3 - 2.0 * t2 + tau) * s0 \
-        + (3.0 * t2 - 2.0 * t3) * z1 + (t3 - t2) * s1
-    dz = ((6.0 * t2 - 6.0 * tau) * (z0 - z1) + (3.0 * t2 - 4.0 * tau + 1.0) * s0
-          + (3.0 * t2 - 2.0 * tau) * s1) / dx
+    # n is a power of two: a mask wraps negative and large k alike (two's complement),
+    # cheaper than Python's modulo.
+    i = int(k) & (n - 1)
+    j = (i + 1) & (n - 1)
+    z0, z1 = tab[2 * i], tab[2 * j]
+    s0, s1 = tab[2 * i + 1], tab[2 * j + 1]
+    dz01 = z0 - z1
+    # h00 z0 + h01 z1 = z0 - (3 t^2 - 2 t^3)(z0 - z1); h10 = t (1 - t)^2, h11 = t^2 (t - 1);
+    # the slope is d/dtau of that times 1/dx.
+    u = 1.0 - tau
+    z = z0 - tau * tau * (3.0 - 2.0 * tau) * dz01 + tau * u * (u * s0 - tau * s1)
+    dz = (-6.0 * tau * u * dz01 + u * (1.0 - 3.0 * tau) * s0 + tau * (3.0 * tau - 2.0) * s1) * inv_dx
     return z, dz
 
 
 @jitable
-def piecewise_linear(tab, dx: float, n: int, x: float):
+def piecewise_linear(tab, inv_dx: float, n: int, x: float):
     """Height and slope at ``x`` of the samples ``tab = d_0, z_0, d_1, z_1, ...``.
 
     Linear between samples (the slope is the exact derivative, constant per interval);
     outside the samples the end value is held (the caller checks the range beforehand).
-    ``dx`` is the mean spacing: the first guess of the interval, exact for even spacing.
+    ``inv_dx`` is one over the mean spacing: the first guess of the interval, exact for
+    even spacing.
     """
     d0 = tab[0]
     if x <= d0:
         return tab[1], 0.0
     if x >= tab[2 * n - 2]:
         return tab[2 * n - 1], 0.0
-    i = int((x - d0) / dx)
+    i = int((x - d0) * inv_dx)
     if i > n - 2:
         i = n - 2
     while tab[2 * i] > x:
@@ -114,15 +120,15 @@ def piecewise_linear(tab, dx: float, n: int, x: float):
 
 @jitable
 def profile(road: int, r, tab, t: float):
-    """Road ``(u_f, du_f, u_r, du_r)`` of a profile road at ``t``; ``r = (x0, V, wheelbase, dx, n)``."""
-    x0, V, wheelbase, dx, n = r
+    """Road ``(u_f, du_f, u_r, du_r)`` of a profile road at ``t``; ``r = (x0, V, wheelbase, 1/dx, n)``."""
+    x0, V, wheelbase, inv_dx, n = r
     x = x0 + V * t
     if road == ROAD_ISO8608:
-        z_f, s_f = periodic_hermite(tab, dx, int(n), x)
-        z_r, s_r = periodic_hermite(tab, dx, int(n), x - wheelbase)
+        z_f, s_f = periodic_hermite(tab, inv_dx, int(n), x)
+        z_r, s_r = periodic_hermite(tab, inv_dx, int(n), x - wheelbase)
     else:
-        z_f, s_f = piecewise_linear(tab, dx, int(n), x)
-        z_r, s_r = piecewise_linear(tab, dx, int(n), x - wheelbase)
+        z_f, s_f = piecewise_linear(tab, inv_dx, int(n), x)
+        z_r, s_r = piecewise_linear(tab, inv_dx, int(n), x - wheelbase)
     return z_f, V * s_f, z_r, V * s_r
 
 

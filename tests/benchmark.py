@@ -18,6 +18,13 @@ Rows:
   first-eval time from starting a fresh Python to the first evaluation's metrics, with an
              empty kernel cache (cold: JIT compile) and with the cache filled (warm)
   rss        RSS of one process after 1,000 and 10,000 plant evaluations
+  road       one evaluation (reset ... doStep(0, 3 s) ... getReal) on the paper's bump and on
+             an ISO 8608 class-C road (road = 2) through the same FMU2Slave calls, numba,
+             in one fresh process; the road's one-time generation is reported apart
+  kernel-road the compiled advance on the class-C road (3 s), beside the bump's
+
+``--compare-fmu OLD.fmu`` adds the bump evaluation of another build (e.g. the commit before
+the ride measures) in the same run, for before/after ratios.
 """
 from __future__ import annotations
 
@@ -119,8 +126,50 @@ def worker_campaign(fmu, workers):
             "best": r.best.objective, "evaluations": r.evaluations}
 
 
+def worker_road(fmu, repeats):
+    """Bump vs class-C road: the plant's call sequence on one kept FMU2Slave (Integer
+    parameters too, which the optimizer's plant does not set)."""
+    import fmpy
+    from fmpy.fmi2 import FMU2Slave
+    md = fmpy.read_model_description(fmu)
+    unzip = fmpy.extract(fmu, tempfile.mkdtemp(prefix="halfcar_bench_road_"))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    s = FMU2Slave(guid=md.guid, unzipDirectory=unzip,
+                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName="bench")
+    s.instantiate()
+    design_vr = [vr[n] for n in model.DESIGN_NAMES]
+    read_vr = [vr[n] for n in ("a_p_absmax", "a_v_absmax", "a_p_max", "tire_defl_f_absmax",
+                               "tire_defl_r_absmax", "a_p_w_rms", "DLC_f", "DLC_r")
+               if n in vr]
+    road_vr = [vr["road"], vr.get("road_class", -1)]
+
+    def evaluate(x, road):
+        s.reset()
+        s.setupExperiment(startTime=0.0, stopTime=3.0)
+        s.enterInitializationMode()
+        s.setReal(design_vr, x)
+        if road != 1:
+            s.setInteger(road_vr, [road, 3])
+        s.exitInitializationMode()
+        s.doStep(currentCommunicationPoint=0.0, communicationStepSize=3.0)
+        return s.getReal(read_vr)
+    xs = designs(50)
+    out = {}
+    for road in (1, 2):
+        if road == 2 and "road_class" not in vr:
+            continue
+        t = time.perf_counter()
+        evaluate(xs[0], road)  # first call: JIT load; for road 2 also the profile generation
+        first = time.perf_counter() - t
+        out[f"ms{road}"] = _median_ms(lambda x: evaluate(x, road), xs, repeats)
+        out[f"first{road}"] = 1e3 * first
+    kernel = sys.modules["halfcar_core.kernel"]
+    out["info"] = kernel.INFO
+    return out
+
+
 WORKERS = {"plant": worker_plant, "first_eval": worker_first_eval, "rss": worker_rss,
-           "campaign": worker_campaign}
+           "campaign": worker_campaign, "road": worker_road}
 
 
 def run_worker(name, fmu, repeats, **env):
@@ -170,6 +219,48 @@ def measure_kernel(repeats):
             "note": kernel.INFO}
 
 
+def measure_road(fmu, repeats, compare=None):
+    """Bump and class-C road evaluations in one fresh process each (and ``compare``'s bump)."""
+    rows = []
+    runs = [("this build", fmu)] + ([("compare build", compare)] if compare else [])
+    results = {}
+    for label, path in runs:
+        r = run_worker("road", path, repeats)
+        results[label] = r
+        rows.append({"row": f"evaluation on the bump, 3 s ({label})", "ms": r["ms1"]})
+        if "ms2" in r:
+            rows.append({"row": f"evaluation on an ISO 8608 class-C road, 3 s ({label})",
+                         "ms": r["ms2"],
+                         "note": f"first evaluation {r['first2']:.0f} ms (bump's first: "
+                                 f"{r['first1']:.0f} ms): the road's one-time generation"})
+    this = results["this build"]
+    rows.append({"row": "random road / bump per simulated second (target <= 1.2)",
+                 "value": f"{this['ms2'] / this['ms1']:.2f} x"})
+    if compare:
+        rows.append({"row": "bump evaluation, this build / compare build (ride measures; "
+                            "target <= 1.3)",
+                     "value": f"{this['ms1'] / results['compare build']['ms1']:.2f} x"})
+    return rows
+
+
+def measure_kernel_road(repeats):
+    """The compiled advance on the class-C road (road = 2), 3 s from rest, like the bump row."""
+    from fmu_src import iso8608, kernel
+    kernel.load()
+    tab = iso8608.table(3, 1)
+    xs = designs(50)
+    wheelbase = model.TABLE1["L_f"] + model.TABLE1["L_r"]
+    r = (0.0, 22.2, wheelbase, 1 / iso8608.DX, float(iso8608.GRID))
+
+    def run(x):
+        p = model.parameter_tuple(dict(zip(model.DESIGN_NAMES, x)))
+        m, _ = model.start(p, 2, r, tab, 0.0)
+        return kernel.advance(model.ZERO_STATE, m, p, 2, r, tab, 0.0, 1e-3, 3000)
+    run(xs[0])
+    return {"row": "compiled kernel direct on the class-C road (no FMI)",
+            "ms": _median_ms(run, xs, repeats)}
+
+
 def measure_first_eval(fmu):
     """Fresh process to first metrics: empty kernel cache (cold), then filled (warm)."""
     with tempfile.TemporaryDirectory(prefix="halfcar_bench_cache_") as cache:
@@ -213,12 +304,26 @@ def measure_campaigns(fmu, repeats_numba, repeats_pure):
     return rows
 
 
+def _print(rows, notes=True):
+    print(f"{'measurement':<78} {'median':>14}")
+    for r in rows:
+        value = r.get("value") or (f"{r['ms'] / 1e3:.2f} s" if r["ms"] >= 1e3 else f"{r['ms']:.3f} ms")
+        print(f"{r['row']:<78} {value:>14}")
+    if notes:
+        for r in rows:
+            if r.get("note"):
+                print(f"  [{r['row']}] {r['note']}")
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer repeats")
     parser.add_argument("--worker", choices=sorted(WORKERS))
     parser.add_argument("--fmu")
     parser.add_argument("--repeats", type=int, default=0)
+    parser.add_argument("--compare-fmu", help="another build's FMU: its bump evaluation too")
+    parser.add_argument("--only-road", action="store_true",
+                        help="only the bump/road rows (and the kernel rows)")
     args = parser.parse_args(argv)
     if args.worker:
         print(json.dumps(WORKERS[args.worker](args.fmu, args.repeats)))
@@ -229,20 +334,24 @@ def main(argv=None):
     from fmu_src.build import build
     with tempfile.TemporaryDirectory(prefix="halfcar_bench_") as tmp:
         fmu = build(tmp)
+        if args.only_road:
+            rows = [measure_kernel(200 if q else 1000), measure_kernel_road(200 if q else 1000)]
+            rows += measure_road(fmu, 200 if q else 1000, args.compare_fmu)
+            _print(rows)
+            return {r["row"]: r for r in rows}
         rows = [measure_naive(fmu, 3 if q else 7),
                 measure_plant(fmu, 200 if q else 1000, numba=True),
                 measure_plant(fmu, 20 if q else 100, numba=False),
                 measure_kernel(200 if q else 1000)]
+        rows.append(measure_kernel_road(200 if q else 1000))
+        rows += measure_road(fmu, 200 if q else 1000, args.compare_fmu)
         rows += measure_first_eval(fmu)
         rows.append(measure_rss(fmu, 10_000))
         rows += measure_campaigns(fmu, 1 if q else 3, 1 if q else 2)
     by = {r["row"]: r for r in rows}
     naive = rows[0]["ms"]
     fast, pure, floor = rows[1]["ms"], rows[2]["ms"], rows[3]["ms"]
-    print(f"{'measurement':<70} {'median':>14}")
-    for r in rows:
-        value = r.get("value") or (f"{r['ms'] / 1e3:.2f} s" if r["ms"] >= 1e3 else f"{r['ms']:.3f} ms")
-        print(f"{r['row']:<70} {value:>14}")
+    _print(rows, notes=False)
     print()
     print(f"naive / plant(numba)        {naive / fast:10.1f} x")
     print(f"plant(pure) / plant(numba)  {pure / fast:10.1f} x")

@@ -126,7 +126,7 @@ def test_interpolated_road_equals_the_harmonic_sum():
     arg = 2 * np.pi * h[:, 0][None] * x[:, None] + h[:, 2][None]
     z = (h[:, 1][None] * np.cos(arg)).sum(1)
     dz = (-2 * np.pi * h[:, 0][None] * h[:, 1][None] * np.sin(arg)).sum(1)
-    got = np.array([road.periodic_hermite(tab, iso8608.DX, iso8608.GRID, xi) for xi in x])
+    got = np.array([road.periodic_hermite(tab, 1 / iso8608.DX, iso8608.GRID, xi) for xi in x])
     top = math.sqrt(GD_N0[3] * N0 ** 2 * (2 / N2 - 1 / N2))   # r.m.s. of [n2/2, n2]
     kdx = 2 * math.pi * N2 * iso8608.DX
     assert np.max(np.abs(got[:, 0] - z)) < 4 * top * kdx ** 4 / 384
@@ -426,7 +426,7 @@ def test_file_road_equals_iso_road_tabulated_finely(tmp_path):
     V, x0, T = 20.0, 10.0, 4.0
     x = np.arange(0.0, x0 + V * T + 1.0, 0.005)
     tab = iso8608.table(3, 2)
-    zs = [road.periodic_hermite(tab, iso8608.DX, iso8608.GRID, xi)[0] for xi in x]
+    zs = [road.periodic_hermite(tab, 1 / iso8608.DX, iso8608.GRID, xi)[0] for xi in x]
     path = tmp_path / "iso.csv"
     path.write_text("distance,height\n" + "".join(f"{a:.17g},{b:.17g}\n" for a, b in zip(x, zs)))
     runs = []

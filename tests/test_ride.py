@@ -422,7 +422,8 @@ def test_road_file_too_short_or_wheel_before_start(tmp_path):
 def test_file_road_equals_iso_road_tabulated_finely(tmp_path):
     """A road file holding the ISO 8608 profile every 5 mm (linear between samples) drives
     the same response as road = 2 (cubic Hermite) up to the linear interpolation error
-    (relative (2 pi n dx)^2/8 at wave number n: 1e-4 at the shortest wavelength)."""
+    (relative (2 pi n dx)^2/8 at wave number n: 1e-4 at the shortest wavelength, which the
+    tire forces see most; measured 3e-5 on DLC, 3e-6 on the accelerations)."""
     V, x0, T = 20.0, 10.0, 4.0
     x = np.arange(0.0, x0 + V * T + 1.0, 0.005)
     tab = iso8608.table(3, 2)
@@ -436,7 +437,7 @@ def test_file_road_equals_iso_road_tabulated_finely(tmp_path):
         assert s.do_step(0.0, T)
         runs.append({n: s._output(n) for n in ("a_p_rms", "a_p_w_rms", "DLC_f", "DLC_r")})
     for k in runs[0]:
-        assert runs[0][k] == pytest.approx(runs[1][k], rel=2e-3), k
+        assert runs[0][k] == pytest.approx(runs[1][k], rel=5e-4), k
 
 
 def test_iso_road_generated_once_and_reused_across_reset():

@@ -138,9 +138,8 @@ class HalfCarSeat(Fmi2Slave):
         self._t_stop = stop_time
 
     def exit_initialization_mode(self):
-        p = tuple(float(getattr(self, name)) for name in model.PARAMETER_NAMES)
+        self._p = tuple(float(getattr(self, name)) for name in model.PARAMETER_NAMES)
         t0 = self._t0
-        self._p = p
         try:
             cosim.begin(self, t0, t_stop=self._t_stop)
         except cosim.SetupError as e:

@@ -44,14 +44,16 @@ def _file_table(path: str, mtime_ns: int, size: int) -> tuple[array.array, float
 
 
 def _file(slave) -> tuple[array.array, float, float, float]:
+    """:func:`_file_table` of the slave's ``road_file``; :class:`SetupError` if unusable."""
     path = slave.road_file
     try:
-        st = os.stat(path) if path else None
-    except OSError as e:
-        raise SetupError(f"road_file {path!r}: cannot be read ({e.strerror or e})") from None
-    try:
-        return _file_table(os.path.abspath(path), st.st_mtime_ns, st.st_size) if st else \
-            read_road_file(path)
+        if not path:
+            read_road_file(path)  # raises the "road_file is empty" error
+        try:
+            st = os.stat(path)
+        except OSError as e:
+            raise RoadFileError(f"road_file {path!r}: cannot be read ({e.strerror or e})") from None
+        return _file_table(os.path.abspath(path), st.st_mtime_ns, st.st_size)
     except RoadFileError as e:
         raise SetupError(str(e)) from None
 

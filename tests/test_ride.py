@@ -417,6 +417,8 @@ def test_road_file_too_short_or_wheel_before_start(tmp_path):
     missing = _slave(road=3, road_file=str(tmp_path / "none.csv"))
     with pytest.raises(ValueError, match="cannot be read"):
         missing.exit_initialization_mode()
+    with pytest.raises(ValueError, match="road_file is empty: road = 3 needs a CSV file"):
+        _slave(road=3).exit_initialization_mode()
 
 
 def test_file_road_equals_iso_road_tabulated_finely(tmp_path):

@@ -7,14 +7,15 @@ cell's midpoint ``n_i``; its amplitude carries the cell's exact share of the var
 ``A_i = sqrt(2 * integral_cell Gd(n) dn)``, so ``sum A_i^2 / 2`` is RIDE.md's ``sigma^2``
 exactly (the midpoint rule ``Gd(n_i) DN`` would be 0.2 % low in the first cell); the phases
 ``phi_i`` are uniform in ``[0, 2 pi)`` from :class:`random.Random` (Mersenne Twister, the same
-sequence for the same seed on every machine and Python >= 3.2).
+sequence for the same seed on every machine and Python >= 3.2; the transform below uses
+the C library's ``exp``, so two different C libraries may differ in the last bit).
 
 All ``n_i`` are odd multiples of ``1 / PERIOD`` with ``PERIOD = 2 / DN = 2000 m``: the
 profile is periodic with that period, so the rear wheel, the wheelbase behind the front,
 is on the profile from the first instant (no lead-in), and a run longer than
 ``PERIOD / V`` (100 s at 20 m/s) drives the same road again.
 
-The height ``z`` and the slope ``dz/dx`` are tabulated at ``GRID`` points over one period
+The height ``z`` and the slope ``dz/dx`` (stored times ``DX``) are tabulated at ``GRID`` points over one period
 (spacing ``DX = 0.0305 m``, 11.6 points per shortest wavelength) by one inverse FFT of the
 harmonics, written here in plain Python (no numpy inside the FMU); the road between the
 points is the cubic Hermite interpolant of those exact values and slopes

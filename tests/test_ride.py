@@ -494,3 +494,35 @@ def test_cli_simulate_takes_any_parameter_and_prints_the_new_measures(fmu_path, 
                         "road=3", f"road_file={tmp_path / 'missing.csv'}"],
                        capture_output=True, text=True, env=env)
     assert p.returncode == 1 and "cannot be read" in p.stdout
+
+
+def test_model_exchange_on_the_random_road():
+    """FMI 3.0 Model Exchange on road = 2: the derivatives are the model's at the road the
+    profile gives at the host's time (the table is looked up, not integrated)."""
+    s = _slave(road=2, road_class=4, road_x0=50.0, V=15.0)
+    s.exit_initialization_mode()
+    p = model.parameter_tuple({"V": 15.0})
+    for t in (0.3, 1.7):
+        s.set_time(t)
+        y = tuple(0.001 * (i + 1) for i in range(10))
+        s.set_continuous_states(list(y))
+        u = cosim.road_now(s, t)
+        assert u == model.road_sample(2, s._r, cosim.road_table(s), t)
+        assert s.get_continuous_state_derivatives() == list(model.derivative(y, p, u))
+        assert math.isnan(s._output("a_p_w_rms"))
+
+
+def test_fmu_state_on_the_random_road_restores_in_a_fresh_instance():
+    """The slave state holds the road parameters, not the table: restored into a fresh
+    instance (another road), the run continues bit-identically."""
+    s = _slave(road=2, road_class=3, road_seed=8, V=20.0)
+    s.exit_initialization_mode()
+    assert s.do_step(0.0, 1.0)
+    state = s._get_fmu_state()
+    assert s.do_step(1.0, 1.0)
+    first = {n: s._output(n) for n in model.METRIC_NAMES}
+    other = _slave(road=1)
+    other.exit_initialization_mode()
+    other._set_fmu_state(state)
+    assert other.do_step(1.0, 1.0)
+    assert {n: other._output(n) for n in model.METRIC_NAMES} == first

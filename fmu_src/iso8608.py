@@ -69,13 +69,30 @@ def harmonics(road_class: int, seed: int) -> list[tuple[float, float, float]]:
 
 
 def table(road_class: int, seed: int) -> array.array:
-    """Interleaved ``z_0, d_0, z_1, d_1, ...`` at ``x_k = k DX`` over one period: height (m)
-    and slope times ``DX`` (m per table step, the form :func:`fmu_src.road.periodic_hermite`
-    reads)."""
+    """The profile of ``road_class`` and ``seed`` as ``GRID`` cubics, one per cell
+    ``[k DX, (k+1) DX]`` of one period: coefficients ``a, b, c, d`` (m) of
+    ``z = a + tau (b + tau (c + tau d))``, ``tau`` in [0, 1]: the Hermite cubic through the
+    exact heights and slopes at the cell's ends (power basis: 4 loads and 12 flops per
+    lookup in :func:`fmu_src.road.periodic_hermite`)."""
+    z, d = nodes(road_class, seed)
+    out = array.array("d", bytes(32 * GRID))
+    for k in range(GRID):
+        j = k + 1 if k + 1 < GRID else 0
+        dz = z[j] - z[k]
+        out[4 * k] = z[k]
+        out[4 * k + 1] = d[k]
+        out[4 * k + 2] = 3.0 * dz - 2.0 * d[k] - d[j]
+        out[4 * k + 3] = -2.0 * dz + d[k] + d[j]
+    return out
+
+
+def nodes(road_class: int, seed: int) -> tuple[list[float], list[float]]:
+    """Heights (m) and slopes times ``DX`` (m) at ``x_k = k DX``, one period."""
     # Harmonic i has n_i = q / PERIOD with odd q = 2k + 1, so 2 pi n_i x_k = 2 pi q k / GRID:
     # the sums over i are one inverse DFT. Both real sums (height a_i = A e^{j phi}, slope
-    # times DX b_i = j 2 pi n_i DX a_i) come from one complex transform: coefficient (a + j b)/2 at q and
-    # (conj a + j conj b)/2 at GRID - q give Re(sum a e^{..}) + j Re(sum b e^{..}).
+    # times DX b_i = j 2 pi n_i DX a_i) come from one complex transform: coefficient
+    # (a + j b)/2 at q and (conj a + j conj b)/2 at GRID - q give
+    # Re(sum a e^{..}) + j Re(sum b e^{..}).
     coeff = [0j] * GRID
     for n, amplitude, phi in harmonics(road_class, seed):
         q = round(n * PERIOD)
@@ -84,11 +101,7 @@ def table(road_class: int, seed: int) -> array.array:
         coeff[q] += 0.5 * (a + 1j * b)
         coeff[GRID - q] += 0.5 * (a.conjugate() + 1j * b.conjugate())
     sums = _inverse_dft(coeff)
-    out = array.array("d", bytes(16 * GRID))
-    for k, v in enumerate(sums):
-        out[2 * k] = v.real
-        out[2 * k + 1] = v.imag
-    return out
+    return [v.real for v in sums], [v.imag for v in sums]
 
 
 def _inverse_dft(x: list[complex]) -> list[complex]:

@@ -8,7 +8,7 @@ Profile roads (codes 2 and 3) are one track ``z(x)`` that both wheels run over:
 ``u_f(t) = z(x0 + V t)``, ``u_r(t) = z(x0 + V t - (L_f + L_r))``, rates ``V dz/dx``. Their
 road data is ``r = (x0, V, wheelbase, 1/dx, n)`` with a table ``tab`` (a flat float array):
 the ISO 8608 profile of :mod:`fmu_src.iso8608` (periodic, cubic Hermite between points
-``dx`` apart) or a measured profile read by :func:`read_road_file` (piecewise linear
+``dx`` apart, stored as one cubic per cell) or a measured profile read by :func:`read_road_file` (piecewise linear
 between its samples).
 """
 from __future__ import annotations
@@ -67,29 +67,22 @@ def linear(t: float, t0: float, u_f0: float, du_f: float, u_r0: float, du_r: flo
 
 @jitable
 def periodic_hermite(tab, inv_dx: float, n: int, x: float):
-    """Height and slope at ``x`` of the periodic table ``tab = z_0, d_0, z_1, d_1, ...``.
+    """Height and slope at ``x`` of a periodic cubic Hermite road (period ``n dx``).
 
-    Cubic Hermite through the heights ``z_k`` and slopes ``d_k / dx`` at ``k dx`` (``d_k``
-    is the slope times ``dx``: the table needs no ``dx`` then; ``inv_dx = 1/dx``; period
-    ``n dx``, ``n`` a power of two): the slope returned is the exact derivative of the
-    height returned.
+    ``tab`` holds, per cell ``[k dx, (k+1) dx]``, the power-basis coefficients ``a, b, c, d``
+    of the Hermite cubic through the heights and slopes at its ends (see
+    :func:`fmu_src.iso8608.table`): ``z = a + tau (b + tau (c + tau d))`` with
+    ``tau = x/dx - k``; the slope returned is its exact derivative. ``inv_dx = 1/dx``; ``n``
+    is a power of two.
     """
     xi = x * inv_dx
     k = math.floor(xi)
     tau = xi - k
     # n is a power of two: a mask wraps negative and large k alike (two's complement),
     # cheaper than Python's modulo.
-    i = int(k) & (n - 1)
-    j = (i + 1) & (n - 1)
-    z0, z1 = tab[2 * i], tab[2 * j]
-    s0, s1 = tab[2 * i + 1], tab[2 * j + 1]
-    dz01 = z0 - z1
-    # h00 z0 + h01 z1 = z0 - (3 t^2 - 2 t^3)(z0 - z1); h10 = t (1 - t)^2, h11 = t^2 (t - 1);
-    # the slope is d/dtau of that times 1/dx.
-    u = 1.0 - tau
-    z = z0 - tau * tau * (3.0 - 2.0 * tau) * dz01 + tau * u * (u * s0 - tau * s1)
-    dz = (-6.0 * tau * u * dz01 + u * (1.0 - 3.0 * tau) * s0 + tau * (3.0 * tau - 2.0) * s1) * inv_dx
-    return z, dz
+    i = 4 * (int(k) & (n - 1))
+    a, b, c, d = tab[i], tab[i + 1], tab[i + 2], tab[i + 3]
+    return a + tau * (b + tau * (c + tau * d)), (b + tau * (2.0 * c + 3.0 * tau * d)) * inv_dx
 
 
 @jitable

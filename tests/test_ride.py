@@ -75,7 +75,7 @@ def test_profile_variance_is_sigma2(road_class):
     """The tabulated heights over one period (the profile's exact mean square: the table's
     grid resolves every harmonic) have RIDE.md's variance; their mean is zero."""
     tab = np.frombuffer(iso8608.table(road_class, seed=7), dtype=float)
-    z = tab[0::2]
+    z = tab[0::4]  # each cell's constant term: the height at its start
     sigma2 = GD_N0[road_class] * N0 ** 2 * (1 / N1 - 1 / N2)
     assert abs(z.mean()) < 1e-12
     assert z.var() == pytest.approx(sigma2, rel=1e-9)
@@ -91,7 +91,7 @@ def test_profile_psd_follows_gd_over_the_band():
     fs = 1 / iso8608.DX
     psds = []
     for seed in range(4):
-        z = np.frombuffer(iso8608.table(3, seed), dtype=float)[0::2]
+        z = np.frombuffer(iso8608.table(3, seed), dtype=float)[0::4]
         n, pxx = signal.welch(z, fs=fs, nperseg=4096)
         psds.append(pxx)
     pxx = np.mean(psds, axis=0)
@@ -109,7 +109,7 @@ def test_same_seed_same_profile_other_seed_differs():
     c = iso8608.table(3, 12)
     assert a != c
     # not a shifted or scaled copy: the heights differ by more than sigma somewhere
-    diff = np.frombuffer(a)[0::2] - np.frombuffer(c)[0::2]
+    diff = np.frombuffer(a)[0::4] - np.frombuffer(c)[0::4]
     assert np.max(np.abs(diff)) > math.sqrt(iso8608.sigma2(3))
 
 

@@ -13,7 +13,7 @@ Inside the FMU the core is the package ``halfcar_core`` (a copy of ``fmu_src``'s
 modules, named apart so that it never clashes with an installed ``fmu_src``).
 """
 
-from pythonfmu import DefaultExperiment, Fmi2Causality, Fmi2Variability, Integer, Real
+from pythonfmu import DefaultExperiment, Fmi2Causality, Fmi2Variability, Integer, Real, String
 from pythonfmu import Fmi2Slave as _PythonFmuSlave
 from pythonfmu.enums import Fmi2Status
 from xml.etree.ElementTree import Element, SubElement
@@ -98,7 +98,7 @@ class HalfCarSeat(Fmi2Slave):
         if self.vars:
             return
         for v in variables.VARIABLES:
-            cls = Integer if v.integer else Real
+            cls = Integer if v.integer else String if v.string else Real
             kwargs = dict(causality=_CAUSALITY[v.kind], variability=_VARIABILITY[v.kind],
                           description=v.description)
             if v.kind == "output":
@@ -126,7 +126,7 @@ class HalfCarSeat(Fmi2Slave):
                 # accesses enumerations through fmi2Get/SetInteger, so nothing else changes).
                 typed.tag = "Enumeration"
                 typed.set("declaredType", v.enumeration.name)
-            elif not v.integer:
+            elif not (v.integer or v.string):
                 typed.set("unit", v.unit)
             typed.attrib.update(slave.range_attributes(v))
         structure = root.find("ModelStructure")
@@ -148,11 +148,12 @@ class HalfCarSeat(Fmi2Slave):
 def _add_unit_definitions(root):
     """UnitDefinitions and TypeDefinitions (the road's enumeration), in FMI 2.0's order:
     CoSimulation, UnitDefinitions, TypeDefinitions, LogCategories, ..."""
-    used = sorted({v.unit for v in variables.VARIABLES if not v.integer})
+    used = sorted({v.unit for v in variables.VARIABLES if not (v.integer or v.string)})
     units = Element("UnitDefinitions")
     for unit in used:
         u = SubElement(units, "Unit", name=unit)
-        SubElement(u, "BaseUnit", {k: str(e) for k, e in variables.UNITS[unit].items()})
+        if variables.UNITS[unit] is not None:  # None: no integer exponents (VDV's m/s1.75)
+            SubElement(u, "BaseUnit", {k: str(e) for k, e in variables.UNITS[unit].items()})
     types = Element("TypeDefinitions")
     for etype in {v.enumeration.name: v.enumeration for v in variables.VARIABLES
                   if v.enumeration is not None}.values():

@@ -28,7 +28,7 @@ start time is taken as 0 until the first ``fmi3DoStep`` (CS) or ``fmi3SetTime`` 
 import math
 
 from pythonfmu3 import (CoSimulation, DefaultExperiment, Enumeration, Fmi3Causality, Fmi3Initial,
-                        Fmi3SlaveBase, Fmi3Status, Fmi3Variability, Float64, Int32,
+                        Fmi3SlaveBase, Fmi3Status, Fmi3Variability, Float64, Int32, String,
                         ModelExchange, Unit)
 from pythonfmu3.fmi3slave import Fmi3StepResult
 from pythonfmu3.variable_types import EnumerationType
@@ -135,8 +135,9 @@ class HalfCarSeat(SlaveBase, Fmi3SlaveBase, ModelExchange, CoSimulation):
         self.default_experiment = DefaultExperiment(start_time=0.0, stop_time=model.T_END,
                                                     step_size=slave.DEFAULT_STEP)
         self._init_core()
-        self.register_units([Unit(name, **exps) for name, exps in variables.UNITS.items()
-                             if name in {v.unit for v in variables.VARIABLES if not v.integer}])
+        self.register_units([Unit(name, **(exps or {})) for name, exps in variables.UNITS.items()
+                             if name in {v.unit for v in variables.VARIABLES
+                                         if not (v.integer or v.string)}])
         index = {}
         for v in variables.VARIABLES:
             index[v.name] = len(self.vars)
@@ -169,6 +170,8 @@ class HalfCarSeat(SlaveBase, Fmi3SlaveBase, ModelExchange, CoSimulation):
             return
         if v.integer:
             var = Int32(v.name, **kwargs)
+        elif v.string:
+            var = String(v.name, **kwargs)
         else:
             derivative = DERIVATIVE_OF.get(v.name)
             var = Float64(v.name, unit=v.unit,
@@ -201,19 +204,33 @@ class HalfCarSeat(SlaveBase, Fmi3SlaveBase, ModelExchange, CoSimulation):
 
     @entry()
     def get_int64(self, vrs):
+        self._integers(vrs, True)
         return self._get_values(vrs, True)
 
     @entry(*SETTABLE)
     def set_int64(self, vrs, values):
+        self._integers(vrs, True)
         self._set_values(vrs, values, True)
+
+    # FMI 3.0 types the integers: the road code is an Enumeration (fmi3Get/SetInt64), the
+    # other integers (road class, seed, tire contact) are Int32.
+
+    def _integers(self, vrs, enumeration: bool) -> None:
+        for vr in vrs:
+            v = self._variable(vr, True)
+            if (v.enumeration is not None) != enumeration:
+                raise Refused(f"variable {v.name} (valueReference {vr}) is not of type "
+                              f"{'Int64 (Enumeration)' if enumeration else 'Int32'}")
 
     @entry()
     def get_int32(self, vrs):
-        return self._no_variables_of("Int32", vrs)
+        self._integers(vrs, False)
+        return self._get_values(vrs, True)
 
-    @entry()
+    @entry(*SETTABLE)
     def set_int32(self, vrs, values):
-        self._no_variables_of("Int32", vrs)
+        self._integers(vrs, False)
+        self._set_values(vrs, values, True)
 
     @entry()
     def get_uint64(self, vrs):
@@ -299,6 +316,10 @@ class HalfCarSeat(SlaveBase, Fmi3SlaveBase, ModelExchange, CoSimulation):
         me, cs = root.find("ModelExchange"), root.find("CoSimulation")
         me.attrib.update(_ME)
         cs.attrib.update(_CS)
+        for unit in root.iter("Unit"):  # no BaseUnit for a unit without integer exponents
+            if variables.UNITS.get(unit.get("name"), {}) is None:
+                for base in unit.findall("BaseUnit"):
+                    unit.remove(base)
         rows = {v.name: v for v in variables.VARIABLES}
         vr = {}
         for sv in root.find("ModelVariables"):

@@ -14,12 +14,14 @@ def _variables_table() -> str:
     from .variables import VARIABLES, allowed_range
     lines = ["| name | kind | unit | start | range | description |", "|---|---|---|---|---|---|"]
     for v in VARIABLES:
-        start = "" if v.start is None else f"{v.start:g}"
-        rng = allowed_range(v) if v.kind == "parameter" and v.enumeration is None else ""
+        start = "" if v.start is None or v.string else f"{v.start:g}"
+        rng = (allowed_range(v) if v.kind == "parameter" and v.enumeration is None and not v.string
+               else "")
         if v.enumeration is not None:
             rng = ", ".join(f"{i.value} = {i.name}" for i in v.enumeration.items)
         text = v.description.replace("|", "\\|")  # a literal pipe inside a Markdown cell
-        unit = v.unit or f"enumeration {v.enumeration.name}"
+        unit = (f"enumeration {v.enumeration.name}" if v.enumeration is not None
+                else "(String)" if v.string else v.unit)
         lines.append(f"| `{v.name}` | {v.kind} | {unit} | {start} | {rng} | {text} |")
     return "\n".join(lines)
 

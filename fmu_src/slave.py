@@ -141,7 +141,8 @@ def _start_values() -> dict[str, Any]:
 
 _START = _start_values()
 #: Internal fields of the FMU state besides the variables (tuples are stored as lists).
-_STATE_FIELDS = ("_y", "_y_start", "_m", "_a", "_p", "_r", "time", "_t_init", "_stepped", "_me", "_dirty")
+_STATE_FIELDS = ("_y", "_y_start", "_m", "_a", "_p", "_r", "time", "_t_init", "_t_stop", "_stepped",
+                 "_me", "_dirty")
 _INVALID = "__invalid_fmu_state__"
 #: doStep accepts a communication point this close to the end of the previous step: a
 #: host's k*h and our (k-1)*h + h differ in the last bits (Reference-FMUs: an epsilon too).
@@ -180,6 +181,7 @@ class SlaveBase:
         self._r = None          # road data
         self.time = 0.0         # current time: end of the last step
         self._t_init = 0.0      # time of the initial sample (peaks include it)
+        self._t_stop = None     # stop time, when the host announced one (a road file's length)
         self._stepped = False   # a doStep has succeeded since initialization
         self._me = False        # driven through Model Exchange (FMI 3.0)
         self._dirty = False     # an input changed since the outputs were computed
@@ -208,14 +210,15 @@ class SlaveBase:
 
     # -- variables ---------------------------------------------------------------------------
 
-    def _variable(self, vr: int, integer: bool, settable: bool = False) -> variables.Variable:
+    def _variable(self, vr: int, integer: bool, settable: bool = False,
+                  string: bool = False) -> variables.Variable:
         """The row of value reference ``vr``, refusing a wrong type or setting an output."""
         v = variables.VARIABLES[vr] if 0 <= vr < len(variables.VARIABLES) else None
         if v is None:
             raise Refused(f"no variable has valueReference {vr}")
-        if v.integer != integer:
+        if v.integer != integer or v.string != string:
             raise Refused(f"variable {v.name} (valueReference {vr}) is not of type "
-                          f"{self._type_name(integer)}")
+                          f"{'String' if string else self._type_name(integer)}")
         if settable and v.kind == "output":
             raise Refused(f"variable {v.name} is an output and cannot be set")
         return v
@@ -231,7 +234,7 @@ class SlaveBase:
         problem = variables.check_value(v, value)
         if problem is not None:
             raise Refused(problem)
-        setattr(self, v.name, int(value) if v.integer else float(value))
+        setattr(self, v.name, variables.convert(v, value))
         if v.kind == "input":
             self._dirty = True
 
@@ -253,7 +256,7 @@ class SlaveBase:
             raise Refused(f"this FMU has no {type_name} variables (valueReference {vrs[0]})")
         return []
 
-    # Both wrappers call these names; neither FMU has Boolean or String variables.
+    # Both wrappers call these names; neither FMU has Boolean variables.
 
     @entry()
     def get_boolean(self, vrs):
@@ -265,11 +268,14 @@ class SlaveBase:
 
     @entry()
     def get_string(self, vrs):
-        return self._no_variables_of("String", vrs)
+        return [str(getattr(self, self._variable(vr, False, string=True).name)) for vr in vrs]
 
-    @entry()
+    @entry(*SETTABLE)
     def set_string(self, vrs, values):
-        self._no_variables_of("String", vrs)
+        if len(vrs) != len(values):
+            raise Refused(f"{len(vrs)} value references but {len(values)} values")
+        for vr, value in zip(vrs, values):
+            self._set_checked(self._variable(vr, False, settable=True, string=True), value)
 
     # -- life cycle (the wrappers' method names are the same in both versions) ----------------
 
@@ -277,6 +283,7 @@ class SlaveBase:
     def setup_experiment(self, start_time=0.0, stop_time=None, tolerance=None):
         # pythonfmu calls this with the start time; pythonfmu3 never does (it drops it)
         self.time = float(start_time)
+        self._t_stop = None if stop_time is None else float(stop_time)
 
     @entry(Mode.INSTANTIATED)
     def enter_initialization_mode(self):
@@ -309,16 +316,18 @@ class SlaveBase:
     def _exit_initialization(self) -> None:
         self._p = tuple(float(getattr(self, name)) for name in model.PARAMETER_NAMES)
         self._log_note(cosim.kernel_note())  # which integration path and Python run this instance
-        self._y = self._y_start
         self._begin(self.time)
         self._mode = Mode.STEP
 
     def _begin(self, t0: float) -> None:
-        """Initial sample at ``t0``: metrics and outputs (the state is the start state)."""
+        """Initial sample at ``t0``: the state (at rest on the road, plus the start state),
+        metrics and outputs. Refuses a road that cannot be used (file, wheel off the file)."""
         self.time = t0
         self._t_init = t0
-        self._r = cosim.road_data(self, t0)
-        self._m, self._a = model.start(self._p, self.road, self._r, t0, self._y)
+        try:
+            cosim.begin(self, t0, self._y_start, t_stop=self._t_stop)
+        except cosim.SetupError as e:
+            raise Refused(str(e)) from None
         self._publish(t0)
 
     def _step_problem(self, current_time: float, step_size: float) -> str:
@@ -371,7 +380,7 @@ class SlaveBase:
         """Road ``(u_f, du_f, u_r, du_r)`` at the current time, the inputs taken as they are."""
         if self.road == ROAD_EXTERNAL:
             self._r = (self.time, self.u_f, self.du_f, self.u_r, self.du_r)
-        return model.road_at(self.road, self._r, self.time)
+        return cosim.road_now(self, self.time)
 
     def _refresh(self) -> None:
         """Outputs at the current time after an input changed (the direct feedthrough that
@@ -451,11 +460,13 @@ def output_dependencies() -> Dependencies:
         out = dict(zip(model.STATE_NAMES, y))
         out.update(zip(model.ACCELERATION_NAMES, model.accelerations(y, p, *u)))
         out.update(zip(model.DEFLECTION_NAMES, model.deflections(y, p, u[0], u[2])))
+        out.update(zip(model.TIRE_FORCE_NAMES, model.tire_forces(y, p, u)))
         return out
 
     base = instant(y0, u0)
-    on_states = {name: [] for name in variables.INSTANT_NAMES}
-    on_inputs = {name: [] for name in variables.INSTANT_NAMES}
+    instant_names = variables.INSTANT_NAMES + model.TIRE_FORCE_NAMES
+    on_states = {name: [] for name in instant_names}
+    on_inputs = {name: [] for name in instant_names}
     for i, known in enumerate(model.STATE_NAMES):
         y = list(y0)
         y[i] += 1e-3

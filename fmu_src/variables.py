@@ -10,7 +10,7 @@ from dataclasses import dataclass
 from typing import Optional
 
 from . import model
-from .road import ROAD_BUMP, ROAD_EXTERNAL
+from .road import ROAD_BUMP, ROAD_EXTERNAL, ROAD_FILE, ROAD_ISO8608
 
 #: Units used by the model, as FMI BaseUnit exponents.
 UNITS = {
@@ -26,6 +26,11 @@ UNITS = {
     "rad/s": {"rad": 1, "s": -1},
     "rad/s2": {"rad": 1, "s": -2},
     "s": {"s": 1},
+    "N": {"kg": 1, "m": 1, "s": -2},
+    # The vibration dose value (ISO 2631-1) has the unit m/s^1.75: no integer exponents,
+    # so the unit is declared without a BaseUnit.
+    "m/s1.75": None,
+    "1": {},
 }
 
 
@@ -59,6 +64,8 @@ class Variable:
     min: Optional[float] = None
     max: Optional[float] = None
     integer: bool = False
+    #: A String variable (``road_file``): no unit, no range.
+    string: bool = False
     #: Values must be strictly above ``min`` (FMI's min is inclusive, so this is checked in code).
     positive: bool = False
     #: For an integer code: its enumeration type (FMI has no unit for integers; the type's
@@ -109,6 +116,8 @@ _DESIGN = [
 ROAD_SOURCE = EnumerationType("RoadSource", (
     Item("external", ROAD_EXTERNAL, "external inputs"),
     Item("bump", ROAD_BUMP, "paper bump"),
+    Item("iso8608", ROAD_ISO8608, "ISO 8608 random road"),
+    Item("file", ROAD_FILE, "measured road file"),
 ))
 
 _SETTINGS = [
@@ -116,8 +125,9 @@ _SETTINGS = [
     _p("h", "m", "Bump height (road = 1)", model.ROAD["h"]),
     _p("wavelength", "m", "Bump length, one sine period (road = 1)", model.ROAD["wavelength"],
        0.0, positive=True),
-    Variable("road", "parameter", "", "Road source: 1 = paper sine bump, 0 = external inputs",
-             ROAD_BUMP, ROAD_EXTERNAL, ROAD_BUMP, integer=True, enumeration=ROAD_SOURCE),
+    Variable("road", "parameter", "", "Road source: 1 = paper sine bump, 0 = external inputs, "
+             "2 = ISO 8608 random road, 3 = measured road file", ROAD_BUMP, ROAD_EXTERNAL,
+             ROAD_FILE, integer=True, enumeration=ROAD_SOURCE),
     _p("dt", "s", "Internal RK4 step (independent of the communication step)", model.DT,
        0.0, 0.1, positive=True),
 ]
@@ -165,9 +175,54 @@ _METRIC_TEXT = {
     "susp_defl_r_absmax": ("m", "Maximum of |rear suspension deflection| so far"),
     "a_p_rms": ("m/s2", "RMS of the seat acceleration over the internal steps so far"),
 }
-_METRICS = [Variable(n, "output", *_METRIC_TEXT[n]) for n in model.METRIC_NAMES]
+_METRICS = [Variable(n, "output", *_METRIC_TEXT[n]) for n in model.METRIC_NAMES[:len(_METRIC_TEXT)]]
 
-VARIABLES: tuple[Variable, ...] = tuple(_TABLE1 + _DESIGN + _SETTINGS + _INPUTS + _INSTANT + _METRICS)
+# -- roads, ride comfort and road holding (RIDE.md), appended so that the value references
+# of the variables above do not change.
+_RIDE_SETTINGS = [
+    Variable("road_class", "parameter", "1", "ISO 8608 road class 1..8 = A..H (road = 2)", 3, 1, 8,
+             integer=True),
+    Variable("road_seed", "parameter", "1", "Seed of the ISO 8608 profile's random phases (road = 2)",
+             1, 0, 2 ** 31 - 1, integer=True),
+    _p("road_x0", "m", "Front wheel's distance along the profile at t = 0; the rear wheel is "
+       "L_f + L_r behind it (road = 2, 3)", 0.0),
+    Variable("road_file", "parameter", "", "CSV road profile with columns distance (m), height (m), "
+             "linear between samples (road = 3)", "", string=True),
+    _p("g", "m/s2", "Gravitational acceleration (static tire loads)", model.RIDE["g"], 0.0,
+       positive=True),
+    Variable("tire_contact", "parameter", "1", "Tire contact: 0 = bilateral (paper, the tire can "
+             "pull), 1 = unilateral (the wheel leaves the ground)", model.RIDE["tire_contact"], 0, 1,
+             integer=True),
+    _p("susp_travel", "m", "Available suspension travel |susp_defl| (working space)",
+       model.RIDE["susp_travel"], 0.0, positive=True),
+]
+_RIDE_TEXT = {
+    "F_tire_f": ("N", "Front dynamic tire force k_wf (u_f - x_wf) + c_wf (du_f - v_wf), compression "
+                 "positive (the total is the static load plus this)"),
+    "F_tire_r": ("N", "Rear dynamic tire force k_wr (u_r - x_wr) + c_wr (du_r - v_wr), compression "
+                 "positive (the total is the static load plus this)"),
+    "a_p_w": ("m/s2", "ISO 2631-1 Wk-weighted seat acceleration"),
+    "a_p_w_rms": ("m/s2", "RMS of the Wk-weighted seat acceleration over the internal steps so far"),
+    "a_p_vdv": ("m/s1.75", "Vibration dose value (integral of a_p_w^4 dt)^(1/4) so far"),
+    "a_p_mtvv": ("m/s2", "Maximum transient vibration value so far: max of the running RMS of "
+                 "a_p_w (exponential, 1 s)"),
+    "a_p_w_crest": ("1", "Crest factor max|a_p_w| / a_p_w_rms so far"),
+    "DLC_f": ("1", "Front dynamic load coefficient rms(F_tire_f) / static load so far"),
+    "DLC_r": ("1", "Rear dynamic load coefficient rms(F_tire_r) / static load so far"),
+    "F_tire_f_min": ("N", "Minimum total front tire force (static + dynamic) so far"),
+    "F_tire_r_min": ("N", "Minimum total rear tire force (static + dynamic) so far"),
+    "lift_off_time_f": ("s", "Time the front tire force would be negative so far (wheel off the "
+                        "ground; the bilateral tire pulls instead)"),
+    "lift_off_time_r": ("s", "Time the rear tire force would be negative so far (wheel off the "
+                        "ground; the bilateral tire pulls instead)"),
+    "susp_over_time_f": ("s", "Time with |susp_defl_f| >= susp_travel so far"),
+    "susp_over_time_r": ("s", "Time with |susp_defl_r| >= susp_travel so far"),
+}
+_RIDE_OUTPUTS = [Variable(n, "output", *_RIDE_TEXT[n])
+                 for n in model.TIRE_FORCE_NAMES + model.METRIC_NAMES[len(_METRIC_TEXT):]]
+
+VARIABLES: tuple[Variable, ...] = tuple(_TABLE1 + _DESIGN + _SETTINGS + _INPUTS + _INSTANT + _METRICS
+                                        + _RIDE_SETTINGS + _RIDE_OUTPUTS)
 PARAMETERS = tuple(v for v in VARIABLES if v.kind == "parameter")
 BY_NAME = {v.name: v for v in VARIABLES}
 
@@ -187,12 +242,18 @@ def check_value(v: Variable, value) -> Optional[str]:
     Admissible means inside the model's valid range: there is no "accepted with a warning"
     case, since a study's design box is not the FMU's business (``optimizer/paper.toml``).
     """
+    if v.string:
+        return None if isinstance(value, (str, bytes)) else f"{v.name} = {value!r} is not a string"
     if v.enumeration is not None:
         items = {item.value: item for item in v.enumeration.items}
         if value not in items:
             allowed = ", ".join(f"{i.value} ({i.description})" for i in items.values())
             return (f"{v.name} = {value} is not a known {v.enumeration.name} code; "
                     f"allowed: {allowed}")
+        return None
+    if v.integer:
+        if value != int(value) or not v.min <= value <= v.max:
+            return f"{v.name} = {value} is outside the allowed range [{v.min:g}, {v.max:g}]"
         return None
     if value != value or value in (float("inf"), float("-inf")):
         return f"{v.name} = {value} is not finite; allowed range {allowed_range(v)} {v.unit}"
@@ -201,3 +262,12 @@ def check_value(v: Variable, value) -> Optional[str]:
     if bad:
         return f"{v.name} = {value:g} is outside the allowed range {allowed_range(v)} {v.unit}"
     return None
+
+
+def convert(v: Variable, value):
+    """``value`` as the Python type the slaves store for ``v`` (int, str or float)."""
+    if v.integer:
+        return int(value)
+    if v.string:
+        return value.decode() if isinstance(value, bytes) else str(value)
+    return float(value)

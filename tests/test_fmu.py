@@ -256,7 +256,8 @@ def test_fmpy_validate_cli(fmu: Fmu) -> None:
 
 def test_variables_documented_with_declared_units(fmu: Fmu) -> None:
     """Every variable has a description; a Real one a declared unit, the integer road code an
-    enumeration type (FMI has no unit attribute for integers) whose items name its codes."""
+    enumeration type (FMI has no unit attribute for integers) whose items name its codes; the
+    other integers (road class, seed, tire contact) and the road file have none."""
     declared = {u.name: u for u in fmu.md.unitDefinitions}
     types = {t.name: t for t in fmu.md.typeDefinitions}
     assert len(fmu.md.modelVariables) > 0
@@ -265,11 +266,12 @@ def test_variables_documented_with_declared_units(fmu: Fmu) -> None:
         if v.type == "Real":
             assert v.unit, v.name
             assert v.unit in declared, (v.name, v.unit)
-        else:
-            assert v.type == "Enumeration", (v.name, v.type)
+        elif v.type == "Enumeration":
             items = {int(item.value): item.name for item in v.declaredType.items}
             assert v.declaredType.name in types
-            assert items == {0: "external", 1: "bump"}, items
+            assert items == {0: "external", 1: "bump", 2: "iso8608", 3: "file"}, items
+        else:  # FMI 2.0 has no unit attribute on Integer or String variables
+            assert v.type in ("Integer", "String"), (v.name, v.type)
 
 
 def test_default_experiment(fmu: Fmu) -> None:

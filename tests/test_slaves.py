@@ -213,6 +213,8 @@ def _dimension(symbol: str) -> dict[str, int]:
     ``/`` before the denominator's factors, an integer exponent after a factor.
     """
     out: dict[str, int] = {}
+    if symbol == "1":  # dimensionless (a ratio: DLC, crest factor)
+        return out
     numerator, _, denominator = symbol.partition("/")
     for sign, part in ((1, numerator), (-1, denominator)):
         for factor in filter(None, part.split(".")):
@@ -224,6 +226,7 @@ def _dimension(symbol: str) -> dict[str, int]:
 
 
 def test_dimension_parser_knows_its_units():
+    assert _dimension("1") == {}
     assert _dimension("N.s/m") == {"kg": 1, "s": -1}
     assert _dimension("N/m3") == {"kg": 1, "m": -2, "s": -2}
     assert _dimension("rad/s2") == {"rad": 1, "s": -2}
@@ -236,6 +239,11 @@ def test_declared_units_have_their_si_dimensions(kind, fmu_path, fmu3_path):
     md = read_model_description(str({"fmi2": fmu_path, "fmi3": fmu3_path}[kind]))
     declared = {}
     for u in md.unitDefinitions:
+        if "." in u.name.rpartition("/")[2].lstrip("abcdefghijklmnopqrstuvwxyz"):
+            # a non-integer exponent (VDV's m/s1.75): FMI's BaseUnit cannot express it
+            assert u.baseUnit is None, u.name
+            declared[u.name] = None
+            continue
         declared[u.name] = {k: getattr(u.baseUnit, k) for k in ("kg", "m", "s", "rad")
                             if getattr(u.baseUnit, k, 0)}
         assert declared[u.name] == _dimension(u.name), u.name

@@ -16,6 +16,8 @@ from pathlib import Path
 import fmpy
 import numpy as np
 import pytest
+
+from fmu_src.slave import Refused
 from scipy import integrate, signal
 
 from fmu_src import cosim, iso2631, iso8608, model, road
@@ -395,6 +397,17 @@ def test_bad_road_file_names_file_line_and_problem(tmp_path, content, text):
     assert str(path) in str(info.value) and text in str(info.value)
 
 
+def _out(slave, name: str) -> float:
+    """An output as a host reads it (recomputed first if an input or state changed)."""
+    from fmu_src import variables
+    return slave.get_float64([variables.VARIABLES.index(variables.BY_NAME[name])])[0]
+
+
+def _ok(result) -> bool:
+    """Whether the FMI 3.0 slave's do_step result says fmi3OK."""
+    return result.status == 0
+
+
 def _slave(**values):
     """The FMI 3.0 slave class itself (no binary), with ``values`` set as a host would."""
     from fmu_src import variables
@@ -402,6 +415,7 @@ def _slave(**values):
     slave = HalfCarSeat(instance_name="unit")
     for name, value in values.items():
         slave._set_checked(variables.BY_NAME[name], value)
+    slave.enter_initialization_mode()  # the entry guard keeps FMI's state machine
     return slave
 
 
@@ -412,8 +426,8 @@ def test_road_file_too_short_or_wheel_before_start(tmp_path):
         slave.exit_initialization_mode()
     slave = _slave(road=3, road_file=str(path), road_x0=5.0, V=20.0)
     slave.exit_initialization_mode()
-    assert slave.do_step(0.0, 3.0)            # 5 + 60 m: on the file
-    assert not slave.do_step(3.0, 1.0)        # 85 m: past its end
+    assert _ok(slave.do_step(0.0, 3.0))            # 5 + 60 m: on the file
+    assert not _ok(slave.do_step(3.0, 1.0))        # 85 m: past its end
     missing = _slave(road=3, road_file=str(tmp_path / "none.csv"))
     with pytest.raises(ValueError, match="cannot be read"):
         missing.exit_initialization_mode()
@@ -436,8 +450,8 @@ def test_file_road_equals_iso_road_tabulated_finely(tmp_path):
     for values in ({"road": 3, "road_file": str(path)}, {"road": 2, "road_seed": 2}):
         s = _slave(road_x0=x0, V=V, **values)
         s.exit_initialization_mode()
-        assert s.do_step(0.0, T)
-        runs.append({n: s._output(n) for n in ("a_p_rms", "a_p_w_rms", "DLC_f", "DLC_r")})
+        assert _ok(s.do_step(0.0, T))
+        runs.append({n: _out(s, n) for n in ("a_p_rms", "a_p_w_rms", "DLC_f", "DLC_r")})
     for k in runs[0]:
         assert runs[0][k] == pytest.approx(runs[1][k], rel=5e-4), k
 
@@ -466,8 +480,8 @@ def test_rest_start_on_a_profile_road():
 
 def test_new_integer_parameters_refused_with_range():
     for name, value, text in (("road_class", 9, "[1, 8]"), ("tire_contact", 2, "[0, 1]"),
-                              ("road", 4, "3 (road file)")):
-        with pytest.raises(ValueError, match=re.escape(text)):
+                              ("road", 4, "3 (measured road file)")):
+        with pytest.raises(Refused, match=re.escape(text)):
             _slave(**{name: value})
 
 
@@ -509,7 +523,7 @@ def test_model_exchange_on_the_random_road():
         u = cosim.road_now(s, t)
         assert u == model.road_sample(2, s._r, cosim.road_table(s), t)
         assert s.get_continuous_state_derivatives() == list(model.derivative(y, p, u))
-        assert math.isnan(s._output("a_p_w_rms"))
+        assert math.isnan(_out(s, "a_p_w_rms"))
 
 
 def test_fmu_state_on_the_random_road_restores_in_a_fresh_instance():
@@ -517,12 +531,12 @@ def test_fmu_state_on_the_random_road_restores_in_a_fresh_instance():
     instance (another road), the run continues bit-identically."""
     s = _slave(road=2, road_class=3, road_seed=8, V=20.0)
     s.exit_initialization_mode()
-    assert s.do_step(0.0, 1.0)
+    assert _ok(s.do_step(0.0, 1.0))
     state = s._get_fmu_state()
-    assert s.do_step(1.0, 1.0)
-    first = {n: s._output(n) for n in model.METRIC_NAMES}
+    assert _ok(s.do_step(1.0, 1.0))
+    first = {n: _out(s, n) for n in model.METRIC_NAMES}
     other = _slave(road=1)
     other.exit_initialization_mode()
     other._set_fmu_state(state)
-    assert other.do_step(1.0, 1.0)
-    assert {n: other._output(n) for n in model.METRIC_NAMES} == first
+    assert _ok(other.do_step(1.0, 1.0))
+    assert {n: _out(other, n) for n in model.METRIC_NAMES} == first

@@ -7,6 +7,8 @@
 """
 from __future__ import annotations
 
+import re
+
 import math
 
 import pytest
@@ -37,10 +39,17 @@ EXPECTED = {
     "susp_defl_f": ({"x_wf", "x_v", "theta"}, set()),   # x_wf - (x_v - L_f theta)
     "susp_defl_r": ({"x_wr", "x_v", "theta"}, set()),
     "seat_defl": ({"x_v", "theta", "x_p"}, set()),      # x_v - L_p theta - x_p
-    # running peaks: the history, no known at the same instant
+    # RIDE.md 4: k_w (u - x_w) + c_w (u' - x_w'), the dynamic tire forces
+    "F_tire_f": ({"x_wf", "v_wf"}, {"u_f", "du_f"}),
+    "F_tire_r": ({"x_wr", "v_wr"}, {"u_r", "du_r"}),
+    # running measures: the history (peaks, sums, the Wk filter's states), no known at the
+    # same instant
     **{m: (set(), set()) for m in ("a_p_max", "a_p_absmax", "a_v_absmax", "tire_defl_f_absmax",
                                    "tire_defl_r_absmax", "susp_defl_f_absmax",
-                                   "susp_defl_r_absmax", "a_p_rms")},
+                                   "susp_defl_r_absmax", "a_p_rms", "a_p_w", "a_p_w_rms",
+                                   "a_p_vdv", "a_p_mtvv", "a_p_w_crest", "DLC_f", "DLC_r",
+                                   "F_tire_f_min", "F_tire_r_min", "lift_off_time_f",
+                                   "lift_off_time_r", "susp_over_time_f", "susp_over_time_r")},
 }
 
 
@@ -239,7 +248,7 @@ def test_declared_units_have_their_si_dimensions(kind, fmu_path, fmu3_path):
     md = read_model_description(str({"fmi2": fmu_path, "fmi3": fmu3_path}[kind]))
     declared = {}
     for u in md.unitDefinitions:
-        if "." in u.name.rpartition("/")[2].lstrip("abcdefghijklmnopqrstuvwxyz"):
+        if re.search(r"[A-Za-z]\d*\.\d", u.name):
             # a non-integer exponent (VDV's m/s1.75): FMI's BaseUnit cannot express it
             assert u.baseUnit is None, u.name
             declared[u.name] = None

@@ -13,7 +13,8 @@ from .campaign import run as run_campaign
 from .config import CampaignConfig, ConfigError
 from .config import load as load_config
 from .config import paper as paper_config
-from .objective import Objective, paper_objective
+from .halfcar import paper_objective
+from .objective import Objective
 from .pso import ParticleSwarm, PSOSettings
 
 __all__ = ["CampaignConfig", "CampaignInterrupted", "CampaignResult", "ConfigError",

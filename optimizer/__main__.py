@@ -3,20 +3,25 @@
     python -m optimizer                       # the paper campaign (embedded default config)
     python -m optimizer run FILE.toml         # a campaign from a config file
     python -m optimizer resume RUN_DIR        # continue an interrupted run
-    python -m optimizer simulate [k_sf=...]   # one design's metrics (un-optimized by default)
+    python -m optimizer simulate [FILE.toml] [name=value ...]   # one design's metrics
     python -m optimizer config > my.toml      # the paper's config, to edit into your own
 
 Flags override the config: --seed, --swarm-size, --iterations, --workers, --out,
---executor, --scheduler, --fmu.
+--executor, --scheduler, --time-limit, --fmu. A resume takes only --workers, --executor,
+--scheduler and --fmu (where the run's FMU is now).
 """
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 
-from . import campaign, config
+from . import campaign, config, halfcar
 from .config import ConfigError
 from .plant import PlantError
+
+#: Flags that change what a campaign computes, not where: refused on resume.
+_FIXED_ON_RESUME = ("seed", "swarm_size", "iterations", "out", "time_limit")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -25,7 +30,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("command", nargs="?", default="paper",
                    choices=["paper", "run", "resume", "simulate", "config"])
     p.add_argument("args", nargs="*", help="config file (run), run folder (resume), "
-                                           "name=value pairs (simulate)")
+                                           "[config file] name=value pairs (simulate)")
     p.add_argument("--seed", type=int)
     p.add_argument("--swarm-size", type=int)
     p.add_argument("--iterations", type=int)
@@ -33,6 +38,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="parent folder of the run folder (default: runs)")
     p.add_argument("--executor", choices=list(config.EXECUTORS))
     p.add_argument("--scheduler", help="dask.distributed scheduler address, tcp://HOST:PORT")
+    p.add_argument("--time-limit", type=float,
+                   help="seconds per evaluation (default: derived from the first evaluations)")
     p.add_argument("--fmu", help="FMU to optimize (default: the project's HalfCarSeat.fmu)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
@@ -47,14 +54,15 @@ def _load(cmd: str, args: argparse.Namespace) -> config.CampaignConfig:
         cfg = config.paper()
     return cfg.with_overrides(seed=args.seed, swarm_size=args.swarm_size,
                               iterations=args.iterations, workers=args.workers, out=args.out,
-                              executor=args.executor, scheduler=args.scheduler, fmu=args.fmu)
+                              executor=args.executor, scheduler=args.scheduler,
+                              time_limit=args.time_limit, fmu=args.fmu)
 
 
-def _summary(result: campaign.CampaignResult) -> str:
+def _summary(result: campaign.CampaignResult, report: config.ReportConfig) -> str:
     """The baseline, references and optimum side by side, with the optimum's reduction."""
-    from .report import label
-    cols = [("un-optimized", result.baseline),
-            *[(label(k), v) for k, v in result.references.items()], ("optimized", result.best)]
+    cols = [(report.baseline_label, result.baseline),
+            *[(report.label(k), v) for k, v in result.references.items()],
+            (report.best_label, result.best)]
     cols = [(n, d) for n, d in cols if d is not None]
     names = list(result.design_names) + list(dict.fromkeys(
         n for _, d in cols for n in d.metrics)) + ["F"]
@@ -73,35 +81,68 @@ def _summary(result: campaign.CampaignResult) -> str:
     return "\n".join(lines)
 
 
+def _start(info, name: str) -> float | None:
+    v = info.variables.get(name)
+    return float(v.start) if v is not None and v.start is not None else None
+
+
 def _simulate(args: argparse.Namespace) -> int:
-    cfg = config.paper().with_overrides(fmu=args.fmu)
-    design = dict(cfg.baseline)
-    for pair in args.args:
+    """One design of any FMU: ``name=value`` sets a design variable or any Real parameter."""
+    pairs = list(args.args)
+    cfg = config.load(pairs.pop(0)) if pairs and pairs[0].endswith(".toml") else config.paper()
+    cfg = cfg.with_overrides(fmu=args.fmu, time_limit=args.time_limit)
+    fmu_path = halfcar.resolve_fmu(cfg)
+    from .plant import ModelInfo
+    info = ModelInfo.read(fmu_path)
+    design = {n: cfg.baseline.get(n, _start(info, n))
+              for n in cfg.design_names}
+    fixed = dict(cfg.fmu.parameters)
+    for pair in pairs:
         name, sep, value = pair.partition("=")
-        if not sep or name not in design:
-            raise ConfigError(f"simulate: {pair!r} must be name=value with name one of "
-                              f"{', '.join(design)}")
+        if not sep or not name:
+            raise ConfigError(f"simulate: {pair!r} must be name=value")
         try:
-            design[name] = float(value)
+            number = float(value)
         except ValueError:
             raise ConfigError(f"simulate: {name} = {value!r} is not a number") from None
-    fmu_path = campaign.resolve_fmu(cfg)
+        if name in design:
+            design[name] = number
+        else:
+            fixed[name] = number  # any other parameter of the FMU (checked below)
+    missing = [n for n, v in design.items() if v is None]
+    if missing:
+        raise ConfigError(f"simulate: give {missing[0]}=VALUE (no baseline or start value)")
+    cfg = dataclasses.replace(cfg, fmu=dataclasses.replace(cfg.fmu, parameters=fixed))
     spec, _ = campaign.check(cfg, fmu_path)
-    from .plant import FmuPlant
-    with FmuPlant(spec) as plant:
-        ev = plant.evaluate(design)
-        for status, message in plant.messages:
-            if status == 1:
-                print(f"warning: {message}", file=sys.stderr)
-    for n, v in design.items():
+    from .executor import TimeLimit, WorkerPool
+    pool = WorkerPool(spec, 1, TimeLimit.create(cfg.run.time_limit))
+    try:
+        [ev] = pool.map([[float(design[n]) for n in cfg.design_names]])
+    finally:
+        pool.close()
+    for message in ev.warnings:
+        print(f"warning: {message}", file=sys.stderr)
+    for n, v in {**design, **{k: v for k, v in fixed.items()}}.items():
         print(f"{n:22s}{v:14.6g}")
     if not ev.ok:
-        print(f"simulation failed ({ev.status}): {ev.reason}")
+        print(f"simulation failed ({ev.status}): {' '.join(ev.reason.split())}")
         return 1
     for n, v in ev.metrics.items():
         print(f"{n:22s}{v:14.6g}")
     print(f"{'F':22s}{cfg.objective(ev.metrics):14.6g}")
     return 0
+
+
+def _resume(args: argparse.Namespace):
+    if len(args.args) != 1:
+        raise ConfigError("resume takes exactly one run folder")
+    given = [k for k in _FIXED_ON_RESUME if getattr(args, k) is not None]
+    if given:
+        flag = "--" + given[0].replace("_", "-")
+        raise ConfigError(f"resume: {flag} cannot apply (a run continues as it started); "
+                          f"a resume takes --workers, --executor, --scheduler, --fmu, --quiet")
+    return campaign.resume(args.args[0], progress=not args.quiet, workers=args.workers,
+                           executor=args.executor, scheduler=args.scheduler, fmu=args.fmu)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -113,9 +154,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "simulate":
             return _simulate(args)
         if args.command == "resume":
-            if len(args.args) != 1:
-                raise ConfigError("resume takes exactly one run folder")
-            result = campaign.resume(args.args[0], progress=not args.quiet, workers=args.workers)
+            result = _resume(args)
         else:
             result = campaign.run(_load(args.command, args), progress=not args.quiet)
     except (ConfigError, PlantError) as e:
@@ -124,7 +163,16 @@ def main(argv: list[str] | None = None) -> int:
     except campaign.CampaignInterrupted as e:
         print(f"\n{e}", file=sys.stderr)
         return 130
-    print(_summary(result))
+    except KeyboardInterrupt:  # during start-up or while the results are written
+        print("\ninterrupted; a run folder, if one was made, continues with: "
+              "python -m optimizer resume RUN_DIR", file=sys.stderr)
+        return 130
+    except OSError as e:  # a full disk, a folder that cannot be written
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"error: {where}{e.strerror or e}; results already committed stay resumable",
+              file=sys.stderr)
+        return 1
+    print(_summary(result, config.from_dict(result.config).report))
     return 0
 
 

@@ -16,7 +16,6 @@ from typing import Any
 from .objective import Constraint, Measure, Objective, Term
 from .pso import PSOSettings
 
-DEFAULT_FMU = Path("build") / "HalfCarSeat.fmu"
 EXECUTORS = ("local", "dask", "serial")
 
 
@@ -34,19 +33,12 @@ class DesignVariable:
 
 @dataclass(frozen=True)
 class FmuConfig:
-    """Which FMU, how long to simulate, fixed parameters. ``path = ""``: the project's FMU."""
+    """Which FMU, how long to simulate, fixed parameters. ``path = ""``: the default FMU
+    (resolved by :mod:`optimizer.halfcar`, the project's half-car FMU)."""
     path: str = ""
     stop_time: float = 3.0
     output_interval: float = 1e-3
     parameters: dict[str, float] = field(default_factory=dict)
-
-    @property
-    def resolved_path(self) -> Path:
-        return Path(self.path) if self.path else DEFAULT_FMU
-
-    @property
-    def is_default(self) -> bool:
-        return not self.path
 
 
 @dataclass(frozen=True)
@@ -57,6 +49,39 @@ class RunConfig:
     out: str = "runs"
     executor: str = "local"
     scheduler: str = ""
+    #: Seconds one evaluation may take before its worker is killed; 0: derived from the
+    #: measured cost of the first evaluations (see :mod:`optimizer.executor`).
+    time_limit: float = 0.0
+
+
+@dataclass(frozen=True)
+class Signal:
+    """One plotted output and its axis label."""
+    output: str
+    label: str
+
+
+@dataclass(frozen=True)
+class Figure:
+    """One plot file of output signals over time, one panel per signal, one line per design."""
+    file: str
+    title: str
+    signals: tuple[Signal, ...]
+
+
+@dataclass(frozen=True)
+class ReportConfig:
+    """What the report shows besides the objective: extra measures, signal plots, labels."""
+    #: Recorded for every evaluation and reported, not part of F.
+    measures: tuple[Measure, ...] = ()
+    figures: tuple[Figure, ...] = ()
+    baseline_label: str = "baseline"
+    best_label: str = "optimized"
+    #: Display names of reference designs (``[report.labels] NAME = "text"``).
+    labels: dict[str, str] = field(default_factory=dict)
+
+    def label(self, reference: str) -> str:
+        return self.labels.get(reference, reference)
 
 
 @dataclass(frozen=True)
@@ -70,17 +95,27 @@ class CampaignConfig:
     run: RunConfig
     baseline: dict[str, float]
     references: dict[str, dict[str, float]]
+    report: ReportConfig = field(default_factory=ReportConfig)
+
+    @property
+    def measures(self) -> tuple[Measure, ...]:
+        """Every measure an evaluation records: the objective's, then the report's."""
+        seen = {m.name: m for m in self.objective.measures}
+        for m in self.report.measures:
+            seen.setdefault(m.name, m)
+        return tuple(seen.values())
 
     @property
     def design_names(self) -> tuple[str, ...]:
         return tuple(d.name for d in self.design)
 
     def with_overrides(self, **overrides: Any) -> "CampaignConfig":
-        """Copy with CLI-style overrides: seed, workers, out, executor, scheduler,
+        """Copy with CLI-style overrides: seed, workers, out, executor, scheduler, time_limit,
         swarm_size, iterations, fmu (path). ``None`` values are ignored."""
         o = {k: v for k, v in overrides.items() if v is not None}
         run = dataclasses.replace(self.run, **{k: o[k] for k in
-                                               ("seed", "workers", "out", "executor", "scheduler")
+                                               ("seed", "workers", "out", "executor", "scheduler",
+                                                "time_limit")
                                                if k in o})
         _check_run(run)
         try:
@@ -92,23 +127,40 @@ class CampaignConfig:
         return dataclasses.replace(self, run=run, pso=pso, fmu=fmu)
 
     def to_dict(self) -> dict:
-        """The configuration as plain data (for result.json and checkpoints)."""
-        return {
+        """The configuration as plain data that :func:`from_dict` reads back (result.json,
+        checkpoints)."""
+        r = self.report
+        d = {
             "name": self.name,
             "fmu": dataclasses.asdict(self.fmu),
             "design": {d.name: [d.lower, d.upper] for d in self.design},
             "objective": {
                 "penalty": self.objective.penalty,
-                "terms": [{"output": t.measure.output, "reduction": t.measure.reduction,
-                           "weight": t.weight} for t in self.objective.terms],
-                "constraints": [{"output": c.measure.output, "reduction": c.measure.reduction,
-                                 "limit": c.limit} for c in self.objective.constraints],
+                "terms": [{**_measure_dict(t.measure), "weight": t.weight}
+                          for t in self.objective.terms],
+                "constraints": [{**_measure_dict(c.measure), "limit": c.limit}
+                                for c in self.objective.constraints],
             },
             "pso": dataclasses.asdict(self.pso),
             "run": dataclasses.asdict(self.run),
-            "baseline": dict(self.baseline),
             "references": {k: dict(v) for k, v in self.references.items()},
+            "report": {"measures": [_measure_dict(m) for m in r.measures],
+                       "figures": [{"file": f.file, "title": f.title,
+                                    "signals": [dataclasses.asdict(s) for s in f.signals]}
+                                   for f in r.figures],
+                       "baseline_label": r.baseline_label, "best_label": r.best_label,
+                       "labels": dict(r.labels)},
         }
+        if self.baseline:  # no [baseline] table at all when the config has none
+            d["baseline"] = dict(self.baseline)
+        return d
+
+
+def _measure_dict(m: Measure) -> dict:
+    d = {"output": m.output, "reduction": m.reduction}
+    if m.running_output:
+        d["running_output"] = m.running_output
+    return d
 
 
 # -- parsing -------------------------------------------------------------------------------
@@ -148,18 +200,63 @@ def _design(d: dict) -> tuple[DesignVariable, ...]:
     return tuple(out)
 
 
-def _measure(d: dict, where: str, extra: str) -> tuple[Measure, float]:
-    _table(d, where, {"output", "reduction", extra})
-    for key in ("output", "reduction", extra):
+def _name(d: dict, key: str, where: str) -> str:
+    if key not in d:
+        raise ConfigError(f"{where}.{key} is missing")
+    if not isinstance(d[key], str) or not d[key]:
+        raise ConfigError(f"{where}.{key} = {d[key]!r} must be a variable name")
+    return d[key]
+
+
+def _measure(d: dict, where: str, extra: str | None) -> tuple[Measure, float]:
+    _table(d, where, {"output", "reduction", "running_output"} | ({extra} if extra else set()))
+    for key in ("output", "reduction") + ((extra,) if extra else ()):
         if key not in d:
             raise ConfigError(f"{where}.{key} is missing")
-    if not isinstance(d["output"], str) or not d["output"]:
-        raise ConfigError(f"{where}.output must be a variable name")
+    output = _name(d, "output", where)
+    running = _name(d, "running_output", where) if "running_output" in d else ""
     try:
-        m = Measure(d["output"], d["reduction"])
+        m = Measure(output, d["reduction"], running)
     except ValueError as e:
         raise ConfigError(f"{where}.{e}") from None
-    return m, _number(d[extra], f"{where}.{extra}")
+    return m, (_number(d[extra], f"{where}.{extra}") if extra else 0.0)
+
+
+def _text(d: dict, key: str, where: str, default: str) -> str:
+    value = d.get(key, default)
+    if not isinstance(value, str):
+        raise ConfigError(f"{where}.{key} = {value!r} must be a string")
+    return value
+
+
+def _report(d: Any) -> ReportConfig:
+    _table(d, "report", {"measures", "figures", "baseline_label", "best_label", "labels"})
+    if not isinstance(d.get("measures", []), list) or not isinstance(d.get("figures", []), list):
+        raise ConfigError("report.measures and report.figures must be lists")
+    measures = tuple(_measure(m, f"report.measures[{i}]", None)[0]
+                     for i, m in enumerate(d.get("measures", [])))
+    figures = []
+    for i, f in enumerate(d.get("figures", [])):
+        where = f"report.figures[{i}]"
+        _table(f, where, {"file", "title", "signals"})
+        file = _text(f, "file", where, "")
+        if not file.endswith(".png") or "/" in file or file.startswith("."):
+            raise ConfigError(f"{where}.file = {file!r} must be a file name ending in .png")
+        signals = f.get("signals", [])
+        if not isinstance(signals, list) or not signals:
+            raise ConfigError(f"{where}.signals must list at least one {{output, label}}")
+        sigs = []
+        for j, sig in enumerate(signals):
+            w = f"{where}.signals[{j}]"
+            _table(sig, w, {"output", "label"})
+            out = _name(sig, "output", w)
+            sigs.append(Signal(out, _text(sig, "label", w, out)))
+        figures.append(Figure(file, _text(f, "title", where, ""), tuple(sigs)))
+    labels = _table(d.get("labels", {}), "report.labels", set(d.get("labels", {})))
+    return ReportConfig(measures, tuple(figures),
+                        _text(d, "baseline_label", "report", "baseline"),
+                        _text(d, "best_label", "report", "optimized"),
+                        {k: _text(labels, k, "report.labels", k) for k in labels})
 
 
 def _objective(d: dict) -> Objective:
@@ -194,6 +291,7 @@ def _check_run(r: RunConfig) -> None:
         raise ConfigError(f"run.executor = {r.executor!r} must be one of {', '.join(EXECUTORS)}")
     if r.scheduler and not isinstance(r.scheduler, str):
         raise ConfigError(f"run.scheduler = {r.scheduler!r} must be an address like tcp://host:8786")
+    _number(r.time_limit, "run.time_limit", lo=0.0)
 
 
 def _run(d: dict) -> RunConfig:
@@ -227,7 +325,7 @@ def _point(d: Any, where: str, names: tuple[str, ...]) -> dict[str, float]:
 def from_dict(d: dict) -> CampaignConfig:
     """Build and check a configuration from parsed TOML."""
     _table(d, "config", {"name", "fmu", "design", "objective", "pso", "run", "baseline",
-                         "references"})
+                         "references", "report"})
     design = _design(d.get("design", {}))
     names = tuple(v.name for v in design)
     baseline = _point(d["baseline"], "baseline", names) if "baseline" in d else {}
@@ -245,6 +343,7 @@ def from_dict(d: dict) -> CampaignConfig:
         run=_run(d.get("run", {})),
         baseline=baseline,
         references=refs,
+        report=_report(d.get("report", {})),
     )
 
 

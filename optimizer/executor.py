@@ -1,19 +1,31 @@
-"""Where evaluations run: in this process, in a local process pool, or on a Dask cluster.
+"""Where evaluations run: worker processes on this machine, or a Dask cluster.
 
 Every executor maps a list of designs to a list of :class:`~optimizer.plant.Evaluation`
 in the same order, so a campaign's result does not depend on where it ran.
+
+The local :class:`WorkerPool` (``workers = 1`` too) supervises its worker processes
+(:mod:`optimizer.worker`): a worker that dies (an FMU that segfaults or calls ``_exit``)
+costs that design one retry in a fresh worker, then the design is scored as failed,
+``worker died: signal 11``; a design that runs past the time limit has its worker killed
+and is recorded as ``timeout after N s``. The worker is replaced and the map goes on.
 """
 from __future__ import annotations
 
-import atexit
 import math
 import os
+import shutil
 import signal
-from concurrent.futures import ProcessPoolExecutor
-from multiprocessing import get_context
+import statistics
+import tempfile
+import time
+from collections import deque
+from dataclasses import dataclass, field, replace
+from multiprocessing import connection, get_context
+from pathlib import Path
 from typing import Protocol, Sequence
 
-from .plant import Evaluation, FmuPlant, PlantSpec
+from . import worker
+from .plant import Evaluation, PlantError, PlantSpec
 
 
 class Executor(Protocol):
@@ -25,68 +37,230 @@ class Executor(Protocol):
     def close(self) -> None: ...
 
 
-class SerialExecutor:
-    """One plant in this process."""
+@dataclass
+class TimeLimit:
+    """Seconds one evaluation may take. Fixed (``run.time_limit``), or derived once from the
+    measured cost of the first evaluations: ``max(FLOOR, FACTOR x their median)``."""
+    seconds: float = 0.0
+    source: str = "run.time_limit"
+    samples: list[float] = field(default_factory=list)
 
-    def __init__(self, spec: PlantSpec):
-        self.plant = FmuPlant(spec)
-        self.workers = 1
+    START = 120.0     # until the first evaluations are measured
+    FLOOR = 10.0      # a shared, loaded machine must not time out a millisecond evaluation
+    FACTOR = 100.0
+    SAMPLES = 10
 
-    def map(self, designs):
-        return [self.plant.evaluate(list(d)) for d in designs]
+    @classmethod
+    def create(cls, configured: float, stored: dict | None = None) -> "TimeLimit":
+        """From the config (``0``: derive), or as a run's provenance stored it."""
+        if stored and stored.get("seconds"):
+            return cls(float(stored["seconds"]), str(stored["source"]))
+        if configured:
+            return cls(float(configured), "run.time_limit")
+        return cls(0.0, "")
 
-    def close(self):
-        self.plant.close()
+    @property
+    def derived(self) -> bool:
+        return bool(self.seconds)
+
+    @property
+    def current(self) -> float:
+        return self.seconds or self.START
+
+    def observe(self, seconds: float) -> None:
+        if self.seconds:
+            return
+        self.samples.append(seconds)
+        if len(self.samples) >= self.SAMPLES:
+            med = statistics.median(self.samples)
+            self.seconds = max(self.FLOOR, self.FACTOR * med)
+            self.source = (f"derived: max({self.FLOOR:g} s, {self.FACTOR:g} x the median "
+                           f"{1e3 * med:.3g} ms of the first {len(self.samples)} evaluations)")
+
+    def to_dict(self) -> dict:
+        return {"seconds": self.seconds, "source": self.source}
 
 
-# A pool worker keeps its plant between tasks: the FMU is extracted and instantiated once
-# per worker process, which is what makes an evaluation cost one simulation and no more.
-_worker_plant: FmuPlant | None = None
+def _death(process) -> str:
+    code = process.exitcode
+    if code is None:
+        return "worker died"
+    if code < 0:
+        try:
+            name = signal.Signals(-code).name
+        except ValueError:
+            name = "?"
+        return f"worker died: signal {-code} ({name})"
+    return f"worker died: exit code {code}"
 
 
-def _init_worker(spec: PlantSpec) -> None:
-    global _worker_plant
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
-    _worker_plant = FmuPlant(spec)
-    # Free the instance and delete the extracted FMU when the worker exits.
-    atexit.register(_worker_plant.close)
+#: Extraction folders of every worker live in one folder per campaign process, named after
+#: its pid, so that a campaign killed with SIGKILL can have its litter swept by the next one.
+_WORKDIR_PREFIX = "optimizer-"
 
 
-def _evaluate_chunk(designs: list[list[float]]) -> list[Evaluation]:
-    return [_worker_plant.evaluate(d) for d in designs]
+def sweep_workdirs() -> None:
+    """Remove the worker folders of campaign processes that no longer exist."""
+    for d in Path(tempfile.gettempdir()).glob(f"{_WORKDIR_PREFIX}*-*"):
+        try:
+            pid = int(d.name[len(_WORKDIR_PREFIX):].split("-")[0])
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            shutil.rmtree(d, ignore_errors=True)
+        except (ValueError, PermissionError, OSError):
+            continue
 
 
-#: Chunks per worker and batch: balances load against per-task overhead.
-CHUNKS_PER_WORKER = 2
+class _Worker:
+    def __init__(self, ctx, spec: PlantSpec):
+        self.conn, child = ctx.Pipe()
+        self.process = ctx.Process(target=worker.serve, args=(child, spec, os.getpid()),
+                                   daemon=True)
+        self.process.start()
+        child.close()
+        self.inflight: deque[int] = deque()
+        self.since = 0.0
+
+    def kill(self) -> None:
+        if self.process.is_alive():
+            self.process.kill()
+        self.process.join(5)
+        self.conn.close()
 
 
-def _warm(_: int) -> int:
-    return os.getpid()
+class WorkerPool:
+    """Worker processes (spawned: a forked child of a process that already runs an
+    embedded-Python FMU would inherit its interpreter state without its threads)."""
 
+    #: Seconds a worker may take to start and load the FMU.
+    START_LIMIT = 120.0
+    #: Chunks per worker and batch: balances load against per-task overhead.
+    CHUNKS_PER_WORKER = 2
+    #: Attempts of a design whose worker died (an outside kill should not fail a design).
+    ATTEMPTS = 2
 
-class PoolExecutor:
-    """A pool of worker processes (spawned: a forked child of a process that already runs
-    an embedded-Python FMU would inherit its interpreter state without its threads)."""
-
-    def __init__(self, spec: PlantSpec, workers: int):
+    def __init__(self, spec: PlantSpec, workers: int, limit: TimeLimit | None = None):
+        sweep_workdirs()
+        self._ctx = get_context("spawn")
+        self._dir = tempfile.mkdtemp(prefix=f"{_WORKDIR_PREFIX}{os.getpid()}-")
+        self.spec = replace(spec, workdir=self._dir)
+        self.limit = limit or TimeLimit.create(0.0)
         self.workers = workers
-        self._pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"),
-                                         initializer=_init_worker, initargs=(spec,))
-        # Start every worker now, so start-up cost is not charged to the first iteration.
-        list(self._pool.map(_warm, range(workers)))
+        self._pool: list[_Worker] = []
+        try:
+            started = [_Worker(self._ctx, self.spec) for _ in range(workers)]
+            self._pool = started
+            for w in started:
+                self._ready(w)
+        except BaseException:
+            self.close()
+            raise
 
-    def map(self, designs):
+    def _ready(self, w: _Worker) -> None:
+        """Wait for a new worker's ``ready`` (a PlantError if it cannot load the FMU)."""
+        where = f"fmu.path = {self.spec.fmu_path!r}"
+        if not w.conn.poll(self.START_LIMIT):
+            w.kill()
+            raise PlantError(f"{where}: a worker did not load the FMU within "
+                             f"{self.START_LIMIT:g} s")
+        try:
+            msg = w.conn.recv()
+        except (EOFError, OSError):
+            w.process.join(5)
+            raise PlantError(f"{where}: the {_death(w.process)} while loading the FMU") from None
+        if msg[0] == "init_error":
+            raise PlantError(msg[1])
+
+    def _replace(self, w: _Worker) -> None:
+        w.kill()
+        fresh = _Worker(self._ctx, self.spec)
+        self._pool[self._pool.index(w)] = fresh
+        self._ready(fresh)
+
+    def map(self, designs: Sequence[Sequence[float]]) -> list[Evaluation]:
         designs = [list(map(float, d)) for d in designs]
-        # A few chunks per worker: small scheduling overhead, balanced load.
-        size = max(1, math.ceil(len(designs) / (self.workers * CHUNKS_PER_WORKER)))
-        chunks = [designs[i:i + size] for i in range(0, len(designs), size)]
-        out: list[Evaluation] = []
-        for part in self._pool.map(_evaluate_chunk, chunks):
-            out.extend(part)
-        return out
+        results: list[Evaluation | None] = [None] * len(designs)
+        attempts = [0] * len(designs)
+        pending = deque(range(len(designs)))
+        size = max(1, math.ceil(len(designs) / (self.workers * self.CHUNKS_PER_WORKER)))
 
-    def close(self):
-        self._pool.shutdown(wait=True, cancel_futures=True)
+        def requeue(w: _Worker) -> None:
+            pending.extendleft(reversed(w.inflight))
+            w.inflight.clear()
+
+        while pending or any(w.inflight for w in self._pool):
+            now = time.monotonic()
+            for w in self._pool:
+                if not w.inflight and pending:
+                    chunk = [pending.popleft() for _ in range(min(size, len(pending)))]
+                    w.conn.send(("evaluate", [(i, designs[i]) for i in chunk]))
+                    w.inflight.extend(chunk)
+                    w.since = now
+            busy = [w for w in self._pool if w.inflight]
+            limit = self.limit.current
+            wait = max(0.0, min(w.since + limit for w in busy) - time.monotonic())
+            connection.wait([w.conn for w in busy] + [w.process.sentinel for w in busy], wait)
+            for w in busy:
+                dead = False
+                try:
+                    while w.inflight and w.conn.poll():
+                        _, i, ev, seconds = w.conn.recv()
+                        results[i] = ev
+                        w.inflight.popleft()
+                        w.since = time.monotonic()
+                        self.limit.observe(seconds)
+                except (EOFError, OSError):
+                    dead = True
+                if w.inflight and (dead or not w.process.is_alive()):
+                    w.process.join(5)
+                    i = w.inflight.popleft()
+                    attempts[i] += 1
+                    if attempts[i] < self.ATTEMPTS:
+                        pending.appendleft(i)
+                    else:
+                        results[i] = worker.failed(self.spec, designs[i], "worker_died",
+                                                   _death(w.process))
+                    requeue(w)
+                    self._replace(w)
+                elif w.inflight and time.monotonic() - w.since > limit:
+                    i = w.inflight.popleft()
+                    results[i] = worker.failed(self.spec, designs[i], "timeout",
+                                               f"timeout after {limit:g} s")
+                    requeue(w)
+                    self._replace(w)
+        return results  # type: ignore[return-value]
+
+    def signals(self, design: dict[str, float], outputs: list[str]) -> dict | None:
+        """Time series of ``outputs`` for one design (``None`` if it fails, dies or hangs)."""
+        w = self._pool[0]
+        w.conn.send(("signals", 0, design, outputs))
+        # Sampling makes many FMI calls per evaluation: a looser limit than one evaluation's.
+        if not w.conn.poll(10 * self.limit.current):
+            self._replace(w)
+            return None
+        try:
+            return w.conn.recv()[2]
+        except (EOFError, OSError):
+            w.process.join(5)
+            self._replace(w)
+            return None
+
+    def close(self) -> None:
+        """Stop idle workers, kill busy ones (a hung FMU must not delay Ctrl-C)."""
+        for w in self._pool:
+            try:
+                if w.inflight or not w.process.is_alive():
+                    w.process.kill()
+                else:
+                    w.conn.send(("stop",))
+            except (OSError, ValueError):
+                pass
+        deadline = time.monotonic() + 2.0
+        for w in self._pool:
+            w.process.join(max(0.0, deadline - time.monotonic()))
+            w.kill()
+        self._pool = []
+        shutil.rmtree(self._dir, ignore_errors=True)
 
 
 def default_workers() -> int:
@@ -97,13 +271,12 @@ def default_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def make_executor(spec: PlantSpec, kind: str = "local", workers: int = 0,
-                  scheduler: str = "") -> Executor:
-    """The executor a run config asks for (``workers = 0``: one per core)."""
-    workers = workers or default_workers()
+def make_executor(spec: PlantSpec, kind: str = "local", workers: int = 0, scheduler: str = "",
+                  limit: TimeLimit | None = None) -> Executor:
+    """The executor a run config asks for (``workers = 0``: one per core; ``serial``: one)."""
     if kind == "dask" or scheduler:
         from .dask_executor import DaskExecutor
-        return DaskExecutor(spec, scheduler=scheduler, workers=workers)
-    if kind == "serial" or workers == 1:
-        return SerialExecutor(spec)
-    return PoolExecutor(spec, workers)
+        return DaskExecutor(spec, scheduler=scheduler, workers=workers or default_workers())
+    if kind == "serial":
+        workers = 1
+    return WorkerPool(spec, workers or default_workers(), limit)

@@ -2,15 +2,15 @@
 
 Each offers the few calls one evaluation needs, with the same meaning for both
 versions, and collects the FMU's warning and error messages into a list (``log``) as
-``(status, message)``. fmpy raises ``FMICallException`` for a call that returns an error,
-and so do these.
+``(status, message)``, formatted with their printf arguments. fmpy raises
+``FMICallException`` for a call that returns an error, and so do these.
 """
 from __future__ import annotations
 
-import os
-from typing import Protocol
+import itertools
+from typing import Callable, Protocol
 
-from fmu_src.binary import release_at_exit
+from . import pythonfmu_host
 
 #: fmpy's type names of 64-bit floating-point variables, FMI 2.0 and FMI 3.0.
 REAL_TYPES = ("Real", "Float64")
@@ -53,34 +53,85 @@ def _recorder(log: list):
     return record
 
 
+# FMI 2.0 log messages are printf formats with varargs, which a ctypes callback cannot
+# receive. fmpy's C proxy (fmpy.logging.addLoggerProxy) formats them and then calls ONE
+# process-wide Python target. That target is this dispatcher, alive as long as the module
+# (never a dangling callback), routing each message by its componentEnvironment to the
+# instance that logged it; messages of other fmpy hosts in the process go to fmpy's printer.
+_targets: dict[int, Callable] = {}
+_keys = itertools.count(1)
+
+
+def _dispatch(env, instance, status, category, message) -> None:
+    target = _targets.get(env or 0)
+    if target is not None:
+        target(status, message)
+    else:
+        from fmpy.fmi2 import printLogMessage
+        printLogMessage(env, instance, status, category, message)
+
+
+_dispatcher = None
+
+
+def _fmi2_logger():
+    global _dispatcher
+    if _dispatcher is None:
+        from fmpy.fmi2 import fmi2CallbackLoggerTYPE
+        _dispatcher = fmi2CallbackLoggerTYPE(_dispatch)
+    return _dispatcher
+
+
+def fmi2_callbacks(log: list, formatted: bool):
+    """FMI 2.0 callbacks whose logger appends ``(status, message)`` to ``log``; ``formatted``:
+    through fmpy's formatting proxy (``callbacks.componentEnvironment`` is the dispatch key,
+    to be released with :func:`release_callbacks`)."""
+    from ctypes import byref
+
+    from fmpy.fmi1 import calloc, free
+    from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+    record = _recorder(log)
+    callbacks = fmi2CallbackFunctions()
+    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    if formatted:
+        from fmpy.logging import addLoggerProxy
+        key = next(_keys)
+        _targets[key] = record
+        callbacks.componentEnvironment = key
+        callbacks.logger = _fmi2_logger()
+        addLoggerProxy(byref(callbacks))  # (re)claims the proxy's one target for _dispatch
+    else:
+        def logger(component, instance, status, category, message):
+            record(status, message)
+        callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+    return callbacks
+
+
+def release_callbacks(callbacks) -> None:
+    _targets.pop(callbacks.componentEnvironment or 0, None)
+
+
 class Fmi2Instance(_Slave):
     """An FMI 2.0 co-simulation instance (fmpy ``FMU2Slave``)."""
 
     def __init__(self, guid: str, model_identifier: str, unzip_dir: str, log: list):
-        from fmpy.fmi1 import calloc, free
-        from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE,
-                               fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
-                               fmi2CallbackLoggerTYPE)
+        from fmpy.fmi2 import FMU2Slave
 
-        record = _recorder(log)
-
-        def logger(component, instance, status, category, message):
-            record(status, message)
-
-        callbacks = fmi2CallbackFunctions()
-        callbacks.logger = fmi2CallbackLoggerTYPE(logger)
-        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        # No fmpy.logging.addLoggerProxy: it keeps ONE process-wide target, so a second host
-        # in the process (fmpy.simulate_fmu, another plant) would redirect our messages and
-        # leave a dangling callback behind once it is freed. Messages arrive unformatted.
-        self._callbacks = callbacks  # kept alive as long as the instance
+        python_fmu = pythonfmu_host.is_pythonfmu(unzip_dir)
+        # pythonfmu passes the slave's (already formatted) text as the format string, without
+        # arguments: formatting it would read missing arguments at any '%' in the text.
+        self._callbacks = fmi2_callbacks(log, formatted=not python_fmu)  # alive with the instance
         self._fmu = FMU2Slave(guid=guid, unzipDirectory=unzip_dir,
                               modelIdentifier=model_identifier, instanceName="plant")
-        self._fmu.instantiate(callbacks=callbacks, loggingOn=True)
-        # Any pythonfmu-built FMU (not only ours) double-frees its state at exit: release it
-        # from this host's atexit instead (no-op for other FMUs).
-        release_at_exit(os.path.join(unzip_dir, "resources"))
+        self._fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
+        if python_fmu:
+            pythonfmu_host.release_at_exit(unzip_dir)
+
+    def free(self) -> None:
+        super().free()
+        release_callbacks(self._callbacks)
 
     def initialize(self, stop_time, vrs, values):
         fmu = self._fmu
@@ -109,8 +160,9 @@ class Fmi3Instance(_Slave):
 
         self._fmu = FMU3Slave(guid=guid, unzipDirectory=unzip_dir,
                               modelIdentifier=model_identifier, instanceName="plant")
-        self._fmu.instantiate(loggingOn=True, logMessage=logger)
-        release_at_exit(os.path.join(unzip_dir, "resources"))
+        self._fmu.instantiate(loggingOn=True, logMessage=logger)  # FMI 3.0: already formatted
+        if pythonfmu_host.is_pythonfmu(unzip_dir):
+            pythonfmu_host.release_at_exit(unzip_dir)
 
     def initialize(self, stop_time, vrs, values):
         fmu = self._fmu

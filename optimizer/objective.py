@@ -1,13 +1,12 @@
 """Ride-comfort objective: weighted reductions of output signals plus squared penalties.
 
-The default is paper eq. 12 (MODEL.md):
+    F = sum(weight * measure) + penalty * sum(max(0, measure - limit)^2)
 
-    F = 0.5 max|x_p''| + 0.5 max|x_v''| + sum max(0, g_i)^2
-    g1 = max x_p'' - 4.5,  g2 = max|x_wf - u_f| - 0.06,  g3 = max|x_wr - u_r| - 0.06
-
-A *measure* is an output signal and a reduction over the simulated time; its name is
-``{output}_{reduction}`` (``a_p_absmax``), which is also how an FMU with running-peak
-outputs (ours) names it.
+(the paper's eq. 12 is one such objective, declared in ``paper.toml``). A *measure* is an
+output signal and a reduction over the simulated time, keyed ``{output}_{reduction}`` in
+the results (``a_p_absmax``). Whether the FMU computes it itself is *declared*
+(``running_output``, the FMU output that holds the running reduction at the end of the
+simulation), never guessed from output names: an output called ``x_max`` may be anything.
 """
 from __future__ import annotations
 
@@ -19,9 +18,15 @@ REDUCTIONS = ("max", "min", "absmax", "rms")
 
 @dataclass(frozen=True)
 class Measure:
-    """An output signal reduced over time: ``max``, ``min``, ``absmax`` or ``rms``."""
+    """An output signal reduced over time: ``max``, ``min``, ``absmax`` or ``rms``.
+
+    ``running_output``: the FMU output that already holds this reduction of ``output`` at the
+    end of the simulation (read after one ``doStep`` over the horizon); empty: the plant
+    samples ``output`` every output interval and reduces it itself.
+    """
     output: str
     reduction: str
+    running_output: str = ""
 
     def __post_init__(self):
         if self.reduction not in REDUCTIONS:
@@ -74,14 +79,3 @@ class Objective:
         f = sum(t.weight * metrics[t.measure.name] for t in self.terms)
         f += self.penalty * sum(max(0.0, g) ** 2 for g in self.constraint_values(metrics))
         return f
-
-
-def paper_objective() -> Objective:
-    """Paper eq. 12 with the squared-penalty approach."""
-    return Objective(
-        terms=(Term(Measure("a_p", "absmax"), 0.5), Term(Measure("a_v", "absmax"), 0.5)),
-        constraints=(Constraint(Measure("a_p", "max"), 4.5),
-                     Constraint(Measure("tire_defl_f", "absmax"), 0.06),
-                     Constraint(Measure("tire_defl_r", "absmax"), 0.06)),
-        penalty=1.0,
-    )

@@ -1,10 +1,10 @@
 """The plant: any FMI 2.0 or 3.0 co-simulation FMU, driven through fmpy.
 
 Per process the FMU is extracted once and instantiated once; per evaluation it is reset,
-given its parameters, initialized, simulated and read. An FMU that exposes running-peak
-outputs named ``{output}_{reduction}`` (ours: ``a_p_absmax``) is simulated with one
-``doStep``; for any other FMU the needed output signals are sampled every
-``output_interval`` and reduced here. A failing FMI call or a non-finite result is
+given its parameters, initialized, simulated and read. Measures whose ``running_output`` is
+declared (the FMU computes the reduction itself) are read after one ``doStep`` over the
+horizon; the others' output signals are sampled every ``output_interval`` and reduced here.
+Nothing is inferred from variable names. A failing FMI call or a non-finite result is
 returned as a failed :class:`Evaluation` with its reason, never raised.
 """
 from __future__ import annotations
@@ -35,19 +35,28 @@ class PlantSpec:
     parameters: tuple[tuple[str, float], ...] = ()
     stop_time: float = 3.0
     output_interval: float = 1e-3
+    #: Folder to extract the FMU into (a fresh temporary folder inside it); "": the system's.
+    workdir: str = ""
 
 
 @dataclass(frozen=True)
 class Evaluation:
-    """One simulation's outcome. ``status`` is ``ok``, ``fmu_error`` or ``nonfinite``."""
+    """One simulation's outcome. ``status`` is ``ok``, ``fmu_error`` or ``nonfinite`` (and,
+    from the executor, ``worker_died`` or ``timeout``)."""
     design: dict[str, float]
     metrics: dict[str, float]
     status: str = "ok"
     reason: str = ""
+    #: Warnings the FMU logged during this evaluation (e.g. a value outside a design box).
+    warnings: tuple[str, ...] = ()
 
     @property
     def ok(self) -> bool:
         return self.status == "ok"
+
+
+def _one_line(e: BaseException) -> str:
+    return " ".join(str(e).split()) or type(e).__name__
 
 
 def _reduce(values: np.ndarray, reduction: str) -> float:
@@ -71,22 +80,25 @@ class ModelInfo:
     @classmethod
     def read(cls, path: str | Path) -> "ModelInfo":
         from fmpy import read_model_description
+        where = f"fmu.path = {str(path)!r}"
         try:
             md = read_model_description(str(path))
         except Exception as e:  # fmpy raises bare Exceptions for unreadable files
-            raise PlantError(f"fmu.path = {str(path)!r} is not a readable FMU: {e}") from None
-        if md.coSimulation is None:
-            raise PlantError(f"fmu.path = {str(path)!r} has no co-simulation interface")
-        if not md.fmiVersion.startswith(("2.", "3.")):
-            raise PlantError(f"fmu.path = {str(path)!r} is FMI {md.fmiVersion}; the plant drives "
-                             f"FMI 2.0 and 3.0 co-simulation FMUs")
+            raise PlantError(f"{where} is not a readable FMU: {_one_line(e)}") from None
+        if not isinstance(md.fmiVersion, str) or not md.fmiVersion.startswith(("2.", "3.")):
+            raise PlantError(f"{where} is FMI {md.fmiVersion}; the plant drives FMI 2.0 and "
+                             f"3.0 co-simulation FMUs")
+        if md.coSimulation is None or not md.coSimulation.modelIdentifier:
+            raise PlantError(f"{where} has no co-simulation interface")
+        if not md.guid:
+            raise PlantError(f"{where}: its modelDescription has no guid / instantiationToken")
         return cls(md.guid, md.coSimulation.modelIdentifier,
                    {v.name: v for v in md.modelVariables}, md.fmiVersion)
 
-    def running(self, measure: Measure) -> bool:
-        """Whether the FMU computes ``measure`` itself as an output."""
-        v = self.variables.get(measure.name)
-        return v is not None and v.causality == "output"
+    def _range(self, name: str) -> tuple[float, float]:
+        v = self.variables[name]
+        return (-math.inf if v.min is None else float(v.min),
+                math.inf if v.max is None else float(v.max))
 
     def check(self, spec: PlantSpec, bounds: dict[str, tuple[float, float]] | None = None) -> None:
         """Raise :class:`PlantError` naming the first design variable, parameter or measure
@@ -101,18 +113,25 @@ class ModelInfo:
                     raise PlantError(f"{where}: {name!r} is not a Real parameter (it is "
                                      f"{v.causality}, {v.type})")
         for name, (lo, hi) in (bounds or {}).items():
-            v = self.variables[name]
-            vmin = -math.inf if v.min is None else float(v.min)
-            vmax = math.inf if v.max is None else float(v.max)
+            vmin, vmax = self._range(name)
             if lo < vmin or hi > vmax:
                 raise PlantError(f"design.{name}: bounds [{lo:g}, {hi:g}] leave the FMU's range "
                                  f"[{vmin:g}, {vmax:g}]")
+        for name, value in spec.parameters:  # fixed values are checked like design bounds
+            vmin, vmax = self._range(name)
+            if not vmin <= value <= vmax:
+                raise PlantError(f"fmu.parameters.{name} = {value:g} is outside the FMU's range "
+                                 f"[{vmin:g}, {vmax:g}]")
         for m in spec.measures:
-            if not self.running(m):
-                v = self.variables.get(m.output)
-                if v is None or v.type not in REAL_TYPES:
-                    raise PlantError(f"objective: output {m.output!r} is not a Real variable of "
-                                     f"the FMU (nor is {m.name!r})")
+            name = m.running_output or m.output
+            v = self.variables.get(name)
+            if v is None or v.type not in REAL_TYPES:
+                what = "running_output" if m.running_output else "output"
+                raise PlantError(f"objective: {what} {name!r} (measure {m.name}) is not a Real "
+                                 f"variable of the FMU")
+            if m.running_output and v.causality != "output":
+                raise PlantError(f"objective: running_output {name!r} (measure {m.name}) is not "
+                                 f"an output of the FMU (it is {v.causality})")
 
 
 @dataclass
@@ -128,22 +147,24 @@ class FmuPlant:
         from fmpy import extract
         self.info = self.info or ModelInfo.read(self.spec.fmu_path)
         self.info.check(self.spec)
-        self._dir = extract(self.spec.fmu_path, tempfile.mkdtemp(prefix="halfcar_fmu_"))
+        self._dir = tempfile.mkdtemp(prefix="fmu_", dir=self.spec.workdir or None)
+        extract(self.spec.fmu_path, self._dir)
         v = self.info.variables
         self._design_vr = [v[n].valueReference for n in self.spec.design_names]
         self._param_vr = [v[n].valueReference for n, _ in self.spec.parameters]
         self._param_values = [float(x) for _, x in self.spec.parameters]
-        self._running = [m for m in self.spec.measures if self.info.running(m)]
-        self._sampled = [m for m in self.spec.measures if not self.info.running(m)]
-        # Every running metric the FMU offers is recorded too (for reports), not only those used.
-        extra = [n for n, var in v.items() if var.causality == "output" and var.type in REAL_TYPES
-                 and n.rsplit("_", 1)[-1] in ("max", "absmax", "rms", "min")
-                 and n not in {m.name for m in self._running}]
-        self._read_names = [m.name for m in self._running] + extra
-        self._read_vr = [v[n].valueReference for n in self._read_names]
+        running = [m for m in self.spec.measures if m.running_output]
+        self._sampled = [m for m in self.spec.measures if not m.running_output]
+        self._read_names = [m.name for m in running]
+        self._read_vr = [v[m.running_output].valueReference for m in running]
         self._signal_names = sorted({m.output for m in self._sampled})
         self._signal_vr = [v[n].valueReference for n in self._signal_names]
-        self._instantiate()
+        try:
+            self._instantiate()
+        except Exception as e:  # a missing or broken binary, a refused instantiation
+            shutil.rmtree(self._dir, ignore_errors=True)
+            raise PlantError(f"fmu.path = {self.spec.fmu_path!r} cannot be instantiated: "
+                             f"{_one_line(e)}") from None
 
     # -- FMI plumbing ------------------------------------------------------------------------
 
@@ -188,10 +209,12 @@ class FmuPlant:
         except Exception as e:  # a broken FMU must not end the campaign
             self._reinstantiate()
             return Evaluation(design, {}, "fmu_error", f"{type(e).__name__}: {e}")
+        warnings = tuple(m for st, m in self._log if st == 1)
         bad = [n for n, x in metrics.items() if not math.isfinite(x)]
         if bad:
-            return Evaluation(design, metrics, "nonfinite", f"non-finite {', '.join(bad)}")
-        return Evaluation(design, metrics)
+            return Evaluation(design, metrics, "nonfinite", f"non-finite {', '.join(bad)}",
+                              warnings)
+        return Evaluation(design, metrics, warnings=warnings)
 
     @property
     def messages(self) -> list[tuple[int, str]]:

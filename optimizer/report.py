@@ -9,14 +9,6 @@ import numpy as np
 from .results import atomic_write
 
 
-#: Display names of well-known reference designs.
-LABELS = {"table2": "paper Table 2"}
-
-
-def label(name: str) -> str:
-    return LABELS.get(name, name)
-
-
 def _fmt(x) -> str:
     if x is None:
         return "-"
@@ -31,10 +23,12 @@ def _reduction(new: float, old: float) -> str:
     return f"{100.0 * (old - new) / abs(old):.1f} %"
 
 
-def report_markdown(result) -> str:
-    """A table of the baseline, the references and our optimum side by side."""
-    cols = [("un-optimized", result.baseline)] + \
-        [(label(k), v) for k, v in result.references.items()] + [("this run", result.best)]
+def report_markdown(result, report) -> str:
+    """A table of the baseline, the references and our optimum side by side
+    (``report``: the config's :class:`~optimizer.config.ReportConfig`, for labels)."""
+    cols = [(report.baseline_label, result.baseline)] + \
+        [(report.label(k), v) for k, v in result.references.items()] + \
+        [(f"{report.best_label} (this run)", result.best)]
     cols = [(name, d) for name, d in cols if d is not None]
     lines = [f"# Campaign `{result.config['name']}`, seed {result.seed}", "",
              f"PSO: {result.config['pso']['swarm_size']} particles, "
@@ -65,8 +59,8 @@ def report_markdown(result) -> str:
         row(f"g{i} = `{name}` - {c['limit']:g}",
             lambda d, n=name, lim=c["limit"]: d.metrics[n] - lim if n in d.metrics else None)
     row("**F** (objective)", lambda d: d.objective, reduce=True)
-    lines += ["", "Reductions are relative to the un-optimized design (positive = lower); "
-              "a constraint holds where g <= 0.", ""]
+    lines += ["", f"Reductions are relative to the {report.baseline_label} design "
+              "(positive = lower); a constraint holds where g <= 0.", ""]
     return "\n".join(lines)
 
 

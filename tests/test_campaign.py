@@ -41,12 +41,11 @@ def test_end_to_end_campaign_writes_a_complete_run_folder(fmu_path, tmp_path):
                  "convergence.png", "accelerations.png", "displacements.png"):
         assert (d / name).stat().st_size > 0, name
     data = json.loads((d / "result.json").read_text())
-    for key in ("best", "baseline", "table2", "evaluations", "failed", "seed", "config", "fmu",
-                "versions", "history"):
-        assert key in data, key
+    assert set(data) == {"best", "baseline", "references", "evaluations", "failed", "seed",
+                         "config", "fmu", "versions", "provenance", "history", "wall_time"}
     assert data["evaluations"] == 6 * 4
     assert data["baseline"]["objective"] == pytest.approx(F_UNOPTIMIZED, rel=5e-4)
-    assert data["table2"]["objective"] == pytest.approx(F_TABLE2, rel=5e-4)
+    assert data["references"]["table2"]["objective"] == pytest.approx(F_TABLE2, rel=5e-4)
     assert set(data["best"]["design"]) == set(config.paper().design_names)
     assert data["fmu"]["sha256"] and data["fmu"]["guid"]
     assert data["versions"]["fmpy"] and data["versions"]["pythonfmu"]
@@ -57,7 +56,33 @@ def test_end_to_end_campaign_writes_a_complete_run_folder(fmu_path, tmp_path):
     fs = [float(r.split(",")[header.index("objective")]) for r in rows[1:]]
     assert data["best"]["objective"] == pytest.approx(min(fs), rel=1e-12)
     assert len((d / "history.csv").read_text().splitlines()) == 1 + 4
-    assert "un-optimized" in (d / "report.md").read_text()
+
+
+def _report_rows(text):
+    """report.md's table as {quantity: [cells]}."""
+    rows = [line.strip("|").split("|") for line in text.splitlines() if line.startswith("| ")]
+    return {r[0].strip(): [c.strip() for c in r[1:]] for r in rows}
+
+
+def test_report_shows_the_known_values_and_reductions(fmu_path, tmp_path):
+    result = run_campaign(small(fmu_path, tmp_path, iterations=1), progress=False)
+    rows = _report_rows((result.run_dir / "report.md").read_text())
+    head = rows["quantity"]
+    assert head[:3] == ["un-optimized", "paper Table 2", "optimized (this run)"]
+    assert head[3:] == ["reduction (paper Table 2)", "reduction (optimized (this run))"]
+    f = rows["**F** (objective)"]
+    assert float(f[0]) == pytest.approx(F_UNOPTIMIZED, rel=5e-4)
+    assert float(f[1]) == pytest.approx(F_TABLE2, rel=5e-4)
+    assert float(f[2]) == pytest.approx(result.best.objective, rel=1e-5)
+    # Table 2 reduces F by (10.5133 - 2.7422) / 10.5133 = 73.9 % (MODEL.md numbers).
+    assert f[3] == f"{100 * (F_UNOPTIMIZED - F_TABLE2) / F_UNOPTIMIZED:.1f} %"
+    # g1 = max a_p - 4.5 at Table 2: 3.1811 - 4.5 (MODEL.md).
+    assert float(rows["g1 = `a_p_max` - 4.5"][1]) == pytest.approx(3.1811 - 4.5, rel=5e-4)
+    assert rows["`c_sr`"][1] == "99.99" and rows["`k_pn`"][0] == "5.5e+06"
+    # Every recorded metric of the config has a row; nothing else does.
+    metric_rows = [k for k in rows if k.startswith("`") and k.strip("`") not in
+                   result.design_names]
+    assert [k.strip("`") for k in metric_rows] == [m.name for m in paper_config().measures]
 
 
 def test_one_and_two_workers_give_the_identical_result(fmu_path, tmp_path):
@@ -74,7 +99,11 @@ def test_campaign_on_the_fmi3_fmu_equals_the_fmi2_one(fmu_path, fmu3_path, tmp_p
 
 def test_same_seed_same_result_other_seed_differs(fmu_path, tmp_path):
     a = run_campaign(small(fmu_path, tmp_path / "a"), progress=False)
+    again = run_campaign(small(fmu_path, tmp_path / "again"), progress=False)
     b = run_campaign(small(fmu_path, tmp_path / "b", seed=6), progress=False)
+    assert best_of(again) == best_of(a)
+    assert ((a.run_dir / "evaluations.csv").read_bytes()
+            == (again.run_dir / "evaluations.csv").read_bytes())
     assert a.best.design != b.best.design
 
 
@@ -82,7 +111,7 @@ def test_ctrl_c_saves_and_resume_gives_the_identical_result(fmu_path, tmp_path, 
     cfg = small(fmu_path, tmp_path / "full", iterations=5)
     full = run_campaign(cfg, progress=False)
 
-    real_map = executor_mod.SerialExecutor.map
+    real_map = executor_mod.WorkerPool.map
     calls = {"n": 0}
 
     def interrupting_map(self, designs):
@@ -91,51 +120,61 @@ def test_ctrl_c_saves_and_resume_gives_the_identical_result(fmu_path, tmp_path, 
             raise KeyboardInterrupt
         return real_map(self, designs)
 
-    monkeypatch.setattr(executor_mod.SerialExecutor, "map", interrupting_map)
+    monkeypatch.setattr(executor_mod.WorkerPool, "map", interrupting_map)
     with pytest.raises(campaign_mod.CampaignInterrupted) as info:
         run_campaign(dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, out=str(tmp_path / "cut"))),
                      progress=False)
     run_dir = info.value.run_dir
     assert not (run_dir / "result.json").exists()
-    assert len(json.loads((run_dir / "checkpoint.json").read_text())["history"]) == 2
-    monkeypatch.setattr(executor_mod.SerialExecutor, "map", real_map)
+    assert json.loads((run_dir / "checkpoint.json").read_text())["history"]["count"] == 2
+    monkeypatch.setattr(executor_mod.WorkerPool, "map", real_map)
     resumed = resume_campaign(run_dir, progress=False)
     assert best_of(resumed) == best_of(full)
     assert resumed.evaluations == full.evaluations
 
 
-def test_kill_9_then_resume_gives_the_identical_result(fmu_path, tmp_path):
-    args = ["--fmu", str(fmu_path), "--swarm-size", "6", "--iterations", "25", "--seed", "2",
+KILLER = """
+import os, signal, sys
+from optimizer import store
+from optimizer.__main__ import main
+real = store.RunStore.commit
+calls = [0]
+def commit(self, body, records, history):
+    calls[0] += 1
+    if calls[0] == int(os.environ["KILL_AT_COMMIT"]):
+        # The hardest moment: the records are appended, the checkpoint not yet replaced.
+        self.records.append(records)
+        os.kill(os.getpid(), signal.SIGKILL)
+    real(self, body, records, history)
+store.RunStore.commit = commit
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+@pytest.mark.parametrize("kill_at", [4])
+def test_kill_9_then_resume_gives_the_identical_result(fmu_path, tmp_path, kill_at):
+    # The campaign process kills itself with SIGKILL at a chosen commit (no timing involved).
+    args = ["--fmu", str(fmu_path), "--swarm-size", "6", "--iterations", "6", "--seed", "2",
             "--workers", "1", "--quiet"]
-    # The pure-Python path (about 20 ms per evaluation) keeps the child inside its loop long
-    # enough to be killed there; both paths give bit-identical results.
-    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1]), "HALFCAR_NUMBA": "0"}
-    proc = subprocess.Popen([sys.executable, "-m", "optimizer", *args, "--out", str(tmp_path / "cut")],
-                            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    run_dir = None
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline:
-        found = list((tmp_path / "cut").glob("*/checkpoint.json"))
-        if found:
-            try:
-                ck = json.loads(found[0].read_text())
-            except (OSError, json.JSONDecodeError):  # atomic rename: never half a file
-                pytest.fail("checkpoint.json was read half-written")
-            if len(ck["history"]) >= 3:
-                run_dir = found[0].parent
-                break
-        time.sleep(0.02)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
-    assert run_dir is not None, "the run never reached iteration 2"
-    assert not (run_dir / "result.json").exists(), "the run finished before it could be killed"
-    done = len(json.loads((run_dir / "checkpoint.json").read_text())["history"])
-    assert done < 26, "the kill came after the last iteration"
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1]),
+           "KILL_AT_COMMIT": str(kill_at)}
+    proc = subprocess.run([sys.executable, "-c", KILLER, *args, "--out", str(tmp_path / "cut")],
+                          env=env, capture_output=True, timeout=300)
+    assert proc.returncode == -signal.SIGKILL, proc.stderr[-2000:]
+    [run_dir] = (tmp_path / "cut").iterdir()
+    assert not (run_dir / "result.json").exists()
+    ck = json.loads((run_dir / "checkpoint.json").read_text())
+    # Commit 1 is the empty start; commit 4 (iteration 2) was killed before its checkpoint.
+    assert ck["history"]["count"] == kill_at - 2
+    lines = (run_dir / "evaluations.jsonl").read_bytes().count(b"\n")
+    assert lines == 6 * (kill_at - 1), "the killed commit's records were appended"
     resumed = resume_campaign(run_dir, progress=False)
     full = run_campaign(paper_config().with_overrides(
-        fmu=str(fmu_path), swarm_size=6, iterations=25, seed=2, workers=1,
+        fmu=str(fmu_path), swarm_size=6, iterations=6, seed=2, workers=1,
         out=str(tmp_path / "full")), progress=False)
     assert best_of(resumed) == best_of(full)
+    assert ((run_dir / "evaluations.csv").read_bytes()
+            == (full.run_dir / "evaluations.csv").read_bytes())
 
 
 def test_failing_evaluations_are_recorded_and_the_campaign_finishes(fmu_path, tmp_path):

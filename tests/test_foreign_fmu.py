@@ -31,6 +31,10 @@ SLAVE = textwrap.dedent('''
                 self.register_variable(Real(name, causality=Fmi2Causality.parameter,
                                             variability=Fmi2Variability.fixed))
             self.register_variable(Real("x", causality=Fmi2Causality.output))
+            # Named like a running maximum, but it is not one: |x| at the end of the last
+            # step. Nothing may read it as max(x) unless a config says so.
+            self.x_max = 0.0
+            self.register_variable(Real("x_max", causality=Fmi2Causality.output))
 
         def do_step(self, t, h):
             n = max(1, round(h / 1e-3))
@@ -43,6 +47,7 @@ SLAVE = textwrap.dedent('''
                 a4 = f(self.x + dt * a3[0], self.v + dt * a3[1])
                 self.x += dt / 6 * (a1[0] + 2 * a2[0] + 2 * a3[0] + a4[0])
                 self.v += dt / 6 * (a1[1] + 2 * a2[1] + 2 * a3[1] + a4[1])
+                self.x_max = abs(self.x)
             return True
 ''')
 
@@ -80,3 +85,25 @@ def test_campaign_on_a_foreign_fmu_finds_the_analytic_optimum(oscillator, tmp_pa
     assert result.best.design["c"] == pytest.approx(c_star, rel=0.02)
     assert set(result.best.metrics) == {"x_rms"} and result.failed_count == 0
     assert (result.run_dir / "report.md").exists()
+
+
+def test_an_output_named_like_a_running_max_is_not_read_as_one(oscillator, tmp_path):
+    # max(x) over the horizon is x(0) = 1 (a damped oscillator released from rest at x = 1);
+    # the FMU's output x_max is something else (|x(20 s)| <= exp(-0.1 / 2 * 20) = 0.37).
+    base = {
+        "name": "oscillator",
+        "fmu": {"path": str(oscillator), "stop_time": 20.0, "output_interval": 0.01,
+                "parameters": {"m": 1.0, "k": 4.0}},
+        "design": {"c": [0.1, 10.0]},
+        "pso": {"swarm_size": 2, "iterations": 0},
+        "run": {"seed": 1, "workers": 1, "out": str(tmp_path)},
+    }
+    guessed = config.from_dict({**base, "objective": {
+        "terms": [{"output": "x", "reduction": "max", "weight": 1.0}]}})
+    result = run_campaign(guessed, progress=False)
+    assert result.best.metrics["x_max"] == 1.0
+    # Declared, the FMU's output is read (and here it is not the maximum of x).
+    declared = config.from_dict({**base, "objective": {
+        "terms": [{"output": "x", "reduction": "max", "weight": 1.0, "running_output": "x_max"}]}})
+    result = run_campaign(declared, progress=False)
+    assert result.best.metrics["x_max"] < 0.5

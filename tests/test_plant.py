@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from fmu_src import model
-from optimizer.objective import Measure, paper_objective
+from optimizer import paper_config
+from optimizer.objective import Measure
 from optimizer.plant import FmuPlant, ModelInfo, PlantError, PlantSpec
 
 NAMES = model.DESIGN_NAMES
@@ -15,26 +16,28 @@ UNOPT = [model.UNOPTIMIZED[n] for n in NAMES]
 TABLE2 = [model.TABLE2[n] for n in NAMES]
 
 
+def paper_objective():
+    return paper_config().objective
+
+
 def spec(fmu_path, measures=None, **kw):
     return PlantSpec(str(fmu_path), NAMES, measures or paper_objective().measures, **kw)
 
 
-def without_running_outputs(fmu_path) -> ModelInfo:
-    """The FMU as a plant sees an FMU that has no ``*_max``/``*_absmax``/``*_rms`` outputs."""
-    info = ModelInfo.read(fmu_path)
-    info.variables = {n: v for n, v in info.variables.items()
-                      if n.rsplit("_", 1)[-1] not in ("max", "absmax", "rms", "min")}
-    return info
+def sampled(measures):
+    """The same measures without their declared running outputs: the plant samples them."""
+    return tuple(Measure(m.output, m.reduction) for m in measures)
 
 
 def test_sampled_reductions_equal_the_running_peaks_on_the_same_grid(fmu_path):
     # At a 1 ms output interval with dt = 1 ms the samples are the internal steps, so
     # reducing sampled signals must give the FMU's own running peaks.
-    measures = paper_objective().measures + (Measure("a_p", "rms"),)
+    measures = paper_config().measures
+    assert all(m.running_output for m in measures)
     with FmuPlant(spec(fmu_path, measures)) as running, \
-            FmuPlant(spec(fmu_path, measures), info=without_running_outputs(fmu_path)) as sampled:
+            FmuPlant(spec(fmu_path, sampled(measures))) as sampling:
         for design in (UNOPT, TABLE2):
-            a, b = running.evaluate(design), sampled.evaluate(design)
+            a, b = running.evaluate(design), sampling.evaluate(design)
             assert a.ok and b.ok
             for m in measures:
                 assert b.metrics[m.name] == pytest.approx(a.metrics[m.name], rel=1e-9), m.name
@@ -82,7 +85,12 @@ def test_signals_are_sampled_from_t0(fmu_path):
 
 
 @pytest.mark.parametrize("kw,message", [
-    (dict(measures=(Measure("nothing", "max"),)), "objective: output 'nothing' is not a Real"),
+    (dict(measures=(Measure("nothing", "max"),)), "objective: output 'nothing' \\(measure "
+                                                  "nothing_max\\) is not a Real"),
+    (dict(measures=(Measure("a_p", "max", "a_p_peak"),)), "objective: running_output 'a_p_peak'"),
+    (dict(measures=(Measure("a_p", "max", "k_sf"),)), "objective: running_output 'k_sf' .* is not "
+                                                      "an output of the FMU \\(it is parameter\\)"),
+    (dict(parameters=(("dt", 0.5),)), "fmu.parameters.dt = 0.5 is outside the FMU's range \\[0, 0.1\\]"),
     (dict(parameters=(("road", 1.0),)), "fmu.parameters: 'road' is not a Real parameter \\(it is parameter, Integer\\)"),
 ])
 def test_plant_refuses_what_the_fmu_cannot_serve(fmu_path, kw, message):
@@ -107,8 +115,8 @@ def test_many_refused_designs_in_a_row_do_not_crash_the_host(fmu_path, tmp_path)
     script.write_text(f"""
 import gc
 from optimizer.plant import FmuPlant, PlantSpec
-from optimizer.objective import paper_objective
-spec = PlantSpec({str(fmu_path)!r}, {NAMES!r}, paper_objective().measures)
+from optimizer import paper_config
+spec = PlantSpec({str(fmu_path)!r}, {NAMES!r}, paper_config().measures)
 with FmuPlant(spec) as plant:
     for i in range(25):
         bad = plant.evaluate([35e3, 35e3, 55e3, -1.0 - i, 750, 750, 750])
@@ -134,8 +142,8 @@ def test_an_fmi3_fmu_is_a_plant_too(fmu_path, fmu3_path):
         bad = three.evaluate([35e3, 35e3, 55e3, -1.0, 750, 750, 750])
         assert bad.status == "fmu_error" and "k_pn = -1 is not physical" in bad.reason
         assert three.evaluate(UNOPT).metrics == two.evaluate(UNOPT).metrics
-    with FmuPlant(spec(fmu3_path, (Measure("seat_defl", "absmax"),))) as sampled:
-        assert sampled.evaluate(UNOPT).ok
+    with FmuPlant(spec(fmu3_path, (Measure("seat_defl", "absmax"),))) as sampling:
+        assert sampling.evaluate(UNOPT).ok
 
 
 def test_fixed_parameters_are_refused_after_initialization(fmu_path, tmp_path):
@@ -158,3 +166,26 @@ def test_fixed_parameters_are_refused_after_initialization(fmu_path, tmp_path):
         fmu.setReal([vr["k_sf"]], [30000.0])
     assert info.value.status == 4
     fmu.freeInstance()
+
+
+def test_fmi2_log_messages_are_formatted_with_their_arguments():
+    # FMI 2.0 messages are printf formats with varargs. Call the logger the plant gives a
+    # non-pythonfmu FMU the way a C FMU does (ctypes passes the varargs in the registers a
+    # variadic call uses on x86-64) and read what reaches the plant's log.
+    import ctypes
+    from optimizer import fmi
+    log = []
+    callbacks = fmi.fmi2_callbacks(log, formatted=True)
+    variadic = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_char_p, ctypes.c_int,
+                                ctypes.c_char_p, ctypes.c_char_p, ctypes.c_char_p, ctypes.c_int,
+                                ctypes.c_double)
+    call = variadic(ctypes.cast(callbacks.logger, ctypes.c_void_p).value)
+    call(callbacks.componentEnvironment, b"plant", 3, b"logStatusError",
+         b"variable %s = %d out of range (max %g)", b"dt", 7, 0.1)
+    assert log == [(3, "variable dt = 7 out of range (max 0.1)")]
+    # pythonfmu passes the slave's own text as the format: it must arrive as it is.
+    literal = []
+    callbacks = fmi.fmi2_callbacks(literal, formatted=False)
+    call = variadic(ctypes.cast(callbacks.logger, ctypes.c_void_p).value)
+    call(None, b"plant", 3, b"", b"100%s done", b"x", 0, 0.0)
+    assert literal == [(3, "100%s done")]

@@ -1,0 +1,250 @@
+"""The run store: one run folder, its checkpoint, its records, its provenance and its result.
+
+The commit protocol: the new evaluation records and history rows are appended to
+``evaluations.jsonl`` and ``history.jsonl`` and fsynced, then ``checkpoint.json`` is replaced
+atomically. The checkpoint names how much of each file counts (lines, bytes and the sha256
+of those bytes) and carries a digest of its own content, so that a resume detects a damaged
+or edited folder instead of continuing from it; what was appended after the last commit is
+cut off. The checkpoint holds no history, so its size does not grow with the run.
+
+A run folder is locked (``flock`` on ``lock``) by the process working on it; the lock goes
+with the process, even after SIGKILL.
+"""
+from __future__ import annotations
+
+import fcntl
+import hashlib
+import json
+import os
+import socket
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+
+from .config import ConfigError
+from .results import jsonable, write_json
+
+CHECKPOINT = "checkpoint.json"
+RECORDS = "evaluations.jsonl"
+HISTORY = "history.jsonl"
+LOCK = "lock"
+FORMAT = 2
+
+
+class RunFolderError(ConfigError):
+    """A run folder cannot be used: locked by another process, damaged, or not a run folder."""
+
+
+@dataclass
+class DesignResult:
+    """A design with its objective and metrics."""
+    design: dict[str, float]
+    objective: float
+    metrics: dict[str, float]
+    status: str = "ok"
+    reason: str = ""
+
+    def to_dict(self) -> dict:
+        d = {"design": self.design, "objective": self.objective, "metrics": self.metrics}
+        if self.status != "ok":
+            d.update(status=self.status, reason=self.reason)
+        return d
+
+
+@dataclass
+class CampaignResult:
+    """What a finished campaign found, and everything needed to reproduce it."""
+    run_dir: Path
+    design_names: tuple[str, ...]
+    best: DesignResult
+    baseline: DesignResult | None
+    references: dict[str, DesignResult]
+    evaluations: int
+    failed: list[dict]
+    seed: int
+    config: dict
+    fmu: dict
+    versions: dict
+    history: list[dict]
+    provenance: dict
+    wall_time: float = 0.0
+
+    @property
+    def failed_count(self) -> int:
+        return len(self.failed)
+
+    def to_dict(self) -> dict:
+        """result.json: result keys at the top, user-named references under their own key."""
+        return {"best": self.best.to_dict(),
+                "baseline": self.baseline.to_dict() if self.baseline else None,
+                "references": {k: v.to_dict() for k, v in self.references.items()},
+                "evaluations": self.evaluations, "failed": self.failed, "seed": self.seed,
+                "config": self.config, "fmu": self.fmu, "versions": self.versions,
+                "provenance": self.provenance, "history": self.history,
+                "wall_time": self.wall_time}
+
+
+def _canonical(data) -> bytes:
+    return json.dumps(jsonable(data), sort_keys=True, separators=(",", ":"),
+                      allow_nan=False).encode()
+
+
+class _Lines:
+    """An append-only JSON-lines file whose committed prefix the checkpoint names."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.count = 0
+        self.size = 0
+        self._sha = hashlib.sha256()
+
+    def append(self, rows: list[dict]) -> None:
+        data = b"".join(json.dumps(jsonable(r), allow_nan=False).encode() + b"\n" for r in rows)
+        with open(self.path, "ab") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        self.count += len(rows)
+        self.size += len(data)
+        self._sha.update(data)
+
+    def state(self) -> dict:
+        return {"count": self.count, "bytes": self.size, "sha256": self._sha.hexdigest()}
+
+    def load(self, state: dict, damaged) -> list[dict]:
+        """The committed rows (checked against ``state``); the file is cut back to them."""
+        count, size, digest = int(state["count"]), int(state["bytes"]), str(state["sha256"])
+        try:
+            if size or self.path.exists():
+                with open(self.path, "rb") as f:
+                    data = f.read(size)
+            else:
+                data = b""
+        except FileNotFoundError:
+            raise damaged(f"{self.path.name} is missing") from None
+        except OSError as e:
+            raise damaged(f"{self.path.name}: {e.strerror}") from None
+        if len(data) != size:
+            raise damaged(f"{self.path.name} has {len(data)} of the {size} bytes its checkpoint "
+                          f"counts")
+        if hashlib.sha256(data).hexdigest() != digest:
+            raise damaged(f"{self.path.name} differs from what its checkpoint counts "
+                          f"(sha256 mismatch)")
+        lines = data.split(b"\n")
+        if lines[-1] != b"" and size:
+            raise damaged(f"{self.path.name}: its last counted line has no newline")
+        rows = [json.loads(line) for line in lines[:-1]] if size else []
+        if len(rows) != count:
+            raise damaged(f"{self.path.name} has {len(rows)} of the {count} lines its "
+                          f"checkpoint counts")
+        if self.path.exists():
+            os.truncate(self.path, size)
+        self.count, self.size = count, size
+        self._sha = hashlib.sha256(data)
+        return rows
+
+
+class RunStore:
+    """One run folder, locked for as long as this object is open."""
+
+    def __init__(self, run_dir: Path):
+        self.run_dir = Path(run_dir)
+        self.records = _Lines(self.run_dir / RECORDS)
+        self.history = _Lines(self.run_dir / HISTORY)
+        self._lock = None
+
+    # -- opening ---------------------------------------------------------------------------
+
+    @classmethod
+    def create(cls, out: str | Path, name: str, seed: int) -> "RunStore":
+        """A new run folder ``out/NAME-seedN-UTCSTAMP`` (``-1``, ``-2`` if taken), locked."""
+        stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%S")
+        base = Path(out) / f"{name}-seed{seed}-{stamp}"
+        run_dir, i = base, 1
+        while True:
+            try:
+                run_dir.mkdir(parents=True)
+                break
+            except FileExistsError:
+                run_dir, i = Path(f"{base}-{i}"), i + 1
+        store = cls(run_dir)
+        store._acquire()
+        return store
+
+    @classmethod
+    def open(cls, run_dir: str | Path) -> tuple["RunStore", dict]:
+        """An existing run folder, locked, and its checked checkpoint."""
+        store = cls(Path(run_dir))
+        if not (store.run_dir / CHECKPOINT).is_file():
+            raise RunFolderError(f"run folder {str(run_dir)!r} has no {CHECKPOINT}")
+        store._acquire()
+        try:
+            return store, store._read_checkpoint()
+        except BaseException:
+            store.close()
+            raise
+
+    def _acquire(self) -> None:
+        path = self.run_dir / LOCK
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 200, 0).decode(errors="replace").strip() or "another process"
+            os.close(fd)
+            raise RunFolderError(f"run folder {str(self.run_dir)!r} is in use by {holder}") from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"process {os.getpid()} on {socket.gethostname()}\n".encode(), 0)
+        self._lock = fd
+        # Under the lock no one else writes here: temporary files are a killed writer's.
+        for tmp in self.run_dir.glob(".*.tmp"):
+            tmp.unlink(missing_ok=True)
+
+    def close(self) -> None:
+        """Release the lock (the folder stays)."""
+        if self._lock is not None:
+            os.close(self._lock)
+            self._lock = None
+
+    # -- the checkpoint --------------------------------------------------------------------
+
+    def _damaged(self, what: str) -> RunFolderError:
+        return RunFolderError(f"run folder {str(self.run_dir)!r} is damaged: {what}")
+
+    def _read_checkpoint(self) -> dict:
+        path = self.run_dir / CHECKPOINT
+        try:
+            ck = json.loads(path.read_bytes())
+        except (OSError, ValueError) as e:
+            raise self._damaged(f"{CHECKPOINT} is not readable JSON "
+                                f"({getattr(e, 'strerror', None) or type(e).__name__})") from None
+        if not isinstance(ck, dict) or not isinstance(ck.get("digest"), str):
+            raise self._damaged(f"{CHECKPOINT} is not a checkpoint of this program "
+                                f"(format {FORMAT})")
+        digest = ck.pop("digest")
+        if hashlib.sha256(_canonical(ck)).hexdigest() != digest:
+            raise self._damaged(f"{CHECKPOINT} was changed after it was written "
+                                f"(digest mismatch)")
+        if ck.get("format") != FORMAT:
+            raise self._damaged(f"{CHECKPOINT} has format {ck.get('format')!r}, not {FORMAT}")
+        return ck
+
+    def load_rows(self, ck: dict) -> tuple[list[dict], list[dict]]:
+        """The committed records and history rows the checkpoint ``ck`` names."""
+        try:
+            return (self.records.load(ck["records"], self._damaged),
+                    self.history.load(ck["history"], self._damaged))
+        except (KeyError, TypeError, ValueError) as e:
+            if isinstance(e, RunFolderError):
+                raise
+            raise self._damaged(f"a record is not readable ({type(e).__name__}: {e})") from None
+
+    def commit(self, body: dict, records: list[dict], history: list[dict]) -> None:
+        """Append new records and history rows, then replace the checkpoint (the commit)."""
+        self.records.append(records)
+        self.history.append(history)
+        ck = {"format": FORMAT, **body, "records": self.records.state(),
+              "history": self.history.state()}
+        ck["digest"] = hashlib.sha256(_canonical(ck)).hexdigest()
+        write_json(self.run_dir / CHECKPOINT, ck, indent=None)
+

@@ -1,0 +1,76 @@
+"""The child process that runs evaluations: one FMU plant, kept between tasks.
+
+Evaluations never run in the campaign's own process, so an FMU that crashes (a segfault,
+``_exit``) or hangs takes down only its worker; :mod:`optimizer.executor` scores that design,
+replaces the worker and goes on. A worker dies with its parent (``PR_SET_PDEATHSIG``), ignores
+Ctrl-C (the parent's to handle) and ends with ``os._exit`` after freeing its FMU instance, so
+that no exit-time code of an FMU binary runs.
+
+Messages (parent -> worker): ``("evaluate", [(index, design), ...])``, ``("signals", index,
+design, outputs)``, ``("stop",)``; worker -> parent: ``("ready", pid)`` or ``("init_error",
+message)``, then ``("result", index, Evaluation, seconds)`` per design and ``("signals", index,
+series or None, reason)``.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import time
+
+from .plant import Evaluation, FmuPlant, PlantSpec
+
+
+def _die_with(parent: int) -> None:
+    """Have the kernel kill this process when its parent dies (Linux), so that a campaign
+    killed with SIGKILL leaves no worker behind (one may be spinning in a hung FMU)."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+        try:
+            ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            pass
+    if os.getppid() != parent:  # the parent died before prctl
+        os._exit(1)
+
+
+def serve(conn, spec: PlantSpec, parent: int) -> None:
+    """The worker's main loop (the target of a spawned ``multiprocessing.Process``)."""
+    _die_with(parent)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        plant = FmuPlant(spec)
+    except Exception as e:  # a PlantError names the FMU and the problem
+        conn.send(("init_error", " ".join(str(e).split())))
+        os._exit(0)
+    conn.send(("ready", os.getpid()))
+    try:
+        while True:
+            try:
+                msg = conn.recv()
+            except (EOFError, OSError):  # the parent is gone
+                break
+            if msg[0] == "evaluate":
+                for index, design in msg[1]:
+                    t = time.perf_counter()
+                    ev = plant.evaluate(design)
+                    conn.send(("result", index, ev, time.perf_counter() - t))
+            elif msg[0] == "signals":
+                _, index, design, outputs = msg
+                try:
+                    conn.send(("signals", index, plant.signals(design, outputs), ""))
+                except Exception as e:  # a failing design simply has no curves
+                    plant._reinstantiate()
+                    conn.send(("signals", index, None, f"{type(e).__name__}: {e}"))
+            else:
+                break
+    finally:
+        plant.close()
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(0)
+
+
+def failed(spec: PlantSpec, design, status: str, reason: str) -> Evaluation:
+    """The recorded outcome of a design whose worker died or ran out of time."""
+    return Evaluation(dict(zip(spec.design_names, map(float, design))), {}, status, reason)

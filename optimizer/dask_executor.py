@@ -1,11 +1,13 @@
 """Evaluations on a dask.distributed cluster (an existing scheduler, or a LocalCluster).
 
-The FMU's bytes are scattered to the cluster once, so workers need no shared
-filesystem; each worker process writes them to a private temp file and keeps one
-plant per thread, keyed by the FMU's hash and the plant spec: extraction and
-instantiation happen once per worker, not per task. Designs go out in a few chunks per
-worker, and come back in order, so a campaign on Dask equals the local one bit for bit.
-A worker that dies mid-task has its chunk rerun elsewhere by the scheduler.
+The FMU's bytes are scattered to the cluster, so workers need no shared filesystem; each
+Dask worker process writes them to a private temp file and keeps one
+:class:`~optimizer.executor.WorkerPool` of one child per thread, keyed by the FMU's hash and
+the plant spec. The FMU runs in that child, so an FMU that crashes or hangs costs its design
+(scored, as on the local executor), never the Dask worker. Designs go out in a few chunks per
+worker and come back in order, so a campaign on Dask equals the local one bit for bit. A task
+whose Dask worker dies is rerun by the scheduler; if the scattered FMU is lost with the
+workers that held it, it is scattered again and the lost chunks are resubmitted.
 """
 from __future__ import annotations
 
@@ -19,19 +21,20 @@ import threading
 from pathlib import Path
 
 from .config import ConfigError
-from .plant import Evaluation, FmuPlant, PlantSpec
+from .executor import TimeLimit, WorkerPool
+from .plant import Evaluation, PlantSpec
 
-# Per worker process: FMU files written from scattered bytes, and one plant per thread.
+# Per Dask worker process: FMU files written from scattered bytes, and one pool per thread.
 _files: dict[str, str] = {}
 _files_lock = threading.Lock()
 _local = threading.local()
-_plants: list[FmuPlant] = []  # every thread's plants, closed when the worker process exits
+_pools: list[WorkerPool] = []  # every thread's pools, closed when the worker process exits
 
 
 @atexit.register
 def _cleanup() -> None:
-    for plant in _plants:
-        plant.close()
+    for pool in _pools:
+        pool.close()
     for path in _files.values():
         try:
             os.remove(path)
@@ -39,37 +42,38 @@ def _cleanup() -> None:
             pass
 
 
-def _plant(spec: PlantSpec, fmu_bytes: bytes, digest: str) -> FmuPlant:
-    plants = getattr(_local, "plants", None)
-    if plants is None:
-        plants = _local.plants = {}
-    key = (digest, dataclasses.replace(spec, fmu_path=""))
-    plant = plants.get(key)
-    if plant is None:
+def _pool(spec: PlantSpec, fmu_bytes: bytes, digest: str, limit: float) -> WorkerPool:
+    pools = getattr(_local, "pools", None)
+    if pools is None:
+        pools = _local.pools = {}
+    key = (digest, dataclasses.replace(spec, fmu_path=""), limit)
+    pool = pools.get(key)
+    if pool is None:
         with _files_lock:
             path = _files.get(digest)
             if path is None:
-                fd, path = tempfile.mkstemp(prefix=f"halfcar_{digest[:12]}_", suffix=".fmu")
+                fd, path = tempfile.mkstemp(prefix=f"fmu_{digest[:12]}_", suffix=".fmu")
                 with os.fdopen(fd, "wb") as f:
                     f.write(fmu_bytes)
                 _files[digest] = path
-        plant = plants[key] = FmuPlant(dataclasses.replace(spec, fmu_path=path))
+        pool = pools[key] = WorkerPool(dataclasses.replace(spec, fmu_path=path), 1,
+                                       TimeLimit.create(limit))
         with _files_lock:
-            _plants.append(plant)
-    return plant
+            _pools.append(pool)
+    return pool
 
 
-def _evaluate_chunk(payload: tuple, designs: list[list[float]]) -> list[Evaluation]:
+def _evaluate_chunk(payload: tuple, limit: float, designs: list[list[float]]) -> list[Evaluation]:
     spec, fmu_bytes, digest = payload
-    plant = _plant(spec, fmu_bytes, digest)
-    return [plant.evaluate(d) for d in designs]
+    return _pool(spec, fmu_bytes, digest, limit).map(designs)
 
 
 class DaskExecutor:
     """Maps designs over a Dask cluster; starts a loopback LocalCluster if no address is given."""
 
     def __init__(self, spec: PlantSpec, scheduler: str = "", workers: int = 0,
-                 connect_timeout: float = 5.0, retries: int = 3):
+                 connect_timeout: float = 5.0, retries: int = 3,
+                 limit: TimeLimit | None = None):
         try:
             from distributed import Client, LocalCluster
         except ImportError:  # pragma: no cover - distributed is a declared dependency
@@ -88,22 +92,52 @@ class DaskExecutor:
                                          dashboard_address=None)
             self.client = Client(self._cluster)
         self.retries = retries
+        # Fixed limits apply on every Dask worker; a derived one is derived by each of them.
+        self.limit = limit or TimeLimit.create(0.0)
+        if not self.limit.seconds:
+            self.limit.source = "derived on each Dask worker from its first evaluations"
         data = Path(spec.fmu_path).read_bytes()
-        payload = (spec, data, hashlib.sha256(data).hexdigest())
-        [self._payload] = self.client.scatter([payload], broadcast=True, hash=False)
+        self._data = (spec, data, hashlib.sha256(data).hexdigest())
+        self._scatter()
         self.workers = max(1, len(self.client.scheduler_info()["workers"]))
 
+    def _scatter(self) -> None:
+        [self._payload] = self.client.scatter([self._data], broadcast=True, hash=False)
+
     def map(self, designs):
+        from distributed import wait
         designs = [list(map(float, d)) for d in designs]
         workers = max(1, len(self.client.scheduler_info()["workers"]))
         size = max(1, math.ceil(len(designs) / (workers * 2)))
         chunks = [designs[i:i + size] for i in range(0, len(designs), size)]
-        futures = [self.client.submit(_evaluate_chunk, self._payload, chunk, pure=False,
-                                      retries=self.retries) for chunk in chunks]
-        out: list[Evaluation] = []
-        for part in self.client.gather(futures):
-            out.extend(part)
-        return out
+        parts: list[list[Evaluation] | None] = [None] * len(chunks)
+        last = None
+        for _ in range(1 + self.retries):
+            todo = [i for i, p in enumerate(parts) if p is None]
+            if not todo:
+                break
+            if self._payload.status != "finished":  # lost with the workers that held it
+                self._scatter()
+            futures = {i: self.client.submit(_evaluate_chunk, self._payload, self.limit.seconds,
+                                             chunks[i], pure=False, retries=self.retries)
+                       for i in todo}
+            while futures:  # until each is done, or lost (then resubmitted next round)
+                try:
+                    wait(list(futures.values()))
+                except Exception:  # cancelled: a dependency (the scattered FMU) was lost
+                    pass
+                for i, fut in list(futures.items()):
+                    if fut.status == "finished":
+                        parts[i] = fut.result()
+                    elif fut.status == "pending":
+                        continue
+                    else:
+                        last = fut
+                    del futures[i]
+        if any(p is None for p in parts):
+            raise RuntimeError(f"Dask could not evaluate a chunk in {1 + self.retries} rounds "
+                               f"(last: {last.status if last else '?'})")
+        return [ev for part in parts for ev in part]
 
     def close(self):
         self.client.close()

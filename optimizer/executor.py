@@ -15,12 +15,15 @@ import math
 import os
 import shutil
 import signal
+import socket
 import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from collections import deque
 from dataclasses import dataclass, field, replace
-from multiprocessing import connection, get_context
+from multiprocessing import connection
 from pathlib import Path
 from typing import Protocol, Sequence
 
@@ -82,7 +85,7 @@ class TimeLimit:
 
 
 def _death(process) -> str:
-    code = process.exitcode
+    code = process.returncode
     if code is None:
         return "worker died"
     if code < 0:
@@ -112,25 +115,45 @@ def sweep_workdirs() -> None:
 
 
 class _Worker:
-    def __init__(self, ctx, spec: PlantSpec):
-        self.conn, child = ctx.Pipe()
-        self.process = ctx.Process(target=worker.serve, args=(child, spec, os.getpid()),
-                                   daemon=True)
-        self.process.start()
-        child.close()
+    """One worker (:func:`optimizer.worker.main`), talking over a socket pair. A plain
+    subprocess, not multiprocessing: no fork of a process that may run an embedded-Python FMU,
+    no re-import of the caller's ``__main__``, and allowed inside a daemonic Dask worker."""
+
+    def __init__(self, spec: PlantSpec):
+        mine, theirs = socket.socketpair()
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join(
+            [_PACKAGE_ROOT] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p])}
+        with theirs:
+            self.process = subprocess.Popen(
+                [sys.executable, "-c", _WORKER_MAIN, str(theirs.fileno()), str(os.getpid())],
+                pass_fds=[theirs.fileno()], env=env, stdin=subprocess.DEVNULL)
+        self.conn = connection.Connection(mine.detach())
+        self.conn.send(spec)
         self.inflight: deque[int] = deque()
         self.since = 0.0
 
+    def alive(self) -> bool:
+        return self.process.poll() is None
+
+    def join(self, timeout: float) -> None:
+        try:
+            self.process.wait(timeout)
+        except subprocess.TimeoutExpired:
+            pass
+
     def kill(self) -> None:
-        if self.process.is_alive():
+        if self.alive():
             self.process.kill()
-        self.process.join(5)
+        self.join(5)
         self.conn.close()
 
 
+_PACKAGE_ROOT = str(Path(__file__).resolve().parents[1])
+_WORKER_MAIN = "import sys; from optimizer.worker import main; main(sys.argv[1:])"
+
+
 class WorkerPool:
-    """Worker processes (spawned: a forked child of a process that already runs an
-    embedded-Python FMU would inherit its interpreter state without its threads)."""
+    """Worker processes, each keeping one FMU plant between tasks."""
 
     #: Seconds a worker may take to start and load the FMU.
     START_LIMIT = 120.0
@@ -141,14 +164,13 @@ class WorkerPool:
 
     def __init__(self, spec: PlantSpec, workers: int, limit: TimeLimit | None = None):
         sweep_workdirs()
-        self._ctx = get_context("spawn")
         self._dir = tempfile.mkdtemp(prefix=f"{_WORKDIR_PREFIX}{os.getpid()}-")
         self.spec = replace(spec, workdir=self._dir)
         self.limit = limit or TimeLimit.create(0.0)
         self.workers = workers
         self._pool: list[_Worker] = []
         try:
-            started = [_Worker(self._ctx, self.spec) for _ in range(workers)]
+            started = [_Worker(self.spec) for _ in range(workers)]
             self._pool = started
             for w in started:
                 self._ready(w)
@@ -166,16 +188,27 @@ class WorkerPool:
         try:
             msg = w.conn.recv()
         except (EOFError, OSError):
-            w.process.join(5)
+            w.join(5)
             raise PlantError(f"{where}: the {_death(w.process)} while loading the FMU") from None
         if msg[0] == "init_error":
             raise PlantError(msg[1])
 
-    def _replace(self, w: _Worker) -> None:
+    def _replace(self, w: _Worker) -> _Worker:
         w.kill()
-        fresh = _Worker(self._ctx, self.spec)
+        fresh = _Worker(self.spec)
         self._pool[self._pool.index(w)] = fresh
         self._ready(fresh)
+        return fresh
+
+    def _send(self, w: _Worker, msg) -> _Worker:
+        """Send ``msg`` to ``w``, or to its replacement if ``w`` died while idle."""
+        try:
+            w.conn.send(msg)
+            return w
+        except OSError:
+            fresh = self._replace(w)
+            fresh.conn.send(msg)
+            return fresh
 
     def map(self, designs: Sequence[Sequence[float]]) -> list[Evaluation]:
         designs = [list(map(float, d)) for d in designs]
@@ -190,16 +223,16 @@ class WorkerPool:
 
         while pending or any(w.inflight for w in self._pool):
             now = time.monotonic()
-            for w in self._pool:
+            for w in list(self._pool):
                 if not w.inflight and pending:
                     chunk = [pending.popleft() for _ in range(min(size, len(pending)))]
-                    w.conn.send(("evaluate", [(i, designs[i]) for i in chunk]))
+                    w = self._send(w, ("evaluate", [(i, designs[i]) for i in chunk]))
                     w.inflight.extend(chunk)
                     w.since = now
             busy = [w for w in self._pool if w.inflight]
             limit = self.limit.current
             wait = max(0.0, min(w.since + limit for w in busy) - time.monotonic())
-            connection.wait([w.conn for w in busy] + [w.process.sentinel for w in busy], wait)
+            connection.wait([w.conn for w in busy], wait)  # a result, or EOF: the worker died
             for w in busy:
                 dead = False
                 try:
@@ -211,8 +244,8 @@ class WorkerPool:
                         self.limit.observe(seconds)
                 except (EOFError, OSError):
                     dead = True
-                if w.inflight and (dead or not w.process.is_alive()):
-                    w.process.join(5)
+                if w.inflight and (dead or not w.alive()):
+                    w.join(5)
                     i = w.inflight.popleft()
                     attempts[i] += 1
                     if attempts[i] < self.ATTEMPTS:
@@ -232,8 +265,7 @@ class WorkerPool:
 
     def signals(self, design: dict[str, float], outputs: list[str]) -> dict | None:
         """Time series of ``outputs`` for one design (``None`` if it fails, dies or hangs)."""
-        w = self._pool[0]
-        w.conn.send(("signals", 0, design, outputs))
+        w = self._send(self._pool[0], ("signals", 0, design, outputs))
         # Sampling makes many FMI calls per evaluation: a looser limit than one evaluation's.
         if not w.conn.poll(10 * self.limit.current):
             self._replace(w)
@@ -241,7 +273,7 @@ class WorkerPool:
         try:
             return w.conn.recv()[2]
         except (EOFError, OSError):
-            w.process.join(5)
+            w.join(5)
             self._replace(w)
             return None
 
@@ -249,7 +281,7 @@ class WorkerPool:
         """Stop idle workers, kill busy ones (a hung FMU must not delay Ctrl-C)."""
         for w in self._pool:
             try:
-                if w.inflight or not w.process.is_alive():
+                if w.inflight or not w.alive():
                     w.process.kill()
                 else:
                     w.conn.send(("stop",))
@@ -257,7 +289,7 @@ class WorkerPool:
                 pass
         deadline = time.monotonic() + 2.0
         for w in self._pool:
-            w.process.join(max(0.0, deadline - time.monotonic()))
+            w.join(max(0.0, deadline - time.monotonic()))
             w.kill()
         self._pool = []
         shutil.rmtree(self._dir, ignore_errors=True)
@@ -276,7 +308,8 @@ def make_executor(spec: PlantSpec, kind: str = "local", workers: int = 0, schedu
     """The executor a run config asks for (``workers = 0``: one per core; ``serial``: one)."""
     if kind == "dask" or scheduler:
         from .dask_executor import DaskExecutor
-        return DaskExecutor(spec, scheduler=scheduler, workers=workers or default_workers())
+        return DaskExecutor(spec, scheduler=scheduler, workers=workers or default_workers(),
+                            limit=limit)
     if kind == "serial":
         workers = 1
     return WorkerPool(spec, workers or default_workers(), limit)

@@ -6,7 +6,7 @@ replaces the worker and goes on. A worker dies with its parent (``PR_SET_PDEATHS
 Ctrl-C (the parent's to handle) and ends with ``os._exit`` after freeing its FMU instance, so
 that no exit-time code of an FMU binary runs.
 
-Messages (parent -> worker): ``("evaluate", [(index, design), ...])``, ``("signals", index,
+Messages (parent -> worker): the :class:`PlantSpec` first, then ``("evaluate", [(index, design), ...])``, ``("signals", index,
 design, outputs)``, ``("stop",)``; worker -> parent: ``("ready", pid)`` or ``("init_error",
 message)``, then ``("result", index, Evaluation, seconds)`` per design and ``("signals", index,
 series or None, reason)``.
@@ -35,7 +35,7 @@ def _die_with(parent: int) -> None:
 
 
 def serve(conn, spec: PlantSpec, parent: int) -> None:
-    """The worker's main loop (the target of a spawned ``multiprocessing.Process``)."""
+    """The worker's main loop."""
     _die_with(parent)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
@@ -71,6 +71,15 @@ def serve(conn, spec: PlantSpec, parent: int) -> None:
         os._exit(0)
 
 
+def main(argv: list[str]) -> None:
+    """``[FD, PARENT_PID]``: serve on the inherited socket ``FD``
+    (the first message is the :class:`PlantSpec`)."""
+    from multiprocessing.connection import Connection
+    conn = Connection(int(argv[0]))
+    serve(conn, conn.recv(), int(argv[1]))
+
+
 def failed(spec: PlantSpec, design, status: str, reason: str) -> Evaluation:
     """The recorded outcome of a design whose worker died or ran out of time."""
     return Evaluation(dict(zip(spec.design_names, map(float, design))), {}, status, reason)
+

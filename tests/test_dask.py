@@ -49,27 +49,57 @@ def test_dask_campaign_equals_the_serial_one(fmu_path, tmp_path, cluster):
     assert key(on_dask) == key(serial)
 
 
-def test_a_killed_worker_loses_no_evaluation(fmu_path, tmp_path, cluster, monkeypatch):
-    with distributed.Client(cluster) as client:
-        pids = set(client.run(os.getpid).values())
-    killed = []
+def test_killed_workers_lose_no_evaluation(fmu_path, tmp_path, cluster, monkeypatch):
+    # One worker killed during the second swarm, the other during the third: the second kill
+    # also takes the last copy of the scattered FMU (the first worker came back without it).
+    watcher = distributed.Client(cluster)
+    address = {pid: addr for addr, pid in watcher.run(os.getpid).items()}
+    victims = sorted(address)
+    killed = []  # (pid, keys the scheduler had assigned to it)
     real_map = dask_executor.DaskExecutor.map
     calls = {"n": 0}
 
+    def kill_when_busy(pid):
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            keys = watcher.processing().get(address[pid])
+            if keys:
+                os.kill(pid, signal.SIGKILL)
+                killed.append((pid, list(keys)))
+                return
+            time.sleep(0.002)
+
     def map_and_kill(self, designs):
         calls["n"] += 1
-        if calls["n"] == 2:  # while the second swarm is being evaluated
-            victim = sorted(pids)[0]
-            timer = threading.Timer(0.05, lambda: (os.kill(victim, signal.SIGKILL),
-                                                   killed.append(victim)))
-            timer.start()
+        if calls["n"] in (2, 3):
+            threading.Thread(target=kill_when_busy, args=(victims[calls["n"] - 2],)).start()
         return real_map(self, designs)
 
+    scatters = {"n": 0}
+    real_scatter = dask_executor.DaskExecutor._scatter
+
+    def counted_scatter(self):
+        scatters["n"] += 1
+        return real_scatter(self)
+
     monkeypatch.setattr(dask_executor.DaskExecutor, "map", map_and_kill)
+    monkeypatch.setattr(dask_executor.DaskExecutor, "_scatter", counted_scatter)
     c = cfg(fmu_path, tmp_path / "k", executor="dask", scheduler=cluster.scheduler_address,
             swarm_size=16)
-    result = run_campaign(c, progress=False)
-    assert killed, "no worker was killed"
+    try:
+        result = run_campaign(c, progress=False)
+        assert [pid for pid, _ in killed] == victims, "the workers were not killed while busy"
+        # Every task a dead worker held ran again: rerun by the scheduler, or (when the
+        # scattered FMU was lost with the workers that held it) scattered again and
+        # resubmitted by the executor.
+        for _, keys in killed:
+            for k in keys:
+                story = watcher.run_on_scheduler(
+                    lambda dask_scheduler, k=k: [t[2] for t in dask_scheduler.story(k)])
+                rerun = story.count("processing") >= 2 and "memory" in story
+                assert rerun or ("forgotten" in story and scatters["n"] >= 2), (k, story)
+    finally:
+        watcher.close()
     assert result.evaluations == 16 * 4 and result.failed_count == 0
     monkeypatch.setattr(dask_executor.DaskExecutor, "map", real_map)
     serial = run_campaign(cfg(fmu_path, tmp_path / "s", workers=1, swarm_size=16), progress=False)

@@ -167,6 +167,17 @@ def test_a_crashing_or_hanging_fmu_is_a_scored_outcome(faulty, tmp_path, merely_
     same_but_reason(result, merely_failed)
 
 
+def test_a_crashing_or_hanging_fmu_on_dask_is_a_scored_outcome(faulty, tmp_path, merely_failed):
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  host="127.0.0.1", dashboard_address=None) as cluster:
+        for mode, reason in ((1, "worker died: signal 11 (SIGSEGV)"), (3, "timeout after 1 s")):
+            result = run_campaign(cfg(faulty, tmp_path / str(mode), mode, executor="dask",
+                                      scheduler=cluster.scheduler_address), progress=False)
+            assert [f["reason"] for f in result.failed] == [reason] * len(merely_failed.failed)
+            same_but_reason(result, merely_failed)
+
+
 def test_a_killed_worker_loses_nothing(faulty, tmp_path, monkeypatch):
     # Every step sleeps 50 ms (mode 6, threshold -1): the kill lands inside an evaluation.
     killed = []

@@ -18,6 +18,8 @@ Rows:
   first-eval time from starting a fresh Python to the first evaluation's metrics, with an
              empty kernel cache (cold: JIT compile) and with the cache filled (warm)
   rss        RSS of one process after 1,000 and 10,000 plant evaluations
+  checkpoint the run store's commit per iteration and the checkpoint's size, 10 particles at
+             1k and 4k iterations (250 and 1k with --quick): O(1) means equal numbers
 """
 from __future__ import annotations
 
@@ -49,9 +51,9 @@ def Plant(fmu):
     """The optimizer's plant for the paper objective: ``evaluate(x)`` is one design evaluation
     (reset, setupExperiment, enterInitializationMode, setReal, exitInitializationMode,
     doStep(0, 3 s), getReal of the running metrics)."""
-    from optimizer.objective import paper_objective
+    from optimizer import paper_config
     from optimizer.plant import FmuPlant, PlantSpec
-    return FmuPlant(PlantSpec(str(fmu), model.DESIGN_NAMES, paper_objective().measures))
+    return FmuPlant(PlantSpec(str(fmu), model.DESIGN_NAMES, paper_config().measures))
 
 
 def _median_ms(fn, xs, repeats):
@@ -213,6 +215,41 @@ def measure_campaigns(fmu, repeats_numba, repeats_pure):
     return rows
 
 
+def measure_checkpoint(fmu, iterations):
+    """Commit cost per iteration and checkpoint size of the run store at growing run lengths."""
+    from optimizer import campaign, paper_config, store
+    out = {}
+    real = store.RunStore.commit
+    for n in iterations:
+        spent = []
+
+        def timed(self, *args, **kw):
+            t = time.perf_counter()
+            real(self, *args, **kw)
+            spent.append(time.perf_counter() - t)
+        store.RunStore.commit = timed
+        try:
+            with tempfile.TemporaryDirectory(prefix="halfcar_bench_ck_") as tmp:
+                cfg = paper_config().with_overrides(fmu=str(fmu), swarm_size=10, iterations=n,
+                                                    workers=1, out=tmp)
+                t = time.perf_counter()
+                r = campaign.run(cfg, progress=False)
+                wall = time.perf_counter() - t
+                size = (r.run_dir / "checkpoint.json").stat().st_size
+        finally:
+            store.RunStore.commit = real
+        tenth = max(1, len(spent) // 10)  # first and last tenth of the same run (same noise)
+        out[n] = (1e3 * statistics.median(spent[:tenth]), 1e3 * statistics.median(spent[-tenth:]),
+                  size / 1e3, wall, r.wall_time)
+    labels = " / ".join(f"{n // 1000}k" if n >= 1000 else str(n) for n in iterations)
+    return [{"row": f"checkpoint commit, first / last tenth of {labels} iterations (10 particles)",
+             "value": " , ".join(f"{v[0]:.1f} / {v[1]:.1f} ms" for v in out.values())},
+            {"row": f"checkpoint size, {labels} iterations",
+             "value": " / ".join(f"{v[2]:.1f} kB" for v in out.values())},
+            {"row": f"campaign wall time (evaluation loop), {labels} iterations",
+             "value": " / ".join(f"{v[3]:.0f} s ({v[4]:.0f} s)" for v in out.values())}]
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer repeats")
@@ -235,6 +272,7 @@ def main(argv=None):
                 measure_kernel(200 if q else 1000)]
         rows += measure_first_eval(fmu)
         rows.append(measure_rss(fmu, 10_000))
+        rows += measure_checkpoint(fmu, (250, 1000) if q else (1000, 4000))
         rows += measure_campaigns(fmu, 1 if q else 3, 1 if q else 2)
     by = {r["row"]: r for r in rows}
     naive = rows[0]["ms"]

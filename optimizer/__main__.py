@@ -163,9 +163,8 @@ def main(argv: list[str] | None = None) -> int:
     except campaign.CampaignInterrupted as e:
         print(f"\n{e}", file=sys.stderr)
         return 130
-    except KeyboardInterrupt:  # during start-up or while the results are written
-        print("\ninterrupted; a run folder, if one was made, continues with: "
-              "python -m optimizer resume RUN_DIR", file=sys.stderr)
+    except KeyboardInterrupt:  # during start-up: no run folder yet
+        print("\ninterrupted during start-up", file=sys.stderr)
         return 130
     except OSError as e:  # a full disk, a folder that cannot be written
         where = f"{e.filename}: " if e.filename else ""

@@ -28,8 +28,9 @@ from .store import CHECKPOINT, CampaignResult, DesignResult, RunFolderError, Run
 class CampaignInterrupted(Exception):
     """Raised on Ctrl-C after the last complete iteration has been saved."""
 
-    def __init__(self, run_dir: Path, iteration: int):
-        done = (f"after iteration {iteration}" if iteration >= 0
+    def __init__(self, run_dir: Path, iteration: int | None):
+        done = ("while the results were written (the search is complete)" if iteration is None
+                else f"after iteration {iteration}" if iteration >= 0
                 else "before the first iteration completed")
         super().__init__(f"interrupted {done}; continue with: python -m optimizer resume "
                          f"{run_dir}")
@@ -207,7 +208,10 @@ def _execute(state: _Run, spec: PlantSpec, store: RunStore, progress: bool,
         try:
             if not state.swarm.done:
                 _iterate(state, executor, store, progress)
-            return _finish(state, spec, executor, store)
+            try:
+                return _finish(state, spec, executor, store)
+            except KeyboardInterrupt:
+                raise CampaignInterrupted(store.run_dir, None) from None
         finally:
             executor.close()
     finally:

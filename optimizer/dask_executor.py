@@ -16,12 +16,13 @@ import dataclasses
 import hashlib
 import math
 import os
+import shutil
 import tempfile
 import threading
 from pathlib import Path
 
 from .config import ConfigError
-from .executor import TimeLimit, WorkerPool
+from .executor import WORKDIR_PREFIX, TimeLimit, WorkerPool
 from .plant import Evaluation, PlantSpec
 
 # Per Dask worker process: FMU files written from scattered bytes, and one pool per thread.
@@ -36,10 +37,7 @@ def _cleanup() -> None:
     for pool in _pools:
         pool.close()
     for path in _files.values():
-        try:
-            os.remove(path)
-        except OSError:
-            pass
+        shutil.rmtree(os.path.dirname(path), ignore_errors=True)
 
 
 def _pool(spec: PlantSpec, fmu_bytes: bytes, digest: str, limit: float) -> WorkerPool:
@@ -52,8 +50,11 @@ def _pool(spec: PlantSpec, fmu_bytes: bytes, digest: str, limit: float) -> Worke
         with _files_lock:
             path = _files.get(digest)
             if path is None:
-                fd, path = tempfile.mkstemp(prefix=f"fmu_{digest[:12]}_", suffix=".fmu")
-                with os.fdopen(fd, "wb") as f:
+                # In a folder named like a WorkerPool's, so that the next campaign sweeps it
+                # if this Dask worker is killed.
+                folder = tempfile.mkdtemp(prefix=f"{WORKDIR_PREFIX}{os.getpid()}-")
+                path = os.path.join(folder, f"{digest[:12]}.fmu")
+                with open(path, "wb") as f:
                     f.write(fmu_bytes)
                 _files[digest] = path
         pool = pools[key] = WorkerPool(dataclasses.replace(spec, fmu_path=path), 1,

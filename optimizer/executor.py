@@ -99,14 +99,14 @@ def _death(process) -> str:
 
 #: Extraction folders of every worker live in one folder per campaign process, named after
 #: its pid, so that a campaign killed with SIGKILL can have its litter swept by the next one.
-_WORKDIR_PREFIX = "optimizer-"
+WORKDIR_PREFIX = "optimizer-"
 
 
 def sweep_workdirs() -> None:
     """Remove the worker folders of campaign processes that no longer exist."""
-    for d in Path(tempfile.gettempdir()).glob(f"{_WORKDIR_PREFIX}*-*"):
+    for d in Path(tempfile.gettempdir()).glob(f"{WORKDIR_PREFIX}*-*"):
         try:
-            pid = int(d.name[len(_WORKDIR_PREFIX):].split("-")[0])
+            pid = int(d.name[len(WORKDIR_PREFIX):].split("-")[0])
             os.kill(pid, 0)
         except ProcessLookupError:
             shutil.rmtree(d, ignore_errors=True)
@@ -164,7 +164,7 @@ class WorkerPool:
 
     def __init__(self, spec: PlantSpec, workers: int, limit: TimeLimit | None = None):
         sweep_workdirs()
-        self._dir = tempfile.mkdtemp(prefix=f"{_WORKDIR_PREFIX}{os.getpid()}-")
+        self._dir = tempfile.mkdtemp(prefix=f"{WORKDIR_PREFIX}{os.getpid()}-")
         self.spec = replace(spec, workdir=self._dir)
         self.limit = limit or TimeLimit.create(0.0)
         self.workers = workers

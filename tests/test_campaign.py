@@ -204,6 +204,8 @@ def test_failing_evaluations_are_recorded_and_the_campaign_finishes(fmu_path, tm
      "design: 'a_p' is not a Real parameter (it is output, Real)"),
     (lambda c: dataclasses.replace(c, fmu=dataclasses.replace(c.fmu, parameters={"dtt": 1e-3})),
      "fmu.parameters: 'dtt' is not a variable of the FMU"),
+    (lambda c: dataclasses.replace(c, fmu=dataclasses.replace(c.fmu, parameters={"dt": 0.5})),
+     "fmu.parameters.dt = 0.5 is outside the FMU's range [0, 0.1]"),
 ])
 def test_config_errors_against_the_fmu_are_one_line(fmu_path, tmp_path, mutate, message):
     cfg = mutate(small(fmu_path, tmp_path))

@@ -107,3 +107,35 @@ def test_an_output_named_like_a_running_max_is_not_read_as_one(oscillator, tmp_p
         "terms": [{"output": "x", "reduction": "max", "weight": 1.0, "running_output": "x_max"}]}})
     result = run_campaign(declared, progress=False)
     assert result.best.metrics["x_max"] < 0.5
+
+
+def test_simulate_any_fmu_and_any_of_its_parameters(oscillator, tmp_path):
+    # c = 2 sqrt(k m) = 4 is critical damping: x(t) = (1 + 2 t) exp(-2 t) for x(0) = 1.
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+    study = tmp_path / "osc.toml"
+    study.write_text(textwrap.dedent(f'''
+        name = "oscillator"
+        [fmu]
+        path = "{oscillator}"
+        stop_time = 40.0
+        output_interval = 0.01
+        [fmu.parameters]
+        m = 1.0
+        [design]
+        c = [0.1, 10.0]
+        [objective]
+        terms = [{{ output = "x", reduction = "rms", weight = 1.0 }}]
+    '''))
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])}
+    p = subprocess.run([sys.executable, "-m", "optimizer", "simulate", str(study), "c=4", "k=4"],
+                       capture_output=True, text=True, env=env, timeout=120)
+    assert p.returncode == 0, p.stderr
+    values = {line.split()[0]: float(line.split()[1]) for line in p.stdout.splitlines()}
+    t = np.arange(4001) * 0.01
+    x = (1 + 2 * t) * np.exp(-2 * t)
+    assert values["k"] == 4.0 and values["c"] == 4.0
+    # simulate prints 6 significant digits
+    assert values["x_rms"] == pytest.approx(math.sqrt(np.mean(x ** 2)), rel=5e-6)

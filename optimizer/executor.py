@@ -63,10 +63,6 @@ class TimeLimit:
         return cls(0.0, "")
 
     @property
-    def derived(self) -> bool:
-        return bool(self.seconds)
-
-    @property
     def current(self) -> float:
         return self.seconds or self.START
 

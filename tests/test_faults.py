@@ -8,7 +8,6 @@ compared bit for bit with the run in which the same designs merely fail (mode 5)
 """
 from __future__ import annotations
 
-import dataclasses
 import errno
 import hashlib
 import json

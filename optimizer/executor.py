@@ -12,11 +12,13 @@ and is recorded as ``timeout after N s``. The worker is replaced and the map goe
 from __future__ import annotations
 
 import math
+import mmap
 import os
 import shutil
 import signal
 import socket
 import statistics
+import struct
 import subprocess
 import sys
 import tempfile
@@ -115,18 +117,30 @@ class _Worker:
     subprocess, not multiprocessing: no fork of a process that may run an embedded-Python FMU,
     no re-import of the caller's ``__main__``, and allowed inside a daemonic Dask worker."""
 
-    def __init__(self, spec: PlantSpec):
+    def __init__(self, spec: PlantSpec, progress: str):
+        # The worker counts the evaluations it has started in this 8-byte file: on a crash or
+        # a timeout it says which design was running, without a message per evaluation.
+        with open(progress, "wb") as f:
+            f.write(bytes(8))
+        with open(progress, "r+b") as f:
+            self._progress = mmap.mmap(f.fileno(), 8)
         mine, theirs = socket.socketpair()
         env = {**os.environ, "PYTHONPATH": os.pathsep.join(
             [_PACKAGE_ROOT] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p])}
         with theirs:
             self.process = subprocess.Popen(
-                [sys.executable, "-c", _WORKER_MAIN, str(theirs.fileno()), str(os.getpid())],
+                [sys.executable, "-c", _WORKER_MAIN, str(theirs.fileno()), str(os.getpid()),
+                 progress],
                 pass_fds=[theirs.fileno()], env=env, stdin=subprocess.DEVNULL)
         self.conn = connection.Connection(mine.detach())
         self.conn.send(spec)
-        self.inflight: deque[int] = deque()
-        self.since = 0.0
+        self.inflight: list[int] = []
+        self.done = 0           # evaluations finished before the chunk in flight
+        self.seen = (0, 0.0)    # (started count, when it was first seen)
+
+    def started(self) -> int:
+        """Evaluations of the chunk in flight that the worker has started."""
+        return struct.unpack_from("q", self._progress, 0)[0] - self.done
 
     def alive(self) -> bool:
         return self.process.poll() is None
@@ -142,6 +156,7 @@ class _Worker:
             self.process.kill()
         self.join(5)
         self.conn.close()
+        self._progress.close()
 
 
 _PACKAGE_ROOT = str(Path(__file__).resolve().parents[1])
@@ -157,6 +172,8 @@ class WorkerPool:
     CHUNKS_PER_WORKER = 2
     #: Attempts of a design whose worker died (an outside kill should not fail a design).
     ATTEMPTS = 2
+    #: Seconds between looks at the progress of a chunk still running.
+    TICK = 0.5
 
     def __init__(self, spec: PlantSpec, workers: int, limit: TimeLimit | None = None):
         sweep_workdirs()
@@ -166,7 +183,7 @@ class WorkerPool:
         self.workers = workers
         self._pool: list[_Worker] = []
         try:
-            started = [_Worker(self.spec) for _ in range(workers)]
+            started = [self._new() for _ in range(workers)]
             self._pool = started
             for w in started:
                 self._ready(w)
@@ -189,9 +206,13 @@ class WorkerPool:
         if msg[0] == "init_error":
             raise PlantError(msg[1])
 
+    def _new(self) -> _Worker:
+        self._count = getattr(self, "_count", 0) + 1
+        return _Worker(self.spec, os.path.join(self._dir, f"progress-{self._count}"))
+
     def _replace(self, w: _Worker) -> _Worker:
         w.kill()
-        fresh = _Worker(self.spec)
+        fresh = self._new()
         self._pool[self._pool.index(w)] = fresh
         self._ready(fresh)
         return fresh
@@ -213,9 +234,20 @@ class WorkerPool:
         pending = deque(range(len(designs)))
         size = max(1, math.ceil(len(designs) / (self.workers * self.CHUNKS_PER_WORKER)))
 
-        def requeue(w: _Worker) -> None:
-            pending.extendleft(reversed(w.inflight))
-            w.inflight.clear()
+        def fail(w: _Worker, status: str, reason: str, retry: bool) -> None:
+            """The chunk in flight ends: its running design is retried or recorded as
+            failed, the rest (finished ones included: their results went with the worker)
+            go back to the queue, and the worker is replaced."""
+            k = min(max(w.started(), 1), len(w.inflight)) - 1
+            i = w.inflight[k]
+            attempts[i] += 1
+            if retry and attempts[i] < self.ATTEMPTS:
+                pending.appendleft(i)
+            else:
+                results[i] = worker.failed(self.spec, designs[i], status, reason)
+            pending.extendleft(reversed(w.inflight[:k] + w.inflight[k + 1:]))
+            w.inflight = []
+            self._replace(w)
 
         while pending or any(w.inflight for w in self._pool):
             now = time.monotonic()
@@ -223,40 +255,36 @@ class WorkerPool:
                 if not w.inflight and pending:
                     chunk = [pending.popleft() for _ in range(min(size, len(pending)))]
                     w = self._send(w, ("evaluate", [(i, designs[i]) for i in chunk]))
-                    w.inflight.extend(chunk)
-                    w.since = now
+                    w.inflight = chunk
+                    w.seen = (0, now)
             busy = [w for w in self._pool if w.inflight]
             limit = self.limit.current
-            wait = max(0.0, min(w.since + limit for w in busy) - time.monotonic())
-            connection.wait([w.conn for w in busy], wait)  # a result, or EOF: the worker died
+            # Wake for results, a death (EOF), or to look at the progress of long chunks.
+            wait = max(0.0, min(min(w.seen[1] for w in busy) + limit - now, self.TICK))
+            connection.wait([w.conn for w in busy], wait)
+            now = time.monotonic()
             for w in busy:
                 dead = False
                 try:
-                    while w.inflight and w.conn.poll():
-                        _, i, ev, seconds = w.conn.recv()
-                        results[i] = ev
-                        w.inflight.popleft()
-                        w.since = time.monotonic()
-                        self.limit.observe(seconds)
-                except (EOFError, OSError):
+                    if w.conn.poll():
+                        _, done = w.conn.recv()
+                        for i, ev, seconds in done:
+                            results[i] = ev
+                            self.limit.observe(seconds)
+                        w.done += len(w.inflight)
+                        w.inflight = []
+                        continue
+                except (EOFError, OSError):  # the worker is gone
                     dead = True
-                if w.inflight and (dead or not w.alive()):
+                if dead or not w.alive():
                     w.join(5)
-                    i = w.inflight.popleft()
-                    attempts[i] += 1
-                    if attempts[i] < self.ATTEMPTS:
-                        pending.appendleft(i)
-                    else:
-                        results[i] = worker.failed(self.spec, designs[i], "worker_died",
-                                                   _death(w.process))
-                    requeue(w)
-                    self._replace(w)
-                elif w.inflight and time.monotonic() - w.since > limit:
-                    i = w.inflight.popleft()
-                    results[i] = worker.failed(self.spec, designs[i], "timeout",
-                                               f"timeout after {limit:g} s")
-                    requeue(w)
-                    self._replace(w)
+                    fail(w, "worker_died", _death(w.process), retry=True)
+                    continue
+                started = w.started()
+                if started != w.seen[0]:
+                    w.seen = (started, now)
+                elif now - w.seen[1] > limit:
+                    fail(w, "timeout", f"timeout after {limit:g} s", retry=False)
         return results  # type: ignore[return-value]
 
     def signals(self, design: dict[str, float], outputs: list[str]) -> dict | None:

@@ -6,15 +6,19 @@ replaces the worker and goes on. A worker dies with its parent (``PR_SET_PDEATHS
 Ctrl-C (the parent's to handle) and ends with ``os._exit`` after freeing its FMU instance, so
 that no exit-time code of an FMU binary runs.
 
-Messages (parent -> worker): the :class:`PlantSpec` first, then ``("evaluate", [(index, design), ...])``, ``("signals", index,
-design, outputs)``, ``("stop",)``; worker -> parent: ``("ready", pid)`` or ``("init_error",
-message)``, then ``("result", index, Evaluation, seconds)`` per design and ``("signals", index,
-series or None, reason)``.
+Messages (parent -> worker): the :class:`PlantSpec` first, then ``("evaluate", [(index,
+design), ...])``, ``("signals", index, design, outputs)`` or ``("stop",)``. Worker -> parent:
+``("ready", pid)`` or ``("init_error", message)``, then ``("results", [(index, Evaluation,
+seconds), ...])`` once per chunk and ``("signals", index, series or None, reason)``. The count
+of evaluations started is kept in a shared 8-byte file instead of a message per evaluation:
+after a crash or a timeout it tells the parent which design was running.
 """
 from __future__ import annotations
 
+import mmap
 import os
 import signal
+import struct
 import sys
 import time
 
@@ -34,8 +38,9 @@ def _die_with(parent: int) -> None:
         os._exit(1)
 
 
-def serve(conn, spec: PlantSpec, parent: int) -> None:
-    """The worker's main loop."""
+def serve(conn, spec: PlantSpec, parent: int, progress: str) -> None:
+    """The worker's main loop. ``progress``: the file whose first 8 bytes count the
+    evaluations this worker has started (read by the parent after a crash or a timeout)."""
     _die_with(parent)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
@@ -43,6 +48,9 @@ def serve(conn, spec: PlantSpec, parent: int) -> None:
     except Exception as e:  # a PlantError names the FMU and the problem
         conn.send(("init_error", " ".join(str(e).split())))
         os._exit(0)
+    with open(progress, "r+b") as f:
+        counter = mmap.mmap(f.fileno(), 8)
+    started = 0
     conn.send(("ready", os.getpid()))
     try:
         while True:
@@ -51,10 +59,13 @@ def serve(conn, spec: PlantSpec, parent: int) -> None:
             except (EOFError, OSError):  # the parent is gone
                 break
             if msg[0] == "evaluate":
+                done = []
                 for index, design in msg[1]:
+                    started += 1
+                    struct.pack_into("q", counter, 0, started)
                     t = time.perf_counter()
-                    ev = plant.evaluate(design)
-                    conn.send(("result", index, ev, time.perf_counter() - t))
+                    done.append((index, plant.evaluate(design), time.perf_counter() - t))
+                conn.send(("results", done))  # one message per chunk
             elif msg[0] == "signals":
                 _, index, design, outputs = msg
                 try:
@@ -72,11 +83,11 @@ def serve(conn, spec: PlantSpec, parent: int) -> None:
 
 
 def main(argv: list[str]) -> None:
-    """``[FD, PARENT_PID]``: serve on the inherited socket ``FD``
+    """``[FD, PARENT_PID, PROGRESS_FILE]``: serve on the inherited socket ``FD``
     (the first message is the :class:`PlantSpec`)."""
     from multiprocessing.connection import Connection
     conn = Connection(int(argv[0]))
-    serve(conn, conn.recv(), int(argv[1]))
+    serve(conn, conn.recv(), int(argv[1]), argv[2])
 
 
 def failed(spec: PlantSpec, design, status: str, reason: str) -> Evaluation:

@@ -442,13 +442,24 @@ def _without(fmu: Path, dest: Path, prefix: str) -> Path:
     return dest
 
 
+def _wrong_binary(fmu: Path, dest: Path) -> Path:
+    """The Linux binary replaced by the Windows one (not an ELF file)."""
+    with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(dest, "w") as out:
+        dll = src.read(next(n for n in src.namelist() if n.endswith(".dll")))
+        for item in src.infolist():
+            out.writestr(item, dll if item.filename.endswith(".so") else src.read(item))
+    return dest
+
+
 @pytest.mark.parametrize("prefix,message", [
     ("binaries/", "cannot be instantiated"),
     ("resources/", "while loading the FMU"),
+    ("", "cannot be instantiated"),  # a binary that is not an ELF shared object
 ])
 def test_a_broken_fmu_is_a_one_line_error_for_run_and_simulate(faulty, tmp_path, prefix,
                                                                message):
-    broken = _without(faulty, tmp_path / "broken.fmu", prefix)
+    broken = (_without(faulty, tmp_path / "broken.fmu", prefix) if prefix
+              else _wrong_binary(faulty, tmp_path / "broken.fmu"))
     path = tmp_path / "s.toml"
     path.write_text(toml(study(broken, tmp_path / "runs", 0)))
     for cmd in (["run", str(path)], ["simulate", str(path), "x=0.5"]):
@@ -488,6 +499,23 @@ def test_a_full_disk_is_one_line_and_the_run_stays_resumable(faulty, tmp_path, m
     [run_dir] = (tmp_path / "runs").iterdir()
     resumed = resume_campaign(run_dir, progress=False)
     assert resumed.evaluations == 18 and (run_dir / "evaluations.csv").exists()
+
+
+def test_ctrl_c_while_the_results_are_written_is_resumable(faulty, tmp_path, monkeypatch):
+    from optimizer import outputs
+    from optimizer.campaign import CampaignInterrupted
+
+    def interrupted(*args, **kw):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(outputs, "write_report", interrupted)
+    with pytest.raises(CampaignInterrupted, match="while the results were written") as info:
+        run_campaign(cfg(faulty, tmp_path / "cut", 0, workers=1), progress=False)
+    monkeypatch.undo()
+    resumed = resume_campaign(info.value.run_dir, progress=False)
+    full = run_campaign(cfg(faulty, tmp_path / "full", 0, workers=1), progress=False)
+    same_but_reason(resumed, full)
+    assert (info.value.run_dir / "report.md").exists()
 
 
 # -- scale ----------------------------------------------------------------------------------

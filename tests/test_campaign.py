@@ -167,7 +167,10 @@ def test_kill_9_then_resume_gives_the_identical_result(fmu_path, tmp_path, kill_
     assert ck["history"]["count"] == kill_at - 2
     lines = (run_dir / "evaluations.jsonl").read_bytes().count(b"\n")
     assert lines == 6 * (kill_at - 1), "the killed commit's records were appended"
+    litter = run_dir / ".checkpoint.json.99999.tmp"  # what a writer killed mid-write leaves
+    litter.write_text("{")
     resumed = resume_campaign(run_dir, progress=False)
+    assert not litter.exists()
     full = run_campaign(paper_config().with_overrides(
         fmu=str(fmu_path), swarm_size=6, iterations=6, seed=2, workers=1,
         out=str(tmp_path / "full")), progress=False)

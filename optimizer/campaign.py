@@ -44,6 +44,7 @@ class CampaignFailed(ConfigError):
 # -- set-up --------------------------------------------------------------------------------
 
 def plant_spec(cfg: CampaignConfig, fmu_path: Path) -> PlantSpec:
+    """What a worker needs to simulate ``cfg``'s designs on the FMU at ``fmu_path``."""
     return PlantSpec(fmu_path=str(fmu_path), design_names=cfg.design_names,
                      measures=cfg.measures, parameters=tuple(cfg.fmu.parameters.items()),
                      stop_time=cfg.fmu.stop_time, output_interval=cfg.fmu.output_interval)
@@ -64,11 +65,13 @@ def check(cfg: CampaignConfig, fmu_path: Path) -> tuple[PlantSpec, ModelInfo]:
 
 
 def fmu_identity(path: Path, info: ModelInfo) -> dict:
+    """The FMU as a run records it: absolute path, GUID and the file's sha256."""
     return {"path": str(Path(path).resolve()), "guid": info.guid,
             "sha256": hashlib.sha256(Path(path).read_bytes()).hexdigest()}
 
 
 def versions() -> dict:
+    """Versions of Python and of the packages a result depends on (provenance)."""
     from importlib.metadata import PackageNotFoundError, version
     out = {"python": platform.python_version(), "numpy": np.__version__}
     for pkg in ("fmpy", "pythonfmu", "pythonfmu3", "numba", "dask", "distributed", "halfcar-pso"):

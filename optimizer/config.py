@@ -81,6 +81,7 @@ class ReportConfig:
     labels: dict[str, str] = field(default_factory=dict)
 
     def label(self, reference: str) -> str:
+        """The display name of reference design ``reference``."""
         return self.labels.get(reference, reference)
 
 

@@ -106,6 +106,7 @@ class DaskExecutor:
         [self._payload] = self.client.scatter([self._data], broadcast=True, hash=False)
 
     def map(self, designs):
+        """Evaluate ``designs`` on the cluster, in order (chunks lost with a worker rerun)."""
         from distributed import wait
         designs = [list(map(float, d)) for d in designs]
         workers = max(1, len(self.client.scheduler_info()["workers"]))

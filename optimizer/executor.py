@@ -66,9 +66,11 @@ class TimeLimit:
 
     @property
     def current(self) -> float:
+        """The limit in force now (``START`` until a derived limit is measured)."""
         return self.seconds or self.START
 
     def observe(self, seconds: float) -> None:
+        """Count one evaluation's cost towards a derived limit."""
         if self.seconds:
             return
         self.samples.append(seconds)
@@ -79,6 +81,7 @@ class TimeLimit:
                            f"{1e3 * med:.3g} ms of the first {len(self.samples)} evaluations)")
 
     def to_dict(self) -> dict:
+        """As the run's provenance records it (``seconds = 0``: not derived yet)."""
         return {"seconds": self.seconds, "source": self.source}
 
 
@@ -228,6 +231,7 @@ class WorkerPool:
             return fresh
 
     def map(self, designs: Sequence[Sequence[float]]) -> list[Evaluation]:
+        """Evaluate ``designs`` (in order); crashes and timeouts become failed evaluations."""
         designs = [list(map(float, d)) for d in designs]
         results: list[Evaluation | None] = [None] * len(designs)
         attempts = [0] * len(designs)

@@ -27,7 +27,9 @@ from .plant import Evaluation, FmuPlant, PlantSpec
 
 def _die_with(parent: int) -> None:
     """Have the kernel kill this process when its parent dies (Linux), so that a campaign
-    killed with SIGKILL leaves no worker behind (one may be spinning in a hung FMU)."""
+    killed with SIGKILL leaves no worker behind (one may be spinning in a hung FMU). The
+    signal comes when the parent *thread* that started the worker ends: a pool is used by
+    the thread that made it (the campaign's, or one Dask executor thread)."""
     if sys.platform.startswith("linux"):
         import ctypes
         try:

@@ -31,6 +31,10 @@ SLAVE = textwrap.dedent('''
                 self.register_variable(Real(name, causality=Fmi2Causality.parameter,
                                             variability=Fmi2Variability.fixed))
             self.register_variable(Real("x", causality=Fmi2Causality.output))
+            # Named like a running maximum, but it is not one: |x| at the end of the last
+            # step. Nothing may read it as max(x) unless a config says so.
+            self.x_max = 0.0
+            self.register_variable(Real("x_max", causality=Fmi2Causality.output))
 
         def do_step(self, t, h):
             n = max(1, round(h / 1e-3))
@@ -43,6 +47,7 @@ SLAVE = textwrap.dedent('''
                 a4 = f(self.x + dt * a3[0], self.v + dt * a3[1])
                 self.x += dt / 6 * (a1[0] + 2 * a2[0] + 2 * a3[0] + a4[0])
                 self.v += dt / 6 * (a1[1] + 2 * a2[1] + 2 * a3[1] + a4[1])
+                self.x_max = abs(self.x)
             return True
 ''')
 
@@ -80,3 +85,57 @@ def test_campaign_on_a_foreign_fmu_finds_the_analytic_optimum(oscillator, tmp_pa
     assert result.best.design["c"] == pytest.approx(c_star, rel=0.02)
     assert set(result.best.metrics) == {"x_rms"} and result.failed_count == 0
     assert (result.run_dir / "report.md").exists()
+
+
+def test_an_output_named_like_a_running_max_is_not_read_as_one(oscillator, tmp_path):
+    # max(x) over the horizon is x(0) = 1 (a damped oscillator released from rest at x = 1);
+    # the FMU's output x_max is something else (|x(20 s)| <= exp(-0.1 / 2 * 20) = 0.37).
+    base = {
+        "name": "oscillator",
+        "fmu": {"path": str(oscillator), "stop_time": 20.0, "output_interval": 0.01,
+                "parameters": {"m": 1.0, "k": 4.0}},
+        "design": {"c": [0.1, 10.0]},
+        "pso": {"swarm_size": 2, "iterations": 0},
+        "run": {"seed": 1, "workers": 1, "out": str(tmp_path)},
+    }
+    guessed = config.from_dict({**base, "objective": {
+        "terms": [{"output": "x", "reduction": "max", "weight": 1.0}]}})
+    result = run_campaign(guessed, progress=False)
+    assert result.best.metrics["x_max"] == 1.0
+    # Declared, the FMU's output is read (and here it is not the maximum of x).
+    declared = config.from_dict({**base, "objective": {
+        "terms": [{"output": "x", "reduction": "max", "weight": 1.0, "running_output": "x_max"}]}})
+    result = run_campaign(declared, progress=False)
+    assert result.best.metrics["x_max"] < 0.5
+
+
+def test_simulate_any_fmu_and_any_of_its_parameters(oscillator, tmp_path):
+    # c = 2 sqrt(k m) = 4 is critical damping: x(t) = (1 + 2 t) exp(-2 t) for x(0) = 1.
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+    study = tmp_path / "osc.toml"
+    study.write_text(textwrap.dedent(f'''
+        name = "oscillator"
+        [fmu]
+        path = "{oscillator}"
+        stop_time = 40.0
+        output_interval = 0.01
+        [fmu.parameters]
+        m = 1.0
+        [design]
+        c = [0.1, 10.0]
+        [objective]
+        terms = [{{ output = "x", reduction = "rms", weight = 1.0 }}]
+    '''))
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])}
+    p = subprocess.run([sys.executable, "-m", "optimizer", "simulate", str(study), "c=4", "k=4"],
+                       capture_output=True, text=True, env=env, timeout=120)
+    assert p.returncode == 0, p.stderr
+    values = {line.split()[0]: float(line.split()[1]) for line in p.stdout.splitlines()}
+    t = np.arange(4001) * 0.01
+    x = (1 + 2 * t) * np.exp(-2 * t)
+    assert values["k"] == 4.0 and values["c"] == 4.0
+    # simulate prints 6 significant digits
+    assert values["x_rms"] == pytest.approx(math.sqrt(np.mean(x ** 2)), rel=5e-6)

@@ -3,7 +3,7 @@
     python -m optimizer                       # the paper campaign (embedded default config)
     python -m optimizer run FILE.toml         # a campaign from a config file
     python -m optimizer resume RUN_DIR        # continue an interrupted run
-    python -m optimizer simulate [FILE.toml] [name=value ...]   # one design's metrics
+    python -m optimizer simulate [FILE.toml] [name=value ...]   # one run, any FMU parameter
     python -m optimizer config > my.toml      # the paper's config, to edit into your own
 
 Flags override the config: --seed, --swarm-size, --iterations, --workers, --out,
@@ -87,33 +87,44 @@ def _start(info, name: str) -> float | None:
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    """One design of any FMU: ``name=value`` sets a design variable or any Real parameter."""
+    """One design of any FMU. ``name=value`` sets a design variable or any parameter of the
+    FMU (Real, Integer, Enumeration or String: ``road=2 road_class=3 road_file=r.csv``);
+    ``stop_time=60`` sets the run length. Prints the values set, the config's measures, every
+    output's value at the end of the run, and F."""
     pairs = list(args.args)
     cfg = config.load(pairs.pop(0)) if pairs and pairs[0].endswith(".toml") else config.paper()
     cfg = cfg.with_overrides(fmu=args.fmu, time_limit=args.time_limit)
     fmu_path = halfcar.resolve_fmu(cfg)
+    from .objective import Measure
     from .plant import ModelInfo
     info = ModelInfo.read(fmu_path)
     design = {n: cfg.baseline.get(n, _start(info, n))
               for n in cfg.design_names}
     fixed = dict(cfg.fmu.parameters)
+    stop_time = cfg.fmu.stop_time
     for pair in pairs:
-        name, sep, value = pair.partition("=")
+        name, sep, text = pair.partition("=")
         if not sep or not name:
             raise ConfigError(f"simulate: {pair!r} must be name=value")
-        try:
-            number = float(value)
-        except ValueError:
-            raise ConfigError(f"simulate: {name} = {value!r} is not a number") from None
-        if name in design:
-            design[name] = number
-        else:
-            fixed[name] = number  # any other parameter of the FMU (checked below)
+        if name == "stop_time":
+            stop_time = _typed(name, text, "Real")
+            if not stop_time > 0:
+                raise ConfigError(f"simulate: stop_time = {text} must be > 0")
+        elif name in design:
+            design[name] = _typed(name, text, "Real")
+        else:  # any other parameter of the FMU, in its own type (checked with the config)
+            v = info.variables.get(name)
+            fixed[name] = _typed(name, text, v.type if v is not None else "Real")
     missing = [n for n, v in design.items() if v is None]
     if missing:
         raise ConfigError(f"simulate: give {missing[0]}=VALUE (no baseline or start value)")
-    cfg = dataclasses.replace(cfg, fmu=dataclasses.replace(cfg.fmu, parameters=fixed))
+    # every Real output's value at the end, read after the run (the FMU holds it then)
+    finals = tuple(Measure(n, "final", running_output=n) for n, v in info.variables.items()
+                   if v.causality == "output" and v.type in ("Real", "Float64"))
+    cfg = dataclasses.replace(cfg, fmu=dataclasses.replace(cfg.fmu, parameters=fixed,
+                                                           stop_time=stop_time))
     spec, _ = campaign.check(cfg, fmu_path)
+    spec = dataclasses.replace(spec, measures=tuple(spec.measures) + finals)
     from .executor import TimeLimit, WorkerPool
     pool = WorkerPool(spec, 1, TimeLimit.create(cfg.run.time_limit))
     try:
@@ -122,15 +133,32 @@ def _simulate(args: argparse.Namespace) -> int:
         pool.close()
     for message in ev.warnings:
         print(f"warning: {message}", file=sys.stderr)
-    for n, v in {**design, **{k: v for k, v in fixed.items()}}.items():
-        print(f"{n:22s}{v:14.6g}")
+    for n, v in {**design, **fixed, "stop_time": stop_time}.items():
+        print(f"{n:22s}{v:>14}" if isinstance(v, str) else f"{n:22s}{v:14.6g}")
     if not ev.ok:
         print(f"simulation failed ({ev.status}): {' '.join(ev.reason.split())}")
         return 1
+    final_names = {m.name for m in finals}
     for n, v in ev.metrics.items():
-        print(f"{n:22s}{v:14.6g}")
+        if n not in final_names:
+            print(f"{n:22s}{v:14.6g}")
+    for m in finals:
+        if m.output not in ev.metrics:  # not printed above as a measure of the same name
+            print(f"{m.output:22s}{ev.metrics[m.name]:14.6g}")
     print(f"{'F':22s}{cfg.objective(ev.metrics):14.6g}")
     return 0
+
+
+def _typed(name: str, text: str, kind: str):
+    """``text`` as a value of the FMU type ``kind`` (fmpy's type name)."""
+    try:
+        if kind in ("Integer", "Enumeration") or kind.startswith(("Int", "UInt")):
+            return int(text)
+        if kind == "String":
+            return text
+        return float(text)
+    except ValueError:
+        raise ConfigError(f"simulate: {name} = {text!r} is not a valid {kind}") from None
 
 
 def _resume(args: argparse.Namespace):

@@ -38,7 +38,7 @@ class FmuConfig:
     path: str = ""
     stop_time: float = 3.0
     output_interval: float = 1e-3
-    parameters: dict[str, float] = field(default_factory=dict)
+    parameters: dict[str, float | int | str] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -176,6 +176,16 @@ def _number(value: Any, where: str, *, lo: float = -math.inf, hi: float = math.i
     return float(value)
 
 
+def _parameter(value: Any, where: str) -> float | int | str:
+    """A fixed parameter's value as TOML gives it: a number (an integer stays one, for an
+    FMU's Integer or Enumeration parameters) or a string; the FMU's type is checked later."""
+    if isinstance(value, str):
+        return value
+    if isinstance(value, int) and not isinstance(value, bool):
+        return value
+    return _number(value, where)
+
+
 def _table(d: Any, where: str, allowed: set[str]) -> dict:
     if not isinstance(d, dict):
         raise ConfigError(f"{where} must be a table")
@@ -311,7 +321,7 @@ def _fmu(d: dict) -> FmuConfig:
         stop_time=_number(d.get("stop_time", 3.0), "fmu.stop_time", lo=0.0, open_lo=True),
         output_interval=_number(d.get("output_interval", 1e-3), "fmu.output_interval", lo=0.0,
                                 open_lo=True),
-        parameters={k: _number(v, f"fmu.parameters.{k}") for k, v in params.items()},
+        parameters={k: _parameter(v, f"fmu.parameters.{k}") for k, v in params.items()},
     )
 
 

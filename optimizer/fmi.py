@@ -14,6 +14,10 @@ from . import pythonfmu_host
 
 #: fmpy's type names of 64-bit floating-point variables, FMI 2.0 and FMI 3.0.
 REAL_TYPES = ("Real", "Float64")
+#: fmpy's type names of integer variables (an Enumeration is set as an integer too).
+INTEGER_TYPES = ("Integer", "Enumeration", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32",
+                 "Int64", "UInt64")
+STRING_TYPES = ("String",)
 
 
 class Instance(Protocol):
@@ -21,7 +25,10 @@ class Instance(Protocol):
 
     def reset(self) -> None: ...
 
-    def initialize(self, stop_time: float, vrs: list[int], values: list[float]) -> None: ...
+    def initialize(self, stop_time: float, vrs: list[int], values: list[float],
+                   typed: tuple = ()) -> None:
+        """Set up, set the Real ``values`` and the ``typed`` ``(type, vr, value)`` ones (Integer,
+        Enumeration, String parameters), initialize."""
 
     def step(self, t: float, h: float) -> None: ...
 
@@ -43,6 +50,17 @@ class _Slave:
                 call()
             except Exception:  # after an error status only freeInstance is allowed
                 pass
+
+
+def _set_typed(fmu, typed, setters: dict) -> None:
+    """Set ``(fmpy type, vr, value)`` triples with the setter of each type."""
+    for kind, vr, value in typed:
+        getattr(fmu, setters[kind])([vr], [value])
+
+
+_FMI2_SETTERS = {**{k: "setInteger" for k in INTEGER_TYPES}, "String": "setString"}
+_FMI3_SETTERS = {"Enumeration": "setInt64", "String": "setString",
+                 **{k: f"set{k}" for k in INTEGER_TYPES if k not in ("Integer", "Enumeration")}}
 
 
 def _recorder(log: list):
@@ -133,10 +151,11 @@ class Fmi2Instance(_Slave):
         super().free()
         release_callbacks(self._callbacks)
 
-    def initialize(self, stop_time, vrs, values):
+    def initialize(self, stop_time, vrs, values, typed=()):
         fmu = self._fmu
         fmu.setupExperiment(startTime=0.0, stopTime=stop_time)
         fmu.enterInitializationMode()
+        _set_typed(fmu, typed, _FMI2_SETTERS)
         fmu.setReal(vrs, values)
         fmu.exitInitializationMode()
 
@@ -164,9 +183,10 @@ class Fmi3Instance(_Slave):
         if pythonfmu_host.is_pythonfmu(unzip_dir):
             pythonfmu_host.release_at_exit(unzip_dir)
 
-    def initialize(self, stop_time, vrs, values):
+    def initialize(self, stop_time, vrs, values, typed=()):
         fmu = self._fmu
         fmu.enterInitializationMode(startTime=0.0, stopTime=stop_time)
+        _set_typed(fmu, typed, _FMI3_SETTERS)
         fmu.setFloat64(vrs, values)
         fmu.exitInitializationMode()
 

@@ -13,12 +13,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-REDUCTIONS = ("max", "min", "absmax", "rms")
+REDUCTIONS = ("max", "min", "absmax", "rms", "final")  # final: the value at the end of the run
 
 
 @dataclass(frozen=True)
 class Measure:
-    """An output signal reduced over time: ``max``, ``min``, ``absmax`` or ``rms``.
+    """An output signal reduced over time: ``max``, ``min``, ``absmax``, ``rms`` or ``final``
+    (its value at the end of the run: an FMU's own running measure is ``final`` of itself).
 
     ``running_output``: the FMU output that already holds this reduction of ``output`` at the
     end of the simulation (read after one ``doStep`` over the horizon); empty: the plant

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from . import fmi
-from .fmi import REAL_TYPES
+from .fmi import INTEGER_TYPES, REAL_TYPES, STRING_TYPES
 from .objective import Measure
 
 
@@ -32,7 +32,7 @@ class PlantSpec:
     fmu_path: str
     design_names: tuple[str, ...]
     measures: tuple[Measure, ...]
-    parameters: tuple[tuple[str, float], ...] = ()
+    parameters: tuple[tuple[str, float | int | str], ...] = ()  # Real, Integer, String
     stop_time: float = 3.0
     output_interval: float = 1e-3
     #: Folder to extract the FMU into (a fresh temporary folder inside it); "": the system's.
@@ -66,6 +66,8 @@ def _reduce(values: np.ndarray, reduction: str) -> float:
         return float(np.min(values))
     if reduction == "absmax":
         return float(np.max(np.abs(values)))
+    if reduction == "final":
+        return float(values[-1])
     return float(np.sqrt(np.mean(values ** 2)))
 
 
@@ -100,24 +102,43 @@ class ModelInfo:
         return (-math.inf if v.min is None else float(v.min),
                 math.inf if v.max is None else float(v.max))
 
+    def _check_fixed(self, name: str, value) -> None:
+        """A fixed parameter: a parameter of the FMU, given as its type needs."""
+        v = self.variables.get(name)
+        if v is None:
+            raise PlantError(f"fmu.parameters: {name!r} is not a variable of the FMU")
+        kind = _fixed_kind(v)
+        if v.causality not in ("parameter", "input") or not kind:
+            raise PlantError(f"fmu.parameters: {name!r} is not a Real, Integer or String "
+                             f"parameter (it is {v.causality}, {v.type})")
+        ok = {"real": not isinstance(value, str),
+              "integer": not isinstance(value, str) and float(value) == int(value),
+              "string": isinstance(value, str)}[kind]
+        if not ok:
+            need = {"real": "a number", "integer": "an integer", "string": "a string"}[kind]
+            raise PlantError(f"fmu.parameters.{name} = {value!r} must be {need} (the FMU's "
+                             f"{name} is {v.type})")
+
     def check(self, spec: PlantSpec, bounds: dict[str, tuple[float, float]] | None = None) -> None:
         """Raise :class:`PlantError` naming the first design variable, parameter or measure
         the FMU cannot serve (unknown name, wrong kind, bound outside its min/max)."""
-        for where, names in (("design", spec.design_names),
-                             ("fmu.parameters", [n for n, _ in spec.parameters])):
-            for name in names:
-                v = self.variables.get(name)
-                if v is None:
-                    raise PlantError(f"{where}: {name!r} is not a variable of the FMU")
-                if v.type not in REAL_TYPES or v.causality not in ("parameter", "input"):
-                    raise PlantError(f"{where}: {name!r} is not a Real parameter (it is "
-                                     f"{v.causality}, {v.type})")
+        for name in spec.design_names:
+            v = self.variables.get(name)
+            if v is None:
+                raise PlantError(f"design: {name!r} is not a variable of the FMU")
+            if v.type not in REAL_TYPES or v.causality not in ("parameter", "input"):
+                raise PlantError(f"design: {name!r} is not a Real parameter (it is "
+                                 f"{v.causality}, {v.type})")
+        for name, value in spec.parameters:
+            self._check_fixed(name, value)
         for name, (lo, hi) in (bounds or {}).items():
             vmin, vmax = self._range(name)
             if lo < vmin or hi > vmax:
                 raise PlantError(f"design.{name}: bounds [{lo:g}, {hi:g}] leave the FMU's range "
                                  f"[{vmin:g}, {vmax:g}]")
         for name, value in spec.parameters:  # fixed values are checked like design bounds
+            if isinstance(value, str):
+                continue
             vmin, vmax = self._range(name)
             if not vmin <= value <= vmax:
                 raise PlantError(f"fmu.parameters.{name} = {value:g} is outside the FMU's range "
@@ -132,6 +153,12 @@ class ModelInfo:
             if m.running_output and v.causality != "output":
                 raise PlantError(f"objective: running_output {name!r} (measure {m.name}) is not "
                                  f"an output of the FMU (it is {v.causality})")
+
+
+def _fixed_kind(v) -> str:
+    """How a fixed parameter of FMU variable ``v`` is given: "real", "integer" or "string"."""
+    return ("real" if v.type in REAL_TYPES else "integer" if v.type in INTEGER_TYPES
+            else "string" if v.type in STRING_TYPES else "")
 
 
 @dataclass
@@ -151,8 +178,13 @@ class FmuPlant:
         extract(self.spec.fmu_path, self._dir)
         v = self.info.variables
         self._design_vr = [v[n].valueReference for n in self.spec.design_names]
-        self._param_vr = [v[n].valueReference for n, _ in self.spec.parameters]
-        self._param_values = [float(x) for _, x in self.spec.parameters]
+        real = [(n, x) for n, x in self.spec.parameters if _fixed_kind(v[n]) == "real"]
+        self._param_vr = [v[n].valueReference for n, _ in real]
+        self._param_values = [float(x) for _, x in real]
+        # Integer, Enumeration and String parameters, set by their own FMI calls
+        self._typed = tuple((v[n].type, v[n].valueReference, int(x) if _fixed_kind(v[n]) == "integer"
+                             else str(x)) for n, x in self.spec.parameters
+                            if _fixed_kind(v[n]) != "real")
         running = [m for m in self.spec.measures if m.running_output]
         self._sampled = [m for m in self.spec.measures if not m.running_output]
         self._read_names = [m.name for m in running]
@@ -183,7 +215,7 @@ class FmuPlant:
             self._fmu.reset()
         self._fresh = False
         self._fmu.initialize(self.spec.stop_time, self._param_vr + self._design_vr,
-                             self._param_values + design_values)
+                             self._param_values + design_values, self._typed)
 
     # -- evaluation --------------------------------------------------------------------------
 

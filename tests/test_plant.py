@@ -91,7 +91,9 @@ def test_signals_are_sampled_from_t0(fmu_path):
     (dict(measures=(Measure("a_p", "max", "k_sf"),)), "objective: running_output 'k_sf' .* is not "
                                                       "an output of the FMU \\(it is parameter\\)"),
     (dict(parameters=(("dt", 0.5),)), "fmu.parameters.dt = 0.5 is outside the FMU's range \\[0, 0.1\\]"),
-    (dict(parameters=(("road", 1.0),)), "fmu.parameters: 'road' is not a Real parameter \\(it is parameter, Enumeration\\)"),
+    (dict(parameters=(("road", 1.5),)), "fmu.parameters.road = 1.5 must be an integer \\(the FMU's road is Enumeration\\)"),
+    (dict(parameters=(("road_file", 2.0),)), "fmu.parameters.road_file = 2.0 must be a string"),
+    (dict(parameters=(("x_p", 1.0),)), "fmu.parameters: 'x_p' is not a Real, Integer or String parameter \\(it is output, Real\\)"),
 ])
 def test_plant_refuses_what_the_fmu_cannot_serve(fmu_path, kw, message):
     with pytest.raises(PlantError, match=message):
@@ -189,3 +191,30 @@ def test_fmi2_log_messages_are_formatted_with_their_arguments():
     call = variadic(ctypes.cast(callbacks.logger, ctypes.c_void_p).value)
     call(None, b"plant", 3, b"", b"100%s done", b"x", 0, 0.0)
     assert literal == [(3, "100%s done")]
+
+
+def test_integer_and_string_fixed_parameters_reach_both_fmus(fmu_path, fmu3_path, tmp_path):
+    """``[fmu.parameters]`` may hold the FMU's Integer, Enumeration and String parameters: a
+    class-C random road through the plant equals fmpy's own run with the same start values,
+    and a road file by name gives that road in both FMUs."""
+    from fmpy import simulate_fmu
+    road = (("road", 2), ("road_class", 3), ("road_seed", 7), ("V", 20.0))
+    measures = (Measure("a_p_w_rms", "final", running_output="a_p_w_rms"),
+                Measure("DLC_f", "final", running_output="DLC_f"))
+    direct = simulate_fmu(str(fmu_path), start_values={**dict(road), **model.UNOPTIMIZED},
+                          stop_time=3.0, step_size=3.0, output_interval=3.0,
+                          output=["a_p_w_rms", "DLC_f"])
+    for path in (fmu_path, fmu3_path):
+        with FmuPlant(spec(path, measures, parameters=road)) as plant:
+            ev = plant.evaluate(UNOPT)
+            assert ev.ok, ev.reason
+            assert ev.metrics["a_p_w_rms_final"] == float(direct["a_p_w_rms"][-1])
+            assert ev.metrics["DLC_f_final"] == float(direct["DLC_f"][-1])
+    csv = tmp_path / "flat.csv"
+    csv.write_text("distance,height\n" + "".join(f"{x},0.0\n" for x in range(0, 200, 5)))
+    for path in (fmu_path, fmu3_path):
+        with FmuPlant(spec(path, measures, parameters=(("road", 3), ("road_file", str(csv)),
+                                                        ("road_x0", 10.0)))) as plant:
+            ev = plant.evaluate(UNOPT)
+            assert ev.ok, ev.reason
+            assert ev.metrics["a_p_w_rms_final"] == 0.0  # a flat road: the car stays at rest

@@ -352,22 +352,28 @@ static void model_exchange(Spec *s, bool adaptive) {
     stop(s, m.c);
 }
 
+/* SPEC's n comma-separated fields (the last may hold commas no more). */
+static void split(const char *text, char **f, int n) {
+    char *p = strdup(text);
+    for (int k = 0; k < n; k++) {
+        f[k] = p;
+        p = p ? strchr(p, ',') : NULL;
+        if (p) *p++ = 0;
+        else if (k < n - 1) {
+            fprintf(stderr, "bad SPEC: %s\n", text);
+            exit(2);
+        }
+    }
+}
+
 /* ---- any co-simulation FMU --------------------------------------------------------- */
 
 #define MAX_OUTPUTS 4096
 
 static void any_outputs(const char *text) {
     Spec s = {0};
-    char *f[7], *p = strdup(text);
-    for (int k = 0; k < 7; k++) {
-        f[k] = p;
-        p = p ? strchr(p, ',') : NULL;
-        if (p) *p++ = 0;
-        else if (k < 6) {
-            fprintf(stderr, "bad SPEC: %s\n", text);
-            exit(2);
-        }
-    }
+    char *f[7];
+    split(text, f, 7);
     s.version = atoi(f[0]);
     s.resources = f[2];
     s.token = f[3];
@@ -400,16 +406,8 @@ static void any_outputs(const char *text) {
 /* ---- command line ------------------------------------------------------------------ */
 
 static void parse(const char *text, Spec *s) {
-    char *f[9], *p = strdup(text);
-    for (int k = 0; k < 9; k++) {
-        f[k] = p;
-        p = p ? strchr(p, ',') : NULL;
-        if (p) *p++ = 0;
-        else if (k < 8) {
-            fprintf(stderr, "bad SPEC: %s\n", text);
-            exit(2);
-        }
-    }
+    char *f[9];
+    split(text, f, 9);
     s->version = atoi(f[0]);
     s->resources = f[2];
     s->token = f[3];

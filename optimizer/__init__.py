@@ -7,15 +7,38 @@ Python API::
     result = run_campaign(cfg)          # CampaignResult: best, baseline, references, history
     result.best.objective, result.best.design
 """
-from .campaign import CampaignResult, CampaignInterrupted, DesignResult
-from .campaign import resume as resume_campaign
-from .campaign import run as run_campaign
-from .config import CampaignConfig, ConfigError
-from .config import load as load_config
-from .config import paper as paper_config
-from .halfcar import paper_objective
-from .objective import Objective
-from .pso import ParticleSwarm, PSOSettings
+from __future__ import annotations
+
+import importlib
+
+# The public names, resolved on first use (PEP 562): importing the package stays cheap, and
+# ``python -m optimizer`` loads the modules inside its own Ctrl-C guard (a Ctrl-C while they
+# load then ends with one line, not a traceback).
+_EXPORTS = {
+    "CampaignResult": ("campaign", "CampaignResult"),
+    "CampaignInterrupted": ("campaign", "CampaignInterrupted"),
+    "DesignResult": ("campaign", "DesignResult"),
+    "resume_campaign": ("campaign", "resume"),
+    "run_campaign": ("campaign", "run"),
+    "CampaignConfig": ("config", "CampaignConfig"),
+    "ConfigError": ("config", "ConfigError"),
+    "load_config": ("config", "load"),
+    "paper_config": ("config", "paper"),
+    "paper_objective": ("halfcar", "paper_objective"),
+    "Objective": ("objective", "Objective"),
+    "ParticleSwarm": ("pso", "ParticleSwarm"),
+    "PSOSettings": ("pso", "PSOSettings"),
+}
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        module, attr = _EXPORTS[name]
+        value = getattr(importlib.import_module(f".{module}", __name__), attr)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 __all__ = ["CampaignConfig", "CampaignInterrupted", "CampaignResult", "ConfigError",
            "DesignResult", "Objective", "ParticleSwarm", "PSOSettings", "load_config",

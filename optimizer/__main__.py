@@ -16,9 +16,13 @@ import argparse
 import dataclasses
 import sys
 
-from . import campaign, config, halfcar
-from .config import ConfigError
-from .plant import PlantError
+try:  # numpy, fmpy, ... load here: a Ctrl-C meanwhile ends with one line, not a traceback
+    from . import campaign, config, halfcar
+    from .config import ConfigError
+    from .plant import PlantError
+except KeyboardInterrupt:
+    print("\ninterrupted during start-up", file=sys.stderr)
+    sys.exit(130)
 
 #: Flags that change what a campaign computes, not where: refused on resume.
 _FIXED_ON_RESUME = ("seed", "swarm_size", "iterations", "out", "time_limit")

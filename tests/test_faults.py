@@ -528,3 +528,30 @@ def test_the_checkpoint_does_not_grow_with_the_iterations(faulty, tmp_path):
         r = run_campaign(config.from_dict(d), progress=False)
         sizes[iterations] = (r.run_dir / "checkpoint.json").stat().st_size
     assert sizes[12] < 1.05 * sizes[1], sizes
+
+
+def test_ctrl_c_while_the_modules_load_is_one_line(tmp_path):
+    """A Ctrl-C during ``python -m optimizer``'s imports (numpy, fmpy, the plant): one line,
+    exit 130, no traceback. The package imports its modules lazily, so they load inside the
+    command's guard."""
+    import signal
+    import subprocess
+    import sys
+    # A sitecustomize that sends the signal while the optimizer's modules import (no timing).
+    site = tmp_path / "site"
+    site.mkdir()
+    (site / "sitecustomize.py").write_text(
+        "import os, signal, sys\n"
+        "class _Hook:\n"
+        "    def find_spec(self, name, path=None, target=None):\n"
+        "        if name == 'optimizer.campaign':\n"
+        "            sys.meta_path.remove(self)\n"
+        "            os.kill(os.getpid(), signal.SIGINT)\n"
+        "        return None\n"
+        "sys.meta_path.insert(0, _Hook())\n")
+    env = {**__import__("os").environ, "PYTHONPATH": str(site)}
+    p = subprocess.run([sys.executable, "-m", "optimizer", "--quiet"], capture_output=True,
+                       text=True, env=env, cwd=tmp_path, timeout=120)
+    assert "Traceback" not in p.stderr, p.stderr
+    assert p.stderr.strip().splitlines()[-1] == "interrupted during start-up"
+    assert p.returncode in (130, -signal.SIGINT)

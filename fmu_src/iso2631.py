@@ -1,6 +1,6 @@
 """ISO 2631-1 frequency weighting Wk (vertical seat acceleration) as a linear filter.
 
-RIDE.md section 3 writes ``Wk = Hh Hl Ht Hs``: four second-order factors in
+MODEL.md (ride) section 3 writes ``Wk = Hh Hl Ht Hs``: four second-order factors in
 ``s = j 2 pi f``, eight poles in four complex-conjugate pairs, no direct feedthrough (Hl
 and Ht are strictly proper). :func:`wk` evaluates it as written.
 
@@ -23,7 +23,7 @@ import math
 
 from ._jit import jitable
 
-#: Corner frequencies (Hz) and quality factors of ISO 2631-1 for Wk (RIDE.md section 3).
+#: Corner frequencies (Hz) and quality factors of ISO 2631-1 for Wk (MODEL.md (ride) section 3).
 F1, F2, F3, F4, Q4, F5, Q5, F6, Q6 = 0.4, 100.0, 12.5, 12.5, 0.63, 2.37, 0.91, 3.35, 0.91
 #: Integration time of the running r.m.s. behind MTVV (ISO 2631-1 clause 6.3.1), s.
 TAU_MTVV = 1.0
@@ -33,7 +33,7 @@ _SQ2 = math.sqrt(2.0)
 
 
 def wk(f: float) -> complex:
-    """Analytic ``Wk(j 2 pi f)`` from the four factors as RIDE.md writes them."""
+    """Analytic ``Wk(j 2 pi f)`` from the four factors as MODEL.md (ride) writes them."""
     return _wk_s(2j * math.pi * f)
 
 

@@ -1,10 +1,10 @@
-"""ISO 8608 random road profiles (RIDE.md section 1): a seeded sum of harmonics, tabulated.
+"""ISO 8608 random road profiles (MODEL.md (ride) section 1): a seeded sum of harmonics, tabulated.
 
 The profile is ``z(x) = sum_i A_i cos(2 pi n_i x + phi_i)`` over the band
 ``[N1, N2] = [0.011, 2.83]`` cycles/m, cut into cells of width ``DN = 0.001`` cycles/m (the
 band edges are whole multiples of it, so the band is exact). Harmonic ``i`` sits at its
 cell's midpoint ``n_i``; its amplitude carries the cell's exact share of the variance,
-``A_i = sqrt(2 * integral_cell Gd(n) dn)``, so ``sum A_i^2 / 2`` is RIDE.md's ``sigma^2``
+``A_i = sqrt(2 * integral_cell Gd(n) dn)``, so ``sum A_i^2 / 2`` is MODEL.md (ride)'s ``sigma^2``
 exactly (the midpoint rule ``Gd(n_i) DN`` would be 0.2 % low in the first cell); the phases
 ``phi_i`` are uniform in ``[0, 2 pi)`` from :class:`random.Random` (Mersenne Twister, the same
 sequence for the same seed on every machine and Python >= 3.2; the transform below uses

@@ -53,9 +53,9 @@ DEFLECTION_NAMES = ("tire_defl_f", "tire_defl_r", "susp_defl_f", "susp_defl_r", 
 METRIC_NAMES = (
     "a_p_max", "a_p_absmax", "a_v_absmax", "tire_defl_f_absmax", "tire_defl_r_absmax",
     "susp_defl_f_absmax", "susp_defl_r_absmax", "a_p_rms",
-    # ISO 2631-1 (RIDE.md 3): the Wk-weighted seat acceleration and its measures
+    # ISO 2631-1 (MODEL.md (ride) 3): the Wk-weighted seat acceleration and its measures
     "a_p_w", "a_p_w_rms", "a_p_vdv", "a_p_mtvv", "a_p_w_crest",
-    # road holding and working space (RIDE.md 4)
+    # road holding and working space (MODEL.md (ride) 4)
     "DLC_f", "DLC_r", "F_tire_f_min", "F_tire_r_min", "lift_off_time_f", "lift_off_time_r",
     "susp_over_time_f", "susp_over_time_r",
 )
@@ -79,7 +79,7 @@ TABLE2 = {"k_sf": 15000.0, "k_sr": 15000.0, "k_p": 105000.0, "k_pn": 2.5e6,
           "c_sf": 1216.62, "c_sr": 99.99, "c_p": 170.34}
 #: The paper's road (eqs. 7-8) and the default integration settings.
 ROAD = {"V": 22.2, "h": 0.05, "wavelength": 11.1}
-#: Beyond the paper (RIDE.md 4): gravity, the paper's bilateral tire, and an available
+#: Beyond the paper (MODEL.md (ride) 4): gravity, the paper's bilateral tire, and an available
 #: suspension travel (not in the paper; 0.1 m, a usual rattle space for a passenger car).
 RIDE = {"g": 9.81, "tire_contact": 0, "susp_travel": 0.1}
 DT = 1e-3
@@ -117,7 +117,7 @@ def derivative(y, p, u):
 
 @jitable
 def static_loads(p):
-    """Static tire loads ``(F_f, F_r)`` from gravity ``g`` (RIDE.md 4; the seat is ``L_p``
+    """Static tire loads ``(F_f, F_r)`` from gravity ``g`` (MODEL.md (ride) 4; the seat is ``L_p``
     ahead of the centre of gravity)."""
     m_wf, m_wr, m_v, m_p, L_f, L_r, L_p, g = p[0], p[1], p[2], p[3], p[9], p[10], p[11], p[19]
     L = L_f + L_r

@@ -138,7 +138,7 @@ class RoadFile:
 
 
 def read_road_file(path: str) -> RoadFile:
-    """Read a CSV road file with a header naming columns ``distance`` and ``height`` (RIDE.md 2)."""
+    """Read a CSV road file with a header naming columns ``distance`` and ``height`` (MODEL.md (ride) 2)."""
     if not path:
         raise RoadFileError("road_file is empty: road = 3 needs a CSV file with columns "
                             "distance (m) and height (m)")

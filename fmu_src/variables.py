@@ -177,7 +177,7 @@ _METRIC_TEXT = {
 }
 _METRICS = [Variable(n, "output", *_METRIC_TEXT[n]) for n in model.METRIC_NAMES[:len(_METRIC_TEXT)]]
 
-# -- roads, ride comfort and road holding (RIDE.md), appended so that the value references
+# -- roads, ride comfort and road holding (MODEL.md (ride)), appended so that the value references
 # of the variables above do not change.
 _RIDE_SETTINGS = [
     Variable("road_class", "parameter", "1", "ISO 8608 road class 1..8 = A..H (road = 2)", 3, 1, 8,

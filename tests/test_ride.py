@@ -1,5 +1,5 @@
-"""Roads, ride comfort and road holding (issue 9, RIDE.md), checked against computations
-that share no code with the core: RIDE.md's printed check values, the standards' formulas
+"""Roads, ride comfort and road holding (issue 9, MODEL.md (ride)), checked against computations
+that share no code with the core: MODEL.md (ride)'s printed check values, the standards' formulas
 written out here, a frequency-domain solution of the equations in matrix form (numpy),
 and a different integrator (scipy) for the unilateral tire.
 
@@ -22,17 +22,17 @@ from scipy import integrate, signal
 
 from fmu_src import cosim, iso2631, iso8608, model, road
 
-# -- RIDE.md, written out independently ------------------------------------------------------
+# -- MODEL.md (ride), written out independently ------------------------------------------------------
 
 N0, N1, N2 = 0.1, 0.011, 2.83
 GD_N0 = {1: 16e-6, 3: 256e-6, 5: 4096e-6}          # classes A, C, E (m^3)
-SIGMA_PRINTED = {1: 3.81e-3, 3: 15.23e-3, 5: 60.9e-3}  # RIDE.md 1
+SIGMA_PRINTED = {1: 3.81e-3, 3: 15.23e-3, 5: 60.9e-3}  # MODEL.md (ride) 1
 WK_PRINTED = {0.5: 0.418, 1: 0.482, 2: 0.531, 4: 0.967, 5: 1.039, 6.3: 1.054, 8: 1.036,
-              10: 0.988, 16: 0.769, 31.5: 0.405, 80: 0.132}  # RIDE.md 3
+              10: 0.988, 16: 0.769, 31.5: 0.405, 80: 0.132}  # MODEL.md (ride) 3
 #: One-third-octave centre frequencies from 0.5 to 80 Hz (ISO 266 preferred numbers).
 THIRD_OCTAVES = (0.5, 0.63, 0.8, 1.0, 1.25, 1.6, 2.0, 2.5, 3.15, 4.0, 5.0, 6.3, 8.0, 10.0, 12.5,
                  16.0, 20.0, 25.0, 31.5, 40.0, 50.0, 63.0, 80.0)
-STATIC_PRINTED = (5289.0, 3589.0)  # RIDE.md 4, N
+STATIC_PRINTED = (5289.0, 3589.0)  # MODEL.md (ride) 4, N
 TABLE1 = dict(m_wf=60.0, m_wr=50.0, m_v=700.0, m_p=95.0, I_v=1400.0, k_wf=190e3, k_wr=190e3,
               c_wf=10.0, c_wr=10.0, L_f=1.2, L_r=1.7, L_p=0.4)
 UNOPT = dict(k_sf=35e3, k_sr=35e3, k_p=55e3, k_pn=5.5e6, c_sf=750.0, c_sr=750.0, c_p=750.0)
@@ -40,7 +40,7 @@ G = 9.81
 
 
 def wk_analytic(f):
-    """RIDE.md 3: Wk = Hh Hl Ht Hs at frequency ``f`` (Hz, scalar or array)."""
+    """MODEL.md (ride) 3: Wk = Hh Hl Ht Hs at frequency ``f`` (Hz, scalar or array)."""
     s = 2j * np.pi * np.asarray(f, dtype=float)
     w1, w2, w3, w4, w5, w6 = (2 * np.pi * x for x in (0.4, 100.0, 12.5, 12.5, 2.37, 3.35))
     hh = 1 / (1 + np.sqrt(2) * w1 / s + (w1 / s) ** 2)
@@ -75,7 +75,7 @@ def test_sigma_formula_matches_printed_values():
 @pytest.mark.parametrize("road_class", [1, 3, 5])
 def test_profile_variance_is_sigma2(road_class):
     """The tabulated heights over one period (the profile's exact mean square: the table's
-    grid resolves every harmonic) have RIDE.md's variance; their mean is zero."""
+    grid resolves every harmonic) have MODEL.md (ride)'s variance; their mean is zero."""
     tab = np.frombuffer(iso8608.table(road_class, seed=7), dtype=float)
     z = tab[0::4]  # each cell's constant term: the height at its start
     sigma2 = GD_N0[road_class] * N0 ** 2 * (1 / N1 - 1 / N2)
@@ -176,7 +176,7 @@ def test_filter_magnitude_within_half_a_percent(f):
 
 
 def test_sine_check_rms_vdv_mtvv_crest():
-    """RIDE.md 3: 1 m/s^2 at 6.3 Hz gives a_w,rms = 1.054/sqrt(2) = 0.7453 and
+    """MODEL.md (ride) 3: 1 m/s^2 at 6.3 Hz gives a_w,rms = 1.054/sqrt(2) = 0.7453 and
     VDV = 1.054 (3T/8)^(1/4) over T (here 20 s = 126 periods, after a 10 s warm-up).
     MTVV: the exponential running mean square of a sine ripples at 2f with relative
     amplitude 1/sqrt(1 + (4 pi f tau)^2), so MTVV = rms sqrt(1 + that); crest = sqrt 2."""
@@ -195,7 +195,7 @@ def test_sine_check_rms_vdv_mtvv_crest():
 # -- random road end to end: frequency domain --------------------------------------------------
 
 def _frequency_domain(V, design, road_class=3, n_f=200_001):
-    """Stationary r.m.s. of a_p, a_w, F_tf, F_tr under an ISO 8608 road (RIDE.md 5), from
+    """Stationary r.m.s. of a_p, a_w, F_tf, F_tr under an ISO 8608 road (MODEL.md (ride) 5), from
     the linear equations (k_pn = 0) in matrix form: q = (x_p, x_wf, x_wr, x_v, theta)."""
     P = {**TABLE1, **design}
     M = np.diag([P["m_p"], P["m_wf"], P["m_wr"], P["m_v"], P["I_v"]])
@@ -367,7 +367,7 @@ def test_unilateral_tire_leaves_the_ground_for_the_expected_time(fmu_path, tmp_p
 
 
 def test_unilateral_equals_bilateral_when_no_wheel_lifts(fmu_path):
-    """On the paper's bump the total tire force stays positive (RIDE.md: 18.9 mm static
+    """On the paper's bump the total tire force stays positive (MODEL.md (ride): 18.9 mm static
     deflection at the rear, the bump deflects it less), so the unilateral tire changes
     nothing, and the default reproduces MODEL.md."""
     names = list(model.METRIC_NAMES)

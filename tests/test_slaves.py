@@ -39,7 +39,7 @@ EXPECTED = {
     "susp_defl_f": ({"x_wf", "x_v", "theta"}, set()),   # x_wf - (x_v - L_f theta)
     "susp_defl_r": ({"x_wr", "x_v", "theta"}, set()),
     "seat_defl": ({"x_v", "theta", "x_p"}, set()),      # x_v - L_p theta - x_p
-    # RIDE.md 4: k_w (u - x_w) + c_w (u' - x_w'), the dynamic tire forces
+    # MODEL.md (ride) 4: k_w (u - x_w) + c_w (u' - x_w'), the dynamic tire forces
     "F_tire_f": ({"x_wf", "v_wf"}, {"u_f", "du_f"}),
     "F_tire_r": ({"x_wr", "v_wr"}, {"u_r", "du_r"}),
     # running measures: the history (peaks, sums, the Wk filter's states), no known at the

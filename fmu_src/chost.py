@@ -58,12 +58,24 @@ def compile_host(out: Path) -> Path:
     return out
 
 
-def spec(version: int, binary: Path, resources: Path, token: str, vr: dict) -> str:
-    """The host's description of one FMU (see ``native/host.c``)."""
+def resource_location(version: int, resources: Path) -> str:
+    """What instantiate takes: FMI 2.0 a ``file://`` URI, FMI 3.0 a path ending in ``/``."""
     resources = resources.resolve()
-    where = resources.as_uri() if version == 2 else str(resources) + os.sep
+    return resources.as_uri() if version == 2 else str(resources) + os.sep
+
+
+def spec(version: int, binary: Path, resources: Path, token: str, vr: dict) -> str:
+    """The host's description of one half-car FMU for its ``cs`` and ``me-*`` modes."""
     refs = [vr[n] for n in ("a_p_absmax", "a_v_absmax", "k_p", "a_p", "a_v")]
-    return ",".join([str(version), str(binary), where, token, *map(str, refs)])
+    return ",".join([str(version), str(binary), resource_location(version, resources), token,
+                     *map(str, refs)])
+
+
+def outputs_spec(version: int, binary: Path, resources: Path, token: str, stop: float,
+                 steps: int, vrs: list[int]) -> str:
+    """The host's description of any co-simulation FMU for its ``outputs`` mode."""
+    return ",".join([str(version), str(binary), resource_location(version, resources), token,
+                     repr(stop), str(steps), ";".join(map(str, vrs))])
 
 
 def run(exe: Path, mode: str, specs: list[str], env: Optional[dict] = None,

@@ -118,8 +118,10 @@ def begin(slave, t0: float, y_start: tuple = model.ZERO_STATE,
     slave._m, slave._a = model.start(slave._p, slave.road, slave._r, tab, t0, slave._y)
 
 
+@functools.lru_cache(maxsize=1)
 def kernel_note() -> str:
-    """One line for the FMU's log: which integration path runs, on which Python."""
+    """One line for the FMU's log: which integration path runs, on which Python (the same
+    for every instance in the process)."""
     return f"kernel: {kernel.INFO}; Python {sys.version.split()[0]} ({sys.base_prefix})"
 
 

@@ -140,6 +140,8 @@ def _start_values() -> dict[str, Any]:
 
 
 _START = _start_values()
+#: FMI instances (name, resources) that have logged their first initialization.
+_INITIALIZED: set = set()
 #: Internal fields of the FMU state besides the variables (tuples are stored as lists).
 _STATE_FIELDS = ("_y", "_y_start", "_m", "_a", "_p", "_r", "time", "_t_init", "_t_stop", "_stepped",
                  "_me", "_dirty")
@@ -203,6 +205,16 @@ class SlaveBase:
 
     def _log_error(self, message: str) -> None:
         self.log(message, self.STATUS_ERROR)
+
+    def _first_initialization(self) -> bool:
+        """True once per FMI instance. pythonfmu re-creates the slave object at every
+        fmiReset (an optimizer resets once per evaluation), so the instance is remembered by
+        its name and resources in the process, not on the object."""
+        key = (self.instance_name, str(getattr(self, "resources", "")))
+        if key in _INITIALIZED:
+            return False
+        _INITIALIZED.add(key)
+        return True
 
     def _log_note(self, message: str) -> None:
         """An informational message (pythonfmu forwards it always)."""
@@ -315,7 +327,8 @@ class SlaveBase:
 
     def _exit_initialization(self) -> None:
         self._p = tuple(float(getattr(self, name)) for name in model.PARAMETER_NAMES)
-        self._log_note(cosim.kernel_note())  # which integration path and Python run this instance
+        if self._first_initialization():  # which integration path and Python run this instance
+            self._log_note(cosim.kernel_note())
         self._begin(self.time)
         self._mode = Mode.STEP
 

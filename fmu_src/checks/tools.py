@@ -158,10 +158,8 @@ def check_c_host_outputs(ctx, steps: int = 100):
     if not names:
         raise Skip("no Real/Float64 outputs to compare")
     stop = fmu.stop_time
-    resources = (fmu.dir / "resources").resolve()
-    where = resources.as_uri() if fmu.version == 2 else str(resources) + "/"
-    spec = ",".join([str(fmu.version), str(fmu.binary), where, fmu.token, repr(stop), str(steps),
-                     ";".join(str(fmu.vr[n]) for n in names)])
+    spec = chost.outputs_spec(fmu.version, fmu.binary, fmu.dir / "resources", fmu.token, stop,
+                              steps, [fmu.vr[n] for n in names])
     run = chost.run(exe, "outputs", [spec], cwd=ctx.workdir)
     if "undefined symbol: _Py" in run.log or "undefined symbol: Py" in run.log:
         raise Fail("the binary calls the Python C API without linking libpython: it loads only "

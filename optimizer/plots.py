@@ -1,0 +1,373 @@
+"""Plots of the study kinds: Pareto fronts, hypervolume, Sobol indices, sweeps.
+
+Every function renders one PNG to ``path``. Figures are built as plain
+:class:`matplotlib.figure.Figure` objects, not through ``pyplot``: such a figure is
+never registered in pyplot's global figure list, so nothing leaks however many plots a
+study writes, it is safe from worker threads, and it does not switch the caller's
+backend. PNG output goes through matplotlib's Agg renderer as in :mod:`.report`. The
+bytes are rendered into memory and written with :func:`~optimizer.results.atomic_write`,
+so a run folder never holds half a PNG.
+
+Inputs may be plain lists or arrays. Non-finite values (failed evaluations) are
+left out and noted on the plot, never a crash; malformed arguments (wrong shapes or
+lengths) raise :class:`ValueError` naming the argument.
+"""
+from __future__ import annotations
+
+import io
+import math
+from pathlib import Path
+from typing import TYPE_CHECKING, Mapping, Sequence
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from .results import atomic_write
+
+if TYPE_CHECKING:
+    # Only for the hints: importing sensitivity pulls in SALib, which a Pareto or sweep
+    # plot does not need. Any object with S1, S1_conf, ST, ST_conf, failures will do.
+    from .sensitivity import Indices
+
+_DPI = 110          # as report.py
+_MAX_COLS = 3       # panels per row in grids of measures
+
+
+# ---------------------------------------------------------------- shared helpers
+
+def _grid(n_panels: int, width: float = 4.2, height: float = 3.4) -> tuple[Figure, list]:
+    """A figure with ``n_panels`` axes (at least one, for a message) in rows of at most
+    ``_MAX_COLS``; spare axes hidden."""
+    n = max(n_panels, 1)
+    cols = min(n, _MAX_COLS)
+    rows = math.ceil(n / cols)
+    fig = Figure(figsize=(width * cols, height * rows))
+    axes = list(fig.subplots(rows, cols, squeeze=False).ravel())
+    for ax in axes[n:]:
+        ax.set_visible(False)
+    return fig, axes[:n]
+
+
+def _save(fig: Figure, path: Path, title: str) -> None:
+    """Title, lay out, render to memory and write atomically."""
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=_DPI)
+    atomic_write(Path(path), buf.getvalue())
+
+
+def _note(ax, text: str, y: float = 0.5) -> None:
+    """A message across a panel (empty data, undefined indices), at height ``y`` in axes
+    units; boxed so that it stays readable over any marker drawn under it."""
+    ax.text(0.5, y, text, transform=ax.transAxes, ha="center", va="center",
+            fontsize=10, color="dimgray", wrap=True,
+            bbox={"facecolor": "white", "edgecolor": "lightgray", "alpha": 0.9})
+
+
+def _legend(ax) -> None:
+    """A legend only when something is labelled (an empty legend warns)."""
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8)
+
+
+# ---------------------------------------------------------------- Pareto front
+
+def _front_array(F, labels: Sequence[str]) -> np.ndarray:
+    """``F`` as an (n, k) float array; an empty ``F`` of any shape takes k from ``labels``."""
+    F = np.asarray(F, dtype=float)
+    if F.size == 0:
+        # An empty front often arrives as [] (shape (0,)), which carries no k.
+        k = F.shape[1] if F.ndim == 2 and F.shape[1] else len(labels)
+        F = F.reshape(0, k)
+    if F.ndim != 2:
+        raise ValueError(f"F must be a 2-D array (n, k), got shape {F.shape}")
+    k = F.shape[1]
+    if k not in (2, 3):
+        raise ValueError(f"F must have k = 2 or 3 objectives (columns), got k = {k}")
+    if len(labels) != k:
+        raise ValueError(f"labels has {len(labels)} entries, F has k = {k} objectives")
+    return F
+
+
+def _mark_arrays(marks: Mapping[str, Sequence[float]], k: int) -> dict[str, np.ndarray]:
+    """Each mark as a float k-vector (a wrong length is a caller's bug: ValueError)."""
+    out = {}
+    for name, v in marks.items():
+        v = np.asarray(v, dtype=float).ravel()
+        if len(v) != k:
+            raise ValueError(f"marks[{name!r}] has {len(v)} values, F has k = {k} objectives")
+        out[name] = v
+    return out
+
+
+def _pareto_panel(ax, F: np.ndarray, i: int, j: int, labels: Sequence[str],
+                  marks: dict[str, np.ndarray], knee: int | None) -> None:
+    """Objectives ``i`` and ``j`` of the front, the marked designs and the knee."""
+    if len(F):
+        ax.scatter(F[:, i], F[:, j], s=16, color="tab:blue", alpha=0.8,
+                   label=f"non-dominated ({len(F)})")
+    else:
+        _note(ax, "no feasible design", y=0.9)  # high: marks may sit in the middle
+    if knee is not None:
+        ax.scatter([F[knee, i]], [F[knee, j]], s=140, marker="*", color="tab:red",
+                   edgecolor="black", zorder=5, label="knee")
+    symbols = "sD^vP<>Xph"
+    for n, (name, v) in enumerate(marks.items()):
+        if np.all(np.isfinite(v)):
+            ax.scatter([v[i]], [v[j]], s=60, marker=symbols[n % len(symbols)],
+                       edgecolor="black", zorder=4, label=name)
+        else:
+            # Keep the design in the legend so its absence is visible, not silent.
+            ax.plot([], [], " ", label=f"{name} (not finite, not shown)")
+    ax.set_xlabel(labels[i])
+    ax.set_ylabel(labels[j])
+    ax.grid(True, alpha=0.3)
+    _legend(ax)
+
+
+def plot_pareto(F: np.ndarray, labels: Sequence[str], path: Path,
+                marks: Mapping[str, Sequence[float]] = {}, knee: int | None = None,
+                title: str = "") -> None:
+    """Scatter of a non-dominated set ``F`` (n, k), k = 2 or 3 objectives, minimized.
+
+    k = 2 gives one panel; k = 3 gives the pairwise panels (0, 1), (0, 2), (1, 2).
+    ``marks`` maps a label (e.g. "un-optimized") to a k-vector of objectives of another
+    design; a mark with any non-finite value is not drawn but listed in the legend as
+    "not finite". ``knee`` is an index into ``F`` drawn as a star. An empty ``F`` (n = 0,
+    also ``[]``) writes a figure saying "no feasible design".
+
+    Raises ValueError if k is not 2 or 3, ``len(labels) != k``, a mark is not a
+    k-vector, or ``knee`` is not an index into ``F``.
+    """
+    F = _front_array(F, labels)
+    k = F.shape[1]
+    mk = _mark_arrays(marks, k)
+    if knee is not None and not 0 <= int(knee) < len(F):
+        raise ValueError(f"knee = {knee!r} is not an index into F with {len(F)} rows")
+    pairs = [(0, 1)] if k == 2 else [(0, 1), (0, 2), (1, 2)]
+    fig = Figure(figsize=(5.5 * len(pairs), 4.5))
+    axes = fig.subplots(1, len(pairs), squeeze=False)[0]
+    for ax, (i, j) in zip(axes, pairs):
+        _pareto_panel(ax, F, i, j, labels, mk, None if knee is None else int(knee))
+    _save(fig, path, title)
+
+
+# ---------------------------------------------------------------- hypervolume
+
+def plot_hypervolume(generations: Sequence[int], hypervolume: Sequence[float], path: Path,
+                     title: str = "") -> None:
+    """Hypervolume of the front per generation, a line with markers.
+
+    Non-finite values leave a gap. Raises ValueError if the two sequences differ in length.
+    """
+    g = np.asarray(generations, dtype=float).ravel()
+    hv = np.asarray(hypervolume, dtype=float).ravel()
+    if len(g) != len(hv):
+        raise ValueError(f"hypervolume has {len(hv)} values, generations has {len(g)}")
+    fig = Figure(figsize=(6, 4))
+    ax = fig.subplots()
+    if len(g):
+        ax.plot(g, hv, marker="o", markersize=4)
+    else:
+        _note(ax, "no generations")
+    ax.set_xlabel("generation")
+    ax.set_ylabel("hypervolume")
+    ax.grid(True, alpha=0.3)
+    _save(fig, path, title)
+
+
+# ---------------------------------------------------------------- Sobol indices
+
+def _defined(ix: Indices) -> bool:
+    """Indices are usable only without failures and with finite S1 and ST."""
+    return (ix.failures == 0 and bool(np.all(np.isfinite(np.asarray(ix.S1, float))))
+            and bool(np.all(np.isfinite(np.asarray(ix.ST, float)))))
+
+
+def _check_lengths(variables: Sequence[str], name: str, ix: Indices) -> None:
+    """Every index array has one entry per variable."""
+    for field in ("S1", "S1_conf", "ST", "ST_conf"):
+        n = np.asarray(getattr(ix, field), dtype=float).ravel().size
+        if n != len(variables):
+            raise ValueError(f"indices[{name!r}].{field} has {n} values, "
+                             f"variables has {len(variables)}")
+
+
+def _conf(c) -> np.ndarray:
+    """Confidence half-widths for error bars; a non-finite one is drawn as none."""
+    c = np.asarray(c, dtype=float).ravel()
+    return np.where(np.isfinite(c), np.abs(c), 0.0)
+
+
+def _undefined_text(ix: Indices) -> str:
+    """Why a measure's indices are missing."""
+    if ix.failures:
+        return f"undefined: {ix.failures} failed evaluations"
+    return "undefined: indices not finite"
+
+
+def _sobol_panel(ax, variables: Sequence[str], name: str, ix: Indices) -> None:
+    """Grouped bars S1 | ST per variable with 95 % confidence error bars."""
+    ax.set_title(name, fontsize=10)
+    pos = np.arange(len(variables))
+    ax.set_xticks(pos, list(variables), rotation=30, ha="right", fontsize=8)
+    if not _defined(ix):
+        _note(ax, _undefined_text(ix))
+        return
+    w = 0.38
+    ax.bar(pos - w / 2, np.asarray(ix.S1, float).ravel(), w, yerr=_conf(ix.S1_conf),
+           capsize=2, label="S1 (first order)")
+    ax.bar(pos + w / 2, np.asarray(ix.ST, float).ravel(), w, yerr=_conf(ix.ST_conf),
+           capsize=2, label="ST (total)")
+    # Estimated S1 can dip below 0; the zero line shows that is noise, not a value.
+    ax.axhline(0.0, color="black", linewidth=0.6)
+    ax.set_ylabel("Sobol index")
+    ax.grid(True, axis="y", alpha=0.3)
+    _legend(ax)
+
+
+def plot_sobol(variables: Sequence[str], indices: Mapping[str, Indices], path: Path,
+               title: str = "") -> None:
+    """Sobol indices: one panel per measure (``indices``' keys in order, rows of 3).
+
+    Each panel has grouped bars S1 and ST per variable with error bars from
+    ``S1_conf`` / ``ST_conf``. A measure with failures (or non-finite indices) gets a
+    panel saying "undefined: N failed evaluations". An empty mapping writes a figure
+    saying "no measures". Raises ValueError if an index array's length differs from
+    ``len(variables)``.
+    """
+    for name, ix in indices.items():
+        if _defined(ix):
+            _check_lengths(variables, name, ix)
+    width = max(4.2, 0.55 * len(variables) + 1.5)  # room for the variable names
+    fig, axes = _grid(len(indices), width=width, height=3.6)
+    if not indices:
+        _note(axes[0], "no measures")
+    for ax, (name, ix) in zip(axes, indices.items()):
+        _sobol_panel(ax, variables, name, ix)
+    _save(fig, path, title)
+
+
+def ranking(variables: Sequence[str], indices: Indices) -> list[tuple[str, float, float]]:
+    """The variables by total index ST, largest first, as ``(name, ST, S1)``.
+
+    Ties in ST are broken by S1 (larger first), then by name. Undefined indices
+    (failures, or any non-finite S1 / ST) give an empty list: no order is better than a
+    wrong one. Raises ValueError if the index arrays' lengths differ from ``variables``.
+    """
+    if not _defined(indices):
+        return []
+    _check_lengths(variables, "indices", indices)
+    st = np.asarray(indices.ST, dtype=float).ravel()
+    s1 = np.asarray(indices.S1, dtype=float).ravel()
+    rows = [(str(v), float(a), float(b)) for v, a, b in zip(variables, st, s1)]
+    return sorted(rows, key=lambda r: (-r[1], -r[2], r[0]))
+
+
+# ---------------------------------------------------------------- sweeps
+
+def _sweep_inputs(x, names: Sequence[str], y: Mapping[str, np.ndarray]
+                  ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """``x`` as (n, d) and each measure as (n,), or ValueError naming the argument."""
+    x = np.asarray(x, dtype=float)
+    if x.ndim == 1:
+        x = x.reshape(-1, 1)   # a plain list of values is a 1-D sweep
+    if x.ndim != 2 or x.shape[1] not in (1, 2):
+        raise ValueError(f"x must be (n, d) with d = 1 or 2 variables, got shape {x.shape}")
+    if len(names) != x.shape[1]:
+        raise ValueError(f"names has {len(names)} entries, x has d = {x.shape[1]} columns")
+    ys = {}
+    for name, v in y.items():
+        v = np.asarray(v, dtype=float).ravel()
+        if len(v) != len(x):
+            raise ValueError(f"y[{name!r}] has {len(v)} values, x has {len(x)} rows")
+        ys[name] = v
+    return x, ys
+
+
+def _sweep_1d(ax, x: np.ndarray, v: np.ndarray) -> None:
+    """Measure against the variable, sorted by x, non-finite points dropped."""
+    ok = np.isfinite(x) & np.isfinite(v)
+    order = np.argsort(x[ok], kind="stable")
+    if ok.any():
+        ax.plot(x[ok][order], v[ok][order], marker="o", markersize=3)
+    else:
+        _note(ax, "no finite value")
+    if (~ok).any():
+        ax.plot([], [], " ", label=f"{int((~ok).sum())} non-finite dropped")
+        _legend(ax)
+
+
+def _full_grid(x: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """The axis values (u, w) if the points are each (u_i, w_j) exactly once, else None."""
+    if not np.all(np.isfinite(x)):
+        return None
+    u, w = np.unique(x[:, 0]), np.unique(x[:, 1])
+    # A product of counts matching n is not enough: duplicates could hide a gap.
+    if len(u) * len(w) != len(x) or len(np.unique(x, axis=0)) != len(x):
+        return None
+    return u, w
+
+
+def _sweep_grid(fig, ax, x: np.ndarray, v: np.ndarray, u: np.ndarray, w: np.ndarray) -> None:
+    """A pcolormesh of the value on the full grid; non-finite cells stay blank."""
+    z = np.full((len(w), len(u)), np.nan)
+    z[np.searchsorted(w, x[:, 1]), np.searchsorted(u, x[:, 0])] = v
+    z = np.ma.masked_invalid(z)
+    if z.mask.all():
+        _note(ax, "no finite value")
+        return
+    # "nearest" puts cell centres on the sampled points, so uneven grids are drawn right.
+    mesh = ax.pcolormesh(u, w, z, shading="nearest", cmap="viridis")
+    fig.colorbar(mesh, ax=ax)
+
+
+def _sweep_scatter(fig, ax, x: np.ndarray, v: np.ndarray) -> None:
+    """Points coloured by the value; non-finite values as grey crosses."""
+    ok = np.isfinite(v) & np.all(np.isfinite(x), axis=1)
+    bad = ~np.isfinite(v) & np.all(np.isfinite(x), axis=1)
+    if ok.any():
+        sc = ax.scatter(x[ok, 0], x[ok, 1], c=v[ok], s=22, cmap="viridis")
+        fig.colorbar(sc, ax=ax)
+    else:
+        _note(ax, "no finite value")
+    if bad.any():
+        ax.scatter(x[bad, 0], x[bad, 1], marker="x", color="gray",
+                   label=f"not finite ({int(bad.sum())})")
+        _legend(ax)
+
+
+def plot_sweep(x: np.ndarray, names: Sequence[str], y: Mapping[str, np.ndarray], path: Path,
+               title: str = "") -> None:
+    """Measures over a sweep of one or two variables, one panel per measure in ``y``.
+
+    ``x`` is (n, d), d = 1 or 2 (a flat list is taken as d = 1); ``names`` the d variable
+    names; ``y`` maps a measure to its n values. d = 1: measure against the variable,
+    sorted, line and points, non-finite values dropped. d = 2: a pcolormesh when the
+    points form a full grid (each pair of the unique axis values exactly once), else a
+    scatter coloured by the value, with a colorbar either way.
+
+    Raises ValueError if d is not 1 or 2, ``len(names) != d`` or a measure does not
+    have n values.
+    """
+    x, ys = _sweep_inputs(x, names, y)
+    fig, axes = _grid(len(ys))
+    if not ys:
+        _note(axes[0], "no measures")
+    grid = _full_grid(x) if x.shape[1] == 2 else None
+    for ax, (name, v) in zip(axes, ys.items()):
+        ax.set_title(name, fontsize=10)
+        ax.set_xlabel(names[0])
+        if x.shape[1] == 1:
+            _sweep_1d(ax, x[:, 0], v)
+            ax.set_ylabel(name)
+            ax.grid(True, alpha=0.3)
+        elif grid is not None:
+            _sweep_grid(fig, ax, x, v, *grid)
+            ax.set_ylabel(names[1])
+        else:
+            _sweep_scatter(fig, ax, x, v)
+            ax.set_ylabel(names[1])
+    _save(fig, path, title)

@@ -1,13 +1,17 @@
 """``python -m optimizer``: run the paper's campaign, a user's config, resume a run, or simulate.
 
     python -m optimizer                       # the paper campaign (embedded default config)
-    python -m optimizer run FILE.toml         # a campaign from a config file
+    python -m optimizer studies               # the shipped studies (robust, pareto, ...)
+    python -m optimizer run NAME              # a shipped study by name
+    python -m optimizer run FILE.toml         # a study from a config file
     python -m optimizer resume RUN_DIR        # continue an interrupted run
     python -m optimizer simulate [FILE.toml] [name=value ...]   # one run, any FMU parameter
-    python -m optimizer config > my.toml      # the paper's config, to edit into your own
+    python -m optimizer config [NAME] > my.toml   # a shipped config, to edit into your own
 
 Flags override the config: --seed, --swarm-size, --iterations, --workers, --out,
---executor, --scheduler, --time-limit, --fmu. A resume takes only --workers, --executor,
+--executor, --scheduler, --time-limit, --fmu. --swarm-size and --iterations scale the
+budget of any study kind: PSO particles and iterations, Pareto population and
+generations, Sobol base samples N, sweep points. A resume takes only --workers, --executor,
 --scheduler and --fmu (where the run's FMU is now).
 """
 from __future__ import annotations
@@ -32,9 +36,9 @@ def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m optimizer", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("command", nargs="?", default="paper",
-                   choices=["paper", "run", "resume", "simulate", "config"])
-    p.add_argument("args", nargs="*", help="config file (run), run folder (resume), "
-                                           "[config file] name=value pairs (simulate)")
+                   choices=["paper", "run", "resume", "simulate", "config", "studies"])
+    p.add_argument("args", nargs="*", help="config file or shipped study (run), run folder "
+                                           "(resume), [config file] name=value pairs (simulate)")
     p.add_argument("--seed", type=int)
     p.add_argument("--swarm-size", type=int)
     p.add_argument("--iterations", type=int)
@@ -52,8 +56,9 @@ def _parser() -> argparse.ArgumentParser:
 def _load(cmd: str, args: argparse.Namespace) -> config.CampaignConfig:
     if cmd == "run":
         if len(args.args) != 1:
-            raise ConfigError("run takes exactly one config file: python -m optimizer run FILE.toml")
-        cfg = config.load(args.args[0])
+            raise ConfigError("run takes exactly one config file or shipped study: "
+                              "python -m optimizer run FILE.toml | NAME")
+        cfg = _config(args.args[0])
     else:
         cfg = config.paper()
     return cfg.with_overrides(seed=args.seed, swarm_size=args.swarm_size,
@@ -62,25 +67,64 @@ def _load(cmd: str, args: argparse.Namespace) -> config.CampaignConfig:
                               time_limit=args.time_limit, fmu=args.fmu)
 
 
-def _summary(result: campaign.CampaignResult, report: config.ReportConfig) -> str:
-    """The baseline, references and optimum side by side, with the optimum's reduction."""
+def _config(name: str) -> config.CampaignConfig:
+    """A config file, or a shipped study by name."""
+    from pathlib import Path
+    if name.endswith(".toml") or Path(name).exists():
+        return config.load(name)
+    return config.named(name)
+
+
+def _studies() -> str:
+    import textwrap
+    lines = ["Shipped studies (python -m optimizer run NAME; python -m optimizer config NAME "
+             "prints one):", ""]
+    for name, text in config.shipped().items():
+        kind = config.named(name).study.kind
+        lines.append(f"  {name} ({kind})")
+        lines += textwrap.wrap(text, 88, initial_indent="      ", subsequent_indent="      ")
+    return "\n".join(lines)
+
+
+def _summary(result: campaign.CampaignResult, cfg: config.CampaignConfig) -> str:
+    """The baseline, references and the study's design of note (the optimum, the knee) side
+    by side, with the reduction; for a study with scenarios, the values its objective reads."""
+    report, problem = cfg.report, cfg.problem()
+    mine = ([(report.best_label, result.best)] if result.best is not None
+            else [("knee", result.front[result.knee])] if result.knee is not None else [])
     cols = [(report.baseline_label, result.baseline),
-            *[(report.label(k), v) for k, v in result.references.items()],
-            (report.best_label, result.best)]
+            *[(report.label(k), v) for k, v in result.references.items()], *mine]
     cols = [(n, d) for n, d in cols if d is not None]
-    names = list(result.design_names) + list(dict.fromkeys(
-        n for _, d in cols for n in d.metrics)) + ["F"]
+    if problem.scenarios:  # the combined values; each scenario's are in report.md
+        for _, d in cols:
+            d.metrics.update(problem.combined(d.metrics))
+        shown = list(problem.combined_labels)
+    else:
+        shown = list(dict.fromkeys(n for _, d in cols for n in d.metrics))
+    names = list(result.design_names) + shown + ["F"]
     width = max(len(n) for n in names) + 2
     head = "".ljust(width) + "".join(n.rjust(15) for n, _ in cols)
-    lines = [head + ("   reduction" if result.baseline else "")]
+    lines = [head + ("   reduction" if result.baseline and len(cols) > 1 else "")]
     for n in names:
         vals = [d.objective if n == "F" else d.design.get(n, d.metrics.get(n)) for _, d in cols]
         line = n.ljust(width) + "".join(f"{v:15.6g}" if v is not None else " " * 15 for v in vals)
         base, best = vals[0], vals[-1]
-        if result.baseline and n not in result.design_names and base and best is not None:
+        if (result.baseline and len(cols) > 1 and n not in result.design_names and base
+                and best is not None):
             line += f"{100 * (base - best) / abs(base):11.1f} %"
         lines.append(line)
-    lines.append(f"\n{result.evaluations} evaluations ({result.failed_count} failed) in "
+    if result.kind == "pareto":
+        lines.append(f"\n{len(result.front)} non-dominated designs (pareto.csv); hypervolume "
+                     f"{result.history[-1]['hypervolume']:.6g}")
+    if result.kind == "sensitivity":
+        from .plots import ranking
+        for m in problem.headline:
+            ranked = ranking(result.design_names, result.sensitivity[m])
+            order = ", ".join(f"{v} {st:.2f}" for v, st, _ in ranked) or "undefined"
+            lines.append(f"\nST of {m}: {order}")
+    sims = (f" x {len(problem.scenarios)} scenarios = {result.simulations} simulations"
+            if problem.scenarios else "")
+    lines.append(f"\n{result.evaluations} evaluations{sims} ({result.failed_count} failed) in "
                  f"{result.wall_time:.1f} s; results in {result.run_dir}")
     return "\n".join(lines)
 
@@ -179,10 +223,15 @@ def _resume(args: argparse.Namespace):
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_intermixed_args(argv)
-    if args.command == "config":
-        print(config.paper_text(), end="")
-        return 0
     try:
+        if args.command == "config":
+            if len(args.args) > 1:
+                raise ConfigError("config takes at most one shipped study name")
+            print(config.shipped_text(args.args[0]) if args.args else config.paper_text(), end="")
+            return 0
+        if args.command == "studies":
+            print(_studies())
+            return 0
         if args.command == "simulate":
             return _simulate(args)
         if args.command == "resume":
@@ -203,7 +252,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {where}{e.strerror or e}; results already committed stay resumable",
               file=sys.stderr)
         return 1
-    print(_summary(result, config.from_dict(result.config).report))
+    print(_summary(result, config.from_dict(result.config)))
     return 0
 
 

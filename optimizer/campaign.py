@@ -1,8 +1,10 @@
-"""A design campaign: the PSO, the executor's FMU plants and the objective wired together.
+"""A study: its algorithm (:mod:`optimizer.study`), the problem's scenarios and objective
+(:mod:`optimizer.problem`) and the executor's FMU plants wired together in one loop.
 
-``run(config)`` creates a run folder (:mod:`optimizer.store`), evaluates swarm after swarm,
-commits a checkpoint after every iteration, and finishes with the outputs
-(:mod:`optimizer.outputs`). ``resume(run_dir)`` continues from the last checkpoint and ends
+``run(config)`` creates a run folder (:mod:`optimizer.store`), asks the study for a batch
+of designs (a swarm, a generation, a batch of samples), evaluates each design in every
+scenario on the executor, tells the study the scores, commits a checkpoint after every
+batch, and finishes with the outputs (:mod:`optimizer.outputs`). ``resume(run_dir)`` continues from the last checkpoint and ends
 with the same result as an uninterrupted run of the same seed.
 """
 from __future__ import annotations
@@ -18,11 +20,14 @@ import numpy as np
 
 from . import config as config_mod
 from . import halfcar, outputs
+from . import pareto as pareto_mod
+from . import study as study_mod
 from .config import CampaignConfig, ConfigError
 from .executor import Executor, TimeLimit, WorkerPool, make_executor
-from .plant import Evaluation, ModelInfo, PlantError, PlantSpec
-from .pso import ParticleSwarm, SwarmState
+from .plant import Condition, ModelInfo, PlantError, PlantSpec
+from .problem import Scored
 from .store import CHECKPOINT, CampaignResult, DesignResult, RunFolderError, RunStore
+from .study import Study
 
 
 class CampaignInterrupted(Exception):
@@ -44,10 +49,14 @@ class CampaignFailed(ConfigError):
 # -- set-up --------------------------------------------------------------------------------
 
 def plant_spec(cfg: CampaignConfig, fmu_path: Path) -> PlantSpec:
-    """What a worker needs to simulate ``cfg``'s designs on the FMU at ``fmu_path``."""
+    """What a worker needs to simulate ``cfg``'s designs on the FMU at ``fmu_path``: the
+    fixed parameters, and one condition per scenario."""
+    conditions = tuple(Condition(tuple(s.parameters.items()), s.stop_time,
+                                 f"scenarios.{s.name}.parameters") for s in cfg.scenarios)
     return PlantSpec(fmu_path=str(fmu_path), design_names=cfg.design_names,
                      measures=cfg.measures, parameters=tuple(cfg.fmu.parameters.items()),
-                     stop_time=cfg.fmu.stop_time, output_interval=cfg.fmu.output_interval)
+                     stop_time=cfg.fmu.stop_time, output_interval=cfg.fmu.output_interval,
+                     conditions=conditions)
 
 
 def check(cfg: CampaignConfig, fmu_path: Path) -> tuple[PlantSpec, ModelInfo]:
@@ -74,7 +83,8 @@ def versions() -> dict:
     """Versions of Python and of the packages a result depends on (provenance)."""
     from importlib.metadata import PackageNotFoundError, version
     out = {"python": platform.python_version(), "numpy": np.__version__}
-    for pkg in ("fmpy", "pythonfmu", "pythonfmu3", "numba", "dask", "distributed", "halfcar-pso"):
+    for pkg in ("fmpy", "pythonfmu", "pythonfmu3", "numba", "dask", "distributed", "pymoo",
+                "SALib", "scipy", "halfcar-pso"):
         try:
             out[pkg] = version(pkg)
         except PackageNotFoundError:
@@ -82,14 +92,21 @@ def versions() -> dict:
     return out
 
 
+def make_study(cfg: CampaignConfig, state: dict | None = None) -> Study:
+    """The config's study (its kind, settings and seed), fresh or from a checkpoint's state."""
+    return study_mod.make(cfg.study.kind, cfg.design_names, [d.lower for d in cfg.design],
+                          [d.upper for d in cfg.design], cfg.settings, cfg.run.seed,
+                          cfg.problem(), state)
+
+
 # -- the loop ------------------------------------------------------------------------------
 
 @dataclass
 class _Run:
-    """Mutable progress of a campaign (what the run store commits)."""
+    """Mutable progress of a study (what the run store commits)."""
     cfg: CampaignConfig
     fmu: dict
-    swarm: ParticleSwarm
+    study: Study
     limit: TimeLimit
     records: list[dict] = field(default_factory=list)
     history: list[dict] = field(default_factory=list)
@@ -100,53 +117,52 @@ class _Run:
     def commit(self, store: RunStore) -> None:
         store.commit({"config": self.cfg.to_dict(), "fmu": self.fmu,
                       "provenance": {"time_limit": self.limit.to_dict()},
-                      "state": self.swarm.state.to_json() if self.swarm.state else None,
-                      "elapsed": self.elapsed},
+                      "state": self.study.state(), "elapsed": self.elapsed},
                      self.records[self.saved:], self.history[self.saved_history:])
         self.saved, self.saved_history = len(self.records), len(self.history)
 
 
-def _record(index: int, iteration: int, particle: int, ev: Evaluation, f: float) -> dict:
-    return {"index": index, "iteration": iteration, "particle": particle, "design": ev.design,
-            "metrics": ev.metrics, "objective": f, "status": ev.status, "reason": ev.reason}
+def _record(index: int, step: int, member: int, s: Scored) -> dict:
+    return {"index": index, "iteration": step, "particle": member, "design": s.design,
+            "metrics": s.metrics, "objective": s.objective, "status": s.status,
+            "reason": s.reason}
+
+
+def _postfix(study: Study, row: dict, rate: float) -> dict:
+    shown = {"pso": ("best", ".5g"), "pareto": ("hypervolume", ".4g")}.get(study.kind)
+    out = {shown[0]: format(row[shown[0]], shown[1])} if shown else {}
+    out["sims_per_s"] = f"{rate:.0f}"
+    return out
 
 
 def _iterate(run: _Run, executor: Executor, store: RunStore, progress: bool) -> None:
     from tqdm import tqdm
-    cfg = run.cfg
-    lower = np.array([d.lower for d in cfg.design])
-    upper = np.array([d.upper for d in cfg.design])
-    total = cfg.pso.iterations + 1
-    bar = tqdm(total=total, initial=len(run.history), desc=f"{cfg.name} seed {cfg.run.seed}",
-               unit="it", disable=not progress, dynamic_ncols=True)
+    cfg, study = run.cfg, run.study
+    problem = cfg.problem()
+    bar = tqdm(total=study.total, initial=len(run.history),
+               desc=f"{cfg.name} ({study.kind}) seed {cfg.run.seed}", unit=study.step_name,
+               disable=not progress, dynamic_ncols=True)
     try:
-        while not run.swarm.done:
+        while not study.done:
             t0 = time.perf_counter()
-            x = run.swarm.ask()
-            k = run.swarm.state.k
-            evals = executor.map(x)
-            f = np.array([cfg.objective(e.metrics) if e.ok else math.inf for e in evals])
-            run.swarm.tell(f)
+            x = study.ask()
+            step = study.step
+            designs, conditions = problem.tasks(x)
+            scored = problem.score(x, executor.map(designs, conditions))
             base = len(run.records)
-            run.records += [_record(base + i, k, i, e, float(fi))
-                            for i, (e, fi) in enumerate(zip(evals, f))]
-            finite = f[np.isfinite(f)]
-            run.history.append({
-                "iteration": k, "evaluations": len(run.records),
-                "best": run.swarm.state.gbest_f,
-                "mean": float(finite.mean()) if finite.size else math.inf,
-                "spread": float(np.mean(np.std(x, axis=0) / (upper - lower))),
-                "failed": int(np.sum(~np.isfinite(f)))})
+            row = study.tell(scored, base + len(scored))
+            run.records += [_record(base + i, step, i, s) for i, s in enumerate(scored)]
+            run.history.append(row)
             dt = time.perf_counter() - t0
             run.elapsed += dt
             run.commit(store)
-            if k == 0 and not finite.size:
-                first = next(e for e in evals if not e.ok)
+            if step == 0 and not any(s.ok for s in scored):
+                first = scored[0]
                 raise CampaignFailed(
-                    f"every evaluation of the first iteration failed ({len(evals)} of "
-                    f"{len(evals)}; first: {first.status}: {' '.join(first.reason.split())}); "
+                    f"every evaluation of the first {study.step_name} failed ({len(scored)} of "
+                    f"{len(scored)}; first: {first.status}: {' '.join(first.reason.split())}); "
                     f"see {store.run_dir / 'evaluations.jsonl'}")
-            bar.set_postfix(best=f"{run.swarm.state.gbest_f:.5g}", evals_per_s=f"{len(x) / dt:.0f}")
+            bar.set_postfix(_postfix(study, row, len(designs) / dt))
             bar.update(1)
     except KeyboardInterrupt:
         bar.close()
@@ -154,44 +170,60 @@ def _iterate(run: _Run, executor: Executor, store: RunStore, progress: bool) -> 
     bar.close()
 
 
-def _design_result(cfg: CampaignConfig, ev: Evaluation) -> DesignResult:
-    f = cfg.objective(ev.metrics) if ev.ok else math.inf
-    return DesignResult(ev.design, f, ev.metrics, ev.status, ev.reason)
+def _design_result(s: Scored) -> DesignResult:
+    return DesignResult(s.design, s.objective, s.metrics, s.status, s.reason, s.objectives)
+
+
+def _simulate(executor: Executor, problem, points: list[list[float]]) -> list[DesignResult]:
+    """Score ``points`` in every scenario, in one map."""
+    if not points:
+        return []
+    designs, conditions = problem.tasks(points)
+    return [_design_result(s) for s in problem.score(points, executor.map(designs, conditions))]
 
 
 def _finish(run: _Run, spec: PlantSpec, executor: Executor, store: RunStore) -> CampaignResult:
-    """Re-simulate the best, the baseline and the references, then write the outputs."""
-    cfg = run.cfg
+    """Re-simulate the study's designs of note, the baseline and the references (in every
+    scenario), then write the outputs."""
+    cfg, study = run.cfg, run.study
     names = cfg.design_names
+    problem = cfg.problem()
     # The final simulations run on this machine even for a Dask campaign (one worker).
     local = executor if isinstance(executor, WorkerPool) else WorkerPool(spec, 1, run.limit)
     try:
-        points = [list(run.swarm.state.gbest_x)]
-        if cfg.baseline:
-            points.append([cfg.baseline[n] for n in names])
-        points += [[v[n] for n in names] for v in cfg.references.values()]
-        evs = local.map(points)
-        best = _design_result(cfg, evs[0])
-        baseline = _design_result(cfg, evs[1]) if cfg.baseline else None
-        refs = {k: _design_result(cfg, e)
-                for k, e in zip(cfg.references, evs[1 + bool(cfg.baseline):])}
+        own = ([list(study.best_x)] if study.kind == "pso"
+               else [list(x) for x in study.front()[0]] if study.kind == "pareto" else [])
+        fixed = ([[cfg.baseline[n] for n in names]] if cfg.baseline else []) + \
+            [[v[n] for n in names] for v in cfg.references.values()]
+        evs = _simulate(local, problem, own + fixed)
+        mine, evs = evs[:len(own)], evs[len(own):]
+        baseline = evs.pop(0) if cfg.baseline else None
+        refs = dict(zip(cfg.references, evs))
         result = CampaignResult(
-            run_dir=store.run_dir, design_names=names, best=best, baseline=baseline,
+            run_dir=store.run_dir, design_names=names,
+            best=mine[0] if study.kind == "pso" else None, baseline=baseline,
             references=refs, evaluations=len(run.records),
             failed=[{k: r[k] for k in ("index", "iteration", "particle", "design", "status",
                                        "reason")} for r in run.records if r["status"] != "ok"],
             seed=cfg.run.seed, config=cfg.to_dict(), fmu=run.fmu, versions=versions(),
             history=run.history, provenance={"time_limit": run.limit.to_dict()},
-            wall_time=run.elapsed)
-        outputs.write_tables(result, run.records, store.run_dir)
+            wall_time=run.elapsed, kind=study.kind,
+            simulations=len(run.records) * problem.simulations_per_design)
+        if study.kind == "pareto":
+            result.front = mine
+            result.knee = pareto_mod.knee([d.objectives for d in mine]) if mine else None
+            result.hypervolume_reference = list(study.reference)
+        elif study.kind == "sensitivity":
+            result.sensitivity = dict(zip(problem.columns, study.algorithm.analyze()))
+        outputs.write_tables(result, run.records, problem, study, store.run_dir)
         wanted = list(dict.fromkeys(s.output for f in cfg.report.figures for s in f.signals))
         series = {}
-        if wanted:  # one simulation per design serves every figure
+        if wanted:  # one simulation per design serves every figure (the first scenario's)
             for label, design in outputs.plotted_designs(result, cfg.report).items():
                 s = local.signals(design, wanted)
                 if s is not None:  # a failing design simply has no curve
                     series[label] = s
-        outputs.write_report(result, cfg.report, series, store.run_dir)
+        outputs.write_report(result, cfg, problem, series, store.run_dir)
     finally:
         if local is not executor:
             local.close()
@@ -209,7 +241,7 @@ def _execute(state: _Run, spec: PlantSpec, store: RunStore, progress: bool,
     try:
         executor = executor or _executor(state.cfg, spec, state.limit)
         try:
-            if not state.swarm.done:
+            if not state.study.done:
                 _iterate(state, executor, store, progress)
             try:
                 return _finish(state, spec, executor, store)
@@ -230,9 +262,7 @@ def run(cfg: CampaignConfig, progress: bool = True) -> CampaignResult:
     executor = _executor(cfg, spec, limit)
     try:
         store = RunStore.create(cfg.run.out, cfg.name, cfg.run.seed)
-        swarm = ParticleSwarm(np.array([d.lower for d in cfg.design]),
-                              np.array([d.upper for d in cfg.design]), cfg.pso, seed=cfg.run.seed)
-        state = _Run(cfg, fmu_identity(fmu_path, info), swarm, limit)
+        state = _Run(cfg, fmu_identity(fmu_path, info), make_study(cfg), limit)
         state.commit(store)
     except BaseException:
         executor.close()
@@ -255,7 +285,7 @@ def resume(run_dir: str | Path, progress: bool = True, workers: int | None = Non
             cfg = config_mod.from_dict(ck["config"]).with_overrides(
                 workers=workers, executor=executor, scheduler=scheduler)
             recorded = ck["fmu"]
-            state = SwarmState.from_json(ck["state"]) if ck["state"] else None
+            state = ck["state"]
             stored_limit = ck["provenance"]["time_limit"]
             elapsed = float(ck["elapsed"])
         except ConfigError as e:
@@ -274,11 +304,14 @@ def resume(run_dir: str | Path, progress: bool = True, workers: int | None = Non
             raise ConfigError(f"fmu.path = {str(fmu_path)!r} is not the FMU this run started "
                               f"with (sha256 {identity['sha256'][:12]} != "
                               f"{recorded['sha256'][:12]})")
-        swarm = ParticleSwarm(np.array([d.lower for d in cfg.design]),
-                              np.array([d.upper for d in cfg.design]), cfg.pso,
-                              seed=cfg.run.seed, state=state)
         records, history = store.load_rows(ck)
-        run_state = _Run(cfg, {**recorded, "path": identity["path"]}, swarm,
+        try:
+            study = make_study(cfg, state)
+            study.restore(records, cfg.problem())
+        except (KeyError, TypeError, ValueError) as e:
+            raise RunFolderError(f"run folder {str(run_dir)!r} is damaged: its study state "
+                                 f"cannot be restored ({type(e).__name__}: {e})") from None
+        run_state = _Run(cfg, {**recorded, "path": identity["path"]}, study,
                          TimeLimit.create(cfg.run.time_limit, stored_limit), records, history,
                          elapsed, saved=len(records), saved_history=len(history))
     except BaseException:

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
@@ -14,7 +15,13 @@ from pathlib import Path
 from typing import Any
 
 from .objective import Constraint, Measure, Objective, Term
+from .pareto import ParetoSettings
+from .problem import Problem
 from .pso import PSOSettings
+from .scenarios import Combine, Scenario, check_unique
+from .sensitivity import SobolSettings
+from .study import KINDS
+from .sweep import SweepSettings
 
 EXECUTORS = ("local", "dask", "serial")
 
@@ -86,8 +93,18 @@ class ReportConfig:
 
 
 @dataclass(frozen=True)
+class StudyConfig:
+    """Which study runs (``[study] kind``; the paper's PSO campaign by default) and the
+    settings of each kind (``[pso]``, ``[pareto]``, ``[sensitivity]``, ``[sweep]``)."""
+    kind: str = "pso"
+    pareto: ParetoSettings = field(default_factory=ParetoSettings)
+    sensitivity: SobolSettings = field(default_factory=SobolSettings)
+    sweep: SweepSettings = field(default_factory=SweepSettings)
+
+
+@dataclass(frozen=True)
 class CampaignConfig:
-    """A whole campaign: plant, design space, objective, algorithm, run settings."""
+    """A whole study: plant, design space, objective, scenarios, algorithm, run settings."""
     name: str
     fmu: FmuConfig
     design: tuple[DesignVariable, ...]
@@ -97,6 +114,15 @@ class CampaignConfig:
     baseline: dict[str, float]
     references: dict[str, dict[str, float]]
     report: ReportConfig = field(default_factory=ReportConfig)
+    study: StudyConfig = field(default_factory=StudyConfig)
+    #: Every design is evaluated in each; empty: once, with ``[fmu]``'s parameters.
+    scenarios: tuple[Scenario, ...] = ()
+
+    @property
+    def settings(self):
+        """The settings of the study's kind."""
+        k = self.study.kind
+        return self.pso if k == "pso" else getattr(self.study, k)
 
     @property
     def measures(self) -> tuple[Measure, ...]:
@@ -110,6 +136,10 @@ class CampaignConfig:
     def design_names(self) -> tuple[str, ...]:
         return tuple(d.name for d in self.design)
 
+    def problem(self) -> Problem:
+        """The objective and measures over the scenarios, as the study scores designs."""
+        return Problem(self.objective, self.measures, self.scenarios)
+
     def with_overrides(self, **overrides: Any) -> "CampaignConfig":
         """Copy with CLI-style overrides: seed, workers, out, executor, scheduler, time_limit,
         swarm_size, iterations, fmu (path). ``None`` values are ignored."""
@@ -119,13 +149,17 @@ class CampaignConfig:
                                                 "time_limit")
                                                if k in o})
         _check_run(run)
-        try:
-            pso = dataclasses.replace(self.pso, **{k: o[k] for k in ("swarm_size", "iterations")
-                                                   if k in o})
+        pso, study = self.pso, self.study
+        budget = {k: o[k] for k in ("swarm_size", "iterations") if k in o}
+        try:  # --swarm-size / --iterations scale the budget of whichever kind runs
+            if study.kind == "pso":
+                pso = dataclasses.replace(pso, **budget)
+            elif budget:
+                study = dataclasses.replace(study, **{study.kind: _budget(study, budget)})
         except ValueError as e:
             raise ConfigError(str(e)) from None
         fmu = dataclasses.replace(self.fmu, path=str(o["fmu"])) if "fmu" in o else self.fmu
-        return dataclasses.replace(self, run=run, pso=pso, fmu=fmu)
+        return dataclasses.replace(self, run=run, pso=pso, fmu=fmu, study=study)
 
     def to_dict(self) -> dict:
         """The configuration as plain data that :func:`from_dict` reads back (result.json,
@@ -137,9 +171,10 @@ class CampaignConfig:
             "design": {d.name: [d.lower, d.upper] for d in self.design},
             "objective": {
                 "penalty": self.objective.penalty,
-                "terms": [{**_measure_dict(t.measure), "weight": t.weight}
-                          for t in self.objective.terms],
-                "constraints": [{**_measure_dict(c.measure), "limit": c.limit}
+                "terms": [{**_measure_dict(t.measure), "weight": t.weight,
+                           **_combine_dict(t.combine)} for t in self.objective.terms],
+                "constraints": [{**_measure_dict(c.measure), "limit": c.limit,
+                                 **_combine_dict(c.combine)}
                                 for c in self.objective.constraints],
             },
             "pso": dataclasses.asdict(self.pso),
@@ -154,7 +189,41 @@ class CampaignConfig:
         }
         if self.baseline:  # no [baseline] table at all when the config has none
             d["baseline"] = dict(self.baseline)
+        if self.study.kind != "pso":
+            d["study"] = {"kind": self.study.kind}
+            d[self.study.kind] = _settings_dict(self.settings)
+        if self.scenarios:
+            d["scenarios"] = [{"name": s.name, "weight": s.weight,
+                               "parameters": dict(s.parameters),
+                               **({"stop_time": s.stop_time} if s.stop_time is not None else {})}
+                              for s in self.scenarios]
         return d
+
+
+def _settings_dict(settings) -> dict:
+    d = dataclasses.asdict(settings)
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in d.items()
+            if not (isinstance(v, tuple) and not v)}
+
+
+def _combine_dict(c: Combine) -> dict:
+    return {"combine": c.rule} if c.rule != "mean" else {}
+
+
+#: What --swarm-size and --iterations set for each study kind but ``pso``.
+BUDGET = {"pareto": {"swarm_size": "population", "iterations": "generations"},
+          "sensitivity": {"swarm_size": "base"},
+          "sweep": {"swarm_size": "points"}}
+
+
+def _budget(study: StudyConfig, budget: dict):
+    names = BUDGET[study.kind]
+    for flag in budget:
+        if flag not in names:
+            raise ConfigError(f"--{flag.replace('_', '-')} does not apply to a {study.kind} "
+                              f"study (it takes {', '.join('--' + f.replace('_', '-') for f in names)})")
+    return dataclasses.replace(getattr(study, study.kind),
+                               **{names[k]: v for k, v in budget.items()})
 
 
 def _measure_dict(m: Measure) -> dict:
@@ -220,7 +289,8 @@ def _name(d: dict, key: str, where: str) -> str:
 
 
 def _measure(d: dict, where: str, extra: str | None) -> tuple[Measure, float]:
-    _table(d, where, {"output", "reduction", "running_output"} | ({extra} if extra else set()))
+    _table(d, where, {"output", "reduction", "running_output"} | ({extra, "combine"} if extra
+                                                                    else set()))
     for key in ("output", "reduction") + ((extra,) if extra else ()):
         if key not in d:
             raise ConfigError(f"{where}.{key} is missing")
@@ -270,13 +340,35 @@ def _report(d: Any) -> ReportConfig:
                         {k: _text(labels, k, "report.labels", k) for k in labels})
 
 
-def _objective(d: dict) -> Objective:
+def _combine(d: dict, where: str, scenarios: tuple[Scenario, ...]) -> Combine:
+    if "combine" not in d:
+        return Combine()
+    if not scenarios:
+        raise ConfigError(f"{where}.combine needs [[scenarios]] (it says how the scenarios' "
+                          f"values combine)")
+    if not isinstance(d["combine"], str):
+        raise ConfigError(f"{where}.combine = {d['combine']!r} must be a string")
+    c = Combine(d["combine"])
+    try:
+        c.check(list(scenarios), where)
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+    return c
+
+
+def _objective(d: dict, scenarios: tuple[Scenario, ...] = ()) -> Objective:
     _table(d, "objective", {"penalty", "terms", "constraints"})
-    terms = tuple(Term(*_measure(t, f"objective.terms[{i}]", "weight"))
+    for key in ("terms", "constraints"):
+        if not isinstance(d.get(key, []), list) or not all(isinstance(x, dict)
+                                                           for x in d.get(key, [])):
+            raise ConfigError(f"objective.{key} must be a list of tables")
+    terms = tuple(Term(*_measure(t, f"objective.terms[{i}]", "weight"),
+                       _combine(t, f"objective.terms[{i}]", scenarios))
                   for i, t in enumerate(d.get("terms", [])))
     if not terms:
         raise ConfigError("objective.terms must list at least one term")
-    constraints = tuple(Constraint(*_measure(c, f"objective.constraints[{i}]", "limit"))
+    constraints = tuple(Constraint(*_measure(c, f"objective.constraints[{i}]", "limit"),
+                                   _combine(c, f"objective.constraints[{i}]", scenarios))
                         for i, c in enumerate(d.get("constraints", [])))
     penalty = _number(d.get("penalty", 1.0), "objective.penalty", lo=0.0)
     return Objective(terms, constraints, penalty)
@@ -291,6 +383,81 @@ def _pso(d: dict) -> PSOSettings:
         return PSOSettings(**d)
     except ValueError as e:
         raise ConfigError(str(e)) from None
+
+
+def _settings(cls, d: Any, section: str):
+    """A kind's settings table (``[pareto]``, ``[sensitivity]``, ``[sweep]``)."""
+    fields = {f.name for f in dataclasses.fields(cls)}
+    d = _table(d, section, fields)
+    values = {}
+    for k, v in d.items():
+        if k == "reference":
+            if not isinstance(v, list) or not v:
+                raise ConfigError(f"{section}.reference = {v!r} must be a list of numbers, one "
+                                  f"per objective")
+            values[k] = tuple(_number(x, f"{section}.reference") for x in v)
+        elif k == "kind":
+            values[k] = v
+        else:
+            if isinstance(v, bool) or not isinstance(v, int):
+                raise ConfigError(f"{section}.{k} = {v!r} must be an integer")
+            values[k] = v
+    try:
+        return cls(**values)
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+
+
+def _study(d: dict, objective: Objective) -> StudyConfig:
+    s = _table(d.get("study", {}), "study", {"kind"})
+    kind = s.get("kind", "pso")
+    if kind not in KINDS:
+        raise ConfigError(f"study.kind = {kind!r} must be one of {', '.join(KINDS)}")
+    for other in ("pareto", "sensitivity", "sweep"):
+        if other in d and other != kind:
+            raise ConfigError(f"[{other}] is given but study.kind = {kind!r}")
+    study = StudyConfig(kind, _settings(ParetoSettings, d.get("pareto", {}), "pareto"),
+                        _settings(SobolSettings, d.get("sensitivity", {}), "sensitivity"),
+                        _settings(SweepSettings, d.get("sweep", {}), "sweep"))
+    if kind == "pareto":
+        n = len(objective.terms)
+        if n not in (2, 3):
+            raise ConfigError(f"objective.terms: a pareto study takes 2 or 3 objectives (one "
+                              f"per term), got {n}")
+        if study.pareto.reference and len(study.pareto.reference) != n:
+            raise ConfigError(f"pareto.reference has {len(study.pareto.reference)} values for "
+                              f"{n} objectives")
+    return study
+
+
+def _scenarios(d: Any, names: tuple[str, ...]) -> tuple[Scenario, ...]:
+    if not isinstance(d, list) or not d or not all(isinstance(x, dict) for x in d):
+        raise ConfigError("scenarios must be a list of tables ([[scenarios]]), at least one")
+    out = []
+    for i, s in enumerate(d):
+        where = f"scenarios[{i}]"
+        _table(s, where, {"name", "weight", "parameters", "stop_time"})
+        name = _name(s, "name", where)
+        where = f"scenarios.{name}"
+        params = _table(s.get("parameters", {}), f"{where}.parameters",
+                        set(s.get("parameters", {})))
+        for p in params:
+            if p in names:
+                raise ConfigError(f"{where}.parameters.{p}: a design variable cannot be fixed "
+                                  f"by a scenario")
+        try:
+            out.append(Scenario(
+                name, _number(s.get("weight", 1.0), f"{where}.weight", lo=0.0, open_lo=True),
+                {k: _parameter(v, f"{where}.parameters.{k}") for k, v in params.items()},
+                (_number(s["stop_time"], f"{where}.stop_time", lo=0.0, open_lo=True)
+                 if "stop_time" in s else None)))
+        except ValueError as e:
+            raise ConfigError(str(e)) from None
+    try:
+        check_unique(out)
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+    return tuple(out)
 
 
 def _check_run(r: RunConfig) -> None:
@@ -336,25 +503,33 @@ def _point(d: Any, where: str, names: tuple[str, ...]) -> dict[str, float]:
 def from_dict(d: dict) -> CampaignConfig:
     """Build and check a configuration from parsed TOML."""
     _table(d, "config", {"name", "fmu", "design", "objective", "pso", "run", "baseline",
-                         "references", "report"})
+                         "references", "report", "study", "pareto", "sensitivity", "sweep",
+                         "scenarios"})
     design = _design(d.get("design", {}))
     names = tuple(v.name for v in design)
+    scenarios = _scenarios(d["scenarios"], names) if "scenarios" in d else ()
     baseline = _point(d["baseline"], "baseline", names) if "baseline" in d else {}
     refs = {k: _point(v, f"references.{k}", names)
             for k, v in _table(d.get("references", {}), "references",
                                set(d.get("references", {}))).items()}
     if "objective" not in d:
         raise ConfigError("objective is missing")
+    objective = _objective(d["objective"], scenarios)
+    name = d.get("name", "campaign")
+    if not isinstance(name, str) or not name or "/" in name or name.startswith("."):
+        raise ConfigError(f"name = {name!r} must be a non-empty name without '/'")
     return CampaignConfig(
-        name=str(d.get("name", "campaign")),
+        name=name,
         fmu=_fmu(d.get("fmu", {})),
         design=design,
-        objective=_objective(d["objective"]),
+        objective=objective,
         pso=_pso(d.get("pso", {})),
         run=_run(d.get("run", {})),
         baseline=baseline,
         references=refs,
         report=_report(d.get("report", {})),
+        study=_study(d, objective),
+        scenarios=scenarios,
     )
 
 
@@ -380,3 +555,41 @@ def paper_text() -> str:
 def paper() -> CampaignConfig:
     """The paper's study, the embedded default."""
     return from_dict(tomllib.loads(paper_text()))
+
+
+def shipped() -> dict[str, str]:
+    """The studies shipped in the package, by name: the paper's (``paper.toml``) and those
+    in ``studies/``; each with the first line of its opening comment."""
+    files = {"paper": resources.files(__package__).joinpath("paper.toml")}
+    for f in sorted(resources.files(__package__).joinpath("studies").iterdir(),
+                    key=lambda f: f.name):
+        if f.name.endswith(".toml"):
+            files[f.name[:-len(".toml")]] = f
+    return {name: _summary_line(f.read_text()) for name, f in files.items()}
+
+
+def _summary_line(text: str) -> str:
+    """The first sentence of the file's opening comment."""
+    words = []
+    for line in text.splitlines():
+        if not line.startswith("#"):
+            break
+        words.append(line.lstrip("# ").strip())
+    block = " ".join(words)
+    end = re.search(r"\.\s+(?=[A-Z`]|python )", block)  # not at "eq. 12" or "r.m.s. value"
+    return block if end is None else block[:end.start() + 1]
+
+
+def shipped_text(name: str) -> str:
+    """The TOML text of shipped study ``name``."""
+    if name == "paper":
+        return paper_text()
+    if name not in shipped():
+        raise ConfigError(f"{name!r} is neither a config file nor a shipped study; shipped: "
+                          f"{', '.join(shipped())} (python -m optimizer studies)")
+    return resources.files(__package__).joinpath("studies", f"{name}.toml").read_text()
+
+
+def named(name: str) -> CampaignConfig:
+    """Shipped study ``name`` (see :func:`shipped`)."""
+    return from_dict(tomllib.loads(shipped_text(name)))

@@ -64,9 +64,10 @@ def _pool(spec: PlantSpec, fmu_bytes: bytes, digest: str, limit: float) -> Worke
     return pool
 
 
-def _evaluate_chunk(payload: tuple, limit: float, designs: list[list[float]]) -> list[Evaluation]:
+def _evaluate_chunk(payload: tuple, limit: float, designs: list[list[float]],
+                    conditions: list[int]) -> list[Evaluation]:
     spec, fmu_bytes, digest = payload
-    return _pool(spec, fmu_bytes, digest, limit).map(designs)
+    return _pool(spec, fmu_bytes, digest, limit).map(designs, conditions)
 
 
 class DaskExecutor:
@@ -105,13 +106,16 @@ class DaskExecutor:
     def _scatter(self) -> None:
         [self._payload] = self.client.scatter([self._data], broadcast=True, hash=False)
 
-    def map(self, designs):
-        """Evaluate ``designs`` on the cluster, in order (chunks lost with a worker rerun)."""
+    def map(self, designs, conditions=None):
+        """Evaluate ``designs`` on the cluster, in order, design ``i`` in condition
+        ``conditions[i]`` (default 0); chunks lost with a worker are rerun."""
         from distributed import wait
         designs = [list(map(float, d)) for d in designs]
+        conditions = [0] * len(designs) if conditions is None else [int(c) for c in conditions]
         workers = max(1, len(self.client.scheduler_info()["workers"]))
         size = max(1, math.ceil(len(designs) / (workers * 2)))
-        chunks = [designs[i:i + size] for i in range(0, len(designs), size)]
+        chunks = [(designs[i:i + size], conditions[i:i + size])
+                  for i in range(0, len(designs), size)]
         parts: list[list[Evaluation] | None] = [None] * len(chunks)
         last = None
         for _ in range(1 + self.retries):
@@ -121,7 +125,7 @@ class DaskExecutor:
             if self._payload.status != "finished":  # lost with the workers that held it
                 self._scatter()
             futures = {i: self.client.submit(_evaluate_chunk, self._payload, self.limit.seconds,
-                                             chunks[i], pure=False, retries=self.retries)
+                                             *chunks[i], pure=False, retries=self.retries)
                        for i in todo}
             while futures:  # until each is done, or lost (then resubmitted next round)
                 try:

@@ -34,10 +34,13 @@ from .plant import Evaluation, PlantError, PlantSpec
 
 
 class Executor(Protocol):
-    """Evaluates batches of designs; ``close()`` releases workers and FMU instances."""
+    """Evaluates batches of designs, each in one condition of the plant spec (a scenario;
+    ``conditions`` omitted: condition 0 for all); ``close()`` releases workers and FMU
+    instances."""
     workers: int
 
-    def map(self, designs: Sequence[Sequence[float]]) -> list[Evaluation]: ...
+    def map(self, designs: Sequence[Sequence[float]],
+            conditions: Sequence[int] | None = None) -> list[Evaluation]: ...
 
     def close(self) -> None: ...
 
@@ -230,9 +233,12 @@ class WorkerPool:
             fresh.conn.send(msg)
             return fresh
 
-    def map(self, designs: Sequence[Sequence[float]]) -> list[Evaluation]:
-        """Evaluate ``designs`` (in order); crashes and timeouts become failed evaluations."""
+    def map(self, designs: Sequence[Sequence[float]],
+            conditions: Sequence[int] | None = None) -> list[Evaluation]:
+        """Evaluate ``designs`` (in order), design ``i`` in condition ``conditions[i]`` (default
+        0); crashes and timeouts become failed evaluations."""
         designs = [list(map(float, d)) for d in designs]
+        conditions = [0] * len(designs) if conditions is None else [int(c) for c in conditions]
         results: list[Evaluation | None] = [None] * len(designs)
         attempts = [0] * len(designs)
         pending = deque(range(len(designs)))
@@ -258,7 +264,7 @@ class WorkerPool:
             for w in list(self._pool):
                 if not w.inflight and pending:
                     chunk = [pending.popleft() for _ in range(min(size, len(pending)))]
-                    w = self._send(w, ("evaluate", [(i, designs[i]) for i in chunk]))
+                    w = self._send(w, ("evaluate", [(i, designs[i], conditions[i]) for i in chunk]))
                     w.inflight = chunk
                     w.seen = (0, now)
             busy = [w for w in self._pool if w.inflight]
@@ -291,9 +297,11 @@ class WorkerPool:
                     fail(w, "timeout", f"timeout after {limit:g} s", retry=False)
         return results  # type: ignore[return-value]
 
-    def signals(self, design: dict[str, float], outputs: list[str]) -> dict | None:
-        """Time series of ``outputs`` for one design (``None`` if it fails, dies or hangs)."""
-        w = self._send(self._pool[0], ("signals", 0, design, outputs))
+    def signals(self, design: dict[str, float], outputs: list[str],
+                condition: int = 0) -> dict | None:
+        """Time series of ``outputs`` for one design in condition ``condition`` (``None`` if
+        it fails, dies or hangs)."""
+        w = self._send(self._pool[0], ("signals", 0, design, outputs, condition))
         # Sampling makes many FMI calls per evaluation: a looser limit than one evaluation's.
         if not w.conn.poll(10 * self.limit.current):
             self._replace(w)

@@ -11,7 +11,10 @@ simulation), never guessed from output names: an output called ``x_max`` may be 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Sequence
+
+from .scenarios import Combine, Scenario
 
 REDUCTIONS = ("max", "min", "absmax", "rms", "final")  # final: the value at the end of the run
 
@@ -39,11 +42,26 @@ class Measure:
         return f"{self.output}_{self.reduction}"
 
 
+def scenario_key(scenario: str, measure: str) -> str:
+    """The metric key of ``measure`` in ``scenario`` (``C20.a_p_w_rms``)."""
+    return f"{scenario}.{measure}"
+
+
 @dataclass(frozen=True)
 class Term:
-    """``weight * measure`` in the objective."""
+    """``weight * measure`` in the objective; across scenarios combined by ``combine``."""
     measure: Measure
     weight: float
+    combine: Combine = field(default_factory=Combine)
+
+    def value(self, metrics: dict[str, float], scenarios: Sequence[Scenario] = ()) -> float:
+        """The measure's value (combined over ``scenarios`` if there are any; NaN if absent)."""
+        return _read(self.measure, self.combine, metrics, scenarios)
+
+    @property
+    def label(self) -> str:
+        """The value's name in tables: the measure, with its rule when scenarios combine."""
+        return f"{self.measure.name}[{self.combine.rule}]"
 
 
 @dataclass(frozen=True)
@@ -51,6 +69,23 @@ class Constraint:
     """``g = measure - limit <= 0``, enforced by the squared penalty ``penalty * max(0, g)^2``."""
     measure: Measure
     limit: float
+    combine: Combine = field(default_factory=Combine)
+
+    def value(self, metrics: dict[str, float], scenarios: Sequence[Scenario] = ()) -> float:
+        """The measure's value (combined over ``scenarios`` if there are any; NaN if absent)."""
+        return _read(self.measure, self.combine, metrics, scenarios)
+
+    @property
+    def label(self) -> str:
+        return f"{self.measure.name}[{self.combine.rule}]"
+
+
+def _read(measure: Measure, combine: Combine, metrics: dict[str, float],
+          scenarios: Sequence[Scenario]) -> float:
+    if not scenarios:
+        return metrics.get(measure.name, math.nan)
+    return combine.apply({s.name: metrics.get(scenario_key(s.name, measure.name), math.nan)
+                          for s in scenarios}, list(scenarios))
 
 
 @dataclass(frozen=True)
@@ -68,15 +103,23 @@ class Objective:
             seen.setdefault(m.name, m)
         return tuple(seen.values())
 
-    def constraint_values(self, metrics: dict[str, float]) -> tuple[float, ...]:
-        """``g_i`` for each constraint (negative = satisfied)."""
-        return tuple(metrics[c.measure.name] - c.limit for c in self.constraints)
+    def term_values(self, metrics: dict[str, float],
+                    scenarios: Sequence[Scenario] = ()) -> tuple[float, ...]:
+        """Each term's measure, unweighted (combined over ``scenarios``)."""
+        return tuple(t.value(metrics, scenarios) for t in self.terms)
 
-    def __call__(self, metrics: dict[str, float]) -> float:
-        """F for one evaluation's metrics; ``inf`` if any value it needs is not finite."""
-        values = [metrics.get(m.name, math.nan) for m in self.measures]
-        if not all(math.isfinite(v) for v in values):
+    def constraint_values(self, metrics: dict[str, float],
+                          scenarios: Sequence[Scenario] = ()) -> tuple[float, ...]:
+        """``g_i`` for each constraint (negative = satisfied; combined over ``scenarios``)."""
+        return tuple(c.value(metrics, scenarios) - c.limit for c in self.constraints)
+
+    def __call__(self, metrics: dict[str, float], scenarios: Sequence[Scenario] = ()) -> float:
+        """F for one design's metrics (per scenario if there are ``scenarios``); ``inf`` if
+        any value it needs is not finite."""
+        terms = self.term_values(metrics, scenarios)
+        gs = self.constraint_values(metrics, scenarios)
+        if not all(math.isfinite(v) for v in terms + gs):
             return math.inf
-        f = sum(t.weight * metrics[t.measure.name] for t in self.terms)
-        f += self.penalty * sum(max(0.0, g) ** 2 for g in self.constraint_values(metrics))
+        f = sum(t.weight * x for t, x in zip(self.terms, terms))
+        f += self.penalty * sum(max(0.0, g) ** 2 for g in gs)
         return f

@@ -10,27 +10,68 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import ReportConfig
+from . import plots
+from .config import CampaignConfig, ReportConfig
+from .problem import Problem
 from .report import plot_convergence, plot_signals, report_markdown
 from .results import atomic_write, write_csv, write_json
 from .store import CampaignResult
+from .study import Study
 
-HISTORY_COLUMNS = ("iteration", "evaluations", "best", "mean", "spread", "failed")
-
-
-def write_tables(result: CampaignResult, records: list[dict], run_dir: Path) -> None:
-    """evaluations.csv (every evaluation), history.csv (per iteration) and result.json."""
+def write_tables(result: CampaignResult, records: list[dict], problem: Problem, study: Study,
+                 run_dir: Path) -> None:
+    """evaluations.csv (every design: its metrics in each scenario, the combined values, F),
+    history.csv (per batch), the kind's own table (pareto.csv, sobol.csv) and result.json."""
     names = result.design_names
     metric_names = list(dict.fromkeys(n for r in records for n in r["metrics"]))
+    combined = problem.combined_labels
     write_csv(run_dir / "evaluations.csv",
-              ["index", "iteration", "particle", *names, *metric_names, "objective", "status",
-               "reason"],
+              ["index", study.step_name, study.member_name, *names, *metric_names, *combined,
+               "objective", "status", "reason"],
               ([r["index"], r["iteration"], r["particle"], *[r["design"][n] for n in names],
-                *[r["metrics"].get(n, "") for n in metric_names], r["objective"], r["status"],
-                r["reason"]] for r in records))
-    write_csv(run_dir / "history.csv", list(HISTORY_COLUMNS),
-              ([h[k] for k in HISTORY_COLUMNS] for h in result.history))
+                *[r["metrics"].get(n, "") for n in metric_names],
+                *[problem.combined(_floats(r["metrics"])).get(c) for c in combined],
+                r["objective"], r["status"], r["reason"]] for r in records))
+    cols = study.history_columns
+    write_csv(run_dir / "history.csv", list(cols), ([h[k] for k in cols] for h in result.history))
+    if result.kind == "pareto":
+        _write_front(result, problem, run_dir)
+    if result.kind == "sensitivity":
+        write_csv(run_dir / "sobol.csv",
+                  ["measure", "variable", "S1", "S1_conf", "ST", "ST_conf", "failures"],
+                  ([m, v, float(ix.S1[j]), float(ix.S1_conf[j]), float(ix.ST[j]),
+                    float(ix.ST_conf[j]), ix.failures]
+                   for m, ix in result.sensitivity.items() for j, v in enumerate(names)))
     write_json(run_dir / "result.json", result.to_dict())
+
+
+def objective_labels(problem: Problem) -> list[str]:
+    """The Pareto objectives' names: each term's value, with its weight if it is not 1."""
+    labels = []
+    for t in problem.objective.terms:
+        name = t.label if problem.scenarios else t.measure.name
+        labels.append(name if t.weight == 1 else f"{t.weight:g} {name}")
+    return labels
+
+
+def _write_front(result: CampaignResult, problem: Problem, run_dir: Path) -> None:
+    names = result.design_names
+    labels = objective_labels(problem)
+    g = [f"g{i} {c.label if problem.scenarios else c.measure.name}"
+         for i, c in enumerate(problem.objective.constraints, start=1)]
+    metric_names = list(dict.fromkeys(n for d in result.front for n in d.metrics))
+    rows = []
+    for i, d in enumerate(result.front):
+        gs = problem.objective.constraint_values(d.metrics, problem.scenarios)
+        rows.append([i, int(i == result.knee), *[d.design[n] for n in names], *d.objectives,
+                     *gs, *[d.metrics.get(n, "") for n in metric_names], d.objective])
+    write_csv(run_dir / "pareto.csv",
+              ["index", "knee", *names, *labels, *g, *metric_names, "objective"], rows)
+
+
+def _floats(metrics: dict) -> dict[str, float]:
+    """Metrics as a run folder's JSON holds them ("inf", "nan" as strings) back to floats."""
+    return {k: float(v) for k, v in metrics.items()}
 
 
 def plotted_designs(result: CampaignResult, report: ReportConfig) -> dict[str, dict[str, float]]:
@@ -39,17 +80,60 @@ def plotted_designs(result: CampaignResult, report: ReportConfig) -> dict[str, d
     if result.baseline is not None:
         designs[report.baseline_label] = result.baseline.design
     designs.update({report.label(k): v.design for k, v in result.references.items()})
-    designs[f"{report.best_label} (this run)"] = result.best.design
+    if result.best is not None:
+        designs[f"{report.best_label} (this run)"] = result.best.design
+    if result.knee is not None:
+        designs["knee (this run)"] = result.front[result.knee].design
     return designs
 
 
-def write_report(result: CampaignResult, report: ReportConfig,
+def write_report(result: CampaignResult, cfg: CampaignConfig, problem: Problem,
                  series: dict[str, dict[str, np.ndarray]], run_dir: Path) -> None:
-    """convergence.png, the configured signal figures and report.md."""
+    """The kind's plots, the configured signal figures and report.md."""
+    report = cfg.report
     refs = {report.label(k): v.objective for k, v in result.references.items()
             if math.isfinite(v.objective)}
-    plot_convergence(result.history, run_dir / "convergence.png", refs)
+    if result.kind == "pso":
+        plot_convergence(result.history, run_dir / "convergence.png", refs)
+    elif result.kind == "pareto":
+        labels = objective_labels(problem)
+        marks = {label: d.objectives for label, d in _others(result, report).items()}
+        plots.plot_pareto(np.array([d.objectives for d in result.front]).reshape(-1, len(labels)),
+                          labels, run_dir / "pareto.png", marks, result.knee,
+                          f"{cfg.name}: non-dominated designs")
+        plots.plot_hypervolume([h["generation"] for h in result.history],
+                               [h["hypervolume"] for h in result.history],
+                               run_dir / "hypervolume.png", f"{cfg.name}: hypervolume")
+    elif result.kind == "sensitivity":
+        shown = {k: result.sensitivity[k] for k in problem.headline}
+        plots.plot_sobol(result.design_names, shown, run_dir / "sobol.png",
+                         f"{cfg.name}: Sobol indices")
+    elif result.kind == "sweep" and len(result.design_names) <= 2:
+        x, y = sweep_table(result, problem, run_dir)
+        plots.plot_sweep(x, result.design_names, y, run_dir / "sweep.png", f"{cfg.name}: sweep")
     for fig in report.figures:
         plot_signals(series, [(s.output, s.label) for s in fig.signals], run_dir / fig.file,
                      fig.title)
-    atomic_write(run_dir / "report.md", report_markdown(result, report))
+    atomic_write(run_dir / "report.md", report_markdown(result, cfg, problem))
+
+
+def _others(result: CampaignResult, report: ReportConfig) -> dict:
+    """The baseline and the references, by display label."""
+    out = {}
+    if result.baseline is not None:
+        out[report.baseline_label] = result.baseline
+    out.update({report.label(k): v for k, v in result.references.items()})
+    return out
+
+
+def sweep_table(result: CampaignResult, problem: Problem,
+                run_dir: Path) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """A sweep's points and its headline measures, read back from evaluations.csv."""
+    import csv
+    with open(run_dir / "evaluations.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    x = np.array([[float(r[n]) for n in result.design_names] for r in rows]).reshape(
+        len(rows), len(result.design_names))
+    col = {"F": "objective"}
+    y = {h: np.array([float(r[col.get(h, h)] or "nan") for r in rows]) for h in problem.headline}
+    return x, y

@@ -15,11 +15,8 @@ import pickle
 from dataclasses import dataclass
 
 import numpy as np
-from pymoo.algorithms.moo.nsga2 import NSGA2
-from pymoo.core.evaluator import Evaluator
-from pymoo.core.problem import Problem
-from pymoo.indicators.hv import HV
-from pymoo.problems.static import StaticProblem
+
+# pymoo is imported where it is used: a config that names no Pareto study never loads it.
 
 #: Objective value a failed evaluation is told as (finite: ranking needs numbers).
 FAILED_F = 1e30
@@ -27,14 +24,18 @@ FAILED_F = 1e30
 
 @dataclass(frozen=True)
 class ParetoSettings:
-    """NSGA-II population size and number of generations (the initial one included)."""
+    """NSGA-II population size and number of generations (the initial one included).
+    ``reference``: the hypervolume's reference point, one value per objective; empty: 1.1 x
+    the worst feasible value of the first generation (fixed then, so that the hypervolume
+    of every generation is measured against the same point)."""
     population: int = 40
     generations: int = 50
+    reference: tuple[float, ...] = ()
 
     def __post_init__(self):
         for name, value, low in (("population", self.population, 4),
                                  ("generations", self.generations, 1)):
-            if int(value) != value or value < low:
+            if isinstance(value, bool) or int(value) != value or value < low:
                 raise ValueError(f"pareto.{name} = {value!r} must be an integer >= {low}")
 
 
@@ -43,6 +44,8 @@ class ParetoSearch:
 
     def __init__(self, lower, upper, n_obj: int, n_constr: int = 0,
                  settings: ParetoSettings = ParetoSettings(), seed: int = 0):
+        from pymoo.algorithms.moo.nsga2 import NSGA2
+        from pymoo.core.problem import Problem
         lower, upper = np.asarray(lower, float), np.asarray(upper, float)
         if lower.shape != upper.shape or lower.ndim != 1 or np.any(lower >= upper):
             raise ValueError("lower and upper must be 1-D, same length, lower < upper")
@@ -79,6 +82,8 @@ class ParetoSearch:
 
     def tell(self, F, G=None) -> None:
         """Objectives ``F`` (n x n_obj) and constraints ``G`` (n x n_constr) of the last ask."""
+        from pymoo.core.evaluator import Evaluator
+        from pymoo.problems.static import StaticProblem
         if self._asked is None:
             raise RuntimeError("tell() must follow ask()")
         n = len(self._asked)
@@ -116,6 +121,7 @@ class ParetoSearch:
 
 def hypervolume(F, reference) -> float:
     """Hypervolume of the points ``F`` (minimized) dominated up to ``reference``."""
+    from pymoo.indicators.hv import HV
     F = np.asarray(F, dtype=float)
     if F.size == 0:
         return 0.0

@@ -27,6 +27,16 @@ class PlantError(ValueError):
 
 
 @dataclass(frozen=True)
+class Condition:
+    """Parameter values and a stop time applied on top of the spec's for some evaluations
+    (a study's scenario: road, speed, passenger mass, ...). ``where``: the config field the
+    values came from, named in errors."""
+    parameters: tuple[tuple[str, float | int | str], ...] = ()
+    stop_time: float | None = None  # None: the spec's
+    where: str = "fmu.parameters"
+
+
+@dataclass(frozen=True)
 class PlantSpec:
     """What a worker needs to build a plant (picklable, small)."""
     fmu_path: str
@@ -37,6 +47,19 @@ class PlantSpec:
     output_interval: float = 1e-3
     #: Folder to extract the FMU into (a fresh temporary folder inside it); "": the system's.
     workdir: str = ""
+    #: The conditions an evaluation may name by index; empty: one, the spec's own.
+    conditions: tuple[Condition, ...] = ()
+
+    def condition(self, index: int) -> tuple[tuple[tuple[str, float | int | str], ...], float]:
+        """Fixed parameters and stop time of condition ``index`` (its values over the spec's)."""
+        if not self.conditions:
+            if index:
+                raise IndexError(f"condition {index}: the spec has none")
+            return self.parameters, self.stop_time
+        c = self.conditions[index]
+        merged = dict(self.parameters)
+        merged.update(c.parameters)
+        return tuple(merged.items()), (self.stop_time if c.stop_time is None else c.stop_time)
 
 
 @dataclass(frozen=True)
@@ -102,22 +125,27 @@ class ModelInfo:
         return (-math.inf if v.min is None else float(v.min),
                 math.inf if v.max is None else float(v.max))
 
-    def _check_fixed(self, name: str, value) -> None:
-        """A fixed parameter: a parameter of the FMU, given as its type needs."""
+    def _check_fixed(self, name: str, value, where: str = "fmu.parameters") -> None:
+        """A fixed parameter: a parameter of the FMU, given as its type needs, in its range."""
         v = self.variables.get(name)
         if v is None:
-            raise PlantError(f"fmu.parameters: {name!r} is not a variable of the FMU")
+            raise PlantError(f"{where}: {name!r} is not a variable of the FMU")
         kind = _fixed_kind(v)
         if v.causality not in ("parameter", "input") or not kind:
-            raise PlantError(f"fmu.parameters: {name!r} is not a Real, Integer or String "
+            raise PlantError(f"{where}: {name!r} is not a Real, Integer or String "
                              f"parameter (it is {v.causality}, {v.type})")
         ok = {"real": not isinstance(value, str),
               "integer": not isinstance(value, str) and float(value) == int(value),
               "string": isinstance(value, str)}[kind]
         if not ok:
             need = {"real": "a number", "integer": "an integer", "string": "a string"}[kind]
-            raise PlantError(f"fmu.parameters.{name} = {value!r} must be {need} (the FMU's "
+            raise PlantError(f"{where}.{name} = {value!r} must be {need} (the FMU's "
                              f"{name} is {v.type})")
+        if kind != "string":  # fixed values are checked like design bounds
+            vmin, vmax = self._range(name)
+            if not vmin <= value <= vmax:
+                raise PlantError(f"{where}.{name} = {value:g} is outside the FMU's range "
+                                 f"[{vmin:g}, {vmax:g}]")
 
     def check(self, spec: PlantSpec, bounds: dict[str, tuple[float, float]] | None = None) -> None:
         """Raise :class:`PlantError` naming the first design variable, parameter or measure
@@ -131,17 +159,15 @@ class ModelInfo:
                                  f"{v.causality}, {v.type})")
         for name, value in spec.parameters:
             self._check_fixed(name, value)
+        for c in spec.conditions:
+            for name, value in c.parameters:
+                if name in spec.design_names:
+                    raise PlantError(f"{c.where}.{name}: a design variable cannot be fixed")
+                self._check_fixed(name, value, c.where)
         for name, (lo, hi) in (bounds or {}).items():
             vmin, vmax = self._range(name)
             if lo < vmin or hi > vmax:
                 raise PlantError(f"design.{name}: bounds [{lo:g}, {hi:g}] leave the FMU's range "
-                                 f"[{vmin:g}, {vmax:g}]")
-        for name, value in spec.parameters:  # fixed values are checked like design bounds
-            if isinstance(value, str):
-                continue
-            vmin, vmax = self._range(name)
-            if not vmin <= value <= vmax:
-                raise PlantError(f"fmu.parameters.{name} = {value:g} is outside the FMU's range "
                                  f"[{vmin:g}, {vmax:g}]")
         for m in spec.measures:
             name = m.running_output or m.output
@@ -153,6 +179,15 @@ class ModelInfo:
             if m.running_output and v.causality != "output":
                 raise PlantError(f"objective: running_output {name!r} (measure {m.name}) is not "
                                  f"an output of the FMU (it is {v.causality})")
+
+
+@dataclass(frozen=True)
+class _Setup:
+    """One condition's parameter values as FMI calls take them."""
+    real_vr: list
+    real_values: list
+    typed: tuple
+    stop_time: float
 
 
 def _fixed_kind(v) -> str:
@@ -178,13 +213,7 @@ class FmuPlant:
         extract(self.spec.fmu_path, self._dir)
         v = self.info.variables
         self._design_vr = [v[n].valueReference for n in self.spec.design_names]
-        real = [(n, x) for n, x in self.spec.parameters if _fixed_kind(v[n]) == "real"]
-        self._param_vr = [v[n].valueReference for n, _ in real]
-        self._param_values = [float(x) for _, x in real]
-        # Integer, Enumeration and String parameters, set by their own FMI calls
-        self._typed = tuple((v[n].type, v[n].valueReference, int(x) if _fixed_kind(v[n]) == "integer"
-                             else str(x)) for n, x in self.spec.parameters
-                            if _fixed_kind(v[n]) != "real")
+        self._setups = [self._setup(i) for i in range(max(1, len(self.spec.conditions)))]
         running = [m for m in self.spec.measures if m.running_output]
         self._sampled = [m for m in self.spec.measures if not m.running_output]
         self._read_names = [m.name for m in running]
@@ -198,6 +227,17 @@ class FmuPlant:
             raise PlantError(f"fmu.path = {self.spec.fmu_path!r} cannot be instantiated: "
                              f"{_one_line(e)}") from None
 
+    def _setup(self, condition: int) -> "_Setup":
+        """The FMI calls that fix condition ``condition``'s parameters, prepared once."""
+        v = self.info.variables
+        parameters, stop_time = self.spec.condition(condition)
+        real = [(n, x) for n, x in parameters if _fixed_kind(v[n]) == "real"]
+        # Integer, Enumeration and String parameters, set by their own FMI calls
+        typed = tuple((v[n].type, v[n].valueReference, int(x) if _fixed_kind(v[n]) == "integer"
+                       else str(x)) for n, x in parameters if _fixed_kind(v[n]) != "real")
+        return _Setup([v[n].valueReference for n, _ in real], [float(x) for _, x in real],
+                      typed, stop_time)
+
     # -- FMI plumbing ------------------------------------------------------------------------
 
     def _instantiate(self) -> None:
@@ -210,27 +250,29 @@ class FmuPlant:
         self._fmu.free()
         self._instantiate()
 
-    def _initialize(self, design_values: list[float]) -> None:
+    def _initialize(self, design_values: list[float], setup: "_Setup") -> None:
         if not self._fresh:
             self._fmu.reset()
         self._fresh = False
-        self._fmu.initialize(self.spec.stop_time, self._param_vr + self._design_vr,
-                             self._param_values + design_values, self._typed)
+        self._fmu.initialize(setup.stop_time, setup.real_vr + self._design_vr,
+                             setup.real_values + design_values, setup.typed)
 
     # -- evaluation --------------------------------------------------------------------------
 
-    def evaluate(self, design: dict[str, float] | list[float]) -> Evaluation:
-        """Simulate one design (``{name: value}`` or values in ``design_names`` order)."""
+    def evaluate(self, design: dict[str, float] | list[float], condition: int = 0) -> Evaluation:
+        """Simulate one design (``{name: value}`` or values in ``design_names`` order) in
+        condition ``condition`` of the spec."""
         from fmpy.fmi1 import FMICallException
         if not isinstance(design, dict):
             design = dict(zip(self.spec.design_names, map(float, design)))
         values = [float(design[n]) for n in self.spec.design_names]
+        setup = self._setups[condition]
         self._log.clear()
         try:
-            self._initialize(values)
-            metrics = self._sampled_metrics() if self._sampled else {}
+            self._initialize(values, setup)
+            metrics = self._sampled_metrics(setup.stop_time) if self._sampled else {}
             if not self._sampled:
-                self._fmu.step(0.0, self.spec.stop_time)
+                self._fmu.step(0.0, setup.stop_time)
             metrics.update(zip(self._read_names, self._fmu.get(self._read_vr)))
         except FMICallException as e:
             # The FMU's own error message first (pythonfmu adds a generic one after it).
@@ -253,27 +295,30 @@ class FmuPlant:
         """``(status, message)`` the FMU logged (warnings and worse) during the last evaluation."""
         return list(self._log)
 
-    def _sampled_metrics(self) -> dict[str, float]:
-        rows = self._sample(self._signal_vr)
+    def _sampled_metrics(self, stop_time: float) -> dict[str, float]:
+        rows = self._sample(self._signal_vr, stop_time)
         signals = dict(zip(self._signal_names, rows.T))
         return {m.name: _reduce(signals[m.output], m.reduction) for m in self._sampled}
 
-    def _sample(self, vrs: list[int]) -> np.ndarray:
+    def _sample(self, vrs: list[int], stop_time: float) -> np.ndarray:
         """Outputs ``vrs`` at t = 0, h, 2h, ... stop_time (rows), after initialization."""
         h = self.spec.output_interval
-        n = int(round(self.spec.stop_time / h))
+        n = int(round(stop_time / h))
         rows = [self._fmu.get(vrs)]
         for i in range(n):
             self._fmu.step(i * h, h)
             rows.append(self._fmu.get(vrs))
         return np.array(rows, dtype=float)
 
-    def signals(self, design: dict[str, float], outputs: list[str]) -> dict[str, np.ndarray]:
-        """Time series of ``outputs`` for one design, sampled every ``output_interval``."""
+    def signals(self, design: dict[str, float], outputs: list[str],
+                condition: int = 0) -> dict[str, np.ndarray]:
+        """Time series of ``outputs`` for one design in condition ``condition``, sampled
+        every ``output_interval``."""
         values = [float(design[n]) for n in self.spec.design_names]
         vrs = [self.info.variables[n].valueReference for n in outputs]
-        self._initialize(values)
-        rows = self._sample(vrs)
+        setup = self._setups[condition]
+        self._initialize(values, setup)
+        rows = self._sample(vrs, setup.stop_time)
         out = {"time": np.arange(rows.shape[0]) * self.spec.output_interval}
         out.update(zip(outputs, rows.T))
         return out

@@ -23,18 +23,68 @@ def _reduction(new: float, old: float) -> str:
     return f"{100.0 * (old - new) / abs(old):.1f} %"
 
 
-def report_markdown(result, report) -> str:
-    """A table of the baseline, the references and our optimum side by side
-    (``report``: the config's :class:`~optimizer.config.ReportConfig`, for labels)."""
+def _budget(result) -> str:
+    c, kind = result.config, result.kind
+    if kind == "pso":
+        return (f"PSO: {c['pso']['swarm_size']} particles, {c['pso']['iterations']} iterations")
+    if kind == "pareto":
+        return (f"NSGA-II (pymoo): population {c['pareto']['population']}, "
+                f"{c['pareto']['generations']} generations")
+    if kind == "sensitivity":
+        return f"Sobol sensitivity (SALib, Saltelli sampling): N = {c['sensitivity']['base']}"
+    return f"Sweep: {c['sweep']['kind']}, {c['sweep']['points']} points"
+
+
+def report_markdown(result, cfg, problem) -> str:
+    """report.md: the study's designs of note beside the baseline and the references (the
+    values its objective reads, then each measure per scenario), and the kind's section.
+    ``cfg``: the :class:`~optimizer.config.CampaignConfig`; ``problem``: its
+    :class:`~optimizer.problem.Problem`."""
+    report = cfg.report
+    mine = ([(f"{report.best_label} (this run)", result.best)] if result.best is not None
+            else [("knee (this run)", result.front[result.knee])] if result.knee is not None
+            else [])
     cols = [(report.baseline_label, result.baseline)] + \
-        [(report.label(k), v) for k, v in result.references.items()] + \
-        [(f"{report.best_label} (this run)", result.best)]
+        [(report.label(k), v) for k, v in result.references.items()] + mine
     cols = [(name, d) for name, d in cols if d is not None]
-    lines = [f"# Campaign `{result.config['name']}`, seed {result.seed}", "",
-             f"PSO: {result.config['pso']['swarm_size']} particles, "
-             f"{result.config['pso']['iterations']} iterations, {result.evaluations} evaluations "
+    sims = (f", {result.simulations} simulations in {len(problem.scenarios)} scenarios"
+            if problem.scenarios else "")
+    lines = [f"# Study `{result.config['name']}` ({result.kind}), seed {result.seed}", "",
+             f"{_budget(result)}; {result.evaluations} evaluations{sims} "
              f"({result.failed_count} failed). FMU `{result.fmu['path']}` "
              f"(sha256 {result.fmu['sha256'][:12]}).", ""]
+    if problem.scenarios:
+        lines += _scenarios(problem, cfg.fmu.stop_time)
+    if cols:
+        lines += _designs(result, cols, problem, report)
+    if problem.scenarios and cols:
+        lines += _per_scenario(cols, problem)
+    if result.kind == "pareto":
+        lines += _pareto(result, problem)
+    elif result.kind == "sensitivity":
+        lines += _sensitivity(result, problem)
+    elif result.kind == "sweep":
+        lines += ["## Sweep", "", f"{result.evaluations} points; every measure of every point is "
+                  "in `evaluations.csv`" + ("; `sweep.png` plots the objective's measures."
+                                            if len(result.design_names) <= 2 else "."), ""]
+    return "\n".join(lines)
+
+
+def _scenarios(problem, stop_time: float) -> list[str]:
+    lines = ["## Scenarios", "", "| scenario | weight | stop time (s) | parameters |",
+             "|---|---|---|---|"]
+    for s in problem.scenarios:
+        params = ", ".join(f"`{k}` = {v}" for k, v in s.parameters.items())
+        stop = f"{stop_time if s.stop_time is None else s.stop_time:g}"
+        lines.append(f"| `{s.name}` | {s.weight:g} | {stop} | {params} |")
+    rules = ", ".join(f"`{x.label}`" for x in list(problem.objective.terms)
+                      + list(problem.objective.constraints))
+    return lines + ["", f"Each value the objective reads combines the scenarios by its rule "
+                    f"(weighted `mean`, `max`, or one scenario's value): {rules}.", ""]
+
+
+def _designs(result, cols, problem, report) -> list[str]:
+    lines = []
     head = "| quantity | " + " | ".join(n for n, _ in cols)
     if result.baseline is not None:
         head += " | " + " | ".join(f"reduction ({n})" for n, _ in cols[1:])
@@ -51,17 +101,78 @@ def report_markdown(result, report) -> str:
 
     for name in result.design_names:
         row(f"`{name}`", lambda d, n=name: d.design.get(n))
-    metric_names = list(dict.fromkeys(n for _, d in cols for n in d.metrics))
-    for name in metric_names:
-        row(f"`{name}`", lambda d, n=name: d.metrics.get(n), reduce=True)
-    for i, c in enumerate(result.config["objective"]["constraints"], start=1):
-        name = f"{c['output']}_{c['reduction']}"
-        row(f"g{i} = `{name}` - {c['limit']:g}",
-            lambda d, n=name, lim=c["limit"]: d.metrics[n] - lim if n in d.metrics else None)
+    sc = problem.scenarios
+    if sc:  # the combined values the objective reads; each scenario's follow
+        for t in problem.objective.terms:
+            row(f"`{t.label}`", lambda d, t=t: t.value(d.metrics, sc), reduce=True)
+    else:
+        metric_names = list(dict.fromkeys(n for _, d in cols for n in d.metrics))
+        for name in metric_names:
+            row(f"`{name}`", lambda d, n=name: d.metrics.get(n), reduce=True)
+    for i, c in enumerate(problem.objective.constraints, start=1):
+        name = c.label if sc else c.measure.name
+        row(f"g{i} = `{name}` - {c.limit:g}",
+            lambda d, c=c: (c.value(d.metrics, sc) - c.limit) if d.metrics else None)
     row("**F** (objective)", lambda d: d.objective, reduce=True)
     lines += ["", f"Reductions are relative to the {report.baseline_label} design "
               "(positive = lower); a constraint holds where g <= 0.", ""]
-    return "\n".join(lines)
+    return lines
+
+
+def _per_scenario(cols, problem) -> list[str]:
+    from .objective import scenario_key
+    lines = ["## Every measure per scenario", ""]
+    for m in problem.measures:
+        lines += [f"`{m.name}`:", "", "| scenario | " + " | ".join(n for n, _ in cols) + " |",
+                  "|" + "---|" * (len(cols) + 1)]
+        for s in problem.scenarios:
+            cells = [_fmt(d.metrics.get(scenario_key(s.name, m.name))) for _, d in cols]
+            lines.append(f"| `{s.name}` | " + " | ".join(cells) + " |")
+        lines.append("")
+    return lines
+
+
+def _pareto(result, problem) -> list[str]:
+    from .outputs import objective_labels
+    labels = objective_labels(problem)
+    lines = ["## Pareto front", "",
+             f"{len(result.front)} non-dominated feasible designs (`pareto.csv`, `pareto.png`)."]
+    if result.history:
+        h = result.history[-1]
+        ref = ", ".join(f"{r:.6g}" for r in result.hypervolume_reference)
+        lines.append(f"Hypervolume after generation {h['generation']}: {h['hypervolume']:.6g} "
+                     f"(reference point {ref}; per generation in `history.csv`, "
+                     f"`hypervolume.png`).")
+    if result.knee is not None:
+        k = result.front[result.knee]
+        values = ", ".join(f"{lab} = {v:.6g}" for lab, v in zip(labels, k.objectives))
+        design = ", ".join(f"`{n}` = {k.design[n]:.6g}" for n in result.design_names)
+        lines += ["", f"**Knee** (front index {result.knee}; nearest the ideal point after "
+                  f"normalizing each objective over the front): {values}; {design}."]
+    return lines + [""]
+
+
+def _sensitivity(result, problem) -> list[str]:
+    from .plots import ranking
+    lines = ["## Sensitivity", "",
+             "Sobol first-order (S1) and total (ST) indices with 95 % confidence half-widths "
+             "(SALib); every measure's in `sobol.csv`, the objective's in `sobol.png`. "
+             "Variables ranked by ST:", ""]
+    for measure in problem.headline:
+        ix = result.sensitivity[measure]
+        lines.append(f"`{measure}`:")
+        lines.append("")
+        ranked = ranking(result.design_names, ix)
+        if not ranked:
+            lines += [f"undefined ({ix.failures} failed evaluations)", ""]
+            continue
+        j = {n: i for i, n in enumerate(result.design_names)}
+        lines += ["| rank | variable | ST | S1 |", "|---|---|---|---|"]
+        for r, (name, st, s1) in enumerate(ranked, start=1):
+            lines.append(f"| {r} | `{name}` | {st:.3f} ± {ix.ST_conf[j[name]]:.3f} | "
+                         f"{s1:.3f} ± {ix.S1_conf[j[name]]:.3f} |")
+        lines.append("")
+    return lines
 
 
 def _figure():

@@ -12,8 +12,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from SALib.analyze import sobol as sobol_analyze
-from SALib.sample import sobol as sobol_sample
+
+# SALib is imported where it is used: a config that names no sensitivity study never loads it.
 
 
 @dataclass(frozen=True)
@@ -43,12 +43,14 @@ class SobolStudy:
     """Sobol indices of ``n_out`` measures to the variables ``names`` over ``[lower, upper]``."""
 
     def __init__(self, names, lower, upper, settings: SobolSettings = SobolSettings(), seed: int = 0):
+        from SALib.sample import sobol as sobol_sample
         self.names = list(names)
         self.problem = {"num_vars": len(self.names), "names": self.names,
                         "bounds": [[float(a), float(b)] for a, b in zip(lower, upper)]}
         self.settings = settings
         self.X = sobol_sample.sample(self.problem, settings.base, calc_second_order=False,
                                      scramble=True, seed=seed)
+        self.seed = seed
         self.Y: list[np.ndarray] = []
         self._next = 0
 
@@ -79,6 +81,7 @@ class SobolStudy:
 
     def analyze(self) -> list[Indices]:
         """Indices of every measure (call when :attr:`done`)."""
+        from SALib.analyze import sobol as sobol_analyze
         if not self.done:
             raise RuntimeError("analyze() needs every evaluation told")
         Y = np.vstack(self.Y)
@@ -91,7 +94,10 @@ class SobolStudy:
                 out.append(Indices(nan, nan, nan, nan, bad))
                 continue
             r = sobol_analyze.analyze(self.problem, y, calc_second_order=False,
-                                      print_to_console=False, seed=0)
+                                      print_to_console=False,
+                                      # SALib seeds its bootstrap only for a truthy seed
+                                      # (0 draws from numpy's global state): never pass 0.
+                                      seed=self.seed + 1)
             out.append(Indices(np.asarray(r["S1"]), np.asarray(r["S1_conf"]),
                                np.asarray(r["ST"]), np.asarray(r["ST_conf"])))
         return out

@@ -17,7 +17,7 @@ import hashlib
 import json
 import os
 import socket
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -43,9 +43,13 @@ class DesignResult:
     metrics: dict[str, float]
     status: str = "ok"
     reason: str = ""
+    #: A Pareto study's objectives (weight x term value, per term).
+    objectives: tuple[float, ...] = ()
 
     def to_dict(self) -> dict:
         d = {"design": self.design, "objective": self.objective, "metrics": self.metrics}
+        if self.objectives:
+            d["objectives"] = list(self.objectives)
         if self.status != "ok":
             d.update(status=self.status, reason=self.reason)
         return d
@@ -53,10 +57,12 @@ class DesignResult:
 
 @dataclass
 class CampaignResult:
-    """What a finished campaign found, and everything needed to reproduce it."""
+    """What a finished study found, and everything needed to reproduce it. ``best``: a PSO
+    study's optimum; ``front`` and ``knee``: a Pareto study's; ``sensitivity``: Sobol indices
+    per measure (:class:`~optimizer.sensitivity.Indices`)."""
     run_dir: Path
     design_names: tuple[str, ...]
-    best: DesignResult
+    best: DesignResult | None
     baseline: DesignResult | None
     references: dict[str, DesignResult]
     evaluations: int
@@ -68,6 +74,12 @@ class CampaignResult:
     history: list[dict]
     provenance: dict
     wall_time: float = 0.0
+    kind: str = "pso"
+    simulations: int = 0
+    front: list[DesignResult] = field(default_factory=list)
+    knee: int | None = None
+    hypervolume_reference: list[float] = field(default_factory=list)
+    sensitivity: dict = field(default_factory=dict)
 
     @property
     def failed_count(self) -> int:
@@ -75,13 +87,27 @@ class CampaignResult:
 
     def to_dict(self) -> dict:
         """result.json: result keys at the top, user-named references under their own key."""
-        return {"best": self.best.to_dict(),
-                "baseline": self.baseline.to_dict() if self.baseline else None,
-                "references": {k: v.to_dict() for k, v in self.references.items()},
-                "evaluations": self.evaluations, "failed": self.failed, "seed": self.seed,
-                "config": self.config, "fmu": self.fmu, "versions": self.versions,
-                "provenance": self.provenance, "history": self.history,
-                "wall_time": self.wall_time}
+        d = {"best": self.best.to_dict() if self.best else None,
+             "baseline": self.baseline.to_dict() if self.baseline else None,
+             "references": {k: v.to_dict() for k, v in self.references.items()},
+             "evaluations": self.evaluations, "failed": self.failed, "seed": self.seed,
+             "config": self.config, "fmu": self.fmu, "versions": self.versions,
+             "provenance": self.provenance, "history": self.history,
+             "wall_time": self.wall_time}
+        if self.kind != "pso":
+            d["kind"] = self.kind
+        if self.kind != "pso" or self.simulations != self.evaluations:  # scenarios
+            d["simulations"] = self.simulations
+        if self.kind == "pareto":
+            d["front"] = [x.to_dict() for x in self.front]
+            d["knee"] = self.knee
+            d["hypervolume_reference"] = self.hypervolume_reference
+        if self.kind == "sensitivity":
+            d["sensitivity"] = {k: {"S1": list(v.S1), "S1_conf": list(v.S1_conf),
+                                    "ST": list(v.ST), "ST_conf": list(v.ST_conf),
+                                    "failures": v.failures}
+                                for k, v in self.sensitivity.items()}
+        return d
 
 
 def _canonical(data) -> bytes:

@@ -7,7 +7,7 @@ Ctrl-C (the parent's to handle) and ends with ``os._exit`` after freeing its FMU
 that no exit-time code of an FMU binary runs.
 
 Messages (parent -> worker): the :class:`PlantSpec` first, then ``("evaluate", [(index,
-design), ...])``, ``("signals", index, design, outputs)`` or ``("stop",)``. Worker -> parent:
+design, condition), ...])``, ``("signals", index, design, outputs, condition)`` or ``("stop",)``. Worker -> parent:
 ``("ready", pid)`` or ``("init_error", message)``, then ``("results", [(index, Evaluation,
 seconds), ...])`` once per chunk and ``("signals", index, series or None, reason)``. The count
 of evaluations started is kept in a shared 8-byte file instead of a message per evaluation:
@@ -62,16 +62,17 @@ def serve(conn, spec: PlantSpec, parent: int, progress: str) -> None:
                 break
             if msg[0] == "evaluate":
                 done = []
-                for index, design in msg[1]:
+                for index, design, condition in msg[1]:
                     started += 1
                     struct.pack_into("q", counter, 0, started)
                     t = time.perf_counter()
-                    done.append((index, plant.evaluate(design), time.perf_counter() - t))
+                    done.append((index, plant.evaluate(design, condition),
+                                 time.perf_counter() - t))
                 conn.send(("results", done))  # one message per chunk
             elif msg[0] == "signals":
-                _, index, design, outputs = msg
+                _, index, design, outputs, condition = msg
                 try:
-                    conn.send(("signals", index, plant.signals(design, outputs), ""))
+                    conn.send(("signals", index, plant.signals(design, outputs, condition), ""))
                 except Exception as e:  # a failing design simply has no curves
                     plant._reinstantiate()
                     conn.send(("signals", index, None, f"{type(e).__name__}: {e}"))

@@ -113,11 +113,11 @@ def test_ctrl_c_saves_and_resume_gives_the_identical_result(fmu_path, tmp_path, 
     real_map = executor_mod.WorkerPool.map
     calls = {"n": 0}
 
-    def interrupting_map(self, designs):
+    def interrupting_map(self, designs, conditions=None):
         calls["n"] += 1
         if calls["n"] == 3:  # Ctrl-C during the third swarm evaluation
             raise KeyboardInterrupt
-        return real_map(self, designs)
+        return real_map(self, designs, conditions)
 
     monkeypatch.setattr(executor_mod.WorkerPool, "map", interrupting_map)
     with pytest.raises(campaign_mod.CampaignInterrupted) as info:

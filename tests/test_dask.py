@@ -69,11 +69,11 @@ def test_killed_workers_lose_no_evaluation(fmu_path, tmp_path, cluster, monkeypa
                 return
             time.sleep(0.002)
 
-    def map_and_kill(self, designs):
+    def map_and_kill(self, designs, conditions=None):
         calls["n"] += 1
         if calls["n"] in (2, 3):
             threading.Thread(target=kill_when_busy, args=(victims[calls["n"] - 2],)).start()
-        return real_map(self, designs)
+        return real_map(self, designs, conditions)
 
     scatters = {"n": 0}
     real_scatter = dask_executor.DaskExecutor._scatter

@@ -182,7 +182,7 @@ def test_a_killed_worker_loses_nothing(faulty, tmp_path, monkeypatch):
     killed = []
     real_map = executor_mod.WorkerPool.map
 
-    def map_and_kill(self, designs):
+    def map_and_kill(self, designs, conditions=None):
         def kill():
             busy = [w for w in self._pool if w.inflight]
             if busy:
@@ -190,7 +190,7 @@ def test_a_killed_worker_loses_nothing(faulty, tmp_path, monkeypatch):
                 os.kill(busy[0].process.pid, signal.SIGKILL)
         if not killed:
             threading.Timer(0.08, kill).start()
-        return real_map(self, designs)
+        return real_map(self, designs, conditions)
 
     monkeypatch.setattr(executor_mod.WorkerPool, "map", map_and_kill)
     result = run_campaign(cfg(faulty, tmp_path / "k", 6, threshold=-1.0), progress=False)
@@ -280,11 +280,11 @@ def _interrupted(c, monkeypatch, at: int = 2) -> Path:
     real_map = executor_mod.WorkerPool.map
     calls = {"n": 0}
 
-    def interrupting(self, designs):
+    def interrupting(self, designs, conditions=None):
         calls["n"] += 1
         if calls["n"] == at:
             raise KeyboardInterrupt
-        return real_map(self, designs)
+        return real_map(self, designs, conditions)
 
     monkeypatch.setattr(executor_mod.WorkerPool, "map", interrupting)
     try:

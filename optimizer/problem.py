@@ -1,0 +1,130 @@
+"""The problem a study solves: designs in, the values its algorithm needs out.
+
+A design is simulated once per scenario (or once, without scenarios); :class:`Problem`
+lays a batch of designs out as design x scenario simulations, and scores each design from
+its simulations: its metrics (keyed ``scenario.measure`` with scenarios, ``measure``
+without), the single objective F of eq. 12, the per-term objectives and the constraint
+values (combined across scenarios by each term's rule), and the vector of every measure
+(for sensitivity and sweeps). Nothing here knows about FMUs or about any algorithm.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from .objective import Measure, Objective, scenario_key
+from .plant import Evaluation
+from .scenarios import Scenario
+
+
+@dataclass(frozen=True)
+class Scored:
+    """One design, scored. ``status`` is ``ok`` or the first failing scenario's status."""
+    design: dict[str, float]
+    metrics: dict[str, float]
+    status: str
+    reason: str
+    objective: float                 # F; inf if any simulation failed
+    objectives: tuple[float, ...]    # weight x term value, per term (Pareto objectives)
+    constraints: tuple[float, ...]   # g = value - limit, per constraint
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+
+@dataclass(frozen=True)
+class Problem:
+    """A study's objective and measures over its scenarios (none: one simulation per design)."""
+    objective: Objective
+    measures: tuple[Measure, ...]
+    scenarios: tuple[Scenario, ...] = ()
+
+    @property
+    def simulations_per_design(self) -> int:
+        return max(1, len(self.scenarios))
+
+    def tasks(self, X: Sequence[Sequence[float]]) -> tuple[list[list[float]], list[int]]:
+        """Designs and condition indices, design-major: every scenario of design 0, then of
+        design 1, ... (the plant's condition ``i`` is scenario ``i``)."""
+        n = self.simulations_per_design
+        designs = [list(map(float, x)) for x in X for _ in range(n)]
+        return designs, list(range(n)) * len(X)
+
+    def score(self, X: Sequence[Sequence[float]], evaluations: list[Evaluation]) -> list[Scored]:
+        """Score each design of ``X`` from its simulations (in :meth:`tasks` order)."""
+        n = self.simulations_per_design
+        if len(evaluations) != n * len(X):
+            raise ValueError(f"{len(evaluations)} evaluations for {len(X)} designs x {n}")
+        return [self._one(evaluations[i * n:(i + 1) * n]) for i in range(len(X))]
+
+    def _one(self, evs: list[Evaluation]) -> Scored:
+        if not self.scenarios:
+            [ev] = evs
+            metrics, status, reason = dict(ev.metrics), ev.status, ev.reason
+        else:
+            metrics, status, reason = {}, "ok", ""
+            for s, ev in zip(self.scenarios, evs):
+                metrics.update((scenario_key(s.name, k), v) for k, v in ev.metrics.items())
+                if not ev.ok and status == "ok":
+                    status, reason = ev.status, f"{s.name}: {ev.reason}"
+        return self.rescore(evs[0].design, metrics, status, reason)
+
+    def rescore(self, design: dict[str, float], metrics: dict[str, float], status: str,
+                reason: str) -> Scored:
+        """A design scored from its (flat) metrics, e.g. as a run folder recorded them."""
+        sc = self.scenarios
+        ok = status == "ok"
+        f = self.objective(metrics, sc) if ok else math.inf
+        terms = self.objective.term_values(metrics, sc)
+        objectives = tuple(t.weight * v if ok else math.inf
+                           for t, v in zip(self.objective.terms, terms))
+        gs = tuple(g if ok else math.inf for g in self.objective.constraint_values(metrics, sc))
+        return Scored(design, metrics, status, reason, f, objectives, gs)
+
+    # -- measures as columns (sensitivity, sweeps, tables) ---------------------------------
+
+    @property
+    def metric_keys(self) -> tuple[str, ...]:
+        """Every metric a scored design has: each measure, in each scenario."""
+        names = [m.name for m in self.measures]
+        if not self.scenarios:
+            return tuple(names)
+        return tuple(scenario_key(s.name, n) for s in self.scenarios for n in names)
+
+    @property
+    def combined_labels(self) -> tuple[str, ...]:
+        """The terms' and constraints' values across scenarios (``measure[rule]``); none
+        without scenarios (the metric is the value)."""
+        if not self.scenarios:
+            return ()
+        items = list(self.objective.terms) + list(self.objective.constraints)
+        return tuple(dict.fromkeys(x.label for x in items))
+
+    @property
+    def columns(self) -> tuple[str, ...]:
+        """What :meth:`vector` holds: every metric, the combined values, then ``F``."""
+        return self.metric_keys + self.combined_labels + ("F",)
+
+    @property
+    def headline(self) -> tuple[str, ...]:
+        """The columns a plot shows: the terms' and constraints' values, then ``F``."""
+        if self.scenarios:
+            return self.combined_labels + ("F",)
+        items = list(self.objective.terms) + list(self.objective.constraints)
+        return tuple(dict.fromkeys(x.measure.name for x in items)) + ("F",)
+
+    def combined(self, metrics: dict[str, float]) -> dict[str, float]:
+        """Each combined label's value for one design's metrics."""
+        items = list(self.objective.terms) + list(self.objective.constraints)
+        return {x.label: x.value(metrics, self.scenarios) for x in items} if self.scenarios else {}
+
+    def vector(self, metrics: dict[str, float], objective: float) -> np.ndarray:
+        """The :attr:`columns` of one design (NaN for a metric it lacks)."""
+        combined = self.combined(metrics)
+        values = [metrics.get(k, math.nan) for k in self.metric_keys]
+        values += [combined[k] for k in self.combined_labels]
+        return np.array([float(v) for v in values] + [float(objective)], dtype=float)

@@ -1,0 +1,243 @@
+"""The four study kinds behind one protocol, so that one loop runs them all.
+
+Each kind wraps its algorithm (:mod:`pso`, :mod:`pareto`, :mod:`sensitivity`,
+:mod:`sweep`): ``ask()`` gives the next batch of designs, ``tell(scored)`` takes them
+scored by the :class:`~optimizer.problem.Problem` and returns the batch's history row,
+``state()`` is the JSON a checkpoint stores and ``restore`` continues from it (with the
+records already committed). The loop in :mod:`campaign` knows nothing else about them.
+"""
+from __future__ import annotations
+
+import base64
+import math
+import pickle
+from typing import Protocol, Sequence
+
+import numpy as np
+
+from .problem import Problem, Scored
+
+KINDS = ("pso", "pareto", "sensitivity", "sweep")
+
+
+class Study(Protocol):
+    kind: str
+    #: The batch's name in records and tables (``iteration``, ``generation``, ``batch``).
+    step_name: str
+    member_name: str
+    history_columns: tuple[str, ...]
+
+    @property
+    def done(self) -> bool: ...
+
+    @property
+    def step(self) -> int: ...
+
+    @property
+    def total(self) -> int: ...
+
+    def ask(self) -> np.ndarray: ...
+
+    def tell(self, scored: list[Scored], evaluations: int) -> dict: ...
+
+    def state(self) -> dict | None: ...
+
+
+def _finite_mean(f: np.ndarray) -> float:
+    finite = f[np.isfinite(f)]
+    return float(finite.mean()) if finite.size else math.inf
+
+
+class PsoStudy:
+    """The paper's campaign: one objective F, the paper's PSO."""
+    kind, step_name, member_name = "pso", "iteration", "particle"
+    history_columns = ("iteration", "evaluations", "best", "mean", "spread", "failed")
+
+    def __init__(self, lower, upper, settings, seed: int, state: dict | None = None):
+        from .pso import ParticleSwarm, SwarmState
+        self.lower, self.upper = np.asarray(lower, float), np.asarray(upper, float)
+        self.swarm = ParticleSwarm(self.lower, self.upper, settings, seed=seed,
+                                   state=SwarmState.from_json(state) if state else None)
+        self.settings = settings
+
+    @property
+    def done(self) -> bool:
+        return self.swarm.done
+
+    @property
+    def step(self) -> int:
+        s = self.swarm.state
+        return 0 if s is None else s.k + int(s.evaluated)
+
+    @property
+    def total(self) -> int:
+        return self.settings.iterations + 1
+
+    def ask(self) -> np.ndarray:
+        self._x = self.swarm.ask()
+        return self._x
+
+    def tell(self, scored: list[Scored], evaluations: int) -> dict:
+        f = np.array([s.objective for s in scored])
+        k = self.swarm.state.k
+        self.swarm.tell(f)
+        return {"iteration": k, "evaluations": evaluations, "best": self.swarm.state.gbest_f,
+                "mean": _finite_mean(f),
+                "spread": float(np.mean(np.std(self._x, axis=0) / (self.upper - self.lower))),
+                "failed": int(np.sum(~np.isfinite(f)))}
+
+    def state(self) -> dict | None:
+        return self.swarm.state.to_json() if self.swarm.state else None
+
+    def restore(self, records: list[dict], problem: Problem) -> None:
+        """Nothing to replay: the swarm's state holds everything."""
+
+    @property
+    def best_x(self) -> np.ndarray:
+        return self.swarm.state.gbest_x
+
+
+class ParetoStudy:
+    """2 or 3 objectives (the weighted terms) and the constraints: NSGA-II's front."""
+    kind, step_name, member_name = "pareto", "generation", "individual"
+    history_columns = ("generation", "evaluations", "front", "hypervolume", "failed")
+
+    def __init__(self, lower, upper, n_obj: int, n_constr: int, settings, seed: int,
+                 state: dict | None = None):
+        from .pareto import ParetoSearch
+        self.settings = settings
+        self.search = ParetoSearch(lower, upper, n_obj, n_constr, settings, seed=seed)
+        self.reference = tuple(settings.reference)
+        if state:
+            self.search.loads(base64.b64decode(state["search"]))
+            self.reference = tuple(float(r) for r in state["reference"])
+
+    @property
+    def done(self) -> bool:
+        return self.search.done
+
+    @property
+    def step(self) -> int:
+        return self.search.generation
+
+    @property
+    def total(self) -> int:
+        return self.settings.generations
+
+    def ask(self) -> np.ndarray:
+        return self.search.ask()
+
+    def tell(self, scored: list[Scored], evaluations: int) -> dict:
+        from .pareto import hypervolume
+        F = np.array([s.objectives for s in scored], dtype=float)
+        G = np.array([s.constraints for s in scored], dtype=float).reshape(len(scored), -1)
+        self.search.tell(F, G if G.shape[1] else None)
+        _, front = self.search.front()
+        if not self.reference and len(front):
+            self.reference = _reference(front)
+        hv = hypervolume(front, self.reference) if self.reference else 0.0
+        return {"generation": self.search.generation - 1, "evaluations": evaluations,
+                "front": len(front), "hypervolume": hv,
+                "failed": int(sum(not s.ok for s in scored))}
+
+    def state(self) -> dict | None:
+        return {"search": base64.b64encode(self.search.dumps()).decode(),
+                "reference": list(self.reference)}
+
+    def restore(self, records: list[dict], problem: Problem) -> None:
+        """Nothing to replay: the pickled search holds everything."""
+
+    def front(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.search.front()
+
+
+def _reference(F: np.ndarray) -> tuple[float, ...]:
+    """The worst value of each objective plus a tenth of its spread (or of its size, if the
+    front is one point in it): every front point then adds volume."""
+    worst, best = F.max(axis=0), F.min(axis=0)
+    pad = np.where(worst > best, 0.1 * (worst - best), 0.1 * np.maximum(np.abs(worst), 1e-12))
+    return tuple(float(x) for x in worst + pad)
+
+
+class _Batched:
+    """Sensitivity and sweeps: a fixed sample told in batches, every column of the problem."""
+    step_name, member_name = "batch", "sample"
+    history_columns = ("batch", "evaluations", "failed")
+
+    def __init__(self, algorithm, columns: int):
+        self.algorithm = algorithm
+        self.columns = columns
+        self._step = 0
+
+    @property
+    def done(self) -> bool:
+        return self.algorithm.done
+
+    @property
+    def step(self) -> int:
+        return self._step
+
+    @property
+    def total(self) -> int:
+        return math.ceil(len(self.algorithm.X) / self.algorithm.settings.batch)
+
+    def ask(self) -> np.ndarray:
+        return self.algorithm.ask()
+
+    def _tell_rows(self, rows: np.ndarray) -> None:
+        self.algorithm.tell(rows.reshape(len(rows), self.columns))
+        self._step += 1
+
+    def tell(self, scored: list[Scored], evaluations: int) -> dict:
+        rows = np.array([self.problem.vector(s.metrics, s.objective) for s in scored])
+        self._tell_rows(rows)
+        return {"batch": self._step - 1, "evaluations": evaluations,
+                "failed": int(sum(not s.ok for s in scored))}
+
+    def state(self) -> dict | None:
+        return {"told": int(sum(len(y) for y in self.algorithm.Y))}
+
+    def restore(self, records: list[dict], problem: Problem) -> None:
+        """Tell the committed records again, batch by batch, as they were told."""
+        batch = self.algorithm.settings.batch
+        rows = np.array([problem.vector(r["metrics"], float(r["objective"])) for r in records])
+        for i in range(0, len(rows), batch):
+            self.ask()
+            self._tell_rows(rows[i:i + batch])
+
+
+class SensitivityStudy(_Batched):
+    """Sobol indices (SALib) of every column of the problem to every design variable."""
+    kind = "sensitivity"
+
+    def __init__(self, names, lower, upper, settings, seed: int, problem: Problem):
+        from .sensitivity import SobolStudy
+        super().__init__(SobolStudy(names, lower, upper, settings, seed=seed),
+                         len(problem.columns))
+        self.problem = problem
+
+
+class SweepStudy(_Batched):
+    """A design of experiments: every column of the problem at every point."""
+    kind, member_name = "sweep", "point"
+
+    def __init__(self, lower, upper, settings, seed: int, problem: Problem):
+        from .sweep import Sweep
+        super().__init__(Sweep(lower, upper, settings, seed=seed), len(problem.columns))
+        self.problem = problem
+
+
+def make(kind: str, names: Sequence[str], lower, upper, settings, seed: int, problem: Problem,
+         state: dict | None = None) -> Study:
+    """The study of ``kind`` (``settings``: that kind's settings), fresh or from ``state``
+    (then :meth:`restore` it with the committed records)."""
+    if kind == "pso":
+        return PsoStudy(lower, upper, settings, seed, state)
+    if kind == "pareto":
+        return ParetoStudy(lower, upper, len(problem.objective.terms),
+                           len(problem.objective.constraints), settings, seed, state)
+    if kind == "sensitivity":
+        return SensitivityStudy(names, lower, upper, settings, seed, problem)
+    if kind == "sweep":
+        return SweepStudy(lower, upper, settings, seed, problem)
+    raise ValueError(f"study.kind = {kind!r} must be one of {', '.join(KINDS)}")

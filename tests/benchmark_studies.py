@@ -5,7 +5,10 @@ per second, and how the wall time grows with the number of scenarios.
 
 Prints one row per measurement (medians over repeats, runs of one row interleaved so that a
 shared machine's load falls on all of them alike). The wall time is the study loop's
-(``result.wall_time``: every batch from ask to commit), not the final re-simulations.
+(``result.wall_time``: every batch from ask to commit), not the final re-simulations. The
+first batch also pays each worker's start-up (loading the compiled kernel, generating each
+road class's profile: about 1 s per worker, once per campaign); the steady state is the sum
+of the executor's map times of the later batches (timed around ``WorkerPool.map``).
 Parallel efficiency = T(1 worker) / (2 x T(2 workers)); the issue asks for >= 85 %.
 """
 from __future__ import annotations
@@ -15,6 +18,7 @@ import dataclasses
 import statistics
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -22,6 +26,7 @@ sys.path.insert(0, str(ROOT))
 
 from optimizer import config  # noqa: E402
 from optimizer.campaign import run  # noqa: E402
+from optimizer.executor import WorkerPool  # noqa: E402
 
 
 def robust(fmu: str, out: str, workers: int, swarm: int, iterations: int, scenarios: int = 0):
@@ -33,9 +38,25 @@ def robust(fmu: str, out: str, workers: int, swarm: int, iterations: int, scenar
     return cfg
 
 
-def timed(cfg) -> tuple[float, int]:
-    result = run(cfg, progress=False)
-    return result.wall_time, result.simulations
+def timed(cfg) -> tuple[float, float, int]:
+    """(the loop's wall time, the map time of every batch after the first, simulations)."""
+    maps: list[float] = []
+    real = WorkerPool.map
+
+    def map_timed(self, designs, conditions=None):
+        t = time.perf_counter()
+        try:
+            return real(self, designs, conditions)
+        finally:
+            maps.append(time.perf_counter() - t)
+
+    WorkerPool.map = map_timed
+    try:
+        result = run(cfg, progress=False)
+    finally:
+        WorkerPool.map = real
+    batches = cfg.pso.iterations + 1
+    return result.wall_time, sum(maps[1:batches]), result.simulations
 
 
 def main(argv=None) -> int:
@@ -48,34 +69,37 @@ def main(argv=None) -> int:
     if not Path(a.fmu).exists():
         from fmu_src.build import build
         a.fmu = str(build(Path(a.fmu).parent))
-    swarm, iterations = (8, 2) if a.quick else (12, 4)
+    swarm, iterations = (8, 3) if a.quick else (12, 6)
     repeats = a.repeats or (2 if a.quick else 3)
+    designs = swarm * iterations  # the batches after the first
     with tempfile.TemporaryDirectory() as out:
-        run(robust(a.fmu, out, 1, 2, 0), progress=False)  # warm: numba cache, road tables
-        times: dict[int, list[float]] = {1: [], 2: []}
-        sims = 0
+        run(robust(a.fmu, out, 1, 2, 0), progress=False)  # warm the numba cache
+        total = {1: [], 2: []}
+        steady = {1: [], 2: []}
         for _ in range(repeats):
             for w in (1, 2):
-                t, sims = timed(robust(a.fmu, out, w, swarm, iterations))
-                times[w].append(t)
-        t1, t2 = statistics.median(times[1]), statistics.median(times[2])
-        designs = swarm * (iterations + 1)
-        print(f"robust study, {designs} designs x 12 scenarios = {sims} simulations of 10 s "
-              f"(medians of {repeats})")
-        print(f"  1 worker    {t1:8.2f} s   {sims / t1:8.0f} simulations/s   "
-              f"{designs / t1:6.1f} designs/s")
-        print(f"  2 workers   {t2:8.2f} s   {sims / t2:8.0f} simulations/s   "
-              f"{designs / t2:6.1f} designs/s")
-        print(f"  parallel efficiency T1 / (2 T2) = {100 * t1 / (2 * t2):.0f} % (target >= 85 %)")
-        print("wall time against the number of scenarios (2 workers, same designs):")
+                t_all, t_steady, sims = timed(robust(a.fmu, out, w, swarm, iterations))
+                total[w].append(t_all)
+                steady[w].append(t_steady)
+        print(f"robust study, {swarm} designs x {iterations + 1} iterations x 12 scenarios = "
+              f"{sims} simulations of 10 s (medians of {repeats})")
+        for w in (1, 2):
+            t, ts = statistics.median(total[w]), statistics.median(steady[w])
+            print(f"  {w} worker{'s' if w > 1 else ' '}  whole loop {t:6.2f} s   steady state "
+                  f"{ts:6.2f} s for {designs * 12} simulations: {designs * 12 / ts:6.0f} "
+                  f"simulations/s, {designs / ts:5.1f} designs/s")
+        for name, d in (("whole loop", total), ("steady state", steady)):
+            e = statistics.median(d[1]) / (2 * statistics.median(d[2]))
+            print(f"  parallel efficiency T1 / (2 T2), {name}: {100 * e:.0f} % (target >= 85 %)")
+        print("steady-state wall time against the number of scenarios (2 workers, same designs):")
         rows = {n: [] for n in (1, 2, 4, 8, 12)}
         for _ in range(repeats):
             for n in rows:
-                rows[n].append(timed(robust(a.fmu, out, 2, swarm, iterations, n))[0])
+                rows[n].append(timed(robust(a.fmu, out, 2, swarm, iterations, n))[1])
         base = statistics.median(rows[1])
         for n, ts in rows.items():
             t = statistics.median(ts)
-            print(f"  {n:3d} scenarios {t:8.2f} s   {t / base:5.2f} x one scenario   "
+            print(f"  {n:3d} scenarios {t:7.3f} s   {t / base:5.2f} x one scenario   "
                   f"{1e3 * t / (designs * n):6.2f} ms per simulation")
     return 0
 

@@ -96,17 +96,18 @@ def _summary(result: campaign.CampaignResult, cfg: config.CampaignConfig) -> str
             *[(report.label(k), v) for k, v in result.references.items()], *mine]
     cols = [(n, d) for n, d in cols if d is not None]
     if problem.scenarios:  # the combined values; each scenario's are in report.md
-        for _, d in cols:
-            d.metrics.update(problem.combined(d.metrics))
+        values = [problem.combined(d.metrics) for _, d in cols]
         shown = list(problem.combined_labels)
     else:
-        shown = list(dict.fromkeys(n for _, d in cols for n in d.metrics))
+        values = [d.metrics for _, d in cols]
+        shown = list(dict.fromkeys(n for m in values for n in m))
     names = list(result.design_names) + shown + ["F"]
     width = max(len(n) for n in names) + 2
     head = "".ljust(width) + "".join(n.rjust(15) for n, _ in cols)
     lines = [head + ("   reduction" if result.baseline and len(cols) > 1 else "")]
     for n in names:
-        vals = [d.objective if n == "F" else d.design.get(n, d.metrics.get(n)) for _, d in cols]
+        vals = [d.objective if n == "F" else d.design.get(n, m.get(n))
+                for (_, d), m in zip(cols, values)]
         line = n.ljust(width) + "".join(f"{v:15.6g}" if v is not None else " " * 15 for v in vals)
         base, best = vals[0], vals[-1]
         if (result.baseline and len(cols) > 1 and n not in result.design_names and base

@@ -113,3 +113,18 @@ def test_unreachable_scheduler_is_a_clear_error_within_seconds(fmu_path, tmp_pat
         run_campaign(cfg(fmu_path, tmp_path, scheduler="tcp://127.0.0.1:9"), progress=False)
     assert time.monotonic() - t0 < 20
     assert not list(tmp_path.iterdir()), "a run that cannot start leaves no run folder"
+
+
+def test_dask_spreads_design_x_scenario_simulations_and_equals_the_local_run(fmu_path, tmp_path,
+                                                                             cluster):
+    from optimizer import config
+    robust = config.named("robust")
+    kw = dict(fmu=str(fmu_path), swarm_size=2, iterations=1, seed=3)
+    local = run_campaign(robust.with_overrides(**kw, workers=2, out=str(tmp_path / "l")),
+                         progress=False)
+    on_dask = run_campaign(robust.with_overrides(**kw, out=str(tmp_path / "d"), executor="dask",
+                                                 scheduler=cluster.scheduler_address),
+                           progress=False)
+    assert on_dask.simulations == 4 * 12
+    assert ((on_dask.run_dir / "evaluations.csv").read_bytes()
+            == (local.run_dir / "evaluations.csv").read_bytes())

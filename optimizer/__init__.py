@@ -24,6 +24,7 @@ _EXPORTS = {
     "ConfigError": ("config", "ConfigError"),
     "load_config": ("config", "load"),
     "paper_config": ("config", "paper"),
+    "study_config": ("config", "named"),
     "paper_objective": ("halfcar", "paper_objective"),
     "Objective": ("objective", "Objective"),
     "ParticleSwarm": ("pso", "ParticleSwarm"),
@@ -42,4 +43,4 @@ def __getattr__(name: str):
 
 __all__ = ["CampaignConfig", "CampaignInterrupted", "CampaignResult", "ConfigError",
            "DesignResult", "Objective", "ParticleSwarm", "PSOSettings", "load_config",
-           "paper_config", "paper_objective", "resume_campaign", "run_campaign"]
+           "paper_config", "paper_objective", "resume_campaign", "run_campaign", "study_config"]

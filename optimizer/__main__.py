@@ -22,6 +22,7 @@ import sys
 
 try:  # numpy, fmpy, ... load here: a Ctrl-C meanwhile ends with one line, not a traceback
     from . import campaign, config, halfcar
+    from . import executor as executor_mod
     from .config import ConfigError
     from .plant import PlantError
 except KeyboardInterrupt:
@@ -139,10 +140,26 @@ def _simulate(args: argparse.Namespace) -> int:
     """One design of any FMU. ``name=value`` sets a design variable or any parameter of the
     FMU (Real, Integer, Enumeration or String: ``road=2 road_class=3 road_file=r.csv``);
     ``stop_time=60`` sets the run length. Prints the values set, the config's measures, every
-    output's value at the end of the run, and F."""
+    output's value at the end of the run, and F. A config with scenarios: every scenario,
+    its measures side by side and F combined over them (``scenario=NAME``: that one alone,
+    with every output); ``name=value`` then applies in every scenario."""
     pairs = list(args.args)
-    cfg = config.load(pairs.pop(0)) if pairs and pairs[0].endswith(".toml") else config.paper()
+    shipped = config.shipped()
+    cfg = (_config(pairs.pop(0)) if pairs and (pairs[0].endswith(".toml") or pairs[0] in shipped)
+           else config.paper())
     cfg = cfg.with_overrides(fmu=args.fmu, time_limit=args.time_limit)
+    chosen = [p for p in pairs if p.startswith("scenario=")]
+    pairs = [p for p in pairs if not p.startswith("scenario=")]
+    if chosen:
+        name = chosen[-1].partition("=")[2]
+        by_name = {sc.name: sc for sc in cfg.scenarios}
+        if name not in by_name:
+            raise ConfigError(f"simulate: scenario = {name!r} must be one of "
+                              f"{', '.join(by_name) or '(the config has no scenarios)'}")
+        sc = by_name[name]
+        cfg = dataclasses.replace(cfg, scenarios=(), fmu=dataclasses.replace(
+            cfg.fmu, parameters={**cfg.fmu.parameters, **sc.parameters},
+            stop_time=cfg.fmu.stop_time if sc.stop_time is None else sc.stop_time))
     fmu_path = halfcar.resolve_fmu(cfg)
     from .objective import Measure
     from .plant import ModelInfo
@@ -167,6 +184,12 @@ def _simulate(args: argparse.Namespace) -> int:
     missing = [n for n, v in design.items() if v is None]
     if missing:
         raise ConfigError(f"simulate: give {missing[0]}=VALUE (no baseline or start value)")
+    if cfg.scenarios:
+        given = {k: v for k, v in fixed.items() if cfg.fmu.parameters.get(k, None) != v}
+        cfg = dataclasses.replace(cfg, scenarios=tuple(
+            dataclasses.replace(sc, parameters={**sc.parameters, **given}) for sc in cfg.scenarios),
+            fmu=dataclasses.replace(cfg.fmu, parameters=fixed, stop_time=stop_time))
+        return _simulate_scenarios(cfg, fmu_path, design)
     # every Real output's value at the end, read after the run (the FMU holds it then)
     finals = tuple(Measure(n, "final", running_output=n) for n, v in info.variables.items()
                    if v.causality == "output" and v.type in ("Real", "Float64"))
@@ -195,6 +218,40 @@ def _simulate(args: argparse.Namespace) -> int:
         if m.output not in ev.metrics:  # not printed above as a measure of the same name
             print(f"{m.output:22s}{ev.metrics[m.name]:14.6g}")
     print(f"{'F':22s}{cfg.objective(ev.metrics):14.6g}")
+    return 0
+
+
+def _simulate_scenarios(cfg: config.CampaignConfig, fmu_path, design: dict) -> int:
+    """One design in every scenario of ``cfg``: a row per scenario, F over all of them."""
+    problem = cfg.problem()
+    spec, _ = campaign.check(cfg, fmu_path)
+    from .executor import TimeLimit, WorkerPool
+    x = [float(design[n]) for n in cfg.design_names]
+    designs, conditions = problem.tasks([x])
+    pool = WorkerPool(spec, min(len(designs), executor_mod.default_workers()),
+                      TimeLimit.create(cfg.run.time_limit))
+    try:
+        [scored] = problem.score([x], pool.map(designs, conditions))
+    finally:
+        pool.close()
+    for n, v in design.items():
+        print(f"{n:22s}{v:14.6g}")
+    names = [m.name for m in problem.measures]
+    width = max(len(n) for n in names) + 2
+    print("\n" + "scenario".ljust(14) + "".join(n.rjust(width) for n in names))
+    for sc in cfg.scenarios:
+        cells = []
+        for n in names:
+            v = scored.metrics.get(f"{sc.name}.{n}")
+            cells.append(("-" if v is None else f"{v:.6g}").rjust(width))
+        print(sc.name.ljust(14) + "".join(cells))
+    print()
+    for label, v in problem.combined(scored.metrics).items():
+        print(f"{label:30s}{v:14.6g}")
+    print(f"{'F':30s}{scored.objective:14.6g}")
+    if not scored.ok:
+        print(f"simulation failed ({scored.status}): {' '.join(scored.reason.split())}")
+        return 1
     return 0
 
 

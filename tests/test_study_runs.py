@@ -69,7 +69,7 @@ def test_per_scenario_measures_equal_separate_single_scenario_runs(fmu_path):
     assert len(values) == n
 
 
-def test_shipped_robust_study_end_to_end_and_one_vs_two_workers(fmu_path, tmp_path):
+def test_shipped_robust_study_end_to_end_and_one_vs_two_workers(fmu_path, tmp_path, capsys):
     args = ["run", "robust", "--fmu", str(fmu_path), "--swarm-size", "4", "--iterations", "1"]
     one = _run([*args, "--workers", "1"], tmp_path / "1")
     two = _run([*args, "--workers", "2"], tmp_path / "2")
@@ -95,6 +95,13 @@ def test_shipped_robust_study_end_to_end_and_one_vs_two_workers(fmu_path, tmp_pa
     report = (one / "report.md").read_text()
     assert "## Every measure per scenario" in report and "`C30_heavy`" in report
     assert "paper Table 2" in report
+    # simulate: the baseline in every scenario, F combined as the study combines it
+    capsys.readouterr()
+    assert main(["simulate", "robust", "--fmu", str(fmu_path)]) == 0
+    out = capsys.readouterr().out
+    [f_line] = [line for line in out.splitlines() if line.startswith("F ")]
+    assert float(f_line.split()[1]) == pytest.approx(data["baseline"]["objective"], rel=1e-5)
+    assert "C30_heavy" in out
 
 
 # -- Pareto ---------------------------------------------------------------------------------

@@ -299,6 +299,9 @@ def main(argv: list[str] | None = None) -> int:
     except (ConfigError, PlantError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    except executor_mod.ExecutorLost as e:
+        print(f"error: {e}; the committed batches stay resumable", file=sys.stderr)
+        return 1
     except campaign.CampaignInterrupted as e:
         print(f"\n{e}", file=sys.stderr)
         return 130

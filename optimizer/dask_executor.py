@@ -22,7 +22,7 @@ import threading
 from pathlib import Path
 
 from .config import ConfigError
-from .executor import WORKDIR_PREFIX, TimeLimit, WorkerPool
+from .executor import WORKDIR_PREFIX, ExecutorLost, TimeLimit, WorkerPool
 from .plant import Evaluation, PlantSpec
 
 # Per Dask worker process: FMU files written from scattered bytes, and one pool per thread.
@@ -141,7 +141,7 @@ class DaskExecutor:
                         last = fut
                     del futures[i]
         if any(p is None for p in parts):
-            raise RuntimeError(f"Dask could not evaluate a chunk in {1 + self.retries} rounds "
+            raise ExecutorLost(f"Dask could not evaluate a chunk in {1 + self.retries} rounds "
                                f"(last: {last.status if last else '?'})")
         return [ev for part in parts for ev in part]
 

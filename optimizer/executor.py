@@ -33,6 +33,11 @@ from . import worker
 from .plant import Evaluation, PlantError, PlantSpec
 
 
+class ExecutorLost(RuntimeError):
+    """The executor cannot evaluate a batch at all (e.g. a Dask cluster lost every worker
+    holding a chunk, round after round); the committed batches stay resumable."""
+
+
 class Executor(Protocol):
     """Evaluates batches of designs, each in one condition of the plant spec (a scenario;
     ``conditions`` omitted: condition 0 for all); ``close()`` releases workers and FMU

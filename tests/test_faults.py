@@ -555,3 +555,32 @@ def test_ctrl_c_while_the_modules_load_is_one_line(tmp_path):
     assert "Traceback" not in p.stderr, p.stderr
     assert p.stderr.strip().splitlines()[-1] == "interrupted during start-up"
     assert p.returncode in (130, -signal.SIGINT)
+
+
+def test_an_executor_that_loses_a_batch_is_one_line_and_resumable(fmu_path, tmp_path,
+                                                                   monkeypatch, capsys):
+    # What the Dask executor raises when a chunk is lost round after round.
+    real_map = executor_mod.WorkerPool.map
+    calls = {"n": 0}
+
+    def losing(self, designs, conditions=None):
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise executor_mod.ExecutorLost("Dask could not evaluate a chunk in 4 rounds "
+                                            "(last: lost)")
+        return real_map(self, designs, conditions)
+
+    monkeypatch.setattr(executor_mod.WorkerPool, "map", losing)
+    args = ["--fmu", str(fmu_path), "--swarm-size", "4", "--iterations", "4", "--workers", "1",
+            "--out", str(tmp_path), "--quiet"]
+    assert main(args) == 1
+    err = capsys.readouterr().err.strip()
+    assert err == ("error: Dask could not evaluate a chunk in 4 rounds (last: lost); the "
+                   "committed batches stay resumable")
+    monkeypatch.setattr(executor_mod.WorkerPool, "map", real_map)
+    [run_dir] = tmp_path.iterdir()
+    resumed = resume_campaign(run_dir, progress=False)
+    full = run_campaign(config.paper().with_overrides(
+        fmu=str(fmu_path), swarm_size=4, iterations=4, workers=1, out=str(tmp_path / "full")),
+        progress=False)
+    assert resumed.best.objective == full.best.objective and resumed.history == full.history

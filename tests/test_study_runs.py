@@ -276,3 +276,21 @@ def test_cli_lists_the_shipped_studies(capsys):
         assert name in out
     assert main(["run", "no-such-study"]) == 2
     assert "'no-such-study' is neither a config file nor a shipped study" in capsys.readouterr().err
+
+
+def test_a_scenario_that_always_fails_stops_the_study_naming_it(fmu_path, tmp_path):
+    d = _robust()
+    d["scenarios"] = d["scenarios"][:2]
+    d["scenarios"][1]["parameters"] = {"road": 3, "road_file": str(tmp_path / "missing.csv")}
+    # F reads only the good scenario; a design failing in any scenario still fails
+    d["objective"]["terms"][0]["combine"] = "B10_light"
+    d["fmu"]["path"] = str(fmu_path)
+    d["run"].update(out=str(tmp_path / "runs"), workers=1)
+    d["pso"].update(swarm_size=2, iterations=1)
+    from optimizer.campaign import CampaignFailed, run
+    with pytest.raises(CampaignFailed) as e:
+        run(config.from_dict(d), progress=False)
+    message = str(e.value)
+    assert "every evaluation of the first iteration failed (2 of 2; first: fmu_error" in message
+    assert "B10_heavy: " in message and "missing.csv" in message
+    assert "\n" not in message

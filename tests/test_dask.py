@@ -128,3 +128,50 @@ def test_dask_spreads_design_x_scenario_simulations_and_equals_the_local_run(fmu
     assert on_dask.simulations == 4 * 12
     assert ((on_dask.run_dir / "evaluations.csv").read_bytes()
             == (local.run_dir / "evaluations.csv").read_bytes())
+
+
+def test_ctrl_c_on_a_dask_campaign_saves_and_resumes_to_the_same_result(fmu_path, tmp_path):
+    # A real SIGINT to a real `python -m optimizer --executor dask` process (its own
+    # LocalCluster), sent once it has committed an iteration.
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+    args = ["--fmu", str(fmu_path), "--swarm-size", "8", "--iterations", "400", "--seed", "4",
+            "--quiet"]
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])}
+    out = tmp_path / "cut"
+    proc = subprocess.Popen([sys.executable, "-m", "optimizer", *args, "--executor", "dask",
+                             "--workers", "2", "--out", str(out)], env=env,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            cks = list(out.glob("*/checkpoint.json"))
+            if cks:
+                try:
+                    if json.loads(cks[0].read_text())["history"]["count"] >= 2:
+                        break
+                except ValueError:  # being replaced right now
+                    pass
+            time.sleep(0.05)
+        else:
+            pytest.fail("the Dask campaign committed no iteration within 120 s")
+        sent = time.monotonic()
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+        took = time.monotonic() - sent
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, err[-2000:]
+    assert "interrupted after iteration" in err and "python -m optimizer resume" in err
+    assert "Traceback" not in err
+    assert took < 15, f"Ctrl-C took {took:.1f} s"
+    [run_dir] = out.iterdir()
+    assert not (run_dir / "result.json").exists()
+    from optimizer import resume_campaign
+    resumed = resume_campaign(run_dir, progress=False, workers=2, executor="local")
+    full = run_campaign(paper_config().with_overrides(
+        fmu=str(fmu_path), swarm_size=8, iterations=400, seed=4, workers=2,
+        out=str(tmp_path / "full")), progress=False)
+    assert key(resumed) == key(full)

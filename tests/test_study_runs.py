@@ -20,7 +20,7 @@ from optimizer.campaign import plant_spec, resume as resume_campaign
 from optimizer.config import ConfigError
 from optimizer.executor import WorkerPool
 from optimizer.objective import scenario_key
-from optimizer.plant import PlantSpec
+from optimizer.plant import FmuPlant, PlantSpec
 
 from test_campaign import KILLER
 
@@ -47,9 +47,11 @@ def test_per_scenario_measures_equal_separate_single_scenario_runs(fmu_path):
     spec = plant_spec(cfg, fmu_path)
     design = [cfg.baseline[n] for n in cfg.design_names]
     n = len(cfg.scenarios)
-    pool = WorkerPool(spec, 2)  # the scenarios spread over both workers
+    pool = WorkerPool(spec, 2)
     try:
         together = pool.map([design] * n, list(range(n)))
+        # one design's scenarios spread over both workers
+        assert all(w.done > 0 for w in pool._pool), [w.done for w in pool._pool]
     finally:
         pool.close()
     for s, ev in zip(cfg.scenarios, together):
@@ -57,11 +59,8 @@ def test_per_scenario_measures_equal_separate_single_scenario_runs(fmu_path):
         single = PlantSpec(str(fmu_path), cfg.design_names, cfg.measures,
                            tuple({**cfg.fmu.parameters, **s.parameters}.items()),
                            cfg.fmu.stop_time if s.stop_time is None else s.stop_time)
-        alone = WorkerPool(single, 1)
-        try:
-            [ev1] = alone.map([design])
-        finally:
-            alone.close()
+        with FmuPlant(single) as alone:  # in this process: a separate plant, its own instance
+            ev1 = alone.evaluate(design)
         assert ev.ok and ev1.ok
         assert ev.metrics == ev1.metrics, s.name  # bit for bit
     # and the scenarios differ from each other (the parameters reached the FMU)

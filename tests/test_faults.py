@@ -584,3 +584,43 @@ def test_an_executor_that_loses_a_batch_is_one_line_and_resumable(fmu_path, tmp_
         fmu=str(fmu_path), swarm_size=4, iterations=4, workers=1, out=str(tmp_path / "full")),
         progress=False)
     assert resumed.best.objective == full.best.objective and resumed.history == full.history
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A 256 KiB tmpfs (needs root, as CI's machine gives; skipped elsewhere)."""
+    mnt = tmp_path / "disk"
+    mnt.mkdir()
+    proc = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(mnt)],
+                          capture_output=True, text=True)
+    if proc.returncode:
+        pytest.skip(f"cannot mount a tmpfs here: {proc.stderr.strip()}")
+    try:
+        yield mnt
+    finally:
+        subprocess.run(["umount", "-l", str(mnt)], capture_output=True)
+
+
+def test_a_really_full_disk_is_one_line_and_resumes_after_space_is_freed(fmu_path, small_disk,
+                                                                         tmp_path):
+    # No monkeypatching: the run folder is on a filesystem that fills up mid-campaign.
+    args = ["--fmu", str(fmu_path), "--swarm-size", "30", "--iterations", "40", "--workers",
+            "1", "--quiet", "--out", str(small_disk)]
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])}
+    proc = subprocess.run([sys.executable, "-m", "optimizer", *args], env=env,
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 1, proc.stderr[-2000:]
+    assert proc.stderr.count("\n") == 1 and "No space left on device" in proc.stderr
+    assert "Traceback" not in proc.stderr
+    [run_dir] = small_disk.iterdir()
+    assert not (run_dir / "result.json").exists()
+    ck = json.loads((run_dir / "checkpoint.json").read_text())
+    assert 0 < ck["history"]["count"] < 41  # stopped part way, on a committed iteration
+    subprocess.run(["mount", "-o", "remount,size=16m", str(small_disk)], check=True)
+    resumed = resume_campaign(run_dir, progress=False)
+    full = run_campaign(config.paper().with_overrides(
+        fmu=str(fmu_path), swarm_size=30, iterations=40, workers=1, out=str(tmp_path / "full")),
+        progress=False)
+    assert resumed.best.objective == full.best.objective and resumed.history == full.history
+    assert ((run_dir / "evaluations.csv").read_bytes()
+            == (full.run_dir / "evaluations.csv").read_bytes())

@@ -308,6 +308,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:  # during start-up: no run folder yet
         print("\ninterrupted during start-up", file=sys.stderr)
         return 130
+    except campaign.RunFolderFull as e:
+        print(f"error: {e.strerror}", file=sys.stderr)
+        return 1
     except OSError as e:  # a full disk, a folder that cannot be written
         where = f"{e.filename}: " if e.filename else ""
         print(f"error: {where}{e.strerror or e}; results already committed stay resumable",

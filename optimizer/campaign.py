@@ -42,6 +42,18 @@ class CampaignInterrupted(Exception):
         self.run_dir = run_dir
 
 
+class RunFolderFull(OSError):
+    """Writing the run folder failed (a full disk, a folder gone read-only); what was
+    committed before stays resumable."""
+
+    def __init__(self, run_dir: Path, error: OSError):
+        what = f"{Path(error.filename).name}: " if error.filename else ""
+        super().__init__(error.errno, f"run folder {run_dir}: {what}"
+                         f"{error.strerror or error}; the committed batches stay resumable: "
+                         f"python -m optimizer resume {run_dir}")
+        self.run_dir = run_dir
+
+
 class CampaignFailed(ConfigError):
     """The campaign cannot produce a result (every evaluation of its first iteration failed)."""
 
@@ -249,8 +261,21 @@ def _execute(state: _Run, spec: PlantSpec, store: RunStore, progress: bool,
                 raise CampaignInterrupted(store.run_dir, None) from None
         finally:
             executor.close()
+    except OSError as e:
+        if isinstance(e, RunFolderFull) or not _in(e, store.run_dir):
+            raise
+        raise RunFolderFull(store.run_dir, e) from None
     finally:
         store.close()
+
+
+def _in(error: OSError, run_dir: Path) -> bool:
+    """Whether ``error`` is about writing the run folder: a file in it, or a write with no
+    file name (``os.write``, ``fsync``) of a full or read-only filesystem."""
+    import errno
+    if error.filename:
+        return Path(error.filename).resolve().parent == Path(run_dir).resolve()
+    return error.errno in (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EIO)
 
 
 def run(cfg: CampaignConfig, progress: bool = True) -> CampaignResult:

@@ -610,9 +610,10 @@ def test_a_really_full_disk_is_one_line_and_resumes_after_space_is_freed(fmu_pat
     proc = subprocess.run([sys.executable, "-m", "optimizer", *args], env=env,
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 1, proc.stderr[-2000:]
-    assert proc.stderr.count("\n") == 1 and "No space left on device" in proc.stderr
-    assert "Traceback" not in proc.stderr
     [run_dir] = small_disk.iterdir()
+    assert proc.stderr == (f"error: run folder {run_dir}: No space left on device; the "
+                           f"committed batches stay resumable: python -m optimizer resume "
+                           f"{run_dir}\n")
     assert not (run_dir / "result.json").exists()
     ck = json.loads((run_dir / "checkpoint.json").read_text())
     assert 0 < ck["history"]["count"] < 41  # stopped part way, on a committed iteration

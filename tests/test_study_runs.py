@@ -293,3 +293,27 @@ def test_a_scenario_that_always_fails_stops_the_study_naming_it(fmu_path, tmp_pa
     assert "every evaluation of the first iteration failed (2 of 2; first: fmu_error" in message
     assert "B10_heavy: " in message and "missing.csv" in message
     assert "\n" not in message
+
+
+def test_a_pareto_study_over_scenarios_combines_each_objective_by_its_rule(fmu_path, tmp_path):
+    d = _robust()
+    d["scenarios"] = d["scenarios"][4:7]  # B30_light, B30_heavy, C10_light
+    d["study"] = {"kind": "pareto"}
+    d["pareto"] = {"population": 8, "generations": 2}
+    d["objective"]["terms"].append({"output": "DLC_r", "reduction": "final", "weight": 1.0,
+                                    "running_output": "DLC_r", "combine": "max"})
+    d["objective"]["constraints"] = d["objective"]["constraints"][:1]
+    d["fmu"]["path"] = str(fmu_path)
+    d["run"].update(out=str(tmp_path), workers=2)
+    from optimizer.campaign import run
+    result = run(config.from_dict(d), progress=False)
+    front = _csv(result.run_dir / "pareto.csv")
+    assert front and result.simulations == 16 * 3
+    names = [s["name"] for s in d["scenarios"]]
+    for row in front:
+        rms = [float(row[f"{n}.a_p_w_rms"]) for n in names]
+        dlc = [float(row[f"{n}.DLC_r_final"]) for n in names]
+        assert float(row["a_p_w_rms[mean]"]) == pytest.approx(sum(rms) / 3, rel=1e-12)
+        assert float(row["DLC_r_final[max]"]) == max(dlc)
+        assert float(row["g1 DLC_f_final[max]"]) == pytest.approx(
+            max(float(row[f"{n}.DLC_f_final"]) for n in names) - 0.35, rel=1e-12)

@@ -1,11 +1,12 @@
-"""``python -m optimizer``: run the paper's campaign, a user's config, resume a run, or simulate.
+"""``python -m optimizer``: run the paper's campaign or any study (shipped or a config of
+your own: PSO, Pareto, sensitivity, sweep, over scenarios), resume a run, or simulate.
 
     python -m optimizer                       # the paper campaign (embedded default config)
     python -m optimizer studies               # the shipped studies (robust, pareto, ...)
     python -m optimizer run NAME              # a shipped study by name
     python -m optimizer run FILE.toml         # a study from a config file
     python -m optimizer resume RUN_DIR        # continue an interrupted run
-    python -m optimizer simulate [FILE.toml] [name=value ...]   # one run, any FMU parameter
+    python -m optimizer simulate [FILE.toml|NAME] [name=value ...] [scenario=S]   # one design
     python -m optimizer config [NAME] > my.toml   # a shipped config, to edit into your own
 
 Flags override the config: --seed, --swarm-size, --iterations, --workers, --out,

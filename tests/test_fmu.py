@@ -24,21 +24,17 @@ import math
 import os
 import subprocess
 import sys
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 import fmpy
-from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (FMU2Slave, calloc, fmi2CallbackAllocateMemoryTYPE,
-                       fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
-                       fmi2CallbackLoggerTYPE, free)
 from fmpy.validation import validate_fmu
 
 from fmu_src import model, reference
+from fmu_src.checks.harness import Fmu, Instance
 
 REL = reference.load().tolerance  # 0.05 %: the printed digits
 OK, WARNING, DISCARD, ERROR, FATAL = range(5)
@@ -52,94 +48,12 @@ REFERENCE = {name: {k: v for k, v in reference.load().numbers(name).items() if k
 # MODEL.md, "Parameters": the FMU's start values are the un-optimized design.
 DESIGNS = {"unoptimized": {}, "table2": reference.load().designs["table2"]}
 
-# -- host side: logger, instances ------------------------------------------------------------
-
-#: Every message any instance logged: (instance name, status, category, message).
-LOG: list[tuple[str, int, str, str]] = []
-
-
-def _logger(env, instance_name, status, category, message) -> None:  # noqa: ANN001 (ctypes)
-    """fmi2CallbackLogger: record the message (must never raise inside the C callback)."""
-    try:
-        LOG.append(((instance_name or b"").decode(), int(status),
-                    (category or b"").decode(), (message or b"").decode()))
-    except Exception:  # pragma: no cover - a raising callback corrupts the C stack
-        pass
-
-
-CALLBACKS = fmi2CallbackFunctions()
-CALLBACKS.logger = fmi2CallbackLoggerTYPE(_logger)
-CALLBACKS.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-CALLBACKS.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-# No fmpy.logging.addLoggerProxy here: it keeps one process-wide target, so any later
-# fmpy.simulate_fmu or plant in this process would redirect (and later dangle) our logger.
-
-
-@dataclass
-class Fmu:
-    """The extracted FMU: file, model description, value references."""
-    path: Path
-    unzipdir: str
-    md: object
-    vr: dict[str, int] = field(default_factory=dict)
-    types: dict[str, str] = field(default_factory=dict)
-    counter: int = 0
-
-    def instance(self, name: str | None = None) -> "Slave":
-        """A new instance, instantiated with logging on and :data:`CALLBACKS`."""
-        self.counter += 1
-        return Slave(self, name or f"inst{self.counter}")
-
-
-class Slave:
-    """One FMU2Slave instance with helpers for the usual call sequence."""
-
-    def __init__(self, fmu: Fmu, name: str) -> None:
-        self.fmu, self.name = fmu, name
-        self.s = FMU2Slave(guid=fmu.md.guid, unzipDirectory=fmu.unzipdir,
-                           modelIdentifier=fmu.md.coSimulation.modelIdentifier,
-                           instanceName=name)
-        self.s.instantiate(callbacks=CALLBACKS, loggingOn=True)
-
-    def set(self, values: dict[str, float]) -> None:
-        """Set variables one by one (Integer or Real by their declared type)."""
-        for key, value in values.items():
-            if self.fmu.types[key] in ("Integer", "Enumeration"):
-                self.s.setInteger([self.fmu.vr[key]], [int(value)])
-            else:
-                self.s.setReal([self.fmu.vr[key]], [float(value)])
-
-    def init(self, values: dict[str, float] | None = None) -> "Slave":
-        """setupExperiment(0), initialization mode with ``values`` set, exit it."""
-        self.s.setupExperiment(startTime=0.0)
-        self.s.enterInitializationMode()
-        self.set(values or {})
-        self.s.exitInitializationMode()
-        return self
-
-    def step(self, t: float, h: float) -> None:
-        self.s.doStep(currentCommunicationPoint=t, communicationStepSize=h)
-
-    def get(self, names: tuple[str, ...] | list[str]) -> dict[str, float]:
-        return dict(zip(names, self.s.getReal([self.fmu.vr[n] for n in names])))
-
-    def messages(self) -> list[tuple[int, str]]:
-        """(status, message) of everything this instance logged."""
-        return [(st, msg) for inst, st, _, msg in LOG if inst == self.name]
-
-    def free(self) -> None:
-        self.s.terminate()
-        self.s.freeInstance()
-
+# -- host side: one harness (fmu_src/checks/harness.py), shared with the validator ----------
 
 @pytest.fixture(scope="module")
 def fmu(fmu_path: Path, tmp_path_factory) -> Fmu:
     """The session's FMU, extracted once, with one instance kept loaded (see top)."""
-    md = read_model_description(str(fmu_path))
-    unzipdir = extract(str(fmu_path), str(tmp_path_factory.mktemp("fmu_unzipped")))
-    f = Fmu(path=fmu_path, unzipdir=unzipdir, md=md,
-            vr={v.name: v.valueReference for v in md.modelVariables},
-            types={v.name: v.type for v in md.modelVariables})
+    f = Fmu(fmu_path, tmp_path_factory.mktemp("fmu_unzipped"))
     # The first instantiate imports the FMU's Python core into this process; this instance
     # also stays loaded so that the shared library is not unloaded between tests.
     keeper = f.instance("keeper")
@@ -427,7 +341,7 @@ def test_two_instances_interleaved_are_independent(fmu: Fmu) -> None:
 
 # -- (7) FMU state ----------------------------------------------------------------------------
 
-def _continue(s: Slave, k0: int, k1: int, h: float = 1e-3) -> list[dict[str, float]]:
+def _continue(s: Instance, k0: int, k1: int, h: float = 1e-3) -> list[dict[str, float]]:
     """Steps k0..k1-1 of size h; outputs after each."""
     names = outputs(s.fmu)
     traj = []

@@ -23,6 +23,10 @@ class Fmu:
         with zipfile.ZipFile(self.path) as zf:
             zf.extractall(self.dir)
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.types = {v.name: v.type for v in self.md.modelVariables}
+        #: What instances made by :meth:`instance` logged: (instance, status, category, message).
+        self.log: list[tuple[str, int, str, str]] = []
+        self._callbacks = None
         self.outputs = [v.name for v in self.md.modelVariables
                         if v.causality == "output" and v.type in ("Real", "Float64")]
         self.cs = self.md.coSimulation
@@ -107,6 +111,33 @@ class Fmu:
             inst.terminate()
             free_instance(inst)
 
+    def instance(self, name: Optional[str] = None) -> "Instance":
+        """A new co-simulation instance with logging on, its messages recorded in :attr:`log`."""
+        return Instance(self, name or self._name("inst"))
+
+    def fmi2_callbacks(self):
+        """fmi2CallbackFunctions whose logger records into :attr:`log` (kept alive here).
+        Not fmpy's logger proxy: it keeps one process-wide target, so a later fmpy
+        simulation in the process would redirect (and later dangle) this logger."""
+        if self._callbacks is None:
+            from fmpy.fmi2 import (calloc, fmi2CallbackAllocateMemoryTYPE,
+                                   fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
+                                   fmi2CallbackLoggerTYPE, free)
+
+            def logger(env, instance_name, status, category, message):
+                try:  # must never raise inside the C callback
+                    self.log.append(((instance_name or b"").decode(), int(status),
+                                     (category or b"").decode(), (message or b"").decode()))
+                except Exception:  # pragma: no cover
+                    pass
+
+            cb = fmi2CallbackFunctions()
+            cb.logger = fmi2CallbackLoggerTYPE(logger)
+            cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+            cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+            self._callbacks = cb
+        return self._callbacks
+
     # Model Exchange through fmpy (FMI 3.0)
 
     def model_instance(self, name: str = "me"):
@@ -120,6 +151,75 @@ class Fmu:
         inst.updateDiscreteStates()
         inst.enterContinuousTimeMode()
         return inst
+
+
+class Instance:
+    """One co-simulation instance (``.s``: fmpy's slave) with the usual call sequence as
+    methods, instantiated with logging on; :meth:`messages` is what it logged."""
+
+    def __init__(self, fmu: Fmu, name: str):
+        self.fmu, self.name = fmu, name
+        kw = dict(guid=fmu.token, unzipDirectory=str(fmu.dir),
+                  modelIdentifier=fmu.cs.modelIdentifier, instanceName=name)
+        if fmu.version == 2:
+            from fmpy.fmi2 import FMU2Slave
+            self.s = FMU2Slave(**kw)
+            self.s.instantiate(callbacks=fmu.fmi2_callbacks(), loggingOn=True)
+        else:
+            from fmpy.fmi3 import FMU3Slave
+
+            def log_message(env, status, category, message):  # no instance name in FMI 3.0
+                try:
+                    fmu.log.append((name, int(status), (category or b"").decode(),
+                                    (message or b"").decode()))
+                except Exception:  # pragma: no cover
+                    pass
+
+            self.s = FMU3Slave(**kw)
+            self.s.instantiate(loggingOn=True, logMessage=log_message)
+
+    def set(self, values: dict) -> None:
+        """Set variables one by one, each by its declared type."""
+        for key, value in values.items():
+            vr, kind = [self.fmu.vr[key]], self.fmu.types[key]
+            if kind in ("Integer", "Enumeration", "Int32", "Int64"):
+                if self.fmu.version == 2:
+                    self.s.setInteger(vr, [int(value)])
+                else:
+                    getattr(self.s, "setInt64" if kind in ("Int64", "Enumeration")
+                            else "setInt32")(vr, [int(value)])
+            elif kind == "String":
+                self.s.setString(vr, [str(value)])
+            else:
+                (self.s.setReal if self.fmu.version == 2 else self.s.setFloat64)(
+                    vr, [float(value)])
+
+    def init(self, values: Optional[dict] = None) -> "Instance":
+        """Initialization mode at t = 0 with ``values`` set, then exit it."""
+        if self.fmu.version == 2:
+            self.s.setupExperiment(startTime=0.0)
+            self.s.enterInitializationMode()
+        else:
+            self.s.enterInitializationMode(startTime=0.0)
+        self.set(values or {})
+        self.s.exitInitializationMode()
+        return self
+
+    def step(self, t: float, h: float):
+        return self.fmu.step(self.s, t, h)
+
+    def get(self, names) -> dict:
+        return dict(zip(names, self.fmu.get(self.s, names)))
+
+    def messages(self) -> list[tuple[int, str]]:
+        """(status, message) of everything this instance logged."""
+        return [(st, msg) for inst, st, _, msg in self.fmu.log if inst == self.name]
+
+    def free(self) -> None:
+        """terminate and freeInstance (fmpy then unloads the binary unless another
+        instance keeps it loaded)."""
+        self.s.terminate()
+        self.s.freeInstance()
 
 
 def free_instance(inst):

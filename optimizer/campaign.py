@@ -10,7 +10,6 @@ with the same result as an uninterrupted run of the same seed.
 from __future__ import annotations
 
 import hashlib
-import math
 import platform
 import time
 from dataclasses import dataclass, field
@@ -20,7 +19,6 @@ import numpy as np
 
 from . import config as config_mod
 from . import halfcar, outputs
-from . import pareto as pareto_mod
 from . import study as study_mod
 from .config import CampaignConfig, ConfigError
 from .executor import Executor, TimeLimit, WorkerPool, make_executor
@@ -141,8 +139,7 @@ def _record(index: int, step: int, member: int, s: Scored) -> dict:
 
 
 def _postfix(study: Study, row: dict, rate: float) -> dict:
-    shown = {"pso": ("best", ".5g"), "pareto": ("hypervolume", ".4g")}.get(study.kind)
-    out = {shown[0]: format(row[shown[0]], shown[1])} if shown else {}
+    out = {k: format(row[k], ".5g") for k in study.progress_keys}
     out["sims_per_s"] = f"{rate:.0f}"
     return out
 
@@ -203,8 +200,7 @@ def _finish(run: _Run, spec: PlantSpec, executor: Executor, store: RunStore) -> 
     # The final simulations run on this machine even for a Dask campaign (one worker).
     local = executor if isinstance(executor, WorkerPool) else WorkerPool(spec, 1, run.limit)
     try:
-        own = ([list(study.best_x)] if study.kind == "pso"
-               else [list(x) for x in study.front()[0]] if study.kind == "pareto" else [])
+        own = study.noted()
         fixed = ([[cfg.baseline[n] for n in names]] if cfg.baseline else []) + \
             [[v[n] for n in names] for v in cfg.references.values()]
         evs = _simulate(local, problem, own + fixed)
@@ -213,7 +209,7 @@ def _finish(run: _Run, spec: PlantSpec, executor: Executor, store: RunStore) -> 
         refs = dict(zip(cfg.references, evs))
         result = CampaignResult(
             run_dir=store.run_dir, design_names=names,
-            best=mine[0] if study.kind == "pso" else None, baseline=baseline,
+            best=None, baseline=baseline,
             references=refs, evaluations=len(run.records),
             failed=[{k: r[k] for k in ("index", "iteration", "particle", "design", "status",
                                        "reason")} for r in run.records if r["status"] != "ok"],
@@ -221,12 +217,7 @@ def _finish(run: _Run, spec: PlantSpec, executor: Executor, store: RunStore) -> 
             history=run.history, provenance={"time_limit": run.limit.to_dict()},
             wall_time=run.elapsed, kind=study.kind,
             simulations=len(run.records) * problem.simulations_per_design)
-        if study.kind == "pareto":
-            result.front = mine
-            result.knee = pareto_mod.knee([d.objectives for d in mine]) if mine else None
-            result.hypervolume_reference = list(study.reference)
-        elif study.kind == "sensitivity":
-            result.sensitivity = dict(zip(problem.columns, study.algorithm.analyze()))
+        study.conclude(result, mine, problem)
         outputs.write_tables(result, run.records, problem, study, store.run_dir)
         wanted = list(dict.fromkeys(s.output for f in cfg.report.figures for s in f.signals))
         series = {}

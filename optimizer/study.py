@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import base64
 import math
-import pickle
 from typing import Protocol, Sequence
 
 import numpy as np
@@ -26,6 +25,8 @@ class Study(Protocol):
     step_name: str
     member_name: str
     history_columns: tuple[str, ...]
+    #: History values the progress bar shows.
+    progress_keys: tuple[str, ...]
 
     @property
     def done(self) -> bool: ...
@@ -42,6 +43,16 @@ class Study(Protocol):
 
     def state(self) -> dict | None: ...
 
+    def restore(self, records: list[dict], problem: Problem) -> None:
+        """Continue from :meth:`state` (given at construction) and the committed records."""
+
+    def noted(self) -> list[list[float]]:
+        """The designs the result names (the optimum, the front), re-simulated at the end."""
+
+    def conclude(self, result, noted: list, problem: Problem) -> None:
+        """Fill the kind's part of ``result`` (a CampaignResult) from the re-simulated
+        ``noted`` designs (DesignResults)."""
+
 
 def _finite_mean(f: np.ndarray) -> float:
     finite = f[np.isfinite(f)]
@@ -52,6 +63,7 @@ class PsoStudy:
     """The paper's campaign: one objective F, the paper's PSO."""
     kind, step_name, member_name = "pso", "iteration", "particle"
     history_columns = ("iteration", "evaluations", "best", "mean", "spread", "failed")
+    progress_keys = ("best",)
 
     def __init__(self, lower, upper, settings, seed: int, state: dict | None = None):
         from .pso import ParticleSwarm, SwarmState
@@ -92,15 +104,18 @@ class PsoStudy:
     def restore(self, records: list[dict], problem: Problem) -> None:
         """Nothing to replay: the swarm's state holds everything."""
 
-    @property
-    def best_x(self) -> np.ndarray:
-        return self.swarm.state.gbest_x
+    def noted(self) -> list[list[float]]:
+        return [list(self.swarm.state.gbest_x)]
+
+    def conclude(self, result, noted: list, problem: Problem) -> None:
+        result.best = noted[0]
 
 
 class ParetoStudy:
     """2 or 3 objectives (the weighted terms) and the constraints: NSGA-II's front."""
     kind, step_name, member_name = "pareto", "generation", "individual"
     history_columns = ("generation", "evaluations", "front", "hypervolume", "failed")
+    progress_keys = ("front", "hypervolume")
 
     def __init__(self, lower, upper, n_obj: int, n_constr: int, settings, seed: int,
                  state: dict | None = None):
@@ -147,8 +162,14 @@ class ParetoStudy:
     def restore(self, records: list[dict], problem: Problem) -> None:
         """Nothing to replay: the pickled search holds everything."""
 
-    def front(self) -> tuple[np.ndarray, np.ndarray]:
-        return self.search.front()
+    def noted(self) -> list[list[float]]:
+        return [list(x) for x in self.search.front()[0]]
+
+    def conclude(self, result, noted: list, problem: Problem) -> None:
+        from .pareto import knee
+        result.front = noted
+        result.knee = knee([d.objectives for d in noted]) if noted else None
+        result.hypervolume_reference = list(self.reference)
 
 
 def _reference(F: np.ndarray) -> tuple[float, ...]:
@@ -163,6 +184,7 @@ class _Batched:
     """Sensitivity and sweeps: a fixed sample told in batches, every column of the problem."""
     step_name, member_name = "batch", "sample"
     history_columns = ("batch", "evaluations", "failed")
+    progress_keys = ()
 
     def __init__(self, algorithm, columns: int):
         self.algorithm = algorithm
@@ -205,6 +227,12 @@ class _Batched:
             self.ask()
             self._tell_rows(rows[i:i + batch])
 
+    def noted(self) -> list[list[float]]:
+        return []
+
+    def conclude(self, result, noted: list, problem: Problem) -> None:
+        """Nothing beyond the table: a sweep's result is its evaluations."""
+
 
 class SensitivityStudy(_Batched):
     """Sobol indices (SALib) of every column of the problem to every design variable."""
@@ -215,6 +243,9 @@ class SensitivityStudy(_Batched):
         super().__init__(SobolStudy(names, lower, upper, settings, seed=seed),
                          len(problem.columns))
         self.problem = problem
+
+    def conclude(self, result, noted: list, problem: Problem) -> None:
+        result.sensitivity = dict(zip(problem.columns, self.algorithm.analyze()))
 
 
 class SweepStudy(_Batched):

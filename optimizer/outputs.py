@@ -56,7 +56,7 @@ def objective_labels(problem: Problem) -> list[str]:
 
 def _write_front(result: CampaignResult, problem: Problem, run_dir: Path) -> None:
     names = result.design_names
-    labels = objective_labels(problem)
+    labels = [f"f{i} {label}" for i, label in enumerate(objective_labels(problem), start=1)]
     g = [f"g{i} {c.label if problem.scenarios else c.measure.name}"
          for i, c in enumerate(problem.objective.constraints, start=1)]
     metric_names = list(dict.fromkeys(n for d in result.front for n in d.metrics))

@@ -117,7 +117,7 @@ def test_shipped_pareto_study_end_to_end_and_one_vs_two_workers(fmu_path, tmp_pa
         assert (one / name).stat().st_size > 0
     front = _csv(one / "pareto.csv")
     assert front and sum(r["knee"] == "1" for r in front) == 1
-    objectives = ["a_p_w_rms", "DLC_r_final", "susp_defl_f_absmax"]
+    objectives = ["f1 a_p_w_rms", "f2 DLC_r_final", "f3 susp_defl_f_absmax"]
     F = [[float(r[k]) for k in objectives] for r in front]
     # non-dominated among themselves and feasible
     for a in F:
@@ -313,7 +313,7 @@ def test_a_pareto_study_over_scenarios_combines_each_objective_by_its_rule(fmu_p
     for row in front:
         rms = [float(row[f"{n}.a_p_w_rms"]) for n in names]
         dlc = [float(row[f"{n}.DLC_r_final"]) for n in names]
-        assert float(row["a_p_w_rms[mean]"]) == pytest.approx(sum(rms) / 3, rel=1e-12)
-        assert float(row["DLC_r_final[max]"]) == max(dlc)
+        assert float(row["f1 a_p_w_rms[mean]"]) == pytest.approx(sum(rms) / 3, rel=1e-12)
+        assert float(row["f2 DLC_r_final[max]"]) == max(dlc)
         assert float(row["g1 DLC_f_final[max]"]) == pytest.approx(
             max(float(row[f"{n}.DLC_f_final"]) for n in names) - 0.35, rel=1e-12)

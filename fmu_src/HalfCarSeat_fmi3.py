@@ -247,7 +247,7 @@ class HalfCarSeat(SlaveBase, Fmi3SlaveBase, ModelExchange, CoSimulation):
                           f"fmi3SetContinuousStates)")
         if not math.isfinite(value):
             raise Refused(f"{v.name} = {value} is not finite")
-        setattr(self, v.name, float(value))
+        self._set_output(v.name, float(value))
         self._y_start = tuple(float(getattr(self, name)) for name in STATES)
 
     # -- Model Exchange ----------------------------------------------------------------------

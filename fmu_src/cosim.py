@@ -18,8 +18,8 @@ import os
 import sys
 
 from . import iso8608, kernel, model
-from .road import (ROAD_BUMP, ROAD_EXTERNAL, ROAD_FILE, ROAD_ISO8608, RoadFileError,
-                   read_road_file)
+from .road import (ROAD_BUMP, ROAD_EXTERNAL, ROAD_FILE, ROAD_ISO8608, ROAD_SAMPLED,
+                   RoadFileError, read_road_file)
 
 
 class SetupError(ValueError):
@@ -115,7 +115,7 @@ def begin(slave, t0: float, y_start: tuple = model.ZERO_STATE,
     u = model.road_sample(slave.road, slave._r, tab, t0)
     rest = model.rest_state(slave._p, u[0], u[2])
     slave._y = tuple(a + b for a, b in zip(y_start, rest))
-    slave._m, slave._a = model.start(slave._p, slave.road, slave._r, tab, t0, slave._y)
+    slave._m, slave._a = kernel.start(slave._p, slave.road, slave._r, tab, t0, slave._y)
 
 
 @functools.lru_cache(maxsize=1)
@@ -138,14 +138,54 @@ def step(slave, current_time: float, step_size: float) -> str:
         problem = _check_file_range(slave, current_time, current_time + step_size)
         if problem:
             return problem
-    y, m, a, ok = kernel.advance(slave._y, slave._m, slave._p, slave.road, slave._r,
-                                 road_table(slave), current_time, step_size / n, n)
+    road, tab, h = slave.road, road_table(slave), step_size / n
+    if road != ROAD_EXTERNAL and SAMPLED_MIN_STEPS <= n <= SAMPLED_MAX_STEPS:
+        tab = _sampled_road(_road_key(slave), road, slave._r, tab, current_time, h, n)
+        road = ROAD_SAMPLED
+    y, m, a, ok = kernel.advance(slave._y, slave._m, slave._p, road, slave._r, tab,
+                                 current_time, h, n)
     if not ok:
         return (f"simulation diverged in [{current_time:g}, {current_time + step_size:g}] s: "
                 f"the state became non-finite (dt = {slave.dt:g} s too large for the "
                 f"stiffness, or non-physical parameters); outputs keep t = {current_time:g} s")
     slave._y, slave._m, slave._a = tuple(y), tuple(m), tuple(a)
     return ""
+
+
+#: doSteps of this many internal steps take the road from a table of its values at the RK4
+#: stage times (:func:`model.road_samples`), made once per process for each road, start
+#: time, step and length: an optimizer's evaluations are one such doStep each, so they read
+#: 8 floats per step instead of evaluating the bump's sines or two cubic lookups per stage
+#: time. Shorter steps compute the road in the loop (a table would not be reused); the upper
+#: bound keeps a table at 4 MB (65 s at dt = 1 ms).
+SAMPLED_MIN_STEPS, SAMPLED_MAX_STEPS = 64, 2 ** 16
+_SAMPLED: dict = {}
+_SAMPLED_KEEP = 4
+
+
+def _road_key(slave) -> tuple:
+    """What, besides the road data ``r``, the road's values depend on: its table's source."""
+    if slave.road == ROAD_ISO8608:
+        return (int(slave.road_class), int(slave.road_seed))
+    if slave.road == ROAD_FILE:
+        path = slave.road_file
+        st = os.stat(path)  # _file has succeeded for this path at begin()
+        return (os.path.abspath(path), st.st_mtime_ns, st.st_size)
+    return ()
+
+
+def _sampled_road(key, road, r, tab, t0: float, h: float, n: int) -> array.array:
+    """The road at ``t0`` and at the midpoint and end of ``n`` steps of ``h`` (memoized per
+    process like the road tables; never written after it is filled)."""
+    full = (road, r, key, t0, h, n)
+    out = _SAMPLED.get(full)
+    if out is None:
+        out = array.array("d", bytes(8 * (4 + 8 * n)))
+        kernel.road_samples(out, road, r, tab, t0, h, n)
+        while len(_SAMPLED) >= _SAMPLED_KEEP:
+            del _SAMPLED[next(iter(_SAMPLED))]  # the oldest entry
+        _SAMPLED[full] = out
+    return out
 
 
 def road_now(slave, t: float) -> tuple:
@@ -155,14 +195,24 @@ def road_now(slave, t: float) -> tuple:
 
 def outputs(slave, t: float, metrics: bool = True) -> dict[str, float]:
     """Output values at time ``t``: state, accelerations, deflections, tire forces, metrics."""
+    out = instant_outputs(slave, t)
+    out.update(metric_outputs(slave, metrics))
+    return out
+
+
+def instant_outputs(slave, t: float) -> dict[str, float]:
+    """State, accelerations, deflections and tire forces at time ``t``."""
     y = slave._y
     u = road_now(slave, t)
     out = dict(zip(model.STATE_NAMES, y))
     out.update(zip(model.ACCELERATION_NAMES, slave._a))
     out.update(zip(model.DEFLECTION_NAMES, model.deflections(y, slave._p, u[0], u[2])))
     out.update(zip(model.TIRE_FORCE_NAMES, model.tire_forces(y, slave._p, u)))
-    if metrics:
-        out.update(model.metrics_dict(slave._m, slave._p))
-    else:
-        out.update((name, math.nan) for name in model.METRIC_NAMES)
     return out
+
+
+def metric_outputs(slave, metrics: bool = True) -> dict[str, float]:
+    """The running metrics (NaN for every one if not ``metrics``)."""
+    if metrics:
+        return dict(zip(model.METRIC_NAMES, kernel.metric_values(slave._m, slave._p)))
+    return dict.fromkeys(model.METRIC_NAMES, math.nan)

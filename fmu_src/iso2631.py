@@ -143,7 +143,8 @@ def record(c, a_w, h, decay):
     return sumsq + a2, count + 1.0, int4 + a2 * a2 * h, ms, ms_max, peak
 
 
-def measures(c) -> tuple[float, float, float, float]:
+@jitable
+def measures(c):
     """``(a_w_rms, VDV, MTVV, crest)`` of the measures ``c`` (crest 0 while the r.m.s. is 0)."""
     sumsq, count, int4, _, ms_max, peak = c
     rms = math.sqrt(sumsq / count) if count > 0 else 0.0

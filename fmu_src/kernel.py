@@ -1,7 +1,9 @@
 """The integration loop the FMU runs: numba-compiled when numba is importable, else pure Python.
 
 ``advance`` is :func:`model.advance` compiled by ``numba.njit`` from the same source, or
-``model.advance`` itself when numba is missing, disabled (``HALFCAR_NUMBA=0``) or fails.
+``model.advance`` itself when numba is missing, disabled (``HALFCAR_NUMBA=0``) or fails;
+the other :data:`FUNCTIONS` likewise (the road tabulated at the RK4 stage times of one
+doStep, the initial sample, the metric outputs).
 :data:`COMPILED` says which path is active and :data:`INFO` why. Both are resolved on
 first access (module ``__getattr__``), so importing this module costs nothing and
 building the FMU never compiles.
@@ -133,42 +135,61 @@ def _signature(numba):
             i8, tup(f8, 5), numba.typeof(model.NO_TABLE), f8, f8, i8)
 
 
+def _helper_signatures(numba):
+    """The other compiled functions of one evaluation, by name: :func:`model.road_samples`
+    (``out`` typed like ``tab``), :func:`model.start` (the initial sample) and
+    :func:`model.metric_values` (the metric outputs), each a few microseconds in Python."""
+    f8, i8, tup = numba.float64, numba.int64, numba.types.UniTuple
+    table = numba.typeof(model.NO_TABLE)
+    m, p = tup(f8, len(model.EMPTY_METRICS)), tup(f8, len(model.PARAMETER_NAMES))
+    return {"road_samples": (table, i8, tup(f8, 5), table, f8, f8, i8),
+            "start": (p, i8, tup(f8, 5), table, f8, tup(f8, 10)),
+            "metric_values": (m, p)}
+
+
+#: The functions this module provides, compiled or as :mod:`model` has them.
+FUNCTIONS = ("advance", "road_samples", "start", "metric_values")
+
+
 def _compile():
-    """Resolve the active path: ``(advance, compiled, info)``."""
+    """Resolve the active path: ``({name: function}, compiled, info)`` over :data:`FUNCTIONS`."""
+    pure = {name: getattr(model, name) for name in FUNCTIONS}
     if not _jit.HAVE_NUMBA:
         reason = ("disabled by HALFCAR_NUMBA=0" if os.environ.get("HALFCAR_NUMBA", "1") == "0"
                   else "numba is not importable")
-        return model.advance, False, f"pure Python ({reason})"
+        return pure, False, f"pure Python ({reason})"
     try:
         import numba
     except ImportError as exc:  # pragma: no cover - _jit imported it already
-        return model.advance, False, f"pure Python (numba import failed: {exc})"
-    signature = _signature(numba)
+        return pure, False, f"pure Python (numba import failed: {exc})"
+    signatures = {"advance": _signature(numba), **_helper_signatures(numba)}
     try:
         key = source_digest()[:16]
         package = _stage_sources(cache_root(), key)
         staged = _import_staged(package)
-        fn = numba.njit(signature, cache=True)(staged.advance)
-        return fn, True, f"numba {numba.__version__}, cached in {package}"
+        fns = {name: numba.njit(signatures[name], cache=True)(getattr(staged, name))
+               for name in FUNCTIONS}
+        return fns, True, f"numba {numba.__version__}, cached in {package}"
     except Exception as cache_exc:  # unwritable cache, odd filesystem, ...
         try:
-            fn = numba.njit(signature)(model.advance)
+            fns = {name: numba.njit(signatures[name])(pure[name]) for name in FUNCTIONS}
         except Exception as exc:  # pragma: no cover - compile failure
-            return model.advance, False, f"pure Python (numba compile failed: {exc})"
-        return fn, True, f"numba {numba.__version__}, not cached ({cache_exc})"
+            return pure, False, f"pure Python (numba compile failed: {exc})"
+        return fns, True, f"numba {numba.__version__}, not cached ({cache_exc})"
 
 
 def load():
-    """Resolve (once per process) and return ``advance``; also sets ``COMPILED`` and ``INFO``."""
+    """Resolve (once per process) and return ``advance``; also sets the other
+    :data:`FUNCTIONS`, ``COMPILED`` and ``INFO``."""
     if not _state:
-        fn, compiled, info = _compile()
-        _state.update(advance=fn, COMPILED=compiled, INFO=info)
+        fns, compiled, info = _compile()
+        _state.update(fns, COMPILED=compiled, INFO=info)
         globals().update(_state)  # later attribute lookups bypass __getattr__
     return _state["advance"]
 
 
 def __getattr__(name):
-    if name in ("advance", "COMPILED", "INFO"):
+    if name in FUNCTIONS or name in ("COMPILED", "INFO"):
         load()
         return _state[name]
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

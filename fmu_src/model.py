@@ -14,7 +14,9 @@ Road ``(road, r, tab)``: ``road`` is :data:`~fmu_src.road.ROAD_BUMP` with
 ``r = (h, omega, T, xi, 0)``, :data:`~fmu_src.road.ROAD_EXTERNAL` with
 ``r = (t0, u_f0, du_f, u_r0, du_r)``, or a profile road (ISO 8608, file) with
 ``r = (x0, V, wheelbase, 1/dx, n)`` and its table ``tab`` (see :mod:`fmu_src.road`; an empty
-array for the first two).
+array for the first two). Inside :func:`advance` the code :data:`~fmu_src.road.ROAD_SAMPLED`
+stands for any road whose values at the RK4 stage times are already in ``tab``
+(:func:`road_samples`).
 Metrics ``m`` (31 floats), updated at every internal step: the paper's peaks and the
 ``a_p**2`` sum and sample count (9, :data:`PEAK_SLOTS`), the eight ISO 2631-1 Wk filter
 states (:mod:`fmu_src.iso2631`), its six running measures, and eight road-holding and
@@ -32,7 +34,7 @@ from dataclasses import dataclass
 
 from . import iso2631
 from ._jit import jitable
-from .road import ROAD_BUMP, ROAD_EXTERNAL, bump, bump_constants, linear, profile
+from .road import ROAD_BUMP, ROAD_EXTERNAL, ROAD_SAMPLED, bump, bump_constants, linear, profile
 
 STATE_NAMES = ("x_p", "x_wf", "x_wr", "x_v", "theta", "v_p", "v_wf", "v_wr", "v_v", "v_theta")
 ACCELERATION_NAMES = ("a_p", "a_wf", "a_wr", "a_v", "a_theta")
@@ -90,9 +92,36 @@ T_END = 3.0
 def derivative(y, p, u):
     """Time derivative of the state ``y`` under road ``u = (u_f, du_f, u_r, du_r)``:
     the velocities, then the accelerations ``a_p, a_wf, a_wr, a_v, a_theta`` (eqs. 1-6)."""
+    return rates(y, prepare(p), u)
+
+
+@jitable
+def prepare(p):
+    """The parameters as :func:`rates` takes them: ``p`` (:data:`PARAMETER_NAMES`) with the
+    masses and the inertia replaced by their reciprocals, and the lower bounds of the dynamic
+    tire forces (``-inf``: the paper's bilateral tire; minus the static load: unilateral)
+    in place of ``g, tire_contact, susp_travel``.
+
+    Formed once per :func:`advance` call: inside the RK4 loop the stage derivatives are a
+    chain of dependent operations, where a division costs 3-4 multiplications' latency and
+    a branch calling :func:`static_loads` kept LLVM from inlining the derivative (measured:
+    0.21 -> 0.145 ms per 3 s of the bare RK4). The results differ from dividing by the
+    masses in the last bit only."""
+    lo_f, lo_r = -math.inf, -math.inf
+    if p[20] != 0.0:  # unilateral: the total tire force F_static + F_t cannot pull
+        F_sf, F_sr = static_loads(p)
+        lo_f, lo_r = -F_sf, -F_sr
+    return (1.0 / p[0], 1.0 / p[1], 1.0 / p[2], 1.0 / p[3], 1.0 / p[4],
+            p[5], p[6], p[7], p[8], p[9], p[10], p[11],
+            p[12], p[13], p[14], p[15], p[16], p[17], p[18], lo_f, lo_r)
+
+
+@jitable
+def rates(y, q, u):
+    """:func:`derivative` with the parameters :func:`prepare` forms (paper eqs. 1-6)."""
     x_p, x_wf, x_wr, x_v, theta, v_p, v_wf, v_wr, v_v, v_theta = y
-    (m_wf, m_wr, m_v, m_p, I_v, k_wf, k_wr, c_wf, c_wr, L_f, L_r, L_p,
-     k_sf, k_sr, k_p, k_pn, c_sf, c_sr, c_p, g, tire_contact, susp_travel) = p
+    (r_wf, r_wr, r_v, r_p, r_I, k_wf, k_wr, c_wf, c_wr, L_f, L_r, L_p,
+     k_sf, k_sr, k_p, k_pn, c_sf, c_sr, c_p, lo_f, lo_r) = q
     u_f, du_f, u_r, du_r = u
     d = x_v - x_p - L_p * theta                      # seat spring deflection
     dd = v_v - v_p - L_p * v_theta
@@ -101,18 +130,16 @@ def derivative(y, p, u):
     F_r = k_sr * (x_wr - x_v - L_r * theta) + c_sr * (v_wr - v_v - L_r * v_theta)
     F_tf = k_wf * (u_f - x_wf) + c_wf * (du_f - v_wf)   # dynamic tire forces
     F_tr = k_wr * (u_r - x_wr) + c_wr * (du_r - v_wr)
-    if tire_contact != 0.0:  # unilateral: the total tire force F_static + F_t cannot pull
-        F_sf, F_sr = static_loads(p)
-        if F_tf < -F_sf:
-            F_tf = -F_sf
-        if F_tr < -F_sr:
-            F_tr = -F_sr
+    if F_tf < lo_f:  # never with the bilateral tire (lo = -inf): a select, no branch
+        F_tf = lo_f
+    if F_tr < lo_r:
+        F_tr = lo_r
     return (v_p, v_wf, v_wr, v_v, v_theta,
-            F_p / m_p,                                                      # a_p
-            (F_tf - F_f) / m_wf,                                            # a_wf
-            (F_tr - F_r) / m_wr,                                            # a_wr
-            (-F_p + F_f + F_r) / m_v,                                       # a_v
-            (-F_f * L_f + F_p * L_p + F_r * L_r) / I_v)                     # a_theta
+            F_p * r_p,                                                      # a_p
+            (F_tf - F_f) * r_wf,                                            # a_wf
+            (F_tr - F_r) * r_wr,                                            # a_wr
+            (-F_p + F_f + F_r) * r_v,                                       # a_v
+            (-F_f * L_f + F_p * L_p + F_r * L_r) * r_I)                     # a_theta
 
 
 @jitable
@@ -270,28 +297,49 @@ def advance(y, m, p, road, r, tab, t0, h, n):
     the final time, and ``False`` if the state became non-finite (the caller then keeps
     its previous state). Time is ``t0 + i*h``, not accumulated, so long runs do not drift.
     The Wk filter states (in ``m``) take the same RK4 step, driven by the seat
-    acceleration of the four stages.
+    acceleration of the four stages. With ``road = ROAD_SAMPLED``, ``tab`` holds the road at
+    the stage times (:func:`road_samples` of the same ``t0, h, n``): the results are
+    bit-identical to computing it here.
     """
     h2 = 0.5 * h
     decay = math.exp(-h / iso2631.TAU_MTVV)
     wc = iso2631.step_coefficients(h)
     F_sf, F_sr = static_loads(p)
+    q = prepare(p)
     peaks, w, comfort, holding = m[0:9], m[9:17], m[17:23], m[23:31]
-    k1 = derivative(y, p, road_sample(road, r, tab, t0))
-    # One loop per kind of road, the same body: a road dispatch inside the loop cost 25 %
-    # of the bump evaluation (measured), and numba does not inline a step function taking
-    # the road values as well as it inlines this.
-    if road == ROAD_BUMP or road == ROAD_EXTERNAL:
+    if road == ROAD_SAMPLED:
+        k1 = rates(y, q, (tab[0], tab[1], tab[2], tab[3]))
+    else:
+        k1 = rates(y, q, road_sample(road, r, tab, t0))
+    # One loop per kind of road, the same body: the road read from its samples at the stage
+    # times (a whole evaluation, see cosim.step), or computed there. A road dispatch inside
+    # the loop cost 25 % of the bump evaluation (measured), and numba does not inline a step
+    # function taking the road values as well as it inlines this.
+    if road == ROAD_SAMPLED:
+        for i in range(n):
+            b = 4 + 8 * i
+            um = (tab[b], tab[b + 1], tab[b + 2], tab[b + 3])
+            u = (tab[b + 4], tab[b + 5], tab[b + 6], tab[b + 7])
+            k2 = rates(_axpy(y, h2, k1), q, um)
+            k3 = rates(_axpy(y, h2, k2), q, um)
+            k4 = rates(_axpy(y, h, k3), q, u)
+            w = iso2631.rk4_step(w, wc, k1[5], k2[5], k3[5], k4[5])
+            y = _rk4_combine(y, h / 6.0, k1, k2, k3, k4)
+            k1 = rates(y, q, u)       # the next step's k1 gives this sample's accelerations
+            peaks = record(peaks, y, (k1[5], k1[6], k1[7], k1[8], k1[9]), p, u[0], u[2])
+            comfort = iso2631.record(comfort, iso2631.output(w), h, decay)
+            holding = record_holding(holding, y, p, u, h, F_sf, F_sr)
+    elif road == ROAD_BUMP or road == ROAD_EXTERNAL:
         for i in range(n):
             t = t0 + i * h
             um = road_at(road, r, t + h2)
-            k2 = derivative(_axpy(y, h2, k1), p, um)
-            k3 = derivative(_axpy(y, h2, k2), p, um)
+            k2 = rates(_axpy(y, h2, k1), q, um)
+            k3 = rates(_axpy(y, h2, k2), q, um)
             u = road_at(road, r, t0 + (i + 1) * h)
-            k4 = derivative(_axpy(y, h, k3), p, u)
+            k4 = rates(_axpy(y, h, k3), q, u)
             w = iso2631.rk4_step(w, wc, k1[5], k2[5], k3[5], k4[5])
             y = _rk4_combine(y, h / 6.0, k1, k2, k3, k4)
-            k1 = derivative(y, p, u)       # the next step's k1 gives this sample's accelerations
+            k1 = rates(y, q, u)       # the next step's k1 gives this sample's accelerations
             peaks = record(peaks, y, (k1[5], k1[6], k1[7], k1[8], k1[9]), p, u[0], u[2])
             comfort = iso2631.record(comfort, iso2631.output(w), h, decay)
             holding = record_holding(holding, y, p, u, h, F_sf, F_sr)
@@ -299,13 +347,13 @@ def advance(y, m, p, road, r, tab, t0, h, n):
         for i in range(n):
             t = t0 + i * h
             um = profile(road, r, tab, t + h2)
-            k2 = derivative(_axpy(y, h2, k1), p, um)
-            k3 = derivative(_axpy(y, h2, k2), p, um)
+            k2 = rates(_axpy(y, h2, k1), q, um)
+            k3 = rates(_axpy(y, h2, k2), q, um)
             u = profile(road, r, tab, t0 + (i + 1) * h)
-            k4 = derivative(_axpy(y, h, k3), p, u)
+            k4 = rates(_axpy(y, h, k3), q, u)
             w = iso2631.rk4_step(w, wc, k1[5], k2[5], k3[5], k4[5])
             y = _rk4_combine(y, h / 6.0, k1, k2, k3, k4)
-            k1 = derivative(y, p, u)       # the next step's k1 gives this sample's accelerations
+            k1 = rates(y, q, u)       # the next step's k1 gives this sample's accelerations
             peaks = record(peaks, y, (k1[5], k1[6], k1[7], k1[8], k1[9]), p, u[0], u[2])
             comfort = iso2631.record(comfort, iso2631.output(w), h, decay)
             holding = record_holding(holding, y, p, u, h, F_sf, F_sr)
@@ -320,6 +368,23 @@ def advance(y, m, p, road, r, tab, t0, h, n):
     return y, m, (k1[5], k1[6], k1[7], k1[8], k1[9]), ok
 
 
+@jitable
+def road_samples(out, road, r, tab, t0, h, n):
+    """Write into ``out`` (``4 + 8 n`` floats) the road ``(u_f, du_f, u_r, du_r)`` at ``t0``,
+    then for each of ``n`` RK4 steps of size ``h`` at its midpoint and its end, from the
+    same expressions :func:`advance` evaluates (so :data:`ROAD_SAMPLED` over ``out`` gives
+    bit-identical results)."""
+    u = road_sample(road, r, tab, t0)
+    out[0], out[1], out[2], out[3] = u[0], u[1], u[2], u[3]
+    h2 = 0.5 * h
+    for i in range(n):
+        b = 4 + 8 * i
+        um = road_sample(road, r, tab, t0 + i * h + h2)
+        u = road_sample(road, r, tab, t0 + (i + 1) * h)
+        out[b], out[b + 1], out[b + 2], out[b + 3] = um[0], um[1], um[2], um[3]
+        out[b + 4], out[b + 5], out[b + 6], out[b + 7] = u[0], u[1], u[2], u[3]
+
+
 ZERO_STATE = (0.0,) * 10
 #: The table argument of the analytic roads (bump, external): an empty float array.
 NO_TABLE = array.array("d")
@@ -327,6 +392,7 @@ EMPTY_METRICS = ((-math.inf, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0) + iso2631.Z
                  + iso2631.EMPTY_MEASURES + (0.0, 0.0, math.inf, math.inf, 0.0, 0.0, 0.0, 0.0))
 
 
+@jitable
 def start(p, road, r, tab, t0, y=ZERO_STATE):
     """Metrics and accelerations of the initial sample at ``t0`` (peaks include t = 0).
 
@@ -352,16 +418,20 @@ def rest_state(p, u_f: float, u_r: float) -> tuple:
 def metrics_dict(m, p) -> dict[str, float]:
     """The metric tuple as ``{name: value}``, with RMS, VDV, MTVV, crest and DLC formed from
     their accumulators (``p`` gives the static loads behind DLC)."""
+    return dict(zip(METRIC_NAMES, metric_values(m, p)))
+
+
+@jitable
+def metric_values(m, p):
+    """The values of :data:`METRIC_NAMES` from the metric tuple ``m`` (see :func:`metrics_dict`)."""
     count = m[8]
-    values = list(m[:7]) + [math.sqrt(m[7] / count) if count > 0 else 0.0]
-    values.append(iso2631.output(m[9:17]))
-    values.extend(iso2631.measures(m[17:23]))
+    rms = math.sqrt(m[7] / count) if count > 0 else 0.0
+    w_rms, vdv, mtvv, crest = iso2631.measures(m[17:23])
     F_sf, F_sr = static_loads(p)
-    sum_f, sum_r, min_f, min_r, lift_f, lift_r, over_f, over_r = m[23:31]
-    values += [math.sqrt(sum_f / count) / F_sf if count > 0 else 0.0,
-               math.sqrt(sum_r / count) / F_sr if count > 0 else 0.0,
-               min_f, min_r, lift_f, lift_r, over_f, over_r]
-    return dict(zip(METRIC_NAMES, values))
+    dlc_f = math.sqrt(m[23] / count) / F_sf if count > 0 else 0.0
+    dlc_r = math.sqrt(m[24] / count) / F_sr if count > 0 else 0.0
+    return (m[0], m[1], m[2], m[3], m[4], m[5], m[6], rms, iso2631.output(m[9:17]),
+            w_rms, vdv, mtvv, crest, dlc_f, dlc_r, m[25], m[26], m[27], m[28], m[29], m[30])
 
 
 def parameter_tuple(values: dict[str, float]) -> tuple:

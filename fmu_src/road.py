@@ -24,6 +24,9 @@ ROAD_EXTERNAL = 0
 ROAD_BUMP = 1
 ROAD_ISO8608 = 2
 ROAD_FILE = 3
+#: Internal code (never an FMU value): ``tab`` holds the road already sampled at the RK4
+#: stage times of one ``advance`` call (:func:`fmu_src.model.road_samples`).
+ROAD_SAMPLED = -1
 
 
 @jitable

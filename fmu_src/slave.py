@@ -139,7 +139,21 @@ def _start_values() -> dict[str, Any]:
     return {v.name: (v.start if v.start is not None else 0.0) for v in variables.VARIABLES}
 
 
-_START = _start_values()
+_OUTPUT_NAMES = tuple(v.name for v in variables.VARIABLES if v.kind == "output")
+_OUTPUT_SET = frozenset(_OUTPUT_NAMES)
+_METRIC_SET = frozenset(model.METRIC_NAMES)
+#: Start values of the parameters and inputs (the outputs are kept apart, in ``_out``).
+_START = {k: v for k, v in _start_values().items() if k not in _OUTPUT_SET}
+_START_OUTPUTS = dict.fromkeys(_OUTPUT_NAMES, 0.0)
+#: Name of each Real variable by value reference (None for the other types).
+_REAL_NAMES = tuple(None if v.integer or v.string else v.name for v in variables.VARIABLES)
+#: Real parameters by value reference: (name, lower bound, bound excluded, upper bound), the
+#: range :func:`variables.check_value` checks.
+_REAL_PARAMETER_RANGES = {
+    vr: (v.name, -math.inf if v.min is None else v.min, bool(v.positive and v.min is not None),
+         math.inf if v.max is None else v.max)
+    for vr, v in enumerate(variables.VARIABLES)
+    if v.kind == "parameter" and not (v.integer or v.string)}
 #: FMI instances (name, resources) that have logged their first initialization.
 _INITIALIZED: set = set()
 #: Internal fields of the FMU state besides the variables (tuples are stored as lists).
@@ -175,6 +189,8 @@ class SlaveBase:
     def _init_core(self) -> None:
         """The freshly instantiated state (pythonfmu's reset re-creates the object)."""
         self.__dict__.update(_START)
+        self._out = dict(_START_OUTPUTS)  # output values (see _publish)
+        self._out_time = 0.0
         self._y = model.ZERO_STATE
         self._y_start = model.ZERO_STATE  # FMI 3.0 may set the states' start values
         self._m = model.EMPTY_METRICS
@@ -254,13 +270,33 @@ class SlaveBase:
         """Values of ``vrs``: outputs that depend on an input just set are recomputed first."""
         if self._dirty and self._p is not None:
             self._refresh()
+        if not integer:  # the common case, without the checks' calls: Real variables by name
+            try:
+                names = [_REAL_NAMES[vr] if vr >= 0 else None for vr in vrs]
+            except (IndexError, TypeError):
+                names = [None]
+            if None not in names:
+                d, out = self.__dict__, self._out
+                return [float(d[n] if n in d else out[n] if n in out else getattr(self, n))
+                        for n in names]
         cast = int if integer else float
         return [cast(getattr(self, self._variable(vr, integer).name)) for vr in vrs]
 
     def _set_values(self, vrs, values, integer: bool) -> None:
         if len(vrs) != len(values):
             raise Refused(f"{len(vrs)} value references but {len(values)} values")
+        fast = None if integer or self._p is not None else _REAL_PARAMETER_RANGES
+        d = self.__dict__
         for vr, value in zip(vrs, values):
+            # Real parameters before initialization: an admissible value is stored at once;
+            # anything else takes the full path, which refuses it with its reason.
+            row = fast.get(vr) if fast is not None and type(vr) is int else None
+            if row is not None and type(value) is float:
+                name, lo, positive, hi = row
+                if (value > lo if positive else value >= lo) and value <= hi \
+                        and -math.inf < value < math.inf:
+                    d[name] = value
+                    continue
             self._set_checked(self._variable(vr, integer, settable=True), value)
 
     def _no_variables_of(self, type_name: str, vrs) -> list:
@@ -326,7 +362,8 @@ class SlaveBase:
 
 
     def _exit_initialization(self) -> None:
-        self._p = tuple(float(getattr(self, name)) for name in model.PARAMETER_NAMES)
+        d = self.__dict__
+        self._p = tuple([float(d[name]) for name in model.PARAMETER_NAMES])
         if self._first_initialization():  # which integration path and Python run this instance
             self._log_note(cosim.kernel_note())
         self._begin(self.time)
@@ -385,9 +422,31 @@ class SlaveBase:
     # -- outputs -----------------------------------------------------------------------------
 
     def _publish(self, t: float) -> None:
-        """Set the output attributes at time ``t`` (no running metrics in Model Exchange)."""
-        self.__dict__.update(cosim.outputs(self, t, metrics=not self._me))
+        """The outputs are those at time ``t`` from now on (no running metrics in Model
+        Exchange). They are formed when first read (:meth:`__getattr__`), the instantaneous
+        ones and the running metrics apart: an optimizer reads a few metrics once per
+        evaluation, and forming every output at initialization and again after the step
+        cost about 10 % of a 3 s evaluation."""
+        self._out = {}
+        self._out_time = t
         self._dirty = False
+
+    def __getattr__(self, name: str):
+        # Called only for a missing attribute: the outputs live in _out, never in __dict__.
+        d = self.__dict__
+        if name in _OUTPUT_SET and "_out" in d:
+            out = d["_out"]
+            if name not in out:
+                if name in _METRIC_SET:
+                    out.update(cosim.metric_outputs(self, metrics=not self._me))
+                else:
+                    out.update(cosim.instant_outputs(self, d["_out_time"]))
+            return out[name]
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
+    def _set_output(self, name: str, value: float) -> None:
+        """Set an output's value directly (FMI 3.0: a state's start value; a restored state)."""
+        self._out[name] = value
 
     def _road_now(self) -> tuple:
         """Road ``(u_f, du_f, u_r, du_r)`` at the current time, the inputs taken as they are."""
@@ -414,14 +473,18 @@ class SlaveBase:
         return state
 
     def _restore(self, state) -> None:
-        expected = set(_START) | set(_STATE_FIELDS) | {"_mode", "_t_last"}
+        expected = set(_START) | _OUTPUT_SET | set(_STATE_FIELDS) | {"_mode", "_t_last"}
         if not isinstance(state, dict) or _INVALID in state or set(state) != expected:
             reason = state.get(_INVALID) if isinstance(state, dict) else None
             raise Refused(f"not an FMU state of this FMU{': ' + reason if reason else ''}")
+        self._out = {}
         for name, value in state.items():
             if name in ("_y", "_y_start", "_m", "_a", "_p", "_r"):
                 value = None if value is None else tuple(value)
-            setattr(self, name, value)
+            if name in _OUTPUT_SET:
+                self._set_output(name, value)
+            else:
+                setattr(self, name, value)
         self._mode = Mode[state["_mode"]]
 
     @staticmethod

@@ -14,7 +14,11 @@ Rows:
   campaign   the paper campaign (1530 evaluations) in a fresh process at 1 and 2 workers,
              numba and pure Python: start-up (imports, worker processes, FMU extraction) plus
              the evaluations; the report and plots are timed separately
-  kernel     the compiled advance called directly, no FMI (the floor)
+  kernel     the compiled advance called directly, no FMI, as an evaluation runs it (the road
+             read from its samples at the RK4 stage times)
+  floor      a minimal compiled scalar RK4 of the same equations written here (road tabulated
+             at the half steps, reciprocal masses, the paper's five peaks only): the floor
+             the issue quotes, for the ratio of the paper's evaluation to it
   first-eval time from starting a fresh Python to the first evaluation's metrics, with an
              empty kernel cache (cold: JIT compile) and with the cache filled (warm)
   rss        RSS of one process after 1,000 and 10,000 plant evaluations
@@ -41,6 +45,8 @@ import tempfile
 import time
 import tomllib
 from pathlib import Path
+
+import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -161,16 +167,22 @@ def worker_road(fmu, repeats):
         return s.getReal(read_vr)
     xs = designs(50)
     out = {}
-    for road in (1, 2):
-        if road == 2 and "road_class" not in vr:
-            continue
+    roads = (1, 2) if "road_class" in vr else (1,)
+    for road in roads:
         t = time.perf_counter()
         evaluate(xs[0], road)  # first call: JIT load; for road 2 also the profile generation
-        first = time.perf_counter() - t
-        out[f"ms{road}"] = _median_ms(lambda x: evaluate(x, road), xs, repeats)
-        out[f"first{road}"] = 1e3 * first
-    if "ms2" in out:  # per simulated second: a 30 s road evaluation, per 3 s
-        out["ms2_30"] = _median_ms(lambda x: evaluate(x, 2, 30.0), xs, max(20, repeats // 10)) / 10
+        out[f"first{road}"] = 1e3 * (time.perf_counter() - t)
+    # The roads interleaved (a load that comes and goes hits both alike): 3 s evaluations,
+    # then 30 s ones (per 3 s: per simulated second).
+    for T, suffix, n in ((3.0, "", repeats), (30.0, "_30", max(20, repeats // 10))):
+        times = {road: [] for road in roads}
+        for i in range(n):
+            for road in roads:
+                t = time.perf_counter()
+                evaluate(xs[i % len(xs)], road, T)
+                times[road].append(time.perf_counter() - t)
+        for road in roads:
+            out[f"ms{road}{suffix}"] = 1e3 * statistics.median(times[road]) * 3.0 / T
     kernel = sys.modules["halfcar_core.kernel"]
     out["info"] = kernel.INFO
     return out
@@ -214,21 +226,62 @@ def measure_plant(fmu, repeats, numba=True):
     return {"row": f"plant per evaluation, {label}", "ms": r["ms"], "note": r["info"]}
 
 
-def measure_kernel(repeats):
-    """(c) the compiled advance called directly: the floor."""
-    from fmu_src import kernel
+def _kernel_case(road_code):
+    """``run(x)``: the compiled advance over 3 s at 1 ms from rest, as one FMU evaluation runs
+    it (the road read from its samples at the stage times, made once: fmu_src.cosim.step);
+    ``road_code`` 1 is the paper's bump, 2 a class-C ISO 8608 road at 22.2 m/s."""
+    import array
+    from fmu_src import iso8608, kernel
+    from fmu_src.road import ROAD_SAMPLED
     kernel.load()
-    xs = designs(50)
+    p0 = model.parameter_tuple({})
+    if road_code == 1:
+        tab, r = model.NO_TABLE, model.bump_road(p0)
+    else:
+        tab = iso8608.table(3, 1)
+        r = (0.0, 22.2, p0[9] + p0[10], 1 / iso8608.DX, float(iso8608.GRID))
+    samples = array.array("d", bytes(8 * (4 + 8 * 3000)))
+    kernel.road_samples(samples, road_code, r, tab, 0.0, 1e-3, 3000)
 
     def run(x):
-        return model.simulate(dict(zip(model.DESIGN_NAMES, x)), advance_fn=kernel.advance)
-    run(xs[0])
-    return {"row": "compiled kernel direct (no FMI)", "ms": _median_ms(run, xs, repeats),
-            "note": kernel.INFO}
+        p = model.parameter_tuple(dict(zip(model.DESIGN_NAMES, x)))
+        m, _ = kernel.start(p, road_code, r, tab, 0.0, model.ZERO_STATE)
+        return kernel.advance(model.ZERO_STATE, m, p, ROAD_SAMPLED, r, samples, 0.0, 1e-3, 3000)
+    return run, kernel.INFO
 
 
-def measure_road(fmu, repeats, compare=None):
-    """Bump and class-C road evaluations in one fresh process each (and ``compare``'s bump)."""
+def measure_kernels(repeats):
+    """The floor (:func:`_floor_kernel`) and the compiled advance on the bump and on the
+    class-C road, called directly (no FMI) as an evaluation runs it, timed interleaved."""
+    bump, info = _kernel_case(1)
+    road, _ = _kernel_case(2)
+    rk4 = _floor_kernel()
+    xs = designs(50)
+    floor_inputs = [_floor_inputs(dict(zip(model.DESIGN_NAMES, x))) for x in xs]
+    q0, ut0 = _floor_inputs(model.UNOPTIMIZED)
+    peaks = rk4(q0, ut0, 1e-3, 3000)
+    cases = {"floor": lambda i: rk4(*floor_inputs[i], 1e-3, 3000),
+             "bump": lambda i: bump(xs[i]), "road": lambda i: road(xs[i])}
+    times = {k: [] for k in cases}
+    for fn in cases.values():
+        fn(0)
+    for i in range(repeats):
+        for k, fn in cases.items():
+            t = time.perf_counter()
+            fn(i % len(xs))
+            times[k].append(time.perf_counter() - t)
+    ms = {k: 1e3 * statistics.median(v) for k, v in times.items()}
+    return [{"row": "compiled floor: scalar RK4, road at the half steps (paper peaks only)",
+             "ms": ms["floor"],
+             "note": f"un-optimized design: max a_p {peaks[0]:.6f} (MODEL.md 6.3968), "
+                     f"max|a_v| {peaks[2]:.6f} (7.3695)"},
+            {"row": "compiled kernel direct (no FMI)", "ms": ms["bump"], "note": info},
+            {"row": "compiled kernel direct on the class-C road (no FMI)", "ms": ms["road"]}]
+
+
+def measure_road(fmu, repeats, compare=None, kernels=None):
+    """Bump and class-C road evaluations in one fresh process each (and ``compare``'s bump);
+    ``kernels``: the floor's, the bump kernel's and the road kernel's ms, for the ratios."""
     rows = []
     runs = [("this build", fmu)] + ([("compare build", compare)] if compare else [])
     results = {}
@@ -242,12 +295,23 @@ def measure_road(fmu, repeats, compare=None):
                          "note": f"first evaluation {r['first2']:.0f} ms (bump's first: "
                                  f"{r['first1']:.0f} ms): the road's one-time generation"})
     this = results["this build"]
+    rows.append({"row": "evaluation on the bump, 30 s, per 3 s (this build)", "ms": this["ms1_30"]})
     rows.append({"row": "evaluation on the class-C road, 30 s, per 3 s (this build)",
                  "ms": this["ms2_30"]})
-    rows.append({"row": "random road / bump per simulated second, 3 s evaluations",
+    rows.append({"row": "random road / bump per simulated second, 3 s evaluations (target <= 1.2)",
                  "value": f"{this['ms2'] / this['ms1']:.2f} x"})
-    rows.append({"row": "random road (30 s evaluation) / bump per simulated second (target <= 1.2)",
-                 "value": f"{this['ms2_30'] / this['ms1']:.2f} x"})
+    rows.append({"row": "random road / bump per simulated second, 30 s evaluations",
+                 "value": f"{this['ms2_30'] / this['ms1_30']:.2f} x"})
+    if kernels:
+        floor, bump, road = kernels
+        rows.append({"row": "random road / bump, compiled kernel (no FMI)",
+                     "value": f"{road / bump:.2f} x"})
+        rows.append({"row": "compiled kernel (all measures) / floor (paper peaks only)",
+                     "value": f"{bump / floor:.2f} x"})
+        rows.append({"row": "paper evaluation on the bump (FMI, 3 s) / floor (target <= 1.5)",
+                     "value": f"{this['ms1'] / floor:.2f} x",
+                     "note": f"FMI and the slave's Python: {this['ms1'] - bump:.3f} ms per "
+                             f"evaluation beside the kernel's {bump:.3f} ms"})
     if compare:
         rows.append({"row": "bump evaluation, this build / compare build (ride measures; "
                             "target <= 1.3)",
@@ -255,22 +319,79 @@ def measure_road(fmu, repeats, compare=None):
     return rows
 
 
-def measure_kernel_road(repeats):
-    """The compiled advance on the class-C road (road = 2), 3 s from rest, like the bump row."""
-    from fmu_src import iso8608, kernel
-    kernel.load()
-    tab = iso8608.table(3, 1)
-    xs = designs(50)
-    wheelbase = model.TABLE1["L_f"] + model.TABLE1["L_r"]
-    r = (0.0, 22.2, wheelbase, 1 / iso8608.DX, float(iso8608.GRID))
+def _floor_kernel():
+    """The floor the issue quotes: a minimal compiled scalar RK4 of the model's equations
+    (MODEL.md, written out here, sharing no code with the core), the road tabulated at the
+    half steps in an array, reciprocal masses, and only the five peaks of paper eq. 12."""
+    import numba
 
-    def run(x):
-        p = model.parameter_tuple(dict(zip(model.DESIGN_NAMES, x)))
-        m, _ = model.start(p, 2, r, tab, 0.0)
-        return kernel.advance(model.ZERO_STATE, m, p, 2, r, tab, 0.0, 1e-3, 3000)
-    run(xs[0])
-    return {"row": "compiled kernel direct on the class-C road (no FMI)",
-            "ms": _median_ms(run, xs, repeats)}
+    @numba.njit(inline="always")
+    def f(y, q, uf, duf, ur, dur):
+        (i_wf, i_wr, i_v, i_p, i_I, k_wf, k_wr, c_wf, c_wr, L_f, L_r, L_p,
+         k_sf, k_sr, k_p, k_pn, c_sf, c_sr, c_p) = q
+        x_p, x_wf, x_wr, x_v, th, v_p, v_wf, v_wr, v_v, v_th = y
+        d = x_v - x_p - L_p * th
+        Fp = k_p * d + k_pn * d * d * d + c_p * (v_v - v_p - L_p * v_th)
+        Ff = k_sf * (x_wf - x_v + L_f * th) + c_sf * (v_wf - v_v + L_f * v_th)
+        Fr = k_sr * (x_wr - x_v - L_r * th) + c_sr * (v_wr - v_v - L_r * v_th)
+        return (v_p, v_wf, v_wr, v_v, v_th, Fp * i_p,
+                (k_wf * (uf - x_wf) + c_wf * (duf - v_wf) - Ff) * i_wf,
+                (k_wr * (ur - x_wr) + c_wr * (dur - v_wr) - Fr) * i_wr,
+                (-Fp + Ff + Fr) * i_v, (-Ff * L_f + Fp * L_p + Fr * L_r) * i_I)
+
+    @numba.njit(inline="always")
+    def ax(y, h, k):
+        return (y[0] + h * k[0], y[1] + h * k[1], y[2] + h * k[2], y[3] + h * k[3],
+                y[4] + h * k[4], y[5] + h * k[5], y[6] + h * k[6], y[7] + h * k[7],
+                y[8] + h * k[8], y[9] + h * k[9])
+
+    @numba.njit
+    def rk4(q, ut, h, n):
+        y = (0.0,) * 10
+        h2, h6 = 0.5 * h, h / 6.0
+        a_max, a_abs, v_abs, tf, tr = -np.inf, 0.0, 0.0, 0.0, 0.0
+        k1 = f(y, q, ut[0, 0], ut[0, 1], ut[0, 2], ut[0, 3])
+        for i in range(n):
+            m0, m1, m2, m3 = ut[2 * i + 1, 0], ut[2 * i + 1, 1], ut[2 * i + 1, 2], ut[2 * i + 1, 3]
+            e0, e1, e2, e3 = ut[2 * i + 2, 0], ut[2 * i + 2, 1], ut[2 * i + 2, 2], ut[2 * i + 2, 3]
+            k2 = f(ax(y, h2, k1), q, m0, m1, m2, m3)
+            k3 = f(ax(y, h2, k2), q, m0, m1, m2, m3)
+            k4 = f(ax(y, h, k3), q, e0, e1, e2, e3)
+            y = (y[0] + h6 * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0]),
+                 y[1] + h6 * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1]),
+                 y[2] + h6 * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2]),
+                 y[3] + h6 * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3]),
+                 y[4] + h6 * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4]),
+                 y[5] + h6 * (k1[5] + 2.0 * (k2[5] + k3[5]) + k4[5]),
+                 y[6] + h6 * (k1[6] + 2.0 * (k2[6] + k3[6]) + k4[6]),
+                 y[7] + h6 * (k1[7] + 2.0 * (k2[7] + k3[7]) + k4[7]),
+                 y[8] + h6 * (k1[8] + 2.0 * (k2[8] + k3[8]) + k4[8]),
+                 y[9] + h6 * (k1[9] + 2.0 * (k2[9] + k3[9]) + k4[9]))
+            k1 = f(y, q, e0, e1, e2, e3)
+            a_max = max(a_max, k1[5])
+            a_abs = max(a_abs, abs(k1[5]))
+            v_abs = max(v_abs, abs(k1[8]))
+            tf = max(tf, abs(y[1] - e0))
+            tr = max(tr, abs(y[2] - e2))
+        return a_max, a_abs, v_abs, tf, tr
+    return rk4
+
+
+def _floor_inputs(design, n=3000, h=1e-3):
+    """The floor's parameters and the paper's bump (MODEL.md, eqs. 7-8) at t = 0, h/2, h, ..."""
+    P = {**model.TABLE1, **design}
+    q = tuple(1.0 / P[k] for k in ("m_wf", "m_wr", "m_v", "m_p", "I_v")) + tuple(
+        float(P[k]) for k in ("k_wf", "k_wr", "c_wf", "c_wr", "L_f", "L_r", "L_p", "k_sf",
+                              "k_sr", "k_p", "k_pn", "c_sf", "c_sr", "c_p"))
+    V, height, wavelength = 22.2, 0.05, 11.1
+    om, T, xi = 2 * np.pi * V / wavelength, wavelength / V, (P["L_f"] + P["L_r"]) / V
+    t = np.arange(2 * n + 1) * (h / 2)
+    ut = np.zeros((2 * n + 1, 4))
+    for col, tt in ((0, t), (2, t - xi)):
+        on = (tt >= 0) & (tt <= T)
+        ut[on, col] = height * np.sin(om * tt[on])
+        ut[on, col + 1] = height * om * np.cos(om * tt[on])
+    return q, ut
 
 
 def measure_first_eval(fmu):
@@ -379,17 +500,18 @@ def main(argv=None):
     from fmu_src.build import build
     with tempfile.TemporaryDirectory(prefix="halfcar_bench_") as tmp:
         fmu = build(tmp)
+        n = 200 if q else 1000
+        kernel_rows = measure_kernels(n)
+        kernels = tuple(r["ms"] for r in kernel_rows)
         if args.only_road:
-            rows = [measure_kernel(200 if q else 1000), measure_kernel_road(200 if q else 1000)]
-            rows += measure_road(fmu, 200 if q else 1000, args.compare_fmu)
+            rows = kernel_rows + measure_road(fmu, n, args.compare_fmu, kernels)
             _print(rows)
             return {r["row"]: r for r in rows}
         rows = [measure_naive(fmu, 3 if q else 7),
                 measure_plant(fmu, 200 if q else 1000, numba=True),
                 measure_plant(fmu, 20 if q else 100, numba=False),
-                measure_kernel(200 if q else 1000)]
-        rows.append(measure_kernel_road(200 if q else 1000))
-        rows += measure_road(fmu, 200 if q else 1000, args.compare_fmu)
+                kernel_rows[1], kernel_rows[0], kernel_rows[2]]
+        rows += measure_road(fmu, n, args.compare_fmu, kernels)
         rows += measure_first_eval(fmu)
         rows.append(measure_rss(fmu, 10_000))
         rows += measure_checkpoint(fmu, (250, 1000) if q else (1000, 4000))
@@ -403,6 +525,7 @@ def main(argv=None):
     print(f"plant(pure) / plant(numba)  {pure / fast:10.1f} x")
     print(f"plant(numba) / kernel       {fast / floor:10.2f} x  (FMI overhead "
           f"{fast - floor:.3f} ms per evaluation)")
+    print(f"plant(numba) / floor        {fast / rows[4]['ms']:10.2f} x  (target <= 1.5)")
     print(f"targets: plant numba <= 1 ms: {fast <= 1.0}; plant pure <= 25 ms: {pure <= 25.0}")
     for r in rows:
         if r.get("note"):

@@ -13,17 +13,26 @@ ship identical code).
 Co-Simulation: ``doStep`` advances the core's RK4 with internal steps of ``dt`` and
 updates the running peaks, exactly as the FMI 2.0 FMU does.
 
-Model Exchange: the ten states ``x_p x_wf x_wr x_v theta v_p v_wf v_wr v_v v_theta`` are
-the continuous states; their derivatives are ``v_*`` and ``a_p a_wf a_wr a_v a_theta``,
-computed by :func:`model.derivative`. The host's integrator owns time and state, so the
-running peaks (``a_p_max`` ... ``a_p_rms``) are a Co-Simulation convenience: once the
-instance is driven through Model Exchange (``fmi3UpdateDiscreteStates``,
-``fmi3SetTime`` or ``fmi3SetContinuousStates``) they read NaN; sample ``a_p``/``a_v``
-and take the peaks in the host. The bump's kinks (road rate jumps at ``t = T``, ``xi``,
+Model Exchange: the continuous states are the ten of the mechanics, ``x_p x_wf x_wr x_v
+theta v_p v_wf v_wr v_v v_theta`` (derivatives ``v_*`` and ``a_p a_wf a_wr a_v a_theta``,
+:func:`model.derivative`), then the eighteen ride states of :data:`model.RIDE_STATE_NAMES`
+(local variables after ``time``, each with a ``der(...)`` variable, :func:`model.ride_rates`):
+the ISO 2631-1 Wk filter and the integrals behind the ride measures. So ``a_p_w``,
+``a_p_w_rms``, ``a_p_vdv``, ``a_p_rms``, ``DLC_f``/``DLC_r`` and the lift-off and
+beyond-travel times are outputs in Model Exchange too, integrated by the host's integrator
+(r.m.s. values over time rather than over the internal steps). Maxima and minima (the peaks,
+MTVV, the crest factor, the minimum tire forces) are no integrals, and the FMU never learns
+which points the host's integrator accepted: once the instance is driven through Model
+Exchange (``fmi3UpdateDiscreteStates``, ``fmi3SetTime`` or ``fmi3SetContinuousStates``)
+they read NaN; the host takes them from the sampled outputs (``a_p``, ``a_v``, ``a_p_w``,
+``ms_a_p_w`` for MTVV, ...). The bump's kinks (road rate jumps at ``t = T``, ``xi``,
 ``xi + T``) are announced as time events.
 
 pythonfmu3 does not pass ``fmi3EnterInitializationMode``'s ``startTime`` to Python: the
-start time is taken as 0 until the first ``fmi3DoStep`` (CS) or ``fmi3SetTime`` (ME).
+start time is taken as 0 until the first ``fmi3DoStep`` (CS). In Model Exchange it stays 0:
+the ride integrals start at initialization and the r.m.s. outputs divide by the time since
+t = 0, so a Model Exchange run that starts elsewhere reads the integrals (``int_*``) and
+divides by its own elapsed time.
 """
 import math
 
@@ -70,12 +79,31 @@ _CS = {**_COMMON,
        "hasEventMode": "false",
        "providesEvaluateDiscreteStates": "false"}
 
-#: The continuous states and, for each, the variable that is its derivative.
+#: The mechanical states (outputs of the table, settable before initialization) and, for
+#: each, the variable that is its derivative.
 STATES = model.STATE_NAMES
 DERIVATIVE_OF = dict(zip(model.STATE_NAMES[5:] + model.ACCELERATION_NAMES, model.STATE_NAMES))
+#: Model Exchange's continuous states: the mechanics, then the ride states.
+ME_STATES = STATES + model.RIDE_STATE_NAMES
+#: What the running metrics' descriptions add in FMI 3.0 (see model.me_metric_values).
 ME_NOTE = " (Co-Simulation only: NaN once the FMU runs as Model Exchange)"
-#: Value reference of the independent variable, registered after the table's rows.
+ME_INTEGRAL_NOTE = " (Model Exchange: over time, from the ride states)"
+#: Value reference of the independent variable, registered after the table's rows; the ride
+#: states and their derivatives follow it, in pairs.
 TIME_VR = len(variables.VARIABLES)
+RIDE_VR = {row.name: TIME_VR + 1 + 2 * i for i, (row, _) in enumerate(variables.ME_STATES)}
+RIDE_DER_VR = {row.name: TIME_VR + 2 + 2 * i for i, (row, _) in enumerate(variables.ME_STATES)}
+_RIDE_INDEX = {vr: i for i, vr in enumerate(RIDE_VR.values())}
+_RIDE_DER_INDEX = {vr: i for i, vr in enumerate(RIDE_DER_VR.values())}
+
+
+def description(v) -> str:
+    """A variable's description in the FMI 3.0 FMU: the table's, with what Model Exchange gives."""
+    if v.name in model.EXTREMUM_NAMES:
+        return v.description + ME_NOTE
+    if v.name in model.METRIC_NAMES:
+        return v.description + ME_INTEGRAL_NOTE
+    return v.description
 
 #: fmi3DoStep results. pythonfmu3 reads ``status`` and ``terminateSimulation`` from the
 #: object; it never writes eventHandlingNeeded and earlyReturn (nor lastSuccessfulTime on
@@ -135,9 +163,10 @@ class HalfCarSeat(SlaveBase, Fmi3SlaveBase, ModelExchange, CoSimulation):
         self.default_experiment = DefaultExperiment(start_time=0.0, stop_time=model.T_END,
                                                     step_size=slave.DEFAULT_STEP)
         self._init_core()
+        used = {v.unit for v in variables.VARIABLES if not (v.integer or v.string)} | {
+            v.unit for pair in variables.ME_STATES for v in pair}
         self.register_units([Unit(name, **(exps or {})) for name, exps in variables.UNITS.items()
-                             if name in {v.unit for v in variables.VARIABLES
-                                         if not (v.integer or v.string)}])
+                             if name in used])
         index = {}
         for v in variables.VARIABLES:
             index[v.name] = len(self.vars)
@@ -146,12 +175,21 @@ class HalfCarSeat(SlaveBase, Fmi3SlaveBase, ModelExchange, CoSimulation):
                                        variability=Fmi3Variability.continuous,
                                        description="Simulation time", unit="s",
                                        getter=lambda: self.time, setter=None))
+        for i, (state, der) in enumerate(variables.ME_STATES):
+            self.register_variable(Float64(
+                state.name, causality=Fmi3Causality.local, variability=Fmi3Variability.continuous,
+                initial=Fmi3Initial.exact, start=0.0, description=state.description,
+                unit=state.unit, getter=lambda i=i: self._z[i], setter=None))
+            self.register_variable(Float64(
+                der.name, causality=Fmi3Causality.local, variability=Fmi3Variability.continuous,
+                description=der.description, unit=der.unit, derivative=RIDE_VR[state.name],
+                getter=lambda i=i: self._ride_rates()[i], setter=None))
 
     # -- registration ------------------------------------------------------------------------
 
     def _register(self, v, index):
         kwargs = dict(causality=_CAUSALITY[v.kind], variability=_VARIABILITY[v.kind],
-                      description=v.description + (ME_NOTE if v.name in model.METRIC_NAMES else ""))
+                      description=description(v))
         if v.kind == "output":
             kwargs["getter"] = lambda name=v.name: getattr(self, name)
             if v.name in STATES:  # a continuous state: its start value may be set before init
@@ -185,9 +223,28 @@ class HalfCarSeat(SlaveBase, Fmi3SlaveBase, ModelExchange, CoSimulation):
 
     @entry()
     def get_float64(self, vrs):
-        if TIME_VR in vrs:
-            return [self.time if vr == TIME_VR else self._get_values([vr], False)[0] for vr in vrs]
+        if any(vr >= TIME_VR for vr in vrs):
+            return [self._me_value(vr) if vr >= TIME_VR else self._get_values([vr], False)[0]
+                    for vr in vrs]
         return self._get_values(vrs, False)
+
+    def _me_value(self, vr: int) -> float:
+        """``time``, a ride state or its derivative (the variables after the table's rows)."""
+        if vr == TIME_VR:
+            return self.time
+        if vr in _RIDE_INDEX:
+            return self._z[_RIDE_INDEX[vr]]
+        if vr in _RIDE_DER_INDEX:
+            return self._ride_rates()[_RIDE_DER_INDEX[vr]]
+        raise Refused(f"no variable has valueReference {vr}")
+
+    def _ride_rates(self) -> tuple:
+        """Derivatives of the ride states at the current time and states."""
+        if self._p is None:
+            return model.ZERO_RIDE
+        u = self._road_now()
+        k = model.derivative(self._y, self._p, u)
+        return model.ride_rates(self._z, self._y, self._p, u, k[5])
 
     @entry(*SETTABLE)
     def set_float64(self, vrs, values):
@@ -196,6 +253,10 @@ class HalfCarSeat(SlaveBase, Fmi3SlaveBase, ModelExchange, CoSimulation):
         for vr, value in zip(vrs, values):
             if vr == TIME_VR:
                 raise Refused("time is the independent variable: use fmi3SetTime")
+            if vr in _RIDE_INDEX or vr in _RIDE_DER_INDEX:
+                raise Refused(f"valueReference {vr} is a ride state of Model Exchange or its "
+                              f"derivative: the ride states start at 0 (in Model Exchange use "
+                              f"fmi3SetContinuousStates)")
             v = variables.VARIABLES[vr] if 0 <= vr < len(variables.VARIABLES) else None
             if v is not None and v.name in STATES:
                 self._set_start_state(v, value)
@@ -265,7 +326,7 @@ class HalfCarSeat(SlaveBase, Fmi3SlaveBase, ModelExchange, CoSimulation):
 
     @entry()
     def get_number_of_continuous_states(self):
-        return len(STATES)
+        return len(ME_STATES)
 
     @entry()
     def get_number_of_event_indicators(self):
@@ -281,21 +342,24 @@ class HalfCarSeat(SlaveBase, Fmi3SlaveBase, ModelExchange, CoSimulation):
 
     @entry(Mode.STEP)
     def get_continuous_states(self):
-        return list(self._y)
+        return list(self._y) + list(self._z)
 
     @entry(Mode.STEP)
     def set_continuous_states(self, values):
-        if len(values) != len(STATES):
-            raise Refused(f"fmi3SetContinuousStates: {len(values)} values for {len(STATES)} states")
-        y = tuple(float(v) for v in values)
-        if not all(math.isfinite(v) for v in y):
-            raise Refused(f"fmi3SetContinuousStates: a state is not finite: {list(y)}")
-        self._y = y
+        if len(values) != len(ME_STATES):
+            raise Refused(f"fmi3SetContinuousStates: {len(values)} values for {len(ME_STATES)} "
+                          f"states")
+        x = tuple(float(v) for v in values)
+        if not all(math.isfinite(v) for v in x):
+            raise Refused(f"fmi3SetContinuousStates: a state is not finite: {list(x)}")
+        self._y, self._z = x[:len(STATES)], x[len(STATES):]
         self._enter_me()
 
     @entry(Mode.STEP)
     def get_continuous_state_derivatives(self):
-        return list(model.derivative(self._y, self._p, self._road_now()))
+        u = self._road_now()
+        k = model.derivative(self._y, self._p, u)
+        return list(k) + list(model.ride_rates(self._z, self._y, self._p, u, k[5]))
 
     @entry(Mode.STEP)
     def update_discrete_states(self):
@@ -335,6 +399,8 @@ class HalfCarSeat(SlaveBase, Fmi3SlaveBase, ModelExchange, CoSimulation):
         for node in root.find("ModelStructure").findall("Output"):
             name = names[node.get("valueReference")]
             knowns = list(deps.inputs[name]) + list(deps.states[name])
-            refs = sorted(int(vr[k]) for k in knowns) + ([TIME_VR] if name in deps.time else [])
+            timed = name in deps.time or name in deps.ride_time
+            refs = (sorted(int(vr[k]) for k in knowns) + ([TIME_VR] if timed else [])
+                    + [int(vr[k]) for k in deps.ride.get(name, ())])  # ME: the ride states
             node.set("dependencies", " ".join(map(str, refs)))
         return root

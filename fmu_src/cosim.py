@@ -196,7 +196,7 @@ def road_now(slave, t: float) -> tuple:
 def outputs(slave, t: float, metrics: bool = True) -> dict[str, float]:
     """Output values at time ``t``: state, accelerations, deflections, tire forces, metrics."""
     out = instant_outputs(slave, t)
-    out.update(metric_outputs(slave, metrics))
+    out.update(metric_outputs(slave, me=not metrics))
     return out
 
 
@@ -211,8 +211,11 @@ def instant_outputs(slave, t: float) -> dict[str, float]:
     return out
 
 
-def metric_outputs(slave, metrics: bool = True) -> dict[str, float]:
-    """The running metrics (NaN for every one if not ``metrics``)."""
-    if metrics:
-        return dict(zip(model.METRIC_NAMES, kernel.metric_values(slave._m, slave._p)))
-    return dict.fromkeys(model.METRIC_NAMES, math.nan)
+def metric_outputs(slave, me: bool = False) -> dict[str, float]:
+    """The running metrics: co-simulation's (from ``_m``), or with ``me`` Model Exchange's,
+    from the ride states ``_z`` over the time since the initial sample (NaN for the maxima
+    and minima, :data:`model.EXTREMUM_NAMES`)."""
+    if me:
+        return dict(zip(model.METRIC_NAMES,
+                        model.me_metric_values(slave._z, slave._p, slave.time - slave._t_init)))
+    return dict(zip(model.METRIC_NAMES, kernel.metric_values(slave._m, slave._p)))

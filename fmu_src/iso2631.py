@@ -113,6 +113,17 @@ def rk4_step(w, c, u1, u2, u3, u4):
     return (zr0, zi0, zr1, zi1, zr2, zi2, zr3, zi3)
 
 
+def derivative(w, u: float) -> tuple:
+    """Time derivative of the filter states ``w`` driven by the seat acceleration ``u``:
+    ``z_i' = p_i z_i + u`` for the four modes (real and imaginary parts), the ODE that
+    :func:`rk4_step` takes one exact RK4 step of. Model Exchange integrates it with the host's
+    integrator."""
+    return (_P0.real * w[0] - _P0.imag * w[1] + u, _P0.imag * w[0] + _P0.real * w[1],
+            _P1.real * w[2] - _P1.imag * w[3] + u, _P1.imag * w[2] + _P1.real * w[3],
+            _P2.real * w[4] - _P2.imag * w[5] + u, _P2.imag * w[4] + _P2.real * w[5],
+            _P3.real * w[6] - _P3.imag * w[7] + u, _P3.imag * w[6] + _P3.real * w[7])
+
+
 @jitable
 def output(w):
     """Weighted acceleration ``a_w = sum 2 Re(r_i z_i)`` of filter state ``w``."""

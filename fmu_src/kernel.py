@@ -66,11 +66,13 @@ def cache_root() -> Path:
 
 
 def source_digest() -> str:
-    """SHA-256 (hex) over the names and contents of :data:`SOURCES`."""
+    """SHA-256 (hex) over the names and contents of :data:`SOURCES` and the compile options
+    (numba's own cache index does not tell a kernel compiled with other fast-math flags)."""
     digest = hashlib.sha256()
     for name in SOURCES:
         data = (_HERE / name).read_bytes()
         digest.update(name.encode() + b"\0" + str(len(data)).encode() + b"\0" + data)
+    digest.update(b"fastmath\0" + repr(sorted(FASTMATH)).encode())
     return digest.hexdigest()
 
 
@@ -149,6 +151,13 @@ def _helper_signatures(numba):
 
 #: The functions this module provides, compiled or as :mod:`model` has them.
 FUNCTIONS = ("advance", "road_samples", "start", "metric_values")
+#: numba's fast-math flags for the kernel: none. {"contract"} (LLVM fuses a multiplication
+#: and an addition into one FMA, one rounding instead of two) takes a quarter off the 3 s
+#: evaluation (measured 0.20 -> 0.15 ms), but moves the results by about 1e-15 from the
+#: pure-Python path, which the FMU gives bit for bit (tests/test_fmu.py, the validator's
+#: c-host-other-python); "no NaN/inf" would void the divergence check, reassociation the
+#: order of the sums.
+FASTMATH: set = set()
 
 
 def _compile():
@@ -167,12 +176,13 @@ def _compile():
         key = source_digest()[:16]
         package = _stage_sources(cache_root(), key)
         staged = _import_staged(package)
-        fns = {name: numba.njit(signatures[name], cache=True)(getattr(staged, name))
-               for name in FUNCTIONS}
+        fns = {name: numba.njit(signatures[name], cache=True, fastmath=set(FASTMATH))(
+            getattr(staged, name)) for name in FUNCTIONS}
         return fns, True, f"numba {numba.__version__}, cached in {package}"
     except Exception as cache_exc:  # unwritable cache, odd filesystem, ...
         try:
-            fns = {name: numba.njit(signatures[name])(pure[name]) for name in FUNCTIONS}
+            fns = {name: numba.njit(signatures[name], fastmath=set(FASTMATH))(pure[name])
+                   for name in FUNCTIONS}
         except Exception as exc:  # pragma: no cover - compile failure
             return pure, False, f"pure Python (numba compile failed: {exc})"
         return fns, True, f"numba {numba.__version__}, not cached ({cache_exc})"

@@ -448,6 +448,66 @@ def bump_road(p, V: float = ROAD["V"], h: float = ROAD["h"],
     return (h, omega, T, xi, 0.0)
 
 
+# -- Model Exchange (FMI 3.0): the ride measures as integrals of the continuous states ---------
+
+#: Continuous states beyond the ten of the mechanics, integrated by the host in Model Exchange:
+#: the Wk filter (modal coordinates, as in ``m``), then the integrals behind the ride measures
+#: (MODEL.md (ride) 3, 4): of a_w^2 and a_w^4, the exponential running mean square of a_w
+#: (1 s), of a_p^2, of the applied dynamic tire forces squared, and of the lift-off and
+#: beyond-travel indicators. All start at zero.
+RIDE_STATE_NAMES = (
+    "wk_1", "wk_2", "wk_3", "wk_4", "wk_5", "wk_6", "wk_7", "wk_8",
+    "int_a_p_w2", "int_a_p_w4", "ms_a_p_w", "int_a_p2", "int_F_tire_f2", "int_F_tire_r2",
+    "int_lift_off_f", "int_lift_off_r", "int_susp_over_f", "int_susp_over_r",
+)
+ZERO_RIDE = (0.0,) * len(RIDE_STATE_NAMES)
+#: Metrics that are maxima or minima over the run: no integral gives them, so Model Exchange
+#: cannot (the host's integrator owns the trajectory, and the FMU never learns which points
+#: it accepted); they read NaN there. The host takes them from the sampled outputs
+#: (``a_p``, ``a_v``, the deflections, ``a_p_w``, ``F_tire_*``, ``ms_a_p_w`` for MTVV).
+EXTREMUM_NAMES = ("a_p_max", "a_p_absmax", "a_v_absmax", "tire_defl_f_absmax",
+                  "tire_defl_r_absmax", "susp_defl_f_absmax", "susp_defl_r_absmax",
+                  "a_p_mtvv", "a_p_w_crest", "F_tire_f_min", "F_tire_r_min")
+
+
+def ride_rates(z, y, p, u, a_p: float) -> tuple:
+    """Time derivatives of the ride states ``z`` (:data:`RIDE_STATE_NAMES`) at state ``y``,
+    road ``u`` and seat acceleration ``a_p``: the Wk filter's ODE (:func:`iso2631.derivative`)
+    and the integrands of the measures, as the co-simulation kernel samples them
+    (:func:`iso2631.record`, :func:`record_holding`)."""
+    w = z[0:8]
+    a_w = iso2631.output(w)
+    a2 = a_w * a_w
+    F_sf, F_sr = static_loads(p)
+    u_f, du_f, u_r, du_r = u
+    raw_f = p[5] * (u_f - y[1]) + p[7] * (du_f - y[6])
+    raw_r = p[6] * (u_r - y[2]) + p[8] * (du_r - y[7])
+    F_f, F_r = tire_forces(y, p, u)
+    travel = p[21]
+    e_f = y[1] - (y[3] - p[9] * y[4])
+    e_r = y[2] - (y[3] + p[10] * y[4])
+    return iso2631.derivative(w, a_p) + (
+        a2, a2 * a2, (a2 - z[10]) / iso2631.TAU_MTVV, a_p * a_p, F_f * F_f, F_r * F_r,
+        1.0 if raw_f + F_sf < 0.0 else 0.0, 1.0 if raw_r + F_sr < 0.0 else 0.0,
+        1.0 if abs(e_f) >= travel else 0.0, 1.0 if abs(e_r) >= travel else 0.0)
+
+
+def me_metric_values(z, p, duration: float) -> tuple:
+    """The values of :data:`METRIC_NAMES` from the ride states ``z`` after ``duration``
+    seconds of Model Exchange: r.m.s. values over time (not over samples, as in co-simulation),
+    NaN for :data:`EXTREMUM_NAMES`."""
+    F_sf, F_sr = static_loads(p)
+
+    def rms(integral):
+        return math.sqrt(max(integral, 0.0) / duration) if duration > 0.0 else 0.0
+    values = {
+        "a_p_rms": rms(z[11]), "a_p_w": iso2631.output(z[0:8]), "a_p_w_rms": rms(z[8]),
+        "a_p_vdv": max(z[9], 0.0) ** 0.25, "DLC_f": rms(z[12]) / F_sf, "DLC_r": rms(z[13]) / F_sr,
+        "lift_off_time_f": z[14], "lift_off_time_r": z[15],
+        "susp_over_time_f": z[16], "susp_over_time_r": z[17]}
+    return tuple(values.get(name, math.nan) for name in METRIC_NAMES)
+
+
 @dataclass(frozen=True)
 class Response:
     """Outcome of one simulation: final state, running metrics, and whether it stayed finite."""

@@ -158,7 +158,7 @@ _REAL_PARAMETER_RANGES = {
 _INITIALIZED: set = set()
 #: Internal fields of the FMU state besides the variables (tuples are stored as lists).
 _STATE_FIELDS = ("_y", "_y_start", "_m", "_a", "_p", "_r", "time", "_t_init", "_t_stop", "_stepped",
-                 "_me", "_dirty")
+                 "_me", "_dirty", "_z")
 _INVALID = "__invalid_fmu_state__"
 #: doStep accepts a communication point this close to the end of the previous step: a
 #: host's k*h and our (k-1)*h + h differ in the last bits (Reference-FMUs: an epsilon too).
@@ -194,6 +194,7 @@ class SlaveBase:
         self._y = model.ZERO_STATE
         self._y_start = model.ZERO_STATE  # FMI 3.0 may set the states' start values
         self._m = model.EMPTY_METRICS
+        self._z = model.ZERO_RIDE  # Model Exchange's ride states (FMI 3.0)
         self._a = (0.0,) * 5
         self._p = None          # parameter tuple, set at exitInitializationMode: then fixed
         self._r = None          # road data
@@ -374,6 +375,7 @@ class SlaveBase:
         metrics and outputs. Refuses a road that cannot be used (file, wheel off the file)."""
         self.time = t0
         self._t_init = t0
+        self._z = model.ZERO_RIDE
         try:
             cosim.begin(self, t0, self._y_start, t_stop=self._t_stop)
         except cosim.SetupError as e:
@@ -422,8 +424,9 @@ class SlaveBase:
     # -- outputs -----------------------------------------------------------------------------
 
     def _publish(self, t: float) -> None:
-        """The outputs are those at time ``t`` from now on (no running metrics in Model
-        Exchange). They are formed when first read (:meth:`__getattr__`), the instantaneous
+        """The outputs are those at time ``t`` from now on (in Model Exchange the running
+        metrics come from the ride states, :func:`cosim.metric_outputs`). They are formed
+        when first read (:meth:`__getattr__`), the instantaneous
         ones and the running metrics apart: an optimizer reads a few metrics once per
         evaluation, and forming every output at initialization and again after the step
         cost about 10 % of a 3 s evaluation."""
@@ -438,7 +441,7 @@ class SlaveBase:
             out = d["_out"]
             if name not in out:
                 if name in _METRIC_SET:
-                    out.update(cosim.metric_outputs(self, metrics=not self._me))
+                    out.update(cosim.metric_outputs(self, me=self._me))
                 else:
                     out.update(cosim.instant_outputs(self, d["_out_time"]))
             return out[name]
@@ -479,7 +482,7 @@ class SlaveBase:
             raise Refused(f"not an FMU state of this FMU{': ' + reason if reason else ''}")
         self._out = {}
         for name, value in state.items():
-            if name in ("_y", "_y_start", "_m", "_a", "_p", "_r"):
+            if name in ("_y", "_y_start", "_m", "_a", "_p", "_r", "_z"):
                 value = None if value is None else tuple(value)
             if name in _OUTPUT_SET:
                 self._set_output(name, value)
@@ -519,6 +522,10 @@ class Dependencies:
     states: dict
     #: outputs that depend on time (through the bump road), FMI 3.0's independent variable
     time: frozenset
+    #: FMI 3.0 Model Exchange: output name -> the ride states (model.RIDE_STATE_NAMES) it is
+    #: formed from, and the outputs that also depend on time there (r.m.s. over the elapsed time)
+    ride: dict = None
+    ride_time: frozenset = frozenset()
 
 
 def output_dependencies() -> Dependencies:
@@ -561,5 +568,19 @@ def output_dependencies() -> Dependencies:
     order = {v.name: i for i, v in enumerate(variables.VARIABLES)}
     inputs = {k: tuple(sorted(v, key=order.get)) for k, v in on_inputs.items()}
     states = {k: tuple(sorted(v, key=order.get)) for k, v in on_states.items()}
+    # Model Exchange's metrics from the ride states, derived the same way
+    z0 = tuple(0.3 + 0.01 * i for i in range(len(model.RIDE_STATE_NAMES)))
+    base_me = model.me_metric_values(z0, p, 1.5)
+    ride = {name: [] for name in model.METRIC_NAMES}
+    for i, known in enumerate(model.RIDE_STATE_NAMES):
+        z = list(z0)
+        z[i] += 1e-3
+        for name, a, b in zip(model.METRIC_NAMES, model.me_metric_values(tuple(z), p, 1.5), base_me):
+            if a != b and not (math.isnan(a) and math.isnan(b)):
+                ride[name].append(known)
+    ride_time = frozenset(
+        name for name, a, b in zip(model.METRIC_NAMES, model.me_metric_values(z0, p, 1.6), base_me)
+        if a != b and not (math.isnan(a) and math.isnan(b)))
     return Dependencies(inputs=inputs, states=states,
-                        time=frozenset(k for k, v in inputs.items() if v))
+                        time=frozenset(k for k, v in inputs.items() if v),
+                        ride={k: tuple(v) for k, v in ride.items()}, ride_time=ride_time)

@@ -31,6 +31,14 @@ UNITS = {
     # so the unit is declared without a BaseUnit.
     "m/s1.75": None,
     "1": {},
+    # FMI 3.0 Model Exchange's ride states (ME_STATES) and their derivatives
+    "m2/s3": {"m": 2, "s": -3},
+    "m2/s4": {"m": 2, "s": -4},
+    "m2/s5": {"m": 2, "s": -5},
+    "m4/s7": {"m": 4, "s": -7},
+    "m4/s8": {"m": 4, "s": -8},
+    "N2": {"kg": 2, "m": 2, "s": -4},
+    "N2.s": {"kg": 2, "m": 2, "s": -3},
 }
 
 
@@ -271,3 +279,34 @@ def convert(v: Variable, value):
     if v.string:
         return value.decode() if isinstance(value, bytes) else str(value)
     return float(value)
+
+
+# -- FMI 3.0 Model Exchange only: the ride states (model.RIDE_STATE_NAMES) and their derivatives.
+# Local variables of the FMI 3.0 FMU, registered after its independent variable ``time``; not
+# in VARIABLES (the FMI 2.0 FMU and the value references above do not have them).
+_ME_TEXT = {
+    "int_a_p_w2": ("m2/s3", "m2/s4", "Integral of a_p_w^2 dt (a_p_w_rms in Model Exchange)"),
+    "int_a_p_w4": ("m4/s7", "m4/s8", "Integral of a_p_w^4 dt (a_p_vdv in Model Exchange)"),
+    "ms_a_p_w": ("m2/s4", "m2/s5", "Running mean square of a_p_w, exponential with 1 s "
+                 "(its maximum's square root is a_p_mtvv)"),
+    "int_a_p2": ("m2/s3", "m2/s4", "Integral of a_p^2 dt (a_p_rms in Model Exchange)"),
+    "int_F_tire_f2": ("N2.s", "N2", "Integral of F_tire_f^2 dt (DLC_f in Model Exchange)"),
+    "int_F_tire_r2": ("N2.s", "N2", "Integral of F_tire_r^2 dt (DLC_r in Model Exchange)"),
+    "int_lift_off_f": ("s", "1", "Time the front tire force would be negative "
+                       "(lift_off_time_f in Model Exchange)"),
+    "int_lift_off_r": ("s", "1", "Time the rear tire force would be negative "
+                       "(lift_off_time_r in Model Exchange)"),
+    "int_susp_over_f": ("s", "1", "Time with |susp_defl_f| >= susp_travel "
+                        "(susp_over_time_f in Model Exchange)"),
+    "int_susp_over_r": ("s", "1", "Time with |susp_defl_r| >= susp_travel "
+                        "(susp_over_time_r in Model Exchange)"),
+}
+for _k in range(1, 9):
+    _ME_TEXT[f"wk_{_k}"] = ("m/s", "m/s2", f"ISO 2631-1 Wk filter state {_k} (modal coordinates; "
+                            f"a_p_w is a linear combination of the eight)")
+#: (state row, derivative row) per ride state, in model.RIDE_STATE_NAMES order; kind "local".
+ME_STATES: tuple[tuple[Variable, Variable], ...] = tuple(
+    (Variable(name, "local", _ME_TEXT[name][0], _ME_TEXT[name][2] + "; a continuous state in "
+              "Model Exchange, 0 at the start", 0.0),
+     Variable(f"der({name})", "local", _ME_TEXT[name][1], f"Time derivative of {name}"))
+    for name in model.RIDE_STATE_NAMES)

@@ -17,8 +17,9 @@ Rows:
   kernel     the compiled advance called directly, no FMI, as an evaluation runs it (the road
              read from its samples at the RK4 stage times)
   floor      a minimal compiled scalar RK4 of the same equations written here (road tabulated
-             at the half steps, reciprocal masses, the paper's five peaks only): the floor
-             the issue quotes, for the ratio of the paper's evaluation to it
+             at the half steps, reciprocal masses, the paper's five peaks only, the kernel's
+             fast-math flags): the floor the issue quotes, for the ratio of the paper's
+             evaluation to it
   first-eval time from starting a fresh Python to the first evaluation's metrics, with an
              empty kernel cache (cold: JIT compile) and with the cache filled (warm)
   rss        RSS of one process after 1,000 and 10,000 plant evaluations
@@ -255,12 +256,13 @@ def measure_kernels(repeats):
     class-C road, called directly (no FMI) as an evaluation runs it, timed interleaved."""
     bump, info = _kernel_case(1)
     road, _ = _kernel_case(2)
-    rk4 = _floor_kernel()
+    rk4, rk4_fma = _floor_kernel(), _floor_kernel(fastmath={"contract"})
     xs = designs(50)
     floor_inputs = [_floor_inputs(dict(zip(model.DESIGN_NAMES, x))) for x in xs]
     q0, ut0 = _floor_inputs(model.UNOPTIMIZED)
     peaks = rk4(q0, ut0, 1e-3, 3000)
     cases = {"floor": lambda i: rk4(*floor_inputs[i], 1e-3, 3000),
+             "fma": lambda i: rk4_fma(*floor_inputs[i], 1e-3, 3000),
              "bump": lambda i: bump(xs[i]), "road": lambda i: road(xs[i])}
     times = {k: [] for k in cases}
     for fn in cases.values():
@@ -274,7 +276,9 @@ def measure_kernels(repeats):
     return [{"row": "compiled floor: scalar RK4, road at the half steps (paper peaks only)",
              "ms": ms["floor"],
              "note": f"un-optimized design: max a_p {peaks[0]:.6f} (MODEL.md 6.3968), "
-                     f"max|a_v| {peaks[2]:.6f} (7.3695)"},
+                     f"max|a_v| {peaks[2]:.6f} (7.3695); compiled like the kernel (no fast "
+                     f"math); with FMA contraction, which the FMU does not use (its results "
+                     f"equal the pure-Python path's bit for bit), {ms['fma']:.3f} ms"},
             {"row": "compiled kernel direct (no FMI)", "ms": ms["bump"], "note": info},
             {"row": "compiled kernel direct on the class-C road (no FMI)", "ms": ms["road"]}]
 
@@ -319,11 +323,14 @@ def measure_road(fmu, repeats, compare=None, kernels=None):
     return rows
 
 
-def _floor_kernel():
+def _floor_kernel(fastmath=None):
     """The floor the issue quotes: a minimal compiled scalar RK4 of the model's equations
     (MODEL.md, written out here, sharing no code with the core), the road tabulated at the
-    half steps in an array, reciprocal masses, and only the five peaks of paper eq. 12."""
+    half steps in an array, reciprocal masses, and only the five peaks of paper eq. 12.
+    ``fastmath``: numba's flags, by default those the FMU's kernel is compiled with."""
     import numba
+    from fmu_src import kernel
+    flags = kernel.FASTMATH if fastmath is None else fastmath
 
     @numba.njit(inline="always")
     def f(y, q, uf, duf, ur, dur):
@@ -345,7 +352,7 @@ def _floor_kernel():
                 y[4] + h * k[4], y[5] + h * k[5], y[6] + h * k[6], y[7] + h * k[7],
                 y[8] + h * k[8], y[9] + h * k[9])
 
-    @numba.njit
+    @numba.njit(fastmath=flags)
     def rk4(q, ut, h, n):
         y = (0.0,) * 10
         h2, h6 = 0.5 * h, h / 6.0

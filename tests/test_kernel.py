@@ -82,6 +82,42 @@ def test_external_road_and_divergence_match(kernel):
     assert model.advance(*args)[3] is False
 
 
+def test_sampled_road_gives_the_results_of_the_road_computed_in_the_loop(kernel):
+    """cosim.step hands the kernel the road sampled at the RK4 stage times (road_samples);
+    on the bump, an ISO 8608 road and a road file, from t0 = 0 and from another start,
+    compiled and pure Python: bit for bit the state, metrics and accelerations of the road
+    computed in the loop (the same expressions; the kernel uses no fast-math flags)."""
+    import array
+    from fmu_src import iso8608
+    from fmu_src.road import ROAD_SAMPLED
+    p = model.parameter_tuple(model.TABLE2)
+    n, h = 500, 1e-3
+    xs = [0.0, 1.0, 2.5, 4.0, 30.0]
+    file_tab = array.array("d", [v for x in xs for v in (x, 0.01 * math.sin(x))])
+    roads = [(1, model.bump_road(p), model.NO_TABLE),
+             (2, (7.0, 22.2, p[9] + p[10], 1 / iso8608.DX, float(iso8608.GRID)),
+              iso8608.table(3, 2)),
+             (3, (3.0, 10.0, p[9] + p[10], (len(xs) - 1) / (xs[-1] - xs[0]), float(len(xs))),
+              file_tab)]
+    for road, r, tab in roads:
+        for t0 in (0.0, 0.123):
+            m, _ = model.start(p, road, r, tab, t0)
+            samples = array.array("d", bytes(8 * (4 + 8 * n)))
+            model.road_samples(samples, road, r, tab, t0, h, n)
+            fast_samples = array.array("d", bytes(8 * (4 + 8 * n)))
+            kernel.road_samples(fast_samples, road, r, tab, t0, h, n)
+            direct = model.advance(model.ZERO_STATE, m, p, road, r, tab, t0, h, n)
+            assert model.advance(model.ZERO_STATE, m, p, ROAD_SAMPLED, r, samples, t0, h,
+                                 n) == direct  # the same arithmetic in Python: bit for bit
+            assert fast_samples == samples
+            fast = kernel.advance(model.ZERO_STATE, m, p, road, r, tab, t0, h, n)
+            assert fast[3] and direct[3]
+            assert kernel.advance(model.ZERO_STATE, m, p, ROAD_SAMPLED, r, fast_samples, t0, h,
+                                  n) == fast, (road, t0)
+            for part_fast, part_pure in zip(fast[:3], direct[:3]):
+                assert all(_close(a, b) for a, b in zip(part_fast, part_pure)), (road, t0)
+
+
 def test_one_signature(kernel):
     """The slave's argument types map onto the one compiled signature: no recompilation."""
     p = model.parameter_tuple({})

@@ -17,7 +17,11 @@ from pathlib import Path
 
 import pytest
 
-from fmu_src import build, chost, shim
+from fmu_src import build, chost, reference, shim
+
+_REF = reference.load()
+#: MODEL.md's max |a_p| for the un-optimized design (the FMU's defaults)
+_A_P_ABSMAX = float(_REF.printed["unoptimized"]["a_p_absmax"])
 
 needs_cc = pytest.mark.skipif(shim.compiler() is None, reason="no C compiler")
 
@@ -111,7 +115,8 @@ def test_python_host_starts_no_interpreter(fmu_path, tmp_path):
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert "started Python" not in proc.stdout + proc.stderr
-    assert float(proc.stdout.split()[-1]) == 6.461700653389573  # fmpy's number, this process's Python
+    # the model ran in this process's Python: MODEL.md's number (reference.toml)
+    assert float(proc.stdout.split()[-1]) == pytest.approx(_A_P_ABSMAX, rel=_REF.tolerance)
 
 
 def test_builds_are_reproducible_and_the_token_follows_the_content(tmp_path):
@@ -149,7 +154,7 @@ def test_without_a_compiler_the_build_says_so_and_the_fmu_still_runs_in_python(
                            "print(repr(float(r['a_p_absmax'][-1]))); sys.stdout.flush(); os._exit(0)",
                            str(path)], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
-    assert float(proc.stdout.split()[-1]) == 6.461700653389573
+    assert float(proc.stdout.split()[-1]) == pytest.approx(_A_P_ABSMAX, rel=_REF.tolerance)
 
 
 def test_record_names_this_interpreter():

@@ -512,18 +512,62 @@ def test_cli_simulate_takes_any_parameter_and_prints_the_new_measures(fmu_path, 
 
 def test_model_exchange_on_the_random_road():
     """FMI 3.0 Model Exchange on road = 2: the derivatives are the model's at the road the
-    profile gives at the host's time (the table is looked up, not integrated)."""
+    profile gives at the host's time (the table is looked up, not integrated); the ride
+    measures come from the ride states over the elapsed time, the maxima are NaN."""
     s = _slave(road=2, road_class=4, road_x0=50.0, V=15.0)
     s.exit_initialization_mode()
     p = model.parameter_tuple({"V": 15.0})
     for t in (0.3, 1.7):
         s.set_time(t)
         y = tuple(0.001 * (i + 1) for i in range(10))
-        s.set_continuous_states(list(y))
+        z = tuple(0.01 * (i + 1) for i in range(len(model.RIDE_STATE_NAMES)))
+        s.set_continuous_states(list(y + z))
         u = cosim.road_now(s, t)
         assert u == model.road_sample(2, s._r, cosim.road_table(s), t)
-        assert s.get_continuous_state_derivatives() == list(model.derivative(y, p, u))
-        assert math.isnan(_out(s, "a_p_w_rms"))
+        k = model.derivative(y, p, u)
+        assert s.get_continuous_state_derivatives()[:10] == list(k)
+        assert _out(s, "a_p_w_rms") == math.sqrt(z[8] / t)   # integral of a_w^2 over t
+        assert _out(s, "a_p_vdv") == z[9] ** 0.25
+        assert math.isnan(_out(s, "a_p_mtvv")) and math.isnan(_out(s, "a_p_absmax"))
+
+
+def test_filter_step_is_rk4_of_the_filter_ode():
+    """The co-simulation filter step (iso2631.rk4_step, closed-form coefficients) is one
+    classical RK4 step of the ODE Model Exchange integrates (iso2631.derivative), written
+    out here, to rounding."""
+    h = 1e-3
+    c = iso2631.step_coefficients(h)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        w = tuple(rng.uniform(-1, 1, 8))
+        u1, u2, u4 = rng.uniform(-5, 5, 3)   # the seat acceleration at t, t + h/2, t + h
+        d = iso2631.derivative
+        k1 = np.array(d(w, u1))
+        k2 = np.array(d(tuple(np.array(w) + h / 2 * k1), u2))
+        k3 = np.array(d(tuple(np.array(w) + h / 2 * k2), u2))
+        k4 = np.array(d(tuple(np.array(w) + h * k3), u4))
+        expect = np.array(w) + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        got = np.array(iso2631.rk4_step(w, c, u1, u2, u2, u4))
+        assert np.max(np.abs(got - expect)) <= 1e-14 * max(1.0, np.max(np.abs(expect)))
+
+
+def test_model_exchange_ride_measures_agree_with_co_simulation(fmu3_path):
+    """The FMI 3.0 FMU as Model Exchange (fmpy, CVode rtol 1e-8) over 20 s of a class-C road
+    at 20 m/s: its ride measures (from the ride states, r.m.s. over time) agree with the same
+    FMU's co-simulation ones (r.m.s. over the 1 ms samples). The two definitions differ by
+    O(dt / T) (the sample at t = 0, the rectangle rule), and the integrators by RK4's error:
+    measured 8e-7 (VDV) to 2.1e-5 relative here. Tolerance 1e-3; the maxima are NaN in ME."""
+    start = {"road": 2, "road_class": 3, "road_seed": 1, "V": 20.0}
+    names = ["a_p_w_rms", "a_p_vdv", "a_p_rms", "DLC_f", "DLC_r", "a_p_w", "a_p_absmax"]
+    T = 20.0
+    cs = simulate(fmu3_path, start, T, names)
+    me = fmpy.simulate_fmu(str(fmu3_path), fmi_type="ModelExchange", start_values=start,
+                           stop_time=T, output_interval=1e-2, relative_tolerance=1e-8,
+                           output=names)
+    for k in ("a_p_w_rms", "a_p_vdv", "a_p_rms", "DLC_f", "DLC_r"):
+        assert float(me[k][-1]) == pytest.approx(float(cs[k][-1]), rel=1e-3), k
+    assert float(me["a_p_w"][-1]) == pytest.approx(float(cs["a_p_w"][-1]), abs=1e-3)
+    assert math.isnan(float(me["a_p_absmax"][-1]))
 
 
 def test_fmu_state_on_the_random_road_restores_in_a_fresh_instance():

@@ -68,8 +68,22 @@ def test_fixed_parameters_are_refused_after_initialization(kind, fmu_path, fmu3_
 
 # -- defect 4: the same, honest output dependencies -------------------------------------------
 
-def _declared(path) -> dict[str, tuple[set, set, bool]]:
-    """output -> (states, inputs, depends on time) as the modelDescription declares them."""
+#: FMI 3.0 Model Exchange forms these measures from its ride states (the Wk filter and the
+#: integrals of MODEL.md (ride) 3, 4), the r.m.s. ones over the elapsed time.
+WK = {f"wk_{k}" for k in range(1, 9)}
+RIDE = {"a_p_w": (WK, False), "a_p_w_rms": ({"int_a_p_w2"}, True),
+        "a_p_vdv": ({"int_a_p_w4"}, False), "a_p_rms": ({"int_a_p2"}, True),
+        "DLC_f": ({"int_F_tire_f2"}, True), "DLC_r": ({"int_F_tire_r2"}, True),
+        "lift_off_time_f": ({"int_lift_off_f"}, False),
+        "lift_off_time_r": ({"int_lift_off_r"}, False),
+        "susp_over_time_f": ({"int_susp_over_f"}, False),
+        "susp_over_time_r": ({"int_susp_over_r"}, False)}
+RIDE_STATES = set().union(*(s for s, _ in RIDE.values())) | {"ms_a_p_w"}
+
+
+def _declared(path) -> dict[str, tuple[set, set, bool, set]]:
+    """output -> (states, inputs, depends on time, ride states) as the modelDescription
+    declares them."""
     md = read_model_description(str(path))
     states = set(STATES)
     out = {}
@@ -77,8 +91,9 @@ def _declared(path) -> dict[str, tuple[set, set, bool]]:
         deps = unknown.dependencies
         assert deps is not None, f"{unknown.variable.name}: no dependencies (means 'all knowns')"
         names = {d.name for d in deps}
-        out[unknown.variable.name] = (names & states, names & set(INPUTS), "time" in names)
-        assert names <= states | set(INPUTS) | {"time"}, names
+        out[unknown.variable.name] = (names & states, names & set(INPUTS), "time" in names,
+                                      names & RIDE_STATES)
+        assert names <= states | set(INPUTS) | {"time"} | RIDE_STATES, names
     return out
 
 
@@ -89,9 +104,12 @@ def test_both_fmus_declare_the_same_input_dependencies(fmu_path, fmu3_path):
         assert two[name][1] == three[name][1] == inputs, name
         # FMI 2.0 CS: the knowns at a communication point are the inputs only
         assert two[name][0] == set() and not two[name][2], name
-        # FMI 3.0 (also ME): the continuous states, and time through the bump road
+        # FMI 3.0 (also ME): the continuous states, and time through the bump road or (ME's
+        # r.m.s. values) the elapsed time
+        ride, timed = RIDE.get(name, (set(), False))
         assert three[name][0] == states, name
-        assert three[name][2] == bool(inputs), name
+        assert three[name][2] == (bool(inputs) or timed), name
+        assert three[name][3] == ride and two[name][3] == set(), name
 
 
 def _slaves():
@@ -139,17 +157,21 @@ def test_a_state_changes_exactly_the_outputs_declared_to_depend_on_it():
     s = _slaves()["fmi3"](instance_name="me")
     s.enter_initialization_mode()
     s.exit_initialization_mode()
+    from fmu_src.HalfCarSeat_fmi3 import ME_STATES
     y = [0.011, -0.007, 0.013, 0.005, 0.0031, 0.07, -0.05, 0.09, 0.02, -0.013]
+    y += [0.2 + 0.01 * k for k in range(len(ME_STATES) - len(STATES))]  # the ride states
     s.set_time(0.1)
     s.set_continuous_states(y)
     before = _outputs(s, "fmi3")
-    for i, name in enumerate(STATES):
+    for i, name in enumerate(ME_STATES):
         y[i] += 1e-3
         s.set_continuous_states(y)
         after = _outputs(s, "fmi3")
         changed = {k for k in after if after[k] != before[k] and not
                    (math.isnan(after[k]) and math.isnan(before[k]))}
-        assert changed == {k for k, (states, _) in EXPECTED.items() if name in states}, name
+        expected = {k for k, (states, _) in EXPECTED.items() if name in states}
+        expected |= {k for k, (ride, _) in RIDE.items() if name in ride}
+        assert changed == expected, name
         before = after
 
 

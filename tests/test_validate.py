@@ -90,14 +90,18 @@ def test_slave_me_derivatives_equal_model():
     rng = random.Random(5)
     for _ in range(6):
         y, t = _random_state(rng), rng.uniform(0.0, 1.0)
+        z = tuple(rng.uniform(0.0, 0.5) for _ in model.RIDE_STATE_NAMES)  # ME's ride states
         slave.set_time(t)
-        slave.set_continuous_states(list(y))
+        slave.set_continuous_states(list(y + z))
         u = model.road_at(ROAD_BUMP, r, t)
-        assert slave.get_continuous_states() == list(y)
-        assert slave.get_continuous_state_derivatives() == list(model.derivative(y, p, u))
+        assert slave.get_continuous_states() == list(y + z)
+        k = model.derivative(y, p, u)
+        assert slave.get_continuous_state_derivatives() == list(k) + list(
+            model.ride_rates(z, y, p, u, k[5]))
         a = model.accelerations(y, p, *u)
         assert [_get(slave, n) for n in model.ACCELERATION_NAMES] == list(a)
         assert math.isnan(_get(slave, "a_p_absmax"))
+        assert _get(slave, "a_p_vdv") == z[9] ** 0.25  # an integral: from the ride states
 
 
 def test_binary_me_derivatives_equal_model(fmu3_path, tmp_path):
@@ -117,17 +121,21 @@ def test_binary_me_derivatives_equal_model(fmu3_path, tmp_path):
         inst.exitInitializationMode()
         inst.updateDiscreteStates()
         inst.enterContinuousTimeMode()
-        assert inst.getNumberOfContinuousStates() == 10
+        nx = len(model.STATE_NAMES + model.RIDE_STATE_NAMES)  # mechanics, then ride states
+        assert inst.getNumberOfContinuousStates() == nx
         p = model.parameter_tuple({"c_p": 300.0})
         r = model.bump_road(p)
         rng = random.Random(11)
         for _ in range(5):
             y, t = _random_state(rng), rng.uniform(0.0, 1.0)
+            z = tuple(rng.uniform(-0.5, 0.5) for _ in model.RIDE_STATE_NAMES)
             inst.setTime(t)
-            inst.setContinuousStates((ctypes.c_double * 10)(*y), 10)
-            dx = (ctypes.c_double * 10)()
-            inst.getContinuousStateDerivatives(dx, 10)
-            assert list(dx) == list(model.derivative(y, p, model.road_at(ROAD_BUMP, r, t)))
+            inst.setContinuousStates((ctypes.c_double * nx)(*y, *z), nx)
+            dx = (ctypes.c_double * nx)()
+            inst.getContinuousStateDerivatives(dx, nx)
+            u = model.road_at(ROAD_BUMP, r, t)
+            k = model.derivative(y, p, u)
+            assert list(dx) == list(k) + list(model.ride_rates(z, y, p, u, k[5]))
         inst.terminate()
     finally:
         free_instance(inst)  # keeps the binary loaded: see fmu_src.checks.tools.check_host_exit

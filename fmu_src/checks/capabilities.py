@@ -98,16 +98,18 @@ def cap_state_me(ctx, serialize: bool):
     fmu = ctx.fmu
     p = model.parameter_tuple({})
     r = model.bump_road(p)
+    nx = len(model.STATE_NAMES + model.RIDE_STATE_NAMES)
     y1 = (0.01, -0.02, 0.015, 0.005, 0.003, 0.2, -0.1, 0.3, 0.05, -0.04)
+    z1 = tuple(0.01 * (k + 1) for k in range(nx - 10))
     y2 = tuple(-v for v in y1)
     inst = fmu.model_instance()
     try:
         inst.setTime(0.2)
-        inst.setContinuousStates((ctypes.c_double * 10)(*y1), 10)
+        inst.setContinuousStates((ctypes.c_double * nx)(*y1, *z1), nx)
         state = inst.getFMUState()
         blob = inst.serializeFMUState(state) if serialize else None
         inst.setTime(0.7)
-        inst.setContinuousStates((ctypes.c_double * 10)(*y2), 10)
+        inst.setContinuousStates((ctypes.c_double * nx)(*y2, *z1[::-1]), nx)
         target = inst
         if serialize:
             inst.freeFMUState(state)
@@ -115,20 +117,22 @@ def cap_state_me(ctx, serialize: bool):
             state = target.deserializeFMUState(blob)
         target.setFMUState(state)
         target.freeFMUState(state)
-        x = (ctypes.c_double * 10)()
-        dx = (ctypes.c_double * 10)()
-        target.getContinuousStates(x, 10)
-        target.getContinuousStateDerivatives(dx, 10)
+        x = (ctypes.c_double * nx)()
+        dx = (ctypes.c_double * nx)()
+        target.getContinuousStates(x, nx)
+        target.getContinuousStateDerivatives(dx, nx)
         t_now = target.getFloat64([fmu.vr["time"]])[0]
         if target is not inst:
             free_instance(target)
     finally:
         free_instance(inst)
-    require(list(x) == list(y1) and t_now == 0.2, f"restored state {list(x)} at t={t_now}")
-    require(list(dx) == list(model.derivative(y1, p, road_u(r, 0.2))),
-             "derivatives after restoring differ from fmu_src.model.derivative")
+    require(list(x) == list(y1 + z1) and t_now == 0.2, f"restored state {list(x)} at t={t_now}")
+    u = road_u(r, 0.2)
+    k = model.derivative(y1, p, u)
+    require(list(dx) == list(k) + list(model.ride_rates(z1, y1, p, u, k[5])),
+             "derivatives after restoring differ from fmu_src.model.derivative, ride_rates")
     how = f"serialized ({len(blob)} bytes) into a fresh instance" if serialize else "restored"
-    return f"ME state (t = 0.2 s, 10 states) {how}: states, time and derivatives as saved"
+    return f"ME state (t = 0.2 s, {nx} states) {how}: states, time and derivatives as saved"
 
 
 def cap_no_memory_functions(ctx):

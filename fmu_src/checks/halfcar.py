@@ -10,6 +10,12 @@ from .harness import Fmu, chunks, differing, free_instance, relative_error
 
 #: ME vs CS agreement of the peaks (relative).
 ME_TOLERANCE = 1e-3
+#: ME vs CS agreement of the ride measures formed from integrals (relative): ME's r.m.s. is
+#: over time, CS's over the 3001 samples of 1 ms (t = 0 included): the two differ by about
+#: 1/(2 n) = 1.7e-4 for a response that has decayed by 3 s (measured 1.3e-4 to 1.7e-4).
+ME_RIDE_TOLERANCE = 1e-3
+#: The ride measures Model Exchange forms from its ride states (model.me_metric_values).
+ME_RIDE_MEASURES = ("a_p_rms", "a_p_w_rms", "a_p_vdv", "DLC_f", "DLC_r")
 #: k_p of the second configuration in the independence checks (the paper's optimum).
 K_P_OTHER = 105000.0
 
@@ -21,8 +27,18 @@ def check_variables(ctx):
     problems = []
     if fmu.version == 3:
         extra = [v for v in mvs if v.name not in variables.BY_NAME]
-        if [(v.name, v.causality) for v in extra] != [("time", "independent")]:
+        # time, then Model Exchange's ride states and their derivatives, in pairs
+        expected = [("time", "independent", "s", None)] + [
+            (row.name, "local", row.unit, None if k == 0 else pair[0].name)
+            for pair in variables.ME_STATES for k, row in enumerate(pair)]
+        got = [(v.name, v.causality, v.unit, v.derivative.name if v.derivative else None)
+               for v in extra]
+        if got != expected:
             problems.append(f"unexpected extra variables {[v.name for v in extra]}")
+        described = {row.name: row.description for pair in variables.ME_STATES for row in pair}
+        for v in extra[1:]:
+            if v.description != described.get(v.name):
+                problems.append(f"{v.name}: description differs")
         mvs = [v for v in mvs if v.name in variables.BY_NAME]
     if [v.name for v in mvs] != [r.name for r in rows]:
         problems.append("variable names/order differ from fmu_src.variables")
@@ -32,8 +48,10 @@ def check_variables(ctx):
         if not (row.integer or row.string) and mv.unit != row.unit:
             problems.append(f"{row.name}: unit {mv.unit!r} != {row.unit!r}")
         desc = row.description
-        if fmu.version == 3 and row.name in model.METRIC_NAMES:
+        if fmu.version == 3 and row.name in model.EXTREMUM_NAMES:
             desc += " (Co-Simulation only: NaN once the FMU runs as Model Exchange)"
+        elif fmu.version == 3 and row.name in model.METRIC_NAMES:
+            desc += " (Model Exchange: over time, from the ride states)"
         if mv.description != desc:
             problems.append(f"{row.name}: description differs")
         if row.kind in ("parameter", "input"):
@@ -82,7 +100,7 @@ def me_peaks(fmu: Fmu, rtol: float = 1e-8):
         res = fmpy.simulate_fmu(str(fmu.dir), model_description=fmu.md, fmi_type="ModelExchange",
                                 fmu_instance=inst, solver="CVode", start_time=0.0, stop_time=model.T_END,
                                 output_interval=1e-3, relative_tolerance=rtol,
-                                output=["a_p", "a_v", "a_p_absmax"])
+                                output=["a_p", "a_v", "a_p_absmax", *ME_RIDE_MEASURES])
     finally:
         free_instance(inst)
     grid = np.abs(res["time"] * 1000.0 - np.round(res["time"] * 1000.0)) < 1e-6
@@ -92,6 +110,7 @@ def me_peaks(fmu: Fmu, rtol: float = 1e-8):
     return {"a_p_absmax": float(np.abs(rows["a_p"]).max()),
             "a_p_max": float(rows["a_p"].max()),
             "a_v_absmax": float(np.abs(rows["a_v"]).max()),
+            **{n: float(res[n][-1]) for n in ME_RIDE_MEASURES},
             "samples": len(rows), "rows": len(res),
             "peak_outputs_nan": bool(np.isnan(res["a_p_absmax"][1:]).all())}
 
@@ -104,9 +123,14 @@ def check_me_vs_cs(ctx):
     require(all(r <= ME_TOLERANCE for r in rel.values()),
              "; ".join(f"{n}: ME {me[n]:.7g} vs CS {ref[n]:.7g} ({rel[n]:.2e})" for n in rel))
     require(me["peak_outputs_nan"], "the CS-only peak outputs are not NaN in ME")
+    ride = {n: relative_error(me[n], ref[n]) for n in ME_RIDE_MEASURES}
+    require(all(r <= ME_RIDE_TOLERANCE for r in ride.values()),
+            "; ".join(f"{n}: ME {me[n]:.7g} vs CS {ref[n]:.7g} ({ride[n]:.2e})" for n in ride))
     return ("CVode rtol 1e-8, %d samples: " % me["samples"] + ", ".join(
         f"{n} {me[n]:.7f} vs {ref[n]:.7f} (rel {rel[n]:.1e})" for n in rel)
-        + f" <= {ME_TOLERANCE:g}; peak outputs NaN in ME as documented")
+        + f" <= {ME_TOLERANCE:g}; peak outputs NaN in ME as documented; ride measures from the "
+        f"ME ride states: " + ", ".join(f"{n} {me[n]:.6g} (rel {ride[n]:.1e})" for n in ride)
+        + f" <= {ME_RIDE_TOLERANCE:g}")
 
 
 def road_u(r, t):
@@ -117,37 +141,41 @@ def road_u(r, t):
 def check_me_derivatives(ctx, n: int = 5, seed: int = 2019):
     fmu = ctx.fmu
     derivs = [d.variable for d in fmu.md.derivatives]
-    require([d.derivative.name for d in derivs] == list(model.STATE_NAMES),
+    states = list(model.STATE_NAMES + model.RIDE_STATE_NAMES)
+    require([d.derivative.name for d in derivs] == states,
              f"states {[d.derivative.name for d in derivs]}")
+    nx = len(states)
     inst = fmu.model_instance()
     try:
-        nx = inst.getNumberOfContinuousStates()
-        require(nx == 10, f"{nx} continuous states")
+        got = inst.getNumberOfContinuousStates()
+        require(got == nx, f"{got} continuous states, not {nx}")
         p = model.parameter_tuple({})
         r = model.bump_road(p)
         rng = random.Random(seed)
         for _ in range(n):
             y = tuple(rng.uniform(-0.05, 0.05) for _ in range(5)) + tuple(
                 rng.uniform(-0.5, 0.5) for _ in range(5))
+            z = tuple(rng.uniform(-0.5, 0.5) for _ in model.RIDE_STATE_NAMES)
             t = rng.uniform(0.0, 0.8)
             inst.setTime(t)
-            x = (ctypes.c_double * 10)(*y)
-            inst.setContinuousStates(x, 10)
-            dx = (ctypes.c_double * 10)()
-            inst.getContinuousStateDerivatives(dx, 10)
-            expect = model.derivative(y, p, road_u(r, t))
-            require(list(dx) == list(expect),
-                     f"t={t}: fmi3GetContinuousStateDerivatives {list(dx)} != {list(expect)}")
+            inst.setContinuousStates((ctypes.c_double * nx)(*y, *z), nx)
+            dx = (ctypes.c_double * nx)()
+            inst.getContinuousStateDerivatives(dx, nx)
+            u = road_u(r, t)
+            k = model.derivative(y, p, u)
+            expect = list(k) + list(model.ride_rates(z, y, p, u, k[5]))
+            require(list(dx) == expect,
+                     f"t={t}: fmi3GetContinuousStateDerivatives {list(dx)} != {expect}")
             via_vars = inst.getFloat64([d.valueReference for d in derivs])
-            require(list(via_vars) == list(expect), f"t={t}: derivative variables differ")
-            back = (ctypes.c_double * 10)()
-            inst.getContinuousStates(back, 10)
-            require(list(back) == list(y), "fmi3GetContinuousStates does not return the states set")
+            require(list(via_vars) == expect, f"t={t}: derivative variables differ")
+            back = (ctypes.c_double * nx)()
+            inst.getContinuousStates(back, nx)
+            require(list(back) == list(y + z), "fmi3GetContinuousStates does not return the states set")
         inst.terminate()
     finally:
         free_instance(inst)
-    return (f"{n} random states/times: fmi3GetContinuousStateDerivatives and the 10 derivative "
-            f"variables == fmu_src.model.derivative bit for bit")
+    return (f"{n} random states/times: fmi3GetContinuousStateDerivatives and the {nx} derivative "
+            f"variables == fmu_src.model.derivative and ride_rates bit for bit")
 
 
 def check_one_process(ctx):

@@ -28,8 +28,8 @@ Rows:
              in one fresh process; the road's one-time generation is reported apart
   kernel-road the compiled advance on the class-C road (3 s), beside the bump's
 
-``--compare-fmu OLD.fmu`` adds the bump evaluation of another build (e.g. the commit before
-the ride measures) in the same run, for before/after ratios.
+``--compare-fmu OLD.fmu`` (repeatable) adds the bump evaluation of other builds (e.g. the commit
+before the ride measures) in the same run, for before/after ratios.
   checkpoint the run store's commit per iteration and the checkpoint's size, 10 particles at
              1k and 4k iterations (250 and 1k with --quick): O(1) means equal numbers
 """
@@ -173,17 +173,28 @@ def worker_road(fmu, repeats):
         t = time.perf_counter()
         evaluate(xs[0], road)  # first call: JIT load; for road 2 also the profile generation
         out[f"first{road}"] = 1e3 * (time.perf_counter() - t)
+    # With BENCH_KERNELS=1 the floor and the compiled kernel (no FMI) are timed in the same
+    # loop, so that their ratios to the evaluations hold under a load that comes and goes.
+    kernels = {}
+    if os.environ.get("BENCH_KERNELS") == "1":
+        kernels = _kernel_cases(xs)
+        out["kernel_notes"] = kernels.pop("notes")
     # The roads interleaved (a load that comes and goes hits both alike): 3 s evaluations,
     # then 30 s ones (per 3 s: per simulated second).
     for T, suffix, n in ((3.0, "", repeats), (30.0, "_30", max(20, repeats // 10))):
-        times = {road: [] for road in roads}
+        cases = {str(road): (lambda i, road=road: evaluate(xs[i % len(xs)], road, T))
+                 for road in roads}
+        if T == 3.0:
+            cases.update(kernels)
+        times = {k: [] for k in cases}
         for i in range(n):
-            for road in roads:
+            for k, fn in cases.items():
                 t = time.perf_counter()
-                evaluate(xs[i % len(xs)], road, T)
-                times[road].append(time.perf_counter() - t)
-        for road in roads:
-            out[f"ms{road}{suffix}"] = 1e3 * statistics.median(times[road]) * 3.0 / T
+                fn(i)
+                times[k].append(time.perf_counter() - t)
+        for k in cases:
+            scale = 3.0 / T if k in ("1", "2") else 1.0
+            out[f"ms{k}{suffix}"] = 1e3 * statistics.median(times[k]) * scale
     kernel = sys.modules["halfcar_core.kernel"]
     out["info"] = kernel.INFO
     return out
@@ -251,75 +262,69 @@ def _kernel_case(road_code):
     return run, kernel.INFO
 
 
-def measure_kernels(repeats):
-    """The floor (:func:`_floor_kernel`) and the compiled advance on the bump and on the
-    class-C road, called directly (no FMI) as an evaluation runs it, timed interleaved."""
+def _kernel_cases(xs):
+    """``{name: fn(i)}``: the floor (:func:`_floor_kernel`, and with FMA contraction) and the
+    compiled advance on the bump and on the class-C road, called directly (no FMI) as an
+    evaluation runs it, for design ``xs[i]``; ``notes``: what they say."""
     bump, info = _kernel_case(1)
     road, _ = _kernel_case(2)
     rk4, rk4_fma = _floor_kernel(), _floor_kernel(fastmath={"contract"})
-    xs = designs(50)
     floor_inputs = [_floor_inputs(dict(zip(model.DESIGN_NAMES, x))) for x in xs]
     q0, ut0 = _floor_inputs(model.UNOPTIMIZED)
     peaks = rk4(q0, ut0, 1e-3, 3000)
-    cases = {"floor": lambda i: rk4(*floor_inputs[i], 1e-3, 3000),
-             "fma": lambda i: rk4_fma(*floor_inputs[i], 1e-3, 3000),
-             "bump": lambda i: bump(xs[i]), "road": lambda i: road(xs[i])}
-    times = {k: [] for k in cases}
+    cases = {"floor": lambda i: rk4(*floor_inputs[i % len(xs)], 1e-3, 3000),
+             "fma": lambda i: rk4_fma(*floor_inputs[i % len(xs)], 1e-3, 3000),
+             "kbump": lambda i: bump(xs[i % len(xs)]), "kroad": lambda i: road(xs[i % len(xs)])}
     for fn in cases.values():
         fn(0)
-    for i in range(repeats):
-        for k, fn in cases.items():
-            t = time.perf_counter()
-            fn(i % len(xs))
-            times[k].append(time.perf_counter() - t)
-    ms = {k: 1e3 * statistics.median(v) for k, v in times.items()}
-    return [{"row": "compiled floor: scalar RK4, road at the half steps (paper peaks only)",
-             "ms": ms["floor"],
-             "note": f"un-optimized design: max a_p {peaks[0]:.6f} (MODEL.md 6.3968), "
-                     f"max|a_v| {peaks[2]:.6f} (7.3695); compiled like the kernel (no fast "
-                     f"math); with FMA contraction, which the FMU does not use (its results "
-                     f"equal the pure-Python path's bit for bit), {ms['fma']:.3f} ms"},
-            {"row": "compiled kernel direct (no FMI)", "ms": ms["bump"], "note": info},
-            {"row": "compiled kernel direct on the class-C road (no FMI)", "ms": ms["road"]}]
+    cases["notes"] = {"peaks": [peaks[0], peaks[2]], "info": info}
+    return cases
 
 
-def measure_road(fmu, repeats, compare=None, kernels=None):
-    """Bump and class-C road evaluations in one fresh process each (and ``compare``'s bump);
-    ``kernels``: the floor's, the bump kernel's and the road kernel's ms, for the ratios."""
+def measure_road(fmu, repeats, compare=None):
+    """Bump and class-C road evaluations in a fresh process, the floor and the compiled kernel
+    timed in the same loop; ``compare``: other builds' bump evaluations, each in a process
+    run alternately with this build's (three times each, medians; once with --quick)."""
     rows = []
-    runs = [("this build", fmu)] + ([("compare build", compare)] if compare else [])
-    results = {}
-    for label, path in runs:
-        r = run_worker("road", path, repeats)
-        results[label] = r
-        rows.append({"row": f"evaluation on the bump, 3 s ({label})", "ms": r["ms1"]})
-        if "ms2" in r:
-            rows.append({"row": f"evaluation on an ISO 8608 class-C road, 3 s ({label})",
-                         "ms": r["ms2"],
-                         "note": f"first evaluation {r['first2']:.0f} ms (bump's first: "
-                                 f"{r['first1']:.0f} ms): the road's one-time generation"})
-    this = results["this build"]
-    rows.append({"row": "evaluation on the bump, 30 s, per 3 s (this build)", "ms": this["ms1_30"]})
-    rows.append({"row": "evaluation on the class-C road, 30 s, per 3 s (this build)",
-                 "ms": this["ms2_30"]})
+    r = run_worker("road", fmu, repeats, BENCH_KERNELS="1")
+    notes = r["kernel_notes"]
+    rows.append({"row": "compiled floor: scalar RK4, road at the half steps (paper peaks only)",
+                 "ms": r["msfloor"],
+                 "note": f"un-optimized design: max a_p {notes['peaks'][0]:.6f} (MODEL.md 6.3968), "
+                         f"max|a_v| {notes['peaks'][1]:.6f} (7.3695); compiled like the kernel "
+                         f"(no fast math); with FMA contraction, which the FMU does not use (its "
+                         f"results equal the pure-Python path's bit for bit), {r['msfma']:.3f} ms"})
+    rows.append({"row": "compiled kernel direct (no FMI)", "ms": r["mskbump"], "note": notes["info"]})
+    rows.append({"row": "compiled kernel direct on the class-C road (no FMI)", "ms": r["mskroad"]})
+    rows.append({"row": "evaluation on the bump, 3 s", "ms": r["ms1"]})
+    rows.append({"row": "evaluation on an ISO 8608 class-C road, 3 s", "ms": r["ms2"],
+                 "note": f"first evaluation {r['first2']:.0f} ms (bump's first: "
+                         f"{r['first1']:.0f} ms): the road's one-time generation"})
+    rows.append({"row": "evaluation on the bump, 30 s, per 3 s", "ms": r["ms1_30"]})
+    rows.append({"row": "evaluation on the class-C road, 30 s, per 3 s", "ms": r["ms2_30"]})
     rows.append({"row": "random road / bump per simulated second, 3 s evaluations (target <= 1.2)",
-                 "value": f"{this['ms2'] / this['ms1']:.2f} x"})
+                 "value": f"{r['ms2'] / r['ms1']:.2f} x"})
     rows.append({"row": "random road / bump per simulated second, 30 s evaluations",
-                 "value": f"{this['ms2_30'] / this['ms1_30']:.2f} x"})
-    if kernels:
-        floor, bump, road = kernels
-        rows.append({"row": "random road / bump, compiled kernel (no FMI)",
-                     "value": f"{road / bump:.2f} x"})
-        rows.append({"row": "compiled kernel (all measures) / floor (paper peaks only)",
-                     "value": f"{bump / floor:.2f} x"})
-        rows.append({"row": "paper evaluation on the bump (FMI, 3 s) / floor (target <= 1.5)",
-                     "value": f"{this['ms1'] / floor:.2f} x",
-                     "note": f"FMI and the slave's Python: {this['ms1'] - bump:.3f} ms per "
-                             f"evaluation beside the kernel's {bump:.3f} ms"})
-    if compare:
-        rows.append({"row": "bump evaluation, this build / compare build (ride measures; "
-                            "target <= 1.3)",
-                     "value": f"{this['ms1'] / results['compare build']['ms1']:.2f} x"})
+                 "value": f"{r['ms2_30'] / r['ms1_30']:.2f} x"})
+    rows.append({"row": "random road / bump, compiled kernel (no FMI)",
+                 "value": f"{r['mskroad'] / r['mskbump']:.2f} x"})
+    rows.append({"row": "compiled kernel (all measures) / floor (paper peaks only)",
+                 "value": f"{r['mskbump'] / r['msfloor']:.2f} x"})
+    rows.append({"row": "paper evaluation on the bump (FMI, 3 s) / floor (target <= 1.5)",
+                 "value": f"{r['ms1'] / r['msfloor']:.2f} x",
+                 "note": f"FMI and the slave's Python: {r['ms1'] - r['mskbump']:.3f} ms per "
+                         f"evaluation beside the kernel's {r['mskbump']:.3f} ms"})
+    rounds = 1 if repeats < 1000 else 3
+    for k, path in enumerate(compare or []):
+        this, other = [], []
+        for _ in range(rounds):
+            this.append(run_worker("road", fmu, repeats)["ms1"])
+            other.append(run_worker("road", path, repeats)["ms1"])
+        a, b = statistics.median(this), statistics.median(other)
+        rows.append({"row": f"bump evaluation, this build / compare build {k + 1}",
+                     "value": f"{a / b:.2f} x",
+                     "note": f"{a:.3f} ms vs {b:.3f} ms ({path}), medians of {rounds} "
+                             f"alternating processes"})
     return rows
 
 
@@ -494,7 +499,8 @@ def main(argv=None):
     parser.add_argument("--worker", choices=sorted(WORKERS))
     parser.add_argument("--fmu")
     parser.add_argument("--repeats", type=int, default=0)
-    parser.add_argument("--compare-fmu", help="another build's FMU: its bump evaluation too")
+    parser.add_argument("--compare-fmu", action="append",
+                        help="another build's FMU (repeatable): its bump evaluation too")
     parser.add_argument("--only-road", action="store_true",
                         help="only the bump/road rows (and the kernel rows)")
     args = parser.parse_args(argv)
@@ -508,17 +514,14 @@ def main(argv=None):
     with tempfile.TemporaryDirectory(prefix="halfcar_bench_") as tmp:
         fmu = build(tmp)
         n = 200 if q else 1000
-        kernel_rows = measure_kernels(n)
-        kernels = tuple(r["ms"] for r in kernel_rows)
+        road_rows = measure_road(fmu, n, args.compare_fmu)
         if args.only_road:
-            rows = kernel_rows + measure_road(fmu, n, args.compare_fmu, kernels)
-            _print(rows)
-            return {r["row"]: r for r in rows}
+            _print(road_rows)
+            return {r["row"]: r for r in road_rows}
         rows = [measure_naive(fmu, 3 if q else 7),
                 measure_plant(fmu, 200 if q else 1000, numba=True),
                 measure_plant(fmu, 20 if q else 100, numba=False),
-                kernel_rows[1], kernel_rows[0], kernel_rows[2]]
-        rows += measure_road(fmu, n, args.compare_fmu, kernels)
+                road_rows[1], road_rows[0]] + road_rows[2:]
         rows += measure_first_eval(fmu)
         rows.append(measure_rss(fmu, 10_000))
         rows += measure_checkpoint(fmu, (250, 1000) if q else (1000, 4000))
@@ -532,7 +535,8 @@ def main(argv=None):
     print(f"plant(pure) / plant(numba)  {pure / fast:10.1f} x")
     print(f"plant(numba) / kernel       {fast / floor:10.2f} x  (FMI overhead "
           f"{fast - floor:.3f} ms per evaluation)")
-    print(f"plant(numba) / floor        {fast / rows[4]['ms']:10.2f} x  (target <= 1.5)")
+    print(f"plant(numba) / floor        {fast / rows[4]['ms']:10.2f} x  (different processes: "
+          f"the interleaved ratio is the road rows')")
     print(f"targets: plant numba <= 1 ms: {fast <= 1.0}; plant pure <= 25 ms: {pure <= 25.0}")
     for r in rows:
         if r.get("note"):

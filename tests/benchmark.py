@@ -179,19 +179,21 @@ def worker_road(fmu, repeats):
     if os.environ.get("BENCH_KERNELS") == "1":
         kernels = _kernel_cases(xs)
         out["kernel_notes"] = kernels.pop("notes")
-    # The roads interleaved (a load that comes and goes hits both alike): 3 s evaluations,
-    # then 30 s ones (per 3 s: per simulated second).
+    # The roads interleaved in blocks (a load that comes and goes hits both alike): 3 s
+    # evaluations, then 30 s ones (per 3 s: per simulated second).
     for T, suffix, n in ((3.0, "", repeats), (30.0, "_30", max(20, repeats // 10))):
         cases = {str(road): (lambda i, road=road: evaluate(xs[i % len(xs)], road, T))
                  for road in roads}
         if T == 3.0:
             cases.update(kernels)
         times = {k: [] for k in cases}
-        for i in range(n):
+        block = 10  # calls of one case in a row: each runs warm, as in a campaign's loop
+        for i0 in range(0, n, block):
             for k, fn in cases.items():
-                t = time.perf_counter()
-                fn(i)
-                times[k].append(time.perf_counter() - t)
+                for i in range(i0, min(n, i0 + block)):
+                    t = time.perf_counter()
+                    fn(i)
+                    times[k].append(time.perf_counter() - t)
         for k in cases:
             scale = 3.0 / T if k in ("1", "2") else 1.0
             out[f"ms{k}{suffix}"] = 1e3 * statistics.median(times[k]) * scale

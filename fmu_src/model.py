@@ -8,8 +8,10 @@ tuples, with no knowledge of FMI: the FMU slave, the tests and the compiled kern
 Conventions
 -----------
 State ``y`` (10 floats): ``x_p, x_wf, x_wr, x_v, theta, v_p, v_wf, v_wr, v_v, v_theta``.
-Parameters ``p`` (22 floats, in :data:`PARAMETER_NAMES` order: Table 1, the design, then
-gravity ``g``, ``tire_contact`` (0 bilateral, 1 unilateral) and ``susp_travel``).
+Parameters ``p`` (23 floats, in :data:`PARAMETER_NAMES` order: Table 1, the design, then
+gravity ``g``, ``tire_contact`` (0 bilateral, 1 unilateral), ``susp_travel`` and
+``ride_measures`` (0: the co-simulation kernel skips the ISO 2631-1 and road-holding measures,
+which then read NaN)).
 Road ``(road, r, tab)``: ``road`` is :data:`~fmu_src.road.ROAD_BUMP` with
 ``r = (h, omega, T, xi, 0)``, :data:`~fmu_src.road.ROAD_EXTERNAL` with
 ``r = (t0, u_f0, du_f, u_r0, du_r)``, or a profile road (ISO 8608, file) with
@@ -43,7 +45,7 @@ ACCELERATION_NAMES = ("a_p", "a_wf", "a_wr", "a_v", "a_theta")
 PARAMETER_NAMES = (
     "m_wf", "m_wr", "m_v", "m_p", "I_v", "k_wf", "k_wr", "c_wf", "c_wr", "L_f", "L_r", "L_p",
     "k_sf", "k_sr", "k_p", "k_pn", "c_sf", "c_sr", "c_p",
-    "g", "tire_contact", "susp_travel",
+    "g", "tire_contact", "susp_travel", "ride_measures",
 )
 #: The design vector of paper eq. 13.
 DESIGN_NAMES = ("k_sf", "k_sr", "k_p", "k_pn", "c_sf", "c_sr", "c_p")
@@ -83,7 +85,7 @@ TABLE2 = {"k_sf": 15000.0, "k_sr": 15000.0, "k_p": 105000.0, "k_pn": 2.5e6,
 ROAD = {"V": 22.2, "h": 0.05, "wavelength": 11.1}
 #: Beyond the paper (MODEL.md (ride) 4): gravity, the paper's bilateral tire, and an available
 #: suspension travel (not in the paper; 0.1 m, a usual rattle space for a passenger car).
-RIDE = {"g": 9.81, "tire_contact": 0, "susp_travel": 0.1}
+RIDE = {"g": 9.81, "tire_contact": 0, "susp_travel": 0.1, "ride_measures": 1}
 DT = 1e-3
 T_END = 3.0
 
@@ -306,6 +308,7 @@ def advance(y, m, p, road, r, tab, t0, h, n):
     wc = iso2631.step_coefficients(h)
     F_sf, F_sr = static_loads(p)
     q = prepare(p)
+    ride = p[22] != 0.0  # the ISO 2631-1 and road-holding measures (ride_measures)
     peaks, w, comfort, holding = m[0:9], m[9:17], m[17:23], m[23:31]
     if road == ROAD_SAMPLED:
         k1 = rates(y, q, (tab[0], tab[1], tab[2], tab[3]))
@@ -323,12 +326,14 @@ def advance(y, m, p, road, r, tab, t0, h, n):
             k2 = rates(_axpy(y, h2, k1), q, um)
             k3 = rates(_axpy(y, h2, k2), q, um)
             k4 = rates(_axpy(y, h, k3), q, u)
-            w = iso2631.rk4_step(w, wc, k1[5], k2[5], k3[5], k4[5])
+            if ride:
+                w = iso2631.rk4_step(w, wc, k1[5], k2[5], k3[5], k4[5])
             y = _rk4_combine(y, h / 6.0, k1, k2, k3, k4)
             k1 = rates(y, q, u)       # the next step's k1 gives this sample's accelerations
             peaks = record(peaks, y, (k1[5], k1[6], k1[7], k1[8], k1[9]), p, u[0], u[2])
-            comfort = iso2631.record(comfort, iso2631.output(w), h, decay)
-            holding = record_holding(holding, y, p, u, h, F_sf, F_sr)
+            if ride:
+                comfort = iso2631.record(comfort, iso2631.output(w), h, decay)
+                holding = record_holding(holding, y, p, u, h, F_sf, F_sr)
     elif road == ROAD_BUMP or road == ROAD_EXTERNAL:
         for i in range(n):
             t = t0 + i * h
@@ -337,12 +342,14 @@ def advance(y, m, p, road, r, tab, t0, h, n):
             k3 = rates(_axpy(y, h2, k2), q, um)
             u = road_at(road, r, t0 + (i + 1) * h)
             k4 = rates(_axpy(y, h, k3), q, u)
-            w = iso2631.rk4_step(w, wc, k1[5], k2[5], k3[5], k4[5])
+            if ride:
+                w = iso2631.rk4_step(w, wc, k1[5], k2[5], k3[5], k4[5])
             y = _rk4_combine(y, h / 6.0, k1, k2, k3, k4)
             k1 = rates(y, q, u)       # the next step's k1 gives this sample's accelerations
             peaks = record(peaks, y, (k1[5], k1[6], k1[7], k1[8], k1[9]), p, u[0], u[2])
-            comfort = iso2631.record(comfort, iso2631.output(w), h, decay)
-            holding = record_holding(holding, y, p, u, h, F_sf, F_sr)
+            if ride:
+                comfort = iso2631.record(comfort, iso2631.output(w), h, decay)
+                holding = record_holding(holding, y, p, u, h, F_sf, F_sr)
     else:
         for i in range(n):
             t = t0 + i * h
@@ -351,12 +358,14 @@ def advance(y, m, p, road, r, tab, t0, h, n):
             k3 = rates(_axpy(y, h2, k2), q, um)
             u = profile(road, r, tab, t0 + (i + 1) * h)
             k4 = rates(_axpy(y, h, k3), q, u)
-            w = iso2631.rk4_step(w, wc, k1[5], k2[5], k3[5], k4[5])
+            if ride:
+                w = iso2631.rk4_step(w, wc, k1[5], k2[5], k3[5], k4[5])
             y = _rk4_combine(y, h / 6.0, k1, k2, k3, k4)
             k1 = rates(y, q, u)       # the next step's k1 gives this sample's accelerations
             peaks = record(peaks, y, (k1[5], k1[6], k1[7], k1[8], k1[9]), p, u[0], u[2])
-            comfort = iso2631.record(comfort, iso2631.output(w), h, decay)
-            holding = record_holding(holding, y, p, u, h, F_sf, F_sr)
+            if ride:
+                comfort = iso2631.record(comfort, iso2631.output(w), h, decay)
+                holding = record_holding(holding, y, p, u, h, F_sf, F_sr)
     m = peaks + w + comfort + holding
     ok = True
     for v in y:
@@ -426,6 +435,10 @@ def metric_values(m, p):
     """The values of :data:`METRIC_NAMES` from the metric tuple ``m`` (see :func:`metrics_dict`)."""
     count = m[8]
     rms = math.sqrt(m[7] / count) if count > 0 else 0.0
+    if p[22] == 0.0:  # ride_measures = 0: the kernel did not form them
+        nan = math.nan
+        return (m[0], m[1], m[2], m[3], m[4], m[5], m[6], rms,
+                nan, nan, nan, nan, nan, nan, nan, nan, nan, nan, nan, nan, nan)
     w_rms, vdv, mtvv, crest = iso2631.measures(m[17:23])
     F_sf, F_sr = static_loads(p)
     dlc_f = math.sqrt(m[23] / count) / F_sf if count > 0 else 0.0

@@ -156,13 +156,15 @@ def worker_road(fmu, repeats):
                if n in vr]
     road_vr = [vr["road"], vr.get("road_class", -1)]
 
-    def evaluate(x, road, T=3.0):
+    def evaluate(x, road, T=3.0, measures=True):
         s.reset()
         s.setupExperiment(startTime=0.0, stopTime=T)
         s.enterInitializationMode()
         s.setReal(design_vr, x)
         if road != 1:
             s.setInteger(road_vr, [road, 3])
+        if not measures:
+            s.setInteger([vr["ride_measures"]], [0])
         s.exitInitializationMode()
         s.doStep(currentCommunicationPoint=0.0, communicationStepSize=T)
         return s.getReal(read_vr)
@@ -186,6 +188,8 @@ def worker_road(fmu, repeats):
                  for road in roads}
         if T == 3.0:
             cases.update(kernels)
+            if "ride_measures" in vr:  # the switch: the paper's peaks only
+                cases["off"] = lambda i: evaluate(xs[i % len(xs)], 1, T, measures=False)
         times = {k: [] for k in cases}
         block = 10  # calls of one case in a row: each runs warm, as in a campaign's loop
         for i0 in range(0, n, block):
@@ -195,7 +199,7 @@ def worker_road(fmu, repeats):
                     fn(i)
                     times[k].append(time.perf_counter() - t)
         for k in cases:
-            scale = 3.0 / T if k in ("1", "2") else 1.0
+            scale = 3.0 / T if k in ("1", "2", "off") else 1.0
             out[f"ms{k}{suffix}"] = 1e3 * statistics.median(times[k]) * scale
     kernel = sys.modules["halfcar_core.kernel"]
     out["info"] = kernel.INFO
@@ -240,7 +244,7 @@ def measure_plant(fmu, repeats, numba=True):
     return {"row": f"plant per evaluation, {label}", "ms": r["ms"], "note": r["info"]}
 
 
-def _kernel_case(road_code):
+def _kernel_case(road_code, ride_measures=1):
     """``run(x)``: the compiled advance over 3 s at 1 ms from rest, as one FMU evaluation runs
     it (the road read from its samples at the stage times, made once: fmu_src.cosim.step);
     ``road_code`` 1 is the paper's bump, 2 a class-C ISO 8608 road at 22.2 m/s."""
@@ -258,7 +262,8 @@ def _kernel_case(road_code):
     kernel.road_samples(samples, road_code, r, tab, 0.0, 1e-3, 3000)
 
     def run(x):
-        p = model.parameter_tuple(dict(zip(model.DESIGN_NAMES, x)))
+        p = model.parameter_tuple({**dict(zip(model.DESIGN_NAMES, x)),
+                                   "ride_measures": ride_measures})
         m, _ = kernel.start(p, road_code, r, tab, 0.0, model.ZERO_STATE)
         return kernel.advance(model.ZERO_STATE, m, p, ROAD_SAMPLED, r, samples, 0.0, 1e-3, 3000)
     return run, kernel.INFO
@@ -274,9 +279,11 @@ def _kernel_cases(xs):
     floor_inputs = [_floor_inputs(dict(zip(model.DESIGN_NAMES, x))) for x in xs]
     q0, ut0 = _floor_inputs(model.UNOPTIMIZED)
     peaks = rk4(q0, ut0, 1e-3, 3000)
+    bump_off, _ = _kernel_case(1, ride_measures=0)
     cases = {"floor": lambda i: rk4(*floor_inputs[i % len(xs)], 1e-3, 3000),
              "fma": lambda i: rk4_fma(*floor_inputs[i % len(xs)], 1e-3, 3000),
-             "kbump": lambda i: bump(xs[i % len(xs)]), "kroad": lambda i: road(xs[i % len(xs)])}
+             "kbump": lambda i: bump(xs[i % len(xs)]), "kroad": lambda i: road(xs[i % len(xs)]),
+             "koff": lambda i: bump_off(xs[i % len(xs)])}
     for fn in cases.values():
         fn(0)
     cases["notes"] = {"peaks": [peaks[0], peaks[2]], "info": info}
@@ -316,6 +323,14 @@ def measure_road(fmu, repeats, compare=None):
                  "value": f"{r['ms1'] / r['msfloor']:.2f} x",
                  "note": f"FMI and the slave's Python: {r['ms1'] - r['mskbump']:.3f} ms per "
                          f"evaluation beside the kernel's {r['mskbump']:.3f} ms"})
+    rows.append({"row": "compiled kernel, ride_measures = 0 (paper peaks only)", "ms": r["mskoff"]})
+    rows.append({"row": "evaluation on the bump, 3 s, ride_measures = 0", "ms": r["msoff"]})
+    rows.append({"row": "all new measures: evaluation on / off (target <= 1.3)",
+                 "value": f"{r['ms1'] / r['msoff']:.2f} x"})
+    rows.append({"row": "all new measures: compiled kernel on / off",
+                 "value": f"{r['mskbump'] / r['mskoff']:.2f} x"})
+    rows.append({"row": "evaluation with ride_measures = 0 / floor",
+                 "value": f"{r['msoff'] / r['msfloor']:.2f} x"})
     rounds = 1 if repeats < 1000 else 3
     for k, path in enumerate(compare or []):
         this, other = [], []

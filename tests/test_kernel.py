@@ -29,11 +29,12 @@ def _designs():
     for i in range(4):
         designs.append((f"random{i}", {k: rng.uniform(*DESIGN_BOX[k])
                                        for k in model.DESIGN_NAMES}))
+    designs.append(("table2-ride-measures-off", {**model.TABLE2, "ride_measures": 0}))
     return designs
 
 
 def _close(a, b):
-    return a == b or abs(a - b) <= RTOL * max(abs(a), abs(b))
+    return a == b or abs(a - b) <= RTOL * max(abs(a), abs(b)) or (math.isnan(a) and math.isnan(b))
 
 
 @pytest.fixture(scope="module")

@@ -366,6 +366,24 @@ def test_unilateral_tire_leaves_the_ground_for_the_expected_time(fmu_path, tmp_p
     assert float(bilateral["lift_off_time_f"][-1]) > 0.0
 
 
+def test_ride_measures_switched_off_leave_the_paper_peaks_and_read_nan(fmu_path, fmu3_path):
+    """ride_measures = 0 skips the ISO 2631-1 and road-holding measures: the paper's peaks
+    and a_p_rms are bit-identical to the default run (and MODEL.md's), the skipped measures
+    read NaN; on a class-C road too, in both FMUs."""
+    skipped = [n for n in model.METRIC_NAMES if n not in model.METRIC_NAMES[:8]]
+    for path in (fmu_path, fmu3_path):
+        for start in ({}, {"road": 2, "road_class": 3, "V": 20.0}):
+            on = simulate(path, start, 3.0, list(model.METRIC_NAMES))
+            off = simulate(path, {**start, "ride_measures": 0}, 3.0, list(model.METRIC_NAMES))
+            for n in model.METRIC_NAMES[:8]:
+                assert float(off[n][-1]) == float(on[n][-1]), n
+            assert all(math.isnan(float(off[n][-1])) for n in skipped)
+            assert all(math.isfinite(float(on[n][-1])) for n in skipped)
+    assert float(off["a_p_max"][-1]) != 0.0
+    default = simulate(fmu_path, {"ride_measures": 0}, 3.0, ["a_p_max"])
+    assert float(default["a_p_max"][-1]) == pytest.approx(6.3968, rel=5e-4)
+
+
 def test_unilateral_equals_bilateral_when_no_wheel_lifts(fmu_path):
     """On the paper's bump the total tire force stays positive (MODEL.md (ride): 18.9 mm static
     deflection at the rear, the bump deflects it less), so the unilateral tire changes

@@ -426,10 +426,11 @@ class SlaveBase:
     def _publish(self, t: float) -> None:
         """The outputs are those at time ``t`` from now on (in Model Exchange the running
         metrics come from the ride states, :func:`cosim.metric_outputs`). They are formed
-        when first read (:meth:`__getattr__`), the instantaneous
-        ones and the running metrics apart: an optimizer reads a few metrics once per
-        evaluation, and forming every output at initialization and again after the step
-        cost about 10 % of a 3 s evaluation."""
+        when first read (:meth:`__getattr__`), the instantaneous ones and the running
+        metrics apart: an optimizer reads a few metrics once per evaluation, and forming
+        every output at initialization and again after the step cost about 10 % of a 3 s
+        evaluation. What they are formed from changes only with ``_out``: here (a step, an
+        input or a state set) or in :meth:`_restore`, which restores every output."""
         self._out = {}
         self._out_time = t
         self._dirty = False

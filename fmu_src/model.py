@@ -102,7 +102,7 @@ def prepare(p):
     """The parameters as :func:`rates` takes them: ``p`` (:data:`PARAMETER_NAMES`) with the
     masses and the inertia replaced by their reciprocals, and the lower bounds of the dynamic
     tire forces (``-inf``: the paper's bilateral tire; minus the static load: unilateral)
-    in place of ``g, tire_contact, susp_travel``.
+    in place of the rest (``g, tire_contact, susp_travel, ride_measures``).
 
     Formed once per :func:`advance` call: inside the RK4 loop the stage derivatives are a
     chain of dependent operations, where a division costs 3-4 multiplications' latency and
@@ -132,7 +132,7 @@ def rates(y, q, u):
     F_r = k_sr * (x_wr - x_v - L_r * theta) + c_sr * (v_wr - v_v - L_r * v_theta)
     F_tf = k_wf * (u_f - x_wf) + c_wf * (du_f - v_wf)   # dynamic tire forces
     F_tr = k_wr * (u_r - x_wr) + c_wr * (du_r - v_wr)
-    if F_tf < lo_f:  # never with the bilateral tire (lo = -inf): a select, no branch
+    if F_tf < lo_f:  # never with the bilateral tire (lo = -inf); no call, no parameter test
         F_tf = lo_f
     if F_tr < lo_r:
         F_tr = lo_r

@@ -30,7 +30,7 @@ class SetupError(ValueError):
 # rebuilt for every evaluation of a campaign: these memos live in the process instead. They
 # are pure functions of their (immutable) arguments, the tables are never written, and a
 # road file is keyed by its modification time and size, so an edited file is read again.
-@functools.lru_cache(maxsize=4)
+@functools.lru_cache(maxsize=16)  # 2 MB each: every class of a study, a few seeds
 def _iso8608_table(road_class: int, seed: int) -> array.array:
     return iso8608.table(road_class, seed)
 
@@ -160,7 +160,10 @@ def step(slave, current_time: float, step_size: float) -> str:
 #: bound keeps a table at 4 MB (65 s at dt = 1 ms).
 SAMPLED_MIN_STEPS, SAMPLED_MAX_STEPS = 64, 2 ** 16
 _SAMPLED: dict = {}
-_SAMPLED_KEEP = 4
+#: Bytes of sampled roads kept per process, least recently used dropped first: a robust
+#: study cycles through every (road, speed) of its scenarios (12 of 10 s: 7.7 MB), and a
+#: table dropped there would be made again at every evaluation.
+_SAMPLED_BYTES = 64 * 2 ** 20
 
 
 def _road_key(slave) -> tuple:
@@ -178,13 +181,14 @@ def _sampled_road(key, road, r, tab, t0: float, h: float, n: int) -> array.array
     """The road at ``t0`` and at the midpoint and end of ``n`` steps of ``h`` (memoized per
     process like the road tables; never written after it is filled)."""
     full = (road, r, key, t0, h, n)
-    out = _SAMPLED.get(full)
+    out = _SAMPLED.pop(full, None)
     if out is None:
         out = array.array("d", bytes(8 * (4 + 8 * n)))
         kernel.road_samples(out, road, r, tab, t0, h, n)
-        while len(_SAMPLED) >= _SAMPLED_KEEP:
-            del _SAMPLED[next(iter(_SAMPLED))]  # the oldest entry
-        _SAMPLED[full] = out
+        kept = sum(len(a) for a in _SAMPLED.values()) * 8
+        while _SAMPLED and kept + 8 * len(out) > _SAMPLED_BYTES:
+            kept -= 8 * len(_SAMPLED.pop(next(iter(_SAMPLED))))  # the least recently used
+    _SAMPLED[full] = out  # (re)inserted last: the most recently used
     return out
 
 

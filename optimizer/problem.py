@@ -48,18 +48,19 @@ class Problem:
         return max(1, len(self.scenarios))
 
     def tasks(self, X: Sequence[Sequence[float]]) -> tuple[list[list[float]], list[int]]:
-        """Designs and condition indices, design-major: every scenario of design 0, then of
-        design 1, ... (the plant's condition ``i`` is scenario ``i``)."""
+        """Designs and condition indices, scenario-major: every design in scenario 0, then
+        in scenario 1, ... (the plant's condition ``i`` is scenario ``i``). A worker's chunk
+        then stays in few scenarios, so the FMU's per-road tables are reused."""
         n = self.simulations_per_design
-        designs = [list(map(float, x)) for x in X for _ in range(n)]
-        return designs, list(range(n)) * len(X)
+        designs = [list(map(float, x)) for _ in range(n) for x in X]
+        return designs, [s for s in range(n) for _ in X]
 
     def score(self, X: Sequence[Sequence[float]], evaluations: list[Evaluation]) -> list[Scored]:
         """Score each design of ``X`` from its simulations (in :meth:`tasks` order)."""
-        n = self.simulations_per_design
-        if len(evaluations) != n * len(X):
-            raise ValueError(f"{len(evaluations)} evaluations for {len(X)} designs x {n}")
-        return [self._one(evaluations[i * n:(i + 1) * n]) for i in range(len(X))]
+        n, m = self.simulations_per_design, len(X)
+        if len(evaluations) != n * m:
+            raise ValueError(f"{len(evaluations)} evaluations for {m} designs x {n}")
+        return [self._one(evaluations[i::m]) for i in range(m)]
 
     def _one(self, evs: list[Evaluation]) -> Scored:
         if not self.scenarios:

@@ -91,16 +91,28 @@ def main(argv=None) -> int:
         for name, d in (("whole loop", total), ("steady state", steady)):
             e = statistics.median(d[1]) / (2 * statistics.median(d[2]))
             print(f"  parallel efficiency T1 / (2 T2), {name}: {100 * e:.0f} % (target >= 85 %)")
+        if not a.quick:  # the shipped study at its own budget, once each
+            config_budget = config.named("robust").pso
+            shipped = {w: timed(robust(a.fmu, out, w, config_budget.swarm_size,
+                                       config_budget.iterations)) for w in (1, 2)}
+            n = shipped[1][2]
+            print(f"the shipped robust study ({n} simulations), once each:")
+            for w, (t, _, _) in shipped.items():
+                print(f"  {w} worker{'s' if w > 1 else ' '}  whole loop {t:6.2f} s   "
+                      f"{n / t:6.0f} simulations/s")
+            print(f"  parallel efficiency, whole loop: "
+                  f"{100 * shipped[1][0] / (2 * shipped[2][0]):.0f} % (target >= 85 %)")
         print("steady-state wall time against the number of scenarios (2 workers, same designs):")
         rows = {n: [] for n in (1, 2, 4, 8, 12)}
+        wide = 2 * swarm  # more designs: one scenario's batches are short
         for _ in range(repeats):
             for n in rows:
-                rows[n].append(timed(robust(a.fmu, out, 2, swarm, iterations, n))[1])
+                rows[n].append(timed(robust(a.fmu, out, 2, wide, iterations, n))[1])
         base = statistics.median(rows[1])
         for n, ts in rows.items():
             t = statistics.median(ts)
             print(f"  {n:3d} scenarios {t:7.3f} s   {t / base:5.2f} x one scenario   "
-                  f"{1e3 * t / (designs * n):6.2f} ms per simulation")
+                  f"{1e3 * t / (wide * iterations * n):6.2f} ms per simulation")
     return 0
 
 

@@ -47,16 +47,18 @@ def scenario_key(scenario: str, measure: str) -> str:
     return f"{scenario}.{measure}"
 
 
-@dataclass(frozen=True)
-class Term:
-    """``weight * measure`` in the objective; across scenarios combined by ``combine``."""
+class _Combined:
+    """A measure that scenarios combine by a rule: a term's or a constraint's value."""
     measure: Measure
-    weight: float
-    combine: Combine = field(default_factory=Combine)
+    combine: Combine
 
     def value(self, metrics: dict[str, float], scenarios: Sequence[Scenario] = ()) -> float:
         """The measure's value (combined over ``scenarios`` if there are any; NaN if absent)."""
-        return _read(self.measure, self.combine, metrics, scenarios)
+        if not scenarios:
+            return metrics.get(self.measure.name, math.nan)
+        name = self.measure.name
+        return self.combine.apply({s.name: metrics.get(scenario_key(s.name, name), math.nan)
+                                   for s in scenarios}, list(scenarios))
 
     @property
     def label(self) -> str:
@@ -65,27 +67,20 @@ class Term:
 
 
 @dataclass(frozen=True)
-class Constraint:
-    """``g = measure - limit <= 0``, enforced by the squared penalty ``penalty * max(0, g)^2``."""
+class Term(_Combined):
+    """``weight * measure`` in the objective; across scenarios combined by ``combine``."""
+    measure: Measure
+    weight: float
+    combine: Combine = field(default_factory=Combine)
+
+
+@dataclass(frozen=True)
+class Constraint(_Combined):
+    """``g = measure - limit <= 0``, enforced by the squared penalty ``penalty * max(0, g)^2``;
+    across scenarios combined by ``combine``."""
     measure: Measure
     limit: float
     combine: Combine = field(default_factory=Combine)
-
-    def value(self, metrics: dict[str, float], scenarios: Sequence[Scenario] = ()) -> float:
-        """The measure's value (combined over ``scenarios`` if there are any; NaN if absent)."""
-        return _read(self.measure, self.combine, metrics, scenarios)
-
-    @property
-    def label(self) -> str:
-        return f"{self.measure.name}[{self.combine.rule}]"
-
-
-def _read(measure: Measure, combine: Combine, metrics: dict[str, float],
-          scenarios: Sequence[Scenario]) -> float:
-    if not scenarios:
-        return metrics.get(measure.name, math.nan)
-    return combine.apply({s.name: metrics.get(scenario_key(s.name, measure.name), math.nan)
-                          for s in scenarios}, list(scenarios))
 
 
 @dataclass(frozen=True)

@@ -92,11 +92,7 @@ def _summary(result: campaign.CampaignResult, cfg: config.CampaignConfig) -> str
     """The baseline, references and the study's design of note (the optimum, the knee) side
     by side, with the reduction; for a study with scenarios, the values its objective reads."""
     report, problem = cfg.report, cfg.problem()
-    mine = ([(report.best_label, result.best)] if result.best is not None
-            else [("knee", result.front[result.knee])] if result.knee is not None else [])
-    cols = [(report.baseline_label, result.baseline),
-            *[(report.label(k), v) for k, v in result.references.items()], *mine]
-    cols = [(n, d) for n, d in cols if d is not None]
+    cols = result.compared(report)
     if problem.scenarios:  # the combined values; each scenario's are in report.md
         values = [problem.combined(d.metrics) for _, d in cols]
         shown = list(problem.combined_labels)

@@ -226,7 +226,7 @@ def _finish(run: _Run, spec: PlantSpec, executor: Executor, store: RunStore) -> 
                 s = local.signals(design, wanted)
                 if s is not None:  # a failing design simply has no curve
                     series[label] = s
-        outputs.write_report(result, cfg, problem, series, store.run_dir)
+        outputs.write_report(result, cfg, problem, series, store.run_dir, run.records)
     finally:
         if local is not executor:
             local.close()

@@ -111,9 +111,13 @@ class Objective:
     def __call__(self, metrics: dict[str, float], scenarios: Sequence[Scenario] = ()) -> float:
         """F for one design's metrics (per scenario if there are ``scenarios``); ``inf`` if
         any value it needs is not finite."""
-        terms = self.term_values(metrics, scenarios)
-        gs = self.constraint_values(metrics, scenarios)
-        if not all(math.isfinite(v) for v in terms + gs):
+        return self.of(self.term_values(metrics, scenarios),
+                       self.constraint_values(metrics, scenarios))
+
+    def of(self, terms: Sequence[float], gs: Sequence[float]) -> float:
+        """F from the terms' values and the constraints' ``g`` (as :meth:`term_values` and
+        :meth:`constraint_values` give them); ``inf`` if any is not finite."""
+        if not all(math.isfinite(v) for v in tuple(terms) + tuple(gs)):
             return math.inf
         f = sum(t.weight * x for t, x in zip(self.terms, terms))
         f += self.penalty * sum(max(0.0, g) ** 2 for g in gs)

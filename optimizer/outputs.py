@@ -25,13 +25,16 @@ def write_tables(result: CampaignResult, records: list[dict], problem: Problem, 
     names = result.design_names
     metric_names = list(dict.fromkeys(n for r in records for n in r["metrics"]))
     combined = problem.combined_labels
+
+    def row(r):
+        values = problem.combined(_floats(r["metrics"])) if combined else {}
+        return [r["index"], r["iteration"], r["particle"], *[r["design"][n] for n in names],
+                *[r["metrics"].get(n, "") for n in metric_names],
+                *[values[c] for c in combined], r["objective"], r["status"], r["reason"]]
+
     write_csv(run_dir / "evaluations.csv",
               ["index", study.step_name, study.member_name, *names, *metric_names, *combined,
-               "objective", "status", "reason"],
-              ([r["index"], r["iteration"], r["particle"], *[r["design"][n] for n in names],
-                *[r["metrics"].get(n, "") for n in metric_names],
-                *[problem.combined(_floats(r["metrics"])).get(c) for c in combined],
-                r["objective"], r["status"], r["reason"]] for r in records))
+               "objective", "status", "reason"], map(row, records))
     cols = study.history_columns
     write_csv(run_dir / "history.csv", list(cols), ([h[k] for k in cols] for h in result.history))
     if result.kind == "pareto":
@@ -76,19 +79,12 @@ def _floats(metrics: dict) -> dict[str, float]:
 
 def plotted_designs(result: CampaignResult, report: ReportConfig) -> dict[str, dict[str, float]]:
     """The designs whose signals the figures show, by display label."""
-    designs = {}
-    if result.baseline is not None:
-        designs[report.baseline_label] = result.baseline.design
-    designs.update({report.label(k): v.design for k, v in result.references.items()})
-    if result.best is not None:
-        designs[f"{report.best_label} (this run)"] = result.best.design
-    if result.knee is not None:
-        designs["knee (this run)"] = result.front[result.knee].design
-    return designs
+    return {label: d.design for label, d in result.compared(report, " (this run)")}
 
 
 def write_report(result: CampaignResult, cfg: CampaignConfig, problem: Problem,
-                 series: dict[str, dict[str, np.ndarray]], run_dir: Path) -> None:
+                 series: dict[str, dict[str, np.ndarray]], run_dir: Path,
+                 records: list[dict]) -> None:
     """The kind's plots, the configured signal figures and report.md."""
     report = cfg.report
     refs = {report.label(k): v.objective for k, v in result.references.items()
@@ -97,7 +93,7 @@ def write_report(result: CampaignResult, cfg: CampaignConfig, problem: Problem,
         plot_convergence(result.history, run_dir / "convergence.png", refs)
     elif result.kind == "pareto":
         labels = objective_labels(problem)
-        marks = {label: d.objectives for label, d in _others(result, report).items()}
+        marks = {label: d.objectives for label, d in result.others(report)}
         plots.plot_pareto(np.array([d.objectives for d in result.front]).reshape(-1, len(labels)),
                           labels, run_dir / "pareto.png", marks, result.knee,
                           f"{cfg.name}: non-dominated designs")
@@ -109,7 +105,7 @@ def write_report(result: CampaignResult, cfg: CampaignConfig, problem: Problem,
         plots.plot_sobol(result.design_names, shown, run_dir / "sobol.png",
                          f"{cfg.name}: Sobol indices")
     elif result.kind == "sweep" and len(result.design_names) <= 2:
-        x, y = sweep_table(result, problem, run_dir)
+        x, y = sweep_table(result, problem, records)
         plots.plot_sweep(x, result.design_names, y, run_dir / "sweep.png", f"{cfg.name}: sweep")
     for fig in report.figures:
         plot_signals(series, [(s.output, s.label) for s in fig.signals], run_dir / fig.file,
@@ -117,23 +113,11 @@ def write_report(result: CampaignResult, cfg: CampaignConfig, problem: Problem,
     atomic_write(run_dir / "report.md", report_markdown(result, cfg, problem))
 
 
-def _others(result: CampaignResult, report: ReportConfig) -> dict:
-    """The baseline and the references, by display label."""
-    out = {}
-    if result.baseline is not None:
-        out[report.baseline_label] = result.baseline
-    out.update({report.label(k): v for k, v in result.references.items()})
-    return out
-
-
 def sweep_table(result: CampaignResult, problem: Problem,
-                run_dir: Path) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    """A sweep's points and its headline measures, read back from evaluations.csv."""
-    import csv
-    with open(run_dir / "evaluations.csv", newline="") as f:
-        rows = list(csv.DictReader(f))
-    x = np.array([[float(r[n]) for n in result.design_names] for r in rows]).reshape(
-        len(rows), len(result.design_names))
-    col = {"F": "objective"}
-    y = {h: np.array([float(r[col.get(h, h)] or "nan") for r in rows]) for h in problem.headline}
-    return x, y
+                records: list[dict]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """A sweep's points and its headline measures (:attr:`Problem.headline`)."""
+    x = np.array([[float(r["design"][n]) for n in result.design_names] for r in records])
+    columns = {c: j for j, c in enumerate(problem.columns)}
+    v = np.array([problem.vector(_floats(r["metrics"]), float(r["objective"]))
+                  for r in records]).reshape(len(records), -1)
+    return x.reshape(len(records), -1), {h: v[:, columns[h]] for h in problem.headline}

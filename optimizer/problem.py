@@ -77,14 +77,15 @@ class Problem:
     def rescore(self, design: dict[str, float], metrics: dict[str, float], status: str,
                 reason: str) -> Scored:
         """A design scored from its (flat) metrics, e.g. as a run folder recorded them."""
-        sc = self.scenarios
         ok = status == "ok"
-        f = self.objective(metrics, sc) if ok else math.inf
-        terms = self.objective.term_values(metrics, sc)
-        objectives = tuple(t.weight * v if ok else math.inf
-                           for t, v in zip(self.objective.terms, terms))
-        gs = tuple(g if ok else math.inf for g in self.objective.constraint_values(metrics, sc))
-        return Scored(design, metrics, status, reason, f, objectives, gs)
+        terms = self.objective.term_values(metrics, self.scenarios)
+        gs = self.objective.constraint_values(metrics, self.scenarios)
+        if not ok:
+            return Scored(design, metrics, status, reason, math.inf,
+                          (math.inf,) * len(terms), (math.inf,) * len(gs))
+        objectives = tuple(t.weight * v for t, v in zip(self.objective.terms, terms))
+        return Scored(design, metrics, status, reason, self.objective.of(terms, gs),
+                      objectives, gs)
 
     # -- measures as columns (sensitivity, sweeps, tables) ---------------------------------
 

@@ -41,12 +41,7 @@ def report_markdown(result, cfg, problem) -> str:
     ``cfg``: the :class:`~optimizer.config.CampaignConfig`; ``problem``: its
     :class:`~optimizer.problem.Problem`."""
     report = cfg.report
-    mine = ([(f"{report.best_label} (this run)", result.best)] if result.best is not None
-            else [("knee (this run)", result.front[result.knee])] if result.knee is not None
-            else [])
-    cols = [(report.baseline_label, result.baseline)] + \
-        [(report.label(k), v) for k, v in result.references.items()] + mine
-    cols = [(name, d) for name, d in cols if d is not None]
+    cols = result.compared(report, " (this run)")
     sims = (f", {result.simulations} simulations in {len(problem.scenarios)} scenarios"
             if problem.scenarios else "")
     lines = [f"# Study `{result.config['name']}` ({result.kind}), seed {result.seed}", "",

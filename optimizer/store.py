@@ -85,6 +85,22 @@ class CampaignResult:
     def failed_count(self) -> int:
         return len(self.failed)
 
+    def others(self, report) -> list[tuple[str, DesignResult]]:
+        """The baseline and the references, by display label (``report``: the config's
+        ReportConfig)."""
+        out = [(report.baseline_label, self.baseline)] if self.baseline is not None else []
+        return out + [(report.label(k), v) for k, v in self.references.items()]
+
+    def compared(self, report, mine: str = "") -> list[tuple[str, DesignResult]]:
+        """The designs the outputs set side by side: :meth:`others`, then this study's own
+        (the optimum or the knee), whose label ends with ``mine``."""
+        out = self.others(report)
+        if self.best is not None:
+            out.append((f"{report.best_label}{mine}", self.best))
+        elif self.knee is not None:
+            out.append((f"knee{mine}", self.front[self.knee]))
+        return out
+
     def to_dict(self) -> dict:
         """result.json: result keys at the top, user-named references under their own key."""
         d = {"best": self.best.to_dict() if self.best else None,

@@ -8,6 +8,9 @@ the plant spec. The FMU runs in that child, so an FMU that crashes or hangs cost
 worker and come back in order, so a campaign on Dask equals the local one bit for bit. A task
 whose Dask worker dies is rerun by the scheduler; if the scattered FMU is lost with the
 workers that held it, it is scattered again and the lost chunks are resubmitted.
+
+A Ctrl-C never lands inside distributed's own blocking calls: :func:`_sigint_held` holds it
+while one runs and the executor raises it after, cancelling what it had submitted.
 """
 from __future__ import annotations
 
@@ -17,9 +20,12 @@ import hashlib
 import math
 import os
 import shutil
+import signal
 import tempfile
 import threading
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Iterator
 
 from .config import ConfigError
 from .executor import WORKDIR_PREFIX, ExecutorLost, TimeLimit, WorkerPool
@@ -30,6 +36,7 @@ _files: dict[str, str] = {}
 _files_lock = threading.Lock()
 _local = threading.local()
 _pools: list[WorkerPool] = []  # every thread's pools, closed when the worker process exits
+_POLL = 0.1  # s between looks at a held Ctrl-C while chunks run
 
 
 @atexit.register
@@ -38,6 +45,39 @@ def _cleanup() -> None:
         pool.close()
     for path in _files.values():
         shutil.rmtree(os.path.dirname(path), ignore_errors=True)
+
+
+class _Held:
+    """Whether a SIGINT arrived while held."""
+    hit = False
+
+
+@contextmanager
+def _sigint_held() -> Iterator[_Held]:
+    """Hold SIGINT in the block and raise KeyboardInterrupt as it ends.
+
+    distributed's ``sync`` (behind every blocking client call) mishandles a KeyboardInterrupt
+    raised inside it: if the loop has not yet started the call's coroutine, its cancel
+    callback reads an unbound variable and tornado logs a NameError traceback (distributed
+    2026.11). The block polls ``held.hit`` to stop early. Off the main thread, or when a
+    caller installed its own handler, nothing is changed.
+    """
+    held = _Held()
+    if (threading.current_thread() is not threading.main_thread()
+            or signal.getsignal(signal.SIGINT) is not signal.default_int_handler):
+        yield held
+        return
+
+    def hold(signum, frame):
+        held.hit = True
+
+    signal.signal(signal.SIGINT, hold)
+    try:
+        yield held
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    if held.hit:
+        raise KeyboardInterrupt
 
 
 def _pool(spec: PlantSpec, fmu_bytes: bytes, digest: str, limit: float) -> WorkerPool:
@@ -76,12 +116,20 @@ class DaskExecutor:
     def __init__(self, spec: PlantSpec, scheduler: str = "", workers: int = 0,
                  connect_timeout: float = 5.0, retries: int = 3,
                  limit: TimeLimit | None = None):
+        self._cluster = self.client = None
+        try:
+            with _sigint_held():
+                self._start(spec, scheduler, workers, connect_timeout, retries, limit)
+        except BaseException:
+            self.close()  # a Ctrl-C or an error while starting leaves no cluster behind
+            raise
+
+    def _start(self, spec, scheduler, workers, connect_timeout, retries, limit):
         try:
             from distributed import Client, LocalCluster
         except ImportError:  # pragma: no cover - distributed is a declared dependency
             raise ConfigError("run.executor = 'dask' needs dask.distributed: "
                               "pip install 'dask[distributed]'") from None
-        self._cluster = None
         if scheduler:
             try:
                 self.client = Client(scheduler, timeout=connect_timeout)
@@ -109,6 +157,10 @@ class DaskExecutor:
     def map(self, designs, conditions=None):
         """Evaluate ``designs`` on the cluster, in order, design ``i`` in condition
         ``conditions[i]`` (default 0); chunks lost with a worker are rerun."""
+        with _sigint_held() as held:
+            return self._map(designs, conditions, held)
+
+    def _map(self, designs, conditions, held: _Held):
         from distributed import wait
         designs = [list(map(float, d)) for d in designs]
         conditions = [0] * len(designs) if conditions is None else [int(c) for c in conditions]
@@ -129,9 +181,12 @@ class DaskExecutor:
                        for i in todo}
             while futures:  # until each is done, or lost (then resubmitted next round)
                 try:
-                    wait(list(futures.values()))
-                except Exception:  # cancelled: a dependency (the scattered FMU) was lost
+                    wait(list(futures.values()), timeout=_POLL)
+                except Exception:  # not done yet, or cancelled: the scattered FMU was lost
                     pass
+                if held.hit:
+                    self.client.cancel(list(futures.values()))
+                    raise KeyboardInterrupt
                 for i, fut in list(futures.items()):
                     if fut.status == "finished":
                         parts[i] = fut.result()
@@ -146,6 +201,8 @@ class DaskExecutor:
         return [ev for part in parts for ev in part]
 
     def close(self):
-        self.client.close()
-        if self._cluster is not None:
-            self._cluster.close()
+        with _sigint_held():
+            if self.client is not None:
+                self.client.close()
+            if self._cluster is not None:
+                self._cluster.close()

@@ -130,6 +130,32 @@ def test_dask_spreads_design_x_scenario_simulations_and_equals_the_local_run(fmu
             == (local.run_dir / "evaluations.csv").read_bytes())
 
 
+def test_ctrl_c_while_the_loop_is_busy_raises_cleanly_and_cancels(fmu_path, tmp_path, cluster,
+                                                                  caplog):
+    # distributed's sync() logs a NameError traceback for a KeyboardInterrupt that arrives
+    # before the loop starts its coroutine (distributed 2026.11; CI saw it once). Keep the
+    # client's loop busy so that a SIGINT lands in exactly that window, every time.
+    from optimizer.campaign import plant_spec
+    ex = dask_executor.DaskExecutor(plant_spec(cfg(fmu_path, tmp_path), fmu_path),
+                                    scheduler=cluster.scheduler_address)
+    try:
+        design = list(paper_config().baseline.values())
+        [ok] = ex.map([design])
+        ex.client.loop.add_callback(time.sleep, 0.3)
+        threading.Timer(0.05, os.kill, (os.getpid(), signal.SIGINT)).start()
+        sent = time.monotonic()
+        with caplog.at_level("ERROR"), pytest.raises(KeyboardInterrupt):
+            ex.map([design] * 40)
+        assert time.monotonic() - sent < 5
+        time.sleep(0.5)  # a late callback would log now
+        assert not [r for r in caplog.records if r.levelname == "ERROR"], caplog.text
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+        [again] = ex.map([design])  # the cancelled chunks left nothing behind
+        assert again.metrics == ok.metrics
+    finally:
+        ex.close()
+
+
 def test_ctrl_c_on_a_dask_campaign_saves_and_resumes_to_the_same_result(fmu_path, tmp_path):
     # A real SIGINT to a real `python -m optimizer --executor dask` process (its own
     # LocalCluster), sent once it has committed an iteration.

@@ -20,13 +20,14 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Mapping, Sequence
 
 import numpy as np
-from matplotlib.figure import Figure
 
 from .results import atomic_write
 
 if TYPE_CHECKING:
     # Only for the hints: importing sensitivity pulls in SALib, which a Pareto or sweep
     # plot does not need. Any object with S1, S1_conf, ST, ST_conf, failures will do.
+    from matplotlib.figure import Figure
+
     from .sensitivity import Indices
 
 _DPI = 110          # as report.py
@@ -35,13 +36,20 @@ _MAX_COLS = 3       # panels per row in grids of measures
 
 # ---------------------------------------------------------------- shared helpers
 
+def _figure(**kw) -> "Figure":
+    """A new figure; matplotlib is imported on first use, so that commands that plot
+    nothing (``simulate``, ``studies``, ``config``) do not pay its 0.4 s import."""
+    from matplotlib.figure import Figure
+    return Figure(**kw)
+
+
 def _grid(n_panels: int, width: float = 4.2, height: float = 3.4) -> tuple[Figure, list]:
     """A figure with ``n_panels`` axes (at least one, for a message) in rows of at most
     ``_MAX_COLS``; spare axes hidden."""
     n = max(n_panels, 1)
     cols = min(n, _MAX_COLS)
     rows = math.ceil(n / cols)
-    fig = Figure(figsize=(width * cols, height * rows))
+    fig = _figure(figsize=(width * cols, height * rows))
     axes = list(fig.subplots(rows, cols, squeeze=False).ravel())
     for ax in axes[n:]:
         ax.set_visible(False)
@@ -147,7 +155,7 @@ def plot_pareto(F: np.ndarray, labels: Sequence[str], path: Path,
     if knee is not None and not 0 <= int(knee) < len(F):
         raise ValueError(f"knee = {knee!r} is not an index into F with {len(F)} rows")
     pairs = [(0, 1)] if k == 2 else [(0, 1), (0, 2), (1, 2)]
-    fig = Figure(figsize=(5.5 * len(pairs), 4.5))
+    fig = _figure(figsize=(5.5 * len(pairs), 4.5))
     axes = fig.subplots(1, len(pairs), squeeze=False)[0]
     for ax, (i, j) in zip(axes, pairs):
         _pareto_panel(ax, F, i, j, labels, mk, None if knee is None else int(knee))
@@ -166,7 +174,7 @@ def plot_hypervolume(generations: Sequence[int], hypervolume: Sequence[float], p
     hv = np.asarray(hypervolume, dtype=float).ravel()
     if len(g) != len(hv):
         raise ValueError(f"hypervolume has {len(hv)} values, generations has {len(g)}")
-    fig = Figure(figsize=(6, 4))
+    fig = _figure(figsize=(6, 4))
     ax = fig.subplots()
     if len(g):
         ax.plot(g, hv, marker="o", markersize=4)

@@ -8,7 +8,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.stats import qmc
 
 KINDS = ("lhs", "sobol", "grid")
 
@@ -38,6 +37,7 @@ def design(lower, upper, settings: SweepSettings, seed: int = 0) -> np.ndarray:
             raise ValueError(f"sweep.kind = 'grid' takes 1 or 2 variables, got {d}")
         axes = [np.linspace(a, b, settings.points) for a, b in zip(lower, upper)]
         return np.stack([g.ravel() for g in np.meshgrid(*axes, indexing="ij")], axis=1)
+    from scipy.stats import qmc  # here: scipy.stats takes 0.6 s to import, every command paid it
     sampler = (qmc.LatinHypercube(d=d, seed=seed) if settings.kind == "lhs"
                else qmc.Sobol(d=d, scramble=True, seed=seed))
     unit = sampler.random(settings.points)

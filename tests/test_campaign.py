@@ -281,3 +281,15 @@ def test_cli_config_writes_the_embedded_default_that_loads_back(tmp_path):
     path = tmp_path / "mine.toml"
     path.write_text(p.stdout)
     assert config.load(path) == config.paper()
+
+
+def test_the_cli_imports_no_plotting_or_statistics_library_it_does_not_use():
+    # scipy.stats and matplotlib took 1.1 of the 1.3 s that every command paid at start-up;
+    # they are imported where a sweep samples and where a plot is drawn.
+    code = ("import sys, optimizer.__main__, optimizer.worker; "
+            "print(' '.join(m for m in ('scipy.stats', 'matplotlib', 'pymoo', 'SALib') "
+            "if m in sys.modules))")
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])}
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.split() == []

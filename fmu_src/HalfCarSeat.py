@@ -60,6 +60,7 @@ class HalfCarSeat(Fmi2Slave):
                                            step_size=slave.DEFAULT_STEP)
 
     STATUS_ERROR = Fmi2Status.error
+    STATUS_WARNING = Fmi2Status.warning
     # do_step: True is fmi2OK; False is fmi2Discard, for a refused step too (pythonfmu 0.7's
     # DoStep returns a bool: it cannot say fmi2Error). State and outputs keep current_time.
     STEP_OK, STEP_DISCARD, STEP_ERROR = True, False, False

@@ -140,6 +140,7 @@ class HalfCarSeat(SlaveBase, Fmi3SlaveBase, ModelExchange, CoSimulation):
     """5-DOF half-car with a cubic seat spring on the paper's road bump or an external road."""
 
     STATUS_ERROR = Fmi3Status.error
+    STATUS_WARNING = Fmi3Status.warning
 
     STEP_OK, STEP_DISCARD, STEP_ERROR = RESULT_OK, RESULT_DISCARD, RESULT_ERROR
     FMI_PREFIX = "fmi3"

@@ -118,6 +118,19 @@ def begin(slave, t0: float, y_start: tuple = model.ZERO_STATE,
     slave._m, slave._a = kernel.start(slave._p, slave.road, slave._r, tab, t0, slave._y)
 
 
+def road_warning(slave, t0: float, t_stop: float | None) -> str:
+    """``""``, or why the run's road is not what its length suggests: an ISO 8608 road
+    (periodic, :data:`iso8608.PERIOD`) that the front wheel drives past one period."""
+    if slave.road != ROAD_ISO8608 or t_stop is None:
+        return ""
+    distance = abs(float(slave.V)) * (t_stop - t0)
+    if distance <= iso8608.PERIOD:
+        return ""
+    return (f"road = 2: the ISO 8608 profile repeats every {iso8608.PERIOD:g} m and this run "
+            f"drives {distance:g} m (V = {float(slave.V):g} m/s for {t_stop - t0:g} s): "
+            f"its second period adds no new road; another road_seed gives another profile")
+
+
 @functools.lru_cache(maxsize=1)
 def kernel_note() -> str:
     """One line for the FMU's log: which integration path runs, on which Python (the same

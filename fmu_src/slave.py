@@ -172,8 +172,9 @@ class SlaveBase:
     ``__init__`` and decorates its wrapper-facing methods with :func:`entry`.
     """
 
-    #: Log status of a refusal in the version's enum (``Fmi2Status.error``, ...).
+    #: Log status of a refusal, and of a warning, in the version's enum (``Fmi2Status.error``, ...).
     STATUS_ERROR: Any = None
+    STATUS_WARNING: Any = None
     #: What do_step returns: done, diverged (Discard), refused (the most honest status the
     #: wrapper can carry; see the module docstring).
     STEP_OK: Any = True
@@ -380,6 +381,9 @@ class SlaveBase:
             cosim.begin(self, t0, self._y_start, t_stop=self._t_stop)
         except cosim.SetupError as e:
             raise Refused(str(e)) from None
+        warning = cosim.road_warning(self, t0, self._t_stop)
+        if warning:
+            self.log(warning, self.STATUS_WARNING)
         self._publish(t0)
 
     def _step_problem(self, current_time: float, step_size: float) -> str:

@@ -602,3 +602,24 @@ def test_fmu_state_on_the_random_road_restores_in_a_fresh_instance():
     other._set_fmu_state(state)
     assert _ok(other.do_step(1.0, 1.0))
     assert {n: _out(other, n) for n in model.METRIC_NAMES} == first
+
+
+def test_a_run_longer_than_the_iso_road_period_is_warned_about(fmu_path):
+    """The ISO 8608 profile repeats every 2000 m (iso8608.PERIOD): a run that drives past one
+    period is told so through the FMU's log (a warning, shown by ``simulate``); a shorter
+    run, or another road, is not."""
+    import os
+    import subprocess
+    import sys
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])}
+
+    def warned(*args):
+        p = subprocess.run([sys.executable, "-m", "optimizer", "simulate", "--fmu",
+                            str(fmu_path), "V=40", *args], capture_output=True, text=True, env=env)
+        assert p.returncode == 0, p.stderr
+        return [line for line in p.stderr.splitlines() if line.startswith("warning:")]
+
+    [line] = warned("road=2", "stop_time=51")          # 2040 m
+    assert "repeats every 2000 m" in line and "drives 2040 m" in line
+    assert warned("road=2", "stop_time=49") == []      # 1960 m
+    assert warned("road=1", "stop_time=51") == []      # the bump: no period

@@ -219,18 +219,29 @@ def _finish(run: _Run, spec: PlantSpec, executor: Executor, store: RunStore) -> 
             simulations=len(run.records) * problem.simulations_per_design)
         study.conclude(result, mine, problem)
         outputs.write_tables(result, run.records, problem, study, store.run_dir)
-        wanted = list(dict.fromkeys(s.output for f in cfg.report.figures for s in f.signals))
-        series = {}
-        if wanted:  # one simulation per design serves every figure (the first scenario's)
-            for label, design in outputs.plotted_designs(result, cfg.report).items():
-                s = local.signals(design, wanted)
-                if s is not None:  # a failing design simply has no curve
-                    series[label] = s
+        series = _figure_series(cfg, result, local)
         outputs.write_report(result, cfg, problem, series, store.run_dir, run.records)
     finally:
         if local is not executor:
             local.close()
     return result
+
+
+def _figure_series(cfg: CampaignConfig, result: CampaignResult,
+                   local: WorkerPool) -> dict[str, dict[str, dict[str, np.ndarray]]]:
+    """``{scenario: {design label: signals}}`` for the figures: one simulation per design
+    and scenario serves every figure of that scenario (``""``: the first)."""
+    index = {s.name: i for i, s in enumerate(cfg.scenarios)}
+    series: dict[str, dict[str, dict[str, np.ndarray]]] = {}
+    for scenario in dict.fromkeys(f.scenario for f in cfg.report.figures):
+        wanted = list(dict.fromkeys(s.output for f in cfg.report.figures
+                                    if f.scenario == scenario for s in f.signals))
+        series[scenario] = {}
+        for label, design in outputs.plotted_designs(result, cfg.report).items():
+            s = local.signals(design, wanted, index.get(scenario, 0))
+            if s is not None:  # a failing design simply has no curve
+                series[scenario][label] = s
+    return series
 
 
 # -- public API ----------------------------------------------------------------------------

@@ -70,10 +70,12 @@ class Signal:
 
 @dataclass(frozen=True)
 class Figure:
-    """One plot file of output signals over time, one panel per signal, one line per design."""
+    """One plot file of output signals over time, one panel per signal, one line per design,
+    simulated in scenario ``scenario`` (``""``: the first, or the only condition)."""
     file: str
     title: str
     signals: tuple[Signal, ...]
+    scenario: str = ""
 
 
 @dataclass(frozen=True)
@@ -182,7 +184,8 @@ class CampaignConfig:
             "references": {k: dict(v) for k, v in self.references.items()},
             "report": {"measures": [_measure_dict(m) for m in r.measures],
                        "figures": [{"file": f.file, "title": f.title,
-                                    "signals": [dataclasses.asdict(s) for s in f.signals]}
+                                    "signals": [dataclasses.asdict(s) for s in f.signals],
+                                    **({"scenario": f.scenario} if f.scenario else {})}
                                    for f in r.figures],
                        "baseline_label": r.baseline_label, "best_label": r.best_label,
                        "labels": dict(r.labels)},
@@ -310,7 +313,7 @@ def _text(d: dict, key: str, where: str, default: str) -> str:
     return value
 
 
-def _report(d: Any) -> ReportConfig:
+def _report(d: Any, scenarios: tuple[Scenario, ...] = ()) -> ReportConfig:
     _table(d, "report", {"measures", "figures", "baseline_label", "best_label", "labels"})
     if not isinstance(d.get("measures", []), list) or not isinstance(d.get("figures", []), list):
         raise ConfigError("report.measures and report.figures must be lists")
@@ -319,7 +322,7 @@ def _report(d: Any) -> ReportConfig:
     figures = []
     for i, f in enumerate(d.get("figures", [])):
         where = f"report.figures[{i}]"
-        _table(f, where, {"file", "title", "signals"})
+        _table(f, where, {"file", "title", "signals", "scenario"})
         file = _text(f, "file", where, "")
         if not file.endswith(".png") or "/" in file or file.startswith("."):
             raise ConfigError(f"{where}.file = {file!r} must be a file name ending in .png")
@@ -332,12 +335,26 @@ def _report(d: Any) -> ReportConfig:
             _table(sig, w, {"output", "label"})
             out = _name(sig, "output", w)
             sigs.append(Signal(out, _text(sig, "label", w, out)))
-        figures.append(Figure(file, _text(f, "title", where, ""), tuple(sigs)))
+        figures.append(Figure(file, _text(f, "title", where, ""), tuple(sigs),
+                              _figure_scenario(f, where, scenarios)))
     labels = _table(d.get("labels", {}), "report.labels", set(d.get("labels", {})))
     return ReportConfig(measures, tuple(figures),
                         _text(d, "baseline_label", "report", "baseline"),
                         _text(d, "best_label", "report", "optimized"),
                         {k: _text(labels, k, "report.labels", k) for k in labels})
+
+
+def _figure_scenario(f: dict, where: str, scenarios: tuple[Scenario, ...]) -> str:
+    """A figure's ``scenario``: one of the config's scenario names, or ``""``."""
+    if "scenario" not in f:
+        return ""
+    name = _text(f, "scenario", where, "")
+    names = [s.name for s in scenarios]
+    if not names:
+        raise ConfigError(f"{where}.scenario needs [[scenarios]] (it names the one simulated)")
+    if name not in names:
+        raise ConfigError(f"{where}.scenario = {name!r} must be one of {', '.join(names)}")
+    return name
 
 
 def _combine(d: dict, where: str, scenarios: tuple[Scenario, ...]) -> Combine:
@@ -527,7 +544,7 @@ def from_dict(d: dict) -> CampaignConfig:
         run=_run(d.get("run", {})),
         baseline=baseline,
         references=refs,
-        report=_report(d.get("report", {})),
+        report=_report(d.get("report", {}), scenarios),
         study=_study(d, objective),
         scenarios=scenarios,
     )

@@ -83,9 +83,10 @@ def plotted_designs(result: CampaignResult, report: ReportConfig) -> dict[str, d
 
 
 def write_report(result: CampaignResult, cfg: CampaignConfig, problem: Problem,
-                 series: dict[str, dict[str, np.ndarray]], run_dir: Path,
+                 series: dict[str, dict[str, dict[str, np.ndarray]]], run_dir: Path,
                  records: list[dict]) -> None:
-    """The kind's plots, the configured signal figures and report.md."""
+    """The kind's plots, the configured signal figures and report.md. ``series``: the
+    figures' signals by scenario name (``""``: the first), then by design label."""
     report = cfg.report
     refs = {report.label(k): v.objective for k, v in result.references.items()
             if math.isfinite(v.objective)}
@@ -107,9 +108,12 @@ def write_report(result: CampaignResult, cfg: CampaignConfig, problem: Problem,
     elif result.kind == "sweep" and len(result.design_names) <= 2:
         x, y = sweep_table(result, problem, records)
         plots.plot_sweep(x, result.design_names, y, run_dir / "sweep.png", f"{cfg.name}: sweep")
+    first = cfg.scenarios[0].name if cfg.scenarios else ""
     for fig in report.figures:
-        plot_signals(series, [(s.output, s.label) for s in fig.signals], run_dir / fig.file,
-                     fig.title)
+        shown = fig.scenario or first
+        title = f"{fig.title} (scenario {shown})" if shown else fig.title
+        plot_signals(series.get(fig.scenario, {}), [(s.output, s.label) for s in fig.signals],
+                     run_dir / fig.file, title.strip())
     atomic_write(run_dir / "report.md", report_markdown(result, cfg, problem))
 
 

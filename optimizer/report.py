@@ -62,7 +62,20 @@ def report_markdown(result, cfg, problem) -> str:
         lines += ["## Sweep", "", f"{result.evaluations} points; every measure of every point is "
                   "in `evaluations.csv`" + ("; `sweep.png` plots the objective's measures."
                                             if len(result.design_names) <= 2 else "."), ""]
+    if report.figures:
+        lines += _figures(cfg)
     return "\n".join(lines)
+
+
+def _figures(cfg) -> list[str]:
+    """The configured signal figures, each under the scenario it was simulated in."""
+    first = cfg.scenarios[0].name if cfg.scenarios else ""
+    lines = ["## Figures", ""]
+    for f in cfg.report.figures:
+        where = f" (scenario `{f.scenario or first}`)" if first else ""
+        lines += [f"`{f.file}`: {f.title or ', '.join(s.label for s in f.signals)}{where}", "",
+                  f"![{f.title or f.file}]({f.file})", ""]
+    return lines
 
 
 def _scenarios(problem, stop_time: float) -> list[str]:

@@ -68,6 +68,29 @@ def test_per_scenario_measures_equal_separate_single_scenario_runs(fmu_path):
     assert len(values) == n
 
 
+def test_a_figure_is_simulated_in_the_scenario_it_names(fmu_path, monkeypatch):
+    import numpy as np
+    from optimizer import campaign, outputs
+    cfg = config.named("robust").with_overrides(fmu=str(fmu_path))
+    [fig] = cfg.report.figures
+    assert fig.scenario == "C20_light" and fig.scenario != cfg.scenarios[0].name
+    design = dict(cfg.baseline)
+    monkeypatch.setattr(outputs, "plotted_designs", lambda result, report: {"base": design})
+    pool = WorkerPool(plant_spec(cfg, fmu_path), 1)
+    try:
+        series = campaign._figure_series(cfg, None, pool)
+    finally:
+        pool.close()
+    [s] = [s for s in cfg.scenarios if s.name == "C20_light"]
+    single = PlantSpec(str(fmu_path), cfg.design_names, cfg.measures,
+                       tuple({**cfg.fmu.parameters, **s.parameters}.items()), cfg.fmu.stop_time)
+    with FmuPlant(single) as alone:
+        expected = alone.signals(design, ["a_p_w", "F_tire_r"])
+    got = series["C20_light"]["base"]
+    for name in ("time", "a_p_w", "F_tire_r"):
+        assert np.array_equal(got[name], expected[name]), name
+
+
 def test_shipped_robust_study_end_to_end_and_one_vs_two_workers(fmu_path, tmp_path, capsys):
     args = ["run", "robust", "--fmu", str(fmu_path), "--swarm-size", "4", "--iterations", "1"]
     one = _run([*args, "--workers", "1"], tmp_path / "1")
@@ -94,6 +117,8 @@ def test_shipped_robust_study_end_to_end_and_one_vs_two_workers(fmu_path, tmp_pa
     report = (one / "report.md").read_text()
     assert "## Every measure per scenario" in report and "`C30_heavy`" in report
     assert "paper Table 2" in report
+    assert (one / "C20_light.png").stat().st_size > 0
+    assert "![robust: seat and rear wheel](C20_light.png)" in report
     # simulate: the baseline in every scenario, F combined as the study combines it
     capsys.readouterr()
     assert main(["simulate", "robust", "--fmu", str(fmu_path)]) == 0
@@ -220,6 +245,8 @@ def _robust(**edit) -> dict:
     ({"scenarios__0__stop_time": -1.0}, "scenarios.B10_light.stop_time = -1.0 must be in (0"),
     ({"scenarios": []}, "scenarios must be a list of tables"),
     ({"pareto": {"population": 10}}, "[pareto] is given but study.kind = 'pso'"),
+    ({"report__figures__0__scenario": "D99"}, "report.figures[0].scenario = 'D99' must be one "
+                                              "of B10_light, B10_heavy"),
 ])
 def test_study_and_scenario_errors_name_the_field(edit, message):
     d = _robust(**{k: v for k, v in edit.items() if "__" in k})
@@ -238,6 +265,13 @@ def test_pareto_needs_two_or_three_objectives_and_combine_needs_scenarios():
     d = tomllib.loads(config.shipped_text("pareto"))
     d["objective"]["terms"][0]["combine"] = "max"
     with pytest.raises(ConfigError, match=r"objective.terms\[0\].combine needs \[\[scenarios\]\]"):
+        config.from_dict(d)
+
+
+def test_a_figure_scenario_needs_scenarios():
+    d = tomllib.loads(config.paper_text())
+    d["report"]["figures"][0]["scenario"] = "C20_light"
+    with pytest.raises(ConfigError, match=r"report.figures\[0\].scenario needs \[\[scenarios\]\]"):
         config.from_dict(d)
 
 

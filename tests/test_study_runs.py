@@ -314,6 +314,7 @@ def test_cli_lists_the_shipped_studies(capsys):
 def test_a_scenario_that_always_fails_stops_the_study_naming_it(fmu_path, tmp_path):
     d = _robust()
     d["scenarios"] = d["scenarios"][:2]
+    del d["report"]["figures"]  # its scenario, C20_light, is not among these
     d["scenarios"][1]["parameters"] = {"road": 3, "road_file": str(tmp_path / "missing.csv")}
     # F reads only the good scenario; a design failing in any scenario still fails
     d["objective"]["terms"][0]["combine"] = "B10_light"
@@ -332,6 +333,7 @@ def test_a_scenario_that_always_fails_stops_the_study_naming_it(fmu_path, tmp_pa
 def test_a_pareto_study_over_scenarios_combines_each_objective_by_its_rule(fmu_path, tmp_path):
     d = _robust()
     d["scenarios"] = d["scenarios"][4:7]  # B30_light, B30_heavy, C10_light
+    del d["report"]["figures"]  # its scenario, C20_light, is not among these
     d["study"] = {"kind": "pareto"}
     d["pareto"] = {"population": 8, "generations": 2}
     d["objective"]["terms"].append({"output": "DLC_r", "reduction": "final", "weight": 1.0,

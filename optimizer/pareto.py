@@ -4,7 +4,11 @@ The caller evaluates each generation anywhere (any number of workers) and tells 
 objective matrix ``F`` (minimized) and the constraint matrix ``G`` (``g <= 0`` feasible).
 A failed evaluation (``inf``/``NaN`` in its row) is told as infeasible, never as a good
 design: it gets finite stand-in objectives and a violation in an extra constraint column,
-so NSGA-II's ranking stays well defined. All randomness is pymoo's ``numpy`` Generator
+so NSGA-II's ranking stays well defined. The front is an archive: the feasible designs
+that no feasible design evaluated so far dominates. NSGA-II's own population is not that
+set: when its first rank outgrows the population, crowding drops members, and a later
+offspring that one of them dominates can take their place (measured on the shipped study:
+17 of 40 final members dominated by earlier designs, the hypervolume falling). All randomness is pymoo's ``numpy`` Generator
 (seeded at setup), so the same seed gives the same run whatever evaluates it; the state
 is the pickled algorithm (pymoo's own checkpoint mechanism), restored bit for bit.
 Nothing here knows about FMUs.
@@ -61,6 +65,9 @@ class ParetoSearch:
                              seed=seed, verbose=False)
         self._asked = None
         self.history: list[dict] = []  # per generation: evaluations so far, front size
+        # the feasible non-dominated designs told so far, in the order they were told
+        self._front_X = np.zeros((0, lower.size))
+        self._front_F = np.zeros((0, n_obj))
 
     @property
     def done(self) -> bool:
@@ -91,6 +98,8 @@ class ParetoSearch:
         G = (np.zeros((n, 0)) if G is None or self.n_constr == 0
              else np.asarray(G, dtype=float).reshape(n, self.n_constr))
         failed = ~(np.all(np.isfinite(F), axis=1) & np.all(np.isfinite(G), axis=1))
+        feasible = ~failed & np.all(G <= 0.0, axis=1)
+        self._archive(np.asarray(self._asked.get("X"), float)[feasible], F[feasible])
         F = np.where(failed[:, None], FAILED_F, F)
         G = np.where(failed[:, None], FAILED_F, G)
         G = np.hstack([G, np.where(failed, 1.0, -1.0)[:, None]])
@@ -102,21 +111,33 @@ class ParetoSearch:
                              "front": len(self.front()[0])})
 
     def front(self) -> tuple[np.ndarray, np.ndarray]:
-        """The feasible non-dominated designs found so far and their objectives."""
-        opt = self.algorithm.opt
-        if opt is None or len(opt) == 0:
-            return np.zeros((0, self.problem.n_var)), np.zeros((0, self.n_obj))
-        feasible = np.asarray(opt.get("FEAS")).ravel()
-        return (np.asarray(opt.get("X"), float)[feasible],
-                np.asarray(opt.get("F"), float)[feasible])
+        """The feasible designs told so far that no other feasible one dominates, and their
+        objectives (in the order they were told; a design told twice appears once)."""
+        return self._front_X.copy(), self._front_F.copy()
+
+    def _archive(self, X: np.ndarray, F: np.ndarray) -> None:
+        """Merge feasible designs ``X`` with objectives ``F`` into the front."""
+        from pymoo.util.nds.non_dominated_sorting import NonDominatedSorting
+        if not len(X):
+            return
+        X, F = np.vstack([self._front_X, X]), np.vstack([self._front_F, F])
+        keep, seen = [], set()
+        for i in sorted(NonDominatedSorting().do(F, only_non_dominated_front=True)):
+            key = X[i].tobytes()
+            if key not in seen:  # a design proposed again (pymoo only avoids duplicates
+                seen.add(key)    # within its population)
+                keep.append(i)
+        self._front_X, self._front_F = X[keep], F[keep]
 
     def dumps(self) -> bytes:
         """The whole search state (pymoo's algorithm with its Generator), for a checkpoint."""
-        return pickle.dumps((self.algorithm, self._asked, self.history))
+        return pickle.dumps((self.algorithm, self._asked, self.history, self._front_X,
+                             self._front_F))
 
     def loads(self, blob: bytes) -> None:
         """Continue from :meth:`dumps` of a search with the same settings."""
-        self.algorithm, self._asked, self.history = pickle.loads(blob)
+        (self.algorithm, self._asked, self.history, self._front_X,
+         self._front_F) = pickle.loads(blob)
 
 
 def hypervolume(F, reference) -> float:

@@ -191,3 +191,33 @@ def test_scenario_and_rule_errors_name_the_field():
         Combine("D_20").check(ROADS, "objective.terms[0]")
     with pytest.raises(ValueError, match="used twice"):
         check_unique([ROADS[0], ROADS[0]])
+
+
+def _brute_force_front(F: np.ndarray) -> np.ndarray:
+    """Indices of the rows of ``F`` that no other row dominates (minimized), by pairs."""
+    return np.array([i for i, a in enumerate(F)
+                     if not any(np.all(b <= a) and np.any(b < a) for b in F)], dtype=int)
+
+
+def test_the_front_is_every_feasible_non_dominated_design_evaluated():
+    # A small population over many generations: NSGA-II's first rank soon outgrows it and
+    # crowding drops members, so its final population is not the set found; the front is.
+    told_X, told_F, told_G = [], [], []
+    search = ParetoSearch([0, 0], [5, 3], 2, n_constr=2,
+                          settings=ParetoSettings(population=12, generations=40), seed=4)
+    hv = []
+    while not search.done:
+        X = search.ask()
+        F, G = bnh(X)
+        search.tell(F, G)
+        told_X.append(X), told_F.append(F), told_G.append(G)
+        hv.append(hypervolume(search.front()[1], [140.0, 50.0]))
+    X, F, G = np.vstack(told_X), np.vstack(told_F), np.vstack(told_G)
+    ok = np.all(G <= 0, axis=1)
+    X, F = X[ok], F[ok]
+    expected = {tuple(x) for x in X[_brute_force_front(F)]}
+    front_X, front_F = search.front()
+    assert {tuple(x) for x in front_X} == expected
+    assert len(front_X) == len(expected) > 12  # more than one population holds
+    assert np.array_equal(front_F, bnh(front_X)[0])
+    assert all(b >= a for a, b in zip(hv, hv[1:]))  # an archive's hypervolume never falls

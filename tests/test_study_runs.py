@@ -149,10 +149,18 @@ def test_shipped_pareto_study_end_to_end_and_one_vs_two_workers(fmu_path, tmp_pa
         assert not any(all(y <= x for x, y in zip(a, b)) and b != a for b in F)
     assert all(float(r["g1 DLC_f_final"]) <= 0 and float(r["g2 susp_defl_r_absmax"]) <= 0
                for r in front)
+    # ... and exactly the feasible designs that no feasible evaluation of the run dominates
+    rows = [r for r in _csv(one / "evaluations.csv") if r["status"] == "ok"
+            and float(r["DLC_f_final"]) <= 0.35 and float(r["susp_defl_r_absmax"]) <= 0.1]
+    E = [[float(r[k]) for k in ("a_p_w_rms", "DLC_r_final", "susp_defl_f_absmax")] for r in rows]
+    expected = {tuple(r[n] for n in config.named("pareto").design_names)
+                for r, a in zip(rows, E)
+                if not any(all(y <= x for x, y in zip(a, b)) and b != a for b in E)}
+    assert {tuple(r[n] for n in config.named("pareto").design_names) for r in front} == expected
     history = _csv(one / "history.csv")
     assert [int(h["generation"]) for h in history] == [0, 1, 2, 3]
     hv = [float(h["hypervolume"]) for h in history]
-    assert hv[-1] > 0 and all(b >= a for a, b in zip(hv, hv[1:]))  # elitist: never falls
+    assert hv[-1] > 0 and all(b >= a for a, b in zip(hv, hv[1:]))  # an archive's: never falls
     report = (one / "report.md").read_text()
     assert "**Knee**" in report and "paper Table 2" in report
 

@@ -26,6 +26,7 @@ try:  # numpy, fmpy, ... load here: a Ctrl-C meanwhile ends with one line, not a
     from . import executor as executor_mod
     from .config import ConfigError
     from .plant import PlantError
+    from .report import reduction
 except KeyboardInterrupt:
     print("\ninterrupted during start-up", file=sys.stderr)
     sys.exit(130)
@@ -108,9 +109,10 @@ def _summary(result: campaign.CampaignResult, cfg: config.CampaignConfig) -> str
                 for (_, d), m in zip(cols, values)]
         line = n.ljust(width) + "".join(f"{v:15.6g}" if v is not None else " " * 15 for v in vals)
         base, best = vals[0], vals[-1]
-        if (result.baseline and len(cols) > 1 and n not in result.design_names and base
-                and best is not None):
-            line += f"{100 * (base - best) / abs(base):11.1f} %"
+        if (result.baseline and len(cols) > 1 and n not in result.design_names
+                and base is not None and best is not None):
+            r = reduction(best, base)
+            line += f"{r:11.1f} %" if r is not None else "          -"
         lines.append(line)
     if result.kind == "pareto":
         lines.append(f"\n{len(result.front)} non-dominated designs (pareto.csv); hypervolume "

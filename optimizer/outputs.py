@@ -107,14 +107,17 @@ def write_report(result: CampaignResult, cfg: CampaignConfig, problem: Problem,
                          f"{cfg.name}: Sobol indices")
     elif result.kind == "sweep" and len(result.design_names) <= 2:
         x, y = sweep_table(result, problem, records)
-        plots.plot_sweep(x, result.design_names, y, run_dir / "sweep.png", f"{cfg.name}: sweep")
+        limits = {c.label if problem.scenarios else c.measure.name: c.limit
+                  for c in problem.objective.constraints}
+        plots.plot_sweep(x, result.design_names, y, run_dir / "sweep.png", f"{cfg.name}: sweep",
+                         limits)
     first = cfg.scenarios[0].name if cfg.scenarios else ""
     for fig in report.figures:
         shown = fig.scenario or first
         title = f"{fig.title} (scenario {shown})" if shown else fig.title
         plot_signals(series.get(fig.scenario, {}), [(s.output, s.label) for s in fig.signals],
                      run_dir / fig.file, title.strip())
-    atomic_write(run_dir / "report.md", report_markdown(result, cfg, problem))
+    atomic_write(run_dir / "report.md", report_markdown(result, cfg, problem, records))
 
 
 def sweep_table(result: CampaignResult, problem: Problem,

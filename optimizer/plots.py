@@ -295,16 +295,20 @@ def _sweep_inputs(x, names: Sequence[str], y: Mapping[str, np.ndarray]
     return x, ys
 
 
-def _sweep_1d(ax, x: np.ndarray, v: np.ndarray) -> None:
-    """Measure against the variable, sorted by x, non-finite points dropped."""
+def _sweep_1d(ax, x: np.ndarray, v: np.ndarray, limit: float | None = None) -> None:
+    """Measure against the variable, sorted by x, non-finite points dropped; a dashed
+    line at ``limit`` (a constraint's)."""
     ok = np.isfinite(x) & np.isfinite(v)
     order = np.argsort(x[ok], kind="stable")
     if ok.any():
         ax.plot(x[ok][order], v[ok][order], marker="o", markersize=3)
     else:
         _note(ax, "no finite value")
+    if limit is not None:
+        ax.axhline(limit, color="red", linestyle="--", linewidth=1, label=f"limit {limit:g}")
     if (~ok).any():
         ax.plot([], [], " ", label=f"{int((~ok).sum())} non-finite dropped")
+    if limit is not None or (~ok).any():
         _legend(ax)
 
 
@@ -319,8 +323,10 @@ def _full_grid(x: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     return u, w
 
 
-def _sweep_grid(fig, ax, x: np.ndarray, v: np.ndarray, u: np.ndarray, w: np.ndarray) -> None:
-    """A pcolormesh of the value on the full grid; non-finite cells stay blank."""
+def _sweep_grid(fig, ax, x: np.ndarray, v: np.ndarray, u: np.ndarray, w: np.ndarray,
+                limit: float | None = None) -> None:
+    """A pcolormesh of the value on the full grid; non-finite cells stay blank; a white
+    contour where the value crosses ``limit`` (a constraint's)."""
     z = np.full((len(w), len(u)), np.nan)
     z[np.searchsorted(w, x[:, 1]), np.searchsorted(u, x[:, 0])] = v
     z = np.ma.masked_invalid(z)
@@ -330,6 +336,10 @@ def _sweep_grid(fig, ax, x: np.ndarray, v: np.ndarray, u: np.ndarray, w: np.ndar
     # "nearest" puts cell centres on the sampled points, so uneven grids are drawn right.
     mesh = ax.pcolormesh(u, w, z, shading="nearest", cmap="viridis")
     fig.colorbar(mesh, ax=ax)
+    if limit is not None and len(u) > 1 and len(w) > 1 and z.min() < limit < z.max():
+        ax.contour(u, w, z, levels=[limit], colors="white", linewidths=1.5)
+        ax.plot([], [], color="white", label=f"limit {limit:g}")
+        _legend(ax)
 
 
 def _sweep_scatter(fig, ax, x: np.ndarray, v: np.ndarray) -> None:
@@ -348,14 +358,15 @@ def _sweep_scatter(fig, ax, x: np.ndarray, v: np.ndarray) -> None:
 
 
 def plot_sweep(x: np.ndarray, names: Sequence[str], y: Mapping[str, np.ndarray], path: Path,
-               title: str = "") -> None:
+               title: str = "", limits: Mapping[str, float] | None = None) -> None:
     """Measures over a sweep of one or two variables, one panel per measure in ``y``.
 
     ``x`` is (n, d), d = 1 or 2 (a flat list is taken as d = 1); ``names`` the d variable
     names; ``y`` maps a measure to its n values. d = 1: measure against the variable,
     sorted, line and points, non-finite values dropped. d = 2: a pcolormesh when the
     points form a full grid (each pair of the unique axis values exactly once), else a
-    scatter coloured by the value, with a colorbar either way.
+    scatter coloured by the value, with a colorbar either way. ``limits``: a constraint's
+    limit per measure, drawn as a line (d = 1) or a contour on the grid (d = 2).
 
     Raises ValueError if d is not 1 or 2, ``len(names) != d`` or a measure does not
     have n values.
@@ -369,11 +380,11 @@ def plot_sweep(x: np.ndarray, names: Sequence[str], y: Mapping[str, np.ndarray],
         ax.set_title(name, fontsize=10)
         ax.set_xlabel(names[0])
         if x.shape[1] == 1:
-            _sweep_1d(ax, x[:, 0], v)
+            _sweep_1d(ax, x[:, 0], v, (limits or {}).get(name))
             ax.set_ylabel(name)
             ax.grid(True, alpha=0.3)
         elif grid is not None:
-            _sweep_grid(fig, ax, x, v, *grid)
+            _sweep_grid(fig, ax, x, v, *grid, limit=(limits or {}).get(name))
             ax.set_ylabel(names[1])
         else:
             _sweep_scatter(fig, ax, x, v)

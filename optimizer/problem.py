@@ -119,6 +119,11 @@ class Problem:
         items = list(self.objective.terms) + list(self.objective.constraints)
         return tuple(dict.fromkeys(x.measure.name for x in items)) + ("F",)
 
+    def holds(self, metrics: dict[str, float]) -> bool:
+        """Whether every constraint holds (``g <= 0``) for one design's metrics."""
+        return all(c.value(metrics, self.scenarios) - c.limit <= 0.0
+                   for c in self.objective.constraints)
+
     def combined(self, metrics: dict[str, float]) -> dict[str, float]:
         """Each combined label's value for one design's metrics."""
         items = list(self.objective.terms) + list(self.objective.constraints)

@@ -17,10 +17,19 @@ def _fmt(x) -> str:
     return f"{x:.6g}"
 
 
+def reduction(new: float, old: float) -> float | None:
+    """``100 (old - new) / old``, the percent reduction from ``old``, or ``None`` where a
+    reduction means nothing: unless ``old > 0`` and ``new >= 0`` (a magnitude such as an
+    acceleration, a DLC or F). A signed quantity (a minimum tire force, higher is better,
+    negative where the wheel pulls) has no reduction: -120 N to 890 N is not "-837 %"."""
+    if not (old > 0.0 and new >= 0.0):
+        return None
+    return 100.0 * (old - new) / old
+
+
 def _reduction(new: float, old: float) -> str:
-    if not old:
-        return "-"
-    return f"{100.0 * (old - new) / abs(old):.1f} %"
+    r = reduction(new, old)
+    return "-" if r is None else f"{r:.1f} %"
 
 
 def _budget(result) -> str:
@@ -32,14 +41,19 @@ def _budget(result) -> str:
                 f"{c['pareto']['generations']} generations")
     if kind == "sensitivity":
         return f"Sobol sensitivity (SALib, Saltelli sampling): N = {c['sensitivity']['base']}"
-    return f"Sweep: {c['sweep']['kind']}, {c['sweep']['points']} points"
+    sweep = c["sweep"]
+    if sweep["kind"] == "grid":
+        d = len(result.design_names)
+        return f"Sweep: a grid of {' x '.join([str(sweep['points'])] * d)} points"
+    return f"Sweep: {sweep['kind']}, {sweep['points']} points"
 
 
-def report_markdown(result, cfg, problem) -> str:
+def report_markdown(result, cfg, problem, records: list[dict] = ()) -> str:
     """report.md: the study's designs of note beside the baseline and the references (the
     values its objective reads, then each measure per scenario), and the kind's section.
     ``cfg``: the :class:`~optimizer.config.CampaignConfig`; ``problem``: its
-    :class:`~optimizer.problem.Problem`."""
+    :class:`~optimizer.problem.Problem`; ``records``: the evaluations (a sweep counts where
+    its constraints hold)."""
     report = cfg.report
     cols = result.compared(report, " (this run)")
     sims = (f", {result.simulations} simulations in {len(problem.scenarios)} scenarios"
@@ -59,12 +73,33 @@ def report_markdown(result, cfg, problem) -> str:
     elif result.kind == "sensitivity":
         lines += _sensitivity(result, problem)
     elif result.kind == "sweep":
-        lines += ["## Sweep", "", f"{result.evaluations} points; every measure of every point is "
-                  "in `evaluations.csv`" + ("; `sweep.png` plots the objective's measures."
-                                            if len(result.design_names) <= 2 else "."), ""]
+        lines += _sweep(result, cfg, problem, records)
     if report.figures:
         lines += _figures(cfg)
     return "\n".join(lines)
+
+
+def _sweep(result, cfg, problem, records) -> list[str]:
+    """Where the constraints hold, the best point, and where the table and plot are."""
+    plotted = len(result.design_names) <= 2
+    lines = ["## Sweep", "", f"{result.evaluations} points; every measure of every point is in "
+             "`evaluations.csv`" + ("; `sweep.png` plots the objective's measures"
+                                    + (" with each constraint's limit" if
+                                       problem.objective.constraints else "") + "."
+                                    if plotted else "."), ""]
+    ok = [r for r in records if r["status"] == "ok"]
+    for c in problem.objective.constraints:
+        name = c.label if problem.scenarios else c.measure.name
+        n = sum(c.value(r["metrics"], problem.scenarios) - c.limit <= 0.0 for r in ok)
+        lines.append(f"- `{name}` <= {c.limit:g} holds at {n} of {len(records)} points.")
+    if len(ok) < len(records):
+        lines.append(f"- {len(records) - len(ok)} points failed (see `evaluations.csv`).")
+    if result.best is not None:
+        where = ", ".join(f"`{n}` = {result.best.design[n]:.6g}" for n in result.design_names)
+        rule = (" where every constraint holds" if problem.objective.constraints
+                and problem.holds(result.best.metrics) else "")
+        lines.append(f"- Best point (lowest F{rule}): {where}; F = {_fmt(result.best.objective)}.")
+    return lines + [""]
 
 
 def _figures(cfg) -> list[str]:
@@ -94,14 +129,15 @@ def _scenarios(problem, stop_time: float) -> list[str]:
 def _designs(result, cols, problem, report) -> list[str]:
     lines = []
     head = "| quantity | " + " | ".join(n for n, _ in cols)
-    if result.baseline is not None:
+    reductions = result.baseline is not None and len(cols) > 1
+    if reductions:
         head += " | " + " | ".join(f"reduction ({n})" for n, _ in cols[1:])
     lines += [head + " |", "|" + "---|" * (head.count("|"))]
 
     def row(label, getter, reduce=False):
         vals = [getter(d) for _, d in cols]
         cells = [_fmt(v) for v in vals]
-        if result.baseline is not None:
+        if reductions:
             base = vals[0]
             cells += [_reduction(v, base) if reduce and v is not None and base is not None else ""
                       for v in vals[1:]]
@@ -122,8 +158,11 @@ def _designs(result, cols, problem, report) -> list[str]:
         row(f"g{i} = `{name}` - {c.limit:g}",
             lambda d, c=c: (c.value(d.metrics, sc) - c.limit) if d.metrics else None)
     row("**F** (objective)", lambda d: d.objective, reduce=True)
-    lines += ["", f"Reductions are relative to the {report.baseline_label} design "
-              "(positive = lower); a constraint holds where g <= 0.", ""]
+    lines.append("")
+    if reductions:
+        lines.append(f"Reductions are relative to the {report.baseline_label} design "
+                     "(positive = lower; none for a quantity that is not positive there).")
+    lines += ["A constraint holds where g <= 0.", ""]
     return lines
 
 

@@ -257,6 +257,27 @@ class SweepStudy(_Batched):
         super().__init__(Sweep(lower, upper, settings, seed=seed), len(problem.columns))
         self.problem = problem
 
+    def noted(self) -> list[list[float]]:
+        """The best point: the lowest F among the points where every constraint holds
+        (among all points if none does); none if every point failed."""
+        table = self.algorithm.table()
+        if not len(table):
+            return []
+        d = self.algorithm.X.shape[1]
+        X, Y = table[:, :d], table[:, d:]
+        F = Y[:, -1]
+        holds = np.array([self.problem.holds(dict(zip(self.problem.metric_keys, y)))
+                          for y in Y], dtype=bool)
+        pool = np.flatnonzero(holds & np.isfinite(F))
+        if not len(pool):
+            pool = np.flatnonzero(np.isfinite(F))
+        if not len(pool):
+            return []
+        return [list(X[pool[np.argmin(F[pool])]])]  # argmin: the first of equal values
+
+    def conclude(self, result, noted: list, problem: Problem) -> None:
+        result.best = noted[0] if noted else None
+
 
 def make(kind: str, names: Sequence[str], lower, upper, settings, seed: int, problem: Problem,
          state: dict | None = None) -> Study:

@@ -221,3 +221,14 @@ def test_the_front_is_every_feasible_non_dominated_design_evaluated():
     assert len(front_X) == len(expected) > 12  # more than one population holds
     assert np.array_equal(front_F, bnh(front_X)[0])
     assert all(b >= a for a, b in zip(hv, hv[1:]))  # an archive's hypervolume never falls
+
+
+def test_a_reduction_is_given_for_magnitudes_only():
+    from optimizer.report import reduction
+    assert reduction(0.5, 2.0) == 75.0
+    assert reduction(3.0, 2.0) == -50.0          # worse: a negative reduction
+    assert reduction(0.0, 2.0) == 100.0
+    assert reduction(890.0, -120.0) is None       # a minimum tire force, signed
+    assert reduction(-4598.0, -120.0) is None
+    assert reduction(-1.0, 2.0) is None
+    assert reduction(1.0, 0.0) is None

@@ -163,6 +163,7 @@ def test_shipped_pareto_study_end_to_end_and_one_vs_two_workers(fmu_path, tmp_pa
     assert hv[-1] > 0 and all(b >= a for a, b in zip(hv, hv[1:]))  # an archive's: never falls
     report = (one / "report.md").read_text()
     assert "**Knee**" in report and "paper Table 2" in report
+    _tables_are_rectangular(report)
 
 
 def _kill_and_resume(args, tmp_path, kill_at, env_extra=None):
@@ -224,6 +225,28 @@ def test_shipped_sweep_tabulates_and_plots_the_grid(fmu_path, tmp_path):
     assert sorted({float(r["k_p"]) for r in rows}) == [25000.0, 65000.0, 105000.0]
     assert all(r["status"] == "ok" and float(r["a_p_w_rms"]) > 0 for r in rows)
     assert (d / "sweep.png").stat().st_size > 0
+    # the best point: the lowest F among the points where a_p_max <= 4.5 holds
+    holding = [r for r in rows if float(r["a_p_max"]) <= 4.5]
+    best = min(holding, key=lambda r: float(r["objective"]))
+    data = json.loads((d / "result.json").read_text())
+    assert data["best"]["design"] == {"k_p": float(best["k_p"]), "c_p": float(best["c_p"])}
+    report = (d / "report.md").read_text()
+    assert f"`a_p_max` <= 4.5 holds at {len(holding)} of 9 points." in report
+    assert "Sweep: a grid of 3 x 3 points; 9 evaluations" in report
+    _tables_are_rectangular(report)
+
+
+def _tables_are_rectangular(markdown: str) -> None:
+    """Every row of every table in ``markdown`` has its header's number of cells."""
+    width = None
+    for line in markdown.splitlines():
+        if not line.startswith("|"):
+            width = None
+            continue
+        cells = line.count("|") - 1
+        if width is None:
+            width = cells
+        assert cells == width, line
 
 
 # -- config ---------------------------------------------------------------------------------

@@ -27,6 +27,7 @@ try:  # numpy, fmpy, ... load here: a Ctrl-C meanwhile ends with one line, not a
     from .config import ConfigError
     from .plant import PlantError
     from .report import reduction
+    from .units import labelled
 except KeyboardInterrupt:
     print("\ninterrupted during start-up", file=sys.stderr)
     sys.exit(130)
@@ -101,13 +102,15 @@ def _summary(result: campaign.CampaignResult, cfg: config.CampaignConfig) -> str
         values = [d.metrics for _, d in cols]
         shown = list(dict.fromkeys(n for m in values for n in m))
     names = list(result.design_names) + shown + ["F"]
-    width = max(len(n) for n in names) + 2
+    shown_as = {n: labelled(n, result.units) for n in names}
+    width = max(len(n) for n in shown_as.values()) + 2
     head = "".ljust(width) + "".join(n.rjust(15) for n, _ in cols)
     lines = [head + ("   reduction" if result.baseline and len(cols) > 1 else "")]
     for n in names:
         vals = [d.objective if n == "F" else d.design.get(n, m.get(n))
                 for (_, d), m in zip(cols, values)]
-        line = n.ljust(width) + "".join(f"{v:15.6g}" if v is not None else " " * 15 for v in vals)
+        line = shown_as[n].ljust(width) + "".join(f"{v:15.6g}" if v is not None else " " * 15
+                                                  for v in vals)
         base, best = vals[0], vals[-1]
         if (result.baseline and len(cols) > 1 and n not in result.design_names
                 and base is not None and best is not None):

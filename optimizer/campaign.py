@@ -26,6 +26,7 @@ from .plant import Condition, ModelInfo, PlantError, PlantSpec
 from .problem import Scored
 from .store import CHECKPOINT, CampaignResult, DesignResult, RunFolderError, RunStore
 from .study import Study
+from .units import units
 
 
 class CampaignInterrupted(Exception):
@@ -216,7 +217,8 @@ def _finish(run: _Run, spec: PlantSpec, executor: Executor, store: RunStore) -> 
             seed=cfg.run.seed, config=cfg.to_dict(), fmu=run.fmu, versions=versions(),
             history=run.history, provenance={"time_limit": run.limit.to_dict()},
             wall_time=run.elapsed, kind=study.kind,
-            simulations=len(run.records) * problem.simulations_per_design)
+            simulations=len(run.records) * problem.simulations_per_design,
+            units=units(names, cfg.measures, ModelInfo.read(spec.fmu_path).variables))
         study.conclude(result, mine, problem)
         outputs.write_tables(result, run.records, problem, study, store.run_dir)
         series = _figure_series(cfg, result, local)

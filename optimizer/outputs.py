@@ -17,6 +17,7 @@ from .report import plot_convergence, plot_signals, report_markdown
 from .results import atomic_write, write_csv, write_json
 from .store import CampaignResult
 from .study import Study
+from .units import labelled
 
 def write_tables(result: CampaignResult, records: list[dict], problem: Problem, study: Study,
                  run_dir: Path) -> None:
@@ -48,11 +49,13 @@ def write_tables(result: CampaignResult, records: list[dict], problem: Problem, 
     write_json(run_dir / "result.json", result.to_dict())
 
 
-def objective_labels(problem: Problem) -> list[str]:
-    """The Pareto objectives' names: each term's value, with its weight if it is not 1."""
+def objective_labels(problem: Problem, units: dict[str, str] | None = None) -> list[str]:
+    """The Pareto objectives' names: each term's value, with its weight if it is not 1 (and
+    with its unit, given ``units``)."""
     labels = []
     for t in problem.objective.terms:
         name = t.label if problem.scenarios else t.measure.name
+        name = labelled(name, units) if units else name
         labels.append(name if t.weight == 1 else f"{t.weight:g} {name}")
     return labels
 
@@ -93,7 +96,7 @@ def write_report(result: CampaignResult, cfg: CampaignConfig, problem: Problem,
     if result.kind == "pso":
         plot_convergence(result.history, run_dir / "convergence.png", refs)
     elif result.kind == "pareto":
-        labels = objective_labels(problem)
+        labels = objective_labels(problem, result.units)
         marks = {label: d.objectives for label, d in result.others(report)}
         plots.plot_pareto(np.array([d.objectives for d in result.front]).reshape(-1, len(labels)),
                           labels, run_dir / "pareto.png", marks, result.knee,
@@ -109,8 +112,12 @@ def write_report(result: CampaignResult, cfg: CampaignConfig, problem: Problem,
         x, y = sweep_table(result, problem, records)
         limits = {c.label if problem.scenarios else c.measure.name: c.limit
                   for c in problem.objective.constraints}
-        plots.plot_sweep(x, result.design_names, y, run_dir / "sweep.png", f"{cfg.name}: sweep",
-                         limits)
+
+        def named(key: str) -> str:
+            return labelled(key, result.units)
+        plots.plot_sweep(x, [named(n) for n in result.design_names],
+                         {named(k): v for k, v in y.items()}, run_dir / "sweep.png",
+                         f"{cfg.name}: sweep", {named(k): v for k, v in limits.items()})
     first = cfg.scenarios[0].name if cfg.scenarios else ""
     for fig in report.figures:
         shown = fig.scenario or first

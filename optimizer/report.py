@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from .results import atomic_write
+from .units import labelled
 
 
 def _fmt(x) -> str:
@@ -67,7 +68,7 @@ def report_markdown(result, cfg, problem, records: list[dict] = ()) -> str:
     if cols:
         lines += _designs(result, cols, problem, report)
     if problem.scenarios and cols:
-        lines += _per_scenario(cols, problem)
+        lines += _per_scenario(cols, problem, result.units)
     if result.kind == "pareto":
         lines += _pareto(result, problem)
     elif result.kind == "sensitivity":
@@ -143,19 +144,23 @@ def _designs(result, cols, problem, report) -> list[str]:
                       for v in vals[1:]]
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
 
+    def named(key: str) -> str:
+        unit = labelled(key, result.units)[len(key):]
+        return f"`{key}`{unit}"
+
     for name in result.design_names:
-        row(f"`{name}`", lambda d, n=name: d.design.get(n))
+        row(named(name), lambda d, n=name: d.design.get(n))
     sc = problem.scenarios
     if sc:  # the combined values the objective reads; each scenario's follow
         for t in problem.objective.terms:
-            row(f"`{t.label}`", lambda d, t=t: t.value(d.metrics, sc), reduce=True)
+            row(named(t.label), lambda d, t=t: t.value(d.metrics, sc), reduce=True)
     else:
         metric_names = list(dict.fromkeys(n for _, d in cols for n in d.metrics))
         for name in metric_names:
-            row(f"`{name}`", lambda d, n=name: d.metrics.get(n), reduce=True)
+            row(named(name), lambda d, n=name: d.metrics.get(n), reduce=True)
     for i, c in enumerate(problem.objective.constraints, start=1):
         name = c.label if sc else c.measure.name
-        row(f"g{i} = `{name}` - {c.limit:g}",
+        row(f"g{i} = `{name}` - {c.limit:g}{labelled(name, result.units)[len(name):]}",
             lambda d, c=c: (c.value(d.metrics, sc) - c.limit) if d.metrics else None)
     row("**F** (objective)", lambda d: d.objective, reduce=True)
     lines.append("")
@@ -166,11 +171,12 @@ def _designs(result, cols, problem, report) -> list[str]:
     return lines
 
 
-def _per_scenario(cols, problem) -> list[str]:
+def _per_scenario(cols, problem, units: dict[str, str]) -> list[str]:
     from .objective import scenario_key
     lines = ["## Every measure per scenario", ""]
     for m in problem.measures:
-        lines += [f"`{m.name}`:", "", "| scenario | " + " | ".join(n for n, _ in cols) + " |",
+        unit = labelled(m.name, units)[len(m.name):]
+        lines += [f"`{m.name}`{unit}:", "", "| scenario | " + " | ".join(n for n, _ in cols) + " |",
                   "|" + "---|" * (len(cols) + 1)]
         for s in problem.scenarios:
             cells = [_fmt(d.metrics.get(scenario_key(s.name, m.name))) for _, d in cols]

@@ -80,6 +80,8 @@ class CampaignResult:
     knee: int | None = None
     hypervolume_reference: list[float] = field(default_factory=list)
     sensitivity: dict = field(default_factory=dict)
+    #: Units of the design variables and measures, from the FMU (:mod:`optimizer.units`).
+    units: dict[str, str] = field(default_factory=dict)
 
     @property
     def failed_count(self) -> int:
@@ -110,6 +112,8 @@ class CampaignResult:
              "config": self.config, "fmu": self.fmu, "versions": self.versions,
              "provenance": self.provenance, "history": self.history,
              "wall_time": self.wall_time}
+        if self.units:
+            d["units"] = dict(self.units)
         if self.kind != "pso":
             d["kind"] = self.kind
         if self.kind != "pso" or self.simulations != self.evaluations:  # scenarios

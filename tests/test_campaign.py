@@ -41,7 +41,8 @@ def test_end_to_end_campaign_writes_a_complete_run_folder(fmu_path, tmp_path):
         assert (d / name).stat().st_size > 0, name
     data = json.loads((d / "result.json").read_text())
     assert set(data) == {"best", "baseline", "references", "evaluations", "failed", "seed",
-                         "config", "fmu", "versions", "provenance", "history", "wall_time"}
+                         "config", "fmu", "versions", "provenance", "history", "wall_time",
+                         "units"}
     assert data["evaluations"] == 6 * 4
     assert data["baseline"]["objective"] == pytest.approx(F_UNOPTIMIZED, rel=5e-4)
     assert data["references"]["table2"]["objective"] == pytest.approx(F_TABLE2, rel=5e-4)
@@ -76,12 +77,14 @@ def test_report_shows_the_known_values_and_reductions(fmu_path, tmp_path):
     # Table 2 reduces F by (10.5133 - 2.7422) / 10.5133 = 73.9 % (MODEL.md numbers).
     assert f[3] == f"{100 * (F_UNOPTIMIZED - F_TABLE2) / F_UNOPTIMIZED:.1f} %"
     # g1 = max a_p - 4.5 at Table 2: 3.1811 - 4.5 (MODEL.md).
-    assert float(rows["g1 = `a_p_max` - 4.5"][1]) == pytest.approx(3.1811 - 4.5, rel=5e-4)
-    assert rows["`c_sr`"][1] == "99.99" and rows["`k_pn`"][0] == "5.5e+06"
-    # Every recorded metric of the config has a row; nothing else does.
-    metric_rows = [k for k in rows if k.startswith("`") and k.strip("`") not in
-                   result.design_names]
-    assert [k.strip("`") for k in metric_rows] == [m.name for m in paper_config().measures]
+    assert float(rows["g1 = `a_p_max` - 4.5 (m/s2)"][1]) == pytest.approx(3.1811 - 4.5, rel=5e-4)
+    assert rows["`c_sr` (N.s/m)"][1] == "99.99" and rows["`k_pn` (N/m3)"][0] == "5.5e+06"
+    # Every recorded metric of the config has a row, with its output's unit; nothing else does.
+    names = {k.split("`")[1]: k for k in rows if k.startswith("`")}
+    metric_rows = [n for n in names if n not in result.design_names]
+    assert metric_rows == [m.name for m in paper_config().measures]
+    assert names["tire_defl_f_absmax"] == "`tire_defl_f_absmax` (m)"
+    assert names["a_p_rms"] == "`a_p_rms` (m/s2)"
 
 
 def test_one_and_two_workers_give_the_identical_result(fmu_path, tmp_path):

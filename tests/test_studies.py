@@ -232,3 +232,19 @@ def test_a_reduction_is_given_for_magnitudes_only():
     assert reduction(-4598.0, -120.0) is None
     assert reduction(-1.0, 2.0) is None
     assert reduction(1.0, 0.0) is None
+
+
+def test_units_come_from_the_fmus_variables_and_follow_every_key():
+    from types import SimpleNamespace as V
+    from optimizer.objective import Measure
+    from optimizer.units import labelled, unit_of, units
+    variables = {"k_sf": V(unit="N/m", declaredType=None), "a_p_w": V(unit="m/s2", declaredType=None),
+                 "DLC_r": V(unit="1", declaredType=None),
+                 "F_tire_r_min": V(unit=None, declaredType=V(unit="N"))}
+    table = units(["k_sf"], [Measure("a_p_w", "rms"), Measure("DLC_r", "final"),
+                             Measure("F_tire_r_min", "final"), Measure("nowhere", "max")], variables)
+    assert table == {"k_sf": "N/m", "a_p_w_rms": "m/s2", "F_tire_r_min_final": "N"}
+    assert unit_of("C20_light.a_p_w_rms", table) == "m/s2"
+    assert unit_of("a_p_w_rms[mean]", table) == "m/s2"
+    assert labelled("DLC_r_final[max]", table) == "DLC_r_final[max]"  # dimensionless
+    assert labelled("k_sf", table) == "k_sf (N/m)"

@@ -117,6 +117,8 @@ def test_shipped_robust_study_end_to_end_and_one_vs_two_workers(fmu_path, tmp_pa
     report = (one / "report.md").read_text()
     assert "## Every measure per scenario" in report and "`C30_heavy`" in report
     assert "paper Table 2" in report
+    assert data["units"]["k_sf"] == "N/m" and data["units"]["a_p_w_rms"] == "m/s2"
+    assert "| `a_p_w_rms[mean]` (m/s2) |" in report and "`DLC_r_final`:" in report
     assert (one / "C20_light.png").stat().st_size > 0
     assert "![robust: seat and rear wheel](C20_light.png)" in report
     # simulate: the baseline in every scenario, F combined as the study combines it

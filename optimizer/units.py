@@ -1,0 +1,45 @@
+"""Units of what the outputs show, from the FMU's modelDescription.
+
+A measure has its output variable's unit (max, min, absmax, r.m.s. and the final value keep
+it); a design variable has its own. Tables and plots name a value by a key: a design
+variable, a measure (``a_p_w_rms``), a measure in one scenario (``C20.a_p_w_rms``) or combined
+over them (``a_p_w_rms[mean]``); :func:`unit_of` finds the unit of any of them.
+Dimensionless values (unit ``1``) and variables without a unit show none.
+"""
+from __future__ import annotations
+
+from typing import Any, Iterable, Mapping
+
+from .objective import Measure
+
+
+def units(design_names: Iterable[str], measures: Iterable[Measure],
+          variables: Mapping[str, Any]) -> dict[str, str]:
+    """``{design variable or measure name: unit}`` from fmpy's model variables."""
+    out = {n: _unit(variables.get(n)) for n in design_names}
+    out.update((m.name, _unit(variables.get(m.output))) for m in measures)
+    return {k: u for k, u in out.items() if u}
+
+
+def _unit(variable) -> str:
+    if variable is None:
+        return ""
+    unit = getattr(variable, "unit", None)
+    declared = getattr(variable, "declaredType", None)
+    if not unit and declared is not None:
+        unit = getattr(declared, "unit", None)
+    return "" if unit in (None, "", "1") else str(unit)
+
+
+def unit_of(key: str, table: Mapping[str, str]) -> str:
+    """The unit of a table key (see the module docstring); ``""`` if it has none."""
+    base = key.split("[", 1)[0]
+    if base not in table and "." in base:
+        base = base.split(".", 1)[1]
+    return table.get(base, "")
+
+
+def labelled(key: str, table: Mapping[str, str]) -> str:
+    """``key (unit)``, or ``key`` alone without a unit."""
+    unit = unit_of(key, table)
+    return f"{key} ({unit})" if unit else key

@@ -486,7 +486,12 @@ def _check_run(r: RunConfig) -> None:
         raise ConfigError(f"run.executor = {r.executor!r} must be one of {', '.join(EXECUTORS)}")
     if r.scheduler and not isinstance(r.scheduler, str):
         raise ConfigError(f"run.scheduler = {r.scheduler!r} must be an address like tcp://host:8786")
-    _number(r.time_limit, "run.time_limit", lo=0.0)
+    limit = _number(r.time_limit, "run.time_limit", lo=0.0)
+    # A limit below a second cuts ordinary evaluations at random (a loaded machine's
+    # scheduling jitter decides), so the run would not be reproducible.
+    if 0 < limit < 1:
+        raise ConfigError(f"run.time_limit = {r.time_limit!r} must be 0 (derived from the first "
+                          f"evaluations) or at least 1 s")
 
 
 def _run(d: dict) -> RunConfig:

@@ -225,6 +225,8 @@ def test_config_errors_against_the_fmu_are_one_line(fmu_path, tmp_path, mutate, 
     ("pso", {"speed": 1}, "pso.speed is not a known key"),
     ("run", {"workers": -1}, "run.workers = -1 must be an integer >= 0 (0: one per core)"),
     ("run", {"executor": "mpi"}, "run.executor = 'mpi' must be one of local, dask, serial"),
+    ("run", {"time_limit": 1e-05},
+     "run.time_limit = 1e-05 must be 0 (derived from the first evaluations) or at least 1 s"),
     ("objective", {"terms": [{"output": "a_p", "reduction": "peak", "weight": 1}]},
      "objective.terms[0].reduction = 'peak' for output 'a_p' must be one of max, min, absmax, rms"),
     ("objective", {"terms": [{"output": "a_p", "reduction": "max"}]},
@@ -239,6 +241,12 @@ def test_config_errors_name_the_field(table, value, message):
         config.from_dict(d)
     assert str(info.value).startswith(message)
     assert "\n" not in str(info.value)
+
+
+def test_a_time_limit_below_a_second_is_refused_from_the_flag_too():
+    with pytest.raises(ConfigError, match=r"^run.time_limit = 0.5 must be 0 \(derived"):
+        paper_config().with_overrides(time_limit=0.5)
+    assert paper_config().with_overrides(time_limit=1.0).run.time_limit == 1.0
 
 
 def test_toml_syntax_error_names_the_file_and_line(tmp_path):

@@ -209,6 +209,9 @@ class RunStore:
                 break
             except FileExistsError:
                 run_dir, i = Path(f"{base}-{i}"), i + 1
+            except OSError as e:  # nothing ran yet: a config problem, not a lost run
+                raise RunFolderError(f"run.out = {str(out)!r}: the run folder cannot be created "
+                                     f"there ({e.strerror or e})") from None
         store = cls(run_dir)
         store._acquire()
         return store

@@ -301,3 +301,16 @@ def test_the_cli_imports_no_plotting_or_statistics_library_it_does_not_use():
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
     assert p.returncode == 0, p.stderr
     assert p.stdout.split() == []
+
+
+def test_an_out_that_is_a_file_is_refused_without_claiming_committed_results(fmu_path, tmp_path,
+                                                                             capsys):
+    from optimizer.__main__ import main
+    not_a_folder = tmp_path / "file"
+    not_a_folder.write_text("")
+    code = main(["--fmu", str(fmu_path), "--out", str(not_a_folder), "--swarm-size", "2",
+                 "--iterations", "1", "--workers", "1", "--quiet"])
+    assert code == 2
+    assert capsys.readouterr().err == (f"error: run.out = {str(not_a_folder)!r}: the run folder "
+                                       f"cannot be created there (Not a directory)\n")
+

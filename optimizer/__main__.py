@@ -302,8 +302,9 @@ def main(argv: list[str] | None = None) -> int:
     except campaign.CampaignInterrupted as e:
         print(f"\n{e}", file=sys.stderr)
         return 130
-    except KeyboardInterrupt:  # during start-up: no run folder yet
-        print("\ninterrupted during start-up", file=sys.stderr)
+    except KeyboardInterrupt:  # a campaign's start-up (no run folder yet), or a simulate
+        when = "" if args.command in ("simulate", "config", "studies") else " during start-up"
+        print(f"\ninterrupted{when}", file=sys.stderr)
         return 130
     except campaign.RunFolderFull as e:
         print(f"error: {e.strerror}", file=sys.stderr)

@@ -314,3 +314,12 @@ def test_an_out_that_is_a_file_is_refused_without_claiming_committed_results(fmu
     assert capsys.readouterr().err == (f"error: run.out = {str(not_a_folder)!r}: the run folder "
                                        f"cannot be created there (Not a directory)\n")
 
+
+def test_ctrl_c_in_simulate_says_interrupted_not_start_up(monkeypatch, capsys):
+    import optimizer.__main__ as cli
+
+    def interrupted(args):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(cli, "_simulate", interrupted)
+    assert cli.main(["simulate", "stop_time=1e9"]) == 130
+    assert capsys.readouterr().err == "\ninterrupted\n"

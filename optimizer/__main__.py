@@ -13,7 +13,8 @@ Flags override the config: --seed, --swarm-size, --iterations, --workers, --out,
 --executor, --scheduler, --time-limit, --fmu. --swarm-size and --iterations scale the
 budget of any study kind: PSO particles and iterations, Pareto population and
 generations, Sobol base samples N, sweep points. A resume takes only --workers, --executor,
---scheduler and --fmu (where the run's FMU is now).
+--scheduler and --fmu (where the run's FMU is now); simulate only --fmu and --time-limit;
+config and studies none. --quiet is accepted everywhere.
 """
 from __future__ import annotations
 
@@ -32,6 +33,11 @@ except KeyboardInterrupt:
 
 #: Flags that change what a campaign computes, not where: refused on resume.
 _FIXED_ON_RESUME = ("seed", "swarm_size", "iterations", "out", "time_limit")
+#: Every flag but --quiet (which only silences a progress bar, so it is harmless anywhere).
+_FLAGS = ("seed", "swarm_size", "iterations", "workers", "out", "executor", "scheduler",
+          "time_limit", "fmu")
+#: The flags each command that runs no campaign takes; any other is refused, not ignored.
+_TAKES = {"simulate": ("fmu", "time_limit"), "config": (), "studies": ()}
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -276,9 +282,22 @@ def _resume(args: argparse.Namespace):
                            executor=args.executor, scheduler=args.scheduler, fmu=args.fmu)
 
 
+def _check_flags(args: argparse.Namespace) -> None:
+    """Refuse a flag that means nothing for the command (it would be silently ignored)."""
+    takes = _TAKES.get(args.command)
+    if takes is None:  # a campaign (run, paper) takes every flag; resume checks its own
+        return
+    for name in _FLAGS:
+        if getattr(args, name) is not None and name not in takes:
+            flags = ", ".join("--" + t.replace("_", "-") for t in takes) or "no flags"
+            raise ConfigError(f"--{name.replace('_', '-')} does not apply to {args.command} "
+                              f"(it takes {flags})")
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_intermixed_args(argv)
     try:
+        _check_flags(args)
         if args.command == "config":
             if len(args.args) > 1:
                 raise ConfigError("config takes at most one shipped study name")

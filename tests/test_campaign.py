@@ -323,3 +323,24 @@ def test_ctrl_c_in_simulate_says_interrupted_not_start_up(monkeypatch, capsys):
     monkeypatch.setattr(cli, "_simulate", interrupted)
     assert cli.main(["simulate", "stop_time=1e9"]) == 130
     assert capsys.readouterr().err == "\ninterrupted\n"
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["config", "--swarm-size", "5"], "--swarm-size does not apply to config (it takes no flags)"),
+    (["config", "robust", "--seed", "1"], "--seed does not apply to config (it takes no flags)"),
+    (["studies", "--seed", "3"], "--seed does not apply to studies (it takes no flags)"),
+    (["simulate", "--iterations", "5"],
+     "--iterations does not apply to simulate (it takes --fmu, --time-limit)"),
+    (["simulate", "k_sf=15000", "--workers", "2"],
+     "--workers does not apply to simulate (it takes --fmu, --time-limit)"),
+])
+def test_a_flag_that_means_nothing_for_the_command_is_refused(argv, message, capsys):
+    from optimizer.__main__ import main
+    assert main(argv) == 2
+    assert capsys.readouterr() == ("", f"error: {message}\n")
+
+
+def test_config_takes_its_name_and_quiet(capsys):
+    from optimizer.__main__ import main
+    assert main(["config", "robust", "--quiet"]) == 0
+    assert capsys.readouterr().out == config.shipped_text("robust")

@@ -6,7 +6,7 @@ your own: PSO, Pareto, sensitivity, sweep, over scenarios), resume a run, or sim
     python -m optimizer run NAME              # a shipped study by name
     python -m optimizer run FILE.toml         # a study from a config file
     python -m optimizer resume RUN_DIR        # continue an interrupted run
-    python -m optimizer simulate [FILE.toml|NAME] [name=value ...] [scenario=S]   # one design
+    python -m optimizer simulate [FILE.toml|NAME] [name=value ...] [scenario=S]   # one design (the config anywhere)
     python -m optimizer config [NAME] > my.toml   # a shipped config, to edit into your own
 
 Flags override the config: --seed, --swarm-size, --iterations, --workers, --out,
@@ -146,10 +146,13 @@ def _simulate(args: argparse.Namespace) -> int:
     output's value at the end of the run, and F. A config with scenarios: every scenario,
     its measures side by side and F combined over them (``scenario=NAME``: that one alone,
     with every output); ``name=value`` then applies in every scenario."""
-    pairs = list(args.args)
-    shipped = config.shipped()
-    cfg = (_config(pairs.pop(0)) if pairs and (pairs[0].endswith(".toml") or pairs[0] in shipped)
-           else config.paper())
+    # The config (a file or a shipped study) may stand anywhere among the assignments.
+    named = [a for a in args.args if a.endswith(".toml") or "=" not in a]
+    if len(named) > 1:
+        raise ConfigError(f"simulate takes at most one config file or shipped study, got "
+                          f"{named[0]!r} and {named[1]!r}")
+    pairs = [a for a in args.args if a not in named]
+    cfg = _config(named[0]) if named else config.paper()
     cfg = cfg.with_overrides(fmu=args.fmu, time_limit=args.time_limit)
     chosen = [p for p in pairs if p.startswith("scenario=")]
     pairs = [p for p in pairs if not p.startswith("scenario=")]

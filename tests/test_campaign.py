@@ -344,3 +344,23 @@ def test_config_takes_its_name_and_quiet(capsys):
     from optimizer.__main__ import main
     assert main(["config", "robust", "--quiet"]) == 0
     assert capsys.readouterr().out == config.shipped_text("robust")
+
+
+def test_simulate_names_an_unknown_study_as_run_does(capsys):
+    from optimizer.__main__ import main
+    assert main(["run", "nosuchstudy"]) == 2
+    refused = capsys.readouterr().err
+    assert main(["simulate", "nosuchstudy", "k_sf=15000"]) == 2
+    assert capsys.readouterr().err == refused
+    assert "neither a config file nor a shipped study" in refused
+
+
+def test_simulate_takes_the_study_after_the_assignments(fmu_path, capsys):
+    from optimizer.__main__ import main
+    assert main(["simulate", "scenario=C30_light", "--fmu", str(fmu_path), "robust",
+                 "stop_time=0.5"]) == 0
+    values = dict(line.split()[:2] for line in capsys.readouterr().out.splitlines())
+    assert values["V"] == "30" and values["road_class"] == "3"
+    assert main(["simulate", "robust", "pareto"]) == 2
+    assert capsys.readouterr().err == ("error: simulate takes at most one config file or shipped "
+                                       "study, got 'robust' and 'pareto'\n")

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import re
 import sys
 
 try:  # numpy, fmpy, ... load here: a Ctrl-C meanwhile ends with one line, not a traceback
@@ -190,6 +191,11 @@ def _simulate(args: argparse.Namespace) -> int:
     missing = [n for n, v in design.items() if v is None]
     if missing:
         raise ConfigError(f"simulate: give {missing[0]}=VALUE (no baseline or start value)")
+    for n, v in design.items():  # up front, as fixed parameters are: not a failing FMU call
+        try:
+            info.check_value(n, v, f"simulate: {n}")
+        except PlantError as e:
+            raise ConfigError(str(e)) from None
     if cfg.scenarios:
         given = {k: v for k, v in fixed.items() if cfg.fmu.parameters.get(k, None) != v}
         cfg = dataclasses.replace(cfg, scenarios=tuple(
@@ -209,6 +215,7 @@ def _simulate(args: argparse.Namespace) -> int:
         [ev] = pool.map([[float(design[n]) for n in cfg.design_names]])
     finally:
         pool.close()
+    _refused(ev)
     for message in ev.warnings:
         print(f"warning: {message}", file=sys.stderr)
     for n, v in {**design, **fixed, "stop_time": stop_time}.items():
@@ -225,6 +232,20 @@ def _simulate(args: argparse.Namespace) -> int:
             print(f"{m.output:22s}{ev.metrics[m.name]:14.6g}")
     print(f"{'F':22s}{cfg.objective(ev.metrics):14.6g}")
     return 0
+
+
+#: How fmpy words a refused setter call (a value the FMU will not take), before the FMU's
+#: own message.
+_SET_REFUSED = re.compile(r"fmi[23]Set\w+ failed with status \d+ \(\w+\)\.?\s*(.*)")
+
+
+def _refused(ev) -> None:
+    """Raise :class:`ConfigError` if the FMU refused a value it was given: the FMU knows rules
+    its modelDescription cannot state (a mass must be > 0, not >= 0)."""
+    match = _SET_REFUSED.fullmatch(" ".join(ev.reason.split())) if ev.status == "fmu_error" \
+        else None
+    if match:
+        raise ConfigError(f"simulate: the FMU refuses a value: {match.group(1) or ev.reason}")
 
 
 def _simulate_scenarios(cfg: config.CampaignConfig, fmu_path, design: dict) -> int:

@@ -75,6 +75,13 @@ def check(cfg: CampaignConfig, fmu_path: Path) -> tuple[PlantSpec, ModelInfo]:
     info = ModelInfo.read(fmu_path)
     try:
         info.check(spec, {d.name: (d.lower, d.upper) for d in cfg.design})
+        # Only the FMU's range binds them: a reference may lie outside the design box (the
+        # paper's Table 2 has c_sr = 99.99 below its 100).
+        points = {"baseline": cfg.baseline,
+                  **{f"references.{k}": v for k, v in cfg.references.items()}}
+        for where, point in points.items():
+            for name, value in point.items():
+                info.check_value(name, value, f"{where}.{name}")
         plotted = {s.output for f in cfg.report.figures for s in f.signals}
         for name in sorted(plotted - set(info.variables)):
             raise PlantError(f"report.figures: {name!r} is not a variable of the FMU")

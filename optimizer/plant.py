@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import fmi
+from . import fmi, pythonfmu_host
 from .fmi import INTEGER_TYPES, REAL_TYPES, STRING_TYPES
 from .objective import Measure
 
@@ -82,6 +82,21 @@ def _one_line(e: BaseException) -> str:
     return " ".join(str(e).split()) or type(e).__name__
 
 
+def _log_reason(log: list[tuple[int, str]]) -> str:
+    """The FMU's first two log messages, worst first, as the reason of a failed call;
+    pythonfmu's generic trailer only when the FMU logged nothing of its own."""
+    own = [(st, m) for st, m in log if not pythonfmu_host.is_generic(m)] or log
+    ordered = sorted(own, key=lambda entry: -entry[0] if entry[0] < 4 else 0)
+    return " | ".join(m.strip() for _, m in ordered[:2]) or "no log message"
+
+
+def interval(lo: float, hi: float) -> str:
+    """``[lo, hi]`` as the modelDescription declares it: FMI's min and max are inclusive,
+    an infinite end is open. (Whether an FMU refuses a finite end itself, e.g. a mass of 0,
+    cannot be read from the modelDescription: the FMU says so when it refuses the value.)"""
+    return f"{'(' if lo == -math.inf else '['}{lo:g}, {hi:g}{')' if hi == math.inf else ']'}"
+
+
 def _reduce(values: np.ndarray, reduction: str) -> float:
     if reduction == "max":
         return float(np.max(values))
@@ -142,10 +157,15 @@ class ModelInfo:
             raise PlantError(f"{where}.{name} = {value!r} must be {need} (the FMU's "
                              f"{name} is {v.type})")
         if kind != "string":  # fixed values are checked like design bounds
-            vmin, vmax = self._range(name)
-            if not vmin <= value <= vmax:
-                raise PlantError(f"{where}.{name} = {value:g} is outside the FMU's range "
-                                 f"[{vmin:g}, {vmax:g}]")
+            self.check_value(name, value, f"{where}.{name}")
+
+    def check_value(self, name: str, value: float, where: str) -> None:
+        """Raise :class:`PlantError` if ``value`` of variable ``name`` (a value from field
+        ``where``) lies outside the FMU's min/max."""
+        vmin, vmax = self._range(name)
+        if not vmin <= value <= vmax:
+            raise PlantError(f"{where} = {value:g} is outside the FMU's range "
+                             f"{interval(vmin, vmax)}")
 
     def check(self, spec: PlantSpec, bounds: dict[str, tuple[float, float]] | None = None) -> None:
         """Raise :class:`PlantError` naming the first design variable, parameter or measure
@@ -168,7 +188,7 @@ class ModelInfo:
             vmin, vmax = self._range(name)
             if lo < vmin or hi > vmax:
                 raise PlantError(f"design.{name}: bounds [{lo:g}, {hi:g}] leave the FMU's range "
-                                 f"[{vmin:g}, {vmax:g}]")
+                                 f"{interval(vmin, vmax)}")
         for m in spec.measures:
             name = m.running_output or m.output
             v = self.variables.get(name)
@@ -275,9 +295,7 @@ class FmuPlant:
                 self._fmu.step(0.0, setup.stop_time)
             metrics.update(zip(self._read_names, self._fmu.get(self._read_vr)))
         except FMICallException as e:
-            # The FMU's own error message first (pythonfmu adds a generic one after it).
-            ordered = sorted(self._log, key=lambda entry: -entry[0] if entry[0] < 4 else 0)
-            reason = " | ".join(m.strip() for _, m in ordered[:2]) or "no log message"
+            reason = _log_reason(self._log)
             self._reinstantiate()
             return Evaluation(design, {}, "fmu_error", f"{e} {reason}")
         except Exception as e:  # a broken FMU must not end the campaign

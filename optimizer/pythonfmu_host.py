@@ -15,10 +15,21 @@ from __future__ import annotations
 import atexit
 import ctypes
 import os
+import re
 import sys
 from pathlib import Path
 
 _registered: set[str] = set()  # binaries whose release is registered in this process
+
+#: The message pythonfmu's C wrapper logs after any exception in the slave, whatever it was
+#: ("Fatal py exception encountered: [setReal] PyObject_CallMethod unknown error"): it
+#: names the wrapper's call, the slave's own message before it names the problem.
+_GENERIC = re.compile(r"Fatal py exception encountered|PyObject_CallMethod unknown error")
+
+
+def is_generic(message: str) -> bool:
+    """Whether ``message`` is pythonfmu's generic trailer of an exception, not the FMU's own."""
+    return bool(_GENERIC.search(message))
 
 
 def is_pythonfmu(unzip_dir: str | os.PathLike) -> bool:

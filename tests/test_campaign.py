@@ -201,7 +201,7 @@ def test_failing_evaluations_are_recorded_and_the_campaign_finishes(fmu_path, tm
     (lambda c: dataclasses.replace(c, design=c.design + (DesignVariable("k_xx", 1.0, 2.0),)),
      "design: 'k_xx' is not a variable of the FMU"),
     (lambda c: dataclasses.replace(c, design=(DesignVariable("k_sf", -1000.0, 55000.0),) + c.design[1:]),
-     "design.k_sf: bounds [-1000, 55000] leave the FMU's range [0, inf]"),
+     "design.k_sf: bounds [-1000, 55000] leave the FMU's range [0, inf)"),
     (lambda c: dataclasses.replace(c, design=c.design + (DesignVariable("a_p", 0.0, 1.0),)),
      "design: 'a_p' is not a Real parameter (it is output, Real)"),
     (lambda c: dataclasses.replace(c, fmu=dataclasses.replace(c.fmu, parameters={"dtt": 1e-3})),
@@ -364,3 +364,65 @@ def test_simulate_takes_the_study_after_the_assignments(fmu_path, capsys):
     assert main(["simulate", "robust", "pareto"]) == 2
     assert capsys.readouterr().err == ("error: simulate takes at most one config file or shipped "
                                        "study, got 'robust' and 'pareto'\n")
+
+
+def _simulate_cli(argv, capsys):
+    from optimizer.__main__ import main
+    code = main(["simulate", *argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+@pytest.mark.parametrize("value,message", [
+    ("k_sf=-5", "simulate: k_sf = -5 is outside the FMU's range [0, inf)"),
+    ("V=-1", "fmu.parameters.V = -1 is outside the FMU's range [0, inf)"),
+    # 0 is inside the modelDescription's min/max (FMI has no open bounds); the FMU refuses
+    # it itself, and its message is the one shown
+    ("k_sf=0", "simulate: the FMU refuses a value: k_sf = 0 is outside the allowed range "
+               "(0, inf) N/m"),
+    ("V=0", "simulate: the FMU refuses a value: V = 0 is outside the allowed range (0, inf) m/s"),
+    ("dt=0", "simulate: the FMU refuses a value: dt = 0 is outside the allowed range (0, 0.1] s"),
+    ("m_v=0", "simulate: the FMU refuses a value: m_v = 0 is outside the allowed range "
+              "(0, inf) kg"),
+])
+def test_simulate_refuses_a_value_outside_the_fmus_range_in_one_line(fmu_path, capsys, value,
+                                                                     message):
+    code, out, err = _simulate_cli(["--fmu", str(fmu_path), value], capsys)
+    assert (code, out, err) == (2, "", f"error: {message}\n")
+
+
+def test_an_fmu_error_shows_the_fmus_message_without_pythonfmus_trailer(fmu_path, tmp_path,
+                                                                       capsys):
+    missing = tmp_path / "none.csv"
+    code, out, _ = _simulate_cli(["--fmu", str(fmu_path), "road=3", f"road_file={missing}"],
+                                 capsys)
+    assert code == 1
+    assert out.splitlines()[-1] == (
+        f"simulation failed (fmu_error): fmi2ExitInitializationMode failed with status 4 "
+        f"(fatal). road_file '{missing}': cannot be read (No such file or directory)")
+
+
+@pytest.mark.parametrize("table,message", [
+    ("baseline", "baseline.k_sf = -35000 is outside the FMU's range [0, inf)"),
+    ("references.table2", "references.table2.k_sf = -35000 is outside the FMU's range [0, inf)"),
+])
+def test_baseline_and_references_are_checked_against_the_fmus_range(fmu_path, tmp_path, table,
+                                                                    message):
+    cfg = small(fmu_path, tmp_path)
+    if table == "baseline":
+        cfg = dataclasses.replace(cfg, baseline={**cfg.baseline, "k_sf": -35000.0})
+    else:
+        cfg = dataclasses.replace(cfg, references={
+            "table2": {**cfg.references["table2"], "k_sf": -35000.0}})
+    with pytest.raises(ConfigError) as info:
+        run_campaign(cfg, progress=False)
+    assert str(info.value) == message
+    assert not list(tmp_path.iterdir())
+
+
+def test_a_reference_outside_the_design_box_but_inside_the_fmus_range_is_legal(fmu_path,
+                                                                               tmp_path):
+    cfg = small(fmu_path, tmp_path)
+    assert cfg.references["table2"]["c_sr"] < next(d.lower for d in cfg.design
+                                                   if d.name == "c_sr")
+    campaign_mod.check(cfg, fmu_path)  # paper Table 2: c_sr = 99.99 below the box's 100

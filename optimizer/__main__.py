@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import re
 import sys
 
@@ -220,8 +221,12 @@ def _simulate(args: argparse.Namespace) -> int:
         print(f"warning: {message}", file=sys.stderr)
     for n, v in {**design, **fixed, "stop_time": stop_time}.items():
         print(f"{n:22s}{v:>14}" if isinstance(v, str) else f"{n:22s}{v:14.6g}")
-    if not ev.ok:
-        print(f"simulation failed ({ev.status}): {' '.join(ev.reason.split())}")
+    # A non-finite extra final is a value to show (ride_measures = 0 makes the ride outputs
+    # NaN by design); only the config's own measures failing fails the simulation.
+    bad = [m.name for m in cfg.measures if not math.isfinite(ev.metrics.get(m.name, math.nan))]
+    if not ev.ok and (ev.status != "nonfinite" or bad):
+        reason = f"non-finite {', '.join(bad)}" if ev.status == "nonfinite" else ev.reason
+        print(f"simulation failed ({ev.status}): {' '.join(reason.split())}")
         return 1
     final_names = {m.name for m in finals}
     for n, v in ev.metrics.items():

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 import signal
 import subprocess
@@ -371,6 +372,28 @@ def _simulate_cli(argv, capsys):
     code = main(["simulate", *argv])
     out, err = capsys.readouterr()
     return code, out, err
+
+
+def test_simulate_shows_nan_finals_of_an_fmu_without_ride_measures(fmu_path, capsys):
+    # ride_measures = 0: the ride outputs read NaN by design; only the config's own measures
+    # (here the paper's peaks, all finite) decide whether the simulation failed.
+    code, out, err = _simulate_cli(["--fmu", str(fmu_path), "ride_measures=0"], capsys)
+    assert code == 0, out + err
+    values = {line.split()[0]: float(line.split()[1]) for line in out.splitlines()}
+    assert math.isnan(values["a_p_w_rms"]) and math.isnan(values["DLC_f"])
+    assert values["a_p_absmax"] == pytest.approx(6.4617, rel=5e-4)
+    assert values["F"] == pytest.approx(F_UNOPTIMIZED, rel=5e-4)
+
+
+def test_simulate_fails_when_a_measure_of_the_config_is_not_finite(fmu_path, capsys):
+    code, out, _ = _simulate_cli(["robust", "scenario=C20_light", "--fmu", str(fmu_path),
+                                  "ride_measures=0", "stop_time=0.5"], capsys)
+    assert code == 1
+    failed = out.splitlines()[-1]
+    # the config's measures, in its order
+    assert failed.startswith("simulation failed (nonfinite): non-finite a_p_w_rms, DLC_f_final, "
+                             "DLC_r_final, a_p_vdv_final")
+    assert "a_p_w_crest_final" not in failed  # an extra final is shown, not a failure
 
 
 @pytest.mark.parametrize("value,message", [

@@ -82,12 +82,25 @@ def check(cfg: CampaignConfig, fmu_path: Path) -> tuple[PlantSpec, ModelInfo]:
         for where, point in points.items():
             for name, value in point.items():
                 info.check_value(name, value, f"{where}.{name}")
+        _check_outputs(cfg, info)
         plotted = {s.output for f in cfg.report.figures for s in f.signals}
         for name in sorted(plotted - set(info.variables)):
             raise PlantError(f"report.figures: {name!r} is not a variable of the FMU")
     except PlantError as e:
         raise ConfigError(str(e)) from None
     return spec, info
+
+
+def _check_outputs(cfg: CampaignConfig, info: ModelInfo) -> None:
+    """Every measure's ``output`` is a variable of the FMU, also where a ``running_output``
+    is read instead: the output names the measure in every table and report."""
+    o = cfg.objective
+    fields = ([(f"objective.terms[{i}]", t.measure) for i, t in enumerate(o.terms)]
+              + [(f"objective.constraints[{i}]", c.measure) for i, c in enumerate(o.constraints)]
+              + [(f"report.measures[{i}]", m) for i, m in enumerate(cfg.report.measures)])
+    for where, m in fields:
+        if m.output not in info.variables:
+            raise PlantError(f"{where}.output = {m.output!r} is not a variable of the FMU")
 
 
 def fmu_identity(path: Path, info: ModelInfo) -> dict:

@@ -534,6 +534,11 @@ def from_dict(d: dict) -> CampaignConfig:
     refs = {k: _point(v, f"references.{k}", names)
             for k, v in _table(d.get("references", {}), "references",
                                set(d.get("references", {}))).items()}
+    fmu = _fmu(d.get("fmu", {}))
+    for p in fmu.parameters:  # each design would overwrite it: refused, as in a scenario
+        if p in names:
+            raise ConfigError(f"fmu.parameters.{p}: a design variable cannot be fixed by "
+                              f"[fmu.parameters]")
     if "objective" not in d:
         raise ConfigError("objective is missing")
     objective = _objective(d["objective"], scenarios)
@@ -542,7 +547,7 @@ def from_dict(d: dict) -> CampaignConfig:
         raise ConfigError(f"name = {name!r} must be a non-empty name without '/'")
     return CampaignConfig(
         name=name,
-        fmu=_fmu(d.get("fmu", {})),
+        fmu=fmu,
         design=design,
         objective=objective,
         pso=_pso(d.get("pso", {})),

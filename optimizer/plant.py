@@ -178,6 +178,8 @@ class ModelInfo:
                 raise PlantError(f"design: {name!r} is not a Real parameter (it is "
                                  f"{v.causality}, {v.type})")
         for name, value in spec.parameters:
+            if name in spec.design_names:  # it would be overwritten by every design
+                raise PlantError(f"fmu.parameters.{name}: a design variable cannot be fixed")
             self._check_fixed(name, value)
         for c in spec.conditions:
             for name, value in c.parameters:

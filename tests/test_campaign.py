@@ -17,6 +17,7 @@ from optimizer import ConfigError, config, paper_config, resume_campaign, run_ca
 from optimizer import campaign as campaign_mod
 from optimizer import executor as executor_mod
 from optimizer.config import DesignVariable
+from optimizer.objective import Measure
 
 # MODEL.md reference objective values (eq. 12, squared penalty).
 F_UNOPTIMIZED = 10.5133
@@ -209,6 +210,24 @@ def test_failing_evaluations_are_recorded_and_the_campaign_finishes(fmu_path, tm
      "fmu.parameters: 'dtt' is not a variable of the FMU"),
     (lambda c: dataclasses.replace(c, fmu=dataclasses.replace(c.fmu, parameters={"dt": 0.5})),
      "fmu.parameters.dt = 0.5 is outside the FMU's range [0, 0.1]"),
+    (lambda c: dataclasses.replace(c, fmu=dataclasses.replace(c.fmu, parameters={"k_sf": 2e4})),
+     "fmu.parameters.k_sf: a design variable cannot be fixed"),
+    # a running_output read instead does not excuse an output the FMU does not have: the
+    # output names the measure everywhere
+    (lambda c: dataclasses.replace(c, objective=dataclasses.replace(c.objective, terms=(
+        dataclasses.replace(c.objective.terms[0], measure=Measure("a_p_xx", "absmax",
+                                                                  "a_p_absmax")),
+        *c.objective.terms[1:]))),
+     "objective.terms[0].output = 'a_p_xx' is not a variable of the FMU"),
+    (lambda c: dataclasses.replace(c, objective=dataclasses.replace(c.objective, constraints=(
+        *c.objective.constraints[:1],
+        dataclasses.replace(c.objective.constraints[1], measure=Measure("tire_xx", "absmax",
+                                                                        "tire_defl_f_absmax")),
+        *c.objective.constraints[2:]))),
+     "objective.constraints[1].output = 'tire_xx' is not a variable of the FMU"),
+    (lambda c: dataclasses.replace(c, report=dataclasses.replace(c.report, measures=(
+        Measure("a_xx", "absmax", "a_v_absmax"),))),
+     "report.measures[0].output = 'a_xx' is not a variable of the FMU"),
 ])
 def test_config_errors_against_the_fmu_are_one_line(fmu_path, tmp_path, mutate, message):
     cfg = mutate(small(fmu_path, tmp_path))
@@ -234,6 +253,8 @@ def test_config_errors_against_the_fmu_are_one_line(fmu_path, tmp_path, mutate, 
      "objective.terms[0].weight is missing"),
     ("fmu", {"stop_time": 0.0}, "fmu.stop_time = 0.0 must be in (0, inf]"),
     ("colour", {}, "config.colour is not a known key"),
+    ("fmu", {"parameters": {"k_sf": 20000.0}},
+     "fmu.parameters.k_sf: a design variable cannot be fixed by [fmu.parameters]"),
 ])
 def test_config_errors_name_the_field(table, value, message):
     d = tomllib.loads((Path(config.__file__).parent / "paper.toml").read_text())

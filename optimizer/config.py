@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import re
 import tomllib
 from dataclasses import dataclass, field
@@ -561,7 +562,8 @@ def from_dict(d: dict) -> CampaignConfig:
 
 
 def load(path: str | Path) -> CampaignConfig:
-    """Read a campaign TOML file."""
+    """Read a campaign TOML file; a relative ``fmu.path`` in it is relative to the file's
+    folder."""
     path = Path(path)
     try:
         text = path.read_text()
@@ -571,7 +573,16 @@ def load(path: str | Path) -> CampaignConfig:
         d = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"config file {str(path)!r}: {e}") from None
-    return from_dict(d)
+    return _beside(from_dict(d), path.parent)
+
+
+def _beside(cfg: CampaignConfig, folder: Path) -> CampaignConfig:
+    """``cfg`` with a relative ``fmu.path`` taken from ``folder`` (the config file's): a
+    config names its FMU the same from whatever directory it is run."""
+    if not cfg.fmu.path or os.path.isabs(cfg.fmu.path):
+        return cfg
+    path = os.path.normpath(os.path.join(os.path.abspath(folder), cfg.fmu.path))
+    return dataclasses.replace(cfg, fmu=dataclasses.replace(cfg.fmu, path=path))
 
 
 def paper_text() -> str:

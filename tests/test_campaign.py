@@ -470,3 +470,19 @@ def test_a_reference_outside_the_design_box_but_inside_the_fmus_range_is_legal(f
     assert cfg.references["table2"]["c_sr"] < next(d.lower for d in cfg.design
                                                    if d.name == "c_sr")
     campaign_mod.check(cfg, fmu_path)  # paper Table 2: c_sr = 99.99 below the box's 100
+
+
+def test_a_relative_fmu_path_is_relative_to_the_config_file(fmu_path, tmp_path, monkeypatch):
+    import shutil
+    from optimizer import halfcar
+    (tmp_path / "x" / "sub").mkdir(parents=True)
+    (tmp_path / "x" / "build").mkdir()
+    shutil.copy(fmu_path, tmp_path / "x" / "build" / "HalfCarSeat.fmu")
+    text = config.paper_text().replace('path = ""', 'path = "../build/HalfCarSeat.fmu"', 1)
+    assert text != config.paper_text()
+    (tmp_path / "x" / "sub" / "rel.toml").write_text(text)
+    monkeypatch.chdir(tmp_path)  # neither the config's folder nor its FMU's
+    cfg = config.load("x/sub/rel.toml")
+    assert halfcar.resolve_fmu(cfg) == tmp_path / "x" / "build" / "HalfCarSeat.fmu"
+    # a --fmu flag stays relative to the working directory
+    assert cfg.with_overrides(fmu="x/build/HalfCarSeat.fmu").fmu.path == "x/build/HalfCarSeat.fmu"

@@ -136,7 +136,8 @@ _SETTINGS = [
     Variable("road", "parameter", "", "Road source: 1 = paper sine bump, 0 = external inputs, "
              "2 = ISO 8608 random road, 3 = measured road file", ROAD_BUMP, ROAD_EXTERNAL,
              ROAD_FILE, integer=True, enumeration=ROAD_SOURCE),
-    _p("dt", "s", "Internal RK4 step (independent of the communication step)", model.DT,
+    _p("dt", "s", "Largest internal RK4 step: a doStep of size H takes ceil(H/dt) equal "
+       "steps of H/ceil(H/dt)", model.DT,
        0.0, 0.1, positive=True),
 ]
 

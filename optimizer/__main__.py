@@ -240,8 +240,8 @@ def _simulate(args: argparse.Namespace) -> int:
 
 
 #: How fmpy words a refused setter call (a value the FMU will not take), before the FMU's
-#: own message.
-_SET_REFUSED = re.compile(r"fmi[23]Set\w+ failed with status \d+ \(\w+\)\.?\s*(.*)")
+#: own message; with scenarios, after the first failing scenario's name.
+_SET_REFUSED = re.compile(r"(?:(\S+): )?fmi[23]Set\w+ failed with status \d+ \(\w+\)\.?\s*(.*)")
 
 
 def _refused(ev) -> None:
@@ -250,7 +250,9 @@ def _refused(ev) -> None:
     match = _SET_REFUSED.fullmatch(" ".join(ev.reason.split())) if ev.status == "fmu_error" \
         else None
     if match:
-        raise ConfigError(f"simulate: the FMU refuses a value: {match.group(1) or ev.reason}")
+        where = f" (scenario {match.group(1)})" if match.group(1) else ""
+        raise ConfigError(f"simulate: the FMU refuses a value{where}: "
+                          f"{match.group(2) or ev.reason}")
 
 
 def _simulate_scenarios(cfg: config.CampaignConfig, fmu_path, design: dict) -> int:
@@ -266,6 +268,7 @@ def _simulate_scenarios(cfg: config.CampaignConfig, fmu_path, design: dict) -> i
         [scored] = problem.score([x], pool.map(designs, conditions))
     finally:
         pool.close()
+    _refused(scored)
     for n, v in design.items():
         print(f"{n:22s}{v:14.6g}")
     names = [m.name for m in problem.measures]

@@ -435,6 +435,14 @@ def test_simulate_refuses_a_value_outside_the_fmus_range_in_one_line(fmu_path, c
     assert (code, out, err) == (2, "", f"error: {message}\n")
 
 
+def test_simulate_with_scenarios_refuses_a_value_the_fmu_refuses(fmu_path, capsys):
+    code, out, err = _simulate_cli(["robust", "--fmu", str(fmu_path), "V=0", "stop_time=0.2"],
+                                   capsys)
+    assert (code, out) == (2, "")
+    assert err == ("error: simulate: the FMU refuses a value (scenario B10_light): V = 0 is "
+                   "outside the allowed range (0, inf) m/s\n")
+
+
 def test_an_fmu_error_shows_the_fmus_message_without_pythonfmus_trailer(fmu_path, tmp_path,
                                                                        capsys):
     missing = tmp_path / "none.csv"

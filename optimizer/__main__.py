@@ -6,7 +6,7 @@ your own: PSO, Pareto, sensitivity, sweep, over scenarios), resume a run, or sim
     python -m optimizer run NAME              # a shipped study by name
     python -m optimizer run FILE.toml         # a study from a config file
     python -m optimizer resume RUN_DIR        # continue an interrupted run
-    python -m optimizer simulate [FILE.toml|NAME] [name=value ...] [scenario=S]   # one design (the config anywhere)
+    python -m optimizer simulate [FILE.toml|NAME] [name=value ...] [scenario=S]   # one design
     python -m optimizer config [NAME] > my.toml   # a shipped config, to edit into your own
 
 Flags override the config: --seed, --swarm-size, --iterations, --workers, --out,

@@ -13,12 +13,15 @@ Flags override the config: --seed, --swarm-size, --iterations, --workers, --out,
 --executor, --scheduler, --time-limit, --fmu. --swarm-size and --iterations scale the
 budget of any study kind: PSO particles and iterations, Pareto population and
 generations, Sobol base samples N, sweep points. A resume takes only --workers, --executor,
---scheduler and --fmu (where the run's FMU is now).
+--scheduler and --fmu (where the run's FMU is now); simulate only --fmu and --time-limit;
+config and studies none. --quiet is accepted everywhere.
 """
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
+import re
 import sys
 
 try:  # numpy, fmpy, ... load here: a Ctrl-C meanwhile ends with one line, not a traceback
@@ -34,6 +37,11 @@ except KeyboardInterrupt:
 
 #: Flags that change what a campaign computes, not where: refused on resume.
 _FIXED_ON_RESUME = ("seed", "swarm_size", "iterations", "out", "time_limit")
+#: Every flag but --quiet (which only silences a progress bar, so it is harmless anywhere).
+_FLAGS = ("seed", "swarm_size", "iterations", "workers", "out", "executor", "scheduler",
+          "time_limit", "fmu")
+#: The flags each command that runs no campaign takes; any other is refused, not ignored.
+_TAKES = {"simulate": ("fmu", "time_limit"), "config": (), "studies": ()}
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -145,10 +153,13 @@ def _simulate(args: argparse.Namespace) -> int:
     output's value at the end of the run, and F. A config with scenarios: every scenario,
     its measures side by side and F combined over them (``scenario=NAME``: that one alone,
     with every output); ``name=value`` then applies in every scenario."""
-    pairs = list(args.args)
-    shipped = config.shipped()
-    cfg = (_config(pairs.pop(0)) if pairs and (pairs[0].endswith(".toml") or pairs[0] in shipped)
-           else config.paper())
+    # The config (a file or a shipped study) may stand anywhere among the assignments.
+    named = [a for a in args.args if a.endswith(".toml") or "=" not in a]
+    if len(named) > 1:
+        raise ConfigError(f"simulate takes at most one config file or shipped study, got "
+                          f"{named[0]!r} and {named[1]!r}")
+    pairs = [a for a in args.args if a not in named]
+    cfg = _config(named[0]) if named else config.paper()
     cfg = cfg.with_overrides(fmu=args.fmu, time_limit=args.time_limit)
     chosen = [p for p in pairs if p.startswith("scenario=")]
     pairs = [p for p in pairs if not p.startswith("scenario=")]
@@ -186,6 +197,11 @@ def _simulate(args: argparse.Namespace) -> int:
     missing = [n for n, v in design.items() if v is None]
     if missing:
         raise ConfigError(f"simulate: give {missing[0]}=VALUE (no baseline or start value)")
+    for n, v in design.items():  # up front, as fixed parameters are: not a failing FMU call
+        try:
+            info.check_value(n, v, f"simulate: {n}")
+        except PlantError as e:
+            raise ConfigError(str(e)) from None
     if cfg.scenarios:
         given = {k: v for k, v in fixed.items() if cfg.fmu.parameters.get(k, None) != v}
         cfg = dataclasses.replace(cfg, scenarios=tuple(
@@ -205,12 +221,17 @@ def _simulate(args: argparse.Namespace) -> int:
         [ev] = pool.map([[float(design[n]) for n in cfg.design_names]])
     finally:
         pool.close()
+    _refused(ev)
     for message in ev.warnings:
         print(f"warning: {message}", file=sys.stderr)
     for n, v in {**design, **fixed, "stop_time": stop_time}.items():
         print(f"{n:22s}{v:>14}" if isinstance(v, str) else f"{n:22s}{v:14.6g}")
-    if not ev.ok:
-        print(f"simulation failed ({ev.status}): {' '.join(ev.reason.split())}")
+    # A non-finite extra final is a value to show (ride_measures = 0 makes the ride outputs
+    # NaN by design); only the config's own measures failing fails the simulation.
+    bad = [m.name for m in cfg.measures if not math.isfinite(ev.metrics.get(m.name, math.nan))]
+    if not ev.ok and (ev.status != "nonfinite" or bad):
+        reason = f"non-finite {', '.join(bad)}" if ev.status == "nonfinite" else ev.reason
+        print(f"simulation failed ({ev.status}): {' '.join(reason.split())}")
         return 1
     final_names = {m.name for m in finals}
     for n, v in ev.metrics.items():
@@ -221,6 +242,22 @@ def _simulate(args: argparse.Namespace) -> int:
             print(f"{m.output:22s}{ev.metrics[m.name]:14.6g}")
     print(f"{'F':22s}{cfg.objective(ev.metrics):14.6g}")
     return 0
+
+
+#: How fmpy words a refused setter call (a value the FMU will not take), before the FMU's
+#: own message; with scenarios, after the first failing scenario's name.
+_SET_REFUSED = re.compile(r"(?:(\S+): )?fmi[23]Set\w+ failed with status \d+ \(\w+\)\.?\s*(.*)")
+
+
+def _refused(ev) -> None:
+    """Raise :class:`ConfigError` if the FMU refused a value it was given: the FMU knows rules
+    its modelDescription cannot state (a mass must be > 0, not >= 0)."""
+    match = _SET_REFUSED.fullmatch(" ".join(ev.reason.split())) if ev.status == "fmu_error" \
+        else None
+    if match:
+        where = f" (scenario {match.group(1)})" if match.group(1) else ""
+        raise ConfigError(f"simulate: the FMU refuses a value{where}: "
+                          f"{match.group(2) or ev.reason}")
 
 
 def _simulate_scenarios(cfg: config.CampaignConfig, fmu_path, design: dict) -> int:
@@ -236,6 +273,7 @@ def _simulate_scenarios(cfg: config.CampaignConfig, fmu_path, design: dict) -> i
         [scored] = problem.score([x], pool.map(designs, conditions))
     finally:
         pool.close()
+    _refused(scored)
     for n, v in design.items():
         print(f"{n:22s}{v:14.6g}")
     names = [m.name for m in problem.measures]
@@ -281,9 +319,22 @@ def _resume(args: argparse.Namespace):
                            executor=args.executor, scheduler=args.scheduler, fmu=args.fmu)
 
 
+def _check_flags(args: argparse.Namespace) -> None:
+    """Refuse a flag that means nothing for the command (it would be silently ignored)."""
+    takes = _TAKES.get(args.command)
+    if takes is None:  # a campaign (run, paper) takes every flag; resume checks its own
+        return
+    for name in _FLAGS:
+        if getattr(args, name) is not None and name not in takes:
+            flags = ", ".join("--" + t.replace("_", "-") for t in takes) or "no flags"
+            raise ConfigError(f"--{name.replace('_', '-')} does not apply to {args.command} "
+                              f"(it takes {flags})")
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_intermixed_args(argv)
     try:
+        _check_flags(args)
         if args.command == "config":
             if len(args.args) > 1:
                 raise ConfigError("config takes at most one shipped study name")
@@ -307,8 +358,9 @@ def main(argv: list[str] | None = None) -> int:
     except campaign.CampaignInterrupted as e:
         print(f"\n{e}", file=sys.stderr)
         return 130
-    except KeyboardInterrupt:  # during start-up: no run folder yet
-        print("\ninterrupted during start-up", file=sys.stderr)
+    except KeyboardInterrupt:  # a campaign's start-up (no run folder yet), or a simulate
+        when = "" if args.command in ("simulate", "config", "studies") else " during start-up"
+        print(f"\ninterrupted{when}", file=sys.stderr)
         return 130
     except campaign.RunFolderFull as e:
         print(f"error: {e.strerror}", file=sys.stderr)

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import re
 import tomllib
 from dataclasses import dataclass, field
@@ -486,7 +487,12 @@ def _check_run(r: RunConfig) -> None:
         raise ConfigError(f"run.executor = {r.executor!r} must be one of {', '.join(EXECUTORS)}")
     if r.scheduler and not isinstance(r.scheduler, str):
         raise ConfigError(f"run.scheduler = {r.scheduler!r} must be an address like tcp://host:8786")
-    _number(r.time_limit, "run.time_limit", lo=0.0)
+    limit = _number(r.time_limit, "run.time_limit", lo=0.0)
+    # A limit below a second cuts ordinary evaluations at random (a loaded machine's
+    # scheduling jitter decides), so the run would not be reproducible.
+    if 0 < limit < 1:
+        raise ConfigError(f"run.time_limit = {r.time_limit!r} must be 0 (derived from the first "
+                          f"evaluations) or at least 1 s")
 
 
 def _run(d: dict) -> RunConfig:
@@ -529,6 +535,11 @@ def from_dict(d: dict) -> CampaignConfig:
     refs = {k: _point(v, f"references.{k}", names)
             for k, v in _table(d.get("references", {}), "references",
                                set(d.get("references", {}))).items()}
+    fmu = _fmu(d.get("fmu", {}))
+    for p in fmu.parameters:  # each design would overwrite it: refused, as in a scenario
+        if p in names:
+            raise ConfigError(f"fmu.parameters.{p}: a design variable cannot be fixed by "
+                              f"[fmu.parameters]")
     if "objective" not in d:
         raise ConfigError("objective is missing")
     objective = _objective(d["objective"], scenarios)
@@ -537,7 +548,7 @@ def from_dict(d: dict) -> CampaignConfig:
         raise ConfigError(f"name = {name!r} must be a non-empty name without '/'")
     return CampaignConfig(
         name=name,
-        fmu=_fmu(d.get("fmu", {})),
+        fmu=fmu,
         design=design,
         objective=objective,
         pso=_pso(d.get("pso", {})),
@@ -551,7 +562,8 @@ def from_dict(d: dict) -> CampaignConfig:
 
 
 def load(path: str | Path) -> CampaignConfig:
-    """Read a campaign TOML file."""
+    """Read a campaign TOML file; a relative ``fmu.path`` in it is relative to the file's
+    folder."""
     path = Path(path)
     try:
         text = path.read_text()
@@ -561,7 +573,16 @@ def load(path: str | Path) -> CampaignConfig:
         d = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"config file {str(path)!r}: {e}") from None
-    return from_dict(d)
+    return _beside(from_dict(d), path.parent)
+
+
+def _beside(cfg: CampaignConfig, folder: Path) -> CampaignConfig:
+    """``cfg`` with a relative ``fmu.path`` taken from ``folder`` (the config file's): a
+    config names its FMU the same from whatever directory it is run."""
+    if not cfg.fmu.path or os.path.isabs(cfg.fmu.path):
+        return cfg
+    path = os.path.normpath(os.path.join(os.path.abspath(folder), cfg.fmu.path))
+    return dataclasses.replace(cfg, fmu=dataclasses.replace(cfg.fmu, path=path))
 
 
 def paper_text() -> str:

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 import signal
 import subprocess
@@ -16,6 +17,7 @@ from optimizer import ConfigError, config, paper_config, resume_campaign, run_ca
 from optimizer import campaign as campaign_mod
 from optimizer import executor as executor_mod
 from optimizer.config import DesignVariable
+from optimizer.objective import Measure
 
 # MODEL.md reference objective values (eq. 12, squared penalty).
 F_UNOPTIMIZED = 10.5133
@@ -204,13 +206,31 @@ def test_failing_evaluations_are_recorded_and_the_campaign_finishes(fmu_path, tm
     (lambda c: dataclasses.replace(c, design=c.design + (DesignVariable("k_xx", 1.0, 2.0),)),
      "design: 'k_xx' is not a variable of the FMU"),
     (lambda c: dataclasses.replace(c, design=(DesignVariable("k_sf", -1000.0, 55000.0),) + c.design[1:]),
-     "design.k_sf: bounds [-1000, 55000] leave the FMU's range [0, inf]"),
+     "design.k_sf: bounds [-1000, 55000] leave the FMU's range [0, inf)"),
     (lambda c: dataclasses.replace(c, design=c.design + (DesignVariable("a_p", 0.0, 1.0),)),
      "design: 'a_p' is not a Real parameter (it is output, Real)"),
     (lambda c: dataclasses.replace(c, fmu=dataclasses.replace(c.fmu, parameters={"dtt": 1e-3})),
      "fmu.parameters: 'dtt' is not a variable of the FMU"),
     (lambda c: dataclasses.replace(c, fmu=dataclasses.replace(c.fmu, parameters={"dt": 0.5})),
      "fmu.parameters.dt = 0.5 is outside the FMU's range [0, 0.1]"),
+    (lambda c: dataclasses.replace(c, fmu=dataclasses.replace(c.fmu, parameters={"k_sf": 2e4})),
+     "fmu.parameters.k_sf: a design variable cannot be fixed"),
+    # a running_output read instead does not excuse an output the FMU does not have: the
+    # output names the measure everywhere
+    (lambda c: dataclasses.replace(c, objective=dataclasses.replace(c.objective, terms=(
+        dataclasses.replace(c.objective.terms[0], measure=Measure("a_p_xx", "absmax",
+                                                                  "a_p_absmax")),
+        *c.objective.terms[1:]))),
+     "objective.terms[0].output = 'a_p_xx' is not a variable of the FMU"),
+    (lambda c: dataclasses.replace(c, objective=dataclasses.replace(c.objective, constraints=(
+        *c.objective.constraints[:1],
+        dataclasses.replace(c.objective.constraints[1], measure=Measure("tire_xx", "absmax",
+                                                                        "tire_defl_f_absmax")),
+        *c.objective.constraints[2:]))),
+     "objective.constraints[1].output = 'tire_xx' is not a variable of the FMU"),
+    (lambda c: dataclasses.replace(c, report=dataclasses.replace(c.report, measures=(
+        Measure("a_xx", "absmax", "a_v_absmax"),))),
+     "report.measures[0].output = 'a_xx' is not a variable of the FMU"),
 ])
 def test_config_errors_against_the_fmu_are_one_line(fmu_path, tmp_path, mutate, message):
     cfg = mutate(small(fmu_path, tmp_path))
@@ -228,12 +248,16 @@ def test_config_errors_against_the_fmu_are_one_line(fmu_path, tmp_path, mutate, 
     ("pso", {"speed": 1}, "pso.speed is not a known key"),
     ("run", {"workers": -1}, "run.workers = -1 must be an integer >= 0 (0: one per core)"),
     ("run", {"executor": "mpi"}, "run.executor = 'mpi' must be one of local, dask, serial"),
+    ("run", {"time_limit": 1e-05},
+     "run.time_limit = 1e-05 must be 0 (derived from the first evaluations) or at least 1 s"),
     ("objective", {"terms": [{"output": "a_p", "reduction": "peak", "weight": 1}]},
      "objective.terms[0].reduction = 'peak' for output 'a_p' must be one of max, min, absmax, rms"),
     ("objective", {"terms": [{"output": "a_p", "reduction": "max"}]},
      "objective.terms[0].weight is missing"),
     ("fmu", {"stop_time": 0.0}, "fmu.stop_time = 0.0 must be in (0, inf]"),
     ("colour", {}, "config.colour is not a known key"),
+    ("fmu", {"parameters": {"k_sf": 20000.0}},
+     "fmu.parameters.k_sf: a design variable cannot be fixed by [fmu.parameters]"),
 ])
 def test_config_errors_name_the_field(table, value, message):
     d = tomllib.loads((Path(config.__file__).parent / "paper.toml").read_text())
@@ -242,6 +266,12 @@ def test_config_errors_name_the_field(table, value, message):
         config.from_dict(d)
     assert str(info.value).startswith(message)
     assert "\n" not in str(info.value)
+
+
+def test_a_time_limit_below_a_second_is_refused_from_the_flag_too():
+    with pytest.raises(ConfigError, match=r"^run.time_limit = 0.5 must be 0 \(derived"):
+        paper_config().with_overrides(time_limit=0.5)
+    assert paper_config().with_overrides(time_limit=1.0).run.time_limit == 1.0
 
 
 def test_toml_syntax_error_names_the_file_and_line(tmp_path):
@@ -296,3 +326,174 @@ def test_the_cli_imports_no_plotting_or_statistics_library_it_does_not_use():
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
     assert p.returncode == 0, p.stderr
     assert p.stdout.split() == []
+
+
+def test_an_out_that_is_a_file_is_refused_without_claiming_committed_results(fmu_path, tmp_path,
+                                                                             capsys):
+    from optimizer.__main__ import main
+    not_a_folder = tmp_path / "file"
+    not_a_folder.write_text("")
+    code = main(["--fmu", str(fmu_path), "--out", str(not_a_folder), "--swarm-size", "2",
+                 "--iterations", "1", "--workers", "1", "--quiet"])
+    assert code == 2
+    assert capsys.readouterr().err == (f"error: run.out = {str(not_a_folder)!r}: the run folder "
+                                       f"cannot be created there (Not a directory)\n")
+
+
+def test_ctrl_c_in_simulate_says_interrupted_not_start_up(monkeypatch, capsys):
+    import optimizer.__main__ as cli
+
+    def interrupted(args):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(cli, "_simulate", interrupted)
+    assert cli.main(["simulate", "stop_time=1e9"]) == 130
+    assert capsys.readouterr().err == "\ninterrupted\n"
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["config", "--swarm-size", "5"], "--swarm-size does not apply to config (it takes no flags)"),
+    (["config", "robust", "--seed", "1"], "--seed does not apply to config (it takes no flags)"),
+    (["studies", "--seed", "3"], "--seed does not apply to studies (it takes no flags)"),
+    (["simulate", "--iterations", "5"],
+     "--iterations does not apply to simulate (it takes --fmu, --time-limit)"),
+    (["simulate", "k_sf=15000", "--workers", "2"],
+     "--workers does not apply to simulate (it takes --fmu, --time-limit)"),
+])
+def test_a_flag_that_means_nothing_for_the_command_is_refused(argv, message, capsys):
+    from optimizer.__main__ import main
+    assert main(argv) == 2
+    assert capsys.readouterr() == ("", f"error: {message}\n")
+
+
+def test_config_takes_its_name_and_quiet(capsys):
+    from optimizer.__main__ import main
+    assert main(["config", "robust", "--quiet"]) == 0
+    assert capsys.readouterr().out == config.shipped_text("robust")
+
+
+def test_simulate_names_an_unknown_study_as_run_does(capsys):
+    from optimizer.__main__ import main
+    assert main(["run", "nosuchstudy"]) == 2
+    refused = capsys.readouterr().err
+    assert main(["simulate", "nosuchstudy", "k_sf=15000"]) == 2
+    assert capsys.readouterr().err == refused
+    assert "neither a config file nor a shipped study" in refused
+
+
+def test_simulate_takes_the_study_after_the_assignments(fmu_path, capsys):
+    from optimizer.__main__ import main
+    assert main(["simulate", "scenario=C30_light", "--fmu", str(fmu_path), "robust",
+                 "stop_time=0.5"]) == 0
+    values = dict(line.split()[:2] for line in capsys.readouterr().out.splitlines())
+    assert values["V"] == "30" and values["road_class"] == "3"
+    assert main(["simulate", "robust", "pareto"]) == 2
+    assert capsys.readouterr().err == ("error: simulate takes at most one config file or shipped "
+                                       "study, got 'robust' and 'pareto'\n")
+
+
+def _simulate_cli(argv, capsys):
+    from optimizer.__main__ import main
+    code = main(["simulate", *argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_simulate_shows_nan_finals_of_an_fmu_without_ride_measures(fmu_path, capsys):
+    # ride_measures = 0: the ride outputs read NaN by design; only the config's own measures
+    # (here the paper's peaks, all finite) decide whether the simulation failed.
+    code, out, err = _simulate_cli(["--fmu", str(fmu_path), "ride_measures=0"], capsys)
+    assert code == 0, out + err
+    values = {line.split()[0]: float(line.split()[1]) for line in out.splitlines()}
+    assert math.isnan(values["a_p_w_rms"]) and math.isnan(values["DLC_f"])
+    assert values["a_p_absmax"] == pytest.approx(6.4617, rel=5e-4)
+    assert values["F"] == pytest.approx(F_UNOPTIMIZED, rel=5e-4)
+
+
+def test_simulate_fails_when_a_measure_of_the_config_is_not_finite(fmu_path, capsys):
+    code, out, _ = _simulate_cli(["robust", "scenario=C20_light", "--fmu", str(fmu_path),
+                                  "ride_measures=0", "stop_time=0.5"], capsys)
+    assert code == 1
+    failed = out.splitlines()[-1]
+    # the config's measures, in its order
+    assert failed.startswith("simulation failed (nonfinite): non-finite a_p_w_rms, DLC_f_final, "
+                             "DLC_r_final, a_p_vdv_final")
+    assert "a_p_w_crest_final" not in failed  # an extra final is shown, not a failure
+
+
+@pytest.mark.parametrize("value,message", [
+    ("k_sf=-5", "simulate: k_sf = -5 is outside the FMU's range [0, inf)"),
+    ("V=-1", "fmu.parameters.V = -1 is outside the FMU's range [0, inf)"),
+    # 0 is inside the modelDescription's min/max (FMI has no open bounds); the FMU refuses
+    # it itself, and its message is the one shown
+    ("k_sf=0", "simulate: the FMU refuses a value: k_sf = 0 is outside the allowed range "
+               "(0, inf) N/m"),
+    ("V=0", "simulate: the FMU refuses a value: V = 0 is outside the allowed range (0, inf) m/s"),
+    ("dt=0", "simulate: the FMU refuses a value: dt = 0 is outside the allowed range (0, 0.1] s"),
+    ("m_v=0", "simulate: the FMU refuses a value: m_v = 0 is outside the allowed range "
+              "(0, inf) kg"),
+])
+def test_simulate_refuses_a_value_outside_the_fmus_range_in_one_line(fmu_path, capsys, value,
+                                                                     message):
+    code, out, err = _simulate_cli(["--fmu", str(fmu_path), value], capsys)
+    assert (code, out, err) == (2, "", f"error: {message}\n")
+
+
+def test_simulate_with_scenarios_refuses_a_value_the_fmu_refuses(fmu_path, capsys):
+    code, out, err = _simulate_cli(["robust", "--fmu", str(fmu_path), "V=0", "stop_time=0.2"],
+                                   capsys)
+    assert (code, out) == (2, "")
+    assert err == ("error: simulate: the FMU refuses a value (scenario B10_light): V = 0 is "
+                   "outside the allowed range (0, inf) m/s\n")
+
+
+def test_an_fmu_error_shows_the_fmus_message_without_pythonfmus_trailer(fmu_path, tmp_path,
+                                                                       capsys):
+    missing = tmp_path / "none.csv"
+    code, out, _ = _simulate_cli(["--fmu", str(fmu_path), "road=3", f"road_file={missing}"],
+                                 capsys)
+    assert code == 1
+    assert out.splitlines()[-1] == (
+        f"simulation failed (fmu_error): fmi2ExitInitializationMode failed with status 4 "
+        f"(fatal). road_file '{missing}': cannot be read (No such file or directory)")
+
+
+@pytest.mark.parametrize("table,message", [
+    ("baseline", "baseline.k_sf = -35000 is outside the FMU's range [0, inf)"),
+    ("references.table2", "references.table2.k_sf = -35000 is outside the FMU's range [0, inf)"),
+])
+def test_baseline_and_references_are_checked_against_the_fmus_range(fmu_path, tmp_path, table,
+                                                                    message):
+    cfg = small(fmu_path, tmp_path)
+    if table == "baseline":
+        cfg = dataclasses.replace(cfg, baseline={**cfg.baseline, "k_sf": -35000.0})
+    else:
+        cfg = dataclasses.replace(cfg, references={
+            "table2": {**cfg.references["table2"], "k_sf": -35000.0}})
+    with pytest.raises(ConfigError) as info:
+        run_campaign(cfg, progress=False)
+    assert str(info.value) == message
+    assert not list(tmp_path.iterdir())
+
+
+def test_a_reference_outside_the_design_box_but_inside_the_fmus_range_is_legal(fmu_path,
+                                                                               tmp_path):
+    cfg = small(fmu_path, tmp_path)
+    assert cfg.references["table2"]["c_sr"] < next(d.lower for d in cfg.design
+                                                   if d.name == "c_sr")
+    campaign_mod.check(cfg, fmu_path)  # paper Table 2: c_sr = 99.99 below the box's 100
+
+
+def test_a_relative_fmu_path_is_relative_to_the_config_file(fmu_path, tmp_path, monkeypatch):
+    import shutil
+    from optimizer import halfcar
+    (tmp_path / "x" / "sub").mkdir(parents=True)
+    (tmp_path / "x" / "build").mkdir()
+    shutil.copy(fmu_path, tmp_path / "x" / "build" / "HalfCarSeat.fmu")
+    text = config.paper_text().replace('path = ""', 'path = "../build/HalfCarSeat.fmu"', 1)
+    assert text != config.paper_text()
+    (tmp_path / "x" / "sub" / "rel.toml").write_text(text)
+    monkeypatch.chdir(tmp_path)  # neither the config's folder nor its FMU's
+    cfg = config.load("x/sub/rel.toml")
+    assert halfcar.resolve_fmu(cfg) == tmp_path / "x" / "build" / "HalfCarSeat.fmu"
+    # a --fmu flag stays relative to the working directory
+    assert cfg.with_overrides(fmu="x/build/HalfCarSeat.fmu").fmu.path == "x/build/HalfCarSeat.fmu"

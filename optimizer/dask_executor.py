@@ -124,7 +124,9 @@ class DaskExecutor:
             self.close()  # a Ctrl-C or an error while starting leaves no cluster behind
             raise
 
-    def _start(self, spec, scheduler, workers, connect_timeout, retries, limit):
+    def _start(self, spec: PlantSpec, scheduler: str, workers: int, connect_timeout: float,
+               retries: int, limit: TimeLimit | None) -> None:
+        """Connect (or start a LocalCluster) and scatter the FMU."""
         try:
             from distributed import Client, LocalCluster
         except ImportError:  # pragma: no cover - distributed is a declared dependency

@@ -28,11 +28,11 @@ they read NaN; the host takes them from the sampled outputs (``a_p``, ``a_v``, `
 ``ms_a_p_w`` for MTVV, ...). The bump's kinks (road rate jumps at ``t = T``, ``xi``,
 ``xi + T``) are announced as time events.
 
-pythonfmu3 does not pass ``fmi3EnterInitializationMode``'s ``startTime`` to Python: the
-start time is taken as 0 until the first ``fmi3DoStep`` (CS). In Model Exchange it stays 0:
-the ride integrals start at initialization and the r.m.s. outputs divide by the time since
-t = 0, so a Model Exchange run that starts elsewhere reads the integrals (``int_*``) and
-divides by its own elapsed time.
+pythonfmu3 does not pass ``fmi3EnterInitializationMode``'s ``startTime`` to Python; the
+FMU's binary (``native/fmi3_shim.c``) hands it over as ``fmi3SetTime`` in Initialization
+Mode, so the initial sample, the time events and the ride integrals start there in both
+interfaces. Without the shim (the slave class driven directly) the start time is 0 until the
+first ``fmi3DoStep``, whose communication point then becomes the start.
 """
 import math
 
@@ -323,7 +323,10 @@ class HalfCarSeat(SlaveBase, Fmi3SlaveBase, ModelExchange, CoSimulation):
         if not math.isfinite(time):
             raise Refused(f"fmi3SetTime: time = {time!r} is not finite")
         self.time = float(time)
-        self._enter_me()
+        # In Initialization Mode this is the start time, which the binary's shim passes on
+        # (pythonfmu3 drops fmi3EnterInitializationMode's startTime): CS uses it too.
+        if self._mode == Mode.STEP:
+            self._enter_me()
 
     @entry()
     def get_number_of_continuous_states(self):

@@ -588,6 +588,29 @@ def test_model_exchange_ride_measures_agree_with_co_simulation(fmu3_path):
     assert math.isnan(float(me["a_p_absmax"][-1]))
 
 
+@pytest.mark.parametrize("start", [0.2, 1.0])
+def test_model_exchange_starting_after_zero_agrees_with_co_simulation(fmu3_path, start):
+    """A Model Exchange run that starts at t > 0 (the binary hands fmi3EnterInitializationMode's
+    startTime to the slave, which pythonfmu3 drops): no time event in its past (CVode failed
+    with mxstep when the FMU announced the bump's kink at 0.13 s for a run from 0.2 s), and
+    the ride integrals run from the start. On the paper's bump from 0.2 s (part of it past)
+    the seat's peak agrees with co-simulation within ME's 1.7e-4 on the bump; from 1.0 s the
+    bump is behind both wheels and nothing moves."""
+    T = 3.0
+    me = fmpy.simulate_fmu(str(fmu3_path), fmi_type="ModelExchange", start_time=start,
+                           stop_time=start + T, output_interval=1e-3, relative_tolerance=1e-8,
+                           output=["a_p", "a_p_rms", "time"])
+    cs = fmpy.simulate_fmu(str(fmu3_path), fmi_type="CoSimulation", start_time=start,
+                           stop_time=start + T, output_interval=1e-3, output=["a_p", "a_p_rms"])
+    assert float(me["time"][0]) == start and float(me["time"][-1]) == pytest.approx(start + T)
+    peak_me, peak_cs = float(np.max(np.abs(me["a_p"]))), float(np.max(np.abs(cs["a_p"])))
+    if start < 0.5:
+        assert peak_cs > 1.0 and peak_me == pytest.approx(peak_cs, rel=1e-3)
+        assert float(me["a_p_rms"][-1]) == pytest.approx(float(cs["a_p_rms"][-1]), rel=1e-3)
+    else:
+        assert peak_me == peak_cs == 0.0
+
+
 def test_fmu_state_on_the_random_road_restores_in_a_fresh_instance():
     """The slave state holds the road parameters, not the table: restored into a fresh
     instance (another road), the run continues bit-identically."""

@@ -19,7 +19,6 @@
 /* Calls forwarded as they are: X(name, parameters, arguments). */
 #define FORWARDED(X) \
     X(fmi3SetDebugLogging, (fmi3Instance instance, fmi3Boolean loggingOn, size_t nCategories, const fmi3String categories[]), (instance, loggingOn, nCategories, categories)) \
-    X(fmi3EnterInitializationMode, (fmi3Instance instance, fmi3Boolean toleranceDefined, fmi3Float64 tolerance, fmi3Float64 startTime, fmi3Boolean stopTimeDefined, fmi3Float64 stopTime), (instance, toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime)) \
     X(fmi3ExitInitializationMode, (fmi3Instance instance), (instance)) \
     X(fmi3EnterEventMode, (fmi3Instance instance), (instance)) \
     X(fmi3Terminate, (fmi3Instance instance), (instance)) \
@@ -95,6 +94,7 @@ POINTER(fmi3FreeInstance, , )
 POINTER(fmi3DoStep, , )
 POINTER(fmi3UpdateDiscreteStates, , )
 POINTER(fmi3CompletedIntegratorStep, , )
+POINTER(fmi3EnterInitializationMode, , )
 
 static void resolve(void *lib) {
 #define RESOLVE(name, params, args) p_##name = (name##TYPE *)dlsym(lib, #name);
@@ -106,6 +106,7 @@ static void resolve(void *lib) {
     RESOLVE(fmi3DoStep, , )
     RESOLVE(fmi3UpdateDiscreteStates, , )
     RESOLVE(fmi3CompletedIntegratorStep, , )
+    RESOLVE(fmi3EnterInitializationMode, , )
 }
 
 /* A call into an instance that no fmi3Instantiate* returned is the host's error. */
@@ -177,6 +178,20 @@ fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3Stri
 
 void fmi3FreeInstance(fmi3Instance instance) {
     if (p_fmi3FreeInstance) p_fmi3FreeInstance(instance);
+}
+
+/* pythonfmu3 drops startTime: it is handed to the slave as fmi3SetTime in Initialization
+ * Mode (the slave takes it as the time of the initial sample), so that a Model Exchange
+ * run starting at t > 0 announces no time event in its past. */
+fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean toleranceDefined,
+                                       fmi3Float64 tolerance, fmi3Float64 startTime,
+                                       fmi3Boolean stopTimeDefined, fmi3Float64 stopTime) {
+    if (!p_fmi3EnterInitializationMode || !p_fmi3SetTime) return fmi3Error;
+    fmi3Status status = p_fmi3EnterInitializationMode(instance, toleranceDefined, tolerance, startTime,
+                                                      stopTimeDefined, stopTime);
+    if (status > fmi3Warning) return status;
+    fmi3Status timed = p_fmi3SetTime(instance, startTime);
+    return timed > status ? timed : status;
 }
 
 fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoint,

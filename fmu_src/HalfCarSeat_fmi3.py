@@ -158,7 +158,7 @@ class HalfCarSeat(SlaveBase, Fmi3SlaveBase, ModelExchange, CoSimulation):
         self.author = slave.AUTHOR
         self.description = (slave.DESCRIPTION
                             + "; CS: RK4 with internal step dt and running ride-comfort peaks; "
-                            "ME: the ten states and their derivatives")
+                            "ME: the ten mechanical states and 18 ride states (Wk filter, ride integrals)")
         self.license = slave.LICENSE
         self.version = slave.VERSION
         self.default_experiment = DefaultExperiment(start_time=0.0, stop_time=model.T_END,

@@ -146,7 +146,8 @@ def read_road_file(path: str) -> RoadFile:
         raise RoadFileError("road_file is empty: road = 3 needs a CSV file with columns "
                             "distance (m) and height (m)")
     try:
-        with open(path, encoding="utf-8") as f:
+        # utf-8-sig: a byte-order mark (Excel's "CSV UTF-8") is not part of the header
+        with open(path, encoding="utf-8-sig") as f:
             lines = f.read().splitlines()
     except OSError as e:
         raise RoadFileError(f"road_file {path!r}: cannot be read ({e.strerror or e})") from None

@@ -646,3 +646,13 @@ def test_a_run_longer_than_the_iso_road_period_is_warned_about(fmu_path):
     assert "repeats every 2000 m" in line and "drives 2040 m" in line
     assert warned("road=2", "stop_time=49") == []      # 1960 m
     assert warned("road=1", "stop_time=51") == []      # the bump: no period
+
+
+def test_a_road_file_with_a_byte_order_mark_reads_as_without(tmp_path):
+    """Excel's "CSV UTF-8" starts the file with a BOM: the header is still distance,height."""
+    from fmu_src.road import read_road_file
+    plain = _drop_file(tmp_path)
+    bom = tmp_path / "bom.csv"
+    bom.write_bytes(b"\xef\xbb\xbf" + plain.read_bytes())
+    a, b = read_road_file(str(plain)), read_road_file(str(bom))
+    assert list(a.distance) == list(b.distance) and list(a.height) == list(b.height)

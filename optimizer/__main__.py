@@ -193,7 +193,8 @@ def _simulate(args: argparse.Namespace) -> int:
             design[name] = _typed(name, text, "Real")
         else:  # any other parameter of the FMU, in its own type (checked with the config)
             v = info.variables.get(name)
-            fixed[name] = _typed(name, text, v.type if v is not None else "Real")
+            fixed[name] = (_enumerated(name, text, v) if v is not None and v.type == "Enumeration"
+                           else _typed(name, text, v.type if v is not None else "Real"))
     missing = [n for n, v in design.items() if v is None]
     if missing:
         raise ConfigError(f"simulate: give {missing[0]}=VALUE (no baseline or start value)")
@@ -293,6 +294,19 @@ def _simulate_scenarios(cfg: config.CampaignConfig, fmu_path, design: dict) -> i
         print(f"simulation failed ({scored.status}): {' '.join(scored.reason.split())}")
         return 1
     return 0
+
+
+def _enumerated(name: str, text: str, variable) -> int:
+    """An Enumeration value given by its item's name or its number (``road=iso8608`` or
+    ``road=2``)."""
+    items = {i.name: int(i.value) for i in getattr(variable.declaredType, "items", None) or ()}
+    if text in items:
+        return items[text]
+    try:
+        return int(text)
+    except ValueError:
+        allowed = ", ".join(f"{k} ({n})" for k, n in items.items()) or "integers"
+        raise ConfigError(f"simulate: {name} = {text!r} must be one of {allowed}") from None
 
 
 def _typed(name: str, text: str, kind: str):

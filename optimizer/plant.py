@@ -154,8 +154,10 @@ class ModelInfo:
               "string": isinstance(value, str)}[kind]
         if not ok:
             need = {"real": "a number", "integer": "an integer", "string": "a string"}[kind]
+            items = getattr(v.declaredType, "items", None) or ()
+            named = (": " + ", ".join(f"{i.name} = {i.value}" for i in items)) if items else ""
             raise PlantError(f"{where}.{name} = {value!r} must be {need} (the FMU's "
-                             f"{name} is {v.type})")
+                             f"{name} is {v.type}{named})")
         if kind != "string":  # fixed values are checked like design bounds
             self.check_value(name, value, f"{where}.{name}")
 

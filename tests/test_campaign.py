@@ -497,3 +497,24 @@ def test_a_relative_fmu_path_is_relative_to_the_config_file(fmu_path, tmp_path, 
     assert halfcar.resolve_fmu(cfg) == tmp_path / "x" / "build" / "HalfCarSeat.fmu"
     # a --fmu flag stays relative to the working directory
     assert cfg.with_overrides(fmu="x/build/HalfCarSeat.fmu").fmu.path == "x/build/HalfCarSeat.fmu"
+
+
+def test_an_enumeration_is_set_by_item_name_in_simulate_and_named_in_errors(fmu_path):
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])}
+
+    def simulate(*args):
+        return subprocess.run([sys.executable, "-m", "optimizer", "simulate", "--fmu",
+                               str(fmu_path), *args], capture_output=True, text=True, env=env)
+    by_name, by_number = simulate("road=iso8608"), simulate("road=2")
+    assert by_name.returncode == 0, by_name.stderr
+    assert by_name.stdout == by_number.stdout
+    bad = simulate("road=gravel")
+    assert bad.returncode == 2
+    assert bad.stderr == ("error: simulate: road = 'gravel' must be one of external (0), "
+                          "bump (1), iso8608 (2), file (3)\n")
+    d = tomllib.loads(config.paper_text())
+    d["fmu"]["parameters"]["road"] = "iso8608"
+    with pytest.raises(config.ConfigError, match=r"fmu.parameters.road = 'iso8608' must be an "
+                       r"integer \(the FMU's road is Enumeration: external = 0, bump = 1, "
+                       r"iso8608 = 2, file = 3\)"):
+        campaign_mod.check(config.from_dict(d), fmu_path)

@@ -510,10 +510,23 @@ class SlaveBase:
             return {_INVALID: f"{type(e).__name__}: {e}"}
 
 
+#: The smallest positive normal double: the declared ``min`` of a variable that must be > 0.
+#: FMI's min is inclusive, so ``min="0"`` would tell a host (an optimizer checking a design
+#: box, a GUI) that 0 is allowed where the FMU refuses it (a mass, a speed, a stiffness).
+POSITIVE_MIN = 2.2250738585072014e-308
+
+
+def _xml_real(x: float) -> str:
+    """The shortest text that reads back as ``x`` (``8``, not ``8.0``)."""
+    text = repr(float(x))
+    return text[:-2] if text.endswith(".0") else text
+
+
 def range_attributes(v: variables.Variable) -> dict[str, str]:
     """The modelDescription's ``min``/``max`` of ``v`` (its valid range), as XML text."""
-    fmt = (lambda x: str(int(x))) if v.integer else (lambda x: f"{x:.16g}")
-    return {k: fmt(x) for k, x in (("min", v.min), ("max", v.max)) if x is not None}
+    fmt = (lambda x: str(int(x))) if v.integer else _xml_real
+    low = POSITIVE_MIN if v.positive and v.min == 0.0 and not v.integer else v.min
+    return {k: fmt(x) for k, x in (("min", low), ("max", v.max)) if x is not None}
 
 
 # -- ModelStructure --------------------------------------------------------------------------

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import shutil
+import sys
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -91,10 +92,11 @@ def _log_reason(log: list[tuple[int, str]]) -> str:
 
 
 def interval(lo: float, hi: float) -> str:
-    """``[lo, hi]`` as the modelDescription declares it: FMI's min and max are inclusive,
-    an infinite end is open. (Whether an FMU refuses a finite end itself, e.g. a mass of 0,
-    cannot be read from the modelDescription: the FMU says so when it refuses the value.)"""
-    return f"{'(' if lo == -math.inf else '['}{lo:g}, {hi:g}{')' if hi == math.inf else ']'}"
+    """``[lo, hi]`` as the modelDescription declares it: FMI's min and max are inclusive, an
+    infinite end is open, and a min of the smallest positive normal double (the way an FMU
+    says "> 0" with an inclusive min; ours does) reads ``(0``."""
+    left = ("(-inf" if lo == -math.inf else "(0" if lo == sys.float_info.min else f"[{lo:g}")
+    return f"{left}, {hi:g}{')' if hi == math.inf else ']'}"
 
 
 def _reduce(values: np.ndarray, reduction: str) -> float:

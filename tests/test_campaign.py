@@ -206,13 +206,17 @@ def test_failing_evaluations_are_recorded_and_the_campaign_finishes(fmu_path, tm
     (lambda c: dataclasses.replace(c, design=c.design + (DesignVariable("k_xx", 1.0, 2.0),)),
      "design: 'k_xx' is not a variable of the FMU"),
     (lambda c: dataclasses.replace(c, design=(DesignVariable("k_sf", -1000.0, 55000.0),) + c.design[1:]),
-     "design.k_sf: bounds [-1000, 55000] leave the FMU's range [0, inf)"),
+     "design.k_sf: bounds [-1000, 55000] leave the FMU's range (0, inf)"),
+    # the FMU refuses k_sf = 0 and says so in its min: a box from 0 is refused up front
+    # (it was accepted, and the PSO's particles on the bound failed in the FMU)
+    (lambda c: dataclasses.replace(c, design=(DesignVariable("k_sf", 0.0, 55000.0),) + c.design[1:]),
+     "design.k_sf: bounds [0, 55000] leave the FMU's range (0, inf)"),
     (lambda c: dataclasses.replace(c, design=c.design + (DesignVariable("a_p", 0.0, 1.0),)),
      "design: 'a_p' is not a Real parameter (it is output, Real)"),
     (lambda c: dataclasses.replace(c, fmu=dataclasses.replace(c.fmu, parameters={"dtt": 1e-3})),
      "fmu.parameters: 'dtt' is not a variable of the FMU"),
     (lambda c: dataclasses.replace(c, fmu=dataclasses.replace(c.fmu, parameters={"dt": 0.5})),
-     "fmu.parameters.dt = 0.5 is outside the FMU's range [0, 0.1]"),
+     "fmu.parameters.dt = 0.5 is outside the FMU's range (0, 0.1]"),
     (lambda c: dataclasses.replace(c, fmu=dataclasses.replace(c.fmu, parameters={"k_sf": 2e4})),
      "fmu.parameters.k_sf: a design variable cannot be fixed"),
     # a running_output read instead does not excuse an output the FMU does not have: the
@@ -421,16 +425,14 @@ def test_simulate_fails_when_a_measure_of_the_config_is_not_finite(fmu_path, cap
 
 
 @pytest.mark.parametrize("value,message", [
-    ("k_sf=-5", "simulate: k_sf = -5 is outside the FMU's range [0, inf)"),
-    ("V=-1", "fmu.parameters.V = -1 is outside the FMU's range [0, inf)"),
-    # 0 is inside the modelDescription's min/max (FMI has no open bounds); the FMU refuses
-    # it itself, and its message is the one shown
-    ("k_sf=0", "simulate: the FMU refuses a value: k_sf = 0 is outside the allowed range "
-               "(0, inf) N/m"),
-    ("V=0", "simulate: the FMU refuses a value: V = 0 is outside the allowed range (0, inf) m/s"),
-    ("dt=0", "simulate: the FMU refuses a value: dt = 0 is outside the allowed range (0, 0.1] s"),
-    ("m_v=0", "simulate: the FMU refuses a value: m_v = 0 is outside the allowed range "
-              "(0, inf) kg"),
+    ("k_sf=-5", "simulate: k_sf = -5 is outside the FMU's range (0, inf)"),
+    ("V=-1", "fmu.parameters.V = -1 is outside the FMU's range (0, inf)"),
+    # 0: the modelDescription's min is the smallest positive normal double (FMI's min is
+    # inclusive), so 0 is refused before anything runs
+    ("k_sf=0", "simulate: k_sf = 0 is outside the FMU's range (0, inf)"),
+    ("V=0", "fmu.parameters.V = 0 is outside the FMU's range (0, inf)"),
+    ("dt=0", "fmu.parameters.dt = 0 is outside the FMU's range (0, 0.1]"),
+    ("m_v=0", "fmu.parameters.m_v = 0 is outside the FMU's range (0, inf)"),
 ])
 def test_simulate_refuses_a_value_outside_the_fmus_range_in_one_line(fmu_path, capsys, value,
                                                                      message):
@@ -438,12 +440,14 @@ def test_simulate_refuses_a_value_outside_the_fmus_range_in_one_line(fmu_path, c
     assert (code, out, err) == (2, "", f"error: {message}\n")
 
 
-def test_simulate_with_scenarios_refuses_a_value_the_fmu_refuses(fmu_path, capsys):
+def test_simulate_with_scenarios_refuses_a_value_outside_the_fmus_range(fmu_path, capsys):
+    # Refused before anything runs, from the modelDescription (whose min says "> 0"). An FMU
+    # that declares an inclusive min and refuses the value itself gets its own message
+    # instead ("simulate: the FMU refuses a value (scenario ...): ...").
     code, out, err = _simulate_cli(["robust", "--fmu", str(fmu_path), "V=0", "stop_time=0.2"],
                                    capsys)
     assert (code, out) == (2, "")
-    assert err == ("error: simulate: the FMU refuses a value (scenario B10_light): V = 0 is "
-                   "outside the allowed range (0, inf) m/s\n")
+    assert err == "error: fmu.parameters.V = 0 is outside the FMU's range (0, inf)\n"
 
 
 def test_an_fmu_error_shows_the_fmus_message_without_pythonfmus_trailer(fmu_path, tmp_path,
@@ -458,8 +462,8 @@ def test_an_fmu_error_shows_the_fmus_message_without_pythonfmus_trailer(fmu_path
 
 
 @pytest.mark.parametrize("table,message", [
-    ("baseline", "baseline.k_sf = -35000 is outside the FMU's range [0, inf)"),
-    ("references.table2", "references.table2.k_sf = -35000 is outside the FMU's range [0, inf)"),
+    ("baseline", "baseline.k_sf = -35000 is outside the FMU's range (0, inf)"),
+    ("references.table2", "references.table2.k_sf = -35000 is outside the FMU's range (0, inf)"),
 ])
 def test_baseline_and_references_are_checked_against_the_fmus_range(fmu_path, tmp_path, table,
                                                                     message):

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import ctypes
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -63,7 +64,9 @@ def test_shim_writes_every_output_flag_whatever_the_library_and_host_preset(tmp_
     shim.compile_shim(3, platform / "HalfCarSeat.so")
     lib = ctypes.CDLL(str(platform / "HalfCarSeat.so"))
     lib.fmi3InstantiateModelExchange.restype = ctypes.c_void_p
-    inst = lib.fmi3InstantiateModelExchange(b"x", b"", b"", False, False, None, None)
+    (tmp_path / "resources").mkdir()  # the shim refuses a resourcePath that is no folder
+    inst = lib.fmi3InstantiateModelExchange(b"x", b"", f"{tmp_path}/resources/".encode(),
+                                            False, False, None, None)
     assert inst, "the shim did not forward instantiate"
     B, D = ctypes.c_bool, ctypes.c_double
     for preset in (True, False):
@@ -198,7 +201,8 @@ HOST_PY = textwrap.dedent("""
     f.restype = ctypes.c_void_p
     f.argtypes = [ctypes.c_char_p] * 3 + [ctypes.c_bool] * 4 + [ctypes.c_void_p, ctypes.c_size_t,
                                                                  ctypes.c_void_p, LOG, ctypes.c_void_p]
-    inst = f(b"old", b"", sys.argv[2].encode(), False, True, False, False, None, 0, None, log, None)
+    inst = f(b"old", sys.argv[3].encode(), sys.argv[2].encode(), False, True, False, False, None, 0,
+             None, log, None)
     print(inst is None, seen)
 """)
 
@@ -213,7 +217,10 @@ def test_a_python_host_too_old_for_the_fmu_is_refused_at_instantiate(fmu3_path, 
     binary = tmp_path / "binaries" / "x86_64-linux" / "HalfCarSeat.so"
     if not (binary.parent / shim.INNER_NAME).is_file():
         pytest.skip("FMU built without the native shim")
-    proc = subprocess.run([str(old[0].executable), "-c", HOST_PY, str(binary), str(tmp_path / "resources") + "/"],
+    token = re.search(r'instantiationToken="([^"]+)"',
+                      (tmp_path / "modelDescription.xml").read_text()).group(1)
+    proc = subprocess.run([str(old[0].executable), "-c", HOST_PY, str(binary),
+                           str(tmp_path / "resources") + "/", token],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.startswith("True "), proc.stdout
@@ -249,3 +256,73 @@ def test_generic_validation_of_a_foreign_pythonfmu_fmu_before_and_after_the_shim
     # the validator knows no model: pythonfmu's default description of this test FMU lacks
     # ModelStructure/InitialUnknowns, and finishing it changes nothing of that
     assert after["fmpy-validate"] == before["fmpy-validate"] == "FAIL"
+
+
+INSTANTIATE_PY = textwrap.dedent("""
+    # fmi2Instantiate of the FMU's own binary with the arguments a host may pass: what comes
+    # back (an instance or NULL) and what the FMU logged, per case.
+    import json, sys
+    from ctypes import byref
+    from fmpy import read_model_description
+    from fmpy.fmi2 import (FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE,
+                           fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                           fmi2CoSimulation, fmi2ModelExchange, calloc, free)
+    root = sys.argv[1]
+    md = read_model_description(root)
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=root,
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="x")
+    import ctypes
+    seen = []
+    # The shim logs ("%s", message): the first vararg travels like a 6th argument (x86-64).
+    LOG = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_char_p, ctypes.c_int,
+                           ctypes.c_char_p, ctypes.c_char_p, ctypes.c_char_p)
+    def logger(env, name, status, category, fmt, arg):
+        seen.append(arg.decode() if fmt == b"%s" and arg else fmt.decode())
+    keep = LOG(logger)
+    cb = fmi2CallbackFunctions()
+    cb.logger = ctypes.cast(keep, fmi2CallbackLoggerTYPE)
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    res = root + "/resources"
+    cases = {"file:///": ("file://" + res, md.guid, fmi2CoSimulation),
+             "file:/": ("file:" + res, md.guid, fmi2CoSimulation),
+             "localhost": ("file://localhost" + res, md.guid, fmi2CoSimulation),
+             "NULL": (None, md.guid, fmi2CoSimulation),
+             "missing": ("file://" + root + "/nowhere", md.guid, fmi2CoSimulation),
+             "http": ("http://example.com/r", md.guid, fmi2CoSimulation),
+             "guid": ("file://" + res, "{00000000-0000-0000-0000-000000000000}", fmi2CoSimulation),
+             "ME": ("file://" + res, md.guid, fmi2ModelExchange)}
+    out = {}
+    for label, (uri, guid, kind) in cases.items():
+        del seen[:]
+        c = fmu.fmi2Instantiate(b"x", kind, guid.encode(), uri.encode() if uri else None,
+                                byref(cb), False, False)
+        out[label] = [bool(c), list(seen)]
+        if c:
+            fmu.fmi2FreeInstance(c)
+    print(json.dumps(out))
+""")
+
+
+def test_instantiate_normalizes_file_uris_and_refuses_bad_arguments_with_a_message(fmu_path,
+                                                                                    tmp_path):
+    """pythonfmu's library crashed (SIGSEGV, or abort on NULL) on a resource URI other than
+    file:///..., and took any GUID and fmuType: the shim normalizes the local forms RFC 8089
+    allows and refuses the rest with a logged reason and NULL, as the Reference-FMUs do."""
+    import json
+    with zipfile.ZipFile(fmu_path) as z:
+        z.extractall(tmp_path / "x")
+    if not (tmp_path / "x" / "binaries" / "linux64" / shim.INNER_NAME).is_file():
+        pytest.skip("FMU built without the native shim")
+    proc = subprocess.run([sys.executable, "-c", INSTANTIATE_PY, str(tmp_path / "x")],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    got = json.loads(proc.stdout.splitlines()[-1])
+    for ok in ("file:///", "file:/", "localhost"):
+        assert got[ok][0], (ok, got[ok])
+    reasons = {"NULL": "fmuResourceLocation is NULL", "missing": "no folder",
+               "http": "is not a local file URI", "guid": "guid = '{00000000",
+               "ME": "fmuType must be fmi2CoSimulation"}
+    for label, text in reasons.items():
+        instance, messages = got[label]
+        assert not instance and any(text in m for m in messages), (label, got[label])

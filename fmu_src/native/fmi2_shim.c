@@ -10,7 +10,10 @@
 #include <dlfcn.h>
 #include <stddef.h>
 
+#include <limits.h>
+
 #include "fmi2Functions.h"
+#include "fmuargs.h"
 #include "pyhost.h"
 
 /* Calls forwarded as they are: X(name, parameters, arguments). */
@@ -100,6 +103,19 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                               fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
                               fmi2Boolean visible, fmi2Boolean loggingOn) {
     LogTarget target = {functions, instanceName, loggingOn};
+    /* What pythonfmu's library does not check (it crashes on a NULL or unusual resource
+     * location, and takes any GUID and either interface type). */
+    char uri[PATH_MAX + 16], why[PATH_MAX + 256];
+    if (fmuType != fmi2CoSimulation) {
+        log_to_host(&target, 1, "fmi2Instantiate: fmuType must be fmi2CoSimulation: this FMU has "
+                                "no Model Exchange interface in FMI 2.0 (its FMI 3.0 twin has)");
+        return NULL;
+    }
+    if (!fmuargs_token_ok("guid", fmuGUID, why, sizeof why) ||
+        !fmuargs_resource_uri(fmuResourceLocation, uri, sizeof uri, why, sizeof why)) {
+        log_to_host(&target, 1, why);
+        return NULL;
+    }
     void *lib = pyhost_load(log_to_host, &target);
     if (!lib) return NULL;
     if (!p_fmi2Instantiate) resolve(lib);
@@ -107,7 +123,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         log_to_host(&target, 1, "libpythonfmu-export.so has no fmi2Instantiate");
         return NULL;
     }
-    return p_fmi2Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, functions, visible, loggingOn);
+    return p_fmi2Instantiate(instanceName, fmuType, fmuGUID, uri, functions, visible, loggingOn);
 }
 
 void fmi2FreeInstance(fmi2Component c) {

@@ -13,7 +13,10 @@
 #include <dlfcn.h>
 #include <stddef.h>
 
+#include <limits.h>
+
 #include "fmi3Functions.h"
+#include "fmuargs.h"
 #include "pyhost.h"
 
 /* Calls forwarded as they are: X(name, parameters, arguments). */
@@ -126,8 +129,15 @@ static void log_to_host(void *env, int error, const char *message) {
     t->logMessage(t->env, error ? fmi3Error : fmi3OK, error ? "logStatusError" : "logStatusOK", message);
 }
 
-/* Load Python and pythonfmu3's library; 0 (after logging why) if that is impossible. */
-static int ready(LogTarget *target) {
+/* Check what pythonfmu3's library does not (it crashes on a missing resource folder and
+ * takes any token), load Python and the library; 0 (after logging why) if impossible. */
+static int ready(LogTarget *target, fmi3String token, fmi3String resourcePath) {
+    char why[PATH_MAX + 256];
+    if (!fmuargs_token_ok("instantiationToken", token, why, sizeof why) ||
+        !fmuargs_resource_path(resourcePath, why, sizeof why)) {
+        log_to_host(target, 1, why);
+        return 0;
+    }
     void *lib = pyhost_load(log_to_host, target);
     if (!lib) return 0;
     if (!p_fmi3DoStep) resolve(lib);
@@ -141,7 +151,7 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String in
                                           fmi3InstanceEnvironment instanceEnvironment,
                                           fmi3LogMessageCallback logMessage) {
     LogTarget target = {instanceEnvironment, logMessage, loggingOn};
-    if (!ready(&target) || !p_fmi3InstantiateModelExchange) return NULL;
+    if (!ready(&target, instantiationToken, resourcePath) || !p_fmi3InstantiateModelExchange) return NULL;
     return p_fmi3InstantiateModelExchange(instanceName, instantiationToken, resourcePath, visible, loggingOn,
                                           instanceEnvironment, logMessage);
 }
@@ -155,7 +165,7 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
                                          fmi3LogMessageCallback logMessage,
                                          fmi3IntermediateUpdateCallback intermediateUpdate) {
     LogTarget target = {instanceEnvironment, logMessage, loggingOn};
-    if (!ready(&target) || !p_fmi3InstantiateCoSimulation) return NULL;
+    if (!ready(&target, instantiationToken, resourcePath) || !p_fmi3InstantiateCoSimulation) return NULL;
     return p_fmi3InstantiateCoSimulation(instanceName, instantiationToken, resourcePath, visible, loggingOn,
                                          eventModeUsed, earlyReturnAllowed, requiredIntermediateVariables,
                                          nRequiredIntermediateVariables, instanceEnvironment, logMessage,
@@ -170,7 +180,7 @@ fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3Stri
                                                fmi3LockPreemptionCallback lockPreemption,
                                                fmi3UnlockPreemptionCallback unlockPreemption) {
     LogTarget target = {instanceEnvironment, logMessage, loggingOn};
-    if (!ready(&target) || !p_fmi3InstantiateScheduledExecution) return NULL;
+    if (!ready(&target, instantiationToken, resourcePath) || !p_fmi3InstantiateScheduledExecution) return NULL;
     return p_fmi3InstantiateScheduledExecution(instanceName, instantiationToken, resourcePath, visible, loggingOn,
                                                instanceEnvironment, logMessage, clockUpdate, lockPreemption,
                                                unlockPreemption);

@@ -300,6 +300,16 @@ INSTANTIATE_PY = textwrap.dedent("""
         out[label] = [bool(c), list(seen)]
         if c:
             fmu.fmi2FreeInstance(c)
+    # a NULL array with a count is an error status, not a crash
+    c = fmu.fmi2Instantiate(b"x", fmi2CoSimulation, md.guid.encode(), ("file://" + res).encode(),
+                            byref(cb), False, False)
+    raw = fmu.dll.fmi2GetReal
+    raw.restype = ctypes.c_int
+    vr = (ctypes.c_uint * 1)(0)
+    out["GetReal NULL values"] = raw(ctypes.c_void_p(c), vr, ctypes.c_size_t(1), None)
+    out["GetReal NULL refs"] = raw(ctypes.c_void_p(c), None, ctypes.c_size_t(1),
+                                   (ctypes.c_double * 1)())
+    out["GetReal ok"] = raw(ctypes.c_void_p(c), vr, ctypes.c_size_t(1), (ctypes.c_double * 1)())
     print(json.dumps(out))
 """)
 
@@ -326,3 +336,51 @@ def test_instantiate_normalizes_file_uris_and_refuses_bad_arguments_with_a_messa
     for label, text in reasons.items():
         instance, messages = got[label]
         assert not instance and any(text in m for m in messages), (label, got[label])
+    assert (got["GetReal NULL values"], got["GetReal NULL refs"], got["GetReal ok"]) == (3, 3, 0)
+
+
+FMI3_VALUES_PY = textwrap.dedent("""
+    # fmi3GetFloat64 with as many values as references, then with a wrong count: the
+    # second is fmi3Error and the instance still steps (it was broken before).
+    import ctypes, json, re, sys
+    root = sys.argv[1]
+    token = re.search(r'instantiationToken="([^"]+)"',
+                      open(root + "/modelDescription.xml").read()).group(1)
+    lib = ctypes.CDLL(root + "/binaries/x86_64-linux/HalfCarSeat.so")
+    f = lib.fmi3InstantiateCoSimulation
+    f.restype = ctypes.c_void_p
+    f.argtypes = [ctypes.c_char_p] * 3 + [ctypes.c_bool] * 4 + [ctypes.c_void_p, ctypes.c_size_t,
+                                                                 ctypes.c_void_p] * 1 + [ctypes.c_void_p] * 2
+    out = {}
+    for label, tok, path in (("wrong token", b"{bogus}", root + "/resources/"),
+                             ("no folder", token.encode(), root + "/nowhere/")):
+        out[label] = bool(f(b"x", tok, path.encode(), False, False, False, False, None, 0, None,
+                            None, None))
+    inst = ctypes.c_void_p(f(b"x", token.encode(), (root + "/resources/").encode(), False, False,
+                             False, False, None, 0, None, None, None))
+    D, B = ctypes.c_double, ctypes.c_bool
+    lib.fmi3EnterInitializationMode(inst, B(False), D(0), D(0), B(False), D(0))
+    lib.fmi3ExitInitializationMode(inst)
+    vr = (ctypes.c_uint * 1)(0)
+    vals = (ctypes.c_double * 2)()
+    out["one"] = lib.fmi3GetFloat64(inst, vr, ctypes.c_size_t(1), vals, ctypes.c_size_t(1))
+    out["two"] = lib.fmi3GetFloat64(inst, vr, ctypes.c_size_t(1), vals, ctypes.c_size_t(2))
+    flags = [B() for _ in range(3)]
+    out["step"] = lib.fmi3DoStep(inst, D(0.0), D(0.01), B(True), *map(ctypes.byref, flags),
+                                 ctypes.byref(D()))
+    print(json.dumps(out))
+""")
+
+
+def test_fmi3_binary_refuses_a_wrong_token_a_missing_folder_and_a_wrong_value_count(fmu3_path,
+                                                                                   tmp_path):
+    import json
+    with zipfile.ZipFile(fmu3_path) as z:
+        z.extractall(tmp_path)
+    if not (tmp_path / "binaries" / "x86_64-linux" / shim.INNER_NAME).is_file():
+        pytest.skip("FMU built without the native shim")
+    proc = subprocess.run([sys.executable, "-c", FMI3_VALUES_PY, str(tmp_path)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    got = json.loads(proc.stdout.splitlines()[-1])
+    assert got == {"wrong token": False, "no folder": False, "one": 0, "two": 3, "step": 0}

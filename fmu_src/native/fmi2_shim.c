@@ -24,14 +24,6 @@
     X(fmi2ExitInitializationMode, (fmi2Component c), (c)) \
     X(fmi2Terminate, (fmi2Component c), (c)) \
     X(fmi2Reset, (fmi2Component c), (c)) \
-    X(fmi2GetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]), (c, vr, nvr, value)) \
-    X(fmi2GetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[]), (c, vr, nvr, value)) \
-    X(fmi2GetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[]), (c, vr, nvr, value)) \
-    X(fmi2GetString, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[]), (c, vr, nvr, value)) \
-    X(fmi2SetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]), (c, vr, nvr, value)) \
-    X(fmi2SetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[]), (c, vr, nvr, value)) \
-    X(fmi2SetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[]), (c, vr, nvr, value)) \
-    X(fmi2SetString, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[]), (c, vr, nvr, value)) \
     X(fmi2GetFMUstate, (fmi2Component c, fmi2FMUstate* FMUstate), (c, FMUstate)) \
     X(fmi2SetFMUstate, (fmi2Component c, fmi2FMUstate FMUstate), (c, FMUstate)) \
     X(fmi2FreeFMUstate, (fmi2Component c, fmi2FMUstate* FMUstate), (c, FMUstate)) \
@@ -52,8 +44,21 @@
     X(fmi2DoStep, (fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint), (c, currentCommunicationPoint, communicationStepSize, noSetFMUStatePriorToCurrentPoint)) \
     X(fmi2CancelStep, (fmi2Component c), (c))
 
+/* Value accessors: checked before they are forwarded (pythonfmu's library dereferences a
+ * NULL array). */
+#define VALUE_ACCESS(X) \
+    X(fmi2GetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]), (c, vr, nvr, value)) \
+    X(fmi2GetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[]), (c, vr, nvr, value)) \
+    X(fmi2GetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[]), (c, vr, nvr, value)) \
+    X(fmi2GetString, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[]), (c, vr, nvr, value)) \
+    X(fmi2SetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]), (c, vr, nvr, value)) \
+    X(fmi2SetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[]), (c, vr, nvr, value)) \
+    X(fmi2SetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[]), (c, vr, nvr, value)) \
+    X(fmi2SetString, (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[]), (c, vr, nvr, value))
+
 #define POINTER(name, params, args) static name##TYPE *p_##name;
 FORWARDED(POINTER)
+VALUE_ACCESS(POINTER)
 static fmi2InstantiateTYPE *p_fmi2Instantiate;
 static fmi2FreeInstanceTYPE *p_fmi2FreeInstance;
 static fmi2NewDiscreteStatesTYPE *p_fmi2NewDiscreteStates;
@@ -67,6 +72,7 @@ static fmi2GetStringStatusTYPE *p_fmi2GetStringStatus;
 static void resolve(void *lib) {
 #define RESOLVE(name, params, args) p_##name = (name##TYPE *)dlsym(lib, #name);
     FORWARDED(RESOLVE)
+    VALUE_ACCESS(RESOLVE)
     RESOLVE(fmi2Instantiate, , )
     RESOLVE(fmi2FreeInstance, , )
     RESOLVE(fmi2NewDiscreteStates, , )
@@ -82,6 +88,14 @@ static void resolve(void *lib) {
 #define FORWARD(name, params, args) \
     fmi2Status name params { return p_##name ? p_##name args : fmi2Error; }
 FORWARDED(FORWARD)
+
+/* ... and a missing array is the host's error too. */
+#define CHECKED(name, params, args) \
+    fmi2Status name params { \
+        if (!p_##name || (nvr && (!vr || !value))) return fmi2Error; \
+        return p_##name args; \
+    }
+VALUE_ACCESS(CHECKED)
 
 typedef struct {
     const fmi2CallbackFunctions *functions;

@@ -98,7 +98,11 @@ def finish(fmu: Path, out: Path, version: int, workdir: Path) -> Optional[str]:
     pythonfmu's binary and loads only in Python hosts).
     """
     with zipfile.ZipFile(fmu) as z:
-        files = {i.filename: z.read(i) for i in z.infolist() if not i.is_dir()}
+        # No sources/: pythonfmu3 ships its C++ library's, which build a binary without the
+        # shim (and without the buildDescription.xml FMI 3.0 asks of an FMU with sources);
+        # the FMU is built from this project (python -m fmu_src build).
+        files = {i.filename: z.read(i) for i in z.infolist()
+                 if not i.is_dir() and not i.filename.startswith("sources/")}
     note = None
     identifier = re.search(rb'modelIdentifier="([^"]+)"', files["modelDescription.xml"]).group(1).decode()
     binary = f"binaries/{PLATFORM[version]}/{identifier}.so"

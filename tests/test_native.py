@@ -384,3 +384,11 @@ def test_fmi3_binary_refuses_a_wrong_token_a_missing_folder_and_a_wrong_value_co
     assert proc.returncode == 0, proc.stderr[-2000:]
     got = json.loads(proc.stdout.splitlines()[-1])
     assert got == {"wrong token": False, "no folder": False, "one": 0, "two": 3, "step": 0}
+
+
+def test_the_fmus_ship_no_sources_that_would_build_a_binary_without_the_shim(fmu_path, fmu3_path):
+    # pythonfmu3 puts its C++ library's sources in sources/ (no buildDescription.xml, no
+    # shim): rebuilt from them, the binary would not run in a C host.
+    for path in (fmu_path, fmu3_path):
+        with zipfile.ZipFile(path) as z:
+            assert not [n for n in z.namelist() if n.startswith("sources/")], path.name

@@ -150,6 +150,13 @@ class DaskExecutor:
             self.limit.source = "derived on each Dask worker from its first evaluations"
         data = Path(spec.fmu_path).read_bytes()
         self._data = (spec, data, hashlib.sha256(data).hexdigest())
+        if scheduler:  # a scheduler without workers would fail the scatter obscurely
+            try:
+                self.client.wait_for_workers(1, timeout=connect_timeout)
+            except (OSError, TimeoutError):
+                raise ConfigError(f"run.scheduler = {scheduler!r} has no workers after "
+                                  f"{connect_timeout:g} s: start some (dask worker "
+                                  f"{scheduler}) and run again") from None
         self._scatter()
         self.workers = max(1, len(self.client.scheduler_info()["workers"]))
 

@@ -115,6 +115,19 @@ def test_unreachable_scheduler_is_a_clear_error_within_seconds(fmu_path, tmp_pat
     assert not list(tmp_path.iterdir()), "a run that cannot start leaves no run folder"
 
 
+def test_a_scheduler_without_workers_is_a_clear_error_and_no_run_folder(fmu_path, tmp_path):
+    # It was "error: No valid workers found; results already committed stay resumable"
+    # (from the FMU's scatter), with no run folder at all.
+    with distributed.LocalCluster(n_workers=0, host="127.0.0.1", dashboard_address=None) as empty:
+        t0 = time.monotonic()
+        with pytest.raises(ConfigError, match=r"run.scheduler = 'tcp://.*' has no workers after "
+                                              r"5 s: start some \(dask worker tcp://"):
+            run_campaign(cfg(fmu_path, tmp_path, scheduler=empty.scheduler_address),
+                         progress=False)
+        assert time.monotonic() - t0 < 20
+    assert not list(tmp_path.iterdir()), "a run that cannot start leaves no run folder"
+
+
 def test_dask_spreads_design_x_scenario_simulations_and_equals_the_local_run(fmu_path, tmp_path,
                                                                              cluster):
     from optimizer import config

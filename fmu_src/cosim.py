@@ -161,8 +161,27 @@ def step(slave, current_time: float, step_size: float) -> str:
         return (f"simulation diverged in [{current_time:g}, {current_time + step_size:g}] s: "
                 f"the state became non-finite (dt = {slave.dt:g} s too large for the "
                 f"stiffness, or non-physical parameters); outputs keep t = {current_time:g} s")
-    slave._y, slave._m, slave._a = tuple(y), tuple(m), tuple(a)
+    slave._y, slave._m, slave._a = _flushed(y, m, a)
     return ""
+
+
+#: Decaying values below this are set to zero at the end of a doStep: a vehicle left at rest
+#: decays into subnormal numbers (after about 1300 s on the bump), on which every
+#: floating-point operation is about 100 times slower. 1e-280 m is no physics.
+TINY = 1e-280
+#: The decaying entries of the metrics: the Wk filter states and the running mean square.
+_DECAYING = tuple(range(9, 17)) + (20,)
+
+
+def _flushed(y, m, a) -> tuple:
+    """``(y, m, a)`` as tuples, with the state, the accelerations and the decaying metrics
+    below :data:`TINY` in magnitude set to zero."""
+    y = tuple(0.0 if -TINY < v < TINY else v for v in y)
+    a = tuple(0.0 if -TINY < v < TINY else v for v in a)
+    m = tuple(m)
+    if any(-TINY < m[i] < TINY and m[i] != 0.0 for i in _DECAYING):
+        m = tuple(0.0 if i in _DECAYING and -TINY < v < TINY else v for i, v in enumerate(m))
+    return y, m, a
 
 
 #: doSteps of this many internal steps take the road from a table of its values at the RK4

@@ -118,7 +118,7 @@ def test_unreachable_scheduler_is_a_clear_error_within_seconds(fmu_path, tmp_pat
 def test_a_scheduler_without_workers_is_a_clear_error_and_no_run_folder(fmu_path, tmp_path):
     # It was "error: No valid workers found; results already committed stay resumable"
     # (from the FMU's scatter), with no run folder at all.
-    with distributed.LocalCluster(n_workers=0, host="127.0.0.1", dashboard_address=None) as empty:
+    with distributed.LocalCluster(n_workers=0, host="127.0.0.1", dashboard_address=":0") as empty:
         t0 = time.monotonic()
         with pytest.raises(ConfigError, match=r"run.scheduler = 'tcp://.*' has no workers after "
                                               r"5 s: start some \(dask worker tcp://"):

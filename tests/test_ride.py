@@ -656,3 +656,32 @@ def test_a_road_file_with_a_byte_order_mark_reads_as_without(tmp_path):
     bom.write_bytes(b"\xef\xbb\xbf" + plain.read_bytes())
     a, b = read_road_file(str(plain)), read_road_file(str(bom))
     assert list(a.distance) == list(b.distance) and list(a.height) == list(b.height)
+
+
+def test_a_vehicle_left_at_rest_decays_to_zero_not_to_subnormal_numbers(fmu_path):
+    """After the bump the state decays; after about 1300 s it reached subnormal numbers
+    (x_v = 3e-323), on which each step was about 100 times slower. The FMU sets decayed
+    values below 1e-280 to zero at the end of each doStep: here 1500 s in 100 s steps."""
+    import sys
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    from fmu_src import model
+    md = read_model_description(str(fmu_path))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu_path)),
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="rest")
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    t = 0.0
+    for _ in range(15):
+        fmu.doStep(t, 100.0)
+        t += 100.0
+    names = list(model.STATE_NAMES) + list(model.ACCELERATION_NAMES) + ["a_p_w"]
+    values = fmu.getReal([vr[n] for n in names])
+    fmu.terminate()
+    fmu.freeInstance()
+    tiny = [(n, v) for n, v in zip(names, values) if v != 0.0 and abs(v) < sys.float_info.min]
+    assert not tiny, tiny
+    assert max(abs(v) for v in values) < 1e-200  # it did decay (the test is not vacuous)

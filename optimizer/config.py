@@ -139,6 +139,11 @@ class CampaignConfig:
     def design_names(self) -> tuple[str, ...]:
         return tuple(d.name for d in self.design)
 
+    def figure_scenario(self, figure: Figure) -> str:
+        """The scenario ``figure`` is simulated in: its own, else the first (``""`` without
+        scenarios)."""
+        return figure.scenario or (self.scenarios[0].name if self.scenarios else "")
+
     def problem(self) -> Problem:
         """The objective and measures over the scenarios, as the study scores designs."""
         return Problem(self.objective, self.measures, self.scenarios)

@@ -118,9 +118,8 @@ def write_report(result: CampaignResult, cfg: CampaignConfig, problem: Problem,
         plots.plot_sweep(x, [named(n) for n in result.design_names],
                          {named(k): v for k, v in y.items()}, run_dir / "sweep.png",
                          f"{cfg.name}: sweep", {named(k): v for k, v in limits.items()})
-    first = cfg.scenarios[0].name if cfg.scenarios else ""
     for fig in report.figures:
-        shown = fig.scenario or first
+        shown = cfg.figure_scenario(fig)
         title = f"{fig.title} (scenario {shown})" if shown else fig.title
         plot_signals(series.get(fig.scenario, {}), [(s.output, s.label) for s in fig.signals],
                      run_dir / fig.file, title.strip())

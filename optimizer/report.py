@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from .results import atomic_write
-from .units import labelled
+from .units import suffix
 
 
 def _fmt(x) -> str:
@@ -105,10 +105,9 @@ def _sweep(result, cfg, problem, records) -> list[str]:
 
 def _figures(cfg) -> list[str]:
     """The configured signal figures, each under the scenario it was simulated in."""
-    first = cfg.scenarios[0].name if cfg.scenarios else ""
     lines = ["## Figures", ""]
     for f in cfg.report.figures:
-        where = f" (scenario `{f.scenario or first}`)" if first else ""
+        where = f" (scenario `{cfg.figure_scenario(f)}`)" if cfg.scenarios else ""
         lines += [f"`{f.file}`: {f.title or ', '.join(s.label for s in f.signals)}{where}", "",
                   f"![{f.title or f.file}]({f.file})", ""]
     return lines
@@ -145,8 +144,7 @@ def _designs(result, cols, problem, report) -> list[str]:
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
 
     def named(key: str) -> str:
-        unit = labelled(key, result.units)[len(key):]
-        return f"`{key}`{unit}"
+        return f"`{key}`{suffix(key, result.units)}"
 
     for name in result.design_names:
         row(named(name), lambda d, n=name: d.design.get(n))
@@ -160,7 +158,7 @@ def _designs(result, cols, problem, report) -> list[str]:
             row(named(name), lambda d, n=name: d.metrics.get(n), reduce=True)
     for i, c in enumerate(problem.objective.constraints, start=1):
         name = c.label if sc else c.measure.name
-        row(f"g{i} = `{name}` - {c.limit:g}{labelled(name, result.units)[len(name):]}",
+        row(f"g{i} = `{name}` - {c.limit:g}{suffix(name, result.units)}",
             lambda d, c=c: (c.value(d.metrics, sc) - c.limit) if d.metrics else None)
     row("**F** (objective)", lambda d: d.objective, reduce=True)
     lines.append("")
@@ -175,8 +173,7 @@ def _per_scenario(cols, problem, units: dict[str, str]) -> list[str]:
     from .objective import scenario_key
     lines = ["## Every measure per scenario", ""]
     for m in problem.measures:
-        unit = labelled(m.name, units)[len(m.name):]
-        lines += [f"`{m.name}`{unit}:", "", "| scenario | " + " | ".join(n for n, _ in cols) + " |",
+        lines += [f"`{m.name}`{suffix(m.name, units)}:", "", "| scenario | " + " | ".join(n for n, _ in cols) + " |",
                   "|" + "---|" * (len(cols) + 1)]
         for s in problem.scenarios:
             cells = [_fmt(d.metrics.get(scenario_key(s.name, m.name))) for _, d in cols]

@@ -39,7 +39,12 @@ def unit_of(key: str, table: Mapping[str, str]) -> str:
     return table.get(base, "")
 
 
+def suffix(key: str, table: Mapping[str, str]) -> str:
+    """``" (unit)"`` for a key with a unit, else ``""``."""
+    unit = unit_of(key, table)
+    return f" ({unit})" if unit else ""
+
+
 def labelled(key: str, table: Mapping[str, str]) -> str:
     """``key (unit)``, or ``key`` alone without a unit."""
-    unit = unit_of(key, table)
-    return f"{key} ({unit})" if unit else key
+    return key + suffix(key, table)

@@ -61,6 +61,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--time-limit", type=float,
                    help="seconds per evaluation (default: derived from the first evaluations)")
     p.add_argument("--fmu", help="FMU to optimize (default: the project's HalfCarSeat.fmu)")
+    p.add_argument("--trust-fmu", action="store_true",
+                   help="resume: load the FMU the run folder names (its code runs)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
 
@@ -328,13 +330,17 @@ def _resume(args: argparse.Namespace):
     if given:
         flag = "--" + given[0].replace("_", "-")
         raise ConfigError(f"resume: {flag} cannot apply (a run continues as it started); "
-                          f"a resume takes --workers, --executor, --scheduler, --fmu, --quiet")
+                          f"a resume takes --workers, --executor, --scheduler, --fmu, "
+                          f"--trust-fmu, --quiet")
     return campaign.resume(args.args[0], progress=not args.quiet, workers=args.workers,
-                           executor=args.executor, scheduler=args.scheduler, fmu=args.fmu)
+                           executor=args.executor, scheduler=args.scheduler, fmu=args.fmu,
+                           trust_fmu=args.trust_fmu)
 
 
 def _check_flags(args: argparse.Namespace) -> None:
     """Refuse a flag that means nothing for the command (it would be silently ignored)."""
+    if args.trust_fmu and args.command != "resume":
+        raise ConfigError(f"--trust-fmu does not apply to {args.command} (only to resume)")
     takes = _TAKES.get(args.command)
     if takes is None:  # a campaign (run, paper) takes every flag; resume checks its own
         return

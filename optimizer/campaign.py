@@ -10,6 +10,7 @@ with the same result as an uninterrupted run of the same seed.
 from __future__ import annotations
 
 import hashlib
+import math
 import platform
 import time
 from dataclasses import dataclass, field
@@ -134,23 +135,25 @@ def make_study(cfg: CampaignConfig, state: dict | None = None) -> Study:
 
 @dataclass
 class _Run:
-    """Mutable progress of a study (what the run store commits)."""
+    """Mutable progress of a study (what the run store commits). The records themselves
+    live in the run folder (:attr:`RunStore.records`): a long campaign's memory does not
+    grow with its designs; only the batch not yet committed is held here."""
     cfg: CampaignConfig
     fmu: dict
     study: Study
     limit: TimeLimit
-    records: list[dict] = field(default_factory=list)
+    evaluations: int = 0        # records so far (committed and pending)
     history: list[dict] = field(default_factory=list)
     elapsed: float = 0.0
-    saved: int = 0              # records already in the store
     saved_history: int = 0
+    pending: list[dict] = field(default_factory=list)
 
     def commit(self, store: RunStore) -> None:
         store.commit({"config": self.cfg.to_dict(), "fmu": self.fmu,
                       "provenance": {"time_limit": self.limit.to_dict()},
                       "state": self.study.state(), "elapsed": self.elapsed},
-                     self.records[self.saved:], self.history[self.saved_history:])
-        self.saved, self.saved_history = len(self.records), len(self.history)
+                     self.pending, self.history[self.saved_history:])
+        self.pending, self.saved_history = [], len(self.history)
 
 
 def _record(index: int, step: int, member: int, s: Scored) -> dict:
@@ -179,9 +182,10 @@ def _iterate(run: _Run, executor: Executor, store: RunStore, progress: bool) -> 
             step = study.step
             designs, conditions = problem.tasks(x)
             scored = problem.score(x, executor.map(designs, conditions))
-            base = len(run.records)
+            base = run.evaluations
             row = study.tell(scored, base + len(scored))
-            run.records += [_record(base + i, step, i, s) for i, s in enumerate(scored)]
+            run.pending = [_record(base + i, step, i, s) for i, s in enumerate(scored)]
+            run.evaluations += len(scored)
             run.history.append(row)
             dt = time.perf_counter() - t0
             run.elapsed += dt
@@ -231,18 +235,18 @@ def _finish(run: _Run, spec: PlantSpec, executor: Executor, store: RunStore) -> 
         result = CampaignResult(
             run_dir=store.run_dir, design_names=names,
             best=None, baseline=baseline,
-            references=refs, evaluations=len(run.records),
+            references=refs, evaluations=run.evaluations,
             failed=[{k: r[k] for k in ("index", "iteration", "particle", "design", "status",
-                                       "reason")} for r in run.records if r["status"] != "ok"],
+                                       "reason")} for r in store.records if r["status"] != "ok"],
             seed=cfg.run.seed, config=cfg.to_dict(), fmu=run.fmu, versions=versions(),
             history=run.history, provenance={"time_limit": run.limit.to_dict()},
             wall_time=run.elapsed, kind=study.kind,
-            simulations=len(run.records) * problem.simulations_per_design,
+            simulations=run.evaluations * problem.simulations_per_design,
             units=units(names, cfg.measures, ModelInfo.read(spec.fmu_path).variables))
         study.conclude(result, mine, problem)
-        outputs.write_tables(result, run.records, problem, study, store.run_dir)
+        outputs.write_tables(result, store.records, problem, study, store.run_dir)
         series = _figure_series(cfg, result, local)
-        outputs.write_report(result, cfg, problem, series, store.run_dir, run.records)
+        outputs.write_report(result, cfg, problem, series, store.run_dir, store.records)
     finally:
         if local is not executor:
             local.close()
@@ -310,9 +314,15 @@ def run(cfg: CampaignConfig, progress: bool = True) -> CampaignResult:
     # Workers (or the cluster connection) first: a run that cannot start leaves no folder.
     executor = _executor(cfg, spec, limit)
     try:
-        store = RunStore.create(cfg.run.out, cfg.name, cfg.run.seed)
+        # Everything slow comes before the folder: it appears with its first checkpoint.
         state = _Run(cfg, fmu_identity(fmu_path, info), make_study(cfg), limit)
-        state.commit(store)
+        store = RunStore.create(cfg.run.out, cfg.name, cfg.run.seed)
+        try:
+            state.commit(store)
+            store.publish()
+        except BaseException:
+            store.close()
+            raise
     except BaseException:
         executor.close()
         raise
@@ -323,49 +333,76 @@ def run(cfg: CampaignConfig, progress: bool = True) -> CampaignResult:
 RESUMABLE = ("workers", "executor", "scheduler")
 
 
+def _trusted_fmu(cfg: CampaignConfig, recorded: dict, fmu: str | None,
+                 trust_fmu: bool) -> Path:
+    """The FMU a resume may load. A run folder is data: the FMU path it names is code, run
+    only if the user gives that FMU (``--fmu``), if it is the project's own FMU (resolved
+    here, not from the folder), or if the user says the folder is trusted (``--trust-fmu``);
+    in every case the file must be the one the run started with (sha256)."""
+    if fmu:
+        path = Path(fmu)
+    elif not cfg.fmu.path:
+        path = halfcar.resolve_fmu(cfg)
+    elif trust_fmu:
+        path = Path(str(recorded["path"]))
+    else:
+        raise ConfigError(f"the run's FMU {str(recorded['path'])!r} is named by the run folder, "
+                          f"and resuming runs its code: give it with --fmu PATH (it must be "
+                          f"the same file, by sha256), or --trust-fmu if you trust the folder")
+    if not path.exists():
+        raise ConfigError(f"the run's FMU {str(path)!r} does not exist (sha256 "
+                          f"{str(recorded['sha256'])[:12]}); give its new place with --fmu")
+    return path
+
+
 def resume(run_dir: str | Path, progress: bool = True, workers: int | None = None,
            executor: str | None = None, scheduler: str | None = None,
-           fmu: str | None = None) -> CampaignResult:
-    """Continue an interrupted campaign from its last checkpoint. ``fmu``: where the run's
-    FMU is now, if it moved (it must be the same file, by sha256)."""
+           fmu: str | None = None, trust_fmu: bool = False) -> CampaignResult:
+    """Continue an interrupted campaign from its last checkpoint. ``fmu``: the run's FMU
+    (it must be the same file, by sha256); without it, the project's own FMU, or with
+    ``trust_fmu`` the FMU the run folder names (see :func:`_trusted_fmu`)."""
     store, ck = RunStore.open(run_dir)
+    where = f"run folder {str(run_dir)!r}"
     try:
         try:
             cfg = config_mod.from_dict(ck["config"]).with_overrides(
                 workers=workers, executor=executor, scheduler=scheduler)
             recorded = ck["fmu"]
+            if not isinstance(recorded, dict) or not isinstance(recorded.get("sha256"), str):
+                raise TypeError("'fmu' is not an FMU's identity")
             state = ck["state"]
+            if state is not None and not isinstance(state, dict):
+                raise TypeError("'state' is not a study's state")
             stored_limit = ck["provenance"]["time_limit"]
             elapsed = float(ck["elapsed"])
+            if not math.isfinite(elapsed) or elapsed < 0:
+                raise ValueError(f"elapsed = {elapsed!r}")
+            limit = TimeLimit.create(cfg.run.time_limit, stored_limit)
         except ConfigError as e:
-            raise RunFolderError(f"run folder {str(run_dir)!r}: its config is refused: {e}") from None
-        except (KeyError, TypeError, ValueError) as e:
-            raise RunFolderError(f"run folder {str(run_dir)!r} is damaged: {CHECKPOINT} "
-                                 f"lacks {e}") from None
-        candidates = [Path(fmu)] if fmu else [Path(recorded["path"])]
-        fmu_path = next((p for p in candidates if p.exists()), None)
-        if fmu_path is None:
-            raise ConfigError(f"the run's FMU {str(candidates[0])!r} does not exist (sha256 "
-                              f"{recorded['sha256'][:12]}); give its new place with --fmu")
+            raise RunFolderError(f"{where}: its config is refused: {e}") from None
+        except KeyError as e:
+            raise RunFolderError(f"{where} is damaged: {CHECKPOINT} lacks {e}") from None
+        except (AttributeError, TypeError, ValueError) as e:
+            raise RunFolderError(f"{where} is damaged: {CHECKPOINT}: {e}") from None
+        fmu_path = _trusted_fmu(cfg, recorded, fmu, trust_fmu)
         spec, info = check(cfg, fmu_path)
         identity = fmu_identity(fmu_path, info)
         if identity["sha256"] != recorded["sha256"]:
             raise ConfigError(f"fmu.path = {str(fmu_path)!r} is not the FMU this run started "
                               f"with (sha256 {identity['sha256'][:12]} != "
                               f"{recorded['sha256'][:12]})")
-        records, history = store.load_rows(ck)
+        _, history = store.load_rows(ck, keep_records=False)
         try:
             study = make_study(cfg, state)
-            study.restore(records, cfg.problem())
+            study.restore(store.records, cfg.problem(), history)
+        except study_mod.Damaged as e:
+            raise RunFolderError(f"{where} is damaged: {e}") from None
         except (KeyError, TypeError, ValueError) as e:
-            raise RunFolderError(f"run folder {str(run_dir)!r} is damaged: its study state "
-                                 f"cannot be restored ({type(e).__name__}: {e})") from None
-        run_state = _Run(cfg, {**recorded, "path": identity["path"]}, study,
-                         TimeLimit.create(cfg.run.time_limit, stored_limit), records, history,
-                         elapsed, saved=len(records), saved_history=len(history))
+            raise RunFolderError(f"{where} is damaged: its study state cannot be restored "
+                                 f"({type(e).__name__}: {e})") from None
+        run_state = _Run(cfg, {**recorded, "path": identity["path"]}, study, limit,
+                         store.records.count, history, elapsed, saved_history=len(history))
     except BaseException:
         store.close()
         raise
     return _execute(run_state, spec, store, progress)
-
-

@@ -9,13 +9,13 @@ that no feasible design evaluated so far dominates. NSGA-II's own population is 
 set: when its first rank outgrows the population, crowding drops members, and a later
 offspring that one of them dominates can take their place (measured on the shipped study:
 17 of 40 final members dominated by earlier designs, the hypervolume falling). All randomness is pymoo's ``numpy`` Generator
-(seeded at setup), so the same seed gives the same run whatever evaluates it; the state
-is the pickled algorithm (pymoo's own checkpoint mechanism), restored bit for bit.
+(seeded at setup), so the same seed gives the same run whatever evaluates it: a search is
+continued by telling a fresh one (same seed) the recorded generations again, never from a
+pickled algorithm (a run folder is data, and loading a pickle runs code).
 Nothing here knows about FMUs.
 """
 from __future__ import annotations
 
-import pickle
 from dataclasses import dataclass
 
 import numpy as np
@@ -128,16 +128,6 @@ class ParetoSearch:
                 seen.add(key)    # within its population)
                 keep.append(i)
         self._front_X, self._front_F = X[keep], F[keep]
-
-    def dumps(self) -> bytes:
-        """The whole search state (pymoo's algorithm with its Generator), for a checkpoint."""
-        return pickle.dumps((self.algorithm, self._asked, self.history, self._front_X,
-                             self._front_F))
-
-    def loads(self, blob: bytes) -> None:
-        """Continue from :meth:`dumps` of a search with the same settings."""
-        (self.algorithm, self._asked, self.history, self._front_X,
-         self._front_F) = pickle.loads(blob)
 
 
 def hypervolume(F, reference) -> float:

@@ -12,11 +12,14 @@ with the process, even after SIGKILL.
 """
 from __future__ import annotations
 
+import errno
 import fcntl
 import hashlib
 import json
 import os
 import socket
+import stat
+import tempfile
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -135,6 +138,28 @@ def _canonical(data) -> bytes:
                       allow_nan=False).encode()
 
 
+#: Largest checkpoint read (it holds no history: kilobytes; a bigger one is not ours).
+CHECKPOINT_MAX = 64 << 20
+
+
+def open_file(path: Path, flags: int, damaged=None) -> int:
+    """A descriptor of the regular file ``path``, opened without following a link (a link
+    planted in a run folder must not read or write its target) and without blocking on a
+    FIFO; ``damaged(what)`` makes the error raised otherwise."""
+    try:
+        fd = os.open(path, flags | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC, 0o644)
+    except OSError as e:
+        if damaged is None or e.errno == errno.ENOENT:
+            raise
+        why = ("is a symbolic link" if e.errno == errno.ELOOP else e.strerror or str(e))
+        raise damaged(f"{path.name}: {why}") from None
+    if not stat.S_ISREG(os.fstat(fd).st_mode):
+        os.close(fd)
+        raise (damaged or OSError)(f"{path.name} is not a regular file")
+    os.set_blocking(fd, True)
+    return fd
+
+
 class _Lines:
     """An append-only JSON-lines file whose committed prefix the checkpoint names."""
 
@@ -146,7 +171,8 @@ class _Lines:
 
     def append(self, rows: list[dict]) -> None:
         data = b"".join(json.dumps(jsonable(r), allow_nan=False).encode() + b"\n" for r in rows)
-        with open(self.path, "ab") as f:
+        fd = open_file(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT)
+        with open(fd, "ab") as f:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
@@ -157,94 +183,170 @@ class _Lines:
     def state(self) -> dict:
         return {"count": self.count, "bytes": self.size, "sha256": self._sha.hexdigest()}
 
-    def load(self, state: dict, damaged) -> list[dict]:
-        """The committed rows (checked against ``state``); the file is cut back to them."""
+    def load(self, state: dict, damaged, keep: bool = True) -> list[dict]:
+        """The committed rows (checked against ``state``); the file is cut back to them.
+        ``keep = False``: check and cut, but return no rows (they are read again later by
+        :meth:`rows`, so that a long run's records need not stay in memory)."""
         count, size, digest = int(state["count"]), int(state["bytes"]), str(state["sha256"])
+        if count < 0 or size < 0:
+            raise damaged(f"{self.path.name}: its checkpoint counts {count} lines, {size} bytes")
         try:
-            if size or self.path.exists():
-                with open(self.path, "rb") as f:
-                    data = f.read(size)
-            else:
-                data = b""
+            fd = open_file(self.path, os.O_RDWR, damaged)
         except FileNotFoundError:
-            raise damaged(f"{self.path.name} is missing") from None
+            if size:
+                raise damaged(f"{self.path.name} is missing") from None
+            fd = None
+        sha, rows, lines, tail = hashlib.sha256(), [], 0, b""
+        try:
+            if fd is not None:
+                left = size
+                while left:
+                    chunk = os.read(fd, min(left, 1 << 20))
+                    if not chunk:
+                        break
+                    left -= len(chunk)
+                    sha.update(chunk)
+                    parts = (tail + chunk).split(b"\n")
+                    tail = parts.pop()
+                    lines += len(parts)
+                    if keep:
+                        rows += [json.loads(line) for line in parts]
+                if left:
+                    raise damaged(f"{self.path.name} has {size - left} of the {size} bytes its "
+                                  f"checkpoint counts")
+            if sha.hexdigest() != digest:
+                raise damaged(f"{self.path.name} differs from what its checkpoint counts "
+                              f"(sha256 mismatch)")
+            if tail:
+                raise damaged(f"{self.path.name}: its last counted line has no newline")
+            if lines != count:
+                raise damaged(f"{self.path.name} has {lines} of the {count} lines its "
+                              f"checkpoint counts")
+            if fd is not None:
+                os.ftruncate(fd, size)
         except OSError as e:
-            raise damaged(f"{self.path.name}: {e.strerror}") from None
-        if len(data) != size:
-            raise damaged(f"{self.path.name} has {len(data)} of the {size} bytes its checkpoint "
-                          f"counts")
-        if hashlib.sha256(data).hexdigest() != digest:
-            raise damaged(f"{self.path.name} differs from what its checkpoint counts "
-                          f"(sha256 mismatch)")
-        lines = data.split(b"\n")
-        if lines[-1] != b"" and size:
-            raise damaged(f"{self.path.name}: its last counted line has no newline")
-        rows = [json.loads(line) for line in lines[:-1]] if size else []
-        if len(rows) != count:
-            raise damaged(f"{self.path.name} has {len(rows)} of the {count} lines its "
-                          f"checkpoint counts")
-        if self.path.exists():
-            os.truncate(self.path, size)
+            raise damaged(f"{self.path.name}: {e.strerror or e}") from None
+        finally:
+            if fd is not None:
+                os.close(fd)
         self.count, self.size = count, size
-        self._sha = hashlib.sha256(data)
+        self._sha = sha
         return rows
+
+    def __len__(self) -> int:
+        return self.count
+
+    def __iter__(self):
+        return self.rows()
+
+    def rows(self):
+        """The committed rows, read one at a time (the file was checked when loaded)."""
+        fd = open_file(self.path, os.O_RDONLY)
+        with open(fd, "rb") as f:
+            left = self.size
+            for line in f:
+                if left <= 0:
+                    break
+                left -= len(line)
+                yield json.loads(line)
 
 
 class RunStore:
     """One run folder, locked for as long as this object is open."""
+
+    #: Files a run folder's own machinery writes (a folder being created holds only these).
+    OWN = (LOCK, CHECKPOINT, RECORDS, HISTORY)
 
     def __init__(self, run_dir: Path):
         self.run_dir = Path(run_dir)
         self.records = _Lines(self.run_dir / RECORDS)
         self.history = _Lines(self.run_dir / HISTORY)
         self._lock = None
+        self._final: Path | None = None
 
     # -- opening ---------------------------------------------------------------------------
 
     @classmethod
     def create(cls, out: str | Path, name: str, seed: int) -> "RunStore":
-        """A new run folder ``out/NAME-seedN-UTCSTAMP`` (``-1``, ``-2`` if taken), locked."""
+        """A new run folder, locked. It is made under a hidden name and becomes
+        ``out/NAME-seedN-UTCSTAMP`` (``-1``, ``-2`` if taken) at :meth:`publish`, after
+        its first commit: a run killed before that leaves no folder that cannot resume."""
         stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%S")
-        base = Path(out) / f"{name}-seed{seed}-{stamp}"
-        run_dir, i = base, 1
-        while True:
-            try:
-                run_dir.mkdir(parents=True)
-                break
-            except FileExistsError:
-                run_dir, i = Path(f"{base}-{i}"), i + 1
-            except OSError as e:  # nothing ran yet: a config problem, not a lost run
-                raise RunFolderError(f"run.out = {str(out)!r}: the run folder cannot be created "
-                                     f"there ({e.strerror or e})") from None
-        store = cls(run_dir)
-        store._acquire()
+        final = f"{name}-seed{seed}-{stamp}"
+        out = Path(out)
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+            _sweep_unpublished(out)
+            hidden = Path(tempfile.mkdtemp(prefix=f".{final}.", suffix=".new", dir=out))
+        except OSError as e:  # nothing ran yet: a config problem, not a lost run
+            raise RunFolderError(f"run.out = {str(out)!r}: the run folder cannot be created "
+                                 f"there ({e.strerror or e})") from None
+        store = cls(hidden)
+        store._final = out / final
+        store._acquire(fresh=True)
         return store
+
+    def publish(self) -> None:
+        """Give a created folder its final name (after its first commit)."""
+        if self._final is None:
+            return
+        base, target, i = self._final, self._final, 1
+        while True:
+            try:  # a published folder is never empty: rename cannot replace one
+                os.rename(self.run_dir, target)
+                break
+            except OSError as e:
+                if e.errno not in (errno.EEXIST, errno.ENOTEMPTY):
+                    raise
+                target, i = Path(f"{base}-{i}"), i + 1
+        self.run_dir, self._final = target, None
+        self.records.path = target / RECORDS
+        self.history.path = target / HISTORY
 
     @classmethod
     def open(cls, run_dir: str | Path) -> tuple["RunStore", dict]:
-        """An existing run folder, locked, and its checked checkpoint."""
+        """An existing run folder, locked, and its checked checkpoint. Nothing in the
+        folder is written before its checkpoint has been checked."""
         store = cls(Path(run_dir))
+        if not store.run_dir.is_dir():
+            raise RunFolderError(f"run folder {str(run_dir)!r} does not exist")
+        for entry in os.scandir(store.run_dir):
+            if entry.is_symlink():
+                raise store._damaged(f"{entry.name} is a symbolic link (a run folder's files "
+                                     f"are never followed)")
         if not (store.run_dir / CHECKPOINT).is_file():
             raise RunFolderError(f"run folder {str(run_dir)!r} has no {CHECKPOINT}")
-        store._acquire()
+        store._acquire(fresh=False)
         try:
-            return store, store._read_checkpoint()
+            ck = store._read_checkpoint()
+            store._claim()
+            return store, ck
         except BaseException:
             store.close()
             raise
 
-    def _acquire(self) -> None:
+    def _acquire(self, fresh: bool) -> None:
+        """Take the folder's lock (its holder is written by :meth:`_claim`)."""
         path = self.run_dir / LOCK
-        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fd = open_file(path, os.O_RDWR | os.O_CREAT, self._damaged)
+        except OSError as e:
+            raise self._damaged(f"{LOCK}: {e.strerror or e}") from None
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             holder = os.pread(fd, 200, 0).decode(errors="replace").strip() or "another process"
             os.close(fd)
             raise RunFolderError(f"run folder {str(self.run_dir)!r} is in use by {holder}") from None
+        self._lock = fd
+        if fresh:
+            self._claim()
+
+    def _claim(self) -> None:
+        """Write who holds the lock, and remove a killed writer's temporary files."""
+        fd = self._lock
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"process {os.getpid()} on {socket.gethostname()}\n".encode(), 0)
-        self._lock = fd
         # Under the lock no one else writes here: temporary files are a killed writer's.
         for tmp in self.run_dir.glob(".*.tmp"):
             tmp.unlink(missing_ok=True)
@@ -263,7 +365,12 @@ class RunStore:
     def _read_checkpoint(self) -> dict:
         path = self.run_dir / CHECKPOINT
         try:
-            ck = json.loads(path.read_bytes())
+            fd = open_file(path, os.O_RDONLY, self._damaged)
+            with open(fd, "rb") as f:
+                data = f.read(CHECKPOINT_MAX + 1)
+            if len(data) > CHECKPOINT_MAX:
+                raise self._damaged(f"{CHECKPOINT} is larger than {CHECKPOINT_MAX >> 20} MB")
+            ck = json.loads(data)
         except (OSError, ValueError) as e:
             raise self._damaged(f"{CHECKPOINT} is not readable JSON "
                                 f"({getattr(e, 'strerror', None) or type(e).__name__})") from None
@@ -271,22 +378,30 @@ class RunStore:
             raise self._damaged(f"{CHECKPOINT} is not a checkpoint of this program "
                                 f"(format {FORMAT})")
         digest = ck.pop("digest")
-        if hashlib.sha256(_canonical(ck)).hexdigest() != digest:
+        try:
+            canonical = _canonical(ck)
+        except (TypeError, ValueError) as e:
+            raise self._damaged(f"{CHECKPOINT} is not a checkpoint of this program "
+                                f"({type(e).__name__})") from None
+        if hashlib.sha256(canonical).hexdigest() != digest:
             raise self._damaged(f"{CHECKPOINT} was changed after it was written "
                                 f"(digest mismatch)")
         if ck.get("format") != FORMAT:
             raise self._damaged(f"{CHECKPOINT} has format {ck.get('format')!r}, not {FORMAT}")
         return ck
 
-    def load_rows(self, ck: dict) -> tuple[list[dict], list[dict]]:
-        """The committed records and history rows the checkpoint ``ck`` names."""
+    def load_rows(self, ck: dict, keep_records: bool = True) -> tuple[list[dict], list[dict]]:
+        """The committed records and history rows the checkpoint ``ck`` names (both files
+        checked and cut back to them). ``keep_records = False``: no records are returned;
+        iterate :attr:`records` for them."""
         try:
-            return (self.records.load(ck["records"], self._damaged),
+            return (self.records.load(ck["records"], self._damaged, keep_records),
                     self.history.load(ck["history"], self._damaged))
-        except (KeyError, TypeError, ValueError) as e:
+        except (KeyError, TypeError, ValueError, AttributeError) as e:
             if isinstance(e, RunFolderError):
                 raise
-            raise self._damaged(f"a record is not readable ({type(e).__name__}: {e})") from None
+            raise self._damaged(f"a record is not readable ({type(e).__name__}: "
+                                f"{' '.join(str(e).split())[:200]})") from None
 
     def commit(self, body: dict, records: list[dict], history: list[dict]) -> None:
         """Append new records and history rows, then replace the checkpoint (the commit)."""
@@ -297,3 +412,27 @@ class RunStore:
         ck["digest"] = hashlib.sha256(_canonical(ck)).hexdigest()
         write_json(self.run_dir / CHECKPOINT, ck, indent=None)
 
+
+
+def _sweep_unpublished(out: Path) -> None:
+    """Remove folders of runs killed before their first commit (hidden, unlocked, holding
+    only a run folder's own files: nothing ran in them)."""
+    for d in out.glob(".*.new"):
+        try:
+            if d.is_symlink() or not d.is_dir():
+                continue
+            names = {e.name for e in os.scandir(d)}
+            if names - set(RunStore.OWN) or any((d / n).is_symlink() for n in names):
+                continue
+            fd = os.open(d / LOCK, os.O_RDONLY | os.O_NOFOLLOW) if LOCK in names else None
+            try:
+                if fd is not None:
+                    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                for n in names:
+                    os.unlink(d / n)
+                os.rmdir(d)
+            finally:
+                if fd is not None:
+                    os.close(fd)
+        except OSError:  # held by a run being created, or not ours to remove
+            continue

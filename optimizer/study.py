@@ -8,9 +8,10 @@ records already committed). The loop in :mod:`campaign` knows nothing else about
 """
 from __future__ import annotations
 
-import base64
+import json
 import math
-from typing import Protocol, Sequence
+from itertools import islice
+from typing import Iterable, Protocol, Sequence
 
 import numpy as np
 
@@ -43,8 +44,11 @@ class Study(Protocol):
 
     def state(self) -> dict | None: ...
 
-    def restore(self, records: list[dict], problem: Problem) -> None:
-        """Continue from :meth:`state` (given at construction) and the committed records."""
+    def restore(self, records: Iterable[dict], problem: Problem,
+                history: Sequence[dict] = ()) -> None:
+        """Continue from the committed records: the study is replayed from its seed, each
+        recorded batch checked against what it asks and told again (:func:`replay`), and
+        the result checked against :meth:`state` (given at construction)."""
 
     def noted(self) -> list[list[float]]:
         """The designs the result names (the optimum, the front), re-simulated at the end."""
@@ -59,6 +63,91 @@ def _finite_mean(f: np.ndarray) -> float:
     return float(finite.mean()) if finite.size else math.inf
 
 
+class Damaged(ValueError):
+    """The committed records are not what the study, replayed from its seed, asks and
+    scores: a record was edited, forged, or belongs to another run."""
+
+
+_STATUSES = ("ok", "fmu_error", "nonfinite", "worker_died", "timeout")
+
+
+def _number(x, where: str) -> float:
+    """A recorded value: a JSON number, or "inf"/"-inf"/"nan" as :func:`results.jsonable`
+    writes them."""
+    if isinstance(x, bool) or not isinstance(x, (int, float, str)):
+        raise Damaged(f"{where} = {x!r} is not a number")
+    if isinstance(x, str) and x not in ("inf", "-inf", "nan"):
+        raise Damaged(f"{where} = {x!r} is not a number")
+    return float(x)
+
+
+def _rescored(r, x: np.ndarray, names: Sequence[str], problem: Problem, where: str) -> Scored:
+    """Record ``r`` as the study was told it, checked: the design the study asked (``x``),
+    a known status, numeric metrics, and the objective those metrics give."""
+    if not isinstance(r, dict) or not isinstance(r.get("design"), dict) \
+            or not isinstance(r.get("metrics"), dict):
+        raise Damaged(f"{where} is not an evaluation record")
+    design = r["design"]
+    if list(design) != list(names) or any(_number(design[n], f"{where}.design.{n}") != float(v)
+                                          for n, v in zip(names, x)):
+        raise Damaged(f"{where}: its design is not the one the study asks there")
+    if r.get("status") not in _STATUSES or not isinstance(r.get("reason"), str):
+        raise Damaged(f"{where}: status {r.get('status')!r} is not one of {', '.join(_STATUSES)}")
+    metrics = {str(k): _number(v, f"{where}.metrics.{k}") for k, v in r["metrics"].items()}
+    if r["status"] == "ok" and set(problem.metric_keys) - set(metrics):
+        raise Damaged(f"{where}: an ok evaluation without "
+                      f"{sorted(set(problem.metric_keys) - set(metrics))[0]!r}")
+    s = problem.rescore({n: float(v) for n, v in zip(names, x)}, metrics, r["status"],
+                        r["reason"])
+    recorded = _number(r.get("objective"), f"{where}.objective")
+    if not (recorded == s.objective or (math.isnan(recorded) and math.isnan(s.objective))):
+        raise Damaged(f"{where}: objective {recorded!r} is not what its metrics give "
+                      f"({s.objective!r})")
+    return s
+
+
+def _canonical(row: dict) -> str:
+    from .results import jsonable
+    return json.dumps(jsonable(row), sort_keys=True)
+
+
+def replay(study: "Study", records: Iterable[dict], problem: Problem, names: Sequence[str],
+           history: Sequence[dict] | None = None) -> int:
+    """Tell ``study`` (fresh from its seed) the committed ``records`` again, batch by batch,
+    as the run told them; every record is checked against the batch the study asks, and
+    each batch's history row against ``history``. Returns the records told. Raises
+    :class:`Damaged` where they disagree."""
+    it = iter(records)
+    told = step = 0
+    while True:
+        first = next(it, None)
+        if first is None:
+            break
+        if study.done:
+            raise Damaged(f"record {told}: the study was complete before it")
+        x = study.ask()
+        at = study.step
+        batch = [first, *islice(it, len(x) - 1)]
+        if len(batch) < len(x):
+            raise Damaged(f"the last batch has {len(batch)} of its {len(x)} records")
+        scored = []
+        for j, (r, xj) in enumerate(zip(batch, x)):
+            where = f"record {told + j}"
+            if not isinstance(r, dict) or (r.get("index"), r.get("iteration"),
+                                           r.get("particle")) != (told + j, at, j):
+                raise Damaged(f"{where} is not record {told + j} of batch {at}")
+            scored.append(_rescored(r, xj, names, problem, where))
+        row = study.tell(scored, told + len(x))
+        if history is not None:
+            if step >= len(history) or _canonical(row) != _canonical(history[step]):
+                raise Damaged(f"history row {step} is not what its records give")
+        told += len(x)
+        step += 1
+    if history is not None and step != len(history):
+        raise Damaged(f"{len(history)} history rows for {step} batches of records")
+    return told
+
+
 class PsoStudy:
     """The paper's campaign: one objective F, the paper's PSO."""
     kind, step_name, member_name = "pso", "iteration", "particle"
@@ -66,11 +155,11 @@ class PsoStudy:
     progress_keys = ("best",)
 
     def __init__(self, lower, upper, settings, seed: int, state: dict | None = None):
-        from .pso import ParticleSwarm, SwarmState
+        from .pso import ParticleSwarm
         self.lower, self.upper = np.asarray(lower, float), np.asarray(upper, float)
-        self.swarm = ParticleSwarm(self.lower, self.upper, settings, seed=seed,
-                                   state=SwarmState.from_json(state) if state else None)
+        self.swarm = ParticleSwarm(self.lower, self.upper, settings, seed=seed)
         self.settings = settings
+        self._stored = state
 
     @property
     def done(self) -> bool:
@@ -101,8 +190,13 @@ class PsoStudy:
     def state(self) -> dict | None:
         return self.swarm.state.to_json() if self.swarm.state else None
 
-    def restore(self, records: list[dict], problem: Problem) -> None:
-        """Nothing to replay: the swarm's state holds everything."""
+    def restore(self, records: Iterable[dict], problem: Problem,
+                history: Sequence[dict] | None = None) -> None:
+        """Replay the swarm from its seed (positions asked, objectives from the recorded
+        metrics); its state must then be the checkpoint's."""
+        replay(self, records, problem, self.names, history)
+        if _canonical(self.state() or {}) != _canonical(self._stored or {}):
+            raise Damaged("the swarm's state is not what its records give")
 
     def noted(self) -> list[list[float]]:
         return [list(self.swarm.state.gbest_x)]
@@ -123,9 +217,7 @@ class ParetoStudy:
         self.settings = settings
         self.search = ParetoSearch(lower, upper, n_obj, n_constr, settings, seed=seed)
         self.reference = tuple(settings.reference)
-        if state:
-            self.search.loads(base64.b64decode(state["search"]))
-            self.reference = tuple(float(r) for r in state["reference"])
+        self._stored = state
 
     @property
     def done(self) -> bool:
@@ -156,11 +248,19 @@ class ParetoStudy:
                 "failed": int(sum(not s.ok for s in scored))}
 
     def state(self) -> dict | None:
-        return {"search": base64.b64encode(self.search.dumps()).decode(),
-                "reference": list(self.reference)}
+        """What a checkpoint holds: data only (pymoo's algorithm is rebuilt by replaying the
+        records, :meth:`restore`)."""
+        return {"generations": self.search.generation, "reference": list(self.reference),
+                "front": len(self.search.front()[0])}
 
-    def restore(self, records: list[dict], problem: Problem) -> None:
-        """Nothing to replay: the pickled search holds everything."""
+    def restore(self, records: Iterable[dict], problem: Problem,
+                history: Sequence[dict] | None = None) -> None:
+        """Replay NSGA-II from its seed: each generation asked again, checked against the
+        records and told their recorded scores (pymoo's randomness is its seeded Generator,
+        so the replayed search is the one that ran)."""
+        replay(self, records, problem, self.names, history)
+        if _canonical(self.state()) != _canonical(self._stored or self.state()):
+            raise Damaged("the search's state is not what its records give")
 
     def noted(self) -> list[list[float]]:
         return [list(x) for x in self.search.front()[0]]
@@ -219,13 +319,14 @@ class _Batched:
     def state(self) -> dict | None:
         return {"told": int(sum(len(y) for y in self.algorithm.Y))}
 
-    def restore(self, records: list[dict], problem: Problem) -> None:
-        """Tell the committed records again, batch by batch, as they were told."""
-        batch = self.algorithm.settings.batch
-        rows = np.array([problem.vector(r["metrics"], float(r["objective"])) for r in records])
-        for i in range(0, len(rows), batch):
-            self.ask()
-            self._tell_rows(rows[i:i + batch])
+    def restore(self, records: Iterable[dict], problem: Problem,
+                history: Sequence[dict] | None = None) -> None:
+        """Tell the committed records again, batch by batch, as they were told (each
+        checked against the sample's point)."""
+        told = replay(self, records, problem, self.names, history)
+        if told != (self._stored or {}).get("told", told):
+            raise Damaged(f"{told} records, but the checkpoint counts "
+                          f"{self._stored.get('told')!r}")
 
     def noted(self) -> list[list[float]]:
         return []
@@ -284,12 +385,17 @@ def make(kind: str, names: Sequence[str], lower, upper, settings, seed: int, pro
     """The study of ``kind`` (``settings``: that kind's settings), fresh or from ``state``
     (then :meth:`restore` it with the committed records)."""
     if kind == "pso":
-        return PsoStudy(lower, upper, settings, seed, state)
-    if kind == "pareto":
-        return ParetoStudy(lower, upper, len(problem.objective.terms),
-                           len(problem.objective.constraints), settings, seed, state)
-    if kind == "sensitivity":
-        return SensitivityStudy(names, lower, upper, settings, seed, problem)
-    if kind == "sweep":
-        return SweepStudy(lower, upper, settings, seed, problem)
-    raise ValueError(f"study.kind = {kind!r} must be one of {', '.join(KINDS)}")
+        study = PsoStudy(lower, upper, settings, seed, state)
+    elif kind == "pareto":
+        study = ParetoStudy(lower, upper, len(problem.objective.terms),
+                            len(problem.objective.constraints), settings, seed, state)
+    elif kind == "sensitivity":
+        study = SensitivityStudy(names, lower, upper, settings, seed, problem)
+    elif kind == "sweep":
+        study = SweepStudy(lower, upper, settings, seed, problem)
+    else:
+        raise ValueError(f"study.kind = {kind!r} must be one of {', '.join(KINDS)}")
+    study.names = tuple(names)
+    if kind in ("sensitivity", "sweep"):
+        study._stored = state
+    return study

@@ -132,7 +132,7 @@ def test_ctrl_c_saves_and_resume_gives_the_identical_result(fmu_path, tmp_path, 
     assert not (run_dir / "result.json").exists()
     assert json.loads((run_dir / "checkpoint.json").read_text())["history"]["count"] == 2
     monkeypatch.setattr(executor_mod.WorkerPool, "map", real_map)
-    resumed = resume_campaign(run_dir, progress=False)
+    resumed = resume_campaign(run_dir, progress=False, trust_fmu=True)
     assert best_of(resumed) == best_of(full)
     assert resumed.evaluations == full.evaluations
 
@@ -174,7 +174,7 @@ def test_kill_9_then_resume_gives_the_identical_result(fmu_path, tmp_path, kill_
     assert lines == 6 * (kill_at - 1), "the killed commit's records were appended"
     litter = run_dir / ".checkpoint.json.99999.tmp"  # what a writer killed mid-write leaves
     litter.write_text("{")
-    resumed = resume_campaign(run_dir, progress=False)
+    resumed = resume_campaign(run_dir, progress=False, trust_fmu=True)
     assert not litter.exists()
     full = run_campaign(paper_config().with_overrides(
         fmu=str(fmu_path), swarm_size=6, iterations=6, seed=2, workers=1,

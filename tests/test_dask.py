@@ -209,7 +209,7 @@ def test_ctrl_c_on_a_dask_campaign_saves_and_resumes_to_the_same_result(fmu_path
     [run_dir] = out.iterdir()
     assert not (run_dir / "result.json").exists()
     from optimizer import resume_campaign
-    resumed = resume_campaign(run_dir, progress=False, workers=2, executor="local")
+    resumed = resume_campaign(run_dir, progress=False, trust_fmu=True, workers=2, executor="local")
     full = run_campaign(paper_config().with_overrides(
         fmu=str(fmu_path), swarm_size=8, iterations=400, seed=4, workers=2,
         out=str(tmp_path / "full")), progress=False)

@@ -376,7 +376,7 @@ def test_a_damaged_run_folder_is_a_one_line_error(finished, tmp_path, damage):
     spoil, expected = DAMAGE[damage]
     spoil(d)
     with pytest.raises(ConfigError) as info:
-        resume_campaign(d, progress=False)
+        resume_campaign(d, progress=False, trust_fmu=True)
     message = str(info.value)
     assert "\n" not in message and str(d) in message
     assert expected in message, message
@@ -385,7 +385,7 @@ def test_a_damaged_run_folder_is_a_one_line_error(finished, tmp_path, damage):
 def test_an_undamaged_copy_resumes_to_the_same_result(finished, tmp_path):
     d = tmp_path / "copy"
     shutil.copytree(finished.run_dir, d)
-    again = resume_campaign(d, progress=False)
+    again = resume_campaign(d, progress=False, trust_fmu=True)
     assert (again.best.design, again.best.objective, again.history) == \
         (finished.best.design, finished.best.objective, finished.history)
 
@@ -394,7 +394,7 @@ def test_a_config_without_baseline_resumes(faulty, tmp_path, monkeypatch):
     d = study(faulty, tmp_path / "cut", 0)
     del d["baseline"]
     run_dir = _interrupted(config.from_dict(d), monkeypatch)
-    resumed = resume_campaign(run_dir, progress=False)
+    resumed = resume_campaign(run_dir, progress=False, trust_fmu=True)
     full = run_campaign(config.from_dict({**d, "run": {**d["run"], "out": str(tmp_path / "f")}}),
                         progress=False)
     assert resumed.baseline is None
@@ -419,7 +419,7 @@ def test_resume_from_another_working_directory(faulty, tmp_path, monkeypatch):
     c = cfg(Path("Faulty.fmu"), Path("runs"), 0)
     run_dir = _interrupted(c, monkeypatch).resolve()
     monkeypatch.chdir(tmp_path / "b")
-    resumed = resume_campaign(run_dir, progress=False)
+    resumed = resume_campaign(run_dir, progress=False, trust_fmu=True)
     monkeypatch.chdir(tmp_path / "a")
     full = run_campaign(c, progress=False)
     same_but_reason(resumed, full)
@@ -497,7 +497,7 @@ def test_a_full_disk_is_one_line_and_the_run_stays_resumable(faulty, tmp_path, m
     assert err.count("\n") == 1 and "No space left on device" in err and "evaluations.csv" in err
     monkeypatch.undo()
     [run_dir] = (tmp_path / "runs").iterdir()
-    resumed = resume_campaign(run_dir, progress=False)
+    resumed = resume_campaign(run_dir, progress=False, trust_fmu=True)
     assert resumed.evaluations == 18 and (run_dir / "evaluations.csv").exists()
 
 
@@ -512,7 +512,7 @@ def test_ctrl_c_while_the_results_are_written_is_resumable(faulty, tmp_path, mon
     with pytest.raises(CampaignInterrupted, match="while the results were written") as info:
         run_campaign(cfg(faulty, tmp_path / "cut", 0, workers=1), progress=False)
     monkeypatch.undo()
-    resumed = resume_campaign(info.value.run_dir, progress=False)
+    resumed = resume_campaign(info.value.run_dir, progress=False, trust_fmu=True)
     full = run_campaign(cfg(faulty, tmp_path / "full", 0, workers=1), progress=False)
     same_but_reason(resumed, full)
     assert (info.value.run_dir / "report.md").exists()
@@ -579,7 +579,7 @@ def test_an_executor_that_loses_a_batch_is_one_line_and_resumable(fmu_path, tmp_
                    "committed batches stay resumable")
     monkeypatch.setattr(executor_mod.WorkerPool, "map", real_map)
     [run_dir] = tmp_path.iterdir()
-    resumed = resume_campaign(run_dir, progress=False)
+    resumed = resume_campaign(run_dir, progress=False, trust_fmu=True)
     full = run_campaign(config.paper().with_overrides(
         fmu=str(fmu_path), swarm_size=4, iterations=4, workers=1, out=str(tmp_path / "full")),
         progress=False)
@@ -618,7 +618,7 @@ def test_a_really_full_disk_is_one_line_and_resumes_after_space_is_freed(fmu_pat
     ck = json.loads((run_dir / "checkpoint.json").read_text())
     assert 0 < ck["history"]["count"] < 41  # stopped part way, on a committed iteration
     subprocess.run(["mount", "-o", "remount,size=16m", str(small_disk)], check=True)
-    resumed = resume_campaign(run_dir, progress=False)
+    resumed = resume_campaign(run_dir, progress=False, trust_fmu=True)
     full = run_campaign(config.paper().with_overrides(
         fmu=str(fmu_path), swarm_size=30, iterations=40, workers=1, out=str(tmp_path / "full")),
         progress=False)

@@ -80,12 +80,16 @@ def test_pareto_resume_and_any_evaluation_order_are_bit_identical():
     settings = ParetoSettings(population=12, generations=6)
     whole = run(ParetoSearch(np.zeros(4), np.ones(4), 2, settings=settings, seed=5), zdt1)
     part = ParetoSearch(np.zeros(4), np.ones(4), 2, settings=settings, seed=5)
+    recorded = []
     for _ in range(3):
-        part.tell(zdt1(part.ask()))
-    part.ask()  # killed after asking: the checkpoint holds the asked generation
-    blob = part.dumps()
-    resumed = ParetoSearch(np.zeros(4), np.ones(4), 2, settings=settings, seed=999)
-    resumed.loads(blob)
+        X = part.ask()
+        recorded.append((X, zdt1(X)))
+        part.tell(recorded[-1][1])
+    # A resume is a fresh search of the same seed told the recorded generations again.
+    resumed = ParetoSearch(np.zeros(4), np.ones(4), 2, settings=settings, seed=5)
+    for X, F in recorded:
+        assert np.array_equal(resumed.ask(), X)
+        resumed.tell(F)
     while not resumed.done:
         X = resumed.ask()
         order = np.arange(len(X))[::-1]  # workers finish in another order; results put back

@@ -177,7 +177,7 @@ def _kill_and_resume(args, tmp_path, kill_at, env_extra=None):
     assert proc.returncode == -signal.SIGKILL, proc.stderr[-2000:]
     [run_dir] = (tmp_path / "cut").iterdir()
     assert not (run_dir / "result.json").exists()
-    resume_campaign(run_dir, progress=False, workers=2)
+    resume_campaign(run_dir, progress=False, trust_fmu=True, workers=2)
     return run_dir
 
 

@@ -147,6 +147,9 @@ class _Run:
     elapsed: float = 0.0
     saved_history: int = 0
     pending: list[dict] = field(default_factory=list)
+    #: Whether the records came from a run folder (a resume): they are then checked against
+    #: the re-simulated designs of note.
+    resumed: bool = False
 
     def commit(self, store: RunStore) -> None:
         store.commit({"config": self.cfg.to_dict(), "fmu": self.fmu,
@@ -229,6 +232,7 @@ def _finish(run: _Run, spec: PlantSpec, executor: Executor, store: RunStore) -> 
         fixed = ([[cfg.baseline[n] for n in names]] if cfg.baseline else []) + \
             [[v[n] for n in names] for v in cfg.references.values()]
         evs = _simulate(local, problem, own + fixed)
+        _check_final(run, store, own, evs)
         mine, evs = evs[:len(own)], evs[len(own):]
         baseline = evs.pop(0) if cfg.baseline else None
         refs = dict(zip(cfg.references, evs))
@@ -251,6 +255,45 @@ def _finish(run: _Run, spec: PlantSpec, executor: Executor, store: RunStore) -> 
         if local is not executor:
             local.close()
     return result
+
+
+#: Outcomes that say nothing about a design (the machine's, not the FMU's).
+TRANSIENT = ("timeout", "worker_died")
+
+
+def _check_final(run: _Run, store: RunStore, own: list[list[float]],
+                 evs: list[DesignResult]) -> None:
+    """Before any output is written: no final simulation may have failed for the machine's
+    reasons (a result.json already there must not be overwritten by a timeout), and on a
+    resume each design of note must simulate to what its record says (a record forged
+    consistently with its checkpoint passes every other check)."""
+    for ev in evs:
+        if ev.status in TRANSIENT:
+            raise CampaignFailed(
+                f"a final simulation failed ({ev.status}: {' '.join(ev.reason.split())}) for "
+                f"design {ev.design}; no output was written; continue with: python -m "
+                f"optimizer resume {store.run_dir}")
+    if not run.resumed or not own:
+        return
+    names = run.cfg.design_names
+    wanted = {tuple(map(float, d)) for d in own}
+    found: dict[tuple, dict] = {}
+    for r in store.records:
+        key = tuple(float(r["design"][n]) for n in names)
+        if key in wanted and key not in found:
+            found[key] = r
+    for d, ev in zip(own, evs):
+        r = found.get(tuple(map(float, d)))
+        if r is None:
+            raise store._damaged(f"design {dict(zip(names, d))} of the result has no record")
+        recorded = float(r["objective"])
+        if r["status"] == "ok" and ev.status == "ok" and not math.isclose(
+                recorded, ev.objective, rel_tol=1e-6, abs_tol=1e-12):
+            raise store._damaged(f"record {r['index']} says objective {recorded!r}, but its "
+                                 f"design simulates to {ev.objective!r}")
+        if (r["status"] == "ok") != (ev.status == "ok"):
+            raise store._damaged(f"record {r['index']} says {r['status']}, but its design "
+                                 f"simulates {ev.status}")
 
 
 def _figure_series(cfg: CampaignConfig, result: CampaignResult,
@@ -401,7 +444,8 @@ def resume(run_dir: str | Path, progress: bool = True, workers: int | None = Non
             raise RunFolderError(f"{where} is damaged: its study state cannot be restored "
                                  f"({type(e).__name__}: {e})") from None
         run_state = _Run(cfg, {**recorded, "path": identity["path"]}, study, limit,
-                         store.records.count, history, elapsed, saved_history=len(history))
+                         store.records.count, history, elapsed, saved_history=len(history),
+                         resumed=True)
     except BaseException:
         store.close()
         raise

@@ -1,0 +1,265 @@
+"""A run folder is data, and a result cannot change silently.
+
+Run folders are crafted here as someone who shares or archives them could: a checkpoint
+recomputed after an edit (its digest is a plain sha256, anyone can recompute it), links to
+files outside the folder, records forged consistently with their checkpoint, a folder killed
+before its first commit. A resume must run nothing from the folder, write nothing through a
+link, and refuse in one line what its seed, its config and its FMU do not reproduce.
+"""
+from __future__ import annotations
+
+import base64
+import hashlib
+import json
+import os
+import pickle
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from optimizer import ConfigError, config, paper_config, resume_campaign, run_campaign
+from optimizer.store import _canonical
+
+ROOT = Path(__file__).resolve().parents[1]
+ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
+
+
+def small(fmu_path, out, **overrides):
+    base = dict(fmu=str(fmu_path), swarm_size=4, iterations=2, workers=1, out=str(out), seed=5)
+    base.update(overrides)
+    return paper_config().with_overrides(**base)
+
+
+@pytest.fixture(scope="module")
+def finished(fmu_path, tmp_path_factory):
+    """A finished PSO run of the project's FMU, to craft copies of."""
+    return run_campaign(small(fmu_path, tmp_path_factory.mktemp("pso")), progress=False)
+
+
+@pytest.fixture(scope="module")
+def pareto_run(fmu_path, tmp_path_factory):
+    """A finished Pareto run (two generations of 8)."""
+    cfg = config.named("pareto").with_overrides(fmu=str(fmu_path), swarm_size=8, iterations=2,
+                                                workers=1, out=str(tmp_path_factory.mktemp("p")))
+    return run_campaign(cfg, progress=False)
+
+
+@pytest.fixture(scope="module")
+def sweep_run(fmu_path, tmp_path_factory):
+    cfg = config.named("seat-sweep").with_overrides(
+        fmu=str(fmu_path), swarm_size=3, workers=1, out=str(tmp_path_factory.mktemp("s")))
+    return run_campaign(cfg, progress=False)
+
+
+def copy(run, tmp_path) -> Path:
+    d = tmp_path / "copy"
+    shutil.copytree(run.run_dir, d)
+    return d
+
+
+def forge(d: Path, edit) -> None:
+    """Edit the checkpoint and give it a valid digest, as anyone can."""
+    ck = json.loads((d / "checkpoint.json").read_text())
+    edit(ck)
+    ck.pop("digest")
+    ck["digest"] = hashlib.sha256(_canonical(ck)).hexdigest()
+    (d / "checkpoint.json").write_text(json.dumps(ck))
+
+
+def forge_records(d: Path, edit) -> None:
+    """Edit the records and count them again in a valid checkpoint."""
+    rows = [json.loads(line) for line in (d / "evaluations.jsonl").read_bytes().splitlines()]
+    edit(rows)
+    data = b"".join(json.dumps(r).encode() + b"\n" for r in rows)
+    (d / "evaluations.jsonl").write_bytes(data)
+    forge(d, lambda ck: ck["records"].update(count=len(rows), bytes=len(data),
+                                             sha256=hashlib.sha256(data).hexdigest()))
+
+
+def refused(d: Path, expected: str, **kw) -> str:
+    kw.setdefault("trust_fmu", True)
+    with pytest.raises(ConfigError) as info:
+        resume_campaign(d, progress=False, **kw)
+    message = str(info.value)
+    assert "\n" not in message and expected in message, message
+    return message
+
+
+# -- 1. nothing in a run folder is executed ---------------------------------------------------
+
+class _Payload:
+    """Unpickling this writes a file: what a crafted checkpoint's pickle could do."""
+
+    def __init__(self, marker: str):
+        self.marker = marker
+
+    def __reduce__(self):
+        return (Path(self.marker).write_text, ("ran",))
+
+
+def test_a_pickle_in_a_pareto_checkpoint_is_never_loaded(pareto_run, tmp_path):
+    d = copy(pareto_run, tmp_path)
+    marker = tmp_path / "payload-ran"
+    blob = base64.b64encode(pickle.dumps(_Payload(str(marker)))).decode()
+    forge(d, lambda ck: ck["state"].update(search=blob))
+    with pytest.raises(ConfigError):
+        resume_campaign(d, progress=False, trust_fmu=True)
+    assert not marker.exists()
+
+
+def test_a_pareto_run_resumes_by_replaying_its_records(pareto_run, tmp_path):
+    d = copy(pareto_run, tmp_path)
+    ck = json.loads((d / "checkpoint.json").read_text())
+    assert "search" not in ck["state"]  # data only: no pickled algorithm
+    again = resume_campaign(d, progress=False, trust_fmu=True)
+    assert [x.design for x in again.front] == [x.design for x in pareto_run.front]
+    assert (d / "pareto.csv").read_bytes() == (pareto_run.run_dir / "pareto.csv").read_bytes()
+
+
+def test_a_resume_loads_no_fmu_the_folder_names_unless_told(finished, fmu_path, tmp_path):
+    d = copy(finished, tmp_path)
+    evil = tmp_path / "evil.fmu"  # another FMU file, its sha256 forged into the folder
+    shutil.copy(fmu_path, evil)
+    with open(evil, "ab") as f:
+        f.write(b"\0")
+    sha = hashlib.sha256(evil.read_bytes()).hexdigest()
+    forge(d, lambda ck: ck["fmu"].update(path=str(evil), sha256=sha))
+    message = refused(d, "--trust-fmu", trust_fmu=False)
+    assert str(evil) in message and "--fmu" in message
+    # The user's own FMU is not the one the run started with (by sha256): refused too.
+    refused(d, "is not the FMU this run started with", fmu=str(fmu_path), trust_fmu=False)
+
+
+def test_a_resume_with_the_fmu_given_needs_no_trust(finished, fmu_path, tmp_path):
+    d = copy(finished, tmp_path)
+    again = resume_campaign(d, progress=False, fmu=str(fmu_path))
+    assert again.best.design == finished.best.design
+    p = subprocess.run([sys.executable, "-m", "optimizer", "resume", str(d), "--quiet"],
+                       env=ENV, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 2 and "--trust-fmu" in p.stderr and p.stderr.count("\n") == 1
+
+
+# -- 2. no link is followed, nothing written before the checkpoint is checked -------------------
+
+@pytest.mark.parametrize("name", ["lock", "evaluations.jsonl", "history.jsonl",
+                                  "checkpoint.json"])
+def test_a_link_in_a_run_folder_is_refused_and_its_target_untouched(finished, tmp_path, name):
+    d = copy(finished, tmp_path)
+    victim = tmp_path / "victim"
+    victim.write_bytes(b"precious\n" * 100)
+    if name != "lock":
+        shutil.copy(d / name, victim)
+    before = victim.read_bytes()
+    if name == "evaluations.jsonl":  # a checkpoint counting 0 bytes would truncate it
+        forge(d, lambda ck: ck["records"].update(count=0, bytes=0,
+                                                 sha256=hashlib.sha256(b"").hexdigest()))
+    (d / name).unlink(missing_ok=True)
+    (d / name).symlink_to(victim)
+    refused(d, "is a symbolic link")
+    assert victim.read_bytes() == before
+
+
+def test_a_refused_checkpoint_leaves_the_folder_as_it_was(finished, tmp_path):
+    d = copy(finished, tmp_path)
+    (d / "lock").write_text("process 1 on the archive\n")
+    forge(d, lambda ck: ck.update(format=99))
+    refused(d, "has format 99")
+    assert (d / "lock").read_text() == "process 1 on the archive\n"
+
+
+def test_a_fifo_in_a_run_folder_is_refused_without_hanging(finished, tmp_path):
+    d = copy(finished, tmp_path)
+    (d / "history.jsonl").unlink()
+    os.mkfifo(d / "history.jsonl")
+    refused(d, "history.jsonl is not a regular file")
+
+
+# -- 3. what is restored is what the seed and the config give -----------------------------------
+
+def test_a_forged_optimum_outside_the_box_is_refused(finished, tmp_path):
+    d = copy(finished, tmp_path)
+
+    def edit(ck):
+        ck["state"]["gbest_x"][0] = 1e12
+        ck["state"]["gbest_f"] = 0.5
+    forge(d, edit)
+    refused(d, "the swarm's state is not what its records give")
+
+
+def test_a_forged_design_is_refused(finished, tmp_path):
+    d = copy(finished, tmp_path)
+    forge_records(d, lambda rows: rows[3]["design"].update(k_sf=1e12))
+    refused(d, "record 3: its design is not the one the study asks there")
+
+
+def test_a_forged_objective_is_refused(finished, tmp_path):
+    d = copy(finished, tmp_path)
+    forge_records(d, lambda rows: rows[2].update(objective=0.001))
+    refused(d, "record 2: objective 0.001 is not what its metrics give")
+
+
+def test_a_consistently_forged_sweep_record_is_found_by_simulating_it(sweep_run, tmp_path):
+    d = copy(sweep_run, tmp_path)
+    problem = config.from_dict(sweep_run.config).problem()
+    best = sweep_run.best.design
+
+    def edit(rows):
+        # The worst point made the best: metrics and objective consistent with each other.
+        worst = max((r for r in rows if r["design"] != best), key=lambda r: r["objective"])
+        metrics = {k: v / 100 for k, v in worst["metrics"].items()}
+        worst["metrics"] = metrics
+        worst["objective"] = problem.rescore(worst["design"], metrics, "ok", "").objective
+    forge_records(d, edit)
+    before = (d / "result.json").read_bytes()
+    refused(d, "but its design simulates to")
+    assert (d / "result.json").read_bytes() == before
+
+
+def test_a_broken_study_state_is_one_line(pareto_run, tmp_path):
+    d = copy(pareto_run, tmp_path)
+    forge(d, lambda ck: ck.update(state={"search": base64.b64encode(b"garbage").decode()}))
+    refused(d, "is damaged: the search's state is not what its records give")
+
+
+@pytest.mark.parametrize("edit, expected", [
+    (lambda rows: rows[1]["metrics"].update(a_p_w_rms=[1]), "is not a number"),
+    (lambda rows: rows[1].update(status="fine"), "status 'fine' is not one of"),
+    (lambda rows: rows[1].update(index=7), "record 1 is not record 1 of batch 0"),
+    (lambda rows: rows.pop(), "the last batch has 3 of its 4 records"),
+    (lambda rows: rows.append(rows[0]), "record 12: the study was complete before it"),
+])
+def test_records_that_do_not_fit_are_one_line(finished, tmp_path, edit, expected):
+    d = copy(finished, tmp_path)
+    forge_records(d, edit)
+    refused(d, expected)
+
+
+# -- 4. a folder appears with its first checkpoint --------------------------------------------
+
+KILL_BEFORE_FIRST_COMMIT = """
+import os, sys
+from optimizer import store
+from optimizer.__main__ import main
+def commit(self, body, records, history):
+    os._exit(9)  # as a kill -9 between making the folder and committing in it
+store.RunStore.commit = commit
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def test_a_kill_before_the_first_commit_leaves_no_unresumable_folder(fmu_path, tmp_path):
+    out = tmp_path / "runs"
+    args = ["--fmu", str(fmu_path), "--swarm-size", "4", "--iterations", "1", "--workers", "1",
+            "--quiet", "--out", str(out)]
+    p = subprocess.run([sys.executable, "-c", KILL_BEFORE_FIRST_COMMIT, *args], env=ENV,
+                       capture_output=True, timeout=300)
+    assert p.returncode == 9, p.stderr[-2000:]
+    visible = [x for x in out.iterdir() if not x.name.startswith(".")]
+    assert all((x / "checkpoint.json").is_file() for x in visible), visible
+    # The next run in the same folder sweeps what the killed one left.
+    result = run_campaign(small(fmu_path, out, iterations=1), progress=False)
+    assert sorted(out.iterdir()) == [result.run_dir]
+    assert resume_campaign(result.run_dir, progress=False, fmu=str(fmu_path)).evaluations == 8

@@ -9,7 +9,6 @@ with the same result as an uninterrupted run of the same seed.
 """
 from __future__ import annotations
 
-import hashlib
 import math
 import platform
 import time
@@ -19,9 +18,10 @@ from pathlib import Path
 import numpy as np
 
 from . import config as config_mod
-from . import halfcar, outputs
+from . import datafiles, halfcar, outputs
 from . import study as study_mod
 from .config import CampaignConfig, ConfigError
+from .datafiles import DataFile
 from .executor import Executor, TimeLimit, WorkerPool, make_executor
 from .plant import Condition, ModelInfo, PlantError, PlantSpec
 from .problem import Scored
@@ -73,6 +73,14 @@ def plant_spec(cfg: CampaignConfig, fmu_path: Path) -> PlantSpec:
 
 def check(cfg: CampaignConfig, fmu_path: Path) -> tuple[PlantSpec, ModelInfo]:
     """Check the config against the FMU before anything runs (one-line errors)."""
+    spec, info, _ = checked(cfg, fmu_path)
+    return spec, info
+
+
+def checked(cfg: CampaignConfig,
+            fmu_path: Path) -> tuple[PlantSpec, ModelInfo, tuple[DataFile, ...]]:
+    """:func:`check`, and the data files the run reads (read, hashed, and listed in the
+    spec: :mod:`optimizer.datafiles`)."""
     spec = plant_spec(cfg, fmu_path)
     info = ModelInfo.read(fmu_path)
     try:
@@ -90,7 +98,8 @@ def check(cfg: CampaignConfig, fmu_path: Path) -> tuple[PlantSpec, ModelInfo]:
             raise PlantError(f"report.figures: {name!r} is not a variable of the FMU")
     except PlantError as e:
         raise ConfigError(str(e)) from None
-    return spec, info
+    spec, files = datafiles.collect(spec, info)
+    return spec, info, files
 
 
 def _check_outputs(cfg: CampaignConfig, info: ModelInfo) -> None:
@@ -108,7 +117,7 @@ def _check_outputs(cfg: CampaignConfig, info: ModelInfo) -> None:
 def fmu_identity(path: Path, info: ModelInfo) -> dict:
     """The FMU as a run records it: absolute path, GUID and the file's sha256."""
     return {"path": str(Path(path).resolve()), "guid": info.guid,
-            "sha256": hashlib.sha256(Path(path).read_bytes()).hexdigest()}
+            "sha256": datafiles.sha256_of(path, f"fmu.path = {str(path)!r}")}
 
 
 def versions() -> dict:
@@ -150,10 +159,21 @@ class _Run:
     #: Whether the records came from a run folder (a resume): they are then checked against
     #: the re-simulated designs of note.
     resumed: bool = False
+    #: The data files the run reads (a road profile), as recorded.
+    data: tuple[DataFile, ...] = ()
+
+    def __post_init__(self):
+        self.watch = datafiles.Watch(self.data)
+
+    def provenance(self) -> dict:
+        out = {"time_limit": self.limit.to_dict()}
+        if self.data:
+            out["data_files"] = [f.to_dict() for f in self.data]
+        return out
 
     def commit(self, store: RunStore) -> None:
         store.commit({"config": self.cfg.to_dict(), "fmu": self.fmu,
-                      "provenance": {"time_limit": self.limit.to_dict()},
+                      "provenance": self.provenance(),
                       "state": self.study.state(), "elapsed": self.elapsed},
                      self.pending, self.history[self.saved_history:])
         self.pending, self.saved_history = [], len(self.history)
@@ -180,6 +200,13 @@ def _iterate(run: _Run, executor: Executor, store: RunStore, progress: bool) -> 
                disable=not progress, dynamic_ncols=True)
     try:
         while not study.done:
+            try:
+                run.watch.check()
+            except datafiles.DataFileError as e:
+                raise datafiles.DataFileError(
+                    f"{e}: it changed during the run; the committed batches stay resumable "
+                    f"with the file the run started with: python -m optimizer resume "
+                    f"{store.run_dir}") from None
             t0 = time.perf_counter()
             x = study.ask()
             step = study.step
@@ -243,7 +270,7 @@ def _finish(run: _Run, spec: PlantSpec, executor: Executor, store: RunStore) -> 
             failed=[{k: r[k] for k in ("index", "iteration", "particle", "design", "status",
                                        "reason")} for r in store.records if r["status"] != "ok"],
             seed=cfg.run.seed, config=cfg.to_dict(), fmu=run.fmu, versions=versions(),
-            history=run.history, provenance={"time_limit": run.limit.to_dict()},
+            history=run.history, provenance=run.provenance(),
             wall_time=run.elapsed, kind=study.kind,
             simulations=run.evaluations * problem.simulations_per_design,
             units=units(names, cfg.measures, ModelInfo.read(spec.fmu_path).variables))
@@ -352,13 +379,13 @@ def _in(error: OSError, run_dir: Path) -> bool:
 def run(cfg: CampaignConfig, progress: bool = True) -> CampaignResult:
     """Run a whole campaign from scratch; returns its result (also written to its run folder)."""
     fmu_path = halfcar.resolve_fmu(cfg)
-    spec, info = check(cfg, fmu_path)
+    spec, info, files = checked(cfg, fmu_path)
     limit = TimeLimit.create(cfg.run.time_limit)
     # Workers (or the cluster connection) first: a run that cannot start leaves no folder.
     executor = _executor(cfg, spec, limit)
     try:
         # Everything slow comes before the folder: it appears with its first checkpoint.
-        state = _Run(cfg, fmu_identity(fmu_path, info), make_study(cfg), limit)
+        state = _Run(cfg, fmu_identity(fmu_path, info), make_study(cfg), limit, data=files)
         store = RunStore.create(cfg.run.out, cfg.name, cfg.run.seed)
         try:
             state.commit(store)
@@ -417,6 +444,8 @@ def resume(run_dir: str | Path, progress: bool = True, workers: int | None = Non
             if state is not None and not isinstance(state, dict):
                 raise TypeError("'state' is not a study's state")
             stored_limit = ck["provenance"]["time_limit"]
+            recorded_files = tuple(DataFile.from_dict(f)
+                                   for f in ck["provenance"].get("data_files", []))
             elapsed = float(ck["elapsed"])
             if not math.isfinite(elapsed) or elapsed < 0:
                 raise ValueError(f"elapsed = {elapsed!r}")
@@ -428,7 +457,13 @@ def resume(run_dir: str | Path, progress: bool = True, workers: int | None = Non
         except (AttributeError, TypeError, ValueError) as e:
             raise RunFolderError(f"{where} is damaged: {CHECKPOINT}: {e}") from None
         fmu_path = _trusted_fmu(cfg, recorded, fmu, trust_fmu)
-        spec, info = check(cfg, fmu_path)
+        spec, info, files = checked(cfg, fmu_path)
+        now = {f.path: f for f in files}
+        for f in recorded_files:
+            if f.path in now and now[f.path].sha256 != f.sha256:
+                raise datafiles.DataFileError(f.changed(now[f.path].sha256))
+        if {f.path for f in recorded_files} != set(now) and recorded_files:
+            raise RunFolderError(f"{where} is damaged: its data files are not its config's")
         identity = fmu_identity(fmu_path, info)
         if identity["sha256"] != recorded["sha256"]:
             raise ConfigError(f"fmu.path = {str(fmu_path)!r} is not the FMU this run started "
@@ -445,7 +480,7 @@ def resume(run_dir: str | Path, progress: bool = True, workers: int | None = Non
                                  f"({type(e).__name__}: {e})") from None
         run_state = _Run(cfg, {**recorded, "path": identity["path"]}, study, limit,
                          store.records.count, history, elapsed, saved_history=len(history),
-                         resumed=True)
+                         resumed=True, data=recorded_files or files)
     except BaseException:
         store.close()
         raise

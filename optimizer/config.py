@@ -582,12 +582,25 @@ def load(path: str | Path) -> CampaignConfig:
 
 
 def _beside(cfg: CampaignConfig, folder: Path) -> CampaignConfig:
-    """``cfg`` with a relative ``fmu.path`` taken from ``folder`` (the config file's): a
-    config names its FMU the same from whatever directory it is run."""
-    if not cfg.fmu.path or os.path.isabs(cfg.fmu.path):
-        return cfg
-    path = os.path.normpath(os.path.join(os.path.abspath(folder), cfg.fmu.path))
-    return dataclasses.replace(cfg, fmu=dataclasses.replace(cfg.fmu, path=path))
+    """``cfg`` with a relative ``fmu.path`` and relative data files among the fixed
+    parameters (``road_file``) taken from ``folder`` (the config file's): a config names its
+    files the same from whatever directory it is run."""
+    from .datafiles import looks_like_file
+    base = os.path.abspath(folder)
+
+    def beside(value: str) -> str:
+        return os.path.normpath(os.path.join(base, value))
+
+    def files(parameters: dict) -> dict:
+        return {k: beside(v) if isinstance(v, str) and not os.path.isabs(v)
+                and looks_like_file(v, base) else v for k, v in parameters.items()}
+    path = cfg.fmu.path
+    if path and not os.path.isabs(path):
+        path = beside(path)
+    return dataclasses.replace(
+        cfg, fmu=dataclasses.replace(cfg.fmu, path=path, parameters=files(cfg.fmu.parameters)),
+        scenarios=tuple(dataclasses.replace(s, parameters=files(s.parameters))
+                        for s in cfg.scenarios))
 
 
 def paper_text() -> str:

@@ -1,6 +1,7 @@
 """Evaluations on a dask.distributed cluster (an existing scheduler, or a LocalCluster).
 
-The FMU's bytes are scattered to the cluster, so workers need no shared filesystem; each
+The FMU's bytes and the data files' (a road profile) are scattered to the cluster, so workers
+need no shared filesystem; each
 Dask worker process writes them to a private temp file and keeps one
 :class:`~optimizer.executor.WorkerPool` of one child per thread, keyed by the FMU's hash and
 the plant spec. The FMU runs in that child, so an FMU that crashes or hangs costs its design
@@ -24,9 +25,9 @@ import signal
 import tempfile
 import threading
 from contextlib import contextmanager
-from pathlib import Path
 from typing import Iterator
 
+from . import datafiles
 from .config import ConfigError
 from .executor import WORKDIR_PREFIX, ExecutorLost, TimeLimit, WorkerPool
 from .plant import Evaluation, PlantSpec
@@ -80,7 +81,8 @@ def _sigint_held() -> Iterator[_Held]:
         raise KeyboardInterrupt
 
 
-def _pool(spec: PlantSpec, fmu_bytes: bytes, digest: str, limit: float) -> WorkerPool:
+def _pool(spec: PlantSpec, fmu_bytes: bytes, digest: str, limit: float,
+          files: dict[str, bytes]) -> WorkerPool:
     pools = getattr(_local, "pools", None)
     if pools is None:
         pools = _local.pools = {}
@@ -98,7 +100,7 @@ def _pool(spec: PlantSpec, fmu_bytes: bytes, digest: str, limit: float) -> Worke
                     f.write(fmu_bytes)
                 _files[digest] = path
         pool = pools[key] = WorkerPool(dataclasses.replace(spec, fmu_path=path), 1,
-                                       TimeLimit.create(limit))
+                                       TimeLimit.create(limit), contents=files)
         with _files_lock:
             _pools.append(pool)
     return pool
@@ -106,8 +108,8 @@ def _pool(spec: PlantSpec, fmu_bytes: bytes, digest: str, limit: float) -> Worke
 
 def _evaluate_chunk(payload: tuple, limit: float, designs: list[list[float]],
                     conditions: list[int]) -> list[Evaluation]:
-    spec, fmu_bytes, digest = payload
-    return _pool(spec, fmu_bytes, digest, limit).map(designs, conditions)
+    spec, fmu_bytes, digest, files = payload
+    return _pool(spec, fmu_bytes, digest, limit, files).map(designs, conditions)
 
 
 class DaskExecutor:
@@ -148,8 +150,10 @@ class DaskExecutor:
         self.limit = limit or TimeLimit.create(0.0)
         if not self.limit.seconds:
             self.limit.source = "derived on each Dask worker from its first evaluations"
-        data = Path(spec.fmu_path).read_bytes()
-        self._data = (spec, data, hashlib.sha256(data).hexdigest())
+        data = datafiles.read(spec.fmu_path, f"fmu.path = {spec.fmu_path!r}", datafiles.FMU_MAX)
+        # The data files go with the FMU: a Dask worker needs no shared filesystem.
+        files = {path: datafiles.read(path, f"data file {path!r}") for path, _ in spec.data}
+        self._data = (spec, data, hashlib.sha256(data).hexdigest(), files)
         if scheduler:  # a scheduler without workers would fail the scatter obscurely
             try:
                 self.client.wait_for_workers(1, timeout=connect_timeout)

@@ -29,7 +29,7 @@ from multiprocessing import connection
 from pathlib import Path
 from typing import Protocol, Sequence
 
-from . import worker
+from . import datafiles, worker
 from .plant import Evaluation, PlantError, PlantSpec
 
 
@@ -186,14 +186,19 @@ class WorkerPool:
     #: Seconds between looks at the progress of a chunk still running.
     TICK = 0.5
 
-    def __init__(self, spec: PlantSpec, workers: int, limit: TimeLimit | None = None):
+    def __init__(self, spec: PlantSpec, workers: int, limit: TimeLimit | None = None,
+                 contents: dict[str, bytes] | None = None):
+        """``contents``: the data files' bytes by path, if they came from elsewhere (Dask)."""
         sweep_workdirs()
         self._dir = tempfile.mkdtemp(prefix=f"{WORKDIR_PREFIX}{os.getpid()}-")
-        self.spec = replace(spec, workdir=self._dir)
         self.limit = limit or TimeLimit.create(0.0)
         self.workers = workers
         self._pool: list[_Worker] = []
         try:
+            # The workers read copies of the data files: a file replaced during the campaign
+            # cannot change what they simulate.
+            self.spec, self._origin = datafiles.pin(replace(spec, workdir=self._dir), self._dir,
+                                                    contents)
             started = [self._new() for _ in range(workers)]
             self._pool = started
             for w in started:
@@ -300,7 +305,18 @@ class WorkerPool:
                     w.seen = (started, now)
                 elif now - w.seen[1] > limit:
                     fail(w, "timeout", f"timeout after {limit:g} s", retry=False)
-        return results  # type: ignore[return-value]
+        return [self._named(ev) for ev in results]  # type: ignore[arg-type]
+
+    def _named(self, ev: Evaluation) -> Evaluation:
+        """``ev`` naming the data files as the config does, not their pinned copies."""
+        if not self._origin or not (ev.reason or ev.warnings):
+            return ev
+
+        def named(text: str) -> str:
+            for copy, path in self._origin.items():
+                text = text.replace(copy, path)
+            return text
+        return replace(ev, reason=named(ev.reason), warnings=tuple(map(named, ev.warnings)))
 
     def signals(self, design: dict[str, float], outputs: list[str],
                 condition: int = 0) -> dict | None:

@@ -50,6 +50,9 @@ class PlantSpec:
     workdir: str = ""
     #: The conditions an evaluation may name by index; empty: one, the spec's own.
     conditions: tuple[Condition, ...] = ()
+    #: Data files among the fixed parameters, ``(absolute path, sha256)``: an executor gives
+    #: its workers pinned copies (:func:`optimizer.datafiles.pin`).
+    data: tuple[tuple[str, str], ...] = ()
 
     def condition(self, index: int) -> tuple[tuple[tuple[str, float | int | str], ...], float]:
         """Fixed parameters and stop time of condition ``index`` (its values over the spec's)."""
@@ -122,7 +125,13 @@ class ModelInfo:
     @classmethod
     def read(cls, path: str | Path) -> "ModelInfo":
         from fmpy import read_model_description
+
+        from .datafiles import DataFileError, regular
         where = f"fmu.path = {str(path)!r}"
+        try:  # a FIFO would block, a device would be read for ever
+            regular(path, where)
+        except DataFileError as e:
+            raise PlantError(str(e)) from None
         try:
             md = read_model_description(str(path))
         except Exception as e:  # fmpy raises bare Exceptions for unreadable files

@@ -452,13 +452,16 @@ def test_simulate_with_scenarios_refuses_a_value_outside_the_fmus_range(fmu_path
 
 def test_an_fmu_error_shows_the_fmus_message_without_pythonfmus_trailer(fmu_path, tmp_path,
                                                                        capsys):
-    missing = tmp_path / "none.csv"
-    code, out, _ = _simulate_cli(["--fmu", str(fmu_path), "road=3", f"road_file={missing}"],
+    short = tmp_path / "short.csv"  # the rear wheel starts 2.9 m before it
+    short.write_text("distance,height\n0,0\n1,0.01\n")
+    code, out, _ = _simulate_cli(["--fmu", str(fmu_path), "road=3", f"road_file={short}"],
                                  capsys)
     assert code == 1
+    # The FMU reads a pinned copy of the file; its message names the file as given.
     assert out.splitlines()[-1] == (
         f"simulation failed (fmu_error): fmi2ExitInitializationMode failed with status 4 "
-        f"(fatal). road_file '{missing}': cannot be read (No such file or directory)")
+        f"(fatal). road_x0 = 0 m puts the rear wheel at -2.9 m, before the start of "
+        f"road_file '{short}' (0 m); road_x0 must be at least 2.9 m (the wheelbase behind it)")
 
 
 @pytest.mark.parametrize("table,message", [

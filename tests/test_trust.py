@@ -263,3 +263,130 @@ def test_a_kill_before_the_first_commit_leaves_no_unresumable_folder(fmu_path, t
     result = run_campaign(small(fmu_path, out, iterations=1), progress=False)
     assert sorted(out.iterdir()) == [result.run_dir]
     assert resume_campaign(result.run_dir, progress=False, fmu=str(fmu_path)).evaluations == 8
+
+
+# -- 6. data files: resolved beside the config, recorded, pinned, checked -----------------------
+
+def write_road(path: Path, scale: float = 1.0) -> Path:
+    """A measured road long enough for 1 s at 20 m/s: 2 cm waves, 0.1 m apart."""
+    import math
+    rows = [f"{0.1 * i:.1f},{scale * 0.02 * math.sin(0.5 * i):.6f}" for i in range(400)]
+    path.write_text("distance,height\n" + "\n".join(rows) + "\n")
+    return path
+
+
+ROAD_TOML = """
+name = "measured"
+[fmu]
+stop_time = 1.0
+[fmu.parameters]
+road = 3
+road_file = "roads/road.csv"
+road_x0 = 3.0
+V = 20.0
+[design]
+k_sf = [20000.0, 50000.0]
+c_sf = [500.0, 2000.0]
+[objective]
+terms = [{ output = "a_p", reduction = "absmax", weight = 1.0, running_output = "a_p_absmax" }]
+[pso]
+swarm_size = 4
+iterations = 2
+[run]
+workers = 1
+seed = 1
+"""
+
+
+@pytest.fixture
+def road_config(tmp_path, fmu_path):
+    """A study over a measured road named relative to its config file, in its own folder."""
+    folder = tmp_path / "study"
+    (folder / "roads").mkdir(parents=True)
+    write_road(folder / "roads" / "road.csv")
+    path = folder / "measured.toml"
+    path.write_text(ROAD_TOML.replace("[fmu]", f"[fmu]\npath = {json.dumps(str(fmu_path))}"))
+    return path
+
+
+def test_a_relative_road_file_is_taken_from_the_config_files_folder(road_config, tmp_path,
+                                                                    monkeypatch):
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    cfg = config.load(road_config)
+    road = road_config.parent / "roads" / "road.csv"
+    assert cfg.fmu.parameters["road_file"] == str(road)
+    result = run_campaign(cfg.with_overrides(out=str(tmp_path / "runs")), progress=False)
+    assert result.failed_count == 0
+    [recorded] = result.provenance["data_files"]
+    assert recorded == {"where": "fmu.parameters.road_file", "path": str(road),
+                        "size": road.stat().st_size,
+                        "sha256": hashlib.sha256(road.read_bytes()).hexdigest()}
+    ck = json.loads((result.run_dir / "checkpoint.json").read_text())
+    assert ck["provenance"]["data_files"] == [recorded]
+
+
+def test_a_missing_road_file_is_refused_before_anything_runs(road_config, tmp_path):
+    (road_config.parent / "roads" / "road.csv").unlink()
+    out = tmp_path / "runs"
+    with pytest.raises(ConfigError) as info:
+        run_campaign(config.load(road_config).with_overrides(out=str(out)), progress=False)
+    assert str(info.value) == (f"fmu.parameters.road_file = "
+                               f"'{road_config.parent / 'roads' / 'road.csv'}': cannot be read "
+                               f"(No such file or directory)")
+    assert not out.exists()
+
+
+def test_a_road_file_replaced_during_the_run_stops_it_and_is_refused_on_resume(
+        road_config, tmp_path, monkeypatch):
+    from optimizer import executor as executor_mod
+    road = road_config.parent / "roads" / "road.csv"
+    real_map = executor_mod.WorkerPool.map
+    calls = []
+
+    def map_then_replace(self, designs, conditions=None):
+        out = real_map(self, designs, conditions)
+        calls.append(1)
+        if len(calls) == 2:
+            write_road(road, scale=2.0)  # another road, same length
+        return out
+
+    monkeypatch.setattr(executor_mod.WorkerPool, "map", map_then_replace)
+    with pytest.raises(ConfigError) as info:
+        run_campaign(config.load(road_config).with_overrides(out=str(tmp_path / "runs")),
+                     progress=False)
+    message = str(info.value)
+    assert "is not the file this run started with" in message and "\n" not in message
+    assert "it changed during the run" in message
+    monkeypatch.setattr(executor_mod.WorkerPool, "map", real_map)
+    [run_dir] = (tmp_path / "runs").iterdir()
+    assert json.loads((run_dir / "checkpoint.json").read_text())["history"]["count"] == 2
+    refused(run_dir, "fmu.parameters.road_file = ")
+    write_road(road)  # the run's road back: the run goes on
+    resumed = resume_campaign(run_dir, progress=False, trust_fmu=True)
+    full = run_campaign(config.load(road_config).with_overrides(out=str(tmp_path / "full")),
+                        progress=False)
+    assert (resumed.best.design, resumed.history) == (full.best.design, full.history)
+
+
+def test_workers_read_the_road_files_bytes_not_the_path(road_config, tmp_path):
+    """The executor ships the bytes it read at the start (to Dask workers too): the file
+    may be gone, or on no worker's disk."""
+    from optimizer.campaign import checked
+    from optimizer.dask_executor import DaskExecutor
+    from optimizer.executor import WorkerPool
+    cfg = config.load(road_config)
+    spec, _, _ = checked(cfg, Path(cfg.fmu.path))
+    design = [[30000.0, 1000.0]]
+    local = WorkerPool(spec, 1)
+    dask = DaskExecutor(spec, workers=1)
+    try:
+        (road_config.parent / "roads" / "road.csv").unlink()
+        a, = local.map(design)
+        b, = dask.map(design)
+    finally:
+        local.close()
+        dask.close()
+    assert a.ok and b.ok, (a.reason, b.reason)
+    assert a.metrics == b.metrics

@@ -7,7 +7,8 @@ The local :class:`WorkerPool` (``workers = 1`` too) supervises its worker proces
 (:mod:`optimizer.worker`): a worker that dies (an FMU that segfaults or calls ``_exit``)
 costs that design one retry in a fresh worker, then the design is scored as failed,
 ``worker died: signal 11``; a design that runs past the time limit has its worker killed
-and is recorded as ``timeout after N s``. The worker is replaced and the map goes on.
+and, once a longer try has run out too (:class:`TimeLimit`), is recorded as ``timeout
+after N s``. The worker is replaced and the map goes on.
 """
 from __future__ import annotations
 
@@ -52,45 +53,77 @@ class Executor(Protocol):
 
 @dataclass
 class TimeLimit:
-    """Seconds one evaluation may take. Fixed (``run.time_limit``), or derived once from the
-    measured cost of the first evaluations: ``max(FLOOR, FACTOR x their median)``."""
-    seconds: float = 0.0
-    source: str = "run.time_limit"
-    samples: list[float] = field(default_factory=list)
+    """Seconds one evaluation may take: fixed (``run.time_limit``), or derived per condition
+    (scenario) from the measured cost of its warm evaluations,
+    ``max(FLOOR, FACTOR x their median)``.
 
-    START = 120.0     # until the first evaluations are measured
+    A derived limit never applies to a worker's first evaluation in a condition (numba
+    compiling the kernel on a cold cache, the FMU reading a long road file): those, and
+    every evaluation of a condition not measured yet, may take ``START``. Nor does it
+    score a design at once: a design past it is tried again (in a fresh worker) with
+    ``RETRY`` times the limit, and only then recorded as a timeout. A fixed limit is the
+    user's: it applies to every evaluation as given.
+    """
+    seconds: float = 0.0          # fixed; 0: derived
+    source: str = "run.time_limit"
+    derived: dict[int, float] = field(default_factory=dict)
+    samples: dict[int, list[float]] = field(default_factory=dict)
+
+    START = 120.0     # a cold evaluation, or a condition not measured yet
     FLOOR = 10.0      # a shared, loaded machine must not time out a millisecond evaluation
     FACTOR = 100.0
     SAMPLES = 10
+    RETRY = 10.0
 
     @classmethod
     def create(cls, configured: float, stored: dict | None = None) -> "TimeLimit":
-        """From the config (``0``: derive), or as a run's provenance stored it."""
-        if stored and stored.get("seconds"):
-            return cls(float(stored["seconds"]), str(stored["source"]))
+        """From the config (``0``: derive). A derived limit is derived again in every
+        process that evaluates (``stored``, a run's provenance, is not reused: the first
+        evaluations after a resume are cold again)."""
         if configured:
             return cls(float(configured), "run.time_limit")
         return cls(0.0, "")
 
     @property
-    def current(self) -> float:
-        """The limit in force now (``START`` until a derived limit is measured)."""
-        return self.seconds or self.START
+    def fixed(self) -> bool:
+        return bool(self.seconds)
 
-    def observe(self, seconds: float) -> None:
-        """Count one evaluation's cost towards a derived limit."""
+    def limit(self, condition: int = 0, cold: bool = False, retry: bool = False) -> float:
+        """The limit of one evaluation in ``condition``: ``cold``, the worker's first in it;
+        ``retry``, the design's second try after a timeout."""
         if self.seconds:
+            return self.seconds
+        if condition not in self.derived:
+            return self.START
+        seconds = self.derived[condition] * (self.RETRY if retry else 1.0)
+        return max(seconds, self.START) if cold else seconds
+
+    @property
+    def current(self) -> float:
+        """The largest limit in force (``START`` until one is derived)."""
+        return self.seconds or max(self.derived.values(), default=self.START)
+
+    def observe(self, seconds: float, condition: int = 0) -> None:
+        """Count one warm evaluation's cost towards the derived limit of ``condition``."""
+        if self.seconds or condition in self.derived:
             return
-        self.samples.append(seconds)
-        if len(self.samples) >= self.SAMPLES:
-            med = statistics.median(self.samples)
-            self.seconds = max(self.FLOOR, self.FACTOR * med)
-            self.source = (f"derived: max({self.FLOOR:g} s, {self.FACTOR:g} x the median "
-                           f"{1e3 * med:.3g} ms of the first {len(self.samples)} evaluations)")
+        samples = self.samples.setdefault(condition, [])
+        samples.append(seconds)
+        if len(samples) >= self.SAMPLES:
+            med = statistics.median(samples)
+            self.derived[condition] = max(self.FLOOR, self.FACTOR * med)
+            self.source = (f"derived per scenario: max({self.FLOOR:g} s, {self.FACTOR:g} x the "
+                           f"median of its first {self.SAMPLES} warm evaluations), a worker's "
+                           f"first evaluation in a scenario up to {self.START:g} s, a timeout "
+                           f"tried again with {self.RETRY:g} x the limit")
+            del self.samples[condition]
 
     def to_dict(self) -> dict:
-        """As the run's provenance records it (``seconds = 0``: not derived yet)."""
-        return {"seconds": self.seconds, "source": self.source}
+        """As the run's provenance records it (``seconds = 0``: derived, see ``derived``)."""
+        out = {"seconds": self.seconds, "source": self.source}
+        if self.derived:
+            out["derived"] = {str(c): v for c, v in sorted(self.derived.items())}
+        return out
 
 
 def _death(process) -> str:
@@ -148,6 +181,10 @@ class _Worker:
         self.inflight: list[int] = []
         self.done = 0           # evaluations finished before the chunk in flight
         self.seen = (0, 0.0)    # (started count, when it was first seen)
+        #: Conditions this worker has finished an evaluation in (its later ones are warm),
+        #: and those whose first (cold) cost it has reported.
+        self.warm: set[int] = set()
+        self.reported: set[int] = set()
 
     def started(self) -> int:
         """Evaluations of the chunk in flight that the worker has started."""
@@ -251,6 +288,7 @@ class WorkerPool:
         conditions = [0] * len(designs) if conditions is None else [int(c) for c in conditions]
         results: list[Evaluation | None] = [None] * len(designs)
         attempts = [0] * len(designs)
+        timeouts = [0] * len(designs)
         pending = deque(range(len(designs)))
         size = max(1, math.ceil(len(designs) / (self.workers * self.CHUNKS_PER_WORKER)))
 
@@ -260,8 +298,13 @@ class WorkerPool:
             go back to the queue, and the worker is replaced."""
             k = min(max(w.started(), 1), len(w.inflight)) - 1
             i = w.inflight[k]
-            attempts[i] += 1
-            if retry and attempts[i] < self.ATTEMPTS:
+            if status == "timeout":
+                timeouts[i] += 1  # a derived limit gives a second, longer try
+                retry = not self.limit.fixed and timeouts[i] < 2
+            else:
+                attempts[i] += 1
+                retry = retry and attempts[i] < self.ATTEMPTS
+            if retry:
                 pending.appendleft(i)
             else:
                 results[i] = worker.failed(self.spec, designs[i], status, reason)
@@ -278,9 +321,14 @@ class WorkerPool:
                     w.inflight = chunk
                     w.seen = (0, now)
             busy = [w for w in self._pool if w.inflight]
-            limit = self.limit.current
+
+            def limit_of(w: _Worker) -> float:
+                """The limit of the design ``w`` is running."""
+                i = w.inflight[min(max(w.started(), 1), len(w.inflight)) - 1]
+                c = conditions[i]
+                return self.limit.limit(c, cold=c not in w.warm, retry=timeouts[i] > 0)
             # Wake for results, a death (EOF), or to look at the progress of long chunks.
-            wait = max(0.0, min(min(w.seen[1] for w in busy) + limit - now, self.TICK))
+            wait = max(0.0, min(min(w.seen[1] + limit_of(w) for w in busy) - now, self.TICK))
             connection.wait([w.conn for w in busy], wait)
             now = time.monotonic()
             for w in busy:
@@ -290,7 +338,11 @@ class WorkerPool:
                         _, done = w.conn.recv()
                         for i, ev, seconds in done:
                             results[i] = ev
-                            self.limit.observe(seconds)
+                            c = conditions[i]
+                            if c in w.reported:  # warm: counts towards the derived limit
+                                self.limit.observe(seconds, c)
+                            w.reported.add(c)
+                            w.warm.add(c)
                         w.done += len(w.inflight)
                         w.inflight = []
                         continue
@@ -302,8 +354,10 @@ class WorkerPool:
                     continue
                 started = w.started()
                 if started != w.seen[0]:
+                    # the designs before the one now running have finished
+                    w.warm.update(conditions[j] for j in w.inflight[:max(started - 1, 0)])
                     w.seen = (started, now)
-                elif now - w.seen[1] > limit:
+                elif now - w.seen[1] > (limit := limit_of(w)):
                     fail(w, "timeout", f"timeout after {limit:g} s", retry=False)
         return [self._named(ev) for ev in results]  # type: ignore[arg-type]
 
@@ -324,7 +378,7 @@ class WorkerPool:
         it fails, dies or hangs)."""
         w = self._send(self._pool[0], ("signals", 0, design, outputs, condition))
         # Sampling makes many FMI calls per evaluation: a looser limit than one evaluation's.
-        if not w.conn.poll(10 * self.limit.current):
+        if not w.conn.poll(10 * self.limit.limit(condition, cold=condition not in w.warm)):
             self._replace(w)
             return None
         try:

@@ -390,3 +390,119 @@ def test_workers_read_the_road_files_bytes_not_the_path(road_config, tmp_path):
         dask.close()
     assert a.ok and b.ok, (a.reason, b.reason)
     assert a.metrics == b.metrics
+
+
+# -- 5. a derived time limit scores designs, not a cold worker -----------------------------------
+
+SLOW = '''
+import time
+
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
+
+COLD = [True]  # per process: the first doStep pays a cold cost, as numba compiling does
+
+
+class Slow(Fmi2Slave):
+    description = "y = (x - 0.3)^2; slow on a cold process and above a threshold (test FMU)"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.x, self.cold, self.slow, self.threshold, self.y = 0.5, 0.0, 0.0, 0.8, 0.0
+        for name in ("x", "cold", "slow", "threshold"):
+            self.register_variable(Real(name, causality=Fmi2Causality.parameter,
+                                        variability=Fmi2Variability.fixed))
+        self.register_variable(Real("y", causality=Fmi2Causality.output))
+
+    def do_step(self, t, h):
+        if COLD[0]:
+            COLD[0] = False
+            time.sleep(self.cold)
+        if self.x > self.threshold:
+            time.sleep(self.slow)
+        self.y = (self.x - 0.3) ** 2
+        return True
+'''
+
+
+@pytest.fixture(scope="module")
+def slow_fmu(tmp_path_factory) -> Path:
+    from pythonfmu import FmuBuilder
+    src = tmp_path_factory.mktemp("slow_src") / "Slow.py"
+    src.write_text(SLOW)
+    return Path(FmuBuilder.build_FMU(src, dest=tmp_path_factory.mktemp("slow")))
+
+
+def slow_study(fmu: Path, out: Path, **parameters) -> dict:
+    return {"name": "slow",
+            "fmu": {"path": str(fmu), "stop_time": 1.0, "output_interval": 1.0,
+                    "parameters": {"cold": 0.0, "slow": 0.0, "threshold": 2.0, **parameters}},
+            "design": {"x": [0.0, 1.0]},
+            "objective": {"terms": [{"output": "y", "reduction": "max", "weight": 1.0,
+                                     "running_output": "y"}]},
+            "pso": {"swarm_size": 6, "iterations": 3},
+            "run": {"seed": 3, "workers": 1, "out": str(out)},
+            "baseline": {"x": 0.5}}
+
+
+@pytest.fixture
+def short_limits(monkeypatch):
+    """A derived limit of 0.5 s (the floor: 1 x a millisecond median is less), a cold
+    evaluation allowed 6 s."""
+    from optimizer import executor as executor_mod
+    monkeypatch.setattr(executor_mod.TimeLimit, "FLOOR", 0.5)
+    monkeypatch.setattr(executor_mod.TimeLimit, "FACTOR", 1.0)
+    monkeypatch.setattr(executor_mod.TimeLimit, "START", 6.0)
+    return executor_mod
+
+
+def test_a_resumed_run_does_not_time_out_its_cold_workers(slow_fmu, tmp_path, short_limits,
+                                                         monkeypatch):
+    # Each worker process spends 2 s on its first evaluation: 4 x the derived limit.
+    d = slow_study(slow_fmu, tmp_path / "full", cold=2.0)
+    full = run_campaign(config.from_dict(d), progress=False)
+    assert full.failed_count == 0 and full.best.status == "ok"
+    real_map = short_limits.WorkerPool.map
+    calls = []
+
+    def interrupting(self, designs, conditions=None):
+        calls.append(1)
+        if len(calls) == 4:
+            raise KeyboardInterrupt
+        return real_map(self, designs, conditions)
+
+    monkeypatch.setattr(short_limits.WorkerPool, "map", interrupting)
+    with pytest.raises(Exception) as info:
+        run_campaign(config.from_dict({**d, "run": {**d["run"], "out": str(tmp_path / "cut")}}),
+                     progress=False)
+    monkeypatch.setattr(short_limits.WorkerPool, "map", real_map)
+    resumed = resume_campaign(info.value.run_dir, progress=False, trust_fmu=True)
+    rows = [json.loads(x) for x in (resumed.run_dir / "evaluations.jsonl").read_text().splitlines()]
+    assert [r["status"] for r in rows] == ["ok"] * len(rows)
+    assert resumed.best.status == resumed.baseline.status == "ok"
+    assert (resumed.best.design, resumed.history) == (full.best.design, full.history)
+
+
+def test_a_slow_design_gets_a_longer_second_try_and_a_hang_is_scored(slow_fmu, short_limits):
+    from optimizer.campaign import plant_spec
+    from optimizer.executor import TimeLimit, WorkerPool
+    cfg = config.from_dict(slow_study(slow_fmu, Path("."), slow=1.5, threshold=0.8))
+    limit = TimeLimit.create(0)
+    pool = WorkerPool(plant_spec(cfg, slow_fmu), 1, limit)
+    try:
+        assert all(ev.ok for ev in pool.map([[0.1 + 0.01 * i] for i in range(12)]))
+        assert limit.current == 0.5
+        # 1.5 s is past the derived limit: tried again with 10 x 0.5 s, it is scored.
+        [ev] = pool.map([[0.9]])
+        assert ev.ok and list(ev.metrics.values()) == [(0.9 - 0.3) ** 2]
+    finally:
+        pool.close()
+    cfg = config.from_dict(slow_study(slow_fmu, Path("."), slow=60.0, threshold=0.8))
+    limit = TimeLimit.create(0)
+    pool = WorkerPool(plant_spec(cfg, slow_fmu), 1, limit)
+    try:
+        pool.map([[0.1 + 0.01 * i] for i in range(12)])
+        [ev] = pool.map([[0.9]])  # 60 s: past both tries
+        # The second try runs in a fresh (cold) worker: the larger of 10 x 0.5 s and START.
+        assert (ev.status, ev.reason) == ("timeout", "timeout after 6 s")
+    finally:
+        pool.close()

@@ -18,8 +18,8 @@ import os
 import sys
 
 from . import iso8608, kernel, model
-from .road import (ROAD_BUMP, ROAD_EXTERNAL, ROAD_FILE, ROAD_ISO8608, ROAD_SAMPLED,
-                   RoadFileError, read_road_file)
+from .road import (ROAD_BUMP, ROAD_DISTANCE_MAX, ROAD_EXTERNAL, ROAD_FILE, ROAD_ISO8608,
+                   ROAD_SAMPLED, RoadFileError, read_road_file)
 
 
 class SetupError(ValueError):
@@ -83,6 +83,21 @@ def road_data(slave, t: float) -> tuple:
     return (float(slave.road_x0), float(slave.V), wheelbase, 1.0 / dx, float(len(tab) // 2))
 
 
+def _check_distance(slave, t: float) -> str:
+    """``""`` if the front wheel's distance along a profile road at ``t`` is within
+    :data:`ROAD_DISTANCE_MAX` (where a double still resolves the road), else the reason."""
+    if slave.road not in (ROAD_ISO8608, ROAD_FILE):
+        return ""
+    x0, V = float(slave.road_x0), float(slave.V)
+    x = x0 + V * t
+    if abs(x) <= ROAD_DISTANCE_MAX:
+        return ""
+    return (f"road = {int(slave.road)}: the front wheel is at {x:g} m at t = {t:g} s "
+            f"(road_x0 = {x0:g} m, V = {V:g} m/s); a profile road is resolved only within "
+            f"+-{ROAD_DISTANCE_MAX:g} m (a double's spacing at {x:g} m is "
+            f"{math.ulp(x):g} m)")
+
+
 def _check_file_range(slave, t_from: float, t_to: float) -> str:
     """``""`` if both wheels stay on the road file over ``[t_from, t_to]``, else the reason."""
     _, _, first, last = _file(slave)
@@ -106,6 +121,10 @@ def begin(slave, t0: float, y_start: tuple = model.ZERO_STATE,
     at ``t0``; zero for the paper's bump) plus ``y_start``. Raises :class:`SetupError` if
     the road cannot be used (also if a road file is too short for a known ``t_stop``).
     """
+    problem = _check_distance(slave, t0) or (
+        "" if t_stop is None else _check_distance(slave, t_stop))
+    if problem:
+        raise SetupError(problem)
     slave._r = road_data(slave, t0)
     tab = road_table(slave)
     if slave.road == ROAD_FILE:
@@ -145,6 +164,9 @@ def step(slave, current_time: float, step_size: float) -> str:
     ``current_time`` (a diverged state is never published).
     """
     n = max(1, math.ceil(step_size / slave.dt - 1e-9))
+    problem = _check_distance(slave, current_time + step_size)
+    if problem:
+        return problem
     if slave.road == ROAD_EXTERNAL:
         slave._r = road_data(slave, current_time)
     elif slave.road == ROAD_FILE:

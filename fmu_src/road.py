@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import os
+import stat
 from dataclasses import dataclass
 
 from ._jit import jitable
@@ -27,6 +28,12 @@ ROAD_FILE = 3
 #: Internal code (never an FMU value): ``tab`` holds the road already sampled at the RK4
 #: stage times of one ``advance`` call (:func:`fmu_src.model.road_samples`).
 ROAD_SAMPLED = -1
+#: Largest distance (m) along a profile road a wheel may be at: a double resolves 1.2e-7 m
+#: there, 2.5e5 times finer than the ISO 8608 grid; at 1e17 m it resolves 16 m, and the
+#: "road" is a few samples held for the whole run.
+ROAD_DISTANCE_MAX = 1e9
+#: Largest road file read: 10^7 samples are about 300 MB of CSV.
+ROAD_FILE_MAX = 1 << 30
 
 
 @jitable
@@ -146,11 +153,28 @@ def read_road_file(path: str) -> RoadFile:
         raise RoadFileError("road_file is empty: road = 3 needs a CSV file with columns "
                             "distance (m) and height (m)")
     try:
-        # utf-8-sig: a byte-order mark (Excel's "CSV UTF-8") is not part of the header
-        with open(path, encoding="utf-8-sig") as f:
-            lines = f.read().splitlines()
+        # O_NONBLOCK: a FIFO is refused below instead of blocking the open
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
     except OSError as e:
         raise RoadFileError(f"road_file {path!r}: cannot be read ({e.strerror or e})") from None
+    st = os.fstat(fd)
+    problem = ("not a regular file" if not stat.S_ISREG(st.st_mode)  # /dev/zero: no end
+               else f"{st.st_size} bytes, more than the {ROAD_FILE_MAX >> 20} MB a road file "
+               f"may have" if st.st_size > ROAD_FILE_MAX else "")
+    if problem:
+        os.close(fd)
+        raise RoadFileError(f"road_file {path!r}: {problem}")
+    os.set_blocking(fd, True)
+    with open(fd, "rb") as f:
+        data = f.read(ROAD_FILE_MAX + 1)
+    try:
+        # utf-8-sig: a byte-order mark (Excel's "CSV UTF-8") is not part of the header
+        lines = data.decode("utf-8-sig").splitlines()
+    except UnicodeDecodeError as e:
+        line = data[:e.start].count(b"\n") + 1
+        column = e.start - (data.rfind(b"\n", 0, e.start) + 1) + 1
+        raise RoadFileError(f"road_file {path!r} line {line}: byte {data[e.start]:#04x} at "
+                            f"column {column} is not UTF-8 (save the file as UTF-8 CSV)") from None
     header = [c.strip().strip('"').lower() for c in (lines[0] if lines else "").split(",")]
     for name in ("distance", "height"):
         if name not in header:

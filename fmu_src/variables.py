@@ -10,7 +10,7 @@ from dataclasses import dataclass
 from typing import Optional
 
 from . import model
-from .road import ROAD_BUMP, ROAD_EXTERNAL, ROAD_FILE, ROAD_ISO8608
+from .road import ROAD_BUMP, ROAD_DISTANCE_MAX, ROAD_EXTERNAL, ROAD_FILE, ROAD_ISO8608
 
 #: Units used by the model, as FMI BaseUnit exponents.
 UNITS = {
@@ -194,7 +194,7 @@ _RIDE_SETTINGS = [
     Variable("road_seed", "parameter", "1", "Seed of the ISO 8608 profile's random phases (road = 2)",
              1, 0, 2 ** 31 - 1, integer=True),
     _p("road_x0", "m", "Front wheel's distance along the profile at t = 0; the rear wheel is "
-       "L_f + L_r behind it (road = 2, 3)", 0.0),
+       "L_f + L_r behind it (road = 2, 3)", 0.0, -ROAD_DISTANCE_MAX, ROAD_DISTANCE_MAX),
     Variable("road_file", "parameter", "", "CSV road profile with columns distance (m), height (m), "
              "linear between samples (road = 3)", "", string=True),
     _p("g", "m/s2", "Gravitational acceleration (static tire loads)", model.RIDE["g"], 0.0,

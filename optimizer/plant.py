@@ -160,8 +160,9 @@ class ModelInfo:
         if v.causality not in ("parameter", "input") or not kind:
             raise PlantError(f"{where}: {name!r} is not a Real, Integer or String "
                              f"parameter (it is {v.causality}, {v.type})")
-        ok = {"real": not isinstance(value, str),
-              "integer": not isinstance(value, str) and float(value) == int(value),
+        number = not isinstance(value, str)
+        ok = {"real": number,
+              "integer": number and math.isfinite(value) and float(value) == int(value),
               "string": isinstance(value, str)}[kind]
         if not ok:
             need = {"real": "a number", "integer": "an integer", "string": "a string"}[kind]
@@ -176,6 +177,9 @@ class ModelInfo:
         """Raise :class:`PlantError` if ``value`` of variable ``name`` (a value from field
         ``where``) lies outside the FMU's min/max."""
         vmin, vmax = self._range(name)
+        if not math.isfinite(value):  # FMI allows them; no parameter of a study means one
+            raise PlantError(f"{where} = {value:g} must be a finite number (the FMU's range "
+                             f"is {interval(vmin, vmax)})")
         if not vmin <= value <= vmax:
             raise PlantError(f"{where} = {value:g} is outside the FMU's range "
                              f"{interval(vmin, vmax)}")

@@ -506,3 +506,82 @@ def test_a_slow_design_gets_a_longer_second_try_and_a_hang_is_scored(slow_fmu, s
         assert (ev.status, ev.reason) == ("timeout", "timeout after 6 s")
     finally:
         pool.close()
+
+
+# -- 7. no read without end; 10. one line for values that make no road --------------------------
+
+def cli(argv, capsys) -> tuple[int, str, str]:
+    from optimizer.__main__ import main
+    code = main(argv)
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_an_fmu_that_is_a_device_or_a_fifo_is_refused_in_one_line(tmp_path, capsys):
+    fifo = tmp_path / "fifo.fmu"
+    os.mkfifo(fifo)
+    for path in ("/dev/zero", str(fifo)):
+        code, out, err = cli(["simulate", "--fmu", path], capsys)
+        assert (code, out, err) == (2, "", f"error: fmu.path = '{path}': not a regular file\n")
+
+
+@pytest.mark.parametrize("kind", ["device", "fifo", "folder"])
+def test_a_road_file_that_is_not_a_regular_file_is_refused_in_one_line(fmu_path, tmp_path,
+                                                                       capsys, kind):
+    from fmu_src.road import RoadFileError, read_road_file
+    path = {"device": Path("/dev/zero"), "fifo": tmp_path / "road.csv",
+            "folder": tmp_path}[kind]
+    if kind == "fifo":
+        os.mkfifo(path)
+    code, out, err = cli(["simulate", "--fmu", str(fmu_path), "road=3", f"road_file={path}"],
+                         capsys)
+    assert (code, out) == (2, "")
+    assert err == f"error: fmu.parameters.road_file = '{path}': not a regular file\n"
+    with pytest.raises(RoadFileError, match="not a regular file"):  # the FMU's own reader
+        read_road_file(str(path))
+
+
+def test_a_road_file_above_the_cap_is_refused_before_it_is_read(tmp_path, monkeypatch):
+    from fmu_src import road
+    from optimizer import datafiles
+    path = write_road(tmp_path / "road.csv")
+    monkeypatch.setattr(road, "ROAD_FILE_MAX", 1000)
+    with pytest.raises(road.RoadFileError, match="more than the 0 MB a road file may have"):
+        road.read_road_file(str(path))
+    with pytest.raises(datafiles.DataFileError, match="bytes, more than the 0 MB"):
+        datafiles.read(path, "road_file", cap=1000)
+
+
+def test_a_road_file_that_is_not_utf8_names_its_line(tmp_path):
+    from fmu_src.road import RoadFileError, read_road_file
+    path = tmp_path / "latin1.csv"
+    path.write_bytes("distance,height\n0,0\n1,0.01\n2,0.02 # Straße\n".encode("latin-1"))
+    with pytest.raises(RoadFileError) as info:
+        read_road_file(str(path))
+    assert str(info.value) == (f"road_file {str(path)!r} line 4: byte 0xdf at column 14 is not "
+                               f"UTF-8 (save the file as UTF-8 CSV)")
+
+
+@pytest.mark.parametrize("args, message", [
+    (["road=2", "road_x0=nan"],
+     "fmu.parameters.road_x0 = nan must be a finite number (the FMU's range is [-1e+09, 1e+09])"),
+    (["V=inf"], "fmu.parameters.V = inf must be a finite number (the FMU's range is (0, inf))"),
+    (["road=2", "road_x0=-1e17"],
+     "fmu.parameters.road_x0 = -1e+17 is outside the FMU's range [-1e+09, 1e+09]"),
+    (["road=2", "road_x0=1e20"],
+     "fmu.parameters.road_x0 = 1e+20 is outside the FMU's range [-1e+09, 1e+09]"),
+    (["road=2", "road_x0=-1e20"],
+     "fmu.parameters.road_x0 = -1e+20 is outside the FMU's range [-1e+09, 1e+09]"),
+])
+def test_values_that_make_no_road_are_one_line(fmu_path, capsys, args, message):
+    code, out, err = cli(["simulate", "--fmu", str(fmu_path), *args], capsys)
+    assert (code, out, err) == (2, "", f"error: {message}\n")
+
+
+def test_a_road_driven_beyond_where_a_double_resolves_it_is_named(fmu_path, capsys):
+    code, out, _ = cli(["simulate", "--fmu", str(fmu_path), "road=2", "V=1e9"], capsys)
+    assert code == 1
+    assert out.splitlines()[-1].endswith(
+        "road = 2: the front wheel is at 3e+09 m at t = 3 s (road_x0 = 0 m, V = 1e+09 m/s); "
+        "a profile road is resolved only within +-1e+09 m (a double's spacing at 3e+09 m is "
+        "4.76837e-07 m)")

@@ -525,7 +525,10 @@ def test_cli_simulate_takes_any_parameter_and_prints_the_new_measures(fmu_path, 
     p = subprocess.run([sys.executable, "-m", "optimizer", "simulate", "--fmu", str(fmu_path),
                         "road=3", f"road_file={tmp_path / 'missing.csv'}"],
                        capture_output=True, text=True, env=env)
-    assert p.returncode == 1 and "cannot be read" in p.stdout
+    # A missing data file is refused before anything runs, in one line.
+    assert (p.returncode, p.stdout) == (2, "")
+    assert p.stderr == (f"error: fmu.parameters.road_file = '{tmp_path / 'missing.csv'}': "
+                        f"cannot be read (No such file or directory)\n")
 
 
 def test_model_exchange_on_the_random_road():

@@ -585,3 +585,29 @@ def test_a_road_driven_beyond_where_a_double_resolves_it_is_named(fmu_path, caps
         "road = 2: the front wheel is at 3e+09 m at t = 3 s (road_x0 = 0 m, V = 1e+09 m/s); "
         "a profile road is resolved only within +-1e+09 m (a double's spacing at 3e+09 m is "
         "4.76837e-07 m)")
+
+
+# -- 8. a campaign's memory does not grow with its designs ----------------------------------------
+
+def test_a_campaigns_memory_does_not_grow_with_its_designs(fmu_path, tmp_path, monkeypatch):
+    """Python memory held at each commit (tracemalloc): what a campaign keeps per design
+    lives in its run folder. A record of the paper study is about 3 kB in memory."""
+    import tracemalloc
+    from optimizer import store
+    held = []
+    real = store.RunStore.commit
+
+    def commit(self, body, records, history):
+        real(self, body, records, history)
+        held.append(tracemalloc.get_traced_memory()[0])
+
+    monkeypatch.setattr(store.RunStore, "commit", commit)
+    tracemalloc.start()
+    try:
+        run_campaign(small(fmu_path, tmp_path, swarm_size=20, iterations=10), progress=False)
+    finally:
+        tracemalloc.stop()
+    # From the third commit (everything imported, the limit derived) to the last: 160 designs.
+    per_design = (held[-1] - held[3]) / (20 * (len(held) - 4))
+    print(f"{per_design:.0f} bytes per design")
+    assert per_design < 500, f"{per_design:.0f} bytes per design"

@@ -140,6 +140,10 @@ def _summary(result: campaign.CampaignResult, cfg: config.CampaignConfig) -> str
             if problem.scenarios else "")
     lines.append(f"\n{result.evaluations} evaluations{sims} ({result.failed_count} failed) in "
                  f"{result.wall_time:.1f} s; results in {result.run_dir}")
+    for label, d in cols:  # a failed final simulation is a failure too, not an F of inf
+        if d.status != "ok":
+            lines.append(f"{label} failed when simulated again ({d.status}): "
+                         f"{' '.join(d.reason.split())}")
     return "\n".join(lines)
 
 

@@ -275,7 +275,10 @@ class RunStore:
         final = f"{name}-seed{seed}-{stamp}"
         out = Path(out)
         try:
-            out.mkdir(parents=True, exist_ok=True)
+            try:
+                out.mkdir(parents=True, exist_ok=True)
+            except FileExistsError:  # a file of that name
+                raise NotADirectoryError(errno.ENOTDIR, os.strerror(errno.ENOTDIR)) from None
             _sweep_unpublished(out)
             hidden = Path(tempfile.mkdtemp(prefix=f".{final}.", suffix=".new", dir=out))
         except OSError as e:  # nothing ran yet: a config problem, not a lost run

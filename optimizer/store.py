@@ -20,6 +20,7 @@ import os
 import socket
 import stat
 import tempfile
+import time
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -422,20 +423,20 @@ def _sweep_unpublished(out: Path) -> None:
     only a run folder's own files: nothing ran in them)."""
     for d in out.glob(".*.new"):
         try:
-            if d.is_symlink() or not d.is_dir():
+            # a minute old: not one another run is making right now (before its lock)
+            if d.is_symlink() or not d.is_dir() or time.time() - d.stat().st_mtime < 60:
                 continue
             names = {e.name for e in os.scandir(d)}
-            if names - set(RunStore.OWN) or any((d / n).is_symlink() for n in names):
+            if (LOCK not in names or names - set(RunStore.OWN)
+                    or any((d / n).is_symlink() for n in names)):
                 continue
-            fd = os.open(d / LOCK, os.O_RDONLY | os.O_NOFOLLOW) if LOCK in names else None
+            fd = os.open(d / LOCK, os.O_RDONLY | os.O_NOFOLLOW)
             try:
-                if fd is not None:
-                    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
                 for n in names:
                     os.unlink(d / n)
                 os.rmdir(d)
             finally:
-                if fd is not None:
-                    os.close(fd)
+                os.close(fd)
         except OSError:  # held by a run being created, or not ours to remove
             continue

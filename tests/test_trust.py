@@ -259,7 +259,10 @@ def test_a_kill_before_the_first_commit_leaves_no_unresumable_folder(fmu_path, t
     assert p.returncode == 9, p.stderr[-2000:]
     visible = [x for x in out.iterdir() if not x.name.startswith(".")]
     assert all((x / "checkpoint.json").is_file() for x in visible), visible
-    # The next run in the same folder sweeps what the killed one left.
+    # The next run in the same folder sweeps what the killed one left (once it is a minute
+    # old: a younger one may be another run's, being made).
+    [left] = [x for x in out.iterdir() if x.name.startswith(".")]
+    os.utime(left, (left.stat().st_atime, left.stat().st_mtime - 120))
     result = run_campaign(small(fmu_path, out, iterations=1), progress=False)
     assert sorted(out.iterdir()) == [result.run_dir]
     assert resume_campaign(result.run_dir, progress=False, fmu=str(fmu_path)).evaluations == 8

@@ -402,7 +402,9 @@ import time
 
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 
-COLD = [True]  # per process: the first doStep pays a cold cost, as numba compiling does
+# Per process, the first doStep with each value of ``road`` pays ``cold`` seconds, as numba
+# compiling the kernel or the FMU reading a long road file does.
+SEEN = set()
 
 
 class Slow(Fmi2Slave):
@@ -411,14 +413,15 @@ class Slow(Fmi2Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.x, self.cold, self.slow, self.threshold, self.y = 0.5, 0.0, 0.0, 0.8, 0.0
-        for name in ("x", "cold", "slow", "threshold"):
+        self.road = 0.0
+        for name in ("x", "cold", "slow", "threshold", "road"):
             self.register_variable(Real(name, causality=Fmi2Causality.parameter,
                                         variability=Fmi2Variability.fixed))
         self.register_variable(Real("y", causality=Fmi2Causality.output))
 
     def do_step(self, t, h):
-        if COLD[0]:
-            COLD[0] = False
+        if self.road not in SEEN:
+            SEEN.add(self.road)
             time.sleep(self.cold)
         if self.x > self.threshold:
             time.sleep(self.slow)
@@ -614,3 +617,25 @@ def test_a_campaigns_memory_does_not_grow_with_its_designs(fmu_path, tmp_path, m
     per_design = (held[-1] - held[3]) / (20 * (len(held) - 4))
     print(f"{per_design:.0f} bytes per design")
     assert per_design < 500, f"{per_design:.0f} bytes per design"
+
+
+def test_a_workers_first_evaluation_in_a_new_scenario_is_not_timed_by_another(slow_fmu,
+                                                                             short_limits):
+    """A scenario whose first evaluation in a worker is slow (a long road file to read) is
+    not held to the limit derived from another scenario's warm evaluations."""
+    from dataclasses import replace
+    from optimizer.campaign import plant_spec
+    from optimizer.executor import TimeLimit, WorkerPool
+    from optimizer.plant import Condition
+    cfg = config.from_dict(slow_study(slow_fmu, Path("."), cold=2.0))
+    spec = replace(plant_spec(cfg, slow_fmu), conditions=(
+        Condition((("road", 1.0),)), Condition((("road", 2.0),))))
+    limit = TimeLimit.create(0)
+    pool = WorkerPool(spec, 1, limit)
+    try:
+        assert all(ev.ok for ev in pool.map([[0.1 + 0.01 * i] for i in range(12)], [0] * 12))
+        assert limit.current == 0.5
+        evs = pool.map([[0.1 + 0.01 * i] for i in range(4)], [1] * 4)
+        assert [ev.status for ev in evs] == ["ok"] * 4, evs[0].reason
+    finally:
+        pool.close()

@@ -348,7 +348,9 @@ def test_a_scenario_that_always_fails_stops_the_study_naming_it(fmu_path, tmp_pa
     d = _robust()
     d["scenarios"] = d["scenarios"][:2]
     del d["report"]["figures"]  # its scenario, C20_light, is not among these
-    d["scenarios"][1]["parameters"] = {"road": 3, "road_file": str(tmp_path / "missing.csv")}
+    short = tmp_path / "short.csv"  # the rear wheel starts before it: every design fails
+    short.write_text("distance,height\n0,0\n1,0.01\n")
+    d["scenarios"][1]["parameters"] = {"road": 3, "road_file": str(short)}
     # F reads only the good scenario; a design failing in any scenario still fails
     d["objective"]["terms"][0]["combine"] = "B10_light"
     d["fmu"]["path"] = str(fmu_path)
@@ -359,7 +361,7 @@ def test_a_scenario_that_always_fails_stops_the_study_naming_it(fmu_path, tmp_pa
         run(config.from_dict(d), progress=False)
     message = str(e.value)
     assert "every evaluation of the first iteration failed (2 of 2; first: fmu_error" in message
-    assert "B10_heavy: " in message and "missing.csv" in message
+    assert "B10_heavy: " in message and "short.csv" in message
     assert "\n" not in message
 
 

@@ -59,7 +59,7 @@ def _run_to_end(argv: list[str], out: Path, fmu: str, rng: random.Random, horizo
             proc = _start(["resume", str(run_dir), "--fmu", fmu])
         if attempt < kills:
             sig = rng.choice([signal.SIGKILL, signal.SIGTERM, signal.SIGINT])
-            delay = rng.uniform(0.2, horizon)
+            delay = rng.uniform(0.2, 0.9 * horizon)
             try:
                 proc.wait(delay)
             except subprocess.TimeoutExpired:
@@ -113,17 +113,18 @@ def main() -> None:
             t0 = time.monotonic()
             ref = _run_to_end(argv, tmp / kind / "ref", a.fmu, rng, 1.0, 0)[0]
             horizon = time.monotonic() - t0
-            ok = 0
+            ok = cut = 0
             for trial in range(a.trials):
                 run_dir, log = _run_to_end(argv, tmp / kind / f"t{trial}", a.fmu, rng, horizon,
                                            rng.randint(1, a.kills))
                 diff = ["did not finish"] if run_dir is None else _same(ref, run_dir)
                 ok += not diff
+                cut += bool(log)
                 print(f"{kind} trial {trial}: {' '.join(log) or 'not interrupted'} -> "
                       f"{'identical' if not diff else 'DIFFERS: ' + ', '.join(diff)}",
                       flush=True)
-            print(f"{kind}: {a.trials} tried, {ok} identical (reference {horizon:.0f} s)",
-                  flush=True)
+            print(f"{kind}: {a.trials} tried ({cut} interrupted), {ok} identical (reference "
+                  f"{horizon:.0f} s)", flush=True)
             total += a.trials
             same += ok
     print(f"all kinds: {total} tried, {same} identical")

@@ -3,8 +3,11 @@
 Each kind wraps its algorithm (:mod:`pso`, :mod:`pareto`, :mod:`sensitivity`,
 :mod:`sweep`): ``ask()`` gives the next batch of designs, ``tell(scored)`` takes them
 scored by the :class:`~optimizer.problem.Problem` and returns the batch's history row,
-``state()`` is the JSON a checkpoint stores and ``restore`` continues from it (with the
-records already committed). The loop in :mod:`campaign` knows nothing else about them.
+``state()`` is the JSON a checkpoint stores, and ``restore`` continues a run by replaying
+the study from its seed with the committed records (:func:`replay`: every record checked
+against what the study asks), then checks the result against that state: a run folder is
+data, and no algorithm is ever unpickled from it. The loop in :mod:`campaign` knows nothing
+else about them.
 """
 from __future__ import annotations
 

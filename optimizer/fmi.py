@@ -12,12 +12,24 @@ from typing import Callable, Protocol
 
 from . import pythonfmu_host
 
-#: fmpy's type names of 64-bit floating-point variables, FMI 2.0 and FMI 3.0.
+#: fmpy's type names of floating-point variables: FMI 2.0 Real, FMI 3.0 Float64 and Float32.
 REAL_TYPES = ("Real", "Float64")
+FLOAT_TYPES = REAL_TYPES + ("Float32",)
 #: fmpy's type names of integer variables (an Enumeration is set as an integer too).
 INTEGER_TYPES = ("Integer", "Enumeration", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32",
                  "Int64", "UInt64")
 STRING_TYPES = ("String",)
+BOOLEAN_TYPES = ("Boolean",)
+#: FMI 3.0 Binary: set and read as bytes.
+BINARY_TYPES = ("Binary",)
+#: The range of each sized FMI 3.0 integer type (Integer: FMI 2.0's 32-bit int).
+INTEGER_RANGES = {"Integer": (-2**31, 2**31 - 1), "Enumeration": (-2**63, 2**63 - 1),
+                  **{f"Int{n}": (-2**(n - 1), 2**(n - 1) - 1) for n in (8, 16, 32, 64)},
+                  **{f"UInt{n}": (0, 2**n - 1) for n in (8, 16, 32, 64)}}
+
+#: One value to set: ``(fmpy type name, value reference, value, before)``; ``before``: set
+#: before Initialization Mode (else in it).
+Setting = tuple
 
 
 class Instance(Protocol):
@@ -25,21 +37,25 @@ class Instance(Protocol):
 
     def reset(self) -> None: ...
 
-    def initialize(self, stop_time: float, vrs: list[int], values: list[float],
-                   typed: tuple = ()) -> None:
-        """Set up, set the Real ``values`` and the ``typed`` ``(type, vr, value)`` ones (Integer,
-        Enumeration, String parameters), initialize."""
+    def initialize(self, stop_time: float, settings: list[Setting],
+                   tolerance: float | None = None) -> None:
+        """Set up the experiment (``tolerance``: the relative tolerance of a variable-step
+        FMU, None: undefined), set each of ``settings`` before or in Initialization Mode as
+        it says, initialize."""
 
     def step(self, t: float, h: float) -> None: ...
 
-    def get(self, vrs: list[int]) -> list[float]: ...
+    def get(self, kind: str, vrs: list[int]) -> list:
+        """The values of variables of fmpy type ``kind``."""
 
     def free(self) -> None: ...
 
 
 class _Slave:
-    """What both versions do alike: reset, and end (terminate, then free)."""
+    """What both versions do alike: reset, end (terminate, then free), typed set and get."""
     _fmu = None
+    _SET: dict = {}
+    _GET: dict = {}
 
     def reset(self) -> None:
         self._fmu.reset()
@@ -51,16 +67,28 @@ class _Slave:
             except Exception:  # after an error status only freeInstance is allowed
                 pass
 
+    def _set(self, settings) -> None:
+        """Set ``settings`` (ordered as given), one call per run of the same type."""
+        for kind, group in itertools.groupby(settings, key=lambda s: s[0]):
+            group = list(group)
+            getattr(self._fmu, self._SET[kind])([s[1] for s in group], [s[2] for s in group])
 
-def _set_typed(fmu, typed, setters: dict) -> None:
-    """Set ``(fmpy type, vr, value)`` triples with the setter of each type."""
-    for kind, vr, value in typed:
-        getattr(fmu, setters[kind])([vr], [value])
+    def get(self, kind: str, vrs: list[int]) -> list:
+        if not vrs:
+            return []
+        return list(getattr(self._fmu, self._GET[kind])(list(vrs)))
 
 
-_FMI2_SETTERS = {**{k: "setInteger" for k in INTEGER_TYPES}, "String": "setString"}
-_FMI3_SETTERS = {"Enumeration": "setInt64", "String": "setString",
-                 **{k: f"set{k}" for k in INTEGER_TYPES if k not in ("Integer", "Enumeration")}}
+def _accessors(version: int) -> tuple[dict, dict]:
+    """fmpy's setter and getter method name of each type name, FMI ``version``."""
+    if version == 2:
+        names = {**{k: "Real" for k in REAL_TYPES}, **{k: "Integer" for k in INTEGER_TYPES},
+                 "Boolean": "Boolean", "String": "String"}
+    else:
+        names = {**{k: k for k in INTEGER_TYPES + FLOAT_TYPES if k not in ("Real", "Integer")},
+                 "Enumeration": "Int64", "Boolean": "Boolean", "String": "String",
+                 "Binary": "Binary"}
+    return ({k: f"set{v}" for k, v in names.items()}, {k: f"get{v}" for k, v in names.items()})
 
 
 def _recorder(log: list):
@@ -133,6 +161,7 @@ def release_callbacks(callbacks) -> None:
 
 class Fmi2Instance(_Slave):
     """An FMI 2.0 co-simulation instance (fmpy ``FMU2Slave``)."""
+    _SET, _GET = _accessors(2)
 
     def __init__(self, guid: str, model_identifier: str, unzip_dir: str, log: list):
         from fmpy.fmi2 import FMU2Slave
@@ -151,23 +180,23 @@ class Fmi2Instance(_Slave):
         super().free()
         release_callbacks(self._callbacks)
 
-    def initialize(self, stop_time, vrs, values, typed=()):
+    def initialize(self, stop_time, settings, tolerance=None):
+        # Values go in before enterInitializationMode wherever FMI allows it (fmpy does the
+        # same): some exporters read them only then and ignore later ones silently.
         fmu = self._fmu
-        fmu.setupExperiment(startTime=0.0, stopTime=stop_time)
+        fmu.setupExperiment(tolerance=tolerance, startTime=0.0, stopTime=stop_time)
+        self._set([s for s in settings if s[3]])
         fmu.enterInitializationMode()
-        _set_typed(fmu, typed, _FMI2_SETTERS)
-        fmu.setReal(vrs, values)
+        self._set([s for s in settings if not s[3]])
         fmu.exitInitializationMode()
 
     def step(self, t, h):
         self._fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
 
-    def get(self, vrs):
-        return self._fmu.getReal(vrs)
-
 
 class Fmi3Instance(_Slave):
     """An FMI 3.0 co-simulation instance (fmpy ``FMU3Slave``)."""
+    _SET, _GET = _accessors(3)
 
     def __init__(self, guid: str, model_identifier: str, unzip_dir: str, log: list):
         from fmpy.fmi3 import FMU3Slave
@@ -183,11 +212,11 @@ class Fmi3Instance(_Slave):
         if pythonfmu_host.is_pythonfmu(unzip_dir):
             pythonfmu_host.release_at_exit(unzip_dir)
 
-    def initialize(self, stop_time, vrs, values, typed=()):
+    def initialize(self, stop_time, settings, tolerance=None):
         fmu = self._fmu
-        fmu.enterInitializationMode(startTime=0.0, stopTime=stop_time)
-        _set_typed(fmu, typed, _FMI3_SETTERS)
-        fmu.setFloat64(vrs, values)
+        self._set([s for s in settings if s[3]])
+        fmu.enterInitializationMode(tolerance=tolerance, startTime=0.0, stopTime=stop_time)
+        self._set([s for s in settings if not s[3]])
         fmu.exitInitializationMode()
 
     def step(self, t, h):
@@ -196,9 +225,6 @@ class Fmi3Instance(_Slave):
         if terminate or early:
             raise RuntimeError(f"the FMU stopped the step at t = {last:g} s "
                                f"({'terminateSimulation' if terminate else 'earlyReturn'})")
-
-    def get(self, vrs):
-        return self._fmu.getFloat64(vrs)
 
 
 def instantiate(fmi_version: str, guid: str, model_identifier: str, unzip_dir: str,

@@ -9,6 +9,7 @@ returned as a failed :class:`Evaluation` with its reason, never raised.
 """
 from __future__ import annotations
 
+import itertools
 import math
 import shutil
 import sys
@@ -19,7 +20,8 @@ from pathlib import Path
 import numpy as np
 
 from . import fmi, pythonfmu_host
-from .fmi import INTEGER_TYPES, REAL_TYPES, STRING_TYPES
+from .fmi import (BINARY_TYPES, BOOLEAN_TYPES, FLOAT_TYPES, INTEGER_RANGES, INTEGER_TYPES,
+                  STRING_TYPES)
 from .objective import Measure
 
 
@@ -43,13 +45,19 @@ class PlantSpec:
     fmu_path: str
     design_names: tuple[str, ...]
     measures: tuple[Measure, ...]
-    parameters: tuple[tuple[str, float | int | str], ...] = ()  # Real, Integer, String
+    parameters: tuple[tuple[str, float | int | bool | str], ...] = ()  # any FMI scalar type
     stop_time: float = 3.0
     output_interval: float = 1e-3
     #: Folder to extract the FMU into (a fresh temporary folder inside it); "": the system's.
     workdir: str = ""
     #: The conditions an evaluation may name by index; empty: one, the spec's own.
     conditions: tuple[Condition, ...] = ()
+    #: Relative tolerance handed to the FMU at set-up (a variable-step FMU's solver);
+    #: 0: the modelDescription's DefaultExperiment tolerance, undefined without one.
+    tolerance: float = 0.0
+    #: Designs (values in ``design_names`` order) the plant initializes once when it starts,
+    #: to check that the FMU holds the values it is given (the design box's corners).
+    probes: tuple[tuple[float, ...], ...] = ()
 
     def condition(self, index: int) -> tuple[tuple[tuple[str, float | int | str], ...], float]:
         """Fixed parameters and stop time of condition ``index`` (its values over the spec's)."""
@@ -118,6 +126,8 @@ class ModelInfo:
     model_identifier: str
     variables: dict            # name -> fmpy ScalarVariable
     fmi_version: str
+    #: The DefaultExperiment's tolerance, None if it gives none.
+    tolerance: float | None = None
 
     @classmethod
     def read(cls, path: str | Path) -> "ModelInfo":
@@ -134,34 +144,63 @@ class ModelInfo:
             raise PlantError(f"{where} has no co-simulation interface")
         if not md.guid:
             raise PlantError(f"{where}: its modelDescription has no guid / instantiationToken")
+        de = md.defaultExperiment
+        tolerance = float(de.tolerance) if de is not None and de.tolerance is not None else None
         return cls(md.guid, md.coSimulation.modelIdentifier,
-                   {v.name: v for v in md.modelVariables}, md.fmiVersion)
+                   {v.name: v for v in md.modelVariables}, md.fmiVersion, tolerance)
 
     def _range(self, name: str) -> tuple[float, float]:
+        """The variable's min/max, within its integer type's own range."""
         v = self.variables[name]
-        return (-math.inf if v.min is None else float(v.min),
-                math.inf if v.max is None else float(v.max))
+        lo, hi = INTEGER_RANGES.get(v.type, (-math.inf, math.inf))
+        return (lo if v.min is None else max(lo, float(v.min)),
+                hi if v.max is None else min(hi, float(v.max)))
 
-    def _check_fixed(self, name: str, value, where: str = "fmu.parameters") -> None:
-        """A fixed parameter: a parameter of the FMU, given as its type needs, in its range."""
+    def _scalar(self, name: str, where: str, what: str):
+        """The variable ``name``; :class:`PlantError` if the FMU has none or it is an array."""
         v = self.variables.get(name)
         if v is None:
             raise PlantError(f"{where}: {name!r} is not a variable of the FMU")
+        if getattr(v, "dimensions", None):
+            shape = "x".join(str(d.start) if d.start is not None else "?" for d in v.dimensions)
+            raise PlantError(f"{where}: {name!r} is an FMI 3.0 array ({v.type}[{shape}]); the "
+                             f"plant sets and reads scalar variables only, so it cannot be {what}")
+        return v
+
+    def _check_fixed(self, name: str, value, where: str = "fmu.parameters") -> None:
+        """A fixed parameter: a settable variable of the FMU, given as its type needs, in its
+        range."""
+        v = self._scalar(name, where, "a fixed value")
         kind = _fixed_kind(v)
         if v.causality not in ("parameter", "input") or not kind:
-            raise PlantError(f"{where}: {name!r} is not a Real, Integer or String "
-                             f"parameter (it is {v.causality}, {v.type})")
-        ok = {"real": not isinstance(value, str),
-              "integer": not isinstance(value, str) and float(value) == int(value),
-              "string": isinstance(value, str)}[kind]
+            raise PlantError(f"{where}: {name!r} cannot be set (it is {v.causality}, {v.type}; "
+                             f"settable: parameters and inputs of every scalar type but Clock)")
+        if not (_before(v) or _in_initialization(v)):
+            raise PlantError(f"{where}: {name!r} cannot be set (FMI allows no fmiSet on a "
+                             f"{v.variability} {v.causality} with initial = {v.initial})")
+        number = isinstance(value, (int, float)) and not isinstance(value, bool)
+        ok = {"float": number,
+              "integer": number and float(value) == int(value),
+              "boolean": isinstance(value, bool),
+              "string": isinstance(value, str),
+              "binary": isinstance(value, str) and _hex(value) is not None}[kind]
         if not ok:
-            need = {"real": "a number", "integer": "an integer", "string": "a string"}[kind]
+            need = {"float": "a number", "integer": "an integer", "boolean": "true or false",
+                    "string": "a string", "binary": "a string of hexadecimal digits"}[kind]
             items = getattr(v.declaredType, "items", None) or ()
             named = (": " + ", ".join(f"{i.name} = {i.value}" for i in items)) if items else ""
             raise PlantError(f"{where}.{name} = {value!r} must be {need} (the FMU's "
                              f"{name} is {v.type}{named})")
-        if kind != "string":  # fixed values are checked like design bounds
+        if kind in ("float", "integer"):  # fixed values are checked like design bounds
             self.check_value(name, value, f"{where}.{name}")
+
+    def check_signal(self, name: str, where: str) -> None:
+        """Raise :class:`PlantError` unless ``name`` is a numeric scalar variable (one a
+        measure or a figure can read)."""
+        v = self._scalar(name, where, "read as a signal")
+        if v.type not in NUMERIC_TYPES:
+            raise PlantError(f"{where}: {name!r} is {v.type}; signals are numeric variables "
+                             f"(Float64, Float32, Int8..UInt64, FMI 2.0 Real and Integer)")
 
     def check_value(self, name: str, value: float, where: str) -> None:
         """Raise :class:`PlantError` if ``value`` of variable ``name`` (a value from field
@@ -175,12 +214,14 @@ class ModelInfo:
         """Raise :class:`PlantError` naming the first design variable, parameter or measure
         the FMU cannot serve (unknown name, wrong kind, bound outside its min/max)."""
         for name in spec.design_names:
-            v = self.variables.get(name)
-            if v is None:
-                raise PlantError(f"design: {name!r} is not a variable of the FMU")
-            if v.type not in REAL_TYPES or v.causality not in ("parameter", "input"):
-                raise PlantError(f"design: {name!r} is not a Real parameter (it is "
-                                 f"{v.causality}, {v.type})")
+            v = self._scalar(name, "design", "a design variable")
+            if v.type not in DESIGN_TYPES or v.causality not in ("parameter", "input"):
+                raise PlantError(f"design: {name!r} is {v.causality}, {v.type}; a design "
+                                 f"variable is a parameter or input of type Float64, Float32 "
+                                 f"or an integer type (rounded to the nearest integer)")
+            if not (_before(v) or _in_initialization(v)):
+                raise PlantError(f"design: {name!r} cannot be set (FMI allows no fmiSet on a "
+                                 f"{v.variability} {v.causality} with initial = {v.initial})")
         for name, value in spec.parameters:
             if name in spec.design_names:  # it would be overwritten by every design
                 raise PlantError(f"fmu.parameters.{name}: a design variable cannot be fixed")
@@ -197,29 +238,80 @@ class ModelInfo:
                                  f"{interval(vmin, vmax)}")
         for m in spec.measures:
             name = m.running_output or m.output
+            what = "running_output" if m.running_output else "output"
             v = self.variables.get(name)
-            if v is None or v.type not in REAL_TYPES:
-                what = "running_output" if m.running_output else "output"
-                raise PlantError(f"objective: {what} {name!r} (measure {m.name}) is not a Real "
+            if v is None:
+                raise PlantError(f"objective: {what} {name!r} (measure {m.name}) is not a "
                                  f"variable of the FMU")
+            self.check_signal(name, f"objective: {what} of measure {m.name}")
             if m.running_output and v.causality != "output":
                 raise PlantError(f"objective: running_output {name!r} (measure {m.name}) is not "
                                  f"an output of the FMU (it is {v.causality})")
 
 
-@dataclass(frozen=True)
-class _Setup:
-    """One condition's parameter values as FMI calls take them."""
-    real_vr: list
-    real_values: list
-    typed: tuple
-    stop_time: float
+#: fmpy type names a measure (or a figure) can read: numbers.
+NUMERIC_TYPES = FLOAT_TYPES + tuple(k for k in INTEGER_TYPES if k != "Enumeration")
+#: fmpy type names a design variable can have; an integer type's value is rounded.
+DESIGN_TYPES = NUMERIC_TYPES
 
 
 def _fixed_kind(v) -> str:
-    """How a fixed parameter of FMU variable ``v`` is given: "real", "integer" or "string"."""
-    return ("real" if v.type in REAL_TYPES else "integer" if v.type in INTEGER_TYPES
-            else "string" if v.type in STRING_TYPES else "")
+    """How a fixed value of FMU variable ``v`` is given: "float", "integer", "boolean",
+    "string" or "binary"; "" for a type that cannot be set (Clock)."""
+    return ("float" if v.type in FLOAT_TYPES else "integer" if v.type in INTEGER_TYPES
+            else "boolean" if v.type in BOOLEAN_TYPES else "string" if v.type in STRING_TYPES
+            else "binary" if v.type in BINARY_TYPES else "")
+
+
+def _before(v) -> bool:
+    """FMI lets a host set ``v`` before Initialization Mode (FMI 2.0 and 3.0: inputs and
+    non-constant variables whose initial is exact or approx)."""
+    return v.causality == "input" or (v.variability != "constant"
+                                      and v.initial in ("exact", "approx"))
+
+
+def _in_initialization(v) -> bool:
+    """FMI lets a host set ``v`` in Initialization Mode."""
+    return (v.causality == "input" or (v.causality != "parameter" and v.variability == "tunable")
+            or (v.variability != "constant" and v.initial == "exact"))
+
+
+def _hex(text: str) -> bytes | None:
+    try:
+        return bytes.fromhex(text)
+    except ValueError:
+        return None
+
+
+def _as_set(v, value):
+    """``value`` as the FMU variable ``v`` takes it: an integer type's rounded to the nearest
+    integer (halves away from zero), a Float32's rounded to single precision, Binary as bytes."""
+    kind = _fixed_kind(v)
+    if kind == "integer":
+        x = float(value)
+        return int(math.floor(x + 0.5) if x >= 0 else -math.floor(-x + 0.5))
+    if kind == "float":
+        return float(np.float32(value)) if v.type == "Float32" else float(value)
+    if kind == "binary":
+        return _hex(value)
+    return value
+
+
+def _setting(v, value) -> tuple:
+    """The :data:`optimizer.fmi.Setting` that gives ``v`` the value ``value``."""
+    return (v.type, v.valueReference, _as_set(v, value), _before(v))
+
+
+@dataclass(frozen=True)
+class _Setup:
+    """One condition's fixed values as FMI calls take them."""
+    settings: list
+    names: list
+    stop_time: float
+
+
+class NotHeld(Exception):
+    """The FMU does not hold a value it was given (read back after initialization)."""
 
 
 @dataclass
@@ -238,31 +330,48 @@ class FmuPlant:
         self._dir = tempfile.mkdtemp(prefix="fmu_", dir=self.spec.workdir or None)
         extract(self.spec.fmu_path, self._dir)
         v = self.info.variables
-        self._design_vr = [v[n].valueReference for n in self.spec.design_names]
+        self._design_vars = [v[n] for n in self.spec.design_names]
         self._setups = [self._setup(i) for i in range(max(1, len(self.spec.conditions)))]
+        self._tolerance = self.spec.tolerance or self.info.tolerance
         running = [m for m in self.spec.measures if m.running_output]
         self._sampled = [m for m in self.spec.measures if not m.running_output]
         self._read_names = [m.name for m in running]
-        self._read_vr = [v[m.running_output].valueReference for m in running]
+        self._read = [m.running_output for m in running]
         self._signal_names = sorted({m.output for m in self._sampled})
-        self._signal_vr = [v[n].valueReference for n in self._signal_names]
         try:
             self._instantiate()
         except Exception as e:  # a missing or broken binary, a refused instantiation
             shutil.rmtree(self._dir, ignore_errors=True)
             raise PlantError(f"fmu.path = {self.spec.fmu_path!r} cannot be instantiated: "
                              f"{_one_line(e)}") from None
+        try:
+            self._probe()
+        except PlantError:
+            self.close()
+            raise
 
     def _setup(self, condition: int) -> "_Setup":
         """The FMI calls that fix condition ``condition``'s parameters, prepared once."""
         v = self.info.variables
         parameters, stop_time = self.spec.condition(condition)
-        real = [(n, x) for n, x in parameters if _fixed_kind(v[n]) == "real"]
-        # Integer, Enumeration and String parameters, set by their own FMI calls
-        typed = tuple((v[n].type, v[n].valueReference, int(x) if _fixed_kind(v[n]) == "integer"
-                       else str(x)) for n, x in parameters if _fixed_kind(v[n]) != "real")
-        return _Setup([v[n].valueReference for n, _ in real], [float(x) for _, x in real],
-                      typed, stop_time)
+        return _Setup([_setting(v[n], x) for n, x in parameters], [n for n, _ in parameters],
+                      stop_time)
+
+    def _probe(self) -> None:
+        """Initialize once per probe design and condition and read every value back: an FMU
+        that ignores values given where FMI allows them (or keeps a previous run's after a
+        reset) is refused here, before it scores a single design wrongly."""
+        from fmpy.fmi1 import FMICallException
+        for probe in self.spec.probes:
+            for setup in self._setups:
+                self._log.clear()
+                try:
+                    self._initialize(list(probe), setup)
+                except NotHeld as e:
+                    raise PlantError(f"fmu.path = {self.spec.fmu_path!r} is refused: {e}") \
+                        from None
+                except FMICallException:  # a value the FMU rejects: the evaluation will say
+                    self._reinstantiate()
 
     # -- FMI plumbing ------------------------------------------------------------------------
 
@@ -280,8 +389,38 @@ class FmuPlant:
         if not self._fresh:
             self._fmu.reset()
         self._fresh = False
-        self._fmu.initialize(setup.stop_time, setup.real_vr + self._design_vr,
-                             setup.real_values + design_values, setup.typed)
+        design = [_setting(v, x) for v, x in zip(self._design_vars, design_values)]
+        self._fmu.initialize(setup.stop_time, setup.settings + design, self._tolerance)
+        self._check_held(setup.settings + design, setup.names + list(self.spec.design_names))
+
+    def _check_held(self, settings: list, names: list[str]) -> None:
+        """Raise :class:`NotHeld` naming the first value the FMU does not hold after
+        initialization (read back with the getter of its type)."""
+        for kind, group in itertools.groupby(zip(settings, names), key=lambda s: s[0][0]):
+            group = list(group)
+            got = self._fmu.get(kind, [st[1] for st, _ in group])
+            for (st, name), value in zip(group, got):
+                if kind in STRING_TYPES:
+                    value = value.decode("utf-8", "replace") if isinstance(value, bytes) else value
+                if value != st[2] and not (isinstance(value, float) and math.isnan(value)
+                                           and math.isnan(st[2])):
+                    when = ("before enterInitializationMode" if st[3]
+                            else "in Initialization Mode")
+                    raise NotHeld(f"{name} = {st[2]!r} set {when} reads {value!r} after "
+                                  f"initialization (the FMU ignores or replaces values set "
+                                  f"where FMI allows it)")
+
+    def _values(self, names: list[str]) -> list[float]:
+        """The current values of numeric variables ``names``, as floats, in that order."""
+        v = self.info.variables
+        out: dict[str, float] = {}
+        by_kind: dict[str, list[str]] = {}
+        for n in names:
+            by_kind.setdefault(v[n].type, []).append(n)
+        for kind, group in by_kind.items():
+            got = self._fmu.get(kind, [v[n].valueReference for n in group])
+            out.update(zip(group, map(float, got)))
+        return [out[n] for n in names]
 
     # -- evaluation --------------------------------------------------------------------------
 
@@ -299,11 +438,14 @@ class FmuPlant:
             metrics = self._sampled_metrics(setup.stop_time) if self._sampled else {}
             if not self._sampled:
                 self._fmu.step(0.0, setup.stop_time)
-            metrics.update(zip(self._read_names, self._fmu.get(self._read_vr)))
+            metrics.update(zip(self._read_names, self._values(self._read)))
         except FMICallException as e:
             reason = _log_reason(self._log)
             self._reinstantiate()
             return Evaluation(design, {}, "fmu_error", f"{e} {reason}")
+        except NotHeld as e:
+            self._reinstantiate()
+            return Evaluation(design, {}, "fmu_error", f"the FMU is unfit: {e}")
         except Exception as e:  # a broken FMU must not end the campaign
             self._reinstantiate()
             return Evaluation(design, {}, "fmu_error", f"{type(e).__name__}: {e}")
@@ -320,18 +462,19 @@ class FmuPlant:
         return list(self._log)
 
     def _sampled_metrics(self, stop_time: float) -> dict[str, float]:
-        rows = self._sample(self._signal_vr, stop_time)
+        rows = self._sample(self._signal_names, stop_time)
         signals = dict(zip(self._signal_names, rows.T))
         return {m.name: _reduce(signals[m.output], m.reduction) for m in self._sampled}
 
-    def _sample(self, vrs: list[int], stop_time: float) -> np.ndarray:
-        """Outputs ``vrs`` at t = 0, h, 2h, ... stop_time (rows), after initialization."""
+    def _sample(self, names: list[str], stop_time: float) -> np.ndarray:
+        """Numeric variables ``names`` at t = 0, h, 2h, ... stop_time (rows), after
+        initialization."""
         h = self.spec.output_interval
         n = int(round(stop_time / h))
-        rows = [self._fmu.get(vrs)]
+        rows = [self._values(names)]
         for i in range(n):
             self._fmu.step(i * h, h)
-            rows.append(self._fmu.get(vrs))
+            rows.append(self._values(names))
         return np.array(rows, dtype=float)
 
     def signals(self, design: dict[str, float], outputs: list[str],
@@ -339,10 +482,9 @@ class FmuPlant:
         """Time series of ``outputs`` for one design in condition ``condition``, sampled
         every ``output_interval``."""
         values = [float(design[n]) for n in self.spec.design_names]
-        vrs = [self.info.variables[n].valueReference for n in outputs]
         setup = self._setups[condition]
         self._initialize(values, setup)
-        rows = self._sample(vrs, setup.stop_time)
+        rows = self._sample(list(outputs), setup.stop_time)
         out = {"time": np.arange(rows.shape[0]) * self.spec.output_interval}
         out.update(zip(outputs, rows.T))
         return out

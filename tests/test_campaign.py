@@ -212,7 +212,8 @@ def test_failing_evaluations_are_recorded_and_the_campaign_finishes(fmu_path, tm
     (lambda c: dataclasses.replace(c, design=(DesignVariable("k_sf", 0.0, 55000.0),) + c.design[1:]),
      "design.k_sf: bounds [0, 55000] leave the FMU's range (0, inf)"),
     (lambda c: dataclasses.replace(c, design=c.design + (DesignVariable("a_p", 0.0, 1.0),)),
-     "design: 'a_p' is not a Real parameter (it is output, Real)"),
+     "design: 'a_p' is output, Real; a design variable is a parameter or input of type Float64, "
+     "Float32 or an integer type (rounded to the nearest integer)"),
     (lambda c: dataclasses.replace(c, fmu=dataclasses.replace(c.fmu, parameters={"dtt": 1e-3})),
      "fmu.parameters: 'dtt' is not a variable of the FMU"),
     (lambda c: dataclasses.replace(c, fmu=dataclasses.replace(c.fmu, parameters={"dt": 0.5})),

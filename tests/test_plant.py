@@ -86,14 +86,14 @@ def test_signals_are_sampled_from_t0(fmu_path):
 
 @pytest.mark.parametrize("kw,message", [
     (dict(measures=(Measure("nothing", "max"),)), "objective: output 'nothing' \\(measure "
-                                                  "nothing_max\\) is not a Real"),
+                                                  "nothing_max\\) is not a variable of the FMU"),
     (dict(measures=(Measure("a_p", "max", "a_p_peak"),)), "objective: running_output 'a_p_peak'"),
     (dict(measures=(Measure("a_p", "max", "k_sf"),)), "objective: running_output 'k_sf' .* is not "
                                                       "an output of the FMU \\(it is parameter\\)"),
     (dict(parameters=(("dt", 0.5),)), "fmu.parameters.dt = 0.5 is outside the FMU's range \\(0, 0.1\\]"),
     (dict(parameters=(("road", 1.5),)), "fmu.parameters.road = 1.5 must be an integer \\(the FMU's road is Enumeration: external = 0, bump = 1, iso8608 = 2, file = 3\\)"),
     (dict(parameters=(("road_file", 2.0),)), "fmu.parameters.road_file = 2.0 must be a string"),
-    (dict(parameters=(("x_p", 1.0),)), "fmu.parameters: 'x_p' is not a Real, Integer or String parameter \\(it is output, Real\\)"),
+    (dict(parameters=(("x_p", 1.0),)), "fmu.parameters: 'x_p' cannot be set \\(it is output, Real; settable: parameters and inputs"),
 ])
 def test_plant_refuses_what_the_fmu_cannot_serve(fmu_path, kw, message):
     with pytest.raises(PlantError, match=message):

@@ -72,10 +72,11 @@ def spec(version: int, binary: Path, resources: Path, token: str, vr: dict) -> s
 
 
 def outputs_spec(version: int, binary: Path, resources: Path, token: str, stop: float,
-                 steps: int, vrs: list[int]) -> str:
-    """The host's description of any co-simulation FMU for its ``outputs`` mode."""
+                 steps: int, vrs: list[int], tolerance: Optional[float] = None) -> str:
+    """The host's description of any co-simulation FMU for its ``outputs`` mode
+    (``tolerance``: handed to the FMU at set-up; None: undefined)."""
     return ",".join([str(version), str(binary), resource_location(version, resources), token,
-                     repr(stop), str(steps), ";".join(map(str, vrs))])
+                     repr(stop), str(steps), ";".join(map(str, vrs)), repr(tolerance or 0.0)])
 
 
 def run(exe: Path, mode: str, specs: list[str], env: Optional[dict] = None,

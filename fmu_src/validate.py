@@ -144,14 +144,63 @@ CHECKS = [
 ]
 #: The checks that know no model: ``--generic`` runs these on any FMU (a user's own).
 GENERIC = ("fmpy-validate", "fmutool-check", "c-host-outputs", "host-exit")
+#: Seconds each ``--generic`` check may take (an FMU's default experiment may be a year of
+#: microsecond steps); ``--time-limit`` sets another.
+TIME_LIMIT = 120.0
+
+
+def run_limited(name: str, fn: Callable, ctx, limit: float) -> Result:
+    """:func:`run_check` in a child process (forked, its own process group, its temporary
+    files inside the validation's folder), killed with whatever it started if it has not
+    finished within ``limit`` seconds: an FMU that never ends fails its check, not the run."""
+    import multiprocessing
+    import signal
+    fork = multiprocessing.get_context("fork")
+    receive, send = fork.Pipe(duplex=False)
+    scratch = ctx.workdir / f"tmp_{name.split()[0]}"
+    scratch.mkdir(exist_ok=True)
+
+    def child():
+        os.setpgid(0, 0)
+        os.environ["TMPDIR"] = str(scratch)  # for the tools it starts, too
+        tempfile.tempdir = str(scratch)
+        send.send(run_check(name, fn, ctx))
+        exit_now(0)
+
+    t0 = time.perf_counter()
+    process = fork.Process(target=child)
+    process.start()
+    send.close()
+    result = None
+    try:
+        if receive.poll(limit):
+            result = receive.recv()
+    except EOFError:  # it died without a result (the FMU crashed the process)
+        process.join()
+        return Result(name, FAIL, f"the check's process died (exit {process.exitcode}): the FMU "
+                                  f"crashed it", time.perf_counter() - t0)
+    finally:
+        for kill in (lambda: os.killpg(process.pid, signal.SIGKILL), process.kill):
+            try:
+                kill()
+            except (ProcessLookupError, PermissionError):
+                pass
+        process.join()
+        receive.close()
+    if result is None:
+        return Result(name, FAIL, f"did not finish within {limit:g} s (killed, with the processes "
+                                  f"it started; --time-limit sets the limit)",
+                      time.perf_counter() - t0)
+    return result
 
 
 def validate(path, reference=None, partner=None, echo: Optional[Callable[[str], None]] = print,
-             generic: bool = False) -> list:
+             generic: bool = False, time_limit: float = TIME_LIMIT) -> list:
     """Run every applicable check on the FMU at ``path``; return the results (echoed as they come).
 
     ``generic``: only the checks that know no model (:data:`GENERIC`, plus the FMU state
-    round trip where advertised), for any FMU.
+    round trip where advertised), for any FMU, each in a child process given ``time_limit``
+    seconds. Every temporary file is inside one folder, removed at the end.
     """
     results = []
 
@@ -172,10 +221,11 @@ def validate(path, reference=None, partner=None, echo: Optional[Callable[[str], 
         for name, fn, version in CHECKS:
             if (version is not None and version != ctx.fmu.version) or (generic and name not in GENERIC):
                 continue
-            emit(run_check(name, fn, ctx))
+            emit(run_limited(name, fn, ctx, time_limit) if generic else run_check(name, fn, ctx))
         if generic:
             if ctx.fmu.cs is not None and _advertised_state(ctx.fmu):
-                emit(run_check("state-roundtrip (CS)", capabilities.cap_state_cs, ctx))
+                emit(run_limited("state-roundtrip (CS)", capabilities.cap_state_cs, ctx,
+                                 time_limit))
             return results
         for result in capabilities.check_capabilities(ctx):
             emit(result)
@@ -198,13 +248,33 @@ def main(argv: Optional[list] = None) -> int:
                                             "(default: built from this tree)")
     parser.add_argument("--partner", help="FMI 3.0 FMU loaded beside an FMI 2.0 FMU "
                                           "(default: built from this tree)")
+    parser.add_argument("--time-limit", type=float, default=TIME_LIMIT,
+                        help=f"seconds per --generic check (default {TIME_LIMIT:g})")
     args = parser.parse_args(argv)
+    if not args.time_limit > 0:
+        parser.error(f"--time-limit = {args.time_limit:g} must be > 0")
+    _exit_on_term()
     t0 = time.perf_counter()
-    results = validate(args.fmu, reference=args.reference, partner=args.partner, generic=args.generic)
+    try:
+        results = validate(args.fmu, reference=args.reference, partner=args.partner,
+                           generic=args.generic, time_limit=args.time_limit)
+    except KeyboardInterrupt:
+        print("interrupted; the temporary files are removed", file=sys.stderr)
+        return 130
     counts = {s: sum(r.status == s for r in results) for s in (PASS, FAIL, SKIP)}
     print(f"{counts[PASS]} passed, {counts[FAIL]} failed, {counts[SKIP]} skipped "
           f"in {time.perf_counter() - t0:.1f} s")
     return 1 if counts[FAIL] or not results else 0
+
+
+def _exit_on_term() -> None:
+    """SIGTERM unwinds like Ctrl-C, so that the temporary folder is removed."""
+    import signal
+
+    def stop(signum, frame):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, stop)
 
 
 def exit_now(code: int):

@@ -28,7 +28,7 @@ try:  # numpy, fmpy, ... load here: a Ctrl-C meanwhile ends with one line, not a
     from . import campaign, config, halfcar
     from . import executor as executor_mod
     from .config import ConfigError
-    from .plant import PlantError
+    from .plant import NUMERIC_TYPES, PlantError
     from .report import reduction
     from .units import labelled
 except KeyboardInterrupt:
@@ -113,8 +113,9 @@ def _summary(result: campaign.CampaignResult, cfg: config.CampaignConfig) -> str
     shown_as = {n: labelled(n, result.units) for n in names}
     width = max(len(n) for n in shown_as.values()) + 2
     head = "".ljust(width) + "".join(n.rjust(15) for n, _ in cols)
-    lines = [head + ("   reduction" if result.baseline and len(cols) > 1 else "")]
-    for n in names:
+    # a study without a design of note (sensitivity, sweep) and no baseline: no table
+    lines = [head + ("   reduction" if result.baseline and len(cols) > 1 else "")] * bool(cols)
+    for n in names if cols else ():
         vals = [d.objective if n == "F" else d.design.get(n, m.get(n))
                 for (_, d), m in zip(cols, values)]
         line = shown_as[n].ljust(width) + "".join(f"{v:15.6g}" if v is not None else " " * 15
@@ -141,6 +142,27 @@ def _summary(result: campaign.CampaignResult, cfg: config.CampaignConfig) -> str
     return "\n".join(lines)
 
 
+def _own_fmu(cfg: config.CampaignConfig) -> config.CampaignConfig:
+    """``cfg`` (the paper's) for ``--fmu`` without a config: unchanged for an FMU with the
+    paper's design variables and measures; for another FMU, nothing of the paper's: no
+    design variables, no objective, the FMU's DefaultExperiment stop time (else [fmu]'s
+    default), so that simulate runs the FMU's own defaults."""
+    from .objective import Objective
+    from .plant import ModelInfo
+    info = ModelInfo.read(halfcar.resolve_fmu(cfg))
+    wanted = set(cfg.design_names) | {m.output for m in cfg.measures}
+    if wanted <= set(info.variables):
+        return cfg
+    from fmpy import read_model_description
+    de = read_model_description(str(halfcar.resolve_fmu(cfg))).defaultExperiment
+    stop = float(de.stopTime) if de is not None and de.stopTime is not None else \
+        config.FmuConfig().stop_time
+    return dataclasses.replace(
+        cfg, name="simulate", design=(), objective=Objective((), ()), baseline={},
+        references={}, report=config.ReportConfig(), scenarios=(),
+        fmu=dataclasses.replace(cfg.fmu, parameters={}, stop_time=stop))
+
+
 def _start(info, name: str) -> float | None:
     v = info.variables.get(name)
     return float(v.start) if v is not None and v.start is not None else None
@@ -161,6 +183,8 @@ def _simulate(args: argparse.Namespace) -> int:
     pairs = [a for a in args.args if a not in named]
     cfg = _config(named[0]) if named else config.paper()
     cfg = cfg.with_overrides(fmu=args.fmu, time_limit=args.time_limit)
+    if not named and args.fmu:
+        cfg = _own_fmu(cfg)
     chosen = [p for p in pairs if p.startswith("scenario=")]
     pairs = [p for p in pairs if not p.startswith("scenario=")]
     if chosen:
@@ -211,7 +235,8 @@ def _simulate(args: argparse.Namespace) -> int:
         return _simulate_scenarios(cfg, fmu_path, design)
     # every Real output's value at the end, read after the run (the FMU holds it then)
     finals = tuple(Measure(n, "final", running_output=n) for n, v in info.variables.items()
-                   if v.causality == "output" and v.type in ("Real", "Float64"))
+                   if v.causality == "output" and v.type in NUMERIC_TYPES
+                   and not getattr(v, "dimensions", None))
     cfg = dataclasses.replace(cfg, fmu=dataclasses.replace(cfg.fmu, parameters=fixed,
                                                            stop_time=stop_time))
     spec, _ = campaign.check(cfg, fmu_path)
@@ -226,6 +251,8 @@ def _simulate(args: argparse.Namespace) -> int:
     for message in ev.warnings:
         print(f"warning: {message}", file=sys.stderr)
     for n, v in {**design, **fixed, "stop_time": stop_time}.items():
+        if isinstance(v, bool):
+            v = "true" if v else "false"
         print(f"{n:22s}{v:>14}" if isinstance(v, str) else f"{n:22s}{v:14.6g}")
     # A non-finite extra final is a value to show (ride_measures = 0 makes the ride outputs
     # NaN by design); only the config's own measures failing fails the simulation.
@@ -241,7 +268,8 @@ def _simulate(args: argparse.Namespace) -> int:
     for m in finals:
         if m.output not in ev.metrics:  # not printed above as a measure of the same name
             print(f"{m.output:22s}{ev.metrics[m.name]:14.6g}")
-    print(f"{'F':22s}{cfg.objective(ev.metrics):14.6g}")
+    if cfg.objective.terms:
+        print(f"{'F':22s}{cfg.objective(ev.metrics):14.6g}")
     return 0
 
 
@@ -314,10 +342,12 @@ def _typed(name: str, text: str, kind: str):
     try:
         if kind in ("Integer", "Enumeration") or kind.startswith(("Int", "UInt")):
             return int(text)
-        if kind == "String":
+        if kind == "Boolean":
+            return {"true": True, "false": False, "1": True, "0": False}[text.lower()]
+        if kind in ("String", "Binary"):  # Binary: hexadecimal digits, checked with the config
             return text
         return float(text)
-    except ValueError:
+    except (ValueError, KeyError):
         raise ConfigError(f"simulate: {name} = {text!r} is not a valid {kind}") from None
 
 

@@ -67,7 +67,10 @@ def plant_spec(cfg: CampaignConfig, fmu_path: Path) -> PlantSpec:
     return PlantSpec(fmu_path=str(fmu_path), design_names=cfg.design_names,
                      measures=cfg.measures, parameters=tuple(cfg.fmu.parameters.items()),
                      stop_time=cfg.fmu.stop_time, output_interval=cfg.fmu.output_interval,
-                     conditions=conditions)
+                     conditions=conditions, tolerance=cfg.fmu.tolerance,
+                     # the box's corners: an FMU that ignores a value cannot hold both
+                     probes=(tuple(d.lower for d in cfg.design),
+                             tuple(d.upper for d in cfg.design)) if cfg.design else ())
 
 
 def check(cfg: CampaignConfig, fmu_path: Path) -> tuple[PlantSpec, ModelInfo]:
@@ -87,6 +90,8 @@ def check(cfg: CampaignConfig, fmu_path: Path) -> tuple[PlantSpec, ModelInfo]:
         plotted = {s.output for f in cfg.report.figures for s in f.signals}
         for name in sorted(plotted - set(info.variables)):
             raise PlantError(f"report.figures: {name!r} is not a variable of the FMU")
+        for name in sorted(plotted):
+            info.check_signal(name, "report.figures")
     except PlantError as e:
         raise ConfigError(str(e)) from None
     return spec, info

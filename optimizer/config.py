@@ -46,7 +46,9 @@ class FmuConfig:
     path: str = ""
     stop_time: float = 3.0
     output_interval: float = 1e-3
-    parameters: dict[str, float | int | str] = field(default_factory=dict)
+    parameters: dict[str, float | int | bool | str] = field(default_factory=dict)
+    #: Relative tolerance handed to a variable-step FMU; 0: its DefaultExperiment's.
+    tolerance: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -254,10 +256,11 @@ def _number(value: Any, where: str, *, lo: float = -math.inf, hi: float = math.i
     return float(value)
 
 
-def _parameter(value: Any, where: str) -> float | int | str:
+def _parameter(value: Any, where: str) -> float | int | bool | str:
     """A fixed parameter's value as TOML gives it: a number (an integer stays one, for an
-    FMU's Integer or Enumeration parameters) or a string; the FMU's type is checked later."""
-    if isinstance(value, str):
+    FMU's integer and Enumeration parameters), a Boolean or a string (String, or Binary in
+    hexadecimal digits); the FMU's type is checked later."""
+    if isinstance(value, (str, bool)):
         return value
     if isinstance(value, int) and not isinstance(value, bool):
         return value
@@ -509,7 +512,7 @@ def _run(d: dict) -> RunConfig:
 
 
 def _fmu(d: dict) -> FmuConfig:
-    _table(d, "fmu", {"path", "stop_time", "output_interval", "parameters"})
+    _table(d, "fmu", {"path", "stop_time", "output_interval", "parameters", "tolerance"})
     params = _table(d.get("parameters", {}), "fmu.parameters", set(d.get("parameters", {})))
     return FmuConfig(
         path=str(d.get("path", "")),
@@ -517,6 +520,7 @@ def _fmu(d: dict) -> FmuConfig:
         output_interval=_number(d.get("output_interval", 1e-3), "fmu.output_interval", lo=0.0,
                                 open_lo=True),
         parameters={k: _parameter(v, f"fmu.parameters.{k}") for k, v in params.items()},
+        tolerance=_number(d.get("tolerance", 0.0), "fmu.tolerance", lo=0.0, hi=1.0),
     )
 
 

@@ -111,9 +111,8 @@ class CampaignResult:
              "evaluations": self.evaluations, "failed": self.failed, "seed": self.seed,
              "config": self.config, "fmu": self.fmu, "versions": self.versions,
              "provenance": self.provenance, "history": self.history,
-             "wall_time": self.wall_time}
-        if self.units:
-            d["units"] = dict(self.units)
+             "wall_time": self.wall_time,
+             "units": dict(self.units)}  # empty when the FMU declares none: the key stays
         if self.kind != "pso":
             d["kind"] = self.kind
         if self.kind != "pso" or self.simulations != self.evaluations:  # scenarios

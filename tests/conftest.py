@@ -18,3 +18,32 @@ def fmu3_path(tmp_path_factory) -> Path:
     """``HalfCarSeat_fmi3.fmu`` (FMI 3.0 ME + CS) freshly built into a temp folder."""
     from fmu_src.build import build_fmi3
     return build_fmi3(tmp_path_factory.mktemp("fmu3"))
+
+
+@pytest.fixture(scope="session")
+def c_fmus(tmp_path_factory) -> dict[str, Path]:
+    """Test FMUs written in C (``tests/fmus``), compiled with the system ``cc``:
+
+    ``early`` (FMI 2.0): reads its parameters only at enterInitializationMode, as Hopsan's;
+    ``typed`` (FMI 3.0): every scalar type and an array in its interface;
+    ``adaptive`` (FMI 2.0): a variable-step solver run to the tolerance it is given
+    (DefaultExperiment tolerance 1e-9), FMU state get/set;
+    ``slow``: ``typed`` with a default stop time of 1e8 s (1e11 internal steps);
+    ``strict``: ``adaptive`` whose DefaultExperiment asks 1e-14, so that one doStep of a few
+    seconds is too much work for it.
+    """
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("c_fmus_build",
+                                                  Path(__file__).parent / "fmus" / "build.py")
+    build = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(build)
+    out = tmp_path_factory.mktemp("c_fmus")
+    fmus = {name: build.build(name, out) for name in ("early", "typed", "adaptive")}
+    typed = (build.HERE / "typed" / "modelDescription.xml").read_text()
+    adaptive = (build.HERE / "adaptive" / "modelDescription.xml").read_text()
+    variants = {"slow": ("typed", typed.replace('stopTime="10"', 'stopTime="1e8"')),
+                "strict": ("adaptive", adaptive.replace('tolerance="1e-9"', 'tolerance="1e-14"'))}
+    for name, (source, xml) in variants.items():
+        assert xml != {"typed": typed, "adaptive": adaptive}[source]
+        fmus[name] = build.build(source, out / name, xml)
+    return fmus

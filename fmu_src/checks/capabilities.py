@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import ctypes
+import math
 
 from .. import model
 from . import FAIL, PASS, Result, Skip, require, run_check
@@ -46,8 +47,31 @@ def cap_state_cs(ctx):
         inst.terminate()
     finally:
         free_instance(inst)
-    require(after == again, "continuing from the restored state gives different outputs")
-    return "getFMUState at 1 s, step to 3 s, setFMUState, step again: all outputs bit-identical"
+    if after == again:
+        return "getFMUState at 1 s, step to 3 s, setFMUState, step again: all outputs bit-identical"
+    # A variable-step solver's step size is not state: continuing from a restored state takes
+    # other steps and agrees to within the solver's tolerance, not bit for bit.
+    rtol = state_tolerance(fmu)
+    scale = max([abs(v) for v in after + again if math.isfinite(v)] + [1e-300])
+    worst, name = max((abs(a - b), n) for n, a, b in zip(fmu.outputs, after, again))
+    require(worst <= rtol * scale, f"continuing from the restored state differs by {worst:.3g} "
+                                   f"({name}), more than {rtol:g} x the largest output {scale:.3g}")
+    return (f"getFMUState at 1 s, step to 3 s, setFMUState, step again: outputs agree within "
+            f"{worst:.2g} ({name}; {worst / scale:.2g} of the largest output, <= {rtol:g})")
+
+
+#: Relative agreement asked of a continuation from a restored FMU state: ten times the
+#: FMU's DefaultExperiment tolerance (a solver meets its tolerance per step, not over many).
+STATE_TOLERANCE_FACTOR = 10.0
+#: ... and without a DefaultExperiment tolerance, ten times fmpy's default (1e-4).
+STATE_TOLERANCE_DEFAULT = 1e-3
+
+
+def state_tolerance(fmu: Fmu) -> float:
+    de = fmu.md.defaultExperiment
+    if de is not None and de.tolerance is not None:
+        return STATE_TOLERANCE_FACTOR * float(de.tolerance)
+    return STATE_TOLERANCE_DEFAULT
 
 
 def cap_serialize_cs(ctx):

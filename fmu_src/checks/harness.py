@@ -27,8 +27,10 @@ class Fmu:
         #: What instances made by :meth:`instance` logged: (instance, status, category, message).
         self.log: list[tuple[str, int, str, str]] = []
         self._callbacks = None
+        # scalars only: an FMI 3.0 array output takes one value per element
         self.outputs = [v.name for v in self.md.modelVariables
-                        if v.causality == "output" and v.type in ("Real", "Float64")]
+                        if v.causality == "output" and v.type in ("Real", "Float64")
+                        and not v.dimensions]
         self.cs = self.md.coSimulation
         self.me = self.md.modelExchange
         self.token = self.md.guid
@@ -40,6 +42,12 @@ class Fmu:
         """The DefaultExperiment's stop time, else :data:`DEFAULT_STOP`."""
         de = self.md.defaultExperiment
         return float(de.stopTime) if de is not None and de.stopTime is not None else DEFAULT_STOP
+
+    @property
+    def tolerance(self) -> Optional[float]:
+        """The DefaultExperiment's tolerance (handed to the FMU at set-up, as fmpy does), or None."""
+        de = self.md.defaultExperiment
+        return float(de.tolerance) if de is not None and de.tolerance is not None else None
 
     @property
     def binary(self) -> Path:
@@ -75,11 +83,11 @@ class Fmu:
         if params:
             self.set(inst, params)
         if self.version == 2:
-            inst.setupExperiment(startTime=0.0)
+            inst.setupExperiment(tolerance=self.tolerance, startTime=0.0)
             inst.enterInitializationMode()
             inst.exitInitializationMode()
         else:
-            inst.enterInitializationMode(startTime=0.0)
+            inst.enterInitializationMode(tolerance=self.tolerance, startTime=0.0)
             inst.exitInitializationMode()
 
     def set(self, inst, values: dict):

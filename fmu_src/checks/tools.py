@@ -159,7 +159,7 @@ def check_c_host_outputs(ctx, steps: int = 100):
         raise Skip("no Real/Float64 outputs to compare")
     stop = fmu.stop_time
     spec = chost.outputs_spec(fmu.version, fmu.binary, fmu.dir / "resources", fmu.token, stop,
-                              steps, [fmu.vr[n] for n in names])
+                              steps, [fmu.vr[n] for n in names], fmu.tolerance)
     run = chost.run(exe, "outputs", [spec], cwd=ctx.workdir)
     if "undefined symbol: _Py" in run.log or "undefined symbol: Py" in run.log:
         raise Fail("the binary calls the Python C API without linking libpython: it loads only "
@@ -257,9 +257,18 @@ def check_c_host_other_python(ctx):
 _EXIT_SCRIPT = r"""
 import sys, fmpy
 path, fmi_type = sys.argv[1], sys.argv[2]
-for _ in range(2):
-    fmpy.simulate_fmu(path, fmi_type=fmi_type, stop_time=3.0,
-                      **({"step_size": 3.0} if fmi_type == "CoSimulation" else {"output_interval": 0.01}))
+said = []
+def log(*args):  # FMI 2.0 and 3.0 loggers both end with the message
+    if args[-1]:
+        said.append(args[-1].decode("utf-8", "replace"))
+try:
+    for _ in range(2):
+        fmpy.simulate_fmu(path, fmi_type=fmi_type, stop_time=3.0, logger=log,
+                          **({"step_size": 3.0} if fmi_type == "CoSimulation" else {"output_interval": 0.01}))
+except Exception as error:  # the simulation failed, not the exit: say so
+    text = f"{type(error).__name__}: {error}" + (f" (the FMU's log: {said[-1]})" if said else "")
+    print("simulation failed: " + " ".join(text.split()))
+    sys.exit(3)
 print("simulated")
 """
 
@@ -268,16 +277,25 @@ def check_host_exit(ctx):
     """A host that unloads the FMU's binary (fmpy.simulate_fmu does) must still exit cleanly."""
     fmu = ctx.fmu
     kinds = [k for k, i in (("CoSimulation", fmu.cs), ("ModelExchange", fmu.me)) if i is not None]
-    runs, bad = 0, []
+    runs, failed, bad = 0, [], []
     for attempt in range(2):
         for kind in kinds:
             proc = subprocess.run([sys.executable, "-c", _EXIT_SCRIPT, str(fmu.path), kind],
                                   capture_output=True, text=True, timeout=300)
             runs += 1
-            if proc.returncode != 0 or "simulated" not in proc.stdout:
+            said = [ln for ln in proc.stdout.splitlines() if ln.startswith("simulation failed: ")]
+            if said:
+                failed.append(f"{kind}: {said[0][len('simulation failed: '):][:200]}")
+            elif "simulated" not in proc.stdout:  # died inside the simulation (a crash)
+                tail = (proc.stderr.strip().splitlines() or [""])[-1]
+                failed.append(f"{kind}: the process died (exit {proc.returncode}) "
+                              f"while simulating ({tail[:120]})")
+            elif proc.returncode != 0:
                 tail = (proc.stderr.strip().splitlines() or [""])[-1]
                 bad.append(f"{kind} exit {proc.returncode} ({tail[:120]})")
-    require(not bad, f"{len(bad)} of {runs} fmpy.simulate_fmu processes did not exit cleanly "
-                      f"after unloading the FMU binary: " + "; ".join(bad[:3]))
+    require(not failed, f"fmpy.simulate_fmu (3 s) failed in {len(failed)} of {runs} processes, "
+                        f"before the exit was reached: " + "; ".join(dict.fromkeys(failed)))
+    require(not bad, f"{len(bad)} of {runs} fmpy.simulate_fmu processes simulated but did not exit "
+                     f"cleanly after unloading the FMU binary: " + "; ".join(bad[:3]))
     return (f"{runs} fresh processes ({', '.join(kinds)}), fmpy.simulate_fmu twice each "
             f"(load + unload of the binary): exit status 0")

@@ -15,14 +15,17 @@
  *                     Both ME modes print "me <spec> <max|a_p|> <max|a_v|>" over the output
  *                     points and "steps <spec> <accepted> <rejected> <events>".
  *   MODE outputs      any co-simulation FMU (the validator's generic check):
- *                     SPEC = version,library,resources,token,stop,steps,vr;vr;... (Float64
- *                     outputs); steps equal doSteps to stop, fmiReset, again. Prints
+ *                     SPEC = version,library,resources,token,stop,steps,vr;vr;...,tolerance
+ *                     (Float64 outputs; tolerance > 0: handed to the FMU at set-up, as
+ *                     fmpy hands the DefaultExperiment's); steps equal doSteps to stop,
+ *                     fmiReset, again. Prints
  *                     "out <run> <index> <value>" for run 0 and 1.
  * Every output flag is pre-set to true before each call, so an FMU that leaves one
  * unwritten is caught (an event iteration that never ends stops after MAX_EVENT_ITER).
  * The FMU's log messages go to stderr. Exit status: 0 ok, 2 usage, 3 load, 4 FMI error. */
 #define _POSIX_C_SOURCE 200809L
 #include <dlfcn.h>
+#include <float.h>
 #include <math.h>
 #include <stdarg.h>
 #include <stdbool.h>
@@ -105,14 +108,16 @@ static double now(void) {
 /* ---- co-simulation (FMI 2.0 and 3.0) ------------------------------------------------ */
 
 static double stop_time = T_END; /* announced at initialization */
+static double tolerance = 0.0;   /* > 0: announced at initialization */
 
 static void init(Spec *s, void *c) {
     if (s->version == 2) {
-        check(CALL(s, fmi2SetupExperiment)(c, fmi2False, 0.0, 0.0, fmi2True, stop_time), "fmi2SetupExperiment");
+        check(CALL(s, fmi2SetupExperiment)(c, tolerance > 0, tolerance, 0.0, fmi2True, stop_time),
+              "fmi2SetupExperiment");
         check(CALL(s, fmi2EnterInitializationMode)(c), "fmi2EnterInitializationMode");
         check(CALL(s, fmi2ExitInitializationMode)(c), "fmi2ExitInitializationMode");
     } else {
-        check(CALL(s, fmi3EnterInitializationMode)(c, fmi3False, 0.0, 0.0, fmi3True, stop_time),
+        check(CALL(s, fmi3EnterInitializationMode)(c, tolerance > 0, tolerance, 0.0, fmi3True, stop_time),
               "fmi3EnterInitializationMode");
         check(CALL(s, fmi3ExitInitializationMode)(c), "fmi3ExitInitializationMode");
     }
@@ -142,7 +147,9 @@ static void step(Spec *s, void *c, double t, double h) {
         fmi3Boolean event = true, terminate = true, early = true;
         double last = -1.0;
         check(CALL(s, fmi3DoStep)(c, t, h, fmi3True, &event, &terminate, &early, &last), "fmi3DoStep");
-        if (event || terminate || early || last != t + h)
+        /* the end of the step within rounding, relative to the step (an FMU that counts its
+           time in internal steps reports start + n * dt, one rounding unit off t + h) */
+        if (event || terminate || early || fabs(last - (t + h)) > 1e-6 * h + 4 * DBL_EPSILON * fabs(t + h))
             fail("fmi3DoStep: eventHandlingNeeded %d terminateSimulation %d earlyReturn %d lastSuccessfulTime %.17g",
                  event, terminate, early, last);
     }
@@ -372,12 +379,13 @@ static void split(const char *text, char **f, int n) {
 
 static void any_outputs(const char *text) {
     Spec s = {0};
-    char *f[7];
-    split(text, f, 7);
+    char *f[8];
+    split(text, f, 8);
     s.version = atoi(f[0]);
     s.resources = f[2];
     s.token = f[3];
     stop_time = atof(f[4]);
+    tolerance = atof(f[7]);
     int steps = atoi(f[5]);
     static unsigned int vr[MAX_OUTPUTS];
     static double v[MAX_OUTPUTS];

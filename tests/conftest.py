@@ -29,8 +29,8 @@ def c_fmus(tmp_path_factory) -> dict[str, Path]:
     ``adaptive`` (FMI 2.0): a variable-step solver run to the tolerance it is given
     (DefaultExperiment tolerance 1e-9), FMU state get/set;
     ``slow``: ``typed`` with a default stop time of 1e8 s (1e11 internal steps);
-    ``strict``: ``adaptive`` whose DefaultExperiment asks 1e-14, so that one doStep of a few
-    seconds is too much work for it.
+    ``strict``: ``adaptive`` whose DefaultExperiment asks 1e-14 and steps of 3 s: one such
+    doStep is too much work for its solver.
     """
     import importlib.util
     spec = importlib.util.spec_from_file_location("c_fmus_build",
@@ -42,7 +42,8 @@ def c_fmus(tmp_path_factory) -> dict[str, Path]:
     typed = (build.HERE / "typed" / "modelDescription.xml").read_text()
     adaptive = (build.HERE / "adaptive" / "modelDescription.xml").read_text()
     variants = {"slow": ("typed", typed.replace('stopTime="10"', 'stopTime="1e8"')),
-                "strict": ("adaptive", adaptive.replace('tolerance="1e-9"', 'tolerance="1e-14"'))}
+                "strict": ("adaptive", adaptive.replace('tolerance="1e-9" stepSize="0.01"',
+                                                    'tolerance="1e-14" stepSize="3"'))}
     for name, (source, xml) in variants.items():
         assert xml != {"typed": typed, "adaptive": adaptive}[source]
         fmus[name] = build.build(source, out / name, xml)

@@ -89,3 +89,11 @@ def build(name: str, out: Path, description: str | None = None) -> Path:
         z.write(binary, f"binaries/{platform}/{identifier}.so")
         z.write(src / f"{name}.c", f"sources/{name}.c")
     return fmu
+
+
+if __name__ == "__main__":  # python tests/fmus/build.py OUT_DIR: every FMU of this folder
+    import sys
+    if len(sys.argv) != 2:
+        sys.exit("usage: python tests/fmus/build.py OUT_DIR")
+    for folder in sorted(p for p in HERE.iterdir() if (p / "modelDescription.xml").is_file()):
+        print(build(folder.name, Path(sys.argv[1])))

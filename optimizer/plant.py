@@ -361,7 +361,6 @@ class FmuPlant:
         """Initialize once per probe design and condition and read every value back: an FMU
         that ignores values given where FMI allows them (or keeps a previous run's after a
         reset) is refused here, before it scores a single design wrongly."""
-        from fmpy.fmi1 import FMICallException
         for probe in self.spec.probes:
             for setup in self._setups:
                 self._log.clear()
@@ -370,7 +369,7 @@ class FmuPlant:
                 except NotHeld as e:
                     raise PlantError(f"fmu.path = {self.spec.fmu_path!r} is refused: {e}") \
                         from None
-                except FMICallException:  # a value the FMU rejects: the evaluation will say
+                except Exception:  # a value the FMU rejects: the evaluation will say so
                     self._reinstantiate()
 
     # -- FMI plumbing ------------------------------------------------------------------------

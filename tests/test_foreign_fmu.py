@@ -319,6 +319,15 @@ def test_simulate_sets_any_type_by_name(c_fmus):
     assert float(values["x"]) == pytest.approx(float(np.float32(x_end)), rel=1e-6)
     assert float(values["dev"]) == 4.0 and float(values["int_sum"]) == 2.0
     assert float(values["tag_len"]) == 5.0
+    # FMI 2.0: Boolean, Integer and String parameters of the early FMU (flip starts at -x0)
+    p = run_cli("-m", "optimizer", "simulate", "--fmu", str(c_fmus["early"]), "flip=true",
+                "substeps=3", "label=hello", "k=4", "c=2")
+    assert p.returncode == 0, p.stderr
+    values = printed(p.stdout)
+    from scipy.linalg import expm
+    x_end = -(expm(np.array([[0.0, 1.0], [-4.0, -2.0]]) * 20.0) @ [1.0, 0.0])[0]
+    assert values["flip"] == "true" and float(values["label_len"]) == 5.0
+    assert float(values["x"]) == pytest.approx(x_end, abs=1e-12) and x_end > 0
     p = run_cli("-m", "optimizer", "simulate", "--fmu", str(c_fmus["typed"]), "on=maybe")
     assert p.returncode == 2 and p.stderr.strip() == "error: simulate: on = 'maybe' is not a valid Boolean"
 

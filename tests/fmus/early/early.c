@@ -6,7 +6,8 @@
  * parameters in Initialization Mode therefore simulates the defaults on a fresh instance and
  * the previous run's values after a reset. fmi2GetReal of a parameter returns the value in
  * use. Outputs: x and ise, the integral of x^2 since t = 0 (classical RK4, 1 ms steps at
- * most). */
+ * most, each cut into `substeps`). Its Boolean `flip` starts x at -x0, its String `label`
+ * is counted by the Integer output `label_len`: the FMI 2.0 types, read the same way. */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -14,8 +15,17 @@
 
 #include "fmi2Functions.h"
 
-typedef enum { vr_m, vr_k, vr_c, vr_x0, vr_x, vr_ise, n_vr } ValueReference;
+typedef enum { vr_m, vr_k, vr_c, vr_x0, vr_x, vr_ise, vr_flip, vr_substeps, vr_label, vr_label_len } ValueReference;
 #define N_PARAMETERS 4
+#define MAX_LABEL 256
+
+typedef struct {
+    fmi2Boolean flip;
+    fmi2Integer substeps;
+    char label[MAX_LABEL];
+} Typed;
+
+static const Typed typed_defaults = {fmi2False, 1, ""};
 #define MAX_STEP 1e-3
 
 static const double defaults[N_PARAMETERS] = {1.0, 1.0, 0.5, 1.0};
@@ -25,6 +35,7 @@ typedef struct {
     char name[64];
     double given[N_PARAMETERS]; /* as last set */
     double used[N_PARAMETERS];  /* taken from given at fmi2EnterInitializationMode */
+    Typed typed_given, typed_used;
     double x, v, ise, time;
 } Model;
 
@@ -53,6 +64,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     snprintf(m->name, sizeof m->name, "%s", instanceName ? instanceName : "");
     memcpy(m->given, defaults, sizeof defaults);
     memcpy(m->used, defaults, sizeof defaults);
+    m->typed_given = m->typed_used = typed_defaults;
     m->x = defaults[vr_x0];
     return m;
 }
@@ -69,7 +81,8 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fm
 fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
     Model *m = c;
     memcpy(m->used, m->given, sizeof m->used);
-    m->x = m->used[vr_x0];
+    m->typed_used = m->typed_given;
+    m->x = m->typed_used.flip ? -m->used[vr_x0] : m->used[vr_x0];
     m->v = 0.0;
     m->ise = 0.0;
     return fmi2OK;
@@ -81,7 +94,7 @@ fmi2Status fmi2Terminate(fmi2Component c) { (void)c; return fmi2OK; }
 fmi2Status fmi2Reset(fmi2Component c) {
     Model *m = c; /* the parameters in use stay (the behaviour this FMU reproduces) */
     m->time = 0.0;
-    m->x = m->used[vr_x0];
+    m->x = m->typed_used.flip ? -m->used[vr_x0] : m->used[vr_x0];
     m->v = 0.0;
     m->ise = 0.0;
     return fmi2OK;
@@ -107,6 +120,63 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     return fmi2OK;
 }
 
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[]) {
+    Model *m = c;
+    for (size_t i = 0; i < nvr; i++) {
+        if (vr[i] == vr_substeps) value[i] = m->typed_used.substeps;
+        else if (vr[i] == vr_label_len) value[i] = (fmi2Integer)strlen(m->typed_used.label);
+        else return fail(m, "fmi2GetInteger: not an Integer variable");
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[]) {
+    Model *m = c;
+    for (size_t i = 0; i < nvr; i++) {
+        if (vr[i] != vr_substeps) return fail(m, "fmi2SetInteger: not a settable Integer variable");
+        if (value[i] < 1 || value[i] > 100) return fail(m, "fmi2SetInteger: substeps must be in [1, 100]");
+        m->typed_given.substeps = value[i];
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[]) {
+    Model *m = c;
+    for (size_t i = 0; i < nvr; i++) {
+        if (vr[i] != vr_flip) return fail(m, "fmi2GetBoolean: not a Boolean variable");
+        value[i] = m->typed_used.flip;
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[]) {
+    Model *m = c;
+    for (size_t i = 0; i < nvr; i++) {
+        if (vr[i] != vr_flip) return fail(m, "fmi2SetBoolean: not a Boolean variable");
+        m->typed_given.flip = value[i];
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[]) {
+    Model *m = c;
+    for (size_t i = 0; i < nvr; i++) {
+        if (vr[i] != vr_label) return fail(m, "fmi2GetString: not a String variable");
+        value[i] = m->typed_used.label;
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[]) {
+    Model *m = c;
+    for (size_t i = 0; i < nvr; i++) {
+        if (vr[i] != vr_label) return fail(m, "fmi2SetString: not a String variable");
+        if (!value[i] || strlen(value[i]) >= MAX_LABEL) return fail(m, "fmi2SetString: label too long");
+        strcpy(m->typed_given.label, value[i]);
+    }
+    return fmi2OK;
+}
+
 static void rates(const Model *m, const double y[3], double dy[3]) {
     dy[0] = y[1];
     dy[1] = -(m->used[vr_c] * y[1] + m->used[vr_k] * y[0]) / m->used[vr_m];
@@ -118,7 +188,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
     (void)noSetFMUStatePriorToCurrentPoint;
     if (fabs(t - m->time) > 1e-9 * fmax(1.0, fabs(t))) return fail(m, "fmi2DoStep: not where the last step ended");
     if (!(h > 0)) return fail(m, "fmi2DoStep: step size must be > 0");
-    long n = (long)ceil(h / MAX_STEP - 1e-9);
+    long n = (long)ceil(h / MAX_STEP - 1e-9) * m->typed_used.substeps;
     double dt = h / n, y[3] = {m->x, m->v, m->ise}, k1[3], k2[3], k3[3], k4[3], z[3];
     for (long s = 0; s < n; s++) {
         rates(m, y, k1);

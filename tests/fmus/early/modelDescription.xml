@@ -25,9 +25,17 @@
       <Real unit="m"/></ScalarVariable>
     <ScalarVariable name="ise" valueReference="5" causality="output" variability="continuous" initial="calculated" description="Integral of x^2 since t = 0">
       <Real unit="m2.s"/></ScalarVariable>
+    <ScalarVariable name="flip" valueReference="6" causality="parameter" variability="fixed" description="Start at x = -x0">
+      <Boolean start="false"/></ScalarVariable>
+    <ScalarVariable name="substeps" valueReference="7" causality="parameter" variability="fixed" description="RK4 steps per millisecond">
+      <Integer start="1" min="1" max="100"/></ScalarVariable>
+    <ScalarVariable name="label" valueReference="8" causality="parameter" variability="fixed" description="A label; label_len is its length">
+      <String start=""/></ScalarVariable>
+    <ScalarVariable name="label_len" valueReference="9" causality="output" variability="discrete" initial="calculated" description="Length of label">
+      <Integer/></ScalarVariable>
   </ModelVariables>
   <ModelStructure>
-    <Outputs><Unknown index="5"/><Unknown index="6"/></Outputs>
-    <InitialUnknowns><Unknown index="5"/><Unknown index="6"/></InitialUnknowns>
+    <Outputs><Unknown index="5"/><Unknown index="6"/><Unknown index="10"/></Outputs>
+    <InitialUnknowns><Unknown index="5"/><Unknown index="6"/><Unknown index="10"/></InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>

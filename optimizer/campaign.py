@@ -67,10 +67,7 @@ def plant_spec(cfg: CampaignConfig, fmu_path: Path) -> PlantSpec:
     return PlantSpec(fmu_path=str(fmu_path), design_names=cfg.design_names,
                      measures=cfg.measures, parameters=tuple(cfg.fmu.parameters.items()),
                      stop_time=cfg.fmu.stop_time, output_interval=cfg.fmu.output_interval,
-                     conditions=conditions, tolerance=cfg.fmu.tolerance,
-                     # the box's corners: an FMU that ignores a value cannot hold both
-                     probes=(tuple(d.lower for d in cfg.design),
-                             tuple(d.upper for d in cfg.design)) if cfg.design else ())
+                     conditions=conditions, tolerance=cfg.fmu.tolerance)
 
 
 def check(cfg: CampaignConfig, fmu_path: Path) -> tuple[PlantSpec, ModelInfo]:

@@ -55,9 +55,6 @@ class PlantSpec:
     #: Relative tolerance handed to the FMU at set-up (a variable-step FMU's solver);
     #: 0: the modelDescription's DefaultExperiment tolerance, undefined without one.
     tolerance: float = 0.0
-    #: Designs (values in ``design_names`` order) the plant initializes once when it starts,
-    #: to check that the FMU holds the values it is given (the design box's corners).
-    probes: tuple[tuple[float, ...], ...] = ()
 
     def condition(self, index: int) -> tuple[tuple[tuple[str, float | int | str], ...], float]:
         """Fixed parameters and stop time of condition ``index`` (its values over the spec's)."""
@@ -358,19 +355,22 @@ class FmuPlant:
                       stop_time)
 
     def _probe(self) -> None:
-        """Initialize once per probe design and condition and read every value back: an FMU
-        that ignores values given where FMI allows them (or keeps a previous run's after a
-        reset) is refused here, before it scores a single design wrongly."""
-        for probe in self.spec.probes:
-            for setup in self._setups:
-                self._log.clear()
-                try:
-                    self._initialize(list(probe), setup)
-                except NotHeld as e:
-                    raise PlantError(f"fmu.path = {self.spec.fmu_path!r} is refused: {e}") \
-                        from None
-                except Exception:  # a value the FMU rejects: the evaluation will say so
-                    self._reinstantiate()
+        """Initialize once per condition, the design variables at the FMU's start values, and
+        read every value back: an FMU that ignores the fixed values where FMI allows them to
+        be set is refused here, before it scores a single design (every evaluation reads its
+        values back too). The start values are the FMU's own, so the probe does not run a
+        design the FMU may fail on."""
+        starts = [v.start for v in self._design_vars]
+        if any(x is None for x in starts):
+            return
+        for setup in self._setups:
+            self._log.clear()
+            try:
+                self._initialize([float(x) for x in starts], setup)
+            except NotHeld as e:
+                raise PlantError(f"fmu.path = {self.spec.fmu_path!r} is refused: {e}") from None
+            except Exception:  # a value the FMU rejects: the evaluation will say so
+                self._reinstantiate()
 
     # -- FMI plumbing ------------------------------------------------------------------------
 

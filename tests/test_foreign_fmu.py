@@ -217,15 +217,19 @@ def test_the_plant_refuses_an_fmu_that_does_not_hold_a_value_it_was_given(c_fmus
     from optimizer.plant import FmuPlant, PlantError, PlantSpec
     monkeypatch.setattr(plant_mod, "_before", lambda v: False)
     spec = PlantSpec(str(c_fmus["early"]), ("c",), (Measure("ise", "final", "ise"),),
-                     parameters=(("k", 4.0),), stop_time=1.0, probes=((0.5,), (8.0,)))
+                     parameters=(("k", 4.0),), stop_time=1.0)
     with pytest.raises(PlantError, match=r"is refused: k = 4.0 set in Initialization Mode reads "
                                          r"1.0 after initialization"):
         FmuPlant(spec)
-    # without probes, every evaluation checks the same way and fails with that reason
-    with FmuPlant(PlantSpec(spec.fmu_path, ("c",), spec.measures, parameters=(("k", 4.0),),
-                            stop_time=1.0)) as plant:
-        ev = plant.evaluate([2.0])
-    assert ev.status == "fmu_error" and "k = 4.0 set in Initialization Mode reads 1.0" in ev.reason
+    # a design variable alone: the start probe holds (c at its start value), and every
+    # evaluation reads its values back and fails with the reason
+    with FmuPlant(PlantSpec(spec.fmu_path, ("c",), spec.measures, stop_time=1.0)) as plant:
+        first, second = plant.evaluate([2.0]), plant.evaluate([3.0])
+    assert first.status == "fmu_error" and first.reason == (
+        "the FMU is unfit: c = 2.0 set in Initialization Mode reads 0.5 after initialization "
+        "(the FMU ignores or replaces values set where FMI allows it)")
+    # (a refused evaluation leaves a fresh instance: the defaults again)
+    assert "c = 3.0 set in Initialization Mode reads 0.5" in second.reason
 
 
 def test_simulate_another_fmu_without_a_config_runs_its_defaults(c_fmus):

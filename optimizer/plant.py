@@ -1,11 +1,14 @@
 """The plant: any FMI 2.0 or 3.0 co-simulation FMU, driven through fmpy.
 
 Per process the FMU is extracted once and instantiated once; per evaluation it is reset,
-given its parameters, initialized, simulated and read. Measures whose ``running_output`` is
-declared (the FMU computes the reduction itself) are read after one ``doStep`` over the
-horizon; the others' output signals are sampled every ``output_interval`` and reduced here.
-Nothing is inferred from variable names. A failing FMI call or a non-finite result is
-returned as a failed :class:`Evaluation` with its reason, never raised.
+given its parameters (before enterInitializationMode wherever FMI allows it, as fmpy does:
+some exporters read them only then), initialized, checked to hold every value it was given
+(read back), simulated and read. Any FMI scalar type can be given; numeric ones are read.
+Measures whose ``running_output`` is declared (the FMU computes the reduction itself) are
+read after one ``doStep`` over the horizon; the others' output signals are sampled every
+``output_interval`` and reduced here. Nothing is inferred from variable names. A failing
+FMI call or a non-finite result is returned as a failed :class:`Evaluation` with its reason,
+never raised.
 """
 from __future__ import annotations
 

@@ -179,7 +179,7 @@ def early_config(fmu, tmp_path, **extra) -> dict:
     return {
         "name": "early",
         "fmu": {"path": str(fmu), "stop_time": 20.0, "parameters": {"k": 4.0}},
-        "design": {"c": [0.5, 8.0]},
+        "design": {"c": [0.3, 8.0]},
         "objective": {"terms": [{"output": "ise", "reduction": "final", "weight": 1.0,
                                  "running_output": "ise"}]},
         "pso": {"swarm_size": 8, "iterations": 12},
@@ -194,7 +194,7 @@ def test_an_fmu_that_reads_values_only_before_initialization_gets_them(c_fmus, t
     # previous design's, and the campaign reports another design's F.
     result = run_campaign(config.from_dict(early_config(c_fmus["early"], tmp_path)),
                           progress=False)
-    c_star = minimize_scalar(lambda c: ise(1.0, 4.0, c, 20.0), bounds=(0.5, 8.0),
+    c_star = minimize_scalar(lambda c: ise(1.0, 4.0, c, 20.0), bounds=(0.3, 8.0),
                              method="bounded", options={"xatol": 1e-9}).x
     assert c_star == pytest.approx(2.0, rel=1e-6)   # c* = sqrt(k m) on a long horizon
     assert result.best.design["c"] == pytest.approx(c_star, rel=0.02)
@@ -250,7 +250,7 @@ def test_a_sensitivity_study_without_baseline_prints_its_indices(c_fmus, tmp_pat
         path = "{c_fmus["early"]}"
         stop_time = 20.0
         [design]
-        c = [0.5, 8.0]
+        c = [0.3, 8.0]
         k = [1.0, 8.0]
         [objective]
         terms = [{{ output = "ise", reduction = "final", weight = 1.0, running_output = "ise" }}]
@@ -268,7 +268,7 @@ def test_a_sensitivity_study_without_baseline_prints_its_indices(c_fmus, tmp_pat
     assert "ST of ise_final: " in p.stdout and "16 evaluations" in p.stdout
 
 
-TYPED_FIXED = {"on": True, "u": 2.0, "r": 1.0, "mode": 1, "tag": "abc", "blob": "0a0b0c",
+TYPED_FIXED = {"on": True, "u": 2.0, "r": 1.0, "mode": 2, "tag": "abc", "blob": "0a0b0c",
                "i8": -3, "u8": 200, "i16": -300, "u16": 60000, "i32": -70000,
                "u32": 4000000000, "i64": -2 ** 40, "u64": 2 ** 62}
 
@@ -282,7 +282,7 @@ def typed_config(fmu, tmp_path, **extra) -> dict:
         "objective": {"terms": [
             {"output": "err", "reduction": "final", "weight": 1.0, "running_output": "err"},
             {"output": "dev", "reduction": "final", "weight": 1.0, "running_output": "dev"}]},
-        "pso": {"swarm_size": 10, "iterations": 15},
+        "pso": {"swarm_size": 16, "iterations": 30},
         "run": {"seed": 3, "workers": 1, "out": str(tmp_path)},
         **extra,
     }
@@ -300,16 +300,18 @@ def test_every_fmi3_scalar_type_as_fixed_value_measure_and_design_variable(c_fmu
     from scipy.optimize import brentq
     a_star = brentq(lambda a: 2.0 / a * (1 - math.exp(-10.0 * a)) - 1.0, 1.0, 3.0, xtol=1e-14)
     best = result.best
-    assert best.design["a"] == pytest.approx(a_star, rel=2e-3)
+    assert best.design["a"] == pytest.approx(a_star, rel=1e-3)
     assert math.floor(best.design["n"] + 0.5) == 3   # dev = (n - 3)^2 = 0 only at n = 3
     assert best.metrics["dev_final"] == 0.0
-    assert best.metrics["err_final"] < 1e-5
+    # err = |x(T) - r| (mode 2) at the a the FMU was given: a in single precision
+    a32 = float(np.float32(best.design["a"]))
+    x_end = 2.0 / a32 * (1 - math.exp(-10.0 * a32))
+    assert best.metrics["err_final"] == pytest.approx(abs(x_end - 1.0), abs=2e-7)
     total = sum(v for k, v in TYPED_FIXED.items() if k[0] in "iu" and k != "u")
     wrapped = (total + 2 ** 63) % 2 ** 64 - 2 ** 63   # Int64 output of a sum modulo 2^64
     assert best.metrics["int_sum_final"] == float(wrapped)
     assert best.metrics["tag_len_final"] == 3.0 and best.metrics["blob_len_final"] == 3.0
-    x_end = 2.0 / np.float32(best.design["a"]) * (1 - math.exp(-10.0 * np.float32(best.design["a"])))
-    assert best.metrics["x_max"] == pytest.approx(float(np.float32(x_end)), rel=1e-6)
+    assert best.metrics["x_max"] == pytest.approx(x_end, rel=1e-6)   # x rises to x(T)
     assert result.failed_count == 0
 
 
@@ -389,7 +391,7 @@ def test_a_variable_step_fmu_gets_its_tolerance(c_fmus, tmp_path):
         "name": "adaptive",
         "fmu": {"path": str(c_fmus["adaptive"]), "stop_time": 40.0, "output_interval": 0.5,
                 "parameters": {"k": 4.0}},
-        "design": {"c": [0.5, 8.0]},
+        "design": {"c": [0.3, 8.0]},
         "objective": {"terms": [{"output": "ise", "reduction": "final", "weight": 1.0,
                                  "running_output": "ise"}]},
         "report": {"measures": [{"output": "rtol", "reduction": "final"}]},

@@ -315,6 +315,22 @@ def test_every_fmi3_scalar_type_as_fixed_value_measure_and_design_variable(c_fmu
     assert result.failed_count == 0
 
 
+def test_scenario_values_of_any_type(c_fmus, tmp_path):
+    from optimizer import campaign
+    from optimizer.plant import FmuPlant
+    d = typed_config(c_fmus["typed"], tmp_path)
+    del d["fmu"]["parameters"]["on"]
+    d["scenarios"] = [{"name": "off", "parameters": {"on": False, "tag": "x"}},
+                      {"name": "on", "parameters": {"on": True, "u": 1.0, "mode": 1, "i8": 5}}]
+    spec, _ = campaign.check(config.from_dict(d), c_fmus["typed"])
+    with FmuPlant(spec) as plant:
+        off, on = plant.evaluate([2.0, 3.0], 0), plant.evaluate([2.0, 3.0], 1)
+    assert off.ok and on.ok
+    assert off.metrics["err_final"] == 1.0        # x stays 0: |0 - 1| (mode 2, [fmu]'s)
+    x_end = 0.5 * (1 - math.exp(-20.0))           # u / a (1 - exp(-a T)), squared error
+    assert on.metrics["err_final"] == pytest.approx((x_end - 1.0) ** 2, rel=1e-6)
+
+
 def test_simulate_sets_any_type_by_name(c_fmus):
     p = run_cli("-m", "optimizer", "simulate", "--fmu", str(c_fmus["typed"]), "on=true", "u=2",
                 "a=2", "tag=hello", "n=5", "i8=-7", "u64=9")

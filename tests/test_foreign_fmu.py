@@ -209,6 +209,21 @@ def test_an_fmu_that_reads_values_only_before_initialization_gets_them(c_fmus, t
     assert float(printed(p.stdout)["ise"]) == pytest.approx(ise(1.0, 4.0, 2.0, 20.0), rel=1e-5)
 
 
+def test_serial_and_parallel_runs_agree_on_the_early_fmu(c_fmus, tmp_path):
+    # Values that reach the FMU one run late make a score depend on which design the worker
+    # ran before: serial and two-worker runs then disagree.
+    runs = []
+    for executor, workers in (("serial", 1), ("local", 2)):
+        d = early_config(c_fmus["early"], tmp_path / executor)
+        d["run"].update(executor=executor, workers=workers)
+        d["pso"] = {"swarm_size": 6, "iterations": 4}
+        runs.append(run_campaign(config.from_dict(d), progress=False))
+    serial, local = runs
+    assert serial.best.design == local.best.design
+    assert serial.best.objective == local.best.objective
+    assert serial.history == local.history
+
+
 def test_the_plant_refuses_an_fmu_that_does_not_hold_a_value_it_was_given(c_fmus, monkeypatch):
     # Set in Initialization Mode (too late for this FMU), k reads back as its default: the
     # read-back after initialization refuses the FMU in one line before any design runs.

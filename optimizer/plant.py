@@ -162,7 +162,7 @@ class ModelInfo:
         if v is None:
             raise PlantError(f"{where}: {name!r} is not a variable of the FMU")
         if getattr(v, "dimensions", None):
-            shape = "x".join(str(d.start) if d.start is not None else "?" for d in v.dimensions)
+            shape = "x".join(map(str, getattr(v, "shape", None) or ["?"] * len(v.dimensions)))
             raise PlantError(f"{where}: {name!r} is an FMI 3.0 array ({v.type}[{shape}]); the "
                              f"plant sets and reads scalar variables only, so it cannot be {what}")
         return v

@@ -387,7 +387,19 @@ def test_simulate_sets_any_type_by_name(c_fmus):
     (lambda c: c["objective"]["terms"].append({"output": "tag", "reduction": "final", "weight": 1.0}),
      "objective: output of measure tag_final: 'tag' is String; signals are numeric variables "
      "(Float64, Float32, Int8..UInt64, FMI 2.0 Real and Integer)"),
-    # FMI 3.0 arrays: refused before anything runs, wherever they are named
+])
+def test_what_cannot_apply_is_refused_in_one_line_before_anything_runs(c_fmus, tmp_path, change,
+                                                                       message):
+    from optimizer import campaign
+    from optimizer.config import ConfigError
+    d = typed_config(c_fmus["typed"], tmp_path)
+    change(d)
+    with pytest.raises(ConfigError) as refused:
+        campaign.check(config.from_dict(d), c_fmus["typed"])
+    assert str(refused.value) == message
+
+
+@pytest.mark.parametrize("change,message", [
     (lambda c: c["design"].update(A=[0.0, 1.0]),
      "design: 'A' is an FMI 3.0 array (Float64[2]); the plant sets and reads scalar variables "
      "only, so it cannot be a design variable"),
@@ -402,11 +414,14 @@ def test_simulate_sets_any_type_by_name(c_fmus):
      "report.figures: 'xs' is an FMI 3.0 array (Float64[2]); the plant sets and reads scalar "
      "variables only, so it cannot be read as a signal"),
 ])
-def test_what_cannot_apply_is_refused_in_one_line_before_anything_runs(c_fmus, tmp_path, change,
-                                                                       message):
+def test_fmi3_arrays_are_refused_before_anything_runs(c_fmus, tmp_path, change, message):
+    # wherever an array is named (a Float64 parameter A[2], a Float64 output xs[2]), in a
+    # config of nothing but Float64 scalars otherwise
     from optimizer import campaign
     from optimizer.config import ConfigError
-    d = typed_config(c_fmus["typed"], tmp_path)
+    d = {"name": "arrays", "fmu": {"path": str(c_fmus["typed"]), "stop_time": 1.0, "parameters": {}},
+         "design": {"r": [0.0, 2.0]},
+         "objective": {"terms": [{"output": "x64", "reduction": "final", "weight": 1.0}]}}
     change(d)
     with pytest.raises(ConfigError) as refused:
         campaign.check(config.from_dict(d), c_fmus["typed"])

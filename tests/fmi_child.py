@@ -37,8 +37,12 @@ class Host:
             self.s = FMU2Slave(guid=self.md.guid, unzipDirectory=unzipdir,
                                modelIdentifier=ident, instanceName=name)
             cb = fmi2CallbackFunctions()
-            cb.logger = fmi2CallbackLoggerTYPE(
-                lambda env, inst, status, cat, msg: self.log.append((int(status), msg.decode())))
+            # The shim logs ("%s", text): the first vararg travels like a 6th argument (x86-64).
+            log = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_char_p, ctypes.c_int,
+                                   ctypes.c_char_p, ctypes.c_char_p, ctypes.c_char_p)
+            self._logger = log(lambda env, inst, status, cat, fmt, arg: self.log.append(
+                (int(status), (arg if fmt == b"%s" and arg else fmt).decode())))
+            cb.logger = ctypes.cast(self._logger, fmi2CallbackLoggerTYPE)
             cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
             cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
             self._callbacks = cb
@@ -176,6 +180,18 @@ def refcounts(path, unzipdir, balance: str = "on") -> dict:
     return result
 
 
+def reframe(real: bytes, payload: bytes) -> bytes:
+    """``payload`` in the frame of the serialized FMU state ``real`` (fmu_src/native/guard.c:
+    32 bytes, the payload length at 16 and an FNV-1a 64 checksum of bytes 0-23 and the
+    payload at 24, little-endian), so that the binary passes it on to the slave."""
+    head = bytearray(real[:24])
+    head[16:24] = len(payload).to_bytes(8, "little")
+    h = 0xcbf29ce484222325
+    for byte in bytes(head) + payload:
+        h = ((h ^ byte) * 0x100000001b3) & 0xFFFFFFFFFFFFFFFF
+    return bytes(head) + h.to_bytes(8, "little") + payload
+
+
 def bad_state(path, unzipdir) -> dict:
     """An FMU state with the right fields but a wrong type inside (the guard's generic path)."""
     h = Host(path, unzipdir)
@@ -183,7 +199,11 @@ def bad_state(path, unzipdir) -> dict:
     (slave,) = _slave_objects()
     state = slave._get_fmu_state()
     state["_y"] = 5  # tuple(5) raises TypeError inside _set_fmu_state
-    blob = json.dumps(state).encode()
+    if h.version == "2":
+        real = h.s.serializeFMUstate(h.s.getFMUstate())
+    else:
+        real = h.s.serializeFMUState(h.s.getFMUState())
+    blob = reframe(bytes(real), json.dumps(state).encode())
     before = _counts(slave)
     if h.version == "2":
         restored = h.s.deSerializeFMUstate(blob)

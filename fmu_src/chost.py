@@ -78,6 +78,17 @@ def outputs_spec(version: int, binary: Path, resources: Path, token: str, stop: 
                      repr(stop), str(steps), ";".join(map(str, vrs))])
 
 
+def refusals_spec(version: int, binary: Path, resources: Path, token: str, vr: dict,
+                  road_file: str) -> str:
+    """The host's description of one half-car FMU for its ``refusals`` mode: the value
+    references of ``V``, ``dt``, ``road``, ``road_file`` and the (missing) road file to set."""
+    if "," in road_file:
+        raise ValueError(f"road_file {road_file!r}: the host's SPEC cannot hold a comma")
+    refs = [vr[n] for n in ("V", "dt", "road", "road_file")]
+    return ",".join([str(version), str(binary), resource_location(version, resources), token,
+                     *map(str, refs), road_file])
+
+
 def run(exe: Path, mode: str, specs: list[str], env: Optional[dict] = None,
         cwd: Optional[Path] = None, timeout: float = 300) -> HostRun:
     """Run the host with exactly ``env`` (default: empty) and parse what it printed."""

@@ -8,7 +8,10 @@
  * (fmpy's copy of the standard headers), then written by hand where a call is special. */
 #define _GNU_SOURCE
 #include <dlfcn.h>
+#include <pthread.h>
 #include <stddef.h>
+#include <stdlib.h>
+#include <string.h>
 
 #include <limits.h>
 
@@ -106,8 +109,91 @@ typedef struct {
 static void log_to_host(void *env, int error, const char *message) {
     const LogTarget *t = env;
     if (!t->functions || !t->functions->logger || (!error && !t->loggingOn)) return;
-    t->functions->logger(t->functions->componentEnvironment, t->name, error ? fmi2Error : fmi2OK,
-                         error ? "logStatusError" : "logStatusOK", "%s", message);
+    t->functions->logger(t->functions->componentEnvironment, t->name ? t->name : "", error ? fmi2Error : fmi2OK,
+                         error ? "logStatusError" : "logAll", "%s", message);
+}
+
+/* What pythonfmu's library gets as the host's callbacks: a copy whose logger relays to the
+ * host's with a valid instance name and category (pythonfmu 0.7 passes category NULL with
+ * its fatal status; hosts build strings from it) and the library's text as the argument of
+ * "%s", never as the format (the text carries user data: a road_file path with a '%').
+ * One per instance, freed at fmi2FreeInstance. */
+typedef struct Relay {
+    fmi2CallbackFunctions seen;  /* handed to the library: componentEnvironment = this */
+    fmi2CallbackFunctions host;
+    char *name;
+    fmi2Component component;
+    struct Relay *next;
+} Relay;
+
+static pthread_mutex_t relays_lock = PTHREAD_MUTEX_INITIALIZER;
+static Relay *relays;
+
+/* The category of the modelDescription's LogCategories that a status belongs to. */
+static fmi2String category_of(fmi2Status status) {
+    switch (status) {
+    case fmi2Warning: return "logStatusWarning";
+    case fmi2Discard: return "logStatusDiscard";
+    case fmi2Error: return "logStatusError";
+    case fmi2Fatal: return "logStatusFatal";
+    default: return "logAll";
+    }
+}
+
+static void relay_log(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status, fmi2String category,
+                      fmi2String message, ...) {
+    const Relay *r = env;
+    if (!r || !r->host.logger) return;
+    /* The library formats nothing: the message is its text (any varargs are ignored). */
+    r->host.logger(r->host.componentEnvironment, name && *name ? name : r->name, status,
+                   category && *category ? category : category_of(status), "%s", message ? message : "");
+}
+
+static void relay_step_finished(fmi2ComponentEnvironment env, fmi2Status status) {
+    const Relay *r = env;
+    if (r && r->host.stepFinished) r->host.stepFinished(r->host.componentEnvironment, status);
+}
+
+static Relay *relay_new(const fmi2CallbackFunctions *functions, fmi2String instanceName) {
+    Relay *r = calloc(1, sizeof *r);
+    if (!r) return NULL;
+    r->name = strdup(instanceName ? instanceName : "");
+    if (!r->name) {
+        free(r);
+        return NULL;
+    }
+    r->host = *functions;
+    r->seen = *functions;
+    r->seen.logger = relay_log;
+    r->seen.stepFinished = functions->stepFinished ? relay_step_finished : NULL;
+    r->seen.componentEnvironment = r;
+    return r;
+}
+
+static void relay_free(Relay *r) {
+    if (!r) return;
+    free(r->name);
+    free(r);
+}
+
+/* Keep r while c lives (r NULL: release c's). */
+static void relay_keep(fmi2Component c, Relay *r) {
+    Relay *gone = NULL;
+    pthread_mutex_lock(&relays_lock);
+    if (r) {
+        r->component = c;
+        r->next = relays;
+        relays = r;
+    } else {
+        for (Relay **p = &relays; *p; p = &(*p)->next)
+            if ((*p)->component == c) {
+                gone = *p;
+                *p = gone->next;
+                break;
+            }
+    }
+    pthread_mutex_unlock(&relays_lock);
+    relay_free(gone);
 }
 
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
@@ -137,11 +223,21 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         log_to_host(&target, 1, "libpythonfmu-export.so has no fmi2Instantiate");
         return NULL;
     }
-    return p_fmi2Instantiate(instanceName, fmuType, fmuGUID, uri, functions, visible, loggingOn);
+    Relay *relay = functions ? relay_new(functions, instanceName) : NULL;
+    if (functions && !relay) {
+        log_to_host(&target, 1, "fmi2Instantiate: out of memory");
+        return NULL;
+    }
+    fmi2Component c = p_fmi2Instantiate(instanceName, fmuType, fmuGUID, uri, relay ? &relay->seen : functions,
+                                        visible, loggingOn);
+    if (c && relay) relay_keep(c, relay);
+    else relay_free(relay);
+    return c;
 }
 
 void fmi2FreeInstance(fmi2Component c) {
     if (p_fmi2FreeInstance) p_fmi2FreeInstance(c);
+    if (c) relay_keep(c, NULL);
 }
 
 fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info) {

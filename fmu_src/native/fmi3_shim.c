@@ -11,7 +11,9 @@
  * written by hand where a call is special. */
 #define _GNU_SOURCE
 #include <dlfcn.h>
+#include <pthread.h>
 #include <stddef.h>
+#include <stdlib.h>
 
 #include <limits.h>
 
@@ -141,8 +143,76 @@ typedef struct {
 static void log_to_host(void *env, int error, const char *message) {
     const LogTarget *t = env;
     if (!t->logMessage || (!error && !t->loggingOn)) return;
-    t->logMessage(t->env, error ? fmi3Error : fmi3OK, error ? "logStatusError" : "logStatusOK", message);
+    t->logMessage(t->env, error ? fmi3Error : fmi3OK, error ? "logStatusError" : "logAll", message);
 }
+
+/* What pythonfmu3's library gets as the host's logger: a relay that passes every message
+ * with a valid category of the modelDescription and a non-NULL text, whatever the library
+ * passes (pythonfmu 0.7's FMI 2.0 library passes a NULL category; the relay keeps both
+ * FMUs alike). One per instance, freed at fmi3FreeInstance. */
+typedef struct Relay {
+    fmi3InstanceEnvironment env;
+    fmi3LogMessageCallback logMessage;
+    fmi3Instance instance;
+    struct Relay *next;
+} Relay;
+
+static pthread_mutex_t relays_lock = PTHREAD_MUTEX_INITIALIZER;
+static Relay *relays;
+
+static fmi3String category_of(fmi3Status status) {
+    switch (status) {
+    case fmi3Warning: return "logStatusWarning";
+    case fmi3Discard: return "logStatusDiscard";
+    case fmi3Error: return "logStatusError";
+    case fmi3Fatal: return "logStatusFatal";
+    default: return "logAll";
+    }
+}
+
+static void relay_log(fmi3InstanceEnvironment env, fmi3Status status, fmi3String category, fmi3String message) {
+    const Relay *r = env;
+    if (!r || !r->logMessage) return;
+    r->logMessage(r->env, status, category && *category ? category : category_of(status), message ? message : "");
+}
+
+/* A relay for the host's logger (NULL if the host gave none, or out of memory). */
+static Relay *relay_new(fmi3InstanceEnvironment env, fmi3LogMessageCallback logMessage) {
+    Relay *r = logMessage ? calloc(1, sizeof *r) : NULL;
+    if (r) {
+        r->env = env;
+        r->logMessage = logMessage;
+    }
+    return r;
+}
+
+/* Keep r while instance lives (r NULL: release instance's); returns instance. */
+static fmi3Instance relay_keep(fmi3Instance instance, Relay *r) {
+    Relay *gone = NULL;
+    if (!instance) {
+        free(r);
+        return NULL;
+    }
+    pthread_mutex_lock(&relays_lock);
+    if (r) {
+        r->instance = instance;
+        r->next = relays;
+        relays = r;
+    } else {
+        for (Relay **p = &relays; *p; p = &(*p)->next)
+            if ((*p)->instance == instance) {
+                gone = *p;
+                *p = gone->next;
+                break;
+            }
+    }
+    pthread_mutex_unlock(&relays_lock);
+    free(gone);
+    return instance;
+}
+
+/* The library's logger arguments: the relay, or the host's own if there is none. */
+#define RELAYED(r, env, logMessage) ((r) ? (fmi3InstanceEnvironment)(r) : (env)), ((r) ? relay_log : (logMessage))
 
 /* Check what pythonfmu3's library does not (it crashes on a missing resource folder and
  * takes any token), load Python and the library; 0 (after logging why) if impossible. */
@@ -167,8 +237,10 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String in
                                           fmi3LogMessageCallback logMessage) {
     LogTarget target = {instanceEnvironment, logMessage, loggingOn};
     if (!ready(&target, instantiationToken, resourcePath) || !p_fmi3InstantiateModelExchange) return NULL;
-    return p_fmi3InstantiateModelExchange(instanceName, instantiationToken, resourcePath, visible, loggingOn,
-                                          instanceEnvironment, logMessage);
+    Relay *r = relay_new(instanceEnvironment, logMessage);
+    return relay_keep(p_fmi3InstantiateModelExchange(instanceName, instantiationToken, resourcePath, visible,
+                                                     loggingOn, RELAYED(r, instanceEnvironment, logMessage)),
+                      r);
 }
 
 fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String instantiationToken,
@@ -181,10 +253,15 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
                                          fmi3IntermediateUpdateCallback intermediateUpdate) {
     LogTarget target = {instanceEnvironment, logMessage, loggingOn};
     if (!ready(&target, instantiationToken, resourcePath) || !p_fmi3InstantiateCoSimulation) return NULL;
-    return p_fmi3InstantiateCoSimulation(instanceName, instantiationToken, resourcePath, visible, loggingOn,
-                                         eventModeUsed, earlyReturnAllowed, requiredIntermediateVariables,
-                                         nRequiredIntermediateVariables, instanceEnvironment, logMessage,
-                                         intermediateUpdate);
+    Relay *r = relay_new(instanceEnvironment, logMessage);
+    /* The callbacks that take the instance environment are relayed or withheld: the library
+     * would pass them the relay's (it calls none of them: no intermediate update). */
+    (void)intermediateUpdate;
+    return relay_keep(p_fmi3InstantiateCoSimulation(instanceName, instantiationToken, resourcePath, visible,
+                                                    loggingOn, eventModeUsed, earlyReturnAllowed,
+                                                    requiredIntermediateVariables, nRequiredIntermediateVariables,
+                                                    RELAYED(r, instanceEnvironment, logMessage), NULL),
+                      r);
 }
 
 fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3String instantiationToken,
@@ -196,13 +273,21 @@ fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3Stri
                                                fmi3UnlockPreemptionCallback unlockPreemption) {
     LogTarget target = {instanceEnvironment, logMessage, loggingOn};
     if (!ready(&target, instantiationToken, resourcePath) || !p_fmi3InstantiateScheduledExecution) return NULL;
-    return p_fmi3InstantiateScheduledExecution(instanceName, instantiationToken, resourcePath, visible, loggingOn,
-                                               instanceEnvironment, logMessage, clockUpdate, lockPreemption,
-                                               unlockPreemption);
+    Relay *r = relay_new(instanceEnvironment, logMessage);
+    /* As for Co-Simulation: no callback would get the host's environment (the library calls
+     * none of these). */
+    (void)clockUpdate;
+    (void)lockPreemption;
+    (void)unlockPreemption;
+    return relay_keep(p_fmi3InstantiateScheduledExecution(instanceName, instantiationToken, resourcePath, visible,
+                                                          loggingOn, RELAYED(r, instanceEnvironment, logMessage),
+                                                          NULL, NULL, NULL),
+                      r);
 }
 
 void fmi3FreeInstance(fmi3Instance instance) {
     if (p_fmi3FreeInstance) p_fmi3FreeInstance(instance);
+    if (instance) relay_keep(instance, NULL);
 }
 
 /* pythonfmu3 drops startTime: it is handed to the slave as fmi3SetTime in Initialization
@@ -251,10 +336,21 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
                : fmi3Error;
 }
 
+/* pythonfmu3's library does not tell the slave of a completed integrator step; the slave
+ * needs it (Model Exchange's running peaks are taken at the points the host accepted), so
+ * the shim says it through fmi3SetFloat64 of a value reference that no variable has
+ * (HalfCarSeat_fmi3.ACCEPTED_POINT_VR). */
+#define ACCEPTED_POINT_VR 0x7FFFFFFFu
+
 fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance, fmi3Boolean noSetFMUStatePriorToCurrentPoint,
                                        fmi3Boolean *enterEventMode, fmi3Boolean *terminateSimulation) {
     if (enterEventMode) *enterEventMode = fmi3False;
     if (terminateSimulation) *terminateSimulation = fmi3False;
+    if (!p_fmi3SetFloat64) return fmi3Error;
+    const fmi3ValueReference accepted = ACCEPTED_POINT_VR;
+    const fmi3Float64 unused = 0.0;
+    fmi3Status status = p_fmi3SetFloat64(instance, &accepted, 1, &unused, 1);
+    if (status > fmi3Warning) return status;
     return p_fmi3CompletedIntegratorStep
                ? p_fmi3CompletedIntegratorStep(instance, noSetFMUStatePriorToCurrentPoint, enterEventMode,
                                                terminateSimulation)

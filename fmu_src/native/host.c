@@ -18,6 +18,20 @@
  *                     SPEC = version,library,resources,token,stop,steps,vr;vr;... (Float64
  *                     outputs); steps equal doSteps to stop, fmiReset, again. Prints
  *                     "out <run> <index> <value>" for run 0 and 1.
+ *   MODE outputs-finite  as outputs, with the strict loggers, every output read after every
+ *                     doStep: a NaN is an error (as in OMSimulator). One run, no reset.
+ *   MODE me-outputs   FMI 3.0 Model Exchange of any FMU (SPEC as for outputs, steps unused
+ *                     but present): RK4 at 1 ms with time events and fmi3CompletedIntegratorStep,
+ *                     every output read at every 1 ms point, a NaN is an error; "out 0 <i> <v>".
+ *   MODE refusals     SPEC = version,library,resources,token,vr_V,vr_dt,vr_road,vr_road_file,
+ *                     road_file: V = -1, dt = 0.5, a road_file that does not exist, terminate
+ *                     in Initialization Mode, each on a fresh instance, with loggers that
+ *                     abort on a NULL instance name or category and take an FMI 2.0 message
+ *                     as the printf format (OMSimulator's and fmpy's). "refused <case> <status>";
+ *                     a third argument (V, dt, road_file, terminate) runs that case only.
+ *   MODE accumulate SPEC h   co-simulation in steps of h to 3 s with t += h (OMSimulator's
+ *                     time), then with t = k h (fmpy's): "accumulated 0 <a_p_absmax>
+ *                     <a_v_absmax>", "counted 0 ...", and each run's last point ("*_end").
  * Every output flag is pre-set to true before each call, so an FMU that leaves one
  * unwritten is caught (an event iteration that never ends stops after MAX_EVENT_ITER).
  * The FMU's log messages go to stderr. Exit status: 0 ok, 2 usage, 3 load, 4 FMI error. */
@@ -423,9 +437,260 @@ static void parse(const char *text, Spec *s) {
     }
 }
 
+
+/* ---- hosts as other tools are (OMSimulator, fmpy) ------------------------------------ */
+
+/* Loggers as strict as OMSimulator's and fmpy's: a NULL instance name or category aborts
+ * (OMSimulator builds a std::string from it), and the FMI 2.0 message is the printf format
+ * (fmpy and OMSimulator format it with the varargs). */
+static void strict_logger2(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status, fmi2String cat,
+                           fmi2String msg, ...) {
+    (void)env;
+    if (!name || !cat || !msg) {
+        fprintf(stderr, "strict logger: NULL %s (status %d)\n", !name ? "instanceName" : !cat ? "category" : "message",
+                status);
+        abort();
+    }
+    va_list ap;
+    va_start(ap, msg);
+    fprintf(stderr, "[fmi2 %s %d %s] ", name, status, cat);
+    vfprintf(stderr, msg, ap);
+    fputc('\n', stderr);
+    va_end(ap);
+}
+static void strict_logger3(fmi3InstanceEnvironment env, fmi3Status status, fmi3String cat, fmi3String msg) {
+    (void)env;
+    if (!cat || !msg) {
+        fprintf(stderr, "strict logger: NULL %s (status %d)\n", !cat ? "category" : "message", status);
+        abort();
+    }
+    fprintf(stderr, "[fmi3 %d %s] %s\n", status, cat, msg);
+}
+static const fmi2CallbackFunctions strict_callbacks2 = {strict_logger2, calloc, free, NULL, NULL};
+
+static void load(Spec *s, const char *library) {
+    s->lib = dlopen(library, RTLD_NOW | RTLD_LOCAL);
+    if (!s->lib) {
+        fprintf(stderr, "dlopen %s: %s\n", library, dlerror());
+        exit(3);
+    }
+}
+
+static void *strict_instance(Spec *s, const char *name) {
+    void *c = s->version == 2
+                  ? CALL(s, fmi2Instantiate)(name, fmi2CoSimulation, s->token, s->resources, &strict_callbacks2,
+                                             fmi2False, fmi2True)
+                  : CALL(s, fmi3InstantiateCoSimulation)(name, s->token, s->resources, fmi3False, fmi3True,
+                                                         fmi3False, fmi3False, NULL, 0, NULL, strict_logger3, NULL);
+    if (!c) fail("instantiate failed");
+    return c;
+}
+
+static void release(Spec *s, void *c) {
+    if (s->version == 2) CALL(s, fmi2FreeInstance)(c);
+    else CALL(s, fmi3FreeInstance)(c);
+}
+
+/* Calls the FMU refuses, each on a fresh instance, with the strict loggers. Prints
+ * "refused <case> <status>" (the status must be an error, and the host must live) and
+ * "road_file <path>", the path set in the road_file case, whose refusal message the
+ * strict logger prints through its format: it must come out as set. */
+static void refusals(const char *text, const char *only) {
+    Spec s = {0};
+    char *f[9];
+    split(text, f, 9); /* version,library,resources,token,vr_V,vr_dt,vr_road,vr_road_file,road_file */
+    s.version = atoi(f[0]);
+    s.resources = f[2];
+    s.token = f[3];
+    unsigned int vr_V = (unsigned)atoi(f[4]), vr_dt = (unsigned)atoi(f[5]), vr_road = (unsigned)atoi(f[6]),
+                 vr_file = (unsigned)atoi(f[7]);
+    const char *road_file = f[8];
+    load(&s, f[1]);
+    double bad_V = -1.0, bad_dt = 0.5;
+    int status;
+    static const char *labels[4] = {"V", "dt", "road_file", "terminate"};
+    for (int k = 0; k < 4; k++) {
+        if (only && strcmp(only, labels[k])) continue;
+        void *c = strict_instance(&s, "refused");
+        const char *label = "";
+        if (k == 0 || k == 1) { /* a parameter out of its range */
+            label = k == 0 ? "V" : "dt";
+            unsigned int vr = k == 0 ? vr_V : vr_dt;
+            double *v = k == 0 ? &bad_V : &bad_dt;
+            status = s.version == 2 ? CALL((&s), fmi2SetReal)(c, &vr, 1, v)
+                                    : CALL((&s), fmi3SetFloat64)(c, &vr, 1, v, 1);
+        } else if (k == 2) { /* a road file that does not exist: refused at initialization */
+            label = "road_file";
+            if (s.version == 2) {
+                int road = 3;
+                check(CALL((&s), fmi2SetInteger)(c, &vr_road, 1, &road), "fmi2SetInteger");
+                check(CALL((&s), fmi2SetString)(c, &vr_file, 1, &road_file), "fmi2SetString");
+                check(CALL((&s), fmi2SetupExperiment)(c, fmi2False, 0.0, 0.0, fmi2True, T_END), "fmi2SetupExperiment");
+                check(CALL((&s), fmi2EnterInitializationMode)(c), "fmi2EnterInitializationMode");
+                status = CALL((&s), fmi2ExitInitializationMode)(c);
+            } else {
+                fmi3Int64 road = 3;
+                check(CALL((&s), fmi3SetInt64)(c, &vr_road, 1, &road, 1), "fmi3SetInt64");
+                check(CALL((&s), fmi3SetString)(c, &vr_file, 1, &road_file, 1), "fmi3SetString");
+                check(CALL((&s), fmi3EnterInitializationMode)(c, fmi3False, 0.0, 0.0, fmi3True, T_END),
+                      "fmi3EnterInitializationMode");
+                status = CALL((&s), fmi3ExitInitializationMode)(c);
+            }
+        } else { /* terminate in Initialization Mode */
+            label = "terminate";
+            if (s.version == 2) {
+                check(CALL((&s), fmi2SetupExperiment)(c, fmi2False, 0.0, 0.0, fmi2True, T_END), "fmi2SetupExperiment");
+                check(CALL((&s), fmi2EnterInitializationMode)(c), "fmi2EnterInitializationMode");
+                status = CALL((&s), fmi2Terminate)(c);
+            } else {
+                check(CALL((&s), fmi3EnterInitializationMode)(c, fmi3False, 0.0, 0.0, fmi3True, T_END),
+                      "fmi3EnterInitializationMode");
+                status = CALL((&s), fmi3Terminate)(c);
+            }
+        }
+        printf("refused %s %d\n", label, status);
+        fflush(stdout);
+        release(&s, c);
+    }
+    printf("road_file %s\n", road_file);
+}
+
+/* SPEC's Float64 value references "vr;vr;..." into vr (at most max); their number. */
+static size_t value_references(char *list, unsigned int *vr, size_t max) {
+    size_t n = 0;
+    for (char *q = list; q && *q && n < max;) {
+        vr[n++] = (unsigned)strtoul(q, &q, 10);
+        if (*q == ';') q++;
+    }
+    return n;
+}
+
+/* A NaN output is an error, as OMSimulator makes it (it then records no sample at all). */
+static void refuse_nan(const unsigned int *vr, const double *v, size_t n, double t) {
+    for (size_t i = 0; i < n; i++)
+        if (isnan(v[i])) fail("output valueReference %u is NaN at t = %.17g", vr[i], t);
+}
+
+/* Co-simulation with accumulated time, as OMSimulator advances it (t += h): prints
+ * "accumulated <i> <a_p_absmax> <a_v_absmax>", then the same with counted time
+ * (t = k h, as fmpy): "counted <i> ...", and the last communication point of each. */
+static void accumulated(Spec *s, double h) {
+    for (int counted = 0; counted < 2; counted++) {
+        void *c = start(s, "accumulated", 0.0);
+        double t = 0.0;
+        long k = 0, steps = llround(T_END / h);
+        for (; k < steps; k++) {
+            step(s, c, t, h);
+            t = counted ? (k + 1) * h : t + h;
+        }
+        report(s, c, counted ? "counted" : "accumulated", 0);
+        printf("%s_end 0 %.17g\n", counted ? "counted" : "accumulated", t);
+        stop(s, c);
+    }
+}
+
+/* FMI 3.0 Model Exchange of any FMU, classical RK4 at 1 ms with time events, every listed
+ * Float64 output read at every output point and refused if NaN; prints "out 0 <i> <v>"
+ * at stop. SPEC = version,library,resources,token,stop,steps,vr;vr;... (steps unused). */
+static void me_outputs(const char *text) {
+    Spec s = {0};
+    char *f[7];
+    split(text, f, 7);
+    s.version = atoi(f[0]);
+    s.resources = f[2];
+    s.token = f[3];
+    stop_time = atof(f[4]);
+    static unsigned int vr[MAX_OUTPUTS];
+    static double v[MAX_OUTPUTS];
+    size_t n = value_references(f[6], vr, MAX_OUTPUTS);
+    if (s.version != 3) fail("me-outputs needs an FMI 3.0 FMU");
+    load(&s, f[1]);
+    Me m = {&s, NULL, 0, false, 0.0, 0};
+    m.c = CALL((&s), fmi3InstantiateModelExchange)("me", s.token, s.resources, fmi3False, fmi3True, NULL,
+                                                   strict_logger3);
+    if (!m.c) fail("fmi3InstantiateModelExchange failed");
+    init(&s, m.c);
+    event_iteration(&m);
+    check(CALL((&s), fmi3EnterContinuousTimeMode)(m.c), "fmi3EnterContinuousTimeMode");
+    check(CALL((&s), fmi3GetNumberOfContinuousStates)(m.c, &m.nx), "fmi3GetNumberOfContinuousStates");
+    if (m.nx == 0 || m.nx > MAX_STATES) fail("fmi3GetNumberOfContinuousStates: %zu", m.nx);
+    double x[MAX_STATES], t = 0.0;
+    check(CALL((&s), fmi3GetContinuousStates)(m.c, x, m.nx), "fmi3GetContinuousStates");
+    check(CALL((&s), fmi3GetFloat64)(m.c, vr, n, v, n), "fmi3GetFloat64");
+    refuse_nan(vr, v, n, t);
+    long points = llround(stop_time / ME_STEP);
+    for (long p = 1; p <= points; p++) {
+        double target = p * ME_STEP;
+        while (t < target - 1e-12) { /* to the output point, cut at a time event */
+            bool at_event = m.time_event && m.next_event > t + 1e-12 && m.next_event <= target + 1e-12;
+            double end = at_event ? m.next_event : target;
+            rk4(&m, t, end - t, x);
+            t = end;
+            check(CALL((&s), fmi3SetTime)(m.c, t), "fmi3SetTime");
+            check(CALL((&s), fmi3SetContinuousStates)(m.c, x, m.nx), "fmi3SetContinuousStates");
+            fmi3Boolean enter = true, terminate = true;
+            check(CALL((&s), fmi3CompletedIntegratorStep)(m.c, fmi3True, &enter, &terminate),
+                  "fmi3CompletedIntegratorStep");
+            if (terminate) fail("fmi3CompletedIntegratorStep: terminateSimulation at t = %g", t);
+            if (at_event || enter) {
+                check(CALL((&s), fmi3EnterEventMode)(m.c), "fmi3EnterEventMode");
+                event_iteration(&m);
+                check(CALL((&s), fmi3EnterContinuousTimeMode)(m.c), "fmi3EnterContinuousTimeMode");
+                check(CALL((&s), fmi3GetContinuousStates)(m.c, x, m.nx), "fmi3GetContinuousStates");
+            }
+        }
+        check(CALL((&s), fmi3GetFloat64)(m.c, vr, n, v, n), "fmi3GetFloat64");
+        refuse_nan(vr, v, n, t);
+    }
+    for (size_t i = 0; i < n; i++) printf("out 0 %zu %.17g\n", i, v[i]);
+    stop(&s, m.c);
+}
+
+/* Co-simulation of any FMU, every listed Float64 output read after every doStep and refused
+ * if NaN; prints "out 0 <i> <v>" at stop. SPEC as for the outputs mode. */
+static void cs_outputs_finite(const char *text) {
+    Spec s = {0};
+    char *f[7];
+    split(text, f, 7);
+    s.version = atoi(f[0]);
+    s.resources = f[2];
+    s.token = f[3];
+    stop_time = atof(f[4]);
+    int steps = atoi(f[5]);
+    static unsigned int vr[MAX_OUTPUTS];
+    static double v[MAX_OUTPUTS];
+    size_t n = value_references(f[6], vr, MAX_OUTPUTS);
+    load(&s, f[1]);
+    void *c = strict_instance(&s, "finite");
+    init(&s, c);
+    for (int j = 0; j <= steps; j++) {
+        if (j) step(&s, c, stop_time * (j - 1) / steps, stop_time * j / steps - stop_time * (j - 1) / steps);
+        if (s.version == 2) check(CALL((&s), fmi2GetReal)(c, vr, n, v), "fmi2GetReal");
+        else check(CALL((&s), fmi3GetFloat64)(c, vr, n, v, n), "fmi3GetFloat64");
+        refuse_nan(vr, v, n, stop_time * j / steps);
+    }
+    for (size_t i = 0; i < n; i++) printf("out 0 %zu %.17g\n", i, v[i]);
+    stop(&s, c);
+}
+
+/* The modes above: 1 if argv names one of them (and it ran). */
+static int tool_modes(int argc, char **argv) {
+    if (argc < 3) return 0;
+    if (!strcmp(argv[1], "refusals")) refusals(argv[2], argc > 3 ? argv[3] : NULL);
+    else if (!strcmp(argv[1], "me-outputs")) me_outputs(argv[2]);
+    else if (!strcmp(argv[1], "outputs-finite")) cs_outputs_finite(argv[2]);
+    else if (!strcmp(argv[1], "accumulate") && argc == 4) {
+        Spec s;
+        parse(argv[2], &s);
+        accumulated(&s, atof(argv[3]));
+    } else return 0;
+    return 1;
+}
+
 int main(int argc, char **argv) {
     Spec specs[2];
     int n = argc - 2;
+    if (tool_modes(argc, argv)) return 0;
     if (argc < 3 || n > 2) {
         fprintf(stderr, "usage: host cs|me-fixed|me-adaptive|outputs SPEC [SPEC]\n");
         return 2;

@@ -21,12 +21,13 @@ the ISO 2631-1 Wk filter and the integrals behind the ride measures. So ``a_p_w`
 ``a_p_w_rms``, ``a_p_vdv``, ``a_p_rms``, ``DLC_f``/``DLC_r`` and the lift-off and
 beyond-travel times are outputs in Model Exchange too, integrated by the host's integrator
 (r.m.s. values over time rather than over the internal steps). Maxima and minima (the peaks,
-MTVV, the crest factor, the minimum tire forces) are no integrals, and the FMU never learns
-which points the host's integrator accepted: once the instance is driven through Model
-Exchange (``fmi3UpdateDiscreteStates``, ``fmi3SetTime`` or ``fmi3SetContinuousStates``)
-they read NaN; the host takes them from the sampled outputs (``a_p``, ``a_v``, ``a_p_w``,
-``ms_a_p_w`` for MTVV, ...). The bump's kinks (road rate jumps at ``t = T``, ``xi``,
-``xi + T``) are announced as time events.
+MTVV, the crest factor, the minimum tire forces) are no integrals: in Model Exchange they are
+running extrema over the points of the solution the host accepted, the initial sample, every
+``fmi3CompletedIntegratorStep`` (``needsCompletedIntegratorStep = true``; the binary passes
+the call on, :data:`ACCEPTED_POINT_VR`) and every event (``fmi3UpdateDiscreteStates``). A
+host's output points are such points (fmpy and OMSimulator complete a step there); the
+trial states of its integrator's stages are not. The bump's kinks (road rate jumps at
+``t = T``, ``xi``, ``xi + T``) are announced as time events.
 
 pythonfmu3 does not pass ``fmi3EnterInitializationMode``'s ``startTime`` to Python; the
 FMU's binary (``native/fmi3_shim.c``) hands it over as ``fmi3SetTime`` in Initialization
@@ -68,7 +69,9 @@ _COMMON = {
     "providesAdjointDerivatives": "false",
 }
 _ME = {**_COMMON,
-       "needsCompletedIntegratorStep": "false",  # pythonfmu3's binary never forwards it anyway
+       # the running extrema take the accepted points (the shim forwards the call: pythonfmu3's
+       # library does not)
+       "needsCompletedIntegratorStep": "true",
        "providesEvaluateDiscreteStates": "false"}
 _CS = {**_COMMON,
        "canHandleVariableCommunicationStepSize": "true",
@@ -86,7 +89,8 @@ DERIVATIVE_OF = dict(zip(model.STATE_NAMES[5:] + model.ACCELERATION_NAMES, model
 #: Model Exchange's continuous states: the mechanics, then the ride states.
 ME_STATES = STATES + model.RIDE_STATE_NAMES
 #: What the running metrics' descriptions add in FMI 3.0 (see model.me_metric_values).
-ME_NOTE = " (Co-Simulation only: NaN once the FMU runs as Model Exchange)"
+ME_NOTE = (" (Model Exchange: over the points the host accepted: the initial sample, every "
+           "completed integrator step and event)")
 ME_INTEGRAL_NOTE = " (Model Exchange: over time, from the ride states)"
 #: Value reference of the independent variable, registered after the table's rows; the ride
 #: states and their derivatives follow it, in pairs.
@@ -95,6 +99,10 @@ RIDE_VR = {row.name: TIME_VR + 1 + 2 * i for i, (row, _) in enumerate(variables.
 RIDE_DER_VR = {row.name: TIME_VR + 2 + 2 * i for i, (row, _) in enumerate(variables.ME_STATES)}
 _RIDE_INDEX = {vr: i for i, vr in enumerate(RIDE_VR.values())}
 _RIDE_DER_INDEX = {vr: i for i, vr in enumerate(RIDE_DER_VR.values())}
+#: The value reference, of no variable, through which the FMU's binary says that the host
+#: completed an integrator step (``native/fmi3_shim.c``: pythonfmu3's library does not pass
+#: fmi3CompletedIntegratorStep on); setting it is that call.
+ACCEPTED_POINT_VR = 0x7FFFFFFF
 
 
 def description(v) -> str:
@@ -252,6 +260,11 @@ class HalfCarSeat(SlaveBase, Fmi3SlaveBase, ModelExchange, CoSimulation):
         if len(vrs) != len(values):
             raise Refused(f"{len(vrs)} value references but {len(values)} values")
         for vr, value in zip(vrs, values):
+            if vr == ACCEPTED_POINT_VR:
+                if self._mode == Mode.STEP:
+                    self._enter_me()
+                    self._accept_point()
+                continue
             if vr == TIME_VR:
                 raise Refused("time is the independent variable: use fmi3SetTime")
             if vr in _RIDE_INDEX or vr in _RIDE_DER_INDEX:
@@ -322,6 +335,8 @@ class HalfCarSeat(SlaveBase, Fmi3SlaveBase, ModelExchange, CoSimulation):
     def set_time(self, time):
         if not math.isfinite(time):
             raise Refused(f"fmi3SetTime: time = {time!r} is not finite")
+        if self._mode == Mode.STEP:
+            self._me_start()
         self.time = float(time)
         # In Initialization Mode this is the start time, which the binary's shim passes on
         # (pythonfmu3 drops fmi3EnterInitializationMode's startTime): CS uses it too.
@@ -356,6 +371,7 @@ class HalfCarSeat(SlaveBase, Fmi3SlaveBase, ModelExchange, CoSimulation):
         x = tuple(float(v) for v in values)
         if not all(math.isfinite(v) for v in x):
             raise Refused(f"fmi3SetContinuousStates: a state is not finite: {list(x)}")
+        self._me_start()
         self._y, self._z = x[:len(STATES)], x[len(STATES):]
         self._enter_me()
 
@@ -367,8 +383,10 @@ class HalfCarSeat(SlaveBase, Fmi3SlaveBase, ModelExchange, CoSimulation):
 
     @entry(Mode.STEP)
     def update_discrete_states(self):
-        """No discrete states; the next kink of the bump is announced as a time event."""
+        """No discrete states; the next kink of the bump is announced as a time event. The
+        point is one of the solution: the running extrema take it."""
         self._enter_me()
+        self._accept_point()
         if self.road == ROAD_BUMP and self._r is not None:
             T, xi = self._r[2], self._r[3]
             later = [t for t in (0.0, T, xi, xi + T) if t > self.time * (1 + 1e-12) + 1e-12]

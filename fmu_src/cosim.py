@@ -133,9 +133,37 @@ def road_warning(slave, t0: float, t_stop: float | None) -> str:
 
 @functools.lru_cache(maxsize=1)
 def kernel_note() -> str:
-    """One line for the FMU's log: which integration path runs, on which Python (the same
+    """One line for the FMU's log: which integration path runs, on which Python, with the
+    numpy it loaded (numba runs against it: it must be the build environment's; the same
     for every instance in the process)."""
-    return f"kernel: {kernel.INFO}; Python {sys.version.split()[0]} ({sys.base_prefix})"
+    numpy = sys.modules.get("numpy")
+    where = (f"; numpy {numpy.__version__} from {os.path.dirname(os.path.dirname(numpy.__file__))}"
+             if numpy is not None and getattr(numpy, "__file__", None) else "")
+    return f"kernel: {kernel.INFO}; Python {sys.version.split()[0]} ({sys.base_prefix}){where}"
+
+
+def snapped(slave, t: float, tolerance: float) -> float:
+    """The communication point ``t`` as the FMU takes it: the point of its own time grid
+    (``t_init + k dt``, the internal steps of one long doStep) or, on the bump, the kink
+    (``T``, ``xi``, ``xi + T``) that lies within ``tolerance * max(1, |t|)`` of ``t``;
+    else ``t`` itself.
+
+    A host that accumulates time (``t += h``, as OMSimulator does) hands over points a
+    few hundred ulps off its grid (0.49999999999998 for 0.5 after 500 steps of 1 ms); an
+    RK4 step from there straddles the bump's kink and moves the peaks by 1e-6. Snapped,
+    the run is the one a host that counts its steps (``t = k h``, as fmpy does) gives,
+    bit for bit."""
+    limit = tolerance * max(1.0, abs(t))
+    t0, dt = slave._t_init, float(slave.dt)
+    grid = t0 + round((t - t0) / dt) * dt
+    if abs(t - grid) <= limit:
+        return grid
+    if slave.road == ROAD_BUMP and slave._r is not None:
+        T, xi = slave._r[2], slave._r[3]
+        for kink in (T, xi, xi + T):
+            if abs(t - kink) <= limit:
+                return kink
+    return t
 
 
 def step(slave, current_time: float, step_size: float) -> str:
@@ -249,9 +277,10 @@ def instant_outputs(slave, t: float) -> dict[str, float]:
 
 def metric_outputs(slave, me: bool = False) -> dict[str, float]:
     """The running metrics: co-simulation's (from ``_m``), or with ``me`` Model Exchange's,
-    from the ride states ``_z`` over the time since the initial sample (NaN for the maxima
-    and minima, :data:`model.EXTREMUM_NAMES`)."""
+    from the ride states ``_z`` over the time since the initial sample and the running
+    extrema ``_x`` over the accepted points (:func:`model.me_record`)."""
     if me:
         return dict(zip(model.METRIC_NAMES,
-                        model.me_metric_values(slave._z, slave._p, slave.time - slave._t_init)))
+                        model.me_metric_values(slave._z, slave._p, slave.time - slave._t_init,
+                                               slave._x or model.EMPTY_ME_EXTREMA)))
     return dict(zip(model.METRIC_NAMES, kernel.metric_values(slave._m, slave._p)))

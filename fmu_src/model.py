@@ -484,13 +484,27 @@ RIDE_STATE_NAMES = (
     "int_lift_off_f", "int_lift_off_r", "int_susp_over_f", "int_susp_over_r",
 )
 ZERO_RIDE = (0.0,) * len(RIDE_STATE_NAMES)
-#: Metrics that are maxima or minima over the run: no integral gives them, so Model Exchange
-#: cannot (the host's integrator owns the trajectory, and the FMU never learns which points
-#: it accepted); they read NaN there. The host takes them from the sampled outputs
-#: (``a_p``, ``a_v``, the deflections, ``a_p_w``, ``F_tire_*``, ``ms_a_p_w`` for MTVV).
+#: Metrics that are maxima or minima over the run: no integral gives them. In Model Exchange
+#: they are running extrema over the points the host accepted (:func:`me_record`: the initial
+#: sample, every completed integrator step, every event), not over internal steps.
 EXTREMUM_NAMES = ("a_p_max", "a_p_absmax", "a_v_absmax", "tire_defl_f_absmax",
                   "tire_defl_r_absmax", "susp_defl_f_absmax", "susp_defl_r_absmax",
                   "a_p_mtvv", "a_p_w_crest", "F_tire_f_min", "F_tire_r_min")
+#: Model Exchange's running extrema ``x``: the nine peak slots of the metric tuple
+#: (:func:`record`), then max |a_p_w|, the maximum of the running mean square ``ms_a_p_w``
+#: and the minimum total tire force front and rear.
+EMPTY_ME_EXTREMA = EMPTY_METRICS[0:9] + (0.0, 0.0, math.inf, math.inf)
+
+
+def me_record(x, y, z, p, u) -> tuple:
+    """Model Exchange's extrema ``x`` (:data:`EMPTY_ME_EXTREMA`) updated with one accepted
+    point: mechanical state ``y``, ride states ``z``, road ``u = (u_f, du_f, u_r, du_r)``."""
+    a = accelerations(y, p, u[0], u[1], u[2], u[3])
+    a_w = iso2631.output(z[0:8])
+    F_f, F_r = tire_forces(y, p, u)
+    F_sf, F_sr = static_loads(p)
+    return record(x[0:9], y, a, p, u[0], u[2]) + (
+        max(x[9], abs(a_w)), max(x[10], z[10]), min(x[11], F_f + F_sf), min(x[12], F_r + F_sr))
 
 
 def ride_rates(z, y, p, u, a_p: float) -> tuple:
@@ -515,20 +529,27 @@ def ride_rates(z, y, p, u, a_p: float) -> tuple:
         1.0 if abs(e_f) >= travel else 0.0, 1.0 if abs(e_r) >= travel else 0.0)
 
 
-def me_metric_values(z, p, duration: float) -> tuple:
+def me_metric_values(z, p, duration: float, x=EMPTY_ME_EXTREMA) -> tuple:
     """The values of :data:`METRIC_NAMES` from the ride states ``z`` after ``duration``
-    seconds of Model Exchange: r.m.s. values over time (not over samples, as in co-simulation),
-    NaN for :data:`EXTREMUM_NAMES`."""
+    seconds of Model Exchange: r.m.s. values over time (not over samples, as in co-simulation);
+    :data:`EXTREMUM_NAMES` from the running extrema ``x`` (:func:`me_record`), the crest
+    factor over the r.m.s. over time (0 while it is 0)."""
     F_sf, F_sr = static_loads(p)
 
     def rms(integral):
         return math.sqrt(max(integral, 0.0) / duration) if duration > 0.0 else 0.0
+    w_rms = rms(z[8])
     values = {
-        "a_p_rms": rms(z[11]), "a_p_w": iso2631.output(z[0:8]), "a_p_w_rms": rms(z[8]),
-        "a_p_vdv": max(z[9], 0.0) ** 0.25, "DLC_f": rms(z[12]) / F_sf, "DLC_r": rms(z[13]) / F_sr,
+        "a_p_max": x[0], "a_p_absmax": x[1], "a_v_absmax": x[2], "tire_defl_f_absmax": x[3],
+        "tire_defl_r_absmax": x[4], "susp_defl_f_absmax": x[5], "susp_defl_r_absmax": x[6],
+        "a_p_rms": rms(z[11]), "a_p_w": iso2631.output(z[0:8]), "a_p_w_rms": w_rms,
+        "a_p_vdv": max(z[9], 0.0) ** 0.25, "a_p_mtvv": math.sqrt(max(x[10], 0.0)),
+        "a_p_w_crest": x[9] / w_rms if w_rms > 0.0 else 0.0,
+        "DLC_f": rms(z[12]) / F_sf, "DLC_r": rms(z[13]) / F_sr,
+        "F_tire_f_min": x[11], "F_tire_r_min": x[12],
         "lift_off_time_f": z[14], "lift_off_time_r": z[15],
         "susp_over_time_f": z[16], "susp_over_time_r": z[17]}
-    return tuple(values.get(name, math.nan) for name in METRIC_NAMES)
+    return tuple(values[name] for name in METRIC_NAMES)
 
 
 @dataclass(frozen=True)

@@ -158,7 +158,7 @@ _REAL_PARAMETER_RANGES = {
 _INITIALIZED: set = set()
 #: Internal fields of the FMU state besides the variables (tuples are stored as lists).
 _STATE_FIELDS = ("_y", "_y_start", "_m", "_a", "_p", "_r", "time", "_t_init", "_t_stop", "_stepped",
-                 "_me", "_dirty", "_z")
+                 "_me", "_dirty", "_z", "_x")
 _INVALID = "__invalid_fmu_state__"
 #: doStep accepts a communication point this close to the end of the previous step: a
 #: host's k*h and our (k-1)*h + h differ in the last bits (Reference-FMUs: an epsilon too).
@@ -196,6 +196,7 @@ class SlaveBase:
         self._y_start = model.ZERO_STATE  # FMI 3.0 may set the states' start values
         self._m = model.EMPTY_METRICS
         self._z = model.ZERO_RIDE  # Model Exchange's ride states (FMI 3.0)
+        self._x = None  # Model Exchange's running extrema (FMI 3.0; None before its first call)
         self._a = (0.0,) * 5
         self._p = None          # parameter tuple, set at exitInitializationMode: then fixed
         self._r = None          # road data
@@ -381,6 +382,7 @@ class SlaveBase:
             cosim.begin(self, t0, self._y_start, t_stop=self._t_stop)
         except cosim.SetupError as e:
             raise Refused(str(e)) from None
+        self._x = None  # Model Exchange takes the initial sample at its first call
         warning = cosim.road_warning(self, t0, self._t_stop)
         if warning:
             self.log(warning, self.STATUS_WARNING)
@@ -415,6 +417,7 @@ class SlaveBase:
             raise Refused(self._step_problem(current_time, step_size))
         if not self.START_TIME_KNOWN and not self._stepped and current_time != self._t_init:
             self._begin(current_time)  # FMI 3.0: pythonfmu3 drops the start time
+        current_time = cosim.snapped(self, current_time, TIME_TOLERANCE)
         problem = cosim.step(self, current_time, step_size)
         if problem:
             self._log_error(problem)
@@ -452,6 +455,22 @@ class SlaveBase:
             return out[name]
         raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
 
+    def _accept_point(self) -> None:
+        """Model Exchange: the current time and states are a point of the solution (a
+        completed integrator step, an event): the running extrema take it. Co-simulation's
+        peaks come from its internal steps (:mod:`cosim`)."""
+        self._me_start()
+        self._x = model.me_record(self._x, self._y, self._z, self._p, self._road_now())
+        self._dirty = True  # the metric outputs are formed again when read
+
+    def _me_start(self) -> None:
+        """Before a Model Exchange call changes time or state: the initial sample (time,
+        state and zero ride states of initialization) is the extrema's first point. Taken
+        here, not at initialization, so that a co-simulation evaluation does not pay for it."""
+        if self._x is None and self._p is not None:
+            self._x = model.me_record(model.EMPTY_ME_EXTREMA, self._y, self._z, self._p,
+                                      self._road_now())
+
     def _set_output(self, name: str, value: float) -> None:
         """Set an output's value directly (FMI 3.0: a state's start value; a restored state)."""
         self._out[name] = value
@@ -487,7 +506,7 @@ class SlaveBase:
             raise Refused(f"not an FMU state of this FMU{': ' + reason if reason else ''}")
         self._out = {}
         for name, value in state.items():
-            if name in ("_y", "_y_start", "_m", "_a", "_p", "_r", "_z"):
+            if name in ("_y", "_y_start", "_m", "_a", "_p", "_r", "_z", "_x"):
                 value = None if value is None else tuple(value)
             if name in _OUTPUT_SET:
                 self._set_output(name, value)

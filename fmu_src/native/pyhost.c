@@ -162,14 +162,27 @@ static int same_file(const char *a, const char *b) {
     return realpath(a, ra) && realpath(b, rb) && !strcmp(ra, rb);
 }
 
-/* Python source that adds the build environment's site-packages (paths quoted safely). */
+/* Python source that adds the build environment's site-packages (paths quoted safely)
+ * before the base installation's: the packages the FMU was built with (numba and the numpy
+ * it was installed with) win over the base interpreter's own. The standard library stays
+ * first. addsitedir runs the folders' .pth files; what they add moves along. */
 static void site_code(const Record *rec, char *out, size_t n) {
-    size_t used = (size_t)snprintf(out, n, "import site\nfor p in [");
+    size_t used = (size_t)snprintf(out, n,
+                                   "def _halfcar_site(dirs):\n"
+                                   "    import site, sys\n"
+                                   "    before = list(sys.path)\n"
+                                   "    for d in dirs:\n"
+                                   "        site.addsitedir(d)\n"
+                                   "    added = [d for d in sys.path if d not in before]\n"
+                                   "    base = set(site.getsitepackages())\n"
+                                   "    at = next((i for i, d in enumerate(before) if d in base), len(before))\n"
+                                   "    sys.path[:] = before[:at] + added + before[at:]\n"
+                                   "_halfcar_site([");
     for (int i = 0; i < rec->nsite && used < n; i++) {
         if (strpbrk(rec->site[i], "'\\\n")) continue;  /* cannot be quoted simply: skip it */
         used += (size_t)snprintf(out + used, n - used, "'%s',", rec->site[i]);
     }
-    if (used < n) snprintf(out + used, n - used, "]:\n    site.addsitedir(p)\n");
+    if (used < n) snprintf(out + used, n - used, "])\ndel _halfcar_site\n");
 }
 
 /* The parts of the C API used here (stable from 3.8 to 3.14), resolved by name. */
@@ -217,7 +230,7 @@ static int start_python(void *lib, const Record *rec, const char *lib_name, pyho
     Py_InitializeEx(0);             /* 0: no signal handlers; the host owns SIGINT */
     int with_site = 0;
     if (built_here && rec->nsite) {
-        char code[MAX_SITE * (PATH_MAX + 4) + 128];
+        char code[MAX_SITE * (PATH_MAX + 4) + 1024];
         site_code(rec, code, sizeof code);
         with_site = PyRun_SimpleString(code) == 0;
     }

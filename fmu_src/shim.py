@@ -89,6 +89,15 @@ def site_dirs() -> list[str]:
     return [p for p in dict.fromkeys(found) if os.path.isdir(p)]
 
 
+def recorded_sites(resources: Path) -> list[str]:
+    """The build environment's package folders an FMU's ``python.txt`` records (``[]`` if none)."""
+    try:
+        text = (Path(resources) / RECORD_NAME).read_text()
+    except OSError:
+        return []
+    return [ln[5:] for ln in text.splitlines() if ln.startswith("site=")]
+
+
 def record(version: int) -> str:
     """``resources/python.txt`` for an FMI ``version`` FMU: which Python built it, the oldest
     it runs on (pyhost.c reads it)."""

@@ -32,11 +32,28 @@ ME + CS ``HalfCarSeat_fmi3.fmu``), prints one line per check, ``PASS``, ``FAIL``
     ``PYTHONHOME``) and ``dlopen``\\ s the FMU's binary and the other FMI version's: one
     ``doStep`` of 3 s gives fmpy's ``a_p_absmax`` and ``a_v_absmax`` bit for bit,
     ``fmiReset`` and rerun gives them again, two instances of each FMU stepped in turn equal
-    the same configurations run alone; the FMU's log names its integration path.
+    the same configurations run alone; the FMU's log names its integration path and the
+    numpy it loaded, which is the build environment's (numba runs against it).
 ``c-host-me`` (FMI 3.0)
     The same host drives Model Exchange with a fixed-step RK4 loop and an adaptive
     Dormand-Prince loop with time events, every output flag pre-set to ``true``: both
     terminate and their ``max|a_p|``, ``max|a_v|`` agree with the CS peaks within 0.1 %.
+``c-host-refusals``
+    The host with loggers as strict as OMSimulator's (a NULL category or instance name
+    aborts) and as fmpy's (an FMI 2.0 message is the printf format): ``V = -1``,
+    ``dt = 0.5``, a missing ``road_file`` whose path holds ``%``, ``fmiTerminate`` in
+    Initialization Mode are refused with an error status, the host lives, every message
+    has a category of the modelDescription's LogCategories and the path arrives as text.
+``c-host-accumulated-time``
+    1 ms doSteps with accumulated time (``t += h``, as OMSimulator) and counted time
+    (``t = k h``, as fmpy), in the C host and through fmpy: the peaks are the same, bit
+    for bit.
+``c-host-finite``
+    Every Float64 output read after every doStep, with the strict loggers, in a host that
+    refuses a NaN (OMSimulator records no sample then): none is NaN.
+``c-host-me-finite`` (FMI 3.0)
+    The same in Model Exchange: RK4 at 1 ms with time events and
+    ``fmi3CompletedIntegratorStep``, every output read at every point.
 ``c-host-no-python``
     ``HALFCAR_LIBPYTHON`` names a library that does not exist: instantiate returns NULL and
     the log lists what was tried; the host exits normally.
@@ -136,6 +153,10 @@ CHECKS = [
     ("c-host", tools.check_c_host, None),
     ("c-host-outputs", tools.check_c_host_outputs, None),
     ("c-host-me", tools.check_c_host_me, 3),
+    ("c-host-refusals", tools.check_c_host_refusals, None),
+    ("c-host-accumulated-time", tools.check_c_host_accumulated_time, None),
+    ("c-host-finite", tools.check_c_host_finite, None),
+    ("c-host-me-finite", tools.check_c_host_me_finite, 3),
     ("c-host-no-python", tools.check_c_host_no_python, None),
     ("c-host-other-python", tools.check_c_host_other_python, None),
     ("one-process", halfcar.check_one_process, None),
@@ -143,7 +164,8 @@ CHECKS = [
     ("host-exit", tools.check_host_exit, None),
 ]
 #: The checks that know no model: ``--generic`` runs these on any FMU (a user's own).
-GENERIC = ("fmpy-validate", "fmutool-check", "c-host-outputs", "host-exit")
+GENERIC = ("fmpy-validate", "fmutool-check", "c-host-outputs", "c-host-finite",
+           "c-host-me-finite", "host-exit")
 
 
 def validate(path, reference=None, partner=None, echo: Optional[Callable[[str], None]] = print,

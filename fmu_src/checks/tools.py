@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -143,6 +144,11 @@ def check_c_host(ctx):
     require(not problems, "; ".join(problems))
     ctx._cache["c_host"] = got  # the memory-callback count, for its capability check
     require(run.kernel, f"the FMU did not log its integration path: {run.tail()}")
+    numpy_dir = _numpy_dir(run.kernel)
+    sites = shim.recorded_sites(ctx.fmu.dir / "resources")
+    require(not numpy_dir or not sites or numpy_dir in sites,
+            f"numpy was loaded from {numpy_dir}, not from the build environment's "
+            f"site-packages {sites} (numba runs against it)")
     return ("C host (no libpython linked), empty environment, no LD_PRELOAD: " + "; ".join(parts)
             + f"; kernel: {run.kernel}; reset+rerun identical; {2 * len(fmus)} instances of "
               f"{len(fmus)} FMU(s) in one process stepped in turn = alone")
@@ -281,3 +287,143 @@ def check_host_exit(ctx):
                       f"after unloading the FMU binary: " + "; ".join(bad[:3]))
     return (f"{runs} fresh processes ({', '.join(kinds)}), fmpy.simulate_fmu twice each "
             f"(load + unload of the binary): exit status 0")
+
+
+#: What the strict loggers of the host print before each message: ``[fmi2 name status category]``
+#: or ``[fmi3 status category]`` (an empty category leaves ``[fmi3 4 ]``).
+_LOG_PREFIX = re.compile(r"^\[fmi(?:2 \S* (\d+) (.*?)|3 (\d+) (.*?))\] ", re.M)
+
+
+def _categories(fmu: Fmu, log: str) -> tuple[list, set]:
+    """The categories of the messages in ``log`` and those the modelDescription declares."""
+    declared = {c.name for c in fmu.md.logCategories}
+    seen = [m.group(2) if m.group(2) is not None else m.group(4) for m in _LOG_PREFIX.finditer(log)]
+    return seen, declared
+
+
+def check_c_host_refusals(ctx):
+    """Refused calls in a host whose logger aborts on a NULL category and formats an FMI 2.0
+    message as the printf format (OMSimulator, fmpy with debug logging): the host lives, every
+    message has a declared category, a ``%`` in a road_file path reaches it as text."""
+    fmu = ctx.fmu
+    if not all(n in fmu.vr for n in ("V", "dt", "road", "road_file")):
+        raise Skip("not the half-car FMU (no V, dt, road, road_file)")
+    exe = _host(ctx)
+    _host_spec(fmu)  # skips an FMU built without the native shim
+    road_file = str(ctx.workdir / "no such %s %% road" / "road.csv")
+    spec = chost.refusals_spec(fmu.version, fmu.binary, fmu.dir / "resources", fmu.token, fmu.vr,
+                               road_file)
+    run = chost.run(exe, "refusals", [spec], cwd=ctx.workdir, timeout=120)
+    seen, declared = _categories(fmu, run.log)
+    statuses = dict(ln.split()[1:3] for ln in run.stdout.splitlines() if ln.startswith("refused "))
+    problems = []
+    if f"'{road_file}'" not in run.log:
+        problems.append("the road_file path did not reach the logger as text (a message was "
+                        "used as the printf format): " + run.tail(200))
+    if run.returncode != 0:
+        problems.append(f"host exit {run.returncode} (a NULL category or name aborts it, as "
+                        f"OMSimulator): {run.tail(200)}")
+    undeclared = sorted({c for c in seen if c not in declared})
+    if undeclared:
+        problems.append(f"categories not in LogCategories: {undeclared!r}")
+    cases = ("V", "dt", "road_file", "terminate")
+    if run.returncode == 0 and (set(statuses) != set(cases)
+                                or any(int(s) < 3 for s in statuses.values())):
+        problems.append(f"want an error status for each of {cases}, got {statuses}")
+    require(not problems, "; ".join(problems))
+    return (f"V = -1, dt = 0.5, road_file {road_file!r} (missing), terminate in Initialization "
+            f"Mode: statuses {', '.join(f'{k} {v}' for k, v in statuses.items())}; the host "
+            f"lives; {len(seen)} messages, categories {sorted(set(seen))} (declared); the path "
+            f"with '%' arrives as text")
+
+
+def check_c_host_accumulated_time(ctx):
+    """A host that accumulates time (``t += h``, OMSimulator) gives the peaks of one that counts
+    its steps (``t = k h``, fmpy), bit for bit, 1 ms steps in the C host and in fmpy."""
+    fmu = ctx.fmu
+    if not all(n in fmu.vr for n in ("a_p_absmax", "a_v_absmax", "a_p_max", "k_p", "a_p", "a_v")):
+        raise Skip("not the half-car FMU (no a_p_absmax, a_v_absmax, ...)")
+    exe = _host(ctx)
+    h = 1e-3
+    run = chost.run(exe, "accumulate", [_host_spec(fmu), repr(h)], cwd=ctx.workdir)
+    require(run.returncode == 0, f"host exit {run.returncode}: {run.tail()}")
+    acc, counted = run.values[("accumulated", 0)], run.values[("counted", 0)]
+    drift = run.values[("accumulated_end", 0)][0] - run.values[("counted_end", 0)][0]
+    names = ["a_p_absmax", "a_v_absmax", "a_p_max"]
+    fm = {}
+    for mode in ("counted", "accumulated"):  # fmpy's low-level API, the same two grids
+        inst = fmu.slave()
+        try:
+            t = 0.0
+            for k in range(round(fmu.stop_time / h)):
+                fmu.step(inst, t, h)
+                t = (k + 1) * h if mode == "counted" else t + h
+            fm[mode] = tuple(fmu.get(inst, names))
+        finally:
+            inst.terminate()
+            free_instance(inst)
+    problems = []
+    if acc != counted:
+        problems.append(f"C host: accumulated a_p_absmax {acc[0]!r} a_v_absmax {acc[1]!r} != "
+                        f"counted {counted[0]!r} {counted[1]!r}")
+    if fm["accumulated"] != fm["counted"]:
+        problems.append(f"fmpy: accumulated {fm['accumulated']!r} != counted {fm['counted']!r}")
+    if counted != fm["counted"][:2]:
+        problems.append(f"C host counted {counted!r} != fmpy {fm['counted'][:2]!r}")
+    require(not problems, "; ".join(problems))
+    return (f"{round(fmu.stop_time / h)} steps of {h:g} s, t += h drifts {drift:.1e} s by the end: "
+            f"a_p_absmax {acc[0]!r}, a_v_absmax {acc[1]!r} (C host and fmpy, accumulated = "
+            f"counted, bit for bit)")
+
+
+def check_c_host_finite(ctx, steps: int = 100):
+    """Any co-simulation FMU in a C host that refuses a NaN output (OMSimulator records no
+    sample then) and has the strict loggers: every Float64 output is a number after every step."""
+    fmu = ctx.fmu
+    if fmu.cs is None:
+        raise Skip("no co-simulation interface")
+    exe = _host(ctx)
+    names = fmu.outputs
+    if not names:
+        raise Skip("no Real/Float64 outputs")
+    spec = chost.outputs_spec(fmu.version, fmu.binary, fmu.dir / "resources", fmu.token,
+                              fmu.stop_time, steps, [fmu.vr[n] for n in names])
+    run = chost.run(exe, "outputs-finite", [spec], cwd=ctx.workdir)
+    require(run.returncode == 0, f"host exit {run.returncode}: {_named(run.tail(), fmu)}")
+    return (f"{len(names)} Float64 outputs read after each of {steps} doSteps to "
+            f"{fmu.stop_time:g} s: no NaN")
+
+
+def check_c_host_me_finite(ctx):
+    """FMI 3.0 Model Exchange in a C host that refuses a NaN output: RK4 at 1 ms with time
+    events and fmi3CompletedIntegratorStep, every Float64 output read at every point."""
+    fmu = ctx.fmu
+    if fmu.me is None:
+        raise Skip("no Model Exchange interface")
+    exe = _host(ctx)
+    names = fmu.outputs
+    spec = chost.outputs_spec(fmu.version, fmu.binary, fmu.dir / "resources", fmu.token,
+                              fmu.stop_time, 0, [fmu.vr[n] for n in names])
+    run = chost.run(exe, "me-outputs", [spec], cwd=ctx.workdir, timeout=300)
+    require(run.returncode == 0, f"host exit {run.returncode}: {_named(run.tail(), fmu)}")
+    got = {names[int(i)]: float(v) for tag, _, i, v in
+           (ln.split() for ln in run.stdout.splitlines() if ln.startswith("out "))}
+    ctx._cache["c_host_me_outputs"] = got
+    detail = ""
+    if "a_p_absmax" in got and "a_v_absmax" in got:
+        detail = f"; at {fmu.stop_time:g} s a_p_absmax {got['a_p_absmax']:.9g}, a_v_absmax {got['a_v_absmax']:.9g}"
+    return (f"{len(names)} Float64 outputs read at each 1 ms point to {fmu.stop_time:g} s: no NaN"
+            + detail)
+
+
+def _named(text: str, fmu: Fmu) -> str:
+    """``text`` with "valueReference N" followed by the variable's name."""
+    names = {vr: n for n, vr in fmu.vr.items()}
+    return re.sub(r"valueReference (\d+)",
+                  lambda m: f"{m.group(0)} ({names.get(int(m.group(1)), '?')})", text)
+
+
+def _numpy_dir(kernel: str) -> str:
+    """The folder the FMU's log says numpy was loaded from (``cosim.kernel_note``), or ''."""
+    match = re.search(r"numpy \S+ from (.+)$", kernel)
+    return match.group(1).strip() if match else ""

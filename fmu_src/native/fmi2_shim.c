@@ -104,11 +104,18 @@ static void emit(Instance *I, fmi2Status status, const char *category, const cha
     I->host.logger(I->host.componentEnvironment, I->name, status, category, "%s", message ? message : "");
 }
 
-/* pythonfmu's logger: its "format" is the message itself (it passes no arguments). */
+/* pythonfmu's logger: its "format" is the message itself (it passes no arguments); the
+ * host gets the text as the argument of "%s" (it carries user data: a road_file path with a
+ * '%'), a declared category (pythonfmu passes NULL with its fatal status) and a name. */
 static void relay(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status, fmi2String category,
                   fmi2String message, ...) {
     (void)name;
     emit((Instance *)env, status, category, message);
+}
+
+static void relay_step_finished(fmi2ComponentEnvironment env, fmi2Status status) {
+    const Instance *I = env;
+    if (I->host.stepFinished) I->host.stepFinished(I->host.componentEnvironment, status);
 }
 
 static fmi2Status refuse(Instance *I, const char *fmt, ...) {
@@ -266,7 +273,8 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     I->host = *functions;
     I->name = name;
     I->loggingOn = loggingOn != fmi2False;
-    I->mine = (fmi2CallbackFunctions){relay, functions->allocateMemory, functions->freeMemory, NULL, I};
+    I->mine = (fmi2CallbackFunctions){relay, functions->allocateMemory, functions->freeMemory,
+                                      functions->stepFinished ? relay_step_finished : NULL, I};
     /* pythonfmu logs nothing at all with loggingOn = false: it always logs to the shim, which filters */
     I->inner = p_fmi2Instantiate(name, fmuType, fmuGUID, uri, &I->mine, visible, fmi2True);
     if (!I->inner) {

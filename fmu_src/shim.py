@@ -60,7 +60,7 @@ def compile_shim(version: int, out: Path) -> Path:
         raise ShimError("no C compiler (set CC, or install gcc)")
     sources = [NATIVE / f"fmi{version}_shim.c", NATIVE / "pyhost.c", NATIVE / "fmuargs.c", NATIVE / "guard.c"]
     cmd = [cc, "-std=c11", "-O2", "-Wall", "-fPIC", "-shared", "-fvisibility=hidden",
-           f"-I{fmi_headers()}", f"-I{NATIVE}", "-o", str(out), *map(str, sources), "-ldl", "-lpthread"]
+           f"-I{fmi_headers()}", f"-I{NATIVE}", "-o", str(out), *map(str, sources), "-ldl", "-lpthread", "-lm"]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
         raise ShimError(f"{Path(cc).name} failed: {proc.stderr.strip().splitlines()[-1:]}")

@@ -35,6 +35,19 @@ FAKE_INNER = textwrap.dedent("""
     fmi3Instance fmi3InstantiateModelExchange(fmi3String a, fmi3String b, fmi3String c, fmi3Boolean d,
                                               fmi3Boolean e, fmi3InstanceEnvironment f,
                                               fmi3LogMessageCallback g) { return &dummy; }
+    fmi3Instance fmi3InstantiateCoSimulation(fmi3String a, fmi3String b, fmi3String c, fmi3Boolean d,
+                                             fmi3Boolean e, fmi3Boolean f, fmi3Boolean g,
+                                             const fmi3ValueReference h[], size_t i,
+                                             fmi3InstanceEnvironment j, fmi3LogMessageCallback k,
+                                             fmi3IntermediateUpdateCallback l) { return &dummy; }
+    fmi3Status fmi3EnterInitializationMode(fmi3Instance i, fmi3Boolean a, fmi3Float64 b, fmi3Float64 c,
+                                           fmi3Boolean d, fmi3Float64 e) { return fmi3OK; }
+    fmi3Status fmi3ExitInitializationMode(fmi3Instance i) { return fmi3OK; }
+    fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance i) { return fmi3OK; }
+    fmi3Status fmi3EnterEventMode(fmi3Instance i) { return fmi3OK; }
+    fmi3Status fmi3SetTime(fmi3Instance i, fmi3Float64 t) { return fmi3OK; }
+    fmi3Status fmi3SetFloat64(fmi3Instance i, const fmi3ValueReference vr[], size_t n,
+                              const fmi3Float64 v[], size_t m) { return fmi3OK; }
     fmi3Status fmi3UpdateDiscreteStates(fmi3Instance i, fmi3Boolean *need, fmi3Boolean *term,
                                         fmi3Boolean *nom, fmi3Boolean *val, fmi3Boolean *def,
                                         fmi3Float64 *next) {
@@ -65,32 +78,41 @@ def test_shim_writes_every_output_flag_whatever_the_library_and_host_preset(tmp_
     lib = ctypes.CDLL(str(platform / "HalfCarSeat.so"))
     lib.fmi3InstantiateModelExchange.restype = ctypes.c_void_p
     (tmp_path / "resources").mkdir()  # the shim refuses a resourcePath that is no folder
-    inst = lib.fmi3InstantiateModelExchange(b"x", b"", f"{tmp_path}/resources/".encode(),
-                                            False, False, None, None)
-    assert inst, "the shim did not forward instantiate"
+    lib.fmi3InstantiateModelExchange.restype = lib.fmi3InstantiateCoSimulation.restype = ctypes.c_void_p
     B, D = ctypes.c_bool, ctypes.c_double
+    lib.fmi3EnterInitializationMode.argtypes = [ctypes.c_void_p, B, D, D, B, D]
+    inst = ctypes.c_void_p(lib.fmi3InstantiateModelExchange(b"x", b"", f"{tmp_path}/resources/".encode(),
+                                                            False, False, None, None))
+    assert inst, "the shim did not forward instantiate"
+    cs = ctypes.c_void_p(lib.fmi3InstantiateCoSimulation(b"y", b"", f"{tmp_path}/resources/".encode(),
+                                                         False, False, False, False, None, 0, None,
+                                                         None, None))
+    assert cs
+    for i in (inst, cs):  # the FMI state machine: Event Mode (ME), Step Mode (CS)
+        assert lib.fmi3EnterInitializationMode(i, False, 0.0, 1.5, False, 0.0) == 0
+        assert lib.fmi3ExitInitializationMode(i) == 0
     for preset in (True, False):
         flags = [B(preset) for _ in range(5)]
         nxt = D(-1.0)
-        status = lib.fmi3UpdateDiscreteStates(ctypes.c_void_p(inst), *map(ctypes.byref, flags),
-                                              ctypes.byref(nxt))
+        status = lib.fmi3UpdateDiscreteStates(inst, *map(ctypes.byref, flags), ctypes.byref(nxt))
         assert status == 0
         assert [f.value for f in flags] == [False] * 5 and nxt.value == 0.0
+        assert lib.fmi3EnterContinuousTimeMode(inst) == 0
         enter, term = B(preset), B(preset)
-        lib.fmi3CompletedIntegratorStep(ctypes.c_void_p(inst), True, ctypes.byref(enter),
-                                        ctypes.byref(term))
+        assert lib.fmi3CompletedIntegratorStep(inst, True, ctypes.byref(enter), ctypes.byref(term)) == 0
         assert (enter.value, term.value) == (False, False)
+        assert lib.fmi3EnterEventMode(inst) == 0
         event, term, early, last = B(preset), B(preset), B(preset), D(-1.0)
         lib.fmi3DoStep.argtypes = [ctypes.c_void_p, D, D, B] + [ctypes.c_void_p] * 4
-        lib.fmi3DoStep(inst, 1.5, 0.5, True, ctypes.byref(event), ctypes.byref(term),
-                       ctypes.byref(early), ctypes.byref(last))
+        assert lib.fmi3DoStep(cs, 1.5, 0.5, True, ctypes.byref(event), ctypes.byref(term),
+                              ctypes.byref(early), ctypes.byref(last)) == 0
         assert (event.value, term.value, early.value) == (False, False, False)
         assert last.value == 1.5  # the library said nothing: no progress is claimed
     # what the library does write comes through
     inner = ctypes.CDLL(str(platform / shim.INNER_NAME), mode=os.RTLD_NOLOAD | os.RTLD_NOW)
     ctypes.c_int.in_dll(inner, "fake_need").value = 1
     flags = [B(False) for _ in range(5)]
-    lib.fmi3UpdateDiscreteStates(ctypes.c_void_p(inst), *map(ctypes.byref, flags), ctypes.byref(D()))
+    lib.fmi3UpdateDiscreteStates(inst, *map(ctypes.byref, flags), ctypes.byref(D()))
     assert flags[0].value is True
 
 
@@ -303,6 +325,7 @@ INSTANTIATE_PY = textwrap.dedent("""
     # a NULL array with a count is an error status, not a crash
     c = fmu.fmi2Instantiate(b"x", fmi2CoSimulation, md.guid.encode(), ("file://" + res).encode(),
                             byref(cb), False, False)
+    fmu.fmi2EnterInitializationMode(c)  # FMI 2.0 has no values to get before it
     raw = fmu.dll.fmi2GetReal
     raw.restype = ctypes.c_int
     vr = (ctypes.c_uint * 1)(0)

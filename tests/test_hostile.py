@@ -73,3 +73,35 @@ def test_no_call_sequence_of_a_hostile_host_crashes_the_fmu(hostile, fmu_path, f
     assert counts["crashes"] == 0, bad
     assert counts["hangs"] == 0, bad
     assert counts["wrong"] == 0, bad
+
+
+FMPY_DERIVATIVES = """
+import ctypes, sys
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi3 import FMU3Model
+md = read_model_description(sys.argv[1])
+m = FMU3Model(guid=md.guid, unzipDirectory=extract(sys.argv[1], sys.argv[2]),
+              modelIdentifier=md.modelExchange.modelIdentifier, instanceName="early")
+seen = []
+m.instantiate(logMessage=lambda env, status, category, message: seen.append((status, message.decode())))
+x = (ctypes.c_double * 64)()
+try:
+    m.getContinuousStateDerivatives(x, 10)  # before fmi3EnterInitializationMode
+    print("status 0")
+except FMICallException as e:
+    print("status", e.status)
+print([text for status, text in seen if status >= 3])
+m.freeInstance()
+"""
+
+
+def test_derivatives_before_initialization_are_refused_in_an_fmpy_host(fmu3_path, tmp_path):
+    """fmpy's own process (Python runs the model): before the guard, a segfault (rc 139)."""
+    import sys
+    proc = subprocess.run([sys.executable, "-c", FMPY_DERIVATIVES, str(fmu3_path), str(tmp_path / "x")],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    lines = proc.stdout.splitlines()
+    assert lines[0] == "status 3"
+    assert "fmi3GetContinuousStateDerivatives is not allowed in Instantiated" in lines[1]

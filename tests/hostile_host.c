@@ -510,6 +510,11 @@ static void s2_setreal_terminated(void) {
     expect("fmi2SetReal", F(fmi2SetReal)(c, &vr_param, 1, &v), ERR);
     expect("fmi2GetReal", F(fmi2GetReal)(c, &vr_out, 1, &v), OK);
 }
+static void s2_get_instantiated(void) {
+    /* FMI 2.0 has values to get from Initialization Mode on */
+    double v;
+    expect("fmi2GetReal", F(fmi2GetReal)(inst2(), &vr_out, 1, &v), ERR);
+}
 static void s2_status_instantiated(void) {
     fmi2Boolean b;
     expect("fmi2GetBooleanStatus", F(fmi2GetBooleanStatus)(inst2(), fmi2Terminated, &b), ERR);
@@ -894,6 +899,12 @@ static void s3_init_twice(void) {
     expect("fmi3EnterStepMode-initialization", F(fmi3EnterStepMode)(i), ERR);
 }
 static void s3_exit_instantiated(void) { expect("fmi3ExitInitializationMode", F(fmi3ExitInitializationMode)(cs3()), ERR); }
+static void s3_get_instantiated(void) {
+    /* FMI 3.0 has start values to get before initialization */
+    double v = -1.0;
+    expect("fmi3GetFloat64", F(fmi3GetFloat64)(cs3(), &vr_param, 1, &v, 1), OK);
+    report("fmi3GetFloat64-start-value", v > 0.0, 1);
+}
 static void s3_configuration(void) {
     fmi3Instance i = cs3();
     expect("fmi3EnterConfigurationMode", F(fmi3EnterConfigurationMode)(i), ERR);
@@ -973,7 +984,7 @@ static const Case cases[] = {
     C2(s2_terminate_instantiated, 0), C2(s2_terminate_initmode, 0), C2(s2_terminate_twice, 0),
     C2(s2_after_fatal, 0), C2(s2_fatal_logged, 0), C2(s2_step_instantiated, 0), C2(s2_step_initmode, 0),
     C2(s2_step_terminated, 0), C2(s2_step_not_at_start, 0), C2(s2_init_twice, 0), C2(s2_exit_instantiated, 0),
-    C2(s2_setreal_terminated, 0), C2(s2_status_instantiated, 0), C2(s2_model_exchange_calls, 0),
+    C2(s2_setreal_terminated, 0), C2(s2_get_instantiated, 0), C2(s2_status_instantiated, 0), C2(s2_model_exchange_calls, 0),
     C2(s2_unsupported, 0),
     C3(i3_null_name, 1), C3(i3_null_log, 1), C3(n3_step, 1), C3(i3_scheduled, 1),
     C3(n3_step, 0), C3(n3_enter, 0), C3(n3_exit, 0), C3(n3_terminate, 0), C3(n3_reset, 0), C3(n3_free, 0),
@@ -989,7 +1000,7 @@ static const Case cases[] = {
     C3(f3_free_twice, 0), C3(f3_use_after_free, 0), C3(f3_free_then_new, 0),
     C3(s3_terminate_instantiated, 0), C3(s3_terminate_twice, 0), C3(s3_after_fatal, 0), C3(s3_fatal_logged, 0),
     C3(s3_step_instantiated, 0), C3(s3_step_terminated, 0), C3(s3_step_not_at_start, 0), C3(s3_init_twice, 0),
-    C3(s3_exit_instantiated, 0), C3(s3_configuration, 0), C3(s3_setfloat_terminated, 0), C3(s3_unsupported, 0),
+    C3(s3_exit_instantiated, 0), C3(s3_get_instantiated, 0), C3(s3_configuration, 0), C3(s3_setfloat_terminated, 0), C3(s3_unsupported, 0),
 };
 
 /* One ordinary run in the parent: the processes forked later start with Python running. */

@@ -11,7 +11,7 @@ State ``y`` (10 floats): ``x_p, x_wf, x_wr, x_v, theta, v_p, v_wf, v_wr, v_v, v_
 Parameters ``p`` (23 floats, in :data:`PARAMETER_NAMES` order: Table 1, the design, then
 gravity ``g``, ``tire_contact`` (0 bilateral, 1 unilateral), ``susp_travel`` and
 ``ride_measures`` (0: the co-simulation kernel skips the ISO 2631-1 and road-holding measures,
-which then read NaN)).
+which then read 0, :data:`RIDE_MEASURE_NAMES`)).
 Road ``(road, r, tab)``: ``road`` is :data:`~fmu_src.road.ROAD_BUMP` with
 ``r = (h, omega, T, xi, 0)``, :data:`~fmu_src.road.ROAD_EXTERNAL` with
 ``r = (t0, u_f0, du_f, u_r0, du_r)``, or a profile road (ISO 8608, file) with
@@ -63,6 +63,9 @@ METRIC_NAMES = (
     "DLC_f", "DLC_r", "F_tire_f_min", "F_tire_r_min", "lift_off_time_f", "lift_off_time_r",
     "susp_over_time_f", "susp_over_time_r",
 )
+#: The ISO 2631-1 and road-holding measures: co-simulation with ``ride_measures = 0`` skips
+#: them, and they read 0 there (the parameter ``ride_measures`` says they are not computed).
+RIDE_MEASURE_NAMES = METRIC_NAMES[8:]
 #: Instantaneous dynamic tire forces (compression positive), as :func:`tire_forces` returns.
 TIRE_FORCE_NAMES = ("F_tire_f", "F_tire_r")
 #: Slots of the metric tuple ``m``: paper peaks and the a_p RMS accumulators, the Wk filter
@@ -445,10 +448,9 @@ def metric_values(m, p):
     """The values of :data:`METRIC_NAMES` from the metric tuple ``m`` (see :func:`metrics_dict`)."""
     count = m[8]
     rms = math.sqrt(m[7] / count) if count > 0 else 0.0
-    if p[22] == 0.0:  # ride_measures = 0: the kernel did not form them
-        nan = math.nan
+    if p[22] == 0.0:  # ride_measures = 0: the kernel did not form them; 0 = "not computed"
         return (m[0], m[1], m[2], m[3], m[4], m[5], m[6], rms,
-                nan, nan, nan, nan, nan, nan, nan, nan, nan, nan, nan, nan, nan)
+                0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     w_rms, vdv, mtvv, crest = iso2631.measures(m[17:23])
     F_sf, F_sr = static_loads(p)
     dlc_f = math.sqrt(m[23] / count) / F_sf if count > 0 else 0.0

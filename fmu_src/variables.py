@@ -233,8 +233,9 @@ _RIDE_OUTPUTS = [Variable(n, "output", *_RIDE_TEXT[n])
 # Appended after the ride outputs, so that no value reference above changes.
 _SPEED_SETTINGS = [
     Variable("ride_measures", "parameter", "1", "Running ISO 2631-1 and road-holding measures in "
-             "Co-Simulation: 1 = computed, 0 = skipped (they read NaN; the paper's peaks and "
-             "a_p_rms only, a faster evaluation)", model.RIDE["ride_measures"], 0, 1, integer=True),
+             "Co-Simulation: 1 = computed, 0 = skipped (they read 0, not computed; the paper's "
+             "peaks and a_p_rms only, a faster evaluation)", model.RIDE["ride_measures"], 0, 1,
+             integer=True),
 ]
 
 VARIABLES: tuple[Variable, ...] = tuple(_TABLE1 + _DESIGN + _SETTINGS + _INPUTS + _INSTANT + _METRICS

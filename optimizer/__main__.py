@@ -227,8 +227,8 @@ def _simulate(args: argparse.Namespace) -> int:
         print(f"warning: {message}", file=sys.stderr)
     for n, v in {**design, **fixed, "stop_time": stop_time}.items():
         print(f"{n:22s}{v:>14}" if isinstance(v, str) else f"{n:22s}{v:14.6g}")
-    # A non-finite extra final is a value to show (ride_measures = 0 makes the ride outputs
-    # NaN by design); only the config's own measures failing fails the simulation.
+    # A non-finite extra final is a value to show (an FMU may give NaN); only the config's
+    # own measures failing fails the simulation.
     bad = [m.name for m in cfg.measures if not math.isfinite(ev.metrics.get(m.name, math.nan))]
     if not ev.ok and (ev.status != "nonfinite" or bad):
         reason = f"non-finite {', '.join(bad)}" if ev.status == "nonfinite" else ev.reason

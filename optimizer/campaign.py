@@ -72,6 +72,7 @@ def plant_spec(cfg: CampaignConfig, fmu_path: Path) -> PlantSpec:
 
 def check(cfg: CampaignConfig, fmu_path: Path) -> tuple[PlantSpec, ModelInfo]:
     """Check the config against the FMU before anything runs (one-line errors)."""
+    halfcar.check_ride_measures(cfg)
     spec = plant_spec(cfg, fmu_path)
     info = ModelInfo.read(fmu_path)
     try:

@@ -32,3 +32,22 @@ def resolve_fmu(cfg: CampaignConfig) -> Path:
 def paper_objective() -> Objective:
     """Paper eq. 12 with the squared-penalty approach, as ``paper.toml`` declares it."""
     return paper_config().objective
+
+
+def check_ride_measures(cfg: CampaignConfig) -> None:
+    """:class:`ConfigError` if a setting of ``cfg`` (``[fmu.parameters]``, or a scenario's
+    parameters over them) has ``ride_measures = 0`` and a measure of the config reads one of the
+    outputs that the FMU then does not compute (they read 0, not a value to optimize)."""
+    from fmu_src.model import RIDE_MEASURE_NAMES
+    skipped = set(RIDE_MEASURE_NAMES)
+    read = [m.name for m in cfg.measures if m.output in skipped or m.running_output in skipped]
+    if not read:
+        return
+    settings = [(f"scenarios.{sc.name}.parameters" if "ride_measures" in sc.parameters
+                 else "fmu.parameters", {**cfg.fmu.parameters, **sc.parameters})
+                for sc in cfg.scenarios] or [("fmu.parameters", cfg.fmu.parameters)]
+    for where, params in settings:
+        value = params.get("ride_measures", 1)
+        if not isinstance(value, str) and value == 0:
+            raise ConfigError(f"{where}.ride_measures = 0 leaves {', '.join(read)} uncomputed "
+                              f"(the FMU reads 0 there): set ride_measures = 1 or drop them")

@@ -402,26 +402,24 @@ def _simulate_cli(argv, capsys):
     return code, out, err
 
 
-def test_simulate_shows_nan_finals_of_an_fmu_without_ride_measures(fmu_path, capsys):
-    # ride_measures = 0: the ride outputs read NaN by design; only the config's own measures
-    # (here the paper's peaks, all finite) decide whether the simulation failed.
+def test_simulate_shows_the_uncomputed_ride_finals_of_ride_measures_off_as_zero(fmu_path, capsys):
+    # ride_measures = 0: the FMU skips the ride measures and they read 0 (not computed, no
+    # NaN); the config's own measures (here the paper's peaks) are computed as always.
     code, out, err = _simulate_cli(["--fmu", str(fmu_path), "ride_measures=0"], capsys)
     assert code == 0, out + err
     values = {line.split()[0]: float(line.split()[1]) for line in out.splitlines()}
-    assert math.isnan(values["a_p_w_rms"]) and math.isnan(values["DLC_f"])
+    assert values["a_p_w_rms"] == 0.0 and values["DLC_f"] == 0.0 and values["F_tire_f_min"] == 0.0
     assert values["a_p_absmax"] == pytest.approx(6.4617, rel=5e-4)
     assert values["F"] == pytest.approx(F_UNOPTIMIZED, rel=5e-4)
 
 
-def test_simulate_fails_when_a_measure_of_the_config_is_not_finite(fmu_path, capsys):
-    code, out, _ = _simulate_cli(["robust", "scenario=C20_light", "--fmu", str(fmu_path),
-                                  "ride_measures=0", "stop_time=0.5"], capsys)
-    assert code == 1
-    failed = out.splitlines()[-1]
-    # the config's measures, in its order
-    assert failed.startswith("simulation failed (nonfinite): non-finite a_p_w_rms, DLC_f_final, "
-                             "DLC_r_final, a_p_vdv_final")
-    assert "a_p_w_crest_final" not in failed  # an extra final is shown, not a failure
+def test_simulate_refuses_ride_measures_off_where_the_config_reads_them(fmu_path, capsys):
+    # 0 there is "not computed", not a value to optimize: a one-line config error up front
+    code, out, err = _simulate_cli(["robust", "scenario=C20_light", "--fmu", str(fmu_path),
+                                    "ride_measures=0", "stop_time=0.5"], capsys)
+    assert code == 2 and err.count("\n") == 1
+    assert err.startswith("error: fmu.parameters.ride_measures = 0 leaves a_p_w_rms, DLC_f_final")
+    assert err.endswith("uncomputed (the FMU reads 0 there): set ride_measures = 1 or drop them\n")
 
 
 @pytest.mark.parametrize("value,message", [

@@ -366,10 +366,11 @@ def test_unilateral_tire_leaves_the_ground_for_the_expected_time(fmu_path, tmp_p
     assert float(bilateral["lift_off_time_f"][-1]) > 0.0
 
 
-def test_ride_measures_switched_off_leave_the_paper_peaks_and_read_nan(fmu_path, fmu3_path):
+def test_ride_measures_switched_off_leave_the_paper_peaks_and_read_zero(fmu_path, fmu3_path):
     """ride_measures = 0 skips the ISO 2631-1 and road-holding measures: the paper's peaks
     and a_p_rms are bit-identical to the default run (and MODEL.md's), the skipped measures
-    read NaN; on a class-C road too, in both FMUs."""
+    read 0 ("not computed": no NaN, which a host such as OMSimulator refuses); on a class-C
+    road too, in both FMUs."""
     skipped = [n for n in model.METRIC_NAMES if n not in model.METRIC_NAMES[:8]]
     for path in (fmu_path, fmu3_path):
         for start in ({}, {"road": 2, "road_class": 3, "V": 20.0}):
@@ -377,7 +378,8 @@ def test_ride_measures_switched_off_leave_the_paper_peaks_and_read_nan(fmu_path,
             off = simulate(path, {**start, "ride_measures": 0}, 3.0, list(model.METRIC_NAMES))
             for n in model.METRIC_NAMES[:8]:
                 assert float(off[n][-1]) == float(on[n][-1]), n
-            assert all(math.isnan(float(off[n][-1])) for n in skipped)
+            assert skipped == list(model.RIDE_MEASURE_NAMES)
+            assert all(float(off[n][-1]) == 0.0 for n in skipped)
             assert all(math.isfinite(float(on[n][-1])) for n in skipped)
     assert float(off["a_p_max"][-1]) != 0.0
     default = simulate(fmu_path, {"ride_measures": 0}, 3.0, ["a_p_max"])
@@ -531,10 +533,15 @@ def test_cli_simulate_takes_any_parameter_and_prints_the_new_measures(fmu_path, 
 def test_model_exchange_on_the_random_road():
     """FMI 3.0 Model Exchange on road = 2: the derivatives are the model's at the road the
     profile gives at the host's time (the table is looked up, not integrated); the ride
-    measures come from the ride states over the elapsed time, the maxima are NaN."""
+    measures come from the ride states over the elapsed time; the maxima are those of the
+    accepted points (here only the initial sample: set_time and set_continuous_states alone
+    accept nothing), and an accepted point (fmi3CompletedIntegratorStep) enters them."""
     s = _slave(road=2, road_class=4, road_x0=50.0, V=15.0)
     s.exit_initialization_mode()
     p = model.parameter_tuple({"V": 15.0})
+    u0 = model.road_sample(2, s._r, cosim.road_table(s), 0.0)  # the initial sample, at rest
+    y0 = model.rest_state(p, u0[0], u0[2])
+    a0 = model.accelerations(y0, p, *u0)
     for t in (0.3, 1.7):
         s.set_time(t)
         y = tuple(0.001 * (i + 1) for i in range(10))
@@ -546,7 +553,16 @@ def test_model_exchange_on_the_random_road():
         assert s.get_continuous_state_derivatives()[:10] == list(k)
         assert _out(s, "a_p_w_rms") == math.sqrt(z[8] / t)   # integral of a_w^2 over t
         assert _out(s, "a_p_vdv") == z[9] ** 0.25
-        assert math.isnan(_out(s, "a_p_mtvv")) and math.isnan(_out(s, "a_p_absmax"))
+        assert _out(s, "a_p_absmax") == abs(a0[0]) and _out(s, "a_p_mtvv") == 0.0  # t = 0 only
+    from fmu_src.HalfCarSeat_fmi3 import ACCEPTED_POINT_VR
+    s.set_float64([ACCEPTED_POINT_VR], [0.0])  # fmi3CompletedIntegratorStep, as the binary says it
+    a = model.accelerations(y, p, *u)
+    assert _out(s, "a_p_absmax") == max(abs(a0[0]), abs(a[0]))
+    assert _out(s, "a_v_absmax") == max(abs(a0[3]), abs(a[3]))
+    assert _out(s, "a_p_mtvv") == math.sqrt(z[10])     # the running mean square's maximum
+    F_sf, _ = model.static_loads(p)
+    F = [model.tire_forces(yy, p, uu)[0] + F_sf for yy, uu in ((y0, u0), (y, u))]
+    assert _out(s, "F_tire_f_min") == min(F)
 
 
 def test_filter_step_is_rk4_of_the_filter_ode():
@@ -574,9 +590,10 @@ def test_model_exchange_ride_measures_agree_with_co_simulation(fmu3_path):
     at 20 m/s: its ride measures (from the ride states, r.m.s. over time) agree with the same
     FMU's co-simulation ones (r.m.s. over the 1 ms samples). The two definitions differ by
     O(dt / T) (the sample at t = 0, the rectangle rule), and the integrators by RK4's error:
-    measured 8e-7 (VDV) to 2.1e-5 relative here. Tolerance 1e-3; the maxima are NaN in ME."""
+    measured 8e-7 (VDV) to 2.1e-5 relative here. Tolerance 1e-3. The maxima in ME are over
+    the points fmpy accepted (its 10 ms output points): max |a_p| over the recorded rows."""
     start = {"road": 2, "road_class": 3, "road_seed": 1, "V": 20.0}
-    names = ["a_p_w_rms", "a_p_vdv", "a_p_rms", "DLC_f", "DLC_r", "a_p_w", "a_p_absmax"]
+    names = ["a_p_w_rms", "a_p_vdv", "a_p_rms", "DLC_f", "DLC_r", "a_p_w", "a_p_absmax", "a_p"]
     T = 20.0
     cs = simulate(fmu3_path, start, T, names)
     me = fmpy.simulate_fmu(str(fmu3_path), fmi_type="ModelExchange", start_values=start,
@@ -585,7 +602,8 @@ def test_model_exchange_ride_measures_agree_with_co_simulation(fmu3_path):
     for k in ("a_p_w_rms", "a_p_vdv", "a_p_rms", "DLC_f", "DLC_r"):
         assert float(me[k][-1]) == pytest.approx(float(cs[k][-1]), rel=1e-3), k
     assert float(me["a_p_w"][-1]) == pytest.approx(float(cs["a_p_w"][-1]), abs=1e-3)
-    assert math.isnan(float(me["a_p_absmax"][-1]))
+    assert float(me["a_p_absmax"][-1]) == float(np.abs(me["a_p"]).max())
+    assert float(me["a_p_absmax"][-1]) == pytest.approx(float(cs["a_p_absmax"][-1]), rel=0.05)
 
 
 @pytest.mark.parametrize("start", [0.2, 1.0])

@@ -7,7 +7,6 @@ command's exit status must come from the checks alone.
 from __future__ import annotations
 
 import ctypes
-import math
 import random
 import subprocess
 import sys
@@ -24,11 +23,12 @@ import pythonfmu3  # noqa: F401  (a dependency: the FMI 3.0 FMU must be built in
 NOT_APPLICABLE = {"fmi3": {"libcosim"}, "fmi2": set()}
 REQUIRED = {
     "fmi2": {"fmpy-validate", "fmutool-check", "variables", "cs-bump", "libcosim", "c-host",
-             "c-host-no-python", "c-host-other-python", "one-process", "reset-rerun", "host-exit",
+             "c-host-refusals", "c-host-accumulated-time", "c-host-finite", "c-host-no-python", "c-host-other-python", "one-process", "reset-rerun", "host-exit",
              "capability canGetAndSetFMUstate (CS)", "capability canSerializeFMUstate (CS)",
              "capability canHandleVariableCommunicationStepSize (CS)"},
     "fmi3": {"fmpy-validate", "fmutool-check", "variables", "cs-bump", "cs-fmi2-vs-fmi3",
-             "me-vs-cs", "me-derivatives", "c-host", "c-host-me", "c-host-no-python",
+             "me-vs-cs", "me-derivatives", "c-host", "c-host-me", "c-host-refusals",
+             "c-host-accumulated-time", "c-host-finite", "c-host-me-finite", "c-host-no-python",
              "c-host-other-python", "one-process", "reset-rerun", "host-exit",
              "capability canGetAndSetFMUState (CS)", "capability canSerializeFMUState (CS)",
              "capability canHandleVariableCommunicationStepSize (CS)",
@@ -79,7 +79,8 @@ def _get(slave, name):
 
 
 def test_slave_me_derivatives_equal_model():
-    """The slave class itself (no binary): derivatives, outputs and NaN peaks in ME."""
+    """The slave class itself (no binary): derivatives and outputs in ME; the peaks are
+    over accepted points only (here the initial sample, at rest)."""
     from fmu_src.HalfCarSeat_fmi3 import HalfCarSeat
     slave = HalfCarSeat(instance_name="unit")
     slave.enter_initialization_mode()
@@ -100,7 +101,7 @@ def test_slave_me_derivatives_equal_model():
             model.ride_rates(z, y, p, u, k[5]))
         a = model.accelerations(y, p, *u)
         assert [_get(slave, n) for n in model.ACCELERATION_NAMES] == list(a)
-        assert math.isnan(_get(slave, "a_p_absmax"))
+        assert _get(slave, "a_p_absmax") == 0.0  # set_time/set_continuous_states accept nothing
         assert _get(slave, "a_p_vdv") == z[9] ** 0.25  # an integral: from the ride states
 
 

@@ -49,7 +49,8 @@ def check_variables(ctx):
             problems.append(f"{row.name}: unit {mv.unit!r} != {row.unit!r}")
         desc = row.description
         if fmu.version == 3 and row.name in model.EXTREMUM_NAMES:
-            desc += " (Co-Simulation only: NaN once the FMU runs as Model Exchange)"
+            desc += (" (Model Exchange: over the points the host accepted: the initial sample, "
+                     "every completed integrator step and event)")
         elif fmu.version == 3 and row.name in model.METRIC_NAMES:
             desc += " (Model Exchange: over time, from the ride states)"
         if mv.description != desc:
@@ -100,7 +101,8 @@ def me_peaks(fmu: Fmu, rtol: float = 1e-8):
         res = fmpy.simulate_fmu(str(fmu.dir), model_description=fmu.md, fmi_type="ModelExchange",
                                 fmu_instance=inst, solver="CVode", start_time=0.0, stop_time=model.T_END,
                                 output_interval=1e-3, relative_tolerance=rtol,
-                                output=["a_p", "a_v", "a_p_absmax", *ME_RIDE_MEASURES])
+                                output=["a_p", "a_v", "F_tire_f", "F_tire_r", "a_p_w", "ms_a_p_w",
+                                        *ME_PEAKS, *ME_RIDE_MEASURES])
     finally:
         free_instance(inst)
     grid = np.abs(res["time"] * 1000.0 - np.round(res["time"] * 1000.0)) < 1e-6
@@ -112,7 +114,30 @@ def me_peaks(fmu: Fmu, rtol: float = 1e-8):
             "a_v_absmax": float(np.abs(rows["a_v"]).max()),
             **{n: float(res[n][-1]) for n in ME_RIDE_MEASURES},
             "samples": len(rows), "rows": len(res),
-            "peak_outputs_nan": bool(np.isnan(res["a_p_absmax"][1:]).all())}
+            "outputs": {n: float(res[n][-1]) for n in ME_PEAKS},
+            # the extrema over every row fmpy recorded: the points it accepted (output points
+            # and events), where it calls fmi3CompletedIntegratorStep
+            "rows_extrema": _row_extrema(res, fmu)}
+
+
+#: Model Exchange's running extrema compared with the rows a host recorded.
+ME_PEAKS = ("a_p_absmax", "a_p_max", "a_v_absmax", "a_p_mtvv", "a_p_w_crest", "a_p_w_rms",
+            "F_tire_f_min", "F_tire_r_min")
+
+
+def _row_extrema(res, fmu: Fmu) -> dict:
+    """The extremum outputs formed from the recorded rows of a Model Exchange run: max |a_p|,
+    max a_p, max |a_v|, MTVV from the largest running mean square, the crest factor over the
+    final r.m.s., the smallest dynamic tire force plus the static load (MODEL.md (ride) 4)."""
+    import numpy as np
+    F_sf, F_sr = model.static_loads(model.parameter_tuple({}))
+    w_rms = float(res["a_p_w_rms"][-1])
+    return {"a_p_absmax": float(np.abs(res["a_p"]).max()), "a_p_max": float(res["a_p"].max()),
+            "a_v_absmax": float(np.abs(res["a_v"]).max()),
+            "a_p_mtvv": float(np.sqrt(res["ms_a_p_w"].max())),
+            "a_p_w_crest": float(np.abs(res["a_p_w"]).max()) / w_rms,
+            "F_tire_f_min": float((res["F_tire_f"] + F_sf).min()),
+            "F_tire_r_min": float((res["F_tire_r"] + F_sr).min())}
 
 
 def check_me_vs_cs(ctx):
@@ -122,13 +147,18 @@ def check_me_vs_cs(ctx):
     require(me["samples"] == round(model.T_END * 1000) + 1, f"{me['samples']} samples on the 1 ms grid")
     require(all(r <= ME_TOLERANCE for r in rel.values()),
              "; ".join(f"{n}: ME {me[n]:.7g} vs CS {ref[n]:.7g} ({rel[n]:.2e})" for n in rel))
-    require(me["peak_outputs_nan"], "the CS-only peak outputs are not NaN in ME")
+    off = {n: relative_error(me["outputs"][n], v) for n, v in me["rows_extrema"].items()}
+    require(all(r <= 1e-12 for r in off.values()),
+            "ME's extremum outputs are not the extrema over the accepted points: " + "; ".join(
+                f"{n} {me['outputs'][n]!r} vs rows {me['rows_extrema'][n]!r}" for n in off
+                if off[n] > 1e-12))
     ride = {n: relative_error(me[n], ref[n]) for n in ME_RIDE_MEASURES}
     require(all(r <= ME_RIDE_TOLERANCE for r in ride.values()),
             "; ".join(f"{n}: ME {me[n]:.7g} vs CS {ref[n]:.7g} ({ride[n]:.2e})" for n in ride))
     return ("CVode rtol 1e-8, %d samples: " % me["samples"] + ", ".join(
         f"{n} {me[n]:.7f} vs {ref[n]:.7f} (rel {rel[n]:.1e})" for n in rel)
-        + f" <= {ME_TOLERANCE:g}; peak outputs NaN in ME as documented; ride measures from the "
+        + f" <= {ME_TOLERANCE:g}; the extremum outputs ({len(off)}) = the extrema over the "
+        f"{me['rows']} rows fmpy recorded (max rel {max(off.values()):.1e}); ride measures from the "
         f"ME ride states: " + ", ".join(f"{n} {me[n]:.6g} (rel {ride[n]:.1e})" for n in ride)
         + f" <= {ME_RIDE_TOLERANCE:g}")
 

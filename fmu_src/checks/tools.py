@@ -388,10 +388,16 @@ def check_c_host_finite(ctx, steps: int = 100):
         raise Skip("no Real/Float64 outputs")
     spec = chost.outputs_spec(fmu.version, fmu.binary, fmu.dir / "resources", fmu.token,
                               fmu.stop_time, steps, [fmu.vr[n] for n in names])
-    run = chost.run(exe, "outputs-finite", [spec], cwd=ctx.workdir)
-    require(run.returncode == 0, f"host exit {run.returncode}: {_named(run.tail(), fmu)}")
+    settings = [[]]
+    if fmu.types.get("ride_measures") in ("Integer", "Int32"):  # this model's speed switch
+        settings.append([f"{fmu.vr['ride_measures']}=0"])
+    for setting in settings:
+        run = chost.run(exe, "outputs-finite", [spec, *setting], cwd=ctx.workdir)
+        require(run.returncode == 0, f"host exit {run.returncode}"
+                + (" with ride_measures = 0" if setting else "") + f": {_named(run.tail(), fmu)}")
     return (f"{len(names)} Float64 outputs read after each of {steps} doSteps to "
-            f"{fmu.stop_time:g} s: no NaN")
+            f"{fmu.stop_time:g} s" + (", also with ride_measures = 0" if len(settings) > 1 else "")
+            + ": no NaN")
 
 
 def check_c_host_me_finite(ctx):

@@ -18,8 +18,9 @@
  *                     SPEC = version,library,resources,token,stop,steps,vr;vr;... (Float64
  *                     outputs); steps equal doSteps to stop, fmiReset, again. Prints
  *                     "out <run> <index> <value>" for run 0 and 1.
- *   MODE outputs-finite  as outputs, with the strict loggers, every output read after every
- *                     doStep: a NaN is an error (as in OMSimulator). One run, no reset.
+ *   MODE outputs-finite SPEC [vr=value]  as outputs, with the strict loggers, every output read
+ *                     after every doStep: a NaN is an error (as in OMSimulator). One run, no
+ *                     reset; vr=value sets an integer parameter first.
  *   MODE me-outputs   FMI 3.0 Model Exchange of any FMU (SPEC as for outputs, steps unused
  *                     but present): RK4 at 1 ms with time events and fmi3CompletedIntegratorStep,
  *                     every output read at every 1 ms point, a NaN is an error; "out 0 <i> <v>".
@@ -647,8 +648,9 @@ static void me_outputs(const char *text) {
 }
 
 /* Co-simulation of any FMU, every listed Float64 output read after every doStep and refused
- * if NaN; prints "out 0 <i> <v>" at stop. SPEC as for the outputs mode. */
-static void cs_outputs_finite(const char *text) {
+ * if NaN; prints "out 0 <i> <v>" at stop. SPEC as for the outputs mode; setting "vr=value"
+ * sets an integer parameter (FMI 2.0 Integer, FMI 3.0 Int32) first, if given. */
+static void cs_outputs_finite(const char *text, const char *setting) {
     Spec s = {0};
     char *f[7];
     split(text, f, 7);
@@ -662,6 +664,17 @@ static void cs_outputs_finite(const char *text) {
     size_t n = value_references(f[6], vr, MAX_OUTPUTS);
     load(&s, f[1]);
     void *c = strict_instance(&s, "finite");
+    if (setting) {
+        unsigned int set_vr = (unsigned)strtoul(setting, NULL, 10);
+        const char *eq = strchr(setting, '=');
+        int value = eq ? atoi(eq + 1) : 0;
+        if (!eq) fail("outputs-finite: setting %s must be vr=value", setting);
+        if (s.version == 2) check(CALL((&s), fmi2SetInteger)(c, &set_vr, 1, &value), "fmi2SetInteger");
+        else {
+            fmi3Int32 v32 = value;
+            check(CALL((&s), fmi3SetInt32)(c, &set_vr, 1, &v32, 1), "fmi3SetInt32");
+        }
+    }
     init(&s, c);
     for (int j = 0; j <= steps; j++) {
         if (j) step(&s, c, stop_time * (j - 1) / steps, stop_time * j / steps - stop_time * (j - 1) / steps);
@@ -678,7 +691,7 @@ static int tool_modes(int argc, char **argv) {
     if (argc < 3) return 0;
     if (!strcmp(argv[1], "refusals")) refusals(argv[2], argc > 3 ? argv[3] : NULL);
     else if (!strcmp(argv[1], "me-outputs")) me_outputs(argv[2]);
-    else if (!strcmp(argv[1], "outputs-finite")) cs_outputs_finite(argv[2]);
+    else if (!strcmp(argv[1], "outputs-finite")) cs_outputs_finite(argv[2], argc > 3 ? argv[3] : NULL);
     else if (!strcmp(argv[1], "accumulate") && argc == 4) {
         Spec s;
         parse(argv[2], &s);

@@ -139,8 +139,10 @@ class Fmi2Instance(_Slave):
 
         python_fmu = pythonfmu_host.is_pythonfmu(unzip_dir)
         # pythonfmu passes the slave's (already formatted) text as the format string, without
-        # arguments: formatting it would read missing arguments at any '%' in the text.
-        self._callbacks = fmi2_callbacks(log, formatted=not python_fmu)  # alive with the instance
+        # arguments: formatting it would read missing arguments at any '%' in the text. A shim
+        # in front of it passes ("%s", text), which must be formatted.
+        formatted = not python_fmu or pythonfmu_host.passes_text_as_argument(unzip_dir)
+        self._callbacks = fmi2_callbacks(log, formatted=formatted)  # alive with the instance
         self._fmu = FMU2Slave(guid=guid, unzipDirectory=unzip_dir,
                               modelIdentifier=model_identifier, instanceName="plant")
         self._fmu.instantiate(callbacks=self._callbacks, loggingOn=True)

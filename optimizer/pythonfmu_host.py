@@ -38,6 +38,17 @@ def is_pythonfmu(unzip_dir: str | os.PathLike) -> bool:
     return (Path(unzip_dir) / "resources" / "slavemodule.txt").is_file()
 
 
+def passes_text_as_argument(unzip_dir: str | os.PathLike) -> bool:
+    """Whether the extracted pythonfmu FMU's binary is a shim in front of pythonfmu's library
+    (``libpythonfmu-export.so`` beside the model's binary, as this project builds it): the
+    shim passes every FMI 2.0 message as ``("%s", text)``, so formatting reads it right."""
+    for folder in Path(unzip_dir).glob("binaries/*"):
+        names = {p.name for p in folder.glob("*.so")}
+        if "libpythonfmu-export.so" in names and len(names) > 1:
+            return True
+    return False
+
+
 def release_at_exit(unzip_dir: str | os.PathLike) -> None:
     """Register the exit-time release for the loaded binaries of a pythonfmu FMU."""
     if os.name != "posix" or not sys.orig_argv:

@@ -32,13 +32,15 @@ class Host:
         ident = self.md.coSimulation.modelIdentifier
         if self.version == "2":
             from fmpy.fmi2 import (FMU2Slave, calloc, fmi2CallbackAllocateMemoryTYPE,
-                                   fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
-                                   fmi2CallbackLoggerTYPE, free)
+                                   fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions, free)
+            from fmu_src.checks.harness import FMI2_TEXT_LOGGER, fmi2_text, fmi2_text_logger
             self.s = FMU2Slave(guid=self.md.guid, unzipDirectory=unzipdir,
                                modelIdentifier=ident, instanceName=name)
             cb = fmi2CallbackFunctions()
-            cb.logger = fmi2CallbackLoggerTYPE(
-                lambda env, inst, status, cat, msg: self.log.append((int(status), msg.decode())))
+            self._logger = FMI2_TEXT_LOGGER(
+                lambda env, inst, status, cat, msg, first: self.log.append(
+                    (int(status), fmi2_text(msg, first).decode())))
+            cb.logger = fmi2_text_logger(self._logger)
             cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
             cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
             self._callbacks = cb

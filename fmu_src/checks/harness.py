@@ -11,6 +11,34 @@ from typing import Optional
 DEFAULT_STOP = 3.0
 
 
+def _text_logger_type():
+    import ctypes
+    return ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p,
+                            ctypes.c_char_p, ctypes.c_void_p)
+
+
+#: An FMI 2.0 logger in Python that also receives the first vararg (an untouched pointer):
+#: the message is a printf format, and the FMU's binary passes its text as ``("%s", text)``.
+#: On x86-64 and AArch64 Linux a first vararg travels where a sixth argument would.
+FMI2_TEXT_LOGGER = _text_logger_type()
+
+
+def fmi2_text_logger(callback):
+    """``callback`` (a :data:`FMI2_TEXT_LOGGER`) as fmpy's ``fmi2CallbackLoggerTYPE``."""
+    import ctypes
+    from fmpy.fmi2 import fmi2CallbackLoggerTYPE
+    return ctypes.cast(callback, fmi2CallbackLoggerTYPE)
+
+
+def fmi2_text(message: Optional[bytes], first: Optional[int]) -> bytes:
+    """The text of an FMI 2.0 message: the ``"%s"`` argument, or the message itself (read as
+    text, not formatted: any other argument is left alone)."""
+    import ctypes
+    if message == b"%s" and first:
+        return ctypes.string_at(first)
+    return message or b""
+
+
 class Fmu:
     """An FMU extracted into ``workdir``, with its model description and value references."""
 
@@ -121,18 +149,19 @@ class Fmu:
         simulation in the process would redirect (and later dangle) this logger."""
         if self._callbacks is None:
             from fmpy.fmi2 import (calloc, fmi2CallbackAllocateMemoryTYPE,
-                                   fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
-                                   fmi2CallbackLoggerTYPE, free)
+                                   fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions, free)
 
-            def logger(env, instance_name, status, category, message):
+            def logger(env, instance_name, status, category, message, first):
                 try:  # must never raise inside the C callback
                     self.log.append(((instance_name or b"").decode(), int(status),
-                                     (category or b"").decode(), (message or b"").decode()))
+                                     (category or b"").decode(),
+                                     fmi2_text(message, first).decode()))
                 except Exception:  # pragma: no cover
                     pass
 
             cb = fmi2CallbackFunctions()
-            cb.logger = fmi2CallbackLoggerTYPE(logger)
+            self._logger = FMI2_TEXT_LOGGER(logger)  # alive with the callbacks
+            cb.logger = fmi2_text_logger(self._logger)
             cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
             cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
             self._callbacks = cb

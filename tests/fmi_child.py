@@ -32,17 +32,15 @@ class Host:
         ident = self.md.coSimulation.modelIdentifier
         if self.version == "2":
             from fmpy.fmi2 import (FMU2Slave, calloc, fmi2CallbackAllocateMemoryTYPE,
-                                   fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
-                                   fmi2CallbackLoggerTYPE, free)
+                                   fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions, free)
+            from fmu_src.checks.harness import FMI2_TEXT_LOGGER, fmi2_text, fmi2_text_logger
             self.s = FMU2Slave(guid=self.md.guid, unzipDirectory=unzipdir,
                                modelIdentifier=ident, instanceName=name)
             cb = fmi2CallbackFunctions()
-            # The shim logs ("%s", text): the first vararg travels like a 6th argument (x86-64).
-            log = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_char_p, ctypes.c_int,
-                                   ctypes.c_char_p, ctypes.c_char_p, ctypes.c_char_p)
-            self._logger = log(lambda env, inst, status, cat, fmt, arg: self.log.append(
-                (int(status), (arg if fmt == b"%s" and arg else fmt).decode())))
-            cb.logger = ctypes.cast(self._logger, fmi2CallbackLoggerTYPE)
+            self._logger = FMI2_TEXT_LOGGER(
+                lambda env, inst, status, cat, msg, first: self.log.append(
+                    (int(status), fmi2_text(msg, first).decode())))
+            cb.logger = fmi2_text_logger(self._logger)
             cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
             cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
             self._callbacks = cb

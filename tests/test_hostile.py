@@ -8,8 +8,9 @@ FMI 2.0 / 3.0 state machines do not allow it in, damaged serialized states, the 
 interfaces this FMU does not have. It counts the processes killed by a signal (crashes), the
 ones that hang, and every status that is not the one the FMI standard requires (a refusal is
 fmi2Error / fmi3Error and must have been logged although the instance was made with
-``loggingOn = false``). On main before the FMU's entry guard, 29 of 58 FMI 2.0 and 32 of 56
-FMI 3.0 sequences crashed.
+``loggingOn = false``). Before the FMU's entry guard (the shims), 27 to 29 of 59 FMI 2.0
+sequences crashed (a double free of a Python object crashes or hangs at random) and 32 of 57
+FMI 3.0 ones; 79 and 70 statuses were not FMI's.
 """
 from __future__ import annotations
 
@@ -56,6 +57,7 @@ def run_hostile(exe: Path, fmu: Path, unzipped: Path) -> tuple[dict, str]:
     summary = re.search(r"summary version \d cases (\d+) crashes (\d+) hangs (\d+) wrong (\d+)",
                         proc.stdout)
     assert summary, proc.stdout[-2000:] + proc.stderr[-2000:]
+    print(summary.group(0))  # shown with pytest -s
     counts = dict(zip(("cases", "crashes", "hangs", "wrong"), map(int, summary.groups())))
     bad = "\n".join(line for line in proc.stdout.splitlines()
                     if line.startswith(("crash", "hang", "died")) or line.endswith("WRONG"))

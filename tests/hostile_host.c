@@ -19,6 +19,7 @@
  * Exit status: 0 when crashes, hangs and wrong statuses are all 0, else 1; 2 usage. */
 #define _POSIX_C_SOURCE 200809L
 #include <dlfcn.h>
+#include <pthread.h>
 #include <signal.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -966,6 +967,56 @@ static void s3_unsupported(void) {
     expect("fmi3DoStep-still", step3(i, 0.0, 0.1), OK);
 }
 
+/* Threads: 8 at once, each its own instances and FMU states, created and freed 10 times (the
+ * shim's registry is shared by all); a thread counts its calls that did not return OK. */
+#define THREADS 8
+static void *worker(void *arg) {
+    int *failed = arg;
+    for (int round = 0; round < 10; round++) {
+        if (version == 2) {
+            fmi2Component c = F(fmi2Instantiate)("thread", fmi2CoSimulation, token, resources, &callbacks2,
+                                                 fmi2False, fmi2False);
+            if (!c) { (*failed)++; continue; }
+            fmi2FMUstate s = NULL;
+            *failed += F(fmi2SetupExperiment)(c, fmi2False, 0, 0.0, fmi2False, 0) != fmi2OK;
+            *failed += F(fmi2EnterInitializationMode)(c) != fmi2OK;
+            *failed += F(fmi2ExitInitializationMode)(c) != fmi2OK;
+            *failed += F(fmi2DoStep)(c, 0.0, 0.01, fmi2True) != fmi2OK;
+            *failed += F(fmi2GetFMUstate)(c, &s) != fmi2OK;
+            *failed += F(fmi2SetFMUstate)(c, s) != fmi2OK;
+            if (round % 2) *failed += F(fmi2FreeFMUstate)(c, &s) != fmi2OK; /* else freed with c */
+            F(fmi2FreeInstance)(c);
+            *failed += F(fmi2DoStep)(c, 0.01, 0.01, fmi2True) != fmi2Error; /* freed */
+        } else {
+            fmi3Instance i = F(fmi3InstantiateCoSimulation)("thread", token, resources, fmi3False, fmi3False,
+                                                            fmi3False, fmi3False, NULL, 0, NULL, log3, NULL);
+            if (!i) { (*failed)++; continue; }
+            fmi3FMUState s = NULL;
+            *failed += F(fmi3EnterInitializationMode)(i, fmi3False, 0, 0.0, fmi3False, 0) != fmi3OK;
+            *failed += F(fmi3ExitInitializationMode)(i) != fmi3OK;
+            *failed += step3(i, 0.0, 0.01) != fmi3OK;
+            *failed += F(fmi3GetFMUState)(i, &s) != fmi3OK;
+            *failed += F(fmi3SetFMUState)(i, s) != fmi3OK;
+            if (round % 2) *failed += F(fmi3FreeFMUState)(i, &s) != fmi3OK;
+            F(fmi3FreeInstance)(i);
+            *failed += step3(i, 0.01, 0.01) != fmi3Error;
+        }
+    }
+    return NULL;
+}
+static void t_threads(void) {
+    pthread_t threads[THREADS];
+    int failed[THREADS] = {0};
+    sym(version == 2 ? "fmi2Instantiate" : "fmi3InstantiateCoSimulation");
+    for (int k = 0; k < THREADS; k++) need("pthread_create", pthread_create(&threads[k], NULL, worker, &failed[k]) == 0);
+    int total = 0;
+    for (int k = 0; k < THREADS; k++) {
+        pthread_join(threads[k], NULL);
+        total += failed[k];
+    }
+    report("calls-not-as-expected", total, 0);
+}
+
 #define C2(fn, cold) {#fn, 2, cold, fn}
 #define C3(fn, cold) {#fn, 3, cold, fn}
 static const Case cases[] = {
@@ -985,7 +1036,7 @@ static const Case cases[] = {
     C2(s2_after_fatal, 0), C2(s2_fatal_logged, 0), C2(s2_step_instantiated, 0), C2(s2_step_initmode, 0),
     C2(s2_step_terminated, 0), C2(s2_step_not_at_start, 0), C2(s2_init_twice, 0), C2(s2_exit_instantiated, 0),
     C2(s2_setreal_terminated, 0), C2(s2_get_instantiated, 0), C2(s2_status_instantiated, 0), C2(s2_model_exchange_calls, 0),
-    C2(s2_unsupported, 0),
+    C2(s2_unsupported, 0), C2(t_threads, 0),
     C3(i3_null_name, 1), C3(i3_null_log, 1), C3(n3_step, 1), C3(i3_scheduled, 1),
     C3(n3_step, 0), C3(n3_enter, 0), C3(n3_exit, 0), C3(n3_terminate, 0), C3(n3_reset, 0), C3(n3_free, 0),
     C3(n3_get, 0), C3(n3_derivatives, 0), C3(n3_getstate, 0), C3(n3_debug, 0), C3(n3_number, 0), C3(n3_update, 0),
@@ -1001,6 +1052,7 @@ static const Case cases[] = {
     C3(s3_terminate_instantiated, 0), C3(s3_terminate_twice, 0), C3(s3_after_fatal, 0), C3(s3_fatal_logged, 0),
     C3(s3_step_instantiated, 0), C3(s3_step_terminated, 0), C3(s3_step_not_at_start, 0), C3(s3_init_twice, 0),
     C3(s3_exit_instantiated, 0), C3(s3_get_instantiated, 0), C3(s3_configuration, 0), C3(s3_setfloat_terminated, 0), C3(s3_unsupported, 0),
+    C3(t_threads, 0),
 };
 
 /* One ordinary run in the parent: the processes forked later start with Python running. */

@@ -8,9 +8,10 @@ FMI 2.0 / 3.0 state machines do not allow it in, damaged serialized states, the 
 interfaces this FMU does not have. It counts the processes killed by a signal (crashes), the
 ones that hang, and every status that is not the one the FMI standard requires (a refusal is
 fmi2Error / fmi3Error and must have been logged although the instance was made with
-``loggingOn = false``). Before the FMU's entry guard (the shims), 27 to 29 of 59 FMI 2.0
-sequences crashed (a double free of a Python object crashes or hangs at random) and 32 of 57
-FMI 3.0 ones; 79 and 70 statuses were not FMI's.
+``loggingOn = false``). Eight threads at once use and free their own instances too. Before
+the FMU's entry guard (the shims), 28 to 29 of 60 FMI 2.0 sequences crashed or hung (a double
+free of a Python object crashes, hangs or passes at random) and 33 of 58 FMI 3.0 ones
+crashed; 79 and 70 statuses were not FMI's.
 """
 from __future__ import annotations
 
@@ -33,7 +34,7 @@ def hostile(tmp_path_factory) -> Path:
     exe = tmp_path_factory.mktemp("hostile") / "hostile_host"
     proc = subprocess.run([shim.compiler(), "-std=c11", "-O1", "-Wall", "-Wextra", "-Werror",
                            f"-I{shim.fmi_headers()}", "-o", str(exe), str(HERE / "hostile_host.c"),
-                           "-ldl"], capture_output=True, text=True)
+                           "-ldl", "-lpthread"], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     return exe
 

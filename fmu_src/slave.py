@@ -607,16 +607,19 @@ def output_dependencies() -> Dependencies:
     states = {k: tuple(sorted(v, key=order.get)) for k, v in on_states.items()}
     # Model Exchange's metrics from the ride states, derived the same way
     z0 = tuple(0.3 + 0.01 * i for i in range(len(model.RIDE_STATE_NAMES)))
-    base_me = model.me_metric_values(z0, p, 1.5)
+    x0 = tuple(0.2 + 0.01 * i for i in range(len(model.EMPTY_ME_EXTREMA)))  # running extrema
+    base_me = model.me_metric_values(z0, p, 1.5, x0)
     ride = {name: [] for name in model.METRIC_NAMES}
     for i, known in enumerate(model.RIDE_STATE_NAMES):
         z = list(z0)
         z[i] += 1e-3
-        for name, a, b in zip(model.METRIC_NAMES, model.me_metric_values(tuple(z), p, 1.5), base_me):
+        for name, a, b in zip(model.METRIC_NAMES, model.me_metric_values(tuple(z), p, 1.5, x0),
+                              base_me):
             if a != b and not (math.isnan(a) and math.isnan(b)):
                 ride[name].append(known)
     ride_time = frozenset(
-        name for name, a, b in zip(model.METRIC_NAMES, model.me_metric_values(z0, p, 1.6), base_me)
+        name for name, a, b in zip(model.METRIC_NAMES, model.me_metric_values(z0, p, 1.6, x0),
+                                   base_me)
         if a != b and not (math.isnan(a) and math.isnan(b)))
     return Dependencies(inputs=inputs, states=states,
                         time=frozenset(k for k, v in inputs.items() if v),

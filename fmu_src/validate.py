@@ -68,8 +68,8 @@ ME + CS ``HalfCarSeat_fmi3.fmu``), prints one line per check, ``PASS``, ``FAIL``
     ``fmiReset`` and a second run give bit-identical outputs (FMI 3.0: CS and ME).
 ``capability ...``
     Every capability flag the FMU advertises is exercised (state get/set, serialization,
-    variable communication step size; per interface); a flag advertised but not
-    exercised here fails.
+    variable communication step size, completed integrator steps; per interface); a flag
+    advertised but not exercised here fails.
 
 An FMI 3.0 FMU is compared with an FMI 2.0 FMU: ``--reference PATH``, or one built from
 this working tree into a temporary folder (and the FMI 2.0 FMU's one-process checks use

@@ -69,9 +69,11 @@ def test_fixed_parameters_are_refused_after_initialization(kind, fmu_path, fmu3_
 # -- defect 4: the same, honest output dependencies -------------------------------------------
 
 #: FMI 3.0 Model Exchange forms these measures from its ride states (the Wk filter and the
-#: integrals of MODEL.md (ride) 3, 4), the r.m.s. ones over the elapsed time.
+#: integrals of MODEL.md (ride) 3, 4), the r.m.s. ones over the elapsed time; the crest
+#: factor is the largest |a_p_w| of the accepted points over the current r.m.s.
 WK = {f"wk_{k}" for k in range(1, 9)}
 RIDE = {"a_p_w": (WK, False), "a_p_w_rms": ({"int_a_p_w2"}, True),
+        "a_p_w_crest": ({"int_a_p_w2"}, True),
         "a_p_vdv": ({"int_a_p_w4"}, False), "a_p_rms": ({"int_a_p2"}, True),
         "DLC_f": ({"int_F_tire_f2"}, True), "DLC_r": ({"int_F_tire_r2"}, True),
         "lift_off_time_f": ({"int_lift_off_f"}, False),

@@ -32,7 +32,8 @@ REQUIRED = {
              "c-host-other-python", "one-process", "reset-rerun", "host-exit",
              "capability canGetAndSetFMUState (CS)", "capability canSerializeFMUState (CS)",
              "capability canHandleVariableCommunicationStepSize (CS)",
-             "capability canGetAndSetFMUState (ME)", "capability canSerializeFMUState (ME)"},
+             "capability canGetAndSetFMUState (ME)", "capability canSerializeFMUState (ME)",
+             "capability needsCompletedIntegratorStep (ME)"},
 }
 
 

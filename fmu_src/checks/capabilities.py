@@ -135,6 +135,41 @@ def cap_state_me(ctx, serialize: bool):
     return f"ME state (t = 0.2 s, {nx} states) {how}: states, time and derivatives as saved"
 
 
+def cap_completed_step_me(ctx):
+    """needsCompletedIntegratorStep: the FMU takes the point of each completed integrator step
+    into its running extrema, and no trial state (set without completing a step)."""
+    fmu = ctx.fmu
+    names = ("a_p_absmax", "a_v_absmax")
+    if not all(n in fmu.vr for n in names):
+        raise Skip("not the half-car FMU (no a_p_absmax, a_v_absmax)")
+    p = model.parameter_tuple({})
+    r = model.bump_road(p)
+    nx = len(model.STATE_NAMES + model.RIDE_STATE_NAMES)
+    trial = (0.01, -0.02, 0.015, 0.005, 0.003, 0.2, -0.1, 0.3, 0.05, -0.04)
+    accepted = tuple(0.5 * v for v in trial)
+    zero = (0.0,) * (nx - 10)
+    inst = fmu.model_instance()
+    try:
+        vrs = [fmu.vr[n] for n in names]
+        start = inst.getFloat64(vrs)
+        inst.setTime(0.2)
+        inst.setContinuousStates((ctypes.c_double * nx)(*trial, *zero), nx)
+        after_trial = inst.getFloat64(vrs)
+        inst.setTime(0.3)
+        inst.setContinuousStates((ctypes.c_double * nx)(*accepted, *zero), nx)
+        inst.completedIntegratorStep()
+        after_step = inst.getFloat64(vrs)
+    finally:
+        free_instance(inst)
+    a = model.accelerations(accepted, p, *road_u(r, 0.3))
+    want = [max(start[0], abs(a[0])), max(start[1], abs(a[3]))]
+    require(after_trial == start, f"a trial state entered the extrema: {after_trial} (start {start})")
+    require(after_step == want, f"after fmi3CompletedIntegratorStep {after_step}, want {want}")
+    return (f"a state set without completing a step leaves {names[0]}, {names[1]} as they were; "
+            f"after fmi3CompletedIntegratorStep they are the maxima with that point's "
+            f"|a_p| {abs(a[0]):.4g}, |a_v| {abs(a[3]):.4g} (fmu_src.model)")
+
+
 def cap_no_memory_functions(ctx):
     got = ctx._cache.get("c_host")
     if got is None:
@@ -154,6 +189,7 @@ def check_capabilities(ctx) -> list:
         ("CS", "cannotusememorymanagementfunctions"): cap_no_memory_functions,
         ("ME", "cangetandsetfmustate"): lambda c: cap_state_me(c, False),
         ("ME", "canserializefmustate"): lambda c: cap_state_me(c, True),
+        ("ME", "needscompletedintegratorstep"): cap_completed_step_me,
     }
     for kind, flags in interface_flags(ctx.fmu).items():
         quiet = []

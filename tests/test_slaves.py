@@ -164,6 +164,8 @@ def test_a_state_changes_exactly_the_outputs_declared_to_depend_on_it():
     y += [0.2 + 0.01 * k for k in range(len(ME_STATES) - len(STATES))]  # the ride states
     s.set_time(0.1)
     s.set_continuous_states(y)
+    from fmu_src.HalfCarSeat_fmi3 import ACCEPTED_POINT_VR
+    s.set_float64([ACCEPTED_POINT_VR], [0.0])  # an accepted point: the extrema are not all 0
     before = _outputs(s, "fmi3")
     for i, name in enumerate(ME_STATES):
         y[i] += 1e-3

@@ -64,6 +64,32 @@ def test_a_percent_in_a_road_file_path_reaches_a_printf_logger_as_text(host, fmu
     assert run.returncode == 0 and int(run.stdout.split()[2]) >= 3, run.tail()
 
 
+_FMPY_DEBUG = """
+import sys, fmpy
+try:
+    fmpy.simulate_fmu(sys.argv[1], debug_logging=True, stop_time=0.1,
+                      start_values={"road": 3, "road_file": sys.argv[2]})
+except Exception as e:
+    print("refused:", e)
+import os; os._exit(0)
+"""
+
+
+@pytest.mark.parametrize("version", [2, 3], ids=["fmi2", "fmi3"])
+def test_a_percent_in_a_road_file_path_in_fmpy_with_debug_logging(version, fmu_path, fmu3_path,
+                                                                  tmp_path):
+    """fmpy's debug logging formats the message with its C logger: it crashed (exit 139)."""
+    import subprocess
+    import sys
+    road_file = str(tmp_path / "no such %s %s %s" / "road.csv")
+    proc = subprocess.run([sys.executable, "-c", _FMPY_DEBUG,
+                           str(fmu_path if version == 2 else fmu3_path), road_file],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-500:]
+    assert f"road_file '{road_file}': cannot be read" in proc.stdout
+    assert "refused:" in proc.stdout
+
+
 def _check(fn, path: Path, **kwargs) -> str:
     with tempfile.TemporaryDirectory() as tmp:
         result = run_check(fn.__name__, fn, Context(path, Path(tmp), **kwargs))

@@ -43,8 +43,9 @@ def _refusals(host: Path, fmu: Fmu, road_file: str, case: str) -> chost.HostRun:
 
 def test_refusals_reach_a_logger_that_aborts_on_a_null_category(host, fmu, tmp_path):
     """OMSimulator builds a std::string from the category: pythonfmu 0.7's NULL on its fatal
-    status aborted it (SIGABRT) at every refusal. Every message must arrive with a category of
-    the modelDescription's LogCategories, and the host live."""
+    status aborts it (SIGABRT) at every refusal unless the shim relays a category. Every
+    message must arrive with a category of the modelDescription's LogCategories, and the host
+    live."""
     declared = {c.name for c in fmu.md.logCategories}
     for case in ("V", "dt", "terminate"):
         run = _refusals(host, fmu, str(tmp_path / "road.csv"), case)
@@ -57,7 +58,7 @@ def test_refusals_reach_a_logger_that_aborts_on_a_null_category(host, fmu, tmp_p
 
 def test_a_percent_in_a_road_file_path_reaches_a_printf_logger_as_text(host, fmu, tmp_path):
     """fmpy (debug logging) and OMSimulator format an FMI 2.0 message with its varargs: a
-    message passed as the format crashed them on a '%' in the road_file path (SIGSEGV)."""
+    message passed as the format crashes them on a '%' in the road_file path (SIGSEGV)."""
     road_file = str(tmp_path / "100 %s %% %d" / "road.csv")
     run = _refusals(host, fmu, road_file, "road_file")
     assert f"road_file '{road_file}': cannot be read" in run.log, run.tail()
@@ -78,7 +79,8 @@ import os; os._exit(0)
 @pytest.mark.parametrize("version", [2, 3], ids=["fmi2", "fmi3"])
 def test_a_percent_in_a_road_file_path_in_fmpy_with_debug_logging(version, fmu_path, fmu3_path,
                                                                   tmp_path):
-    """fmpy's debug logging formats the message with its C logger: it crashed (exit 139)."""
+    """fmpy's debug logging formats the message with its C logger: a message passed as the
+    format kills the process there (exit 139)."""
     import subprocess
     import sys
     road_file = str(tmp_path / "no such %s %s %s" / "road.csv")
@@ -99,9 +101,10 @@ def _check(fn, path: Path, **kwargs) -> str:
 
 @pytest.mark.parametrize("version", [2, 3], ids=["fmi2", "fmi3"])
 def test_accumulated_host_time_gives_the_peaks_of_counted_time(version, fmu_path, fmu3_path):
-    """A host that adds its step (0.49999999999998 after 500 steps of 1 ms) gave a_v peak
-    7.369540062809 instead of 7.369542314842 (the RK4 step straddled the bump's end): the
-    C host and fmpy, accumulated and counted, now agree bit for bit, and with MODEL.md."""
+    """A host that adds its step (0.49999999999998 after 500 steps of 1 ms) starts an RK4 step
+    just before the bump's end; unsnapped, the step straddles the kink and a_v's peak reads
+    7.369540062809 instead of 7.369542314842. The C host and fmpy, accumulated and counted,
+    agree bit for bit, and with MODEL.md."""
     detail = _check(tools.check_c_host_accumulated_time, fmu_path if version == 2 else fmu3_path)
     a_v = float(detail.split("a_v_absmax ")[1].split()[0].rstrip(","))
     printed = _REF.printed["unoptimized"]["a_v_absmax"]
@@ -109,8 +112,8 @@ def test_accumulated_host_time_gives_the_peaks_of_counted_time(version, fmu_path
 
 
 def test_accumulated_time_at_another_speed_in_fmpy(fmu_path, tmp_path):
-    """At V = 15 m/s the accumulated grid moved the seat's peak by 1.7e-6 (fmpy's low-level
-    API, 1 ms steps): accumulated = counted, bit for bit."""
+    """At V = 15 m/s an unsnapped accumulated grid moves the seat's peak by 1.7e-6 (fmpy's
+    low-level API, 1 ms steps): accumulated = counted, bit for bit."""
     fmu = Fmu(fmu_path, tmp_path)
     names = ["a_p_absmax", "a_p_max", "a_v_absmax", "a_p_w_crest", "F_tire_r_min"]
     got = {}
@@ -158,8 +161,9 @@ def test_model_exchange_peaks_in_the_c_host_agree_with_co_simulation(fmu3_path, 
 
 
 def test_the_c_host_loads_the_build_environments_numpy(host, fmu_path, tmp_path):
-    """The shim's interpreter had the base installation's site-packages first: numpy (which
-    numba runs against) came from there although the build environment has its own."""
+    """The build environment's site-packages come before the base installation's in the
+    shim's interpreter: numpy (which numba runs against) is the build environment's, where
+    both have one."""
     fmu = Fmu(fmu_path, tmp_path)
     sites = shim.recorded_sites(fmu.dir / "resources")
     run = chost.run(host, "cs", [chost.spec(2, fmu.binary, fmu.dir / "resources", fmu.token,

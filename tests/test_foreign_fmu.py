@@ -139,3 +139,23 @@ def test_simulate_any_fmu_and_any_of_its_parameters(oscillator, tmp_path):
     assert values["k"] == 4.0 and values["c"] == 4.0
     # simulate prints 6 significant digits
     assert values["x_rms"] == pytest.approx(math.sqrt(np.mean(x ** 2)), rel=5e-6)
+
+
+def test_simulate_fails_when_a_measure_of_the_config_is_not_finite(oscillator, tmp_path, capsys):
+    # k = -1e6: x grows like exp(1000 t) and overflows; the config's x_rms is not finite
+    from optimizer.__main__ import main
+    study = tmp_path / "osc.toml"
+    study.write_text(textwrap.dedent(f'''
+        name = "oscillator"
+        [fmu]
+        path = "{oscillator}"
+        stop_time = 2.0
+        output_interval = 0.01
+        [design]
+        c = [0.1, 10.0]
+        [objective]
+        terms = [{{ output = "x", reduction = "rms", weight = 1.0 }}]
+    '''))
+    assert main(["simulate", str(study), "c=0.5", "k=-1e6"]) == 1
+    failed = capsys.readouterr().out.splitlines()[-1]
+    assert failed.startswith("simulation failed (nonfinite): non-finite x_rms"), failed

@@ -58,9 +58,9 @@ def compile_shim(version: int, out: Path) -> Path:
     cc = compiler()
     if cc is None:
         raise ShimError("no C compiler (set CC, or install gcc)")
-    sources = [NATIVE / f"fmi{version}_shim.c", NATIVE / "pyhost.c", NATIVE / "fmuargs.c"]
+    sources = [NATIVE / f"fmi{version}_shim.c", NATIVE / "pyhost.c", NATIVE / "fmuargs.c", NATIVE / "guard.c"]
     cmd = [cc, "-std=c11", "-O2", "-Wall", "-fPIC", "-shared", "-fvisibility=hidden",
-           f"-I{fmi_headers()}", f"-I{NATIVE}", "-o", str(out), *map(str, sources), "-ldl", "-lpthread"]
+           f"-I{fmi_headers()}", f"-I{NATIVE}", "-o", str(out), *map(str, sources), "-ldl", "-lpthread", "-lm"]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
         raise ShimError(f"{Path(cc).name} failed: {proc.stderr.strip().splitlines()[-1:]}")
@@ -87,6 +87,15 @@ def site_dirs() -> list[str]:
     paths = sysconfig.get_paths()
     found = [*site.getsitepackages(), paths["purelib"], paths["platlib"]]
     return [p for p in dict.fromkeys(found) if os.path.isdir(p)]
+
+
+def recorded_sites(resources: Path) -> list[str]:
+    """The build environment's package folders an FMU's ``python.txt`` records (``[]`` if none)."""
+    try:
+        text = (Path(resources) / RECORD_NAME).read_text()
+    except OSError:
+        return []
+    return [ln[5:] for ln in text.splitlines() if ln.startswith("site=")]
 
 
 def record(version: int) -> str:

@@ -32,11 +32,28 @@ ME + CS ``HalfCarSeat_fmi3.fmu``), prints one line per check, ``PASS``, ``FAIL``
     ``PYTHONHOME``) and ``dlopen``\\ s the FMU's binary and the other FMI version's: one
     ``doStep`` of 3 s gives fmpy's ``a_p_absmax`` and ``a_v_absmax`` bit for bit,
     ``fmiReset`` and rerun gives them again, two instances of each FMU stepped in turn equal
-    the same configurations run alone; the FMU's log names its integration path.
+    the same configurations run alone; the FMU's log names its integration path and the
+    numpy it loaded, which is the build environment's (numba runs against it).
 ``c-host-me`` (FMI 3.0)
     The same host drives Model Exchange with a fixed-step RK4 loop and an adaptive
     Dormand-Prince loop with time events, every output flag pre-set to ``true``: both
     terminate and their ``max|a_p|``, ``max|a_v|`` agree with the CS peaks within 0.1 %.
+``c-host-refusals``
+    The host with loggers as strict as OMSimulator's (a NULL category or instance name
+    aborts) and as fmpy's (an FMI 2.0 message is the printf format): ``V = -1``,
+    ``dt = 0.5``, a missing ``road_file`` whose path holds ``%``, ``fmiTerminate`` in
+    Initialization Mode are refused with an error status, the host lives, every message
+    has a category of the modelDescription's LogCategories and the path arrives as text.
+``c-host-accumulated-time``
+    1 ms doSteps with accumulated time (``t += h``, as OMSimulator) and counted time
+    (``t = k h``, as fmpy), in the C host and through fmpy: the peaks are the same, bit
+    for bit.
+``c-host-finite``
+    Every Float64 output read after every doStep, with the strict loggers, in a host that
+    refuses a NaN (OMSimulator records no sample then): none is NaN.
+``c-host-me-finite`` (FMI 3.0)
+    The same in Model Exchange: RK4 at 1 ms with time events and
+    ``fmi3CompletedIntegratorStep``, every output read at every point.
 ``c-host-no-python``
     ``HALFCAR_LIBPYTHON`` names a library that does not exist: instantiate returns NULL and
     the log lists what was tried; the host exits normally.
@@ -51,8 +68,8 @@ ME + CS ``HalfCarSeat_fmi3.fmu``), prints one line per check, ``PASS``, ``FAIL``
     ``fmiReset`` and a second run give bit-identical outputs (FMI 3.0: CS and ME).
 ``capability ...``
     Every capability flag the FMU advertises is exercised (state get/set, serialization,
-    variable communication step size; per interface); a flag advertised but not
-    exercised here fails.
+    variable communication step size, completed integrator steps; per interface); a flag
+    advertised but not exercised here fails.
 
 An FMI 3.0 FMU is compared with an FMI 2.0 FMU: ``--reference PATH``, or one built from
 this working tree into a temporary folder (and the FMI 2.0 FMU's one-process checks use
@@ -136,6 +153,10 @@ CHECKS = [
     ("c-host", tools.check_c_host, None),
     ("c-host-outputs", tools.check_c_host_outputs, None),
     ("c-host-me", tools.check_c_host_me, 3),
+    ("c-host-refusals", tools.check_c_host_refusals, None),
+    ("c-host-accumulated-time", tools.check_c_host_accumulated_time, None),
+    ("c-host-finite", tools.check_c_host_finite, None),
+    ("c-host-me-finite", tools.check_c_host_me_finite, 3),
     ("c-host-no-python", tools.check_c_host_no_python, None),
     ("c-host-other-python", tools.check_c_host_other_python, None),
     ("one-process", halfcar.check_one_process, None),
@@ -143,15 +164,65 @@ CHECKS = [
     ("host-exit", tools.check_host_exit, None),
 ]
 #: The checks that know no model: ``--generic`` runs these on any FMU (a user's own).
-GENERIC = ("fmpy-validate", "fmutool-check", "c-host-outputs", "host-exit")
+GENERIC = ("fmpy-validate", "fmutool-check", "c-host-outputs", "c-host-finite",
+           "c-host-me-finite", "host-exit")
+#: Seconds each ``--generic`` check may take (an FMU's default experiment may be a year of
+#: microsecond steps); ``--time-limit`` sets another.
+TIME_LIMIT = 120.0
+
+
+def run_limited(name: str, fn: Callable, ctx, limit: float) -> Result:
+    """:func:`run_check` in a child process (forked, its own process group, its temporary
+    files inside the validation's folder), killed with whatever it started if it has not
+    finished within ``limit`` seconds: an FMU that never ends fails its check, not the run."""
+    import multiprocessing
+    import signal
+    fork = multiprocessing.get_context("fork")
+    receive, send = fork.Pipe(duplex=False)
+    scratch = ctx.workdir / f"tmp_{name.split()[0]}"
+    scratch.mkdir(exist_ok=True)
+
+    def child():
+        os.setpgid(0, 0)
+        os.environ["TMPDIR"] = str(scratch)  # for the tools it starts, too
+        tempfile.tempdir = str(scratch)
+        send.send(run_check(name, fn, ctx))
+        exit_now(0)
+
+    t0 = time.perf_counter()
+    process = fork.Process(target=child)
+    process.start()
+    send.close()
+    result = None
+    try:
+        if receive.poll(limit):
+            result = receive.recv()
+    except EOFError:  # it died without a result (the FMU crashed the process)
+        process.join()
+        return Result(name, FAIL, f"the check's process died (exit {process.exitcode}): the FMU "
+                                  f"crashed it", time.perf_counter() - t0)
+    finally:
+        for kill in (lambda: os.killpg(process.pid, signal.SIGKILL), process.kill):
+            try:
+                kill()
+            except (ProcessLookupError, PermissionError):
+                pass
+        process.join()
+        receive.close()
+    if result is None:
+        return Result(name, FAIL, f"did not finish within {limit:g} s (killed, with the processes "
+                                  f"it started; --time-limit sets the limit)",
+                      time.perf_counter() - t0)
+    return result
 
 
 def validate(path, reference=None, partner=None, echo: Optional[Callable[[str], None]] = print,
-             generic: bool = False) -> list:
+             generic: bool = False, time_limit: float = TIME_LIMIT) -> list:
     """Run every applicable check on the FMU at ``path``; return the results (echoed as they come).
 
     ``generic``: only the checks that know no model (:data:`GENERIC`, plus the FMU state
-    round trip where advertised), for any FMU.
+    round trip where advertised), for any FMU, each in a child process given ``time_limit``
+    seconds. Every temporary file is inside one folder, removed at the end.
     """
     results = []
 
@@ -172,10 +243,11 @@ def validate(path, reference=None, partner=None, echo: Optional[Callable[[str], 
         for name, fn, version in CHECKS:
             if (version is not None and version != ctx.fmu.version) or (generic and name not in GENERIC):
                 continue
-            emit(run_check(name, fn, ctx))
+            emit(run_limited(name, fn, ctx, time_limit) if generic else run_check(name, fn, ctx))
         if generic:
             if ctx.fmu.cs is not None and _advertised_state(ctx.fmu):
-                emit(run_check("state-roundtrip (CS)", capabilities.cap_state_cs, ctx))
+                emit(run_limited("state-roundtrip (CS)", capabilities.cap_state_cs, ctx,
+                                 time_limit))
             return results
         for result in capabilities.check_capabilities(ctx):
             emit(result)
@@ -198,13 +270,33 @@ def main(argv: Optional[list] = None) -> int:
                                             "(default: built from this tree)")
     parser.add_argument("--partner", help="FMI 3.0 FMU loaded beside an FMI 2.0 FMU "
                                           "(default: built from this tree)")
+    parser.add_argument("--time-limit", type=float, default=TIME_LIMIT,
+                        help=f"seconds per --generic check (default {TIME_LIMIT:g})")
     args = parser.parse_args(argv)
+    if not args.time_limit > 0:
+        parser.error(f"--time-limit = {args.time_limit:g} must be > 0")
+    _exit_on_term()
     t0 = time.perf_counter()
-    results = validate(args.fmu, reference=args.reference, partner=args.partner, generic=args.generic)
+    try:
+        results = validate(args.fmu, reference=args.reference, partner=args.partner,
+                           generic=args.generic, time_limit=args.time_limit)
+    except KeyboardInterrupt:
+        print("interrupted; the temporary files are removed", file=sys.stderr)
+        return 130
     counts = {s: sum(r.status == s for r in results) for s in (PASS, FAIL, SKIP)}
     print(f"{counts[PASS]} passed, {counts[FAIL]} failed, {counts[SKIP]} skipped "
           f"in {time.perf_counter() - t0:.1f} s")
     return 1 if counts[FAIL] or not results else 0
+
+
+def _exit_on_term() -> None:
+    """SIGTERM unwinds like Ctrl-C, so that the temporary folder is removed."""
+    import signal
+
+    def stop(signum, frame):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, stop)
 
 
 def exit_now(code: int):

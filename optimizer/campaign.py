@@ -68,7 +68,7 @@ def plant_spec(cfg: CampaignConfig, fmu_path: Path) -> PlantSpec:
     return PlantSpec(fmu_path=str(fmu_path), design_names=cfg.design_names,
                      measures=cfg.measures, parameters=tuple(cfg.fmu.parameters.items()),
                      stop_time=cfg.fmu.stop_time, output_interval=cfg.fmu.output_interval,
-                     conditions=conditions)
+                     conditions=conditions, tolerance=cfg.fmu.tolerance)
 
 
 def check(cfg: CampaignConfig, fmu_path: Path) -> tuple[PlantSpec, ModelInfo]:
@@ -81,6 +81,7 @@ def checked(cfg: CampaignConfig,
             fmu_path: Path) -> tuple[PlantSpec, ModelInfo, tuple[DataFile, ...]]:
     """:func:`check`, and the data files the run reads (read, hashed, and listed in the
     spec: :mod:`optimizer.datafiles`)."""
+    halfcar.check_ride_measures(cfg)
     spec = plant_spec(cfg, fmu_path)
     info = ModelInfo.read(fmu_path)
     try:
@@ -96,6 +97,8 @@ def checked(cfg: CampaignConfig,
         plotted = {s.output for f in cfg.report.figures for s in f.signals}
         for name in sorted(plotted - set(info.variables)):
             raise PlantError(f"report.figures: {name!r} is not a variable of the FMU")
+        for name in sorted(plotted):
+            info.check_signal(name, "report.figures")
     except PlantError as e:
         raise ConfigError(str(e)) from None
     spec, files = datafiles.collect(spec, info)

@@ -32,13 +32,15 @@ class Host:
         ident = self.md.coSimulation.modelIdentifier
         if self.version == "2":
             from fmpy.fmi2 import (FMU2Slave, calloc, fmi2CallbackAllocateMemoryTYPE,
-                                   fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
-                                   fmi2CallbackLoggerTYPE, free)
+                                   fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions, free)
+            from fmu_src.checks.harness import FMI2_TEXT_LOGGER, fmi2_text, fmi2_text_logger
             self.s = FMU2Slave(guid=self.md.guid, unzipDirectory=unzipdir,
                                modelIdentifier=ident, instanceName=name)
             cb = fmi2CallbackFunctions()
-            cb.logger = fmi2CallbackLoggerTYPE(
-                lambda env, inst, status, cat, msg: self.log.append((int(status), msg.decode())))
+            self._logger = FMI2_TEXT_LOGGER(
+                lambda env, inst, status, cat, msg, first: self.log.append(
+                    (int(status), fmi2_text(msg, first).decode())))
+            cb.logger = fmi2_text_logger(self._logger)
             cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
             cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
             self._callbacks = cb
@@ -176,6 +178,18 @@ def refcounts(path, unzipdir, balance: str = "on") -> dict:
     return result
 
 
+def reframe(real: bytes, payload: bytes) -> bytes:
+    """``payload`` in the frame of the serialized FMU state ``real`` (fmu_src/native/guard.c:
+    32 bytes, the payload length at 16 and an FNV-1a 64 checksum of bytes 0-23 and the
+    payload at 24, little-endian), so that the binary passes it on to the slave."""
+    head = bytearray(real[:24])
+    head[16:24] = len(payload).to_bytes(8, "little")
+    h = 0xcbf29ce484222325
+    for byte in bytes(head) + payload:
+        h = ((h ^ byte) * 0x100000001b3) & 0xFFFFFFFFFFFFFFFF
+    return bytes(head) + h.to_bytes(8, "little") + payload
+
+
 def bad_state(path, unzipdir) -> dict:
     """An FMU state with the right fields but a wrong type inside (the guard's generic path)."""
     h = Host(path, unzipdir)
@@ -183,7 +197,11 @@ def bad_state(path, unzipdir) -> dict:
     (slave,) = _slave_objects()
     state = slave._get_fmu_state()
     state["_y"] = 5  # tuple(5) raises TypeError inside _set_fmu_state
-    blob = json.dumps(state).encode()
+    if h.version == "2":
+        real = h.s.serializeFMUstate(h.s.getFMUstate())
+    else:
+        real = h.s.serializeFMUState(h.s.getFMUState())
+    blob = reframe(bytes(real), json.dumps(state).encode())
     before = _counts(slave)
     if h.version == "2":
         restored = h.s.deSerializeFMUstate(blob)

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import ctypes
+import math
 
 from .. import model
 from . import FAIL, PASS, Result, Skip, require, run_check
@@ -46,8 +47,31 @@ def cap_state_cs(ctx):
         inst.terminate()
     finally:
         free_instance(inst)
-    require(after == again, "continuing from the restored state gives different outputs")
-    return "getFMUState at 1 s, step to 3 s, setFMUState, step again: all outputs bit-identical"
+    if after == again:
+        return "getFMUState at 1 s, step to 3 s, setFMUState, step again: all outputs bit-identical"
+    # A variable-step solver's step size is not state: continuing from a restored state takes
+    # other steps and agrees to within the solver's tolerance, not bit for bit.
+    rtol = state_tolerance(fmu)
+    scale = max([abs(v) for v in after + again if math.isfinite(v)] + [1e-300])
+    worst, name = max((abs(a - b), n) for n, a, b in zip(fmu.outputs, after, again))
+    require(worst <= rtol * scale, f"continuing from the restored state differs by {worst:.3g} "
+                                   f"({name}), more than {rtol:g} x the largest output {scale:.3g}")
+    return (f"getFMUState at 1 s, step to 3 s, setFMUState, step again: outputs agree within "
+            f"{worst:.2g} ({name}; {worst / scale:.2g} of the largest output, <= {rtol:g})")
+
+
+#: Relative agreement asked of a continuation from a restored FMU state: ten times the
+#: FMU's DefaultExperiment tolerance (a solver meets its tolerance per step, not over many).
+STATE_TOLERANCE_FACTOR = 10.0
+#: ... and without a DefaultExperiment tolerance, ten times fmpy's default (1e-4).
+STATE_TOLERANCE_DEFAULT = 1e-3
+
+
+def state_tolerance(fmu: Fmu) -> float:
+    de = fmu.md.defaultExperiment
+    if de is not None and de.tolerance is not None:
+        return STATE_TOLERANCE_FACTOR * float(de.tolerance)
+    return STATE_TOLERANCE_DEFAULT
 
 
 def cap_serialize_cs(ctx):
@@ -135,6 +159,41 @@ def cap_state_me(ctx, serialize: bool):
     return f"ME state (t = 0.2 s, {nx} states) {how}: states, time and derivatives as saved"
 
 
+def cap_completed_step_me(ctx):
+    """needsCompletedIntegratorStep: the FMU takes the point of each completed integrator step
+    into its running extrema, and no trial state (set without completing a step)."""
+    fmu = ctx.fmu
+    names = ("a_p_absmax", "a_v_absmax")
+    if not all(n in fmu.vr for n in names):
+        raise Skip("not the half-car FMU (no a_p_absmax, a_v_absmax)")
+    p = model.parameter_tuple({})
+    r = model.bump_road(p)
+    nx = len(model.STATE_NAMES + model.RIDE_STATE_NAMES)
+    trial = (0.01, -0.02, 0.015, 0.005, 0.003, 0.2, -0.1, 0.3, 0.05, -0.04)
+    accepted = tuple(0.5 * v for v in trial)
+    zero = (0.0,) * (nx - 10)
+    inst = fmu.model_instance()
+    try:
+        vrs = [fmu.vr[n] for n in names]
+        start = inst.getFloat64(vrs)
+        inst.setTime(0.2)
+        inst.setContinuousStates((ctypes.c_double * nx)(*trial, *zero), nx)
+        after_trial = inst.getFloat64(vrs)
+        inst.setTime(0.3)
+        inst.setContinuousStates((ctypes.c_double * nx)(*accepted, *zero), nx)
+        inst.completedIntegratorStep()
+        after_step = inst.getFloat64(vrs)
+    finally:
+        free_instance(inst)
+    a = model.accelerations(accepted, p, *road_u(r, 0.3))
+    want = [max(start[0], abs(a[0])), max(start[1], abs(a[3]))]
+    require(after_trial == start, f"a trial state entered the extrema: {after_trial} (start {start})")
+    require(after_step == want, f"after fmi3CompletedIntegratorStep {after_step}, want {want}")
+    return (f"a state set without completing a step leaves {names[0]}, {names[1]} as they were; "
+            f"after fmi3CompletedIntegratorStep they are the maxima with that point's "
+            f"|a_p| {abs(a[0]):.4g}, |a_v| {abs(a[3]):.4g} (fmu_src.model)")
+
+
 def cap_no_memory_functions(ctx):
     got = ctx._cache.get("c_host")
     if got is None:
@@ -154,6 +213,7 @@ def check_capabilities(ctx) -> list:
         ("CS", "cannotusememorymanagementfunctions"): cap_no_memory_functions,
         ("ME", "cangetandsetfmustate"): lambda c: cap_state_me(c, False),
         ("ME", "canserializefmustate"): lambda c: cap_state_me(c, True),
+        ("ME", "needscompletedintegratorstep"): cap_completed_step_me,
     }
     for kind, flags in interface_flags(ctx.fmu).items():
         quiet = []

@@ -2,7 +2,8 @@
 cap, recorded, pinned and watched.
 
 A fixed String parameter of the FMU whose value names a file (an existing one, or a value
-with a folder or a suffix: ``roads/a.csv``) is a data file of the run. Its path, size and
+with a folder or a file suffix: ``roads/a.csv``, ``a.csv``; not ``abc`` or ``v1.2``) is a data
+file of the run. Its path, size and
 sha256 are recorded in the run folder; the workers read a pinned copy of its bytes (in
 their own temporary folder, shipped to Dask workers with the FMU), so replacing the file
 during a campaign cannot switch roads under it; the file itself is checked before every
@@ -13,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import os
+import re
 import stat
 from dataclasses import dataclass
 from pathlib import Path
@@ -81,8 +83,9 @@ def looks_like_file(value: str, folder: str | Path = ".") -> bool:
     if not value:
         return False
     p = Path(value)
-    return (Path(folder, p).is_file() or len(p.parts) > 1 or bool(p.suffix)
-            or os.path.isabs(value))
+    # a file name's suffix (.csv, .txt, .dat), not a version's or a number's (v1.2, 0.5)
+    suffix = re.fullmatch(r"\.[A-Za-z][A-Za-z0-9]{0,7}", p.suffix) is not None
+    return (Path(folder, p).is_file() or len(p.parts) > 1 or suffix or os.path.isabs(value))
 
 
 @dataclass(frozen=True)

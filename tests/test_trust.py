@@ -639,3 +639,14 @@ def test_a_workers_first_evaluation_in_a_new_scenario_is_not_timed_by_another(sl
         assert [ev.status for ev in evs] == ["ok"] * 4, evs[0].reason
     finally:
         pool.close()
+
+
+@pytest.mark.parametrize("value, is_file", [
+    ("road.csv", True), ("roads/r", True), ("/abs/r", True),
+    ("", False), ("abc", False), ("iso8608", False), ("v1.2", False), ("0.5", False),
+])
+def test_which_string_values_are_data_files(value, is_file, tmp_path):
+    from optimizer.datafiles import looks_like_file
+    assert looks_like_file(value, tmp_path) is is_file
+    (tmp_path / "plain").write_text("x")  # an existing file is one whatever its name
+    assert looks_like_file("plain", tmp_path)

@@ -13,8 +13,9 @@ Flags override the config: --seed, --swarm-size, --iterations, --workers, --out,
 --executor, --scheduler, --time-limit, --fmu. --swarm-size and --iterations scale the
 budget of any study kind: PSO particles and iterations, Pareto population and
 generations, Sobol base samples N, sweep points. A resume takes only --workers, --executor,
---scheduler and --fmu (where the run's FMU is now); simulate only --fmu and --time-limit;
-config and studies none. --quiet is accepted everywhere.
+--scheduler, --fmu (the run's FMU: a resume runs no FMU the run folder names unless given
+--trust-fmu) and --trust-fmu; simulate only --fmu and --time-limit; config and studies
+none. --quiet is accepted everywhere.
 """
 from __future__ import annotations
 

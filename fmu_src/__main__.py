@@ -7,6 +7,7 @@ FMU across tools (see :mod:`fmu_src.validate`).
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 
@@ -26,6 +27,17 @@ def _variables_table() -> str:
     return "\n".join(lines)
 
 
+def _print(text: str) -> int:
+    """Print ``text``; a reader that stops early (``| head``) ends the output quietly."""
+    try:
+        print(text)
+        sys.stdout.flush()
+    except BrokenPipeError:
+        # Python would report the failed flush of stdout again at exit: point it elsewhere.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv[:1] == ["validate"]:
@@ -36,8 +48,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default="build", help="output folder for the FMU (default: build)")
     args = parser.parse_args(argv)
     if args.command == "variables":
-        print(_variables_table())
-        return 0
+        return _print(_variables_table())
     from .build import build, build_fmi3
     path = build(args.out)
     print(f"built {path}")

@@ -153,6 +153,29 @@ def _write_zip(files: dict[str, bytes], out: Path) -> None:
     out.write_bytes(buffer.getvalue())
 
 
+def source_key() -> str:
+    """SHA-256 (hex) of everything an FMU built here depends on: the sources it is built
+    from (core, slaves, build and shim code, native C sources), the Python environment the
+    shim records, the builders' versions and ``SOURCE_DATE_EPOCH``. Equal keys, equal FMUs:
+    the key names a cached build (:func:`optimizer.halfcar.project_fmu`)."""
+    from importlib.metadata import PackageNotFoundError, version
+    digest = hashlib.sha256()
+    files = [HERE / n for n in (*CORE_MODULES, "HalfCarSeat.py", FMI3_SLAVE, "build.py",
+                                "shim.py")] + sorted(shim.NATIVE.glob("*.[ch]"))
+    for path in files:
+        data = path.read_bytes()
+        digest.update(path.name.encode() + b"\0" + str(len(data)).encode() + b"\0" + data)
+    for v in (2, 3):
+        digest.update(shim.record(v).encode())
+    for pkg in ("pythonfmu", "pythonfmu3"):
+        try:
+            digest.update(f"{pkg}={version(pkg)}\0".encode())
+        except PackageNotFoundError:
+            digest.update(f"{pkg}=\0".encode())
+    digest.update(f"SOURCE_DATE_EPOCH={os.environ.get('SOURCE_DATE_EPOCH', '')}".encode())
+    return digest.hexdigest()
+
+
 def build(out: Path | str = DEFAULT_OUT) -> Path:
     """Build the FMI 2.0 co-simulation FMU (pythonfmu) into ``out``; return its path."""
     from pythonfmu import FmuBuilder

@@ -106,6 +106,7 @@ def begin(slave, t0: float, y_start: tuple = model.ZERO_STATE,
     at ``t0``; zero for the paper's bump) plus ``y_start``. Raises :class:`SetupError` if
     the road cannot be used (also if a road file is too short for a known ``t_stop``).
     """
+    kernel.refresh()  # the compiled kernel, once another process has finished compiling it
     slave._r = road_data(slave, t0)
     tab = road_table(slave)
     if slave.road == ROAD_FILE:
@@ -131,10 +132,8 @@ def road_warning(slave, t0: float, t_stop: float | None) -> str:
             f"its second period adds no new road; another road_seed gives another profile")
 
 
-@functools.lru_cache(maxsize=1)
 def kernel_note() -> str:
-    """One line for the FMU's log: which integration path runs, on which Python (the same
-    for every instance in the process)."""
+    """One line for the FMU's log: which integration path runs now, on which Python."""
     return f"kernel: {kernel.INFO}; Python {sys.version.split()[0]} ({sys.base_prefix})"
 
 

@@ -33,6 +33,16 @@ index and data files with write-then-rename too.
 If the cache folder cannot be written, the kernel is compiled without the disk cache
 (paying the compile time in that process); if compilation fails, the pure-Python path
 is used. Either way the results are those of the same source.
+
+One compilation per machine
+---------------------------
+A cold cache is compiled by one process at a time: it holds ``flock`` on
+``<root>/<key>.lock`` while it compiles. A process that finds the cache cold and the lock
+taken runs the pure-Python path meanwhile (the same results, bit for bit) and
+:func:`refresh` (called at the start of every simulation) switches it to the compiled
+kernel once the lock is free. So the workers of a campaign evaluate while one process
+compiles (:func:`compile_now`, which the campaign starts in the background), instead of
+each of them compiling the same kernel at once.
 """
 from __future__ import annotations
 
@@ -160,8 +170,55 @@ FUNCTIONS = ("advance", "road_samples", "start", "metric_values")
 FASTMATH: set = set()
 
 
-def _compile():
-    """Resolve the active path: ``({name: function}, compiled, info)`` over :data:`FUNCTIONS`."""
+def is_cached(package: Path) -> bool:
+    """Whether numba's cache in the staged ``package`` holds an index of every function."""
+    folder = package / "__pycache__"
+    return all(any(folder.glob(f"model.{name}-*.nbi")) for name in FUNCTIONS)
+
+
+def cache_package() -> Path:
+    """The staged package of these sources (created if missing), where numba caches them."""
+    key = source_digest()[:16]
+    return _stage_sources(cache_root(), key)
+
+
+def lock_path(package: Path) -> Path:
+    """The lock a process holds while it compiles the kernel of ``package`` (one per key)."""
+    return package.parent.parent / f"{package.parent.name}.lock"
+
+
+def _lock_free(path: Path) -> bool:
+    """Whether no process holds the compile lock ``path`` (probed, not kept)."""
+    import fcntl
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_CLOEXEC)
+    except OSError:
+        return True
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        return True
+    except OSError:
+        return False
+    finally:
+        os.close(fd)  # closing the descriptor drops the probe's lock
+
+
+def _take_lock(path: Path):
+    """The compile lock ``path`` taken without waiting (an fd to close), or None if held."""
+    import fcntl
+    fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        os.close(fd)
+        return None
+    return fd
+
+
+def _compile(held: bool = False):
+    """Resolve the active path: ``({name: function}, compiled, info)`` over :data:`FUNCTIONS`.
+
+    ``held``: the caller holds the compile lock already (:func:`compile_now`)."""
     pure = {name: getattr(model, name) for name in FUNCTIONS}
     if not _jit.HAVE_NUMBA:
         reason = ("disabled by HALFCAR_NUMBA=0" if os.environ.get("HALFCAR_NUMBA", "1") == "0"
@@ -172,10 +229,17 @@ def _compile():
     except ImportError as exc:  # pragma: no cover - _jit imported it already
         return pure, False, f"pure Python (numba import failed: {exc})"
     signatures = {"advance": _signature(numba), **_helper_signatures(numba)}
+    lock = None
     try:
-        key = source_digest()[:16]
-        package = _stage_sources(cache_root(), key)
+        package = cache_package()
+        if not held and not is_cached(package):
+            lock = _take_lock(lock_path(package))
+            if lock is None:  # another process compiles: evaluate meanwhile, switch later
+                _state["pending"] = lock_path(package)
+                return pure, False, (f"pure Python while another process compiles the "
+                                     f"kernel into {package}")
         staged = _import_staged(package)
+        # Explicit signatures: numba compiles (or loads) here, while the lock is held.
         fns = {name: numba.njit(signatures[name], cache=True, fastmath=set(FASTMATH))(
             getattr(staged, name)) for name in FUNCTIONS}
         return fns, True, f"numba {numba.__version__}, cached in {package}"
@@ -186,6 +250,9 @@ def _compile():
         except Exception as exc:  # pragma: no cover - compile failure
             return pure, False, f"pure Python (numba compile failed: {exc})"
         return fns, True, f"numba {numba.__version__}, not cached ({cache_exc})"
+    finally:
+        if lock is not None:
+            os.close(lock)
 
 
 def load():
@@ -196,6 +263,26 @@ def load():
         _state.update(fns, COMPILED=compiled, INFO=info)
         globals().update(_state)  # later attribute lookups bypass __getattr__
     return _state["advance"]
+
+
+def refresh() -> None:
+    """Switch to the compiled kernel if the pure-Python path was taken only because another
+    process was compiling it and that process is done (cheap otherwise: one dict lookup)."""
+    pending = _state.get("pending")
+    if pending is None or not _lock_free(pending):
+        return
+    _state.clear()
+    load()
+
+
+def compile_now() -> str:
+    """Compile (or load) the kernel into the disk cache in this process, whose caller holds
+    the compile lock already (see :func:`lock_path`); return :data:`INFO`."""
+    _state.clear()
+    fns, compiled, info = _compile(held=True)
+    _state.update(fns, COMPILED=compiled, INFO=info)
+    globals().update(_state)
+    return info
 
 
 def __getattr__(name):

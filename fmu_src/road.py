@@ -154,8 +154,13 @@ def read_road_file(path: str) -> RoadFile:
     header = [c.strip().strip('"').lower() for c in (lines[0] if lines else "").split(",")]
     for name in ("distance", "height"):
         if name not in header:
+            first = lines[0] if lines else ""
+            # A spreadsheet in a comma-decimal locale writes ';' or tabs between columns.
+            other = next((sep for sep in (";", "\t") if sep in first and "," not in first), "")
+            hint = (f"; the header is separated by {other!r}: columns must be separated by "
+                    f"commas" if other else "")
             raise RoadFileError(f"road_file {path!r} line 1: no column {name!r} in the header "
-                                f"(need distance, height)")
+                                f"(need distance, height){hint}")
     i_d, i_h = header.index("distance"), header.index("height")
     distance, height = [], []
     for number, line in enumerate(lines[1:], start=2):

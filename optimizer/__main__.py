@@ -39,9 +39,15 @@ except KeyboardInterrupt:
 _FIXED_ON_RESUME = ("seed", "swarm_size", "iterations", "out", "time_limit")
 #: Every flag but --quiet (which only silences a progress bar, so it is harmless anywhere).
 _FLAGS = ("seed", "swarm_size", "iterations", "workers", "out", "executor", "scheduler",
-          "time_limit", "fmu")
+          "time_limit", "fmu", *config.TLS_FIELDS)
 #: The flags each command that runs no campaign takes; any other is refused, not ignored.
 _TAKES = {"simulate": ("fmu", "time_limit"), "config": (), "studies": ()}
+
+
+def _absolute(path: str) -> str:
+    """A path flag as an absolute path: the run records it, and a resume may run elsewhere."""
+    import os
+    return os.path.abspath(path) if path else path
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -57,7 +63,13 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, help="worker processes (default: one per core)")
     p.add_argument("--out", help="parent folder of the run folder (default: runs)")
     p.add_argument("--executor", choices=list(config.EXECUTORS))
-    p.add_argument("--scheduler", help="dask.distributed scheduler address, tcp://HOST:PORT")
+    p.add_argument("--scheduler", help="dask.distributed scheduler address, tcp://HOST:PORT "
+                                       "or tls://HOST:PORT")
+    p.add_argument("--tls-ca-file", type=_absolute,
+                   help="TLS with Dask: the CA certificate (PEM) that signed the cluster's")
+    p.add_argument("--tls-cert", type=_absolute, help="TLS with Dask: this client's certificate")
+    p.add_argument("--tls-key", type=_absolute,
+                   help="TLS with Dask: this client's private key (if not in --tls-cert)")
     p.add_argument("--time-limit", type=float,
                    help="seconds per evaluation (default: derived from the first evaluations)")
     p.add_argument("--fmu", help="FMU to optimize (default: the project's HalfCarSeat.fmu)")
@@ -76,7 +88,8 @@ def _load(cmd: str, args: argparse.Namespace) -> config.CampaignConfig:
     return cfg.with_overrides(seed=args.seed, swarm_size=args.swarm_size,
                               iterations=args.iterations, workers=args.workers, out=args.out,
                               executor=args.executor, scheduler=args.scheduler,
-                              time_limit=args.time_limit, fmu=args.fmu)
+                              time_limit=args.time_limit, fmu=args.fmu,
+                              **{n: getattr(args, n) for n in config.TLS_FIELDS})
 
 
 def _config(name: str) -> config.CampaignConfig:
@@ -328,9 +341,11 @@ def _resume(args: argparse.Namespace):
     if given:
         flag = "--" + given[0].replace("_", "-")
         raise ConfigError(f"resume: {flag} cannot apply (a run continues as it started); "
-                          f"a resume takes --workers, --executor, --scheduler, --fmu, --quiet")
+                          f"a resume takes --workers, --executor, --scheduler, --tls-*, --fmu, "
+                          f"--quiet")
     return campaign.resume(args.args[0], progress=not args.quiet, workers=args.workers,
-                           executor=args.executor, scheduler=args.scheduler, fmu=args.fmu)
+                           executor=args.executor, scheduler=args.scheduler, fmu=args.fmu,
+                           **{n: getattr(args, n) for n in config.TLS_FIELDS})
 
 
 def _check_flags(args: argparse.Namespace) -> None:

@@ -166,13 +166,14 @@ def _postfix(study: Study, row: dict, rate: float) -> dict:
 
 
 def _iterate(run: _Run, executor: Executor, store: RunStore, progress: bool) -> None:
-    from tqdm import tqdm
     cfg, study = run.cfg, run.study
-    problem = cfg.problem()
-    bar = tqdm(total=study.total, initial=len(run.history),
-               desc=f"{cfg.name} ({study.kind}) seed {cfg.run.seed}", unit=study.step_name,
-               disable=not progress, dynamic_ncols=True)
-    try:
+    bar = None
+    try:  # from the first line: the run folder exists, so a Ctrl-C gives the resume hint
+        from tqdm import tqdm
+        problem = cfg.problem()
+        bar = tqdm(total=study.total, initial=len(run.history),
+                   desc=f"{cfg.name} ({study.kind}) seed {cfg.run.seed}", unit=study.step_name,
+                   disable=not progress, dynamic_ncols=True)
         while not study.done:
             t0 = time.perf_counter()
             x = study.ask()
@@ -195,7 +196,8 @@ def _iterate(run: _Run, executor: Executor, store: RunStore, progress: bool) -> 
             bar.set_postfix(_postfix(study, row, len(designs) / dt))
             bar.update(1)
     except KeyboardInterrupt:
-        bar.close()
+        if bar is not None:
+            bar.close()
         raise CampaignInterrupted(store.run_dir, len(run.history) - 1) from None
     bar.close()
 
@@ -269,7 +271,9 @@ def _figure_series(cfg: CampaignConfig, result: CampaignResult,
 # -- public API ----------------------------------------------------------------------------
 
 def _executor(cfg: CampaignConfig, spec: PlantSpec, limit: TimeLimit) -> Executor:
-    return make_executor(spec, cfg.run.executor, cfg.run.workers, cfg.run.scheduler, limit)
+    halfcar.kernel_warmup(spec.fmu_path)  # a cold kernel compiles once, beside the workers
+    return make_executor(spec, cfg.run.executor, cfg.run.workers, cfg.run.scheduler, limit,
+                         tls=tuple(getattr(cfg.run, n) for n in config_mod.TLS_FIELDS))
 
 
 def _execute(state: _Run, spec: PlantSpec, store: RunStore, progress: bool,
@@ -285,6 +289,8 @@ def _execute(state: _Run, spec: PlantSpec, store: RunStore, progress: bool,
                 raise CampaignInterrupted(store.run_dir, None) from None
         finally:
             executor.close()
+    except KeyboardInterrupt:  # starting the workers of a resume, closing them: resumable
+        raise CampaignInterrupted(store.run_dir, len(state.history) - 1) from None
     except OSError as e:
         if isinstance(e, RunFolderFull) or not _in(e, store.run_dir):
             raise
@@ -304,6 +310,7 @@ def _in(error: OSError, run_dir: Path) -> bool:
 
 def run(cfg: CampaignConfig, progress: bool = True) -> CampaignResult:
     """Run a whole campaign from scratch; returns its result (also written to its run folder)."""
+    study_mod.require(cfg.study.kind)
     fmu_path = halfcar.resolve_fmu(cfg)
     spec, info = check(cfg, fmu_path)
     limit = TimeLimit.create(cfg.run.time_limit)
@@ -320,19 +327,22 @@ def run(cfg: CampaignConfig, progress: bool = True) -> CampaignResult:
 
 
 #: Run settings a resume may change: where the evaluations run, not what they are.
-RESUMABLE = ("workers", "executor", "scheduler")
+RESUMABLE = ("workers", "executor", "scheduler", *config_mod.TLS_FIELDS)
 
 
 def resume(run_dir: str | Path, progress: bool = True, workers: int | None = None,
            executor: str | None = None, scheduler: str | None = None,
-           fmu: str | None = None) -> CampaignResult:
+           fmu: str | None = None, tls_ca_file: str | None = None,
+           tls_cert: str | None = None, tls_key: str | None = None) -> CampaignResult:
     """Continue an interrupted campaign from its last checkpoint. ``fmu``: where the run's
-    FMU is now, if it moved (it must be the same file, by sha256)."""
+    FMU is now, if it moved (it must be the same file, by sha256); ``tls_*``: the TLS files
+    for a Dask cluster (as ``[run]`` names them)."""
+    tls = {"tls_ca_file": tls_ca_file, "tls_cert": tls_cert, "tls_key": tls_key}
     store, ck = RunStore.open(run_dir)
     try:
         try:
             cfg = config_mod.from_dict(ck["config"]).with_overrides(
-                workers=workers, executor=executor, scheduler=scheduler)
+                workers=workers, executor=executor, scheduler=scheduler, **tls)
             recorded = ck["fmu"]
             state = ck["state"]
             stored_limit = ck["provenance"]["time_limit"]
@@ -342,6 +352,7 @@ def resume(run_dir: str | Path, progress: bool = True, workers: int | None = Non
         except (KeyError, TypeError, ValueError) as e:
             raise RunFolderError(f"run folder {str(run_dir)!r} is damaged: {CHECKPOINT} "
                                  f"lacks {e}") from None
+        study_mod.require(cfg.study.kind)
         candidates = [Path(fmu)] if fmu else [Path(recorded["path"])]
         fmu_path = next((p for p in candidates if p.exists()), None)
         if fmu_path is None:

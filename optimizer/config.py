@@ -60,6 +60,12 @@ class RunConfig:
     #: Seconds one evaluation may take before its worker is killed; 0: derived from the
     #: measured cost of the first evaluations (see :mod:`optimizer.executor`).
     time_limit: float = 0.0
+    #: TLS with a Dask cluster (distributed's ``Security``): the CA's certificate, this
+    #: client's certificate and its key (PEM files; empty key: in the certificate). Empty:
+    #: dask's own configuration, if any. With no scheduler, the LocalCluster uses them.
+    tls_ca_file: str = ""
+    tls_cert: str = ""
+    tls_key: str = ""
 
 
 @dataclass(frozen=True)
@@ -154,7 +160,7 @@ class CampaignConfig:
         o = {k: v for k, v in overrides.items() if v is not None}
         run = dataclasses.replace(self.run, **{k: o[k] for k in
                                                ("seed", "workers", "out", "executor", "scheduler",
-                                                "time_limit")
+                                                "time_limit", *TLS_FIELDS)
                                                if k in o})
         _check_run(run)
         pso, study = self.pso, self.study
@@ -492,12 +498,40 @@ def _check_run(r: RunConfig) -> None:
         raise ConfigError(f"run.executor = {r.executor!r} must be one of {', '.join(EXECUTORS)}")
     if r.scheduler and not isinstance(r.scheduler, str):
         raise ConfigError(f"run.scheduler = {r.scheduler!r} must be an address like tcp://host:8786")
+    _check_tls(r)
     limit = _number(r.time_limit, "run.time_limit", lo=0.0)
     # A limit below a second cuts ordinary evaluations at random (a loaded machine's
     # scheduling jitter decides), so the run would not be reproducible.
     if 0 < limit < 1:
         raise ConfigError(f"run.time_limit = {r.time_limit!r} must be 0 (derived from the first "
                           f"evaluations) or at least 1 s")
+
+
+#: The run settings that name TLS files (paths; relative: to the config file's folder).
+TLS_FIELDS = ("tls_ca_file", "tls_cert", "tls_key")
+#: Address schemes of dask.distributed's comms; only tls:// (and wss://) are encrypted.
+SCHEMES = ("tcp", "tls", "ws", "wss", "ucx")
+ENCRYPTED = ("tls", "wss")
+
+
+def _check_tls(r: RunConfig) -> None:
+    """The scheduler's scheme is one distributed knows, and TLS files come with tls://."""
+    for name in TLS_FIELDS:
+        if not isinstance(getattr(r, name), str):
+            raise ConfigError(f"run.{name} = {getattr(r, name)!r} must be a path (a string)")
+    scheme = r.scheduler.partition("://")[0].lower() if "://" in r.scheduler else ""
+    if scheme and scheme not in SCHEMES:
+        raise ConfigError(f"run.scheduler = {r.scheduler!r}: unknown scheme {scheme + '://'!r} "
+                          f"(one of {', '.join(s + '://' for s in SCHEMES)}; tls:// encrypts)")
+    given = [n for n in TLS_FIELDS if getattr(r, n)]
+    if given:
+        missing = [n for n in ("tls_ca_file", "tls_cert") if not getattr(r, n)]
+        if missing:
+            raise ConfigError(f"run.{given[0]} is set but run.{missing[0]} is not: TLS needs "
+                              f"the CA's certificate and this client's certificate (and key)")
+        if r.scheduler and scheme not in ENCRYPTED:
+            raise ConfigError(f"run.scheduler = {r.scheduler!r} is not encrypted but "
+                              f"run.{given[0]} is set: use tls://HOST:PORT")
 
 
 def _run(d: dict) -> RunConfig:
@@ -578,7 +612,7 @@ def load(path: str | Path) -> CampaignConfig:
         d = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"config file {str(path)!r}: {e}") from None
-    return _beside(from_dict(d), path.parent)
+    return _tls_beside(_beside(from_dict(d), path.parent), path.parent)
 
 
 def _beside(cfg: CampaignConfig, folder: Path) -> CampaignConfig:
@@ -588,6 +622,13 @@ def _beside(cfg: CampaignConfig, folder: Path) -> CampaignConfig:
         return cfg
     path = os.path.normpath(os.path.join(os.path.abspath(folder), cfg.fmu.path))
     return dataclasses.replace(cfg, fmu=dataclasses.replace(cfg.fmu, path=path))
+
+
+def _tls_beside(cfg: CampaignConfig, folder: Path) -> CampaignConfig:
+    """``cfg`` with relative TLS files of ``[run]`` taken from ``folder`` (the config file's)."""
+    paths = {n: os.path.normpath(os.path.join(os.path.abspath(folder), getattr(cfg.run, n)))
+             for n in TLS_FIELDS if getattr(cfg.run, n) and not os.path.isabs(getattr(cfg.run, n))}
+    return dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, **paths)) if paths else cfg
 
 
 def paper_text() -> str:

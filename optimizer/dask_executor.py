@@ -110,13 +110,80 @@ def _evaluate_chunk(payload: tuple, limit: float, designs: list[list[float]],
     return _pool(spec, fmu_bytes, digest, limit).map(designs, conditions)
 
 
+def security(scheduler: str, tls: tuple[str, str, str]):
+    """distributed's ``Security`` for ``scheduler`` from ``tls`` (CA file, certificate, key:
+    the ``[run]`` settings), or from dask's own configuration if they are empty. Refuses, in
+    one line, a ``tls://`` address without credentials and files that do not load."""
+    from distributed.security import Security
+    ca, cert, key = tls
+    if not (ca or cert or key):
+        sec = Security()  # distributed.comm.tls.* of dask's config files or environment
+        if scheduler.startswith(("tls://", "wss://")) and not (sec.tls_ca_file and
+                                                                 sec.tls_client_cert):
+            raise ConfigError(f"run.scheduler = {scheduler!r} needs TLS credentials: set "
+                              f"run.tls_ca_file, run.tls_cert and run.tls_key (or --tls-ca-file, "
+                              f"--tls-cert, --tls-key)")
+        return sec
+    for name, path in (("tls_ca_file", ca), ("tls_cert", cert), ("tls_key", key)):
+        if path and not os.path.isfile(path):
+            raise ConfigError(f"run.{name} = {path!r} is not a file")
+    roles = {f"tls_{role}_{kind}": value for role in ("client", "scheduler", "worker")
+             for kind, value in (("cert", cert), ("key", key or None))}
+    sec = Security(tls_ca_file=ca, require_encryption=True, **roles)
+    import ssl
+    try:  # load the files now: a wrong one is a config error, not a failed connection
+        sec.get_connection_args("client")
+    except (ssl.SSLError, OSError, ValueError) as e:
+        raise ConfigError(f"run.tls_cert / run.tls_key / run.tls_ca_file cannot be used: "
+                          f"{' '.join(str(e).split())}") from None
+    return sec
+
+
+def _local_cluster(workers: int, sec):
+    """A loopback LocalCluster of ``workers`` processes whose scheduler serves no HTTP: no
+    dashboard, no metrics (``dashboard_address=None`` alone still serves them on 8787). The
+    workers' listeners are closed by :class:`DaskExecutor` once its client is connected."""
+    import dask
+    from distributed import LocalCluster
+    tls = bool(sec.require_encryption)
+    with dask.config.set({"distributed.scheduler.http.routes": [],
+                          "distributed.worker.http.routes": [],
+                          "distributed.nanny.http.routes": []}):
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               host="127.0.0.1", dashboard_address="127.0.0.1:0",
+                               worker_dashboard_address=None,
+                               protocol="tls://" if tls else "tcp://", security=sec)
+    try:
+        async def stop_scheduler_http():
+            _stop_http(cluster.scheduler)
+        cluster.sync(stop_scheduler_http)
+    except BaseException:
+        cluster.close()
+        raise
+    return cluster
+
+
+def _stop_http(dask_worker=None) -> None:
+    """Close the HTTP listener that a distributed server (the scheduler, a worker) always
+    starts, and stop advertising it; run on that server's event loop."""
+    server = dask_worker
+    if server is None:
+        return
+    if getattr(server, "http_server", None) is not None:
+        server.http_server.stop()
+    server.services.pop("dashboard", None)
+
+
 class DaskExecutor:
     """Maps designs over a Dask cluster; starts a loopback LocalCluster if no address is given."""
 
     def __init__(self, spec: PlantSpec, scheduler: str = "", workers: int = 0,
                  connect_timeout: float = 5.0, retries: int = 3,
-                 limit: TimeLimit | None = None):
+                 limit: TimeLimit | None = None, tls: tuple[str, str, str] = ("", "", "")):
+        """``tls``: the CA's certificate, this client's certificate and key (PEM paths; see
+        :func:`security`); all empty: dask's own configuration."""
         self._cluster = self.client = None
+        self._tls = tls
         try:
             with _sigint_held():
                 self._start(spec, scheduler, workers, connect_timeout, retries, limit)
@@ -129,20 +196,22 @@ class DaskExecutor:
         """Connect (or start a LocalCluster) and scatter the FMU."""
         try:
             from distributed import Client, LocalCluster
-        except ImportError:  # pragma: no cover - distributed is a declared dependency
-            raise ConfigError("run.executor = 'dask' needs dask.distributed: "
-                              "pip install 'dask[distributed]'") from None
+        except ImportError:  # distributed is the optional "dask" extra
+            raise ConfigError("run.executor = 'dask' needs dask.distributed, which is not "
+                              "installed: pip install 'halfcar-pso[dask]'") from None
+        sec = security(scheduler, self._tls)
         if scheduler:
             try:
-                self.client = Client(scheduler, timeout=connect_timeout)
+                self.client = Client(scheduler, timeout=connect_timeout, security=sec)
             except (OSError, TimeoutError) as e:
-                raise ConfigError(f"run.scheduler = {scheduler!r}: no Dask scheduler answered "
-                                  f"within {connect_timeout:g} s ({type(e).__name__})") from None
+                tls = (" over TLS (do its certificates and run.tls_ca_file match?)"
+                       if scheduler.startswith("tls://") else "")
+                raise ConfigError(f"run.scheduler = {scheduler!r}: no Dask scheduler answered"
+                                  f"{tls} within {connect_timeout:g} s ({type(e).__name__})") from None
         else:
-            self._cluster = LocalCluster(n_workers=max(workers, 1), threads_per_worker=1,
-                                         processes=True, host="127.0.0.1",
-                                         dashboard_address=None)
-            self.client = Client(self._cluster)
+            self._cluster = _local_cluster(max(workers, 1), sec)
+            self.client = Client(self._cluster, security=sec)
+            self.client.run(_stop_http)  # each worker's, on its loop (it takes dask_worker)
         self.retries = retries
         # Fixed limits apply on every Dask worker; a derived one is derived by each of them.
         self.limit = limit or TimeLimit.create(0.0)

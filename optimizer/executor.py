@@ -142,7 +142,10 @@ class _Worker:
             self.process = subprocess.Popen(
                 [sys.executable, "-c", _WORKER_MAIN, str(theirs.fileno()), str(os.getpid()),
                  progress],
-                pass_fds=[theirs.fileno()], env=env, stdin=subprocess.DEVNULL)
+                pass_fds=[theirs.fileno()], env=env, stdin=subprocess.DEVNULL,
+                # Its own process group: a terminal's Ctrl-C goes to the campaign alone (a
+                # worker still importing would print a KeyboardInterrupt traceback).
+                process_group=0)
         self.conn = connection.Connection(mine.detach())
         self.conn.send(spec)
         self.inflight: list[int] = []
@@ -345,12 +348,14 @@ def default_workers() -> int:
 
 
 def make_executor(spec: PlantSpec, kind: str = "local", workers: int = 0, scheduler: str = "",
-                  limit: TimeLimit | None = None) -> Executor:
-    """The executor a run config asks for (``workers = 0``: one per core; ``serial``: one)."""
+                  limit: TimeLimit | None = None,
+                  tls: tuple[str, str, str] = ("", "", "")) -> Executor:
+    """The executor a run config asks for (``workers = 0``: one per core; ``serial``: one;
+    ``tls``: CA file, certificate, key for Dask over TLS)."""
     if kind == "dask" or scheduler:
         from .dask_executor import DaskExecutor
         return DaskExecutor(spec, scheduler=scheduler, workers=workers or default_workers(),
-                            limit=limit)
+                            limit=limit, tls=tls)
     if kind == "serial":
         workers = 1
     return WorkerPool(spec, workers or default_workers(), limit)

@@ -1,19 +1,104 @@
 """The half-car layer: the one place the optimizer knows this project's own FMU.
 
 The optimizer drives any FMU; a config whose ``fmu.path`` is empty means "the project's
-HalfCarSeat FMU", which lives at ``build/HalfCarSeat.fmu`` and is built from ``fmu_src``
-when it is missing. The paper's study itself is the embedded ``paper.toml``.
+HalfCarSeat FMU". That FMU is built from ``fmu_src`` once and kept in a per-user cache
+named by the build's source key (:func:`fmu_src.build.source_key`: sources, builders,
+Python environment)::
+
+    ${HALFCAR_CACHE_DIR:-${XDG_CACHE_HOME:-~/.cache}/halfcar-fmu}/fmu-<key[:16]>/HalfCarSeat.fmu
+
+beside the compiled kernels (:mod:`fmu_src.kernel`). It does not depend on the working
+directory, and an edit of the sources gives a new build, never a stale FMU. The paper's
+study itself is the embedded ``paper.toml``.
 """
 from __future__ import annotations
 
+import os
+import sys
+import time
 from pathlib import Path
 
 from .config import CampaignConfig, ConfigError
 from .config import paper as paper_config
 from .objective import Objective
 
-#: Where the default FMU is looked for (and built), relative to the working directory.
-DEFAULT_FMU = Path("build") / "HalfCarSeat.fmu"
+
+def project_fmu_dir() -> Path:
+    """The folder that holds (or will hold) the project's FMUs built from these sources."""
+    from fmu_src.build import source_key
+    from fmu_src.kernel import cache_root
+    return cache_root() / f"fmu-{source_key()[:16]}"
+
+
+def project_fmu(version: int = 2, say=None) -> Path:
+    """The project's FMI ``version`` (2 or 3) FMU, built into :func:`project_fmu_dir` if it
+    is not there yet. ``say(line)`` (default: print to stderr) tells what is built where."""
+    from fmu_src import build as fmu_build
+    say = say or _say
+    folder = project_fmu_dir()
+    name = fmu_build.FMU_NAME if version == 2 else fmu_build.FMI3_FMU_NAME
+    target = folder / name
+    if target.is_file():
+        return target
+    folder.mkdir(parents=True, exist_ok=True)
+    import fcntl
+    # One build per machine: a second process waits for the first and takes its FMU.
+    with open(folder / ".lock", "a") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not target.is_file():
+            say(f"building the project's FMU (once for these sources, about 20 s): {target}")
+            t0 = time.monotonic()
+            (fmu_build.build if version == 2 else fmu_build.build_fmi3)(folder)
+            say(f"built in {time.monotonic() - t0:.0f} s")
+    return target
+
+
+def _say(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
+
+
+def kernel_warmup(fmu_path: str | Path, say=None):
+    """Start compiling the numba kernel of ``fmu_path`` in a background process if it is one
+    of this project's FMUs (its ``halfcar_core`` kernel sources are ``fmu_src``'s) and the
+    kernel is not cached on this machine yet; say so. Returns the process, or None.
+
+    The process holds the compile lock from before it starts, so the campaign's workers run
+    the pure-Python path (the same results, bit for bit) until it is done and then switch
+    (:mod:`fmu_src.kernel`), instead of each compiling the kernel during an evaluation.
+    """
+    import subprocess
+    import zipfile
+    from fmu_src import _jit, kernel
+    if not _jit.HAVE_NUMBA:
+        return None
+    try:
+        with zipfile.ZipFile(fmu_path) as z:
+            if any(z.read(f"resources/halfcar_core/{name}") != (kernel._HERE / name).read_bytes()
+                   for name in kernel.SOURCES):
+                return None
+        package = kernel.cache_package()
+        if kernel.is_cached(package):
+            return None
+        lock = kernel._take_lock(kernel.lock_path(package))
+    except (OSError, KeyError, zipfile.BadZipFile):  # not ours, or no writable cache
+        return None
+    if lock is None:  # another process compiles it already
+        return None
+    try:
+        (say or _say)(f"compiling the kernel once for this machine (about 10 s; evaluations "
+                      f"run in pure Python meanwhile, same results): {package}")
+        root = str(Path(__file__).resolve().parents[1])
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join(
+            [root] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p])}
+        # Its own process group: a Ctrl-C of the campaign does not interrupt it with a
+        # traceback; it finishes the cache (a few seconds) and exits, releasing the lock.
+        return subprocess.Popen([sys.executable, "-c",
+                                 "from fmu_src import kernel; kernel.compile_now()"],
+                                pass_fds=[lock], env=env, stdin=subprocess.DEVNULL,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                process_group=0)
+    finally:
+        os.close(lock)
 
 
 def resolve_fmu(cfg: CampaignConfig) -> Path:
@@ -23,10 +108,7 @@ def resolve_fmu(cfg: CampaignConfig) -> Path:
         if not path.exists():
             raise ConfigError(f"fmu.path = {cfg.fmu.path!r} does not exist")
         return path.resolve()
-    if DEFAULT_FMU.exists():
-        return DEFAULT_FMU.resolve()
-    from fmu_src.build import build
-    return Path(build(DEFAULT_FMU.parent)).resolve()
+    return Path(os.path.abspath(project_fmu()))
 
 
 def paper_objective() -> Objective:

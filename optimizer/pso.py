@@ -5,7 +5,8 @@
 
 Generational and ask/tell: :meth:`ParticleSwarm.ask` returns a whole swarm of positions,
 the caller evaluates them (in any order, on any number of workers) and hands the
-objective values to :meth:`ParticleSwarm.tell`. All randomness comes from one
+objective values to :meth:`ParticleSwarm.tell`; :attr:`ParticleSwarm.best` is the best
+point so far. All randomness comes from one
 ``numpy.random.Generator`` consumed only inside ``ask``, so the same seed gives the same
 run whatever evaluates the swarm. The swarm knows nothing about FMUs.
 """
@@ -116,6 +117,24 @@ class ParticleSwarm:
         self._rng = np.random.default_rng(self.seed)
         if self.state is not None:
             self._rng.bit_generator.state = self.state.rng_state
+
+    @property
+    def best(self) -> tuple[np.ndarray, float]:
+        """The best position found so far and its objective value, ``(x, f)`` (copies).
+
+        Valid after the first :meth:`tell`; ``f`` is ``inf`` while every evaluation failed
+        (``x`` is then the first particle's position)::
+
+            swarm = ParticleSwarm(lower, upper, PSOSettings(swarm_size=10, iterations=20))
+            while not swarm.done:
+                x = swarm.ask()
+                swarm.tell([objective(p) for p in x])
+            x_best, f_best = swarm.best
+        """
+        s = self.state
+        if s is None or (s.k == 0 and not s.evaluated):
+            raise RuntimeError("no best point before the first tell()")
+        return s.gbest_x.copy(), float(s.gbest_f)
 
     @property
     def done(self) -> bool:

@@ -279,6 +279,22 @@ class SweepStudy(_Batched):
         result.best = noted[0] if noted else None
 
 
+#: The libraries each kind needs beyond the paper campaign's (``pip install ".[studies]"``).
+NEEDS = {"pareto": ("pymoo",), "sensitivity": ("SALib", "scipy"), "sweep": ("scipy",)}
+
+
+def require(kind: str) -> None:
+    """Raise :class:`~optimizer.config.ConfigError` (one line) if a library the study
+    ``kind`` needs is not installed: they are the optional ``studies`` extra."""
+    import importlib.util
+    from .config import ConfigError
+    for module in NEEDS.get(kind, ()):
+        if importlib.util.find_spec(module) is None:
+            raise ConfigError(f"study.kind = {kind!r} needs {module}, which is not installed: "
+                              f"pip install 'halfcar-pso[studies]' (or \".[studies]\" in a "
+                              f"clone)")
+
+
 def make(kind: str, names: Sequence[str], lower, upper, settings, seed: int, problem: Problem,
          state: dict | None = None) -> Study:
     """The study of ``kind`` (``settings``: that kind's settings), fresh or from ``state``

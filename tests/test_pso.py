@@ -124,3 +124,20 @@ def test_bad_settings_name_the_field(field, value):
 def test_bad_bounds():
     with pytest.raises(ValueError, match="lower 2 must be < upper 1"):
         ParticleSwarm(np.array([0.0, 2.0]), np.array([1.0, 1.0]))
+
+
+def test_best_is_the_lowest_value_told_and_its_position():
+    swarm = ParticleSwarm([-1.0, -1.0], [1.0, 1.0], PSOSettings(swarm_size=6, iterations=4), seed=3)
+    with pytest.raises(RuntimeError, match="before the first tell"):
+        swarm.best
+    seen = []
+    while not swarm.done:
+        x = swarm.ask()
+        f = [float(np.sum((p - 0.3) ** 2)) for p in x]
+        seen += zip(f, map(tuple, x))
+        swarm.tell(f)
+        f_low, x_low = min(seen)
+        x_best, f_best = swarm.best
+        assert f_best == f_low and tuple(x_best) == x_low
+    x_best[0] = 99.0  # a copy: the caller cannot move the swarm's best
+    assert swarm.best[0][0] != 99.0

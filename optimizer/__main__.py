@@ -367,11 +367,10 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "config":
             if len(args.args) > 1:
                 raise ConfigError("config takes at most one shipped study name")
-            print(config.shipped_text(args.args[0]) if args.args else config.paper_text(), end="")
-            return 0
+            return _print(config.shipped_text(args.args[0]) if args.args
+                          else config.paper_text(), end="")
         if args.command == "studies":
-            print(_studies())
-            return 0
+            return _print(_studies())
         if args.command == "simulate":
             return _simulate(args)
         if args.command == "resume":
@@ -399,7 +398,18 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {where}{e.strerror or e}; results already committed stay resumable",
               file=sys.stderr)
         return 1
-    print(_summary(result, config.from_dict(result.config)))
+    return _print(_summary(result, config.from_dict(result.config)))
+
+
+def _print(text: str, end: str = "\n") -> int:
+    """Print ``text``; a reader that stops early (``| head``) ends the output quietly."""
+    import os
+    try:
+        print(text, end=end)
+        sys.stdout.flush()
+    except BrokenPipeError:
+        # Python would report the failed flush of stdout again at exit: point it elsewhere.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
     return 0
 
 

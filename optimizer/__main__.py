@@ -230,6 +230,7 @@ def _simulate(args: argparse.Namespace) -> int:
     spec, _ = campaign.check(cfg, fmu_path)
     spec = dataclasses.replace(spec, measures=tuple(spec.measures) + finals)
     from .executor import TimeLimit, WorkerPool
+    halfcar.kernel_warmup(fmu_path)  # a cold kernel: compiled in the background, said
     pool = WorkerPool(spec, 1, TimeLimit.create(cfg.run.time_limit))
     try:
         [ev] = pool.map([[float(design[n]) for n in cfg.design_names]])
@@ -281,6 +282,7 @@ def _simulate_scenarios(cfg: config.CampaignConfig, fmu_path, design: dict) -> i
     from .executor import TimeLimit, WorkerPool
     x = [float(design[n]) for n in cfg.design_names]
     designs, conditions = problem.tasks([x])
+    halfcar.kernel_warmup(fmu_path)
     pool = WorkerPool(spec, min(len(designs), executor_mod.default_workers()),
                       TimeLimit.create(cfg.run.time_limit))
     try:

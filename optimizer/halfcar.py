@@ -69,7 +69,7 @@ def kernel_warmup(fmu_path: str | Path, say=None):
     import subprocess
     import zipfile
     from fmu_src import _jit, kernel
-    if not _jit.HAVE_NUMBA:
+    if not _jit.HAVE_NUMBA or os.environ.get("HALFCAR_NUMBA", "1") == "0":  # workers: pure
         return None
     try:
         with zipfile.ZipFile(fmu_path) as z:

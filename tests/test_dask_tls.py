@@ -121,6 +121,15 @@ def test_a_tls_cluster_evaluates_with_the_config_s_certificates(fmu_path, certs,
     assert all(e.ok for e in remote)
 
 
+def test_tls_files_without_a_scheduler_give_a_tls_local_cluster(fmu_path, certs):
+    ex = DaskExecutor(_spec(fmu_path), workers=1, tls=(certs["ca"], certs["cert"], certs["key"]))
+    try:
+        assert ex._cluster.scheduler.address.startswith("tls://")
+        assert all(e.ok for e in ex.map(DESIGNS[:1]))
+    finally:
+        ex.close()
+
+
 def test_tls_without_credentials_is_one_line(fmu_path, tls_cluster):
     address = tls_cluster.scheduler.address
     with pytest.raises(ConfigError) as info:

@@ -123,6 +123,14 @@ def security(scheduler: str, tls: tuple[str, str, str]):
             raise ConfigError(f"run.scheduler = {scheduler!r} needs TLS credentials: set "
                               f"run.tls_ca_file, run.tls_cert and run.tls_key (or --tls-ca-file, "
                               f"--tls-cert, --tls-key)")
+        if not scheduler and not sec.tls_ca_file:
+            # Our own LocalCluster: a certificate made for it alone (in memory), so that no
+            # other user of this machine can connect to its loopback port and run code in
+            # its workers. Needs cryptography (in the "dask" extra); without it, plain tcp.
+            try:
+                return Security.temporary()
+            except ImportError:
+                return sec
         return sec
     for name, path in (("tls_ca_file", ca), ("tls_cert", cert), ("tls_key", key)):
         if path and not os.path.isfile(path):

@@ -224,3 +224,19 @@ def test_the_local_cluster_serves_no_http(fmu_path):
         assert "dashboard" not in info["services"]
     finally:
         ex.close()
+
+
+def test_no_other_client_can_connect_to_the_local_cluster(fmu_path):
+    from distributed import Client
+    from distributed.security import Security
+    ex = DaskExecutor(_spec(fmu_path), workers=1)
+    try:
+        address = ex._cluster.scheduler.address
+        assert address.startswith("tls://")  # its own certificate, made for it
+        with pytest.raises(TypeError, match="TLS expects"):  # distributed's word for no TLS
+            Client(address, timeout=2, security=Security())
+        with pytest.raises((OSError, TimeoutError)):  # a certificate it did not make
+            Client(address, timeout=2, security=Security.temporary())
+        assert all(e.ok for e in ex.map(DESIGNS[:1]))
+    finally:
+        ex.close()

@@ -46,7 +46,7 @@ def project_fmu(version: int = 2, say=None) -> Path:
     with open(folder / ".lock", "a") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         if not target.is_file():
-            say(f"building the project's FMU (once for these sources, about 20 s): {target}")
+            say(f"building the project's FMU (once for these sources, a few seconds): {target}")
             t0 = time.monotonic()
             (fmu_build.build if version == 2 else fmu_build.build_fmi3)(folder)
             say(f"built in {time.monotonic() - t0:.0f} s")

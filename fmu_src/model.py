@@ -11,7 +11,7 @@ State ``y`` (10 floats): ``x_p, x_wf, x_wr, x_v, theta, v_p, v_wf, v_wr, v_v, v_
 Parameters ``p`` (23 floats, in :data:`PARAMETER_NAMES` order: Table 1, the design, then
 gravity ``g``, ``tire_contact`` (0 bilateral, 1 unilateral), ``susp_travel`` and
 ``ride_measures`` (0: the co-simulation kernel skips the ISO 2631-1 and road-holding measures,
-which then read NaN)).
+which then read 0, :data:`RIDE_MEASURE_NAMES`)).
 Road ``(road, r, tab)``: ``road`` is :data:`~fmu_src.road.ROAD_BUMP` with
 ``r = (h, omega, T, xi, 0)``, :data:`~fmu_src.road.ROAD_EXTERNAL` with
 ``r = (t0, u_f0, du_f, u_r0, du_r)``, or a profile road (ISO 8608, file) with
@@ -63,6 +63,9 @@ METRIC_NAMES = (
     "DLC_f", "DLC_r", "F_tire_f_min", "F_tire_r_min", "lift_off_time_f", "lift_off_time_r",
     "susp_over_time_f", "susp_over_time_r",
 )
+#: The ISO 2631-1 and road-holding measures: co-simulation with ``ride_measures = 0`` skips
+#: them, and they read 0 there (the parameter ``ride_measures`` says they are not computed).
+RIDE_MEASURE_NAMES = METRIC_NAMES[8:]
 #: Instantaneous dynamic tire forces (compression positive), as :func:`tire_forces` returns.
 TIRE_FORCE_NAMES = ("F_tire_f", "F_tire_r")
 #: Slots of the metric tuple ``m``: paper peaks and the a_p RMS accumulators, the Wk filter
@@ -445,10 +448,9 @@ def metric_values(m, p):
     """The values of :data:`METRIC_NAMES` from the metric tuple ``m`` (see :func:`metrics_dict`)."""
     count = m[8]
     rms = math.sqrt(m[7] / count) if count > 0 else 0.0
-    if p[22] == 0.0:  # ride_measures = 0: the kernel did not form them
-        nan = math.nan
+    if p[22] == 0.0:  # ride_measures = 0: the kernel did not form them; 0 = "not computed"
         return (m[0], m[1], m[2], m[3], m[4], m[5], m[6], rms,
-                nan, nan, nan, nan, nan, nan, nan, nan, nan, nan, nan, nan, nan)
+                0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     w_rms, vdv, mtvv, crest = iso2631.measures(m[17:23])
     F_sf, F_sr = static_loads(p)
     dlc_f = math.sqrt(m[23] / count) / F_sf if count > 0 else 0.0
@@ -484,13 +486,27 @@ RIDE_STATE_NAMES = (
     "int_lift_off_f", "int_lift_off_r", "int_susp_over_f", "int_susp_over_r",
 )
 ZERO_RIDE = (0.0,) * len(RIDE_STATE_NAMES)
-#: Metrics that are maxima or minima over the run: no integral gives them, so Model Exchange
-#: cannot (the host's integrator owns the trajectory, and the FMU never learns which points
-#: it accepted); they read NaN there. The host takes them from the sampled outputs
-#: (``a_p``, ``a_v``, the deflections, ``a_p_w``, ``F_tire_*``, ``ms_a_p_w`` for MTVV).
+#: Metrics that are maxima or minima over the run: no integral gives them. In Model Exchange
+#: they are running extrema over the points the host accepted (:func:`me_record`: the initial
+#: sample, every completed integrator step, every event), not over internal steps.
 EXTREMUM_NAMES = ("a_p_max", "a_p_absmax", "a_v_absmax", "tire_defl_f_absmax",
                   "tire_defl_r_absmax", "susp_defl_f_absmax", "susp_defl_r_absmax",
                   "a_p_mtvv", "a_p_w_crest", "F_tire_f_min", "F_tire_r_min")
+#: Model Exchange's running extrema ``x``: the nine peak slots of the metric tuple
+#: (:func:`record`), then max |a_p_w|, the maximum of the running mean square ``ms_a_p_w``
+#: and the minimum total tire force front and rear.
+EMPTY_ME_EXTREMA = EMPTY_METRICS[0:9] + (0.0, 0.0, math.inf, math.inf)
+
+
+def me_record(x, y, z, p, u) -> tuple:
+    """Model Exchange's extrema ``x`` (:data:`EMPTY_ME_EXTREMA`) updated with one accepted
+    point: mechanical state ``y``, ride states ``z``, road ``u = (u_f, du_f, u_r, du_r)``."""
+    a = accelerations(y, p, u[0], u[1], u[2], u[3])
+    a_w = iso2631.output(z[0:8])
+    F_f, F_r = tire_forces(y, p, u)
+    F_sf, F_sr = static_loads(p)
+    return record(x[0:9], y, a, p, u[0], u[2]) + (
+        max(x[9], abs(a_w)), max(x[10], z[10]), min(x[11], F_f + F_sf), min(x[12], F_r + F_sr))
 
 
 def ride_rates(z, y, p, u, a_p: float) -> tuple:
@@ -515,20 +531,27 @@ def ride_rates(z, y, p, u, a_p: float) -> tuple:
         1.0 if abs(e_f) >= travel else 0.0, 1.0 if abs(e_r) >= travel else 0.0)
 
 
-def me_metric_values(z, p, duration: float) -> tuple:
+def me_metric_values(z, p, duration: float, x=EMPTY_ME_EXTREMA) -> tuple:
     """The values of :data:`METRIC_NAMES` from the ride states ``z`` after ``duration``
-    seconds of Model Exchange: r.m.s. values over time (not over samples, as in co-simulation),
-    NaN for :data:`EXTREMUM_NAMES`."""
+    seconds of Model Exchange: r.m.s. values over time (not over samples, as in co-simulation);
+    :data:`EXTREMUM_NAMES` from the running extrema ``x`` (:func:`me_record`), the crest
+    factor over the r.m.s. over time (0 while it is 0)."""
     F_sf, F_sr = static_loads(p)
 
     def rms(integral):
         return math.sqrt(max(integral, 0.0) / duration) if duration > 0.0 else 0.0
+    w_rms = rms(z[8])
     values = {
-        "a_p_rms": rms(z[11]), "a_p_w": iso2631.output(z[0:8]), "a_p_w_rms": rms(z[8]),
-        "a_p_vdv": max(z[9], 0.0) ** 0.25, "DLC_f": rms(z[12]) / F_sf, "DLC_r": rms(z[13]) / F_sr,
+        "a_p_max": x[0], "a_p_absmax": x[1], "a_v_absmax": x[2], "tire_defl_f_absmax": x[3],
+        "tire_defl_r_absmax": x[4], "susp_defl_f_absmax": x[5], "susp_defl_r_absmax": x[6],
+        "a_p_rms": rms(z[11]), "a_p_w": iso2631.output(z[0:8]), "a_p_w_rms": w_rms,
+        "a_p_vdv": max(z[9], 0.0) ** 0.25, "a_p_mtvv": math.sqrt(max(x[10], 0.0)),
+        "a_p_w_crest": x[9] / w_rms if w_rms > 0.0 else 0.0,
+        "DLC_f": rms(z[12]) / F_sf, "DLC_r": rms(z[13]) / F_sr,
+        "F_tire_f_min": x[11], "F_tire_r_min": x[12],
         "lift_off_time_f": z[14], "lift_off_time_r": z[15],
         "susp_over_time_f": z[16], "susp_over_time_r": z[17]}
-    return tuple(values.get(name, math.nan) for name in METRIC_NAMES)
+    return tuple(values[name] for name in METRIC_NAMES)
 
 
 @dataclass(frozen=True)

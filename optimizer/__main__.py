@@ -72,7 +72,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="TLS with Dask: this client's private key (if not in --tls-cert)")
     p.add_argument("--time-limit", type=float,
                    help="seconds per evaluation (default: derived from the first evaluations)")
-    p.add_argument("--fmu", help="FMU to optimize (default: the project's HalfCarSeat.fmu)")
+    p.add_argument("--fmu", help="FMU to optimize (default: the project's HalfCarSeat.fmu, "
+                                 "built once into ~/.cache/halfcar-fmu/fmu-<hash>/)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
 

@@ -10,10 +10,10 @@ your own: PSO, Pareto, sensitivity, sweep, over scenarios), resume a run, or sim
     python -m optimizer config [NAME] > my.toml   # a shipped config, to edit into your own
 
 Flags override the config: --seed, --swarm-size, --iterations, --workers, --out,
---executor, --scheduler, --time-limit, --fmu. --swarm-size and --iterations scale the
+--executor, --scheduler, --tls-ca-file, --tls-cert, --tls-key, --time-limit, --fmu. --swarm-size and --iterations scale the
 budget of any study kind: PSO particles and iterations, Pareto population and
 generations, Sobol base samples N, sweep points. A resume takes only --workers, --executor,
---scheduler and --fmu (where the run's FMU is now); simulate only --fmu and --time-limit;
+--scheduler, --tls-* and --fmu (where the run's FMU is now); simulate only --fmu and --time-limit;
 config and studies none. --quiet is accepted everywhere.
 """
 from __future__ import annotations

@@ -203,7 +203,7 @@ class DaskExecutor:
                retries: int, limit: TimeLimit | None) -> None:
         """Connect (or start a LocalCluster) and scatter the FMU."""
         try:
-            from distributed import Client, LocalCluster
+            from distributed import Client
         except ImportError:  # distributed is the optional "dask" extra
             raise ConfigError("run.executor = 'dask' needs dask.distributed, which is not "
                               "installed: pip install 'halfcar-pso[dask]'") from None

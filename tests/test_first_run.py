@@ -88,16 +88,18 @@ def test_a_cold_kernel_compiles_in_one_process_while_another_runs_pure_python(ca
     lock = kernel._take_lock(kernel.lock_path(package))
     assert lock is not None
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    try:
-        compiler = subprocess.Popen([sys.executable, "-c",
-                                     "from fmu_src import kernel; kernel.compile_now()"],
-                                    pass_fds=[lock], env=env)
-    finally:
-        os.close(lock)  # the compiler holds it now
+    # In this order, whatever the machine's speed: the other process finds the lock held
+    # (by the test), then the compiler takes it over and finishes, then the other switches.
     other = subprocess.Popen([sys.executable, "-c", CHILD], env=env, stdin=subprocess.PIPE,
                              stdout=subprocess.PIPE, text=True)
     try:
-        compiled, info, before = json.loads(other.stdout.readline())
+        try:
+            compiled, info, before = json.loads(other.stdout.readline())
+            compiler = subprocess.Popen([sys.executable, "-c",
+                                         "from fmu_src import kernel; kernel.compile_now()"],
+                                        pass_fds=[lock], env=env)
+        finally:
+            os.close(lock)  # the compiler holds it now
         assert compiler.wait(timeout=600) == 0
         assert not compiled and "while another process compiles" in info
         assert kernel.is_cached(package)

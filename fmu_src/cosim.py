@@ -125,6 +125,7 @@ def begin(slave, t0: float, y_start: tuple = model.ZERO_STATE,
         "" if t_stop is None else _check_distance(slave, t_stop))
     if problem:
         raise SetupError(problem)
+    kernel.refresh()  # the compiled kernel, once another process has finished compiling it
     slave._r = road_data(slave, t0)
     tab = road_table(slave)
     if slave.road == ROAD_FILE:
@@ -150,11 +151,9 @@ def road_warning(slave, t0: float, t_stop: float | None) -> str:
             f"its second period adds no new road; another road_seed gives another profile")
 
 
-@functools.lru_cache(maxsize=1)
 def kernel_note() -> str:
-    """One line for the FMU's log: which integration path runs, on which Python, with the
-    numpy it loaded (numba runs against it: it must be the build environment's; the same
-    for every instance in the process)."""
+    """One line for the FMU's log: which integration path runs now, on which Python, with
+    the numpy it loaded (numba runs against it: it must be the build environment's)."""
     numpy = sys.modules.get("numpy")
     where = (f"; numpy {numpy.__version__} from {os.path.dirname(os.path.dirname(numpy.__file__))}"
              if numpy is not None and getattr(numpy, "__file__", None) else "")

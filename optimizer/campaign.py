@@ -195,13 +195,14 @@ def _postfix(study: Study, row: dict, rate: float) -> dict:
 
 
 def _iterate(run: _Run, executor: Executor, store: RunStore, progress: bool) -> None:
-    from tqdm import tqdm
     cfg, study = run.cfg, run.study
-    problem = cfg.problem()
-    bar = tqdm(total=study.total, initial=len(run.history),
-               desc=f"{cfg.name} ({study.kind}) seed {cfg.run.seed}", unit=study.step_name,
-               disable=not progress, dynamic_ncols=True)
-    try:
+    bar = None
+    try:  # from the first line: the run folder exists, so a Ctrl-C gives the resume hint
+        from tqdm import tqdm
+        problem = cfg.problem()
+        bar = tqdm(total=study.total, initial=len(run.history),
+                   desc=f"{cfg.name} ({study.kind}) seed {cfg.run.seed}", unit=study.step_name,
+                   disable=not progress, dynamic_ncols=True)
         while not study.done:
             try:
                 run.watch.check()
@@ -232,7 +233,8 @@ def _iterate(run: _Run, executor: Executor, store: RunStore, progress: bool) -> 
             bar.set_postfix(_postfix(study, row, len(designs) / dt))
             bar.update(1)
     except KeyboardInterrupt:
-        bar.close()
+        if bar is not None:
+            bar.close()
         raise CampaignInterrupted(store.run_dir, len(run.history) - 1) from None
     bar.close()
 
@@ -346,7 +348,9 @@ def _figure_series(cfg: CampaignConfig, result: CampaignResult,
 # -- public API ----------------------------------------------------------------------------
 
 def _executor(cfg: CampaignConfig, spec: PlantSpec, limit: TimeLimit) -> Executor:
-    return make_executor(spec, cfg.run.executor, cfg.run.workers, cfg.run.scheduler, limit)
+    halfcar.kernel_warmup(spec.fmu_path)  # a cold kernel compiles once, beside the workers
+    return make_executor(spec, cfg.run.executor, cfg.run.workers, cfg.run.scheduler, limit,
+                         tls=tuple(getattr(cfg.run, n) for n in config_mod.TLS_FIELDS))
 
 
 def _execute(state: _Run, spec: PlantSpec, store: RunStore, progress: bool,
@@ -362,6 +366,8 @@ def _execute(state: _Run, spec: PlantSpec, store: RunStore, progress: bool,
                 raise CampaignInterrupted(store.run_dir, None) from None
         finally:
             executor.close()
+    except KeyboardInterrupt:  # starting the workers of a resume, closing them: resumable
+        raise CampaignInterrupted(store.run_dir, len(state.history) - 1) from None
     except OSError as e:
         if isinstance(e, RunFolderFull) or not _in(e, store.run_dir):
             raise
@@ -381,6 +387,7 @@ def _in(error: OSError, run_dir: Path) -> bool:
 
 def run(cfg: CampaignConfig, progress: bool = True) -> CampaignResult:
     """Run a whole campaign from scratch; returns its result (also written to its run folder)."""
+    study_mod.require(cfg.study.kind)
     fmu_path = halfcar.resolve_fmu(cfg)
     spec, info, files = checked(cfg, fmu_path)
     limit = TimeLimit.create(cfg.run.time_limit)
@@ -403,7 +410,7 @@ def run(cfg: CampaignConfig, progress: bool = True) -> CampaignResult:
 
 
 #: Run settings a resume may change: where the evaluations run, not what they are.
-RESUMABLE = ("workers", "executor", "scheduler")
+RESUMABLE = ("workers", "executor", "scheduler", *config_mod.TLS_FIELDS)
 
 
 def _trusted_fmu(cfg: CampaignConfig, recorded: dict, fmu: str | None,
@@ -430,16 +437,19 @@ def _trusted_fmu(cfg: CampaignConfig, recorded: dict, fmu: str | None,
 
 def resume(run_dir: str | Path, progress: bool = True, workers: int | None = None,
            executor: str | None = None, scheduler: str | None = None,
-           fmu: str | None = None, trust_fmu: bool = False) -> CampaignResult:
+           fmu: str | None = None, trust_fmu: bool = False, tls_ca_file: str | None = None,
+           tls_cert: str | None = None, tls_key: str | None = None) -> CampaignResult:
     """Continue an interrupted campaign from its last checkpoint. ``fmu``: the run's FMU
     (it must be the same file, by sha256); without it, the project's own FMU, or with
-    ``trust_fmu`` the FMU the run folder names (see :func:`_trusted_fmu`)."""
+    ``trust_fmu`` the FMU the run folder names (see :func:`_trusted_fmu`); ``tls_*``: the
+    TLS files for a Dask cluster (as ``[run]`` names them)."""
+    tls = {"tls_ca_file": tls_ca_file, "tls_cert": tls_cert, "tls_key": tls_key}
     store, ck = RunStore.open(run_dir)
     where = f"run folder {str(run_dir)!r}"
     try:
         try:
             cfg = config_mod.from_dict(ck["config"]).with_overrides(
-                workers=workers, executor=executor, scheduler=scheduler)
+                workers=workers, executor=executor, scheduler=scheduler, **tls)
             recorded = ck["fmu"]
             if not isinstance(recorded, dict) or not isinstance(recorded.get("sha256"), str):
                 raise TypeError("'fmu' is not an FMU's identity")
@@ -459,6 +469,7 @@ def resume(run_dir: str | Path, progress: bool = True, workers: int | None = Non
             raise RunFolderError(f"{where} is damaged: {CHECKPOINT} lacks {e}") from None
         except (AttributeError, TypeError, ValueError) as e:
             raise RunFolderError(f"{where} is damaged: {CHECKPOINT}: {e}") from None
+        study_mod.require(cfg.study.kind)
         fmu_path = _trusted_fmu(cfg, recorded, fmu, trust_fmu)
         spec, info, files = checked(cfg, fmu_path)
         now = {f.path: f for f in files}

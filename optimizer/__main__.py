@@ -13,8 +13,9 @@ Flags override the config: --seed, --swarm-size, --iterations, --workers, --out,
 --executor, --scheduler, --tls-ca-file, --tls-cert, --tls-key, --time-limit, --fmu. --swarm-size and --iterations scale the
 budget of any study kind: PSO particles and iterations, Pareto population and
 generations, Sobol base samples N, sweep points. A resume takes only --workers, --executor,
---scheduler, --tls-* and --fmu (where the run's FMU is now); simulate only --fmu and --time-limit;
-config and studies none. --quiet is accepted everywhere.
+--scheduler, --tls-*, --fmu (the run's FMU: a resume runs no FMU the run folder names
+unless given --trust-fmu) and --trust-fmu; simulate only --fmu and --time-limit; config and
+studies none. --quiet is accepted everywhere.
 """
 from __future__ import annotations
 
@@ -74,6 +75,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="seconds per evaluation (default: derived from the first evaluations)")
     p.add_argument("--fmu", help="FMU to optimize (default: the project's HalfCarSeat.fmu, "
                                  "built once into ~/.cache/halfcar-fmu/fmu-<hash>/)")
+    p.add_argument("--trust-fmu", action="store_true",
+                   help="resume: load the FMU the run folder names (its code runs)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
 
@@ -153,6 +156,10 @@ def _summary(result: campaign.CampaignResult, cfg: config.CampaignConfig) -> str
             if problem.scenarios else "")
     lines.append(f"\n{result.evaluations} evaluations{sims} ({result.failed_count} failed) in "
                  f"{result.wall_time:.1f} s; results in {result.run_dir}")
+    for label, d in cols:  # a failed final simulation is a failure too, not an F of inf
+        if d.status != "ok":
+            lines.append(f"{label} failed when simulated again ({d.status}): "
+                         f"{' '.join(d.reason.split())}")
     return "\n".join(lines)
 
 
@@ -375,14 +382,17 @@ def _resume(args: argparse.Namespace):
         flag = "--" + given[0].replace("_", "-")
         raise ConfigError(f"resume: {flag} cannot apply (a run continues as it started); "
                           f"a resume takes --workers, --executor, --scheduler, --tls-*, --fmu, "
-                          f"--quiet")
+                          f"--trust-fmu, --quiet")
     return campaign.resume(args.args[0], progress=not args.quiet, workers=args.workers,
                            executor=args.executor, scheduler=args.scheduler, fmu=args.fmu,
+                           trust_fmu=args.trust_fmu,
                            **{n: getattr(args, n) for n in config.TLS_FIELDS})
 
 
 def _check_flags(args: argparse.Namespace) -> None:
     """Refuse a flag that means nothing for the command (it would be silently ignored)."""
+    if args.trust_fmu and args.command != "resume":
+        raise ConfigError(f"--trust-fmu does not apply to {args.command} (only to resume)")
     takes = _TAKES.get(args.command)
     if takes is None:  # a campaign (run, paper) takes every flag; resume checks its own
         return

@@ -9,7 +9,7 @@ with the same result as an uninterrupted run of the same seed.
 """
 from __future__ import annotations
 
-import hashlib
+import math
 import platform
 import time
 from dataclasses import dataclass, field
@@ -18,9 +18,10 @@ from pathlib import Path
 import numpy as np
 
 from . import config as config_mod
-from . import halfcar, outputs
+from . import datafiles, halfcar, outputs
 from . import study as study_mod
 from .config import CampaignConfig, ConfigError
+from .datafiles import DataFile
 from .executor import Executor, TimeLimit, WorkerPool, make_executor
 from .plant import Condition, ModelInfo, PlantError, PlantSpec
 from .problem import Scored
@@ -72,6 +73,14 @@ def plant_spec(cfg: CampaignConfig, fmu_path: Path) -> PlantSpec:
 
 def check(cfg: CampaignConfig, fmu_path: Path) -> tuple[PlantSpec, ModelInfo]:
     """Check the config against the FMU before anything runs (one-line errors)."""
+    spec, info, _ = checked(cfg, fmu_path)
+    return spec, info
+
+
+def checked(cfg: CampaignConfig,
+            fmu_path: Path) -> tuple[PlantSpec, ModelInfo, tuple[DataFile, ...]]:
+    """:func:`check`, and the data files the run reads (read, hashed, and listed in the
+    spec: :mod:`optimizer.datafiles`)."""
     halfcar.check_ride_measures(cfg)
     spec = plant_spec(cfg, fmu_path)
     info = ModelInfo.read(fmu_path)
@@ -92,7 +101,8 @@ def check(cfg: CampaignConfig, fmu_path: Path) -> tuple[PlantSpec, ModelInfo]:
             info.check_signal(name, "report.figures")
     except PlantError as e:
         raise ConfigError(str(e)) from None
-    return spec, info
+    spec, files = datafiles.collect(spec, info)
+    return spec, info, files
 
 
 def _check_outputs(cfg: CampaignConfig, info: ModelInfo) -> None:
@@ -110,7 +120,7 @@ def _check_outputs(cfg: CampaignConfig, info: ModelInfo) -> None:
 def fmu_identity(path: Path, info: ModelInfo) -> dict:
     """The FMU as a run records it: absolute path, GUID and the file's sha256."""
     return {"path": str(Path(path).resolve()), "guid": info.guid,
-            "sha256": hashlib.sha256(Path(path).read_bytes()).hexdigest()}
+            "sha256": datafiles.sha256_of(path, f"fmu.path = {str(path)!r}")}
 
 
 def versions() -> dict:
@@ -137,23 +147,39 @@ def make_study(cfg: CampaignConfig, state: dict | None = None) -> Study:
 
 @dataclass
 class _Run:
-    """Mutable progress of a study (what the run store commits)."""
+    """Mutable progress of a study (what the run store commits). The records themselves
+    live in the run folder (:attr:`RunStore.records`): a long campaign's memory does not
+    grow with its designs; only the batch not yet committed is held here."""
     cfg: CampaignConfig
     fmu: dict
     study: Study
     limit: TimeLimit
-    records: list[dict] = field(default_factory=list)
+    evaluations: int = 0        # records so far (committed and pending)
     history: list[dict] = field(default_factory=list)
     elapsed: float = 0.0
-    saved: int = 0              # records already in the store
     saved_history: int = 0
+    pending: list[dict] = field(default_factory=list)
+    #: Whether the records came from a run folder (a resume): they are then checked against
+    #: the re-simulated designs of note.
+    resumed: bool = False
+    #: The data files the run reads (a road profile), as recorded.
+    data: tuple[DataFile, ...] = ()
+
+    def __post_init__(self):
+        self.watch = datafiles.Watch(self.data)
+
+    def provenance(self) -> dict:
+        out = {"time_limit": self.limit.to_dict()}
+        if self.data:
+            out["data_files"] = [f.to_dict() for f in self.data]
+        return out
 
     def commit(self, store: RunStore) -> None:
         store.commit({"config": self.cfg.to_dict(), "fmu": self.fmu,
-                      "provenance": {"time_limit": self.limit.to_dict()},
+                      "provenance": self.provenance(),
                       "state": self.study.state(), "elapsed": self.elapsed},
-                     self.records[self.saved:], self.history[self.saved_history:])
-        self.saved, self.saved_history = len(self.records), len(self.history)
+                     self.pending, self.history[self.saved_history:])
+        self.pending, self.saved_history = [], len(self.history)
 
 
 def _record(index: int, step: int, member: int, s: Scored) -> dict:
@@ -178,14 +204,22 @@ def _iterate(run: _Run, executor: Executor, store: RunStore, progress: bool) -> 
                    desc=f"{cfg.name} ({study.kind}) seed {cfg.run.seed}", unit=study.step_name,
                    disable=not progress, dynamic_ncols=True)
         while not study.done:
+            try:
+                run.watch.check()
+            except datafiles.DataFileError as e:
+                raise datafiles.DataFileError(
+                    f"{e}: it changed during the run; the committed batches stay resumable "
+                    f"with the file the run started with: python -m optimizer resume "
+                    f"{store.run_dir}") from None
             t0 = time.perf_counter()
             x = study.ask()
             step = study.step
             designs, conditions = problem.tasks(x)
             scored = problem.score(x, executor.map(designs, conditions))
-            base = len(run.records)
+            base = run.evaluations
             row = study.tell(scored, base + len(scored))
-            run.records += [_record(base + i, step, i, s) for i, s in enumerate(scored)]
+            run.pending = [_record(base + i, step, i, s) for i, s in enumerate(scored)]
+            run.evaluations += len(scored)
             run.history.append(row)
             dt = time.perf_counter() - t0
             run.elapsed += dt
@@ -230,28 +264,68 @@ def _finish(run: _Run, spec: PlantSpec, executor: Executor, store: RunStore) -> 
         fixed = ([[cfg.baseline[n] for n in names]] if cfg.baseline else []) + \
             [[v[n] for n in names] for v in cfg.references.values()]
         evs = _simulate(local, problem, own + fixed)
+        _check_final(run, store, own, evs)
         mine, evs = evs[:len(own)], evs[len(own):]
         baseline = evs.pop(0) if cfg.baseline else None
         refs = dict(zip(cfg.references, evs))
         result = CampaignResult(
             run_dir=store.run_dir, design_names=names,
             best=None, baseline=baseline,
-            references=refs, evaluations=len(run.records),
+            references=refs, evaluations=run.evaluations,
             failed=[{k: r[k] for k in ("index", "iteration", "particle", "design", "status",
-                                       "reason")} for r in run.records if r["status"] != "ok"],
+                                       "reason")} for r in store.records if r["status"] != "ok"],
             seed=cfg.run.seed, config=cfg.to_dict(), fmu=run.fmu, versions=versions(),
-            history=run.history, provenance={"time_limit": run.limit.to_dict()},
+            history=run.history, provenance=run.provenance(),
             wall_time=run.elapsed, kind=study.kind,
-            simulations=len(run.records) * problem.simulations_per_design,
+            simulations=run.evaluations * problem.simulations_per_design,
             units=units(names, cfg.measures, ModelInfo.read(spec.fmu_path).variables))
         study.conclude(result, mine, problem)
-        outputs.write_tables(result, run.records, problem, study, store.run_dir)
+        outputs.write_tables(result, store.records, problem, study, store.run_dir)
         series = _figure_series(cfg, result, local)
-        outputs.write_report(result, cfg, problem, series, store.run_dir, run.records)
+        outputs.write_report(result, cfg, problem, series, store.run_dir, store.records)
     finally:
         if local is not executor:
             local.close()
     return result
+
+
+#: Outcomes that say nothing about a design (the machine's, not the FMU's).
+TRANSIENT = ("timeout", "worker_died")
+
+
+def _check_final(run: _Run, store: RunStore, own: list[list[float]],
+                 evs: list[DesignResult]) -> None:
+    """Before any output is written: no final simulation may have failed for the machine's
+    reasons (a result.json already there must not be overwritten by a timeout), and on a
+    resume each design of note must simulate to what its record says (a record forged
+    consistently with its checkpoint passes every other check)."""
+    for ev in evs:
+        if ev.status in TRANSIENT:
+            raise CampaignFailed(
+                f"a final simulation failed ({ev.status}: {' '.join(ev.reason.split())}) for "
+                f"design {ev.design}; no output was written; continue with: python -m "
+                f"optimizer resume {store.run_dir}")
+    if not run.resumed or not own:
+        return
+    names = run.cfg.design_names
+    wanted = {tuple(map(float, d)) for d in own}
+    found: dict[tuple, dict] = {}
+    for r in store.records:
+        key = tuple(float(r["design"][n]) for n in names)
+        if key in wanted and key not in found:
+            found[key] = r
+    for d, ev in zip(own, evs):
+        r = found.get(tuple(map(float, d)))
+        if r is None:
+            raise store._damaged(f"design {dict(zip(names, d))} of the result has no record")
+        recorded = float(r["objective"])
+        if r["status"] == "ok" and ev.status == "ok" and not math.isclose(
+                recorded, ev.objective, rel_tol=1e-6, abs_tol=1e-12):
+            raise store._damaged(f"record {r['index']} says objective {recorded!r}, but its "
+                                 f"design simulates to {ev.objective!r}")
+        if (r["status"] == "ok") != (ev.status == "ok"):
+            raise store._damaged(f"record {r['index']} says {r['status']}, but its design "
+                                 f"simulates {ev.status}")
 
 
 def _figure_series(cfg: CampaignConfig, result: CampaignResult,
@@ -315,14 +389,20 @@ def run(cfg: CampaignConfig, progress: bool = True) -> CampaignResult:
     """Run a whole campaign from scratch; returns its result (also written to its run folder)."""
     study_mod.require(cfg.study.kind)
     fmu_path = halfcar.resolve_fmu(cfg)
-    spec, info = check(cfg, fmu_path)
+    spec, info, files = checked(cfg, fmu_path)
     limit = TimeLimit.create(cfg.run.time_limit)
     # Workers (or the cluster connection) first: a run that cannot start leaves no folder.
     executor = _executor(cfg, spec, limit)
     try:
+        # Everything slow comes before the folder: it appears with its first checkpoint.
+        state = _Run(cfg, fmu_identity(fmu_path, info), make_study(cfg), limit, data=files)
         store = RunStore.create(cfg.run.out, cfg.name, cfg.run.seed)
-        state = _Run(cfg, fmu_identity(fmu_path, info), make_study(cfg), limit)
-        state.commit(store)
+        try:
+            state.commit(store)
+            store.publish()
+        except BaseException:
+            store.close()
+            raise
     except BaseException:
         executor.close()
         raise
@@ -333,53 +413,89 @@ def run(cfg: CampaignConfig, progress: bool = True) -> CampaignResult:
 RESUMABLE = ("workers", "executor", "scheduler", *config_mod.TLS_FIELDS)
 
 
+def _trusted_fmu(cfg: CampaignConfig, recorded: dict, fmu: str | None,
+                 trust_fmu: bool) -> Path:
+    """The FMU a resume may load. A run folder is data: the FMU path it names is code, run
+    only if the user gives that FMU (``--fmu``), if it is the project's own FMU (resolved
+    here, not from the folder), or if the user says the folder is trusted (``--trust-fmu``);
+    in every case the file must be the one the run started with (sha256)."""
+    if fmu:
+        path = Path(fmu)
+    elif not cfg.fmu.path:
+        path = halfcar.resolve_fmu(cfg)
+    elif trust_fmu:
+        path = Path(str(recorded["path"]))
+    else:
+        raise ConfigError(f"the run's FMU {str(recorded['path'])!r} is named by the run folder, "
+                          f"and resuming runs its code: give it with --fmu PATH (it must be "
+                          f"the same file, by sha256), or --trust-fmu if you trust the folder")
+    if not path.exists():
+        raise ConfigError(f"the run's FMU {str(path)!r} does not exist (sha256 "
+                          f"{str(recorded['sha256'])[:12]}); give its new place with --fmu")
+    return path
+
+
 def resume(run_dir: str | Path, progress: bool = True, workers: int | None = None,
            executor: str | None = None, scheduler: str | None = None,
-           fmu: str | None = None, tls_ca_file: str | None = None,
+           fmu: str | None = None, trust_fmu: bool = False, tls_ca_file: str | None = None,
            tls_cert: str | None = None, tls_key: str | None = None) -> CampaignResult:
-    """Continue an interrupted campaign from its last checkpoint. ``fmu``: where the run's
-    FMU is now, if it moved (it must be the same file, by sha256); ``tls_*``: the TLS files
-    for a Dask cluster (as ``[run]`` names them)."""
+    """Continue an interrupted campaign from its last checkpoint. ``fmu``: the run's FMU
+    (it must be the same file, by sha256); without it, the project's own FMU, or with
+    ``trust_fmu`` the FMU the run folder names (see :func:`_trusted_fmu`); ``tls_*``: the
+    TLS files for a Dask cluster (as ``[run]`` names them)."""
     tls = {"tls_ca_file": tls_ca_file, "tls_cert": tls_cert, "tls_key": tls_key}
     store, ck = RunStore.open(run_dir)
+    where = f"run folder {str(run_dir)!r}"
     try:
         try:
             cfg = config_mod.from_dict(ck["config"]).with_overrides(
                 workers=workers, executor=executor, scheduler=scheduler, **tls)
             recorded = ck["fmu"]
+            if not isinstance(recorded, dict) or not isinstance(recorded.get("sha256"), str):
+                raise TypeError("'fmu' is not an FMU's identity")
             state = ck["state"]
+            if state is not None and not isinstance(state, dict):
+                raise TypeError("'state' is not a study's state")
             stored_limit = ck["provenance"]["time_limit"]
+            recorded_files = tuple(DataFile.from_dict(f)
+                                   for f in ck["provenance"].get("data_files", []))
             elapsed = float(ck["elapsed"])
+            if not math.isfinite(elapsed) or elapsed < 0:
+                raise ValueError(f"elapsed = {elapsed!r}")
+            limit = TimeLimit.create(cfg.run.time_limit, stored_limit)
         except ConfigError as e:
-            raise RunFolderError(f"run folder {str(run_dir)!r}: its config is refused: {e}") from None
-        except (KeyError, TypeError, ValueError) as e:
-            raise RunFolderError(f"run folder {str(run_dir)!r} is damaged: {CHECKPOINT} "
-                                 f"lacks {e}") from None
+            raise RunFolderError(f"{where}: its config is refused: {e}") from None
+        except KeyError as e:
+            raise RunFolderError(f"{where} is damaged: {CHECKPOINT} lacks {e}") from None
+        except (AttributeError, TypeError, ValueError) as e:
+            raise RunFolderError(f"{where} is damaged: {CHECKPOINT}: {e}") from None
         study_mod.require(cfg.study.kind)
-        candidates = [Path(fmu)] if fmu else [Path(recorded["path"])]
-        fmu_path = next((p for p in candidates if p.exists()), None)
-        if fmu_path is None:
-            raise ConfigError(f"the run's FMU {str(candidates[0])!r} does not exist (sha256 "
-                              f"{recorded['sha256'][:12]}); give its new place with --fmu")
-        spec, info = check(cfg, fmu_path)
+        fmu_path = _trusted_fmu(cfg, recorded, fmu, trust_fmu)
+        spec, info, files = checked(cfg, fmu_path)
+        now = {f.path: f for f in files}
+        for f in recorded_files:
+            if f.path in now and now[f.path].sha256 != f.sha256:
+                raise datafiles.DataFileError(f.changed(now[f.path].sha256))
+        if {f.path for f in recorded_files} != set(now) and recorded_files:
+            raise RunFolderError(f"{where} is damaged: its data files are not its config's")
         identity = fmu_identity(fmu_path, info)
         if identity["sha256"] != recorded["sha256"]:
             raise ConfigError(f"fmu.path = {str(fmu_path)!r} is not the FMU this run started "
                               f"with (sha256 {identity['sha256'][:12]} != "
                               f"{recorded['sha256'][:12]})")
-        records, history = store.load_rows(ck)
+        _, history = store.load_rows(ck, keep_records=False)
         try:
             study = make_study(cfg, state)
-            study.restore(records, cfg.problem())
+            study.restore(store.records, cfg.problem(), history)
+        except study_mod.Damaged as e:
+            raise RunFolderError(f"{where} is damaged: {e}") from None
         except (KeyError, TypeError, ValueError) as e:
-            raise RunFolderError(f"run folder {str(run_dir)!r} is damaged: its study state "
-                                 f"cannot be restored ({type(e).__name__}: {e})") from None
-        run_state = _Run(cfg, {**recorded, "path": identity["path"]}, study,
-                         TimeLimit.create(cfg.run.time_limit, stored_limit), records, history,
-                         elapsed, saved=len(records), saved_history=len(history))
+            raise RunFolderError(f"{where} is damaged: its study state cannot be restored "
+                                 f"({type(e).__name__}: {e})") from None
+        run_state = _Run(cfg, {**recorded, "path": identity["path"]}, study, limit,
+                         store.records.count, history, elapsed, saved_history=len(history),
+                         resumed=True, data=recorded_files or files)
     except BaseException:
         store.close()
         raise
     return _execute(run_state, spec, store, progress)
-
-

@@ -58,6 +58,9 @@ class PlantSpec:
     #: Relative tolerance handed to the FMU at set-up (a variable-step FMU's solver);
     #: 0: the modelDescription's DefaultExperiment tolerance, undefined without one.
     tolerance: float = 0.0
+    #: Data files among the fixed parameters, ``(absolute path, sha256)``: an executor gives
+    #: its workers pinned copies (:func:`optimizer.datafiles.pin`).
+    data: tuple[tuple[str, str], ...] = ()
 
     def condition(self, index: int) -> tuple[tuple[tuple[str, float | int | str], ...], float]:
         """Fixed parameters and stop time of condition ``index`` (its values over the spec's)."""
@@ -132,7 +135,13 @@ class ModelInfo:
     @classmethod
     def read(cls, path: str | Path) -> "ModelInfo":
         from fmpy import read_model_description
+
+        from .datafiles import DataFileError, regular
         where = f"fmu.path = {str(path)!r}"
+        try:  # a FIFO would block, a device would be read for ever
+            regular(path, where)
+        except DataFileError as e:
+            raise PlantError(str(e)) from None
         try:
             md = read_model_description(str(path))
         except Exception as e:  # fmpy raises bare Exceptions for unreadable files
@@ -180,7 +189,7 @@ class ModelInfo:
                              f"{v.variability} {v.causality} with initial = {v.initial})")
         number = isinstance(value, (int, float)) and not isinstance(value, bool)
         ok = {"float": number,
-              "integer": number and float(value) == int(value),
+              "integer": number and math.isfinite(value) and float(value) == int(value),
               "boolean": isinstance(value, bool),
               "string": isinstance(value, str),
               "binary": isinstance(value, str) and _hex(value) is not None}[kind]
@@ -206,6 +215,9 @@ class ModelInfo:
         """Raise :class:`PlantError` if ``value`` of variable ``name`` (a value from field
         ``where``) lies outside the FMU's min/max."""
         vmin, vmax = self._range(name)
+        if not math.isfinite(value):  # FMI allows them; no parameter of a study means one
+            raise PlantError(f"{where} = {value:g} must be a finite number (the FMU's range "
+                             f"is {interval(vmin, vmax)})")
         if not vmin <= value <= vmax:
             raise PlantError(f"{where} = {value:g} is outside the FMU's range "
                              f"{interval(vmin, vmax)}")

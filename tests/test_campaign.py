@@ -132,7 +132,7 @@ def test_ctrl_c_saves_and_resume_gives_the_identical_result(fmu_path, tmp_path, 
     assert not (run_dir / "result.json").exists()
     assert json.loads((run_dir / "checkpoint.json").read_text())["history"]["count"] == 2
     monkeypatch.setattr(executor_mod.WorkerPool, "map", real_map)
-    resumed = resume_campaign(run_dir, progress=False)
+    resumed = resume_campaign(run_dir, progress=False, trust_fmu=True)
     assert best_of(resumed) == best_of(full)
     assert resumed.evaluations == full.evaluations
 
@@ -174,7 +174,7 @@ def test_kill_9_then_resume_gives_the_identical_result(fmu_path, tmp_path, kill_
     assert lines == 6 * (kill_at - 1), "the killed commit's records were appended"
     litter = run_dir / ".checkpoint.json.99999.tmp"  # what a writer killed mid-write leaves
     litter.write_text("{")
-    resumed = resume_campaign(run_dir, progress=False)
+    resumed = resume_campaign(run_dir, progress=False, trust_fmu=True)
     assert not litter.exists()
     full = run_campaign(paper_config().with_overrides(
         fmu=str(fmu_path), swarm_size=6, iterations=6, seed=2, workers=1,
@@ -451,13 +451,16 @@ def test_simulate_with_scenarios_refuses_a_value_outside_the_fmus_range(fmu_path
 
 def test_an_fmu_error_shows_the_fmus_message_without_pythonfmus_trailer(fmu_path, tmp_path,
                                                                        capsys):
-    missing = tmp_path / "none.csv"
-    code, out, _ = _simulate_cli(["--fmu", str(fmu_path), "road=3", f"road_file={missing}"],
+    short = tmp_path / "short.csv"  # the rear wheel starts 2.9 m before it
+    short.write_text("distance,height\n0,0\n1,0.01\n")
+    code, out, _ = _simulate_cli(["--fmu", str(fmu_path), "road=3", f"road_file={short}"],
                                  capsys)
     assert code == 1
+    # The FMU reads a pinned copy of the file; its message names the file as given.
     assert out.splitlines()[-1] == (
         f"simulation failed (fmu_error): fmi2ExitInitializationMode failed with status 4 "
-        f"(fatal). road_file '{missing}': cannot be read (No such file or directory)")
+        f"(fatal). road_x0 = 0 m puts the rear wheel at -2.9 m, before the start of "
+        f"road_file '{short}' (0 m); road_x0 must be at least 2.9 m (the wheelbase behind it)")
 
 
 @pytest.mark.parametrize("table,message", [

@@ -6,7 +6,10 @@ and Ht are strictly proper). :func:`wk` evaluates it as written.
 
 The model integrates the filter with the same RK4 step as the mechanics, driven by the
 seat acceleration of the four RK4 stages (the filter does not feed back, so this is RK4
-on the joint system). It does so in modal coordinates: with the partial fractions
+on the joint system), in every mode where RK4 is stable and accurate (``|h p| <= 1``: at
+steps up to 1.59 ms, the default 1 ms among them); a faster mode takes the exact step for
+the input's parabola through the stages instead, so the filter is stable at any step the
+FMU accepts (:func:`_mode_coefficients`). It does so in modal coordinates: with the partial fractions
 ``Wk(s) = sum_i r_i / (s - p_i)``, each pole pair is one complex state
 ``z' = p z + a_p``, and ``a_w = sum 2 Re(r_i z_i)`` over the four poles with positive
 imaginary part. RK4 commutes with a linear change of coordinates, so this is the same
@@ -19,6 +22,7 @@ Plain float code, compiled by numba with the model (see :mod:`fmu_src.kernel`).
 """
 from __future__ import annotations
 
+import cmath
 import math
 
 from ._jit import jitable
@@ -79,37 +83,64 @@ _C = (2.0 * _R0.real, -2.0 * _R0.imag, 2.0 * _R1.real, -2.0 * _R1.imag,
 ZERO_FILTER = (0.0,) * 8
 
 
+#: Largest ``|h p|`` of a mode that takes the classical RK4 step. RK4 on ``z' = p z`` is
+#: stable for ``|h p|`` up to about 2.6 at these poles' angles (Hl's 100 Hz pair, 628 rad/s,
+#: reached it at ``h`` = 4.1 ms); beyond 1 a mode takes the exact step instead. At the
+#: default 1 ms step the largest ``|h p|`` is 0.63: every mode takes RK4's step.
+RK4_LIMIT = 1.0
+
+
 @jitable
 def _mode_coefficients(p, h):
-    """RK4 on ``z' = p z + u`` with stage inputs ``u1..u4``: ``z+ = R z + sum g_j u_j``."""
+    """One step of ``z' = p z + u`` with stage inputs ``u1..u4``: ``z+ = R z + sum g_j u_j``.
+
+    ``|h p| <= RK4_LIMIT``: the classical RK4 step (``u2, u3`` are the input at the two
+    midpoint stages). Beyond it: the exact solution for the input that is the parabola
+    through ``u1``, the midpoint value ``(u2 + u3) / 2`` and ``u4`` (``z+ = e^q z + h
+    (phi1 - 3 phi2 + 4 phi3) u1 + ...`` with ``phi_k`` the exponential integrator's
+    functions of ``q = h p``): stable at any ``h``, its error that of the input's parabola.
+    """
     q = h * p
-    R = 1.0 + q * (1.0 + q * (0.5 + q * (1.0 / 6.0 + q / 24.0)))
-    g1 = h / 6.0 * (1.0 + q * (1.0 + q * (0.5 + 0.25 * q)))
-    g2 = h / 6.0 * (2.0 + q * (1.0 + 0.5 * q))
-    g3 = h / 6.0 * (2.0 + q)
-    return (R.real, R.imag, g1.real, g1.imag, g2.real, g2.imag, g3.real, g3.imag)
+    if abs(q) <= RK4_LIMIT:
+        R = 1.0 + q * (1.0 + q * (0.5 + q * (1.0 / 6.0 + q / 24.0)))
+        g1 = h / 6.0 * (1.0 + q * (1.0 + q * (0.5 + 0.25 * q)))
+        g2 = h / 6.0 * (2.0 + q * (1.0 + 0.5 * q))
+        g3 = h / 6.0 * (2.0 + q)
+        g4 = complex(h / 6.0, 0.0)
+    else:
+        R = cmath.exp(q)
+        phi1 = (R - 1.0) / q
+        phi2 = (R - 1.0 - q) / (q * q)
+        phi3 = (R - 1.0 - q - 0.5 * q * q) / (q * q * q)
+        # integral over the step of e^(p (h - s)) times the parabola's Lagrange basis
+        g1 = h * (phi1 - 3.0 * phi2 + 4.0 * phi3)
+        g2 = h * 2.0 * (phi2 - 2.0 * phi3)       # half the midpoint weight, per midpoint stage
+        g3 = g2
+        g4 = h * (4.0 * phi3 - phi2)
+    return (R.real, R.imag, g1.real, g1.imag, g2.real, g2.imag, g3.real, g3.imag,
+            g4.real, g4.imag)
 
 
 @jitable
 def step_coefficients(h):
-    """Coefficients of one RK4 step of size ``h`` for the four modes (:func:`rk4_step`)."""
+    """Coefficients of one step of size ``h`` for the four modes (:func:`rk4_step`)."""
     return (_mode_coefficients(_P0, h) + _mode_coefficients(_P1, h)
-            + _mode_coefficients(_P2, h) + _mode_coefficients(_P3, h) + (h / 6.0,))
+            + _mode_coefficients(_P2, h) + _mode_coefficients(_P3, h))
 
 
 @jitable
 def rk4_step(w, c, u1, u2, u3, u4):
-    """One RK4 step of the filter states ``w`` with coefficients ``c`` of
-    :func:`step_coefficients` and the seat acceleration ``u1..u4`` at the four stages."""
-    g4 = c[32] * u4
-    zr0 = c[0] * w[0] - c[1] * w[1] + c[2] * u1 + c[4] * u2 + c[6] * u3 + g4
-    zi0 = c[0] * w[1] + c[1] * w[0] + c[3] * u1 + c[5] * u2 + c[7] * u3
-    zr1 = c[8] * w[2] - c[9] * w[3] + c[10] * u1 + c[12] * u2 + c[14] * u3 + g4
-    zi1 = c[8] * w[3] + c[9] * w[2] + c[11] * u1 + c[13] * u2 + c[15] * u3
-    zr2 = c[16] * w[4] - c[17] * w[5] + c[18] * u1 + c[20] * u2 + c[22] * u3 + g4
-    zi2 = c[16] * w[5] + c[17] * w[4] + c[19] * u1 + c[21] * u2 + c[23] * u3
-    zr3 = c[24] * w[6] - c[25] * w[7] + c[26] * u1 + c[28] * u2 + c[30] * u3 + g4
-    zi3 = c[24] * w[7] + c[25] * w[6] + c[27] * u1 + c[29] * u2 + c[31] * u3
+    """One step of the filter states ``w`` with coefficients ``c`` of
+    :func:`step_coefficients` and the seat acceleration ``u1..u4`` at the four RK4 stages
+    (the classical RK4 step of each mode where it is stable, see :func:`_mode_coefficients`)."""
+    zr0 = c[0] * w[0] - c[1] * w[1] + c[2] * u1 + c[4] * u2 + c[6] * u3 + c[8] * u4
+    zi0 = c[0] * w[1] + c[1] * w[0] + c[3] * u1 + c[5] * u2 + c[7] * u3 + c[9] * u4
+    zr1 = c[10] * w[2] - c[11] * w[3] + c[12] * u1 + c[14] * u2 + c[16] * u3 + c[18] * u4
+    zi1 = c[10] * w[3] + c[11] * w[2] + c[13] * u1 + c[15] * u2 + c[17] * u3 + c[19] * u4
+    zr2 = c[20] * w[4] - c[21] * w[5] + c[22] * u1 + c[24] * u2 + c[26] * u3 + c[28] * u4
+    zi2 = c[20] * w[5] + c[21] * w[4] + c[23] * u1 + c[25] * u2 + c[27] * u3 + c[29] * u4
+    zr3 = c[30] * w[6] - c[31] * w[7] + c[32] * u1 + c[34] * u2 + c[36] * u3 + c[38] * u4
+    zi3 = c[30] * w[7] + c[31] * w[6] + c[33] * u1 + c[35] * u2 + c[37] * u3 + c[39] * u4
     return (zr0, zi0, zr1, zi1, zr2, zi2, zr3, zi3)
 
 

@@ -137,7 +137,9 @@ _SETTINGS = [
              "2 = ISO 8608 random road, 3 = measured road file", ROAD_BUMP, ROAD_EXTERNAL,
              ROAD_FILE, integer=True, enumeration=ROAD_SOURCE),
     _p("dt", "s", "Largest internal RK4 step: a doStep of size H takes ceil(H/dt) equal "
-       "steps of H/ceil(H/dt)", model.DT,
+       "steps of H/ceil(H/dt); the Wk filter is stable at any dt, the mechanics while dt is "
+       "below about 2.8/omega of their stiffest mode (0.045 s: wheel hop on Table 1's tires)",
+       model.DT,
        0.0, 0.1, positive=True),
 ]
 

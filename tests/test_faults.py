@@ -62,6 +62,10 @@ SLAVE = textwrap.dedent('''
             if mode == 2 and where == "step":
                 os._exit(3)
             if (mode == 3 and where == "step") or (mode == 4 and where == "init"):
+                # A test waits for this file, not for CPU time, to know a worker hangs.
+                marker = os.environ.get("FAULTY_HANG_DIR")
+                if marker:
+                    open(os.path.join(marker, f"hang-{os.getpid()}"), "w").close()
                 while True:
                     pass
             if mode == 6 and where == "step":
@@ -180,20 +184,27 @@ def test_a_crashing_or_hanging_fmu_on_dask_is_a_scored_outcome(faulty, tmp_path,
 def test_a_killed_worker_loses_nothing(faulty, tmp_path, monkeypatch):
     # Every step sleeps 50 ms (mode 6, threshold -1): the kill lands inside an evaluation.
     killed = []
+    finished = threading.Event()
     real_map = executor_mod.WorkerPool.map
 
     def map_and_kill(self, designs, conditions=None):
-        def kill():
-            busy = [w for w in self._pool if w.inflight]
-            if busy:
-                killed.append(list(busy[0].inflight))
-                os.kill(busy[0].process.pid, signal.SIGKILL)
+        def kill():  # as soon as a worker has designs in flight, however long that takes
+            while not killed and not finished.is_set():
+                busy = [w for w in self._pool if w.inflight]
+                if busy:
+                    killed.append(list(busy[0].inflight))
+                    os.kill(busy[0].process.pid, signal.SIGKILL)
+                    return
+                time.sleep(0.001)
         if not killed:
-            threading.Timer(0.08, kill).start()
+            threading.Thread(target=kill, daemon=True).start()
         return real_map(self, designs, conditions)
 
     monkeypatch.setattr(executor_mod.WorkerPool, "map", map_and_kill)
-    result = run_campaign(cfg(faulty, tmp_path / "k", 6, threshold=-1.0), progress=False)
+    try:
+        result = run_campaign(cfg(faulty, tmp_path / "k", 6, threshold=-1.0), progress=False)
+    finally:
+        finished.set()
     monkeypatch.setattr(executor_mod.WorkerPool, "map", real_map)
     assert killed and killed[0], "no worker was killed inside an evaluation"
     assert result.failed_count == 0
@@ -219,30 +230,31 @@ def _alive(pids) -> list[int]:
 
 
 def _start_hanging_run(faulty, tmp_path) -> tuple[subprocess.Popen, Path]:
+    """A campaign whose worker is spinning in ``doStep``: the worker says so with a marker
+    file, so how fast a loaded machine gets there does not matter."""
     path = tmp_path / "hang.toml"
     path.write_text(toml(study(faulty, tmp_path / "runs", 3, time_limit=600.0)))
+    markers = tmp_path / "hangs"
+    markers.mkdir()
     proc = subprocess.Popen([sys.executable, "-m", "optimizer", "run", str(path), "--quiet"],
-                            env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:  # the workers are up once the run folder exists
-        if list((tmp_path / "runs").glob("*/checkpoint.json")):
-            break
-        time.sleep(0.1)
-    while time.monotonic() < deadline:  # then until a worker spins (100 % CPU)
-        before = {k: _cpu_ticks(k) for k in _children(proc.pid)}
-        time.sleep(0.5)
-        if any(_cpu_ticks(k) - t >= 40 for k, t in before.items()):
+                            env={**ENV, "FAULTY_HANG_DIR": str(markers)},
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 300  # a last guard only: the marker is the event
+    while time.monotonic() < deadline and proc.poll() is None:
+        hung = [int(f.name.split("-")[1]) for f in markers.iterdir()]
+        if hung and set(hung) <= set(_children(proc.pid)):
             return proc, tmp_path / "runs"
+        time.sleep(0.05)
     proc.kill()
-    pytest.fail("no worker started to hang")
+    pytest.fail(f"no worker started to hang: {proc.communicate()[1][-2000:]}")
 
 
-def _cpu_ticks(pid: int) -> int:
-    try:
-        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    except OSError:
-        return 0
-    return int(fields[11]) + int(fields[12])
+def _gone(pids, seconds: float = 60.0) -> list[int]:
+    """The processes of ``pids`` still alive once they all died, or after ``seconds``."""
+    deadline = time.monotonic() + seconds
+    while _alive(pids) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return _alive(pids)
 
 
 def test_ctrl_c_ends_the_campaign_within_seconds_while_a_worker_hangs(faulty, tmp_path):
@@ -254,8 +266,7 @@ def test_ctrl_c_ends_the_campaign_within_seconds_while_a_worker_hangs(faulty, tm
     assert time.monotonic() - t0 < 5
     assert proc.returncode == 130
     assert err.strip().splitlines()[-1].startswith("interrupted before the first iteration")
-    time.sleep(1.0)
-    assert not _alive(kids), "a worker outlived the campaign"
+    assert not _gone(kids), "a worker outlived the campaign"
 
 
 def test_kill_9_leaves_no_worker_and_the_litter_is_swept(faulty, tmp_path):
@@ -263,10 +274,7 @@ def test_kill_9_leaves_no_worker_and_the_litter_is_swept(faulty, tmp_path):
     kids = _children(proc.pid)
     proc.kill()
     proc.wait()
-    deadline = time.monotonic() + 5
-    while _alive(kids) and time.monotonic() < deadline:
-        time.sleep(0.1)
-    assert not _alive(kids), "a worker (or the resource tracker) outlived its campaign"
+    assert not _gone(kids), "a worker (or the resource tracker) outlived its campaign"
     litter = list(Path(tempfile.gettempdir()).glob(f"optimizer-{proc.pid}-*"))
     assert litter, "the killed campaign's worker folder was expected to stay behind"
     executor_mod.sweep_workdirs()

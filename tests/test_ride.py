@@ -192,6 +192,69 @@ def test_sine_check_rms_vdv_mtvv_crest():
     assert crest == pytest.approx(math.sqrt(2), rel=1e-3)
 
 
+
+def _sine_amplitude(f, h, warmup=10.0, T=20.0):
+    """The steady amplitude (least-squares fit) of a 1 m/s^2 sine at ``f`` through the
+    filter stepped at ``h``, the input at the four RK4 stages as the model gives it."""
+    c = iso2631.step_coefficients(h)
+    w, om = iso2631.ZERO_FILTER, 2 * math.pi * f
+    n_warm, n = int(round(warmup / h)), int(round((warmup + T) / h))
+    t, y = [], []
+    for i in range(n):
+        u1, u2, u4 = (math.sin(om * s) for s in (i * h, i * h + h / 2, i * h + h))
+        w = iso2631.rk4_step(w, c, u1, u2, u2, u4)
+        if i + 1 >= n_warm:
+            t.append((i + 1) * h)
+            y.append(iso2631.output(w))
+    t = np.array(t)
+    A = np.column_stack([np.sin(om * t), np.cos(om * t)])
+    coef, *_ = np.linalg.lstsq(A, np.array(y), rcond=None)
+    return math.hypot(*coef)
+
+
+@pytest.mark.parametrize("h", [5e-3, 1e-2, 2e-2, 0.05, 0.1])
+def test_filter_is_stable_and_accurate_at_every_declared_step(h):
+    """dt is declared up to 0.1 s; RK4 on the filter's 100 Hz pole pair diverged above 4.1 ms.
+    Each sine with at least 20 samples per period comes out within 0.5 % of |Wk| at every
+    step (measured: at most 9e-4 relative, 8 Hz at 10 ms)."""
+    for f in THIRD_OCTAVES:
+        if f * h <= 1 / 20:
+            assert _sine_amplitude(f, h) == pytest.approx(abs(wk_analytic(f)), rel=5e-3), f
+
+
+@pytest.mark.parametrize("h", [1e-2, 0.1])
+def test_fast_modes_take_the_exact_step_for_the_inputs_parabola(h):
+    """A mode with |h p| > 1 (the 100 Hz pair from 1.6 ms, more at 0.1 s) steps as the exact
+    solution of z' = p z + u for u the parabola through the stage inputs (u1, the midpoint
+    stages' mean, u4): here scipy integrates the filter ODE (iso2631.derivative) with that u."""
+    c = iso2631.step_coefficients(h)
+    rng = np.random.default_rng(5)
+    fast = [i for i, p in enumerate(iso2631.POLES) if abs(h * p) > 1.0]
+    assert fast
+    for _ in range(3):
+        w = tuple(rng.uniform(-1, 1, 8))
+        u1, u2, u3, u4 = rng.uniform(-5, 5, 4)
+        um = (u2 + u3) / 2
+        u = lambda t: (u1 * (1 - t / h) * (1 - 2 * t / h) + um * 4 * t / h * (1 - t / h)
+                       + u4 * t / h * (2 * t / h - 1))
+        sol = integrate.solve_ivp(lambda t, z: iso2631.derivative(z, u(t)), (0.0, h), w,
+                                  method="DOP853", rtol=1e-12, atol=1e-14)
+        got = iso2631.rk4_step(w, c, u1, u2, u3, u4)
+        for i in fast:
+            for j in (2 * i, 2 * i + 1):
+                assert got[j] == pytest.approx(sol.y[j, -1], rel=1e-9, abs=1e-12)
+
+
+def test_fmu_ride_measures_at_a_10_ms_step(fmu_path):
+    """The default ride measures at dt = 10 ms (they diverged above about 4 ms): the FMU
+    runs, and the weighted seat r.m.s. on the bump is that of the 1 ms step within 1 %
+    (measured 0.14 %); the paper's peaks are RK4's of the mechanics at that step."""
+    names = ["a_p_w_rms", "a_p_vdv", "a_p_absmax"]
+    fine = simulate(fmu_path, {}, 3.0, names)
+    coarse = simulate(fmu_path, {"dt": 0.01}, 3.0, names)
+    for n in names:
+        assert float(coarse[n][-1]) == pytest.approx(float(fine[n][-1]), rel=1e-2), n
+
 # -- random road end to end: frequency domain --------------------------------------------------
 
 def _frequency_domain(V, design, road_class=3, n_f=200_001):

@@ -112,19 +112,22 @@ def _summary(result: campaign.CampaignResult, cfg: config.CampaignConfig) -> str
     names = list(result.design_names) + shown + ["F"]
     shown_as = {n: labelled(n, result.units) for n in names}
     width = max(len(n) for n in shown_as.values()) + 2
-    head = "".ljust(width) + "".join(n.rjust(15) for n, _ in cols)
+    # each column as wide as its label and two spaces: a long label never runs into the next
+    widths = [max(15, len(label) + 2) for label, _ in cols]
+    head = "".ljust(width) + "".join(label.rjust(w) for (label, _), w in zip(cols, widths))
     lines = [head + ("   reduction" if result.baseline and len(cols) > 1 else "")]
     for n in names:
         vals = [d.objective if n == "F" else d.design.get(n, m.get(n))
                 for (_, d), m in zip(cols, values)]
-        line = shown_as[n].ljust(width) + "".join(f"{v:15.6g}" if v is not None else " " * 15
-                                                  for v in vals)
+        line = shown_as[n].ljust(width) + "".join(f"{v:{w}.6g}" if v is not None else " " * w
+                                                  for v, w in zip(vals, widths))
         base, best = vals[0], vals[-1]
         if (result.baseline and len(cols) > 1 and n not in result.design_names
                 and base is not None and best is not None):
             r = reduction(best, base)
             line += f"{r:11.1f} %" if r is not None else "          -"
         lines.append(line)
+    lines += _feasibility(result, cols, problem)
     if result.kind == "pareto":
         lines.append(f"\n{len(result.front)} non-dominated designs (pareto.csv); hypervolume "
                      f"{result.history[-1]['hypervolume']:.6g}")
@@ -139,6 +142,36 @@ def _summary(result: campaign.CampaignResult, cfg: config.CampaignConfig) -> str
     lines.append(f"\n{result.evaluations} evaluations{sims} ({result.failed_count} failed) in "
                  f"{result.wall_time:.1f} s; results in {result.run_dir}")
     return "\n".join(lines)
+
+
+def _feasibility(result: campaign.CampaignResult, cols, problem) -> list[str]:
+    """Whether each compared design meets every constraint, and what it violates by how much;
+    for a study with no design that does, that it has none."""
+    constraints = problem.objective.constraints
+    if not constraints:
+        return []
+    sc = bool(problem.scenarios)
+    lines = ["", "constraints: " + ", ".join(c.text(sc) for c in constraints)]
+    width = max([len(label) for label, _ in cols] + [0]) + 2
+    for label, d in cols:
+        lines.append(f"  {label.ljust(width)}{_violated(d.violations)}")
+    if result.kind == "pareto" and not result.front:
+        lines.append("  no design of the run meets every constraint: the front is empty")
+    if result.kind in ("sweep", "sensitivity"):
+        ok = result.feasible_evaluations
+        lines.append(f"  {ok} of {result.evaluations} {'points' if result.kind == 'sweep' else 'samples'} "
+                     f"meet every constraint")
+    return lines
+
+
+def _violated(violations: list[dict] | None) -> str:
+    """``feasible``, or ``INFEASIBLE: DLC_r[max] = 0.3505 > 0.35 (by 0.0005); ...``."""
+    if not violations:
+        return "feasible (every constraint holds)"
+    broken = "; ".join(f"{v['measure']} = {v['value']:.6g} "
+                       f"{'>' if v['relation'] == '<=' else '<'} {v['limit']:g} "
+                       f"(by {v['by']:.3g})" for v in violations)
+    return f"INFEASIBLE: {broken}"
 
 
 def _start(info, name: str) -> float | None:

@@ -200,8 +200,10 @@ def _iterate(run: _Run, executor: Executor, store: RunStore, progress: bool) -> 
     bar.close()
 
 
-def _design_result(s: Scored) -> DesignResult:
-    return DesignResult(s.design, s.objective, s.metrics, s.status, s.reason, s.objectives)
+def _design_result(s: Scored, problem) -> DesignResult:
+    violations = (problem.violations(s.metrics) if problem.objective.constraints else None)
+    return DesignResult(s.design, s.objective, s.metrics, s.status, s.reason, s.objectives,
+                        violations)
 
 
 def _simulate(executor: Executor, problem, points: list[list[float]]) -> list[DesignResult]:
@@ -209,7 +211,8 @@ def _simulate(executor: Executor, problem, points: list[list[float]]) -> list[De
     if not points:
         return []
     designs, conditions = problem.tasks(points)
-    return [_design_result(s) for s in problem.score(points, executor.map(designs, conditions))]
+    return [_design_result(s, problem)
+            for s in problem.score(points, executor.map(designs, conditions))]
 
 
 def _finish(run: _Run, spec: PlantSpec, executor: Executor, store: RunStore) -> CampaignResult:
@@ -238,7 +241,8 @@ def _finish(run: _Run, spec: PlantSpec, executor: Executor, store: RunStore) -> 
             history=run.history, provenance={"time_limit": run.limit.to_dict()},
             wall_time=run.elapsed, kind=study.kind,
             simulations=len(run.records) * problem.simulations_per_design,
-            units=units(names, cfg.measures, ModelInfo.read(spec.fmu_path).variables))
+            units=units(names, cfg.measures, ModelInfo.read(spec.fmu_path).variables),
+            feasible_evaluations=_feasible(run.records, problem))
         study.conclude(result, mine, problem)
         outputs.write_tables(result, run.records, problem, study, store.run_dir)
         series = _figure_series(cfg, result, local)
@@ -247,6 +251,15 @@ def _finish(run: _Run, spec: PlantSpec, executor: Executor, store: RunStore) -> 
         if local is not executor:
             local.close()
     return result
+
+
+def _feasible(records: list[dict], problem) -> int | None:
+    """How many evaluated designs met every constraint (``None`` without constraints)."""
+    if not problem.objective.constraints:
+        return None
+    return sum(r["status"] == "ok"
+               and problem.holds({k: float(v) for k, v in r["metrics"].items()})
+               for r in records)
 
 
 def _figure_series(cfg: CampaignConfig, result: CampaignResult,

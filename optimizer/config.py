@@ -18,7 +18,7 @@ from typing import Any
 from .objective import Constraint, Measure, Objective, Term
 from .pareto import ParetoSettings
 from .problem import Problem
-from .pso import PSOSettings
+from .pso import CONSTRAINT_HANDLING, PSOSettings
 from .scenarios import Combine, Scenario, check_unique
 from .sensitivity import SobolSettings
 from .study import KINDS
@@ -181,7 +181,8 @@ class CampaignConfig:
                 "penalty": self.objective.penalty,
                 "terms": [{**_measure_dict(t.measure), "weight": t.weight,
                            **_combine_dict(t.combine)} for t in self.objective.terms],
-                "constraints": [{**_measure_dict(c.measure), "limit": c.limit,
+                "constraints": [{**_measure_dict(c.measure),
+                                 ("limit" if c.sense == "max" else "min"): c.limit,
                                  **_combine_dict(c.combine)}
                                 for c in self.objective.constraints],
             },
@@ -297,9 +298,11 @@ def _name(d: dict, key: str, where: str) -> str:
     return d[key]
 
 
-def _measure(d: dict, where: str, extra: str | None) -> tuple[Measure, float]:
+def _measure(d: dict, where: str, extra: str | None,
+             combine: bool = False) -> tuple[Measure, float]:
     _table(d, where, {"output", "reduction", "running_output"} | ({extra, "combine"} if extra
-                                                                    else set()))
+                                                                    else set())
+           | ({"combine"} if combine else set()))
     for key in ("output", "reduction") + ((extra,) if extra else ()):
         if key not in d:
             raise ConfigError(f"{where}.{key} is missing")
@@ -379,6 +382,25 @@ def _combine(d: dict, where: str, scenarios: tuple[Scenario, ...]) -> Combine:
     return c
 
 
+#: A constraint's bound: ``max`` (or ``limit``, the same) an upper limit, ``min`` a lower one.
+_BOUNDS = {"limit": "max", "max": "max", "min": "min"}
+
+
+def _constraint(d: dict, where: str, scenarios: tuple[Scenario, ...]) -> Constraint:
+    """``{output, reduction, max = L}`` (``limit = L`` is the same), or ``min = L``: exactly one."""
+    _table(d, where, {"output", "reduction", "running_output", "combine", *_BOUNDS})
+    given = [k for k in _BOUNDS if k in d]
+    if len(given) != 1:
+        what = (f"gives {' and '.join(given)}" if given else "gives no bound")
+        raise ConfigError(f"{where} {what}: give exactly one of max = L (measure <= L; "
+                          f"limit = L is the same) or min = L (measure >= L)")
+    key = given[0]
+    rest = {k: v for k, v in d.items() if k != key}
+    measure, _ = _measure(rest, where, None, combine=True)
+    return Constraint(measure, _number(d[key], f"{where}.{key}"), _combine(d, where, scenarios),
+                      _BOUNDS[key])
+
+
 def _objective(d: dict, scenarios: tuple[Scenario, ...] = ()) -> Objective:
     _table(d, "objective", {"penalty", "terms", "constraints"})
     for key in ("terms", "constraints"):
@@ -390,8 +412,7 @@ def _objective(d: dict, scenarios: tuple[Scenario, ...] = ()) -> Objective:
                   for i, t in enumerate(d.get("terms", [])))
     if not terms:
         raise ConfigError("objective.terms must list at least one term")
-    constraints = tuple(Constraint(*_measure(c, f"objective.constraints[{i}]", "limit"),
-                                   _combine(c, f"objective.constraints[{i}]", scenarios))
+    constraints = tuple(_constraint(c, f"objective.constraints[{i}]", scenarios)
                         for i, c in enumerate(d.get("constraints", [])))
     penalty = _number(d.get("penalty", 1.0), "objective.penalty", lo=0.0)
     return Objective(terms, constraints, penalty)
@@ -401,7 +422,12 @@ def _pso(d: dict) -> PSOSettings:
     fields = {f.name for f in dataclasses.fields(PSOSettings)}
     _table(d, "pso", fields)
     for k, v in d.items():
-        _number(v, f"pso.{k}")
+        if k == "constraint_handling":
+            if not isinstance(v, str):
+                raise ConfigError(f"pso.constraint_handling = {v!r} must be one of "
+                                  f"{', '.join(CONSTRAINT_HANDLING)}")
+        else:
+            _number(v, f"pso.{k}")
     try:
         return PSOSettings(**d)
     except ValueError as e:

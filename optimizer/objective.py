@@ -1,6 +1,9 @@
 """Ride-comfort objective: weighted reductions of output signals plus squared penalties.
 
-    F = sum(weight * measure) + penalty * sum(max(0, measure - limit)^2)
+    F = sum(weight * measure) + penalty * sum(max(0, g)^2)
+
+with ``g = measure - limit`` for an upper limit (``max = L``, or ``limit = L``) and
+``g = limit - measure`` for a lower one (``min = L``): ``g <= 0`` where the constraint holds
 
 (the paper's eq. 12 is one such objective, declared in ``paper.toml``). A *measure* is an
 output signal and a reduction over the simulated time, keyed ``{output}_{reduction}`` in
@@ -74,13 +77,36 @@ class Term(_Combined):
     combine: Combine = field(default_factory=Combine)
 
 
+#: A constraint's sense: ``max``, the measure at most its limit; ``min``, at least.
+SENSES = ("max", "min")
+
+
 @dataclass(frozen=True)
 class Constraint(_Combined):
-    """``g = measure - limit <= 0``, enforced by the squared penalty ``penalty * max(0, g)^2``;
+    """``measure <= limit`` (``sense = "max"``) or ``measure >= limit`` (``"min"``), as
+    ``g <= 0`` (:meth:`g`), enforced by the squared penalty ``penalty * max(0, g)^2``;
     across scenarios combined by ``combine``."""
     measure: Measure
     limit: float
     combine: Combine = field(default_factory=Combine)
+    sense: str = "max"
+
+    def __post_init__(self):
+        if self.sense not in SENSES:
+            raise ValueError(f"sense = {self.sense!r} must be one of {', '.join(SENSES)}")
+
+    def g(self, value: float) -> float:
+        """``value - limit`` for an upper limit, ``limit - value`` for a lower one."""
+        return value - self.limit if self.sense == "max" else self.limit - value
+
+    @property
+    def relation(self) -> str:
+        return "<=" if self.sense == "max" else ">="
+
+    def text(self, scenarios: bool) -> str:
+        """The constraint as the outputs write it: ``DLC_r[max] <= 0.35``."""
+        name = self.label if scenarios else self.measure.name
+        return f"{name} {self.relation} {self.limit:g}"
 
 
 @dataclass(frozen=True)
@@ -106,7 +132,21 @@ class Objective:
     def constraint_values(self, metrics: dict[str, float],
                           scenarios: Sequence[Scenario] = ()) -> tuple[float, ...]:
         """``g_i`` for each constraint (negative = satisfied; combined over ``scenarios``)."""
-        return tuple(c.value(metrics, scenarios) - c.limit for c in self.constraints)
+        return tuple(c.g(c.value(metrics, scenarios)) for c in self.constraints)
+
+    def violations(self, metrics: dict[str, float],
+                   scenarios: Sequence[Scenario] = ()) -> list[dict]:
+        """Each constraint that does not hold for ``metrics`` (a non-finite value does not):
+        ``{measure, relation, limit, value, by}`` (``by`` = g > 0, inf if not finite)."""
+        out = []
+        for c in self.constraints:
+            v = c.value(metrics, scenarios)
+            g = c.g(v)
+            if not g <= 0.0:
+                out.append({"measure": c.label if scenarios else c.measure.name,
+                            "relation": c.relation, "limit": c.limit, "value": v,
+                            "by": g if math.isfinite(g) else math.inf})
+        return out
 
     def __call__(self, metrics: dict[str, float], scenarios: Sequence[Scenario] = ()) -> float:
         """F for one design's metrics (per scenario if there are ``scenarios``); ``inf`` if

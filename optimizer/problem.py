@@ -29,11 +29,19 @@ class Scored:
     reason: str
     objective: float                 # F; inf if any simulation failed
     objectives: tuple[float, ...]    # weight x term value, per term (Pareto objectives)
-    constraints: tuple[float, ...]   # g = value - limit, per constraint
+    constraints: tuple[float, ...]   # g (<= 0 where it holds), per constraint
 
     @property
     def ok(self) -> bool:
         return self.status == "ok"
+
+    @property
+    def violation(self) -> float:
+        """The total violation ``sum(max(0, g))``: 0 for a feasible design, inf for a failed
+        one (Deb's feasibility rules compare it)."""
+        if not self.ok or not all(math.isfinite(g) for g in self.constraints):
+            return math.inf
+        return float(sum(max(0.0, g) for g in self.constraints))
 
 
 @dataclass(frozen=True)
@@ -121,8 +129,12 @@ class Problem:
 
     def holds(self, metrics: dict[str, float]) -> bool:
         """Whether every constraint holds (``g <= 0``) for one design's metrics."""
-        return all(c.value(metrics, self.scenarios) - c.limit <= 0.0
-                   for c in self.objective.constraints)
+        return all(g <= 0.0 for g in self.objective.constraint_values(metrics, self.scenarios))
+
+    def violations(self, metrics: dict[str, float]) -> list[dict]:
+        """The constraints one design's metrics violate, with the value and by how much
+        (:meth:`Objective.violations`)."""
+        return self.objective.violations(metrics, self.scenarios)
 
     def combined(self, metrics: dict[str, float]) -> dict[str, float]:
         """Each combined label's value for one design's metrics."""

@@ -16,6 +16,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 
+CONSTRAINT_HANDLING = ("penalty", "feasibility")
+
+
 @dataclass(frozen=True)
 class PSOSettings:
     """Coefficients of the paper's PSO. ``iterations`` is k_max (updates after the initial swarm).
@@ -31,8 +34,16 @@ class PSOSettings:
     c1: float = 1.3
     c2: float = 2.8
     velocity_fraction: float = 0.2
+    #: How constraints rank designs: ``penalty`` (the paper's: F with its squared penalty,
+    #: so a design may exceed a limit where that lowers F) or ``feasibility`` (Deb's rules:
+    #: a feasible design beats an infeasible one, two feasible ones compare F, two
+    #: infeasible ones their total violation sum(max(0, g))).
+    constraint_handling: str = "penalty"
 
     def __post_init__(self):
+        if self.constraint_handling not in CONSTRAINT_HANDLING:
+            raise ValueError(f"pso.constraint_handling = {self.constraint_handling!r} must be "
+                             f"one of {', '.join(CONSTRAINT_HANDLING)}")
         checks = [
             ("swarm_size", self.swarm_size >= 1 and int(self.swarm_size) == self.swarm_size,
              "an integer >= 1"),
@@ -66,13 +77,19 @@ class SwarmState:
     gbest_f: float
     rng_state: dict
     evaluated: bool = False     # whether ``x`` has been told its objective values
+    #: The bests' total constraint violations (the ``feasibility`` rule only; else None).
+    pbest_c: np.ndarray | None = None
+    gbest_c: float = np.inf
 
     def to_json(self) -> dict:
         """Plain-JSON form (floats keep all digits: JSON numbers are repr'd doubles)."""
-        return {"k": self.k, "x": self.x.tolist(), "v": self.v.tolist(),
-                "pbest_x": self.pbest_x.tolist(), "pbest_f": _floats(self.pbest_f),
-                "gbest_x": self.gbest_x.tolist(), "gbest_f": _float(self.gbest_f),
-                "rng_state": self.rng_state, "evaluated": self.evaluated}
+        d = {"k": self.k, "x": self.x.tolist(), "v": self.v.tolist(),
+             "pbest_x": self.pbest_x.tolist(), "pbest_f": _floats(self.pbest_f),
+             "gbest_x": self.gbest_x.tolist(), "gbest_f": _float(self.gbest_f),
+             "rng_state": self.rng_state, "evaluated": self.evaluated}
+        if self.pbest_c is not None:
+            d.update(pbest_c=_floats(self.pbest_c), gbest_c=_float(self.gbest_c))
+        return d
 
     @classmethod
     def from_json(cls, d: dict) -> "SwarmState":
@@ -80,7 +97,10 @@ class SwarmState:
         return cls(k=d["k"], x=arr("x"), v=arr("v"), pbest_x=arr("pbest_x"),
                    pbest_f=np.array([_unfloat(f) for f in d["pbest_f"]]),
                    gbest_x=arr("gbest_x"), gbest_f=_unfloat(d["gbest_f"]),
-                   rng_state=d["rng_state"], evaluated=d["evaluated"])
+                   rng_state=d["rng_state"], evaluated=d["evaluated"],
+                   pbest_c=(np.array([_unfloat(f) for f in d["pbest_c"]])
+                            if "pbest_c" in d else None),
+                   gbest_c=_unfloat(d.get("gbest_c", "inf")))
 
 
 def _float(f: float):
@@ -131,7 +151,9 @@ class ParticleSwarm:
             x = self._rng.uniform(self.lower, self.upper, size=(n, d))
             self.state = SwarmState(k=0, x=x, v=np.zeros((n, d)), pbest_x=x.copy(),
                                     pbest_f=np.full(n, np.inf), gbest_x=x[0].copy(),
-                                    gbest_f=np.inf, rng_state=self._rng.bit_generator.state)
+                                    gbest_f=np.inf, rng_state=self._rng.bit_generator.state,
+                                    pbest_c=(np.full(n, np.inf) if self._by_feasibility
+                                             else None))
             return x.copy()
         if not s.evaluated:  # asked again before telling (e.g. after a resume): same swarm
             return s.x.copy()
@@ -153,8 +175,14 @@ class ParticleSwarm:
         s.rng_state = self._rng.bit_generator.state
         return x.copy()
 
-    def tell(self, f: np.ndarray) -> None:
-        """Objective values of the positions from the last :meth:`ask` (``inf`` for a failure)."""
+    @property
+    def _by_feasibility(self) -> bool:
+        return self.settings.constraint_handling == "feasibility"
+
+    def tell(self, f: np.ndarray, violation: np.ndarray | None = None) -> None:
+        """Objective values of the positions from the last :meth:`ask` (``inf`` for a failure);
+        with the ``feasibility`` rule also each position's total constraint violation
+        ``sum(max(0, g))`` (0: feasible; ``inf`` for a failure)."""
         s = self.state
         f = np.asarray(f, dtype=float)
         if s is None or s.evaluated:
@@ -162,6 +190,16 @@ class ParticleSwarm:
         if f.shape != (self.settings.swarm_size,):
             raise ValueError(f"expected {self.settings.swarm_size} objective values, got {f.shape}")
         f = np.where(np.isnan(f), np.inf, f)
+        if self._by_feasibility:
+            if violation is None:
+                raise ValueError("the feasibility rule needs each position's violation")
+            c = np.asarray(violation, dtype=float)
+            if c.shape != f.shape:
+                raise ValueError(f"expected {f.size} violations, got {c.shape}")
+            c = np.where(np.isnan(c) | ~np.isfinite(f), np.inf, c)
+            self._tell_by_feasibility(f, c)
+            s.evaluated = True
+            return
         better = f < s.pbest_f
         s.pbest_x[better] = s.x[better]
         s.pbest_f[better] = f[better]
@@ -170,3 +208,16 @@ class ParticleSwarm:
             s.gbest_f = float(s.pbest_f[i])
             s.gbest_x = s.pbest_x[i].copy()
         s.evaluated = True
+
+    def _tell_by_feasibility(self, f: np.ndarray, c: np.ndarray) -> None:
+        """Deb's rules: (violation, F) compared in that order, so that feasible designs
+        (violation 0) compare F, and any feasible one beats any infeasible one."""
+        s = self.state
+        better = (c < s.pbest_c) | ((c == s.pbest_c) & (f < s.pbest_f))
+        s.pbest_x[better] = s.x[better]
+        s.pbest_f[better] = f[better]
+        s.pbest_c[better] = c[better]
+        i = int(np.lexsort((s.pbest_f, s.pbest_c))[0])  # the least violation, then lowest F
+        if (s.pbest_c[i], s.pbest_f[i]) < (s.gbest_c, s.gbest_f):
+            s.gbest_f, s.gbest_c = float(s.pbest_f[i]), float(s.pbest_c[i])
+            s.gbest_x = s.pbest_x[i].copy()

@@ -90,17 +90,30 @@ def _sweep(result, cfg, problem, records) -> list[str]:
                                     if plotted else "."), ""]
     ok = [r for r in records if r["status"] == "ok"]
     for c in problem.objective.constraints:
+        n = sum(c.g(c.value(_floats(r["metrics"]), problem.scenarios)) <= 0.0 for r in ok)
         name = c.label if problem.scenarios else c.measure.name
-        n = sum(c.value(r["metrics"], problem.scenarios) - c.limit <= 0.0 for r in ok)
-        lines.append(f"- `{name}` <= {c.limit:g} holds at {n} of {len(records)} points.")
+        lines.append(f"- `{name}` {c.relation} {c.limit:g} holds at {n} of {len(records)} "
+                     f"points.")
+    if problem.objective.constraints:
+        lines.append(f"- Every constraint holds at {result.feasible_evaluations} of "
+                     f"{len(records)} points.")
     if len(ok) < len(records):
         lines.append(f"- {len(records) - len(ok)} points failed (see `evaluations.csv`).")
     if result.best is not None:
         where = ", ".join(f"`{n}` = {result.best.design[n]:.6g}" for n in result.design_names)
-        rule = (" where every constraint holds" if problem.objective.constraints
-                and problem.holds(result.best.metrics) else "")
-        lines.append(f"- Best point (lowest F{rule}): {where}; F = {_fmt(result.best.objective)}.")
+        if result.best.feasible is False:
+            lines.append(f"- No point meets every constraint: none is an optimum. The lowest F "
+                         f"is at {where}; F = {_fmt(result.best.objective)}, "
+                         f"{violated(result.best.violations)}.")
+        else:
+            rule = " where every constraint holds" if problem.objective.constraints else ""
+            lines.append(f"- Best point (lowest F{rule}): {where}; "
+                         f"F = {_fmt(result.best.objective)}.")
     return lines + [""]
+
+
+def _floats(metrics: dict) -> dict[str, float]:
+    return {k: float(v) for k, v in metrics.items()}
 
 
 def _figures(cfg) -> list[str]:
@@ -158,15 +171,30 @@ def _designs(result, cols, problem, report) -> list[str]:
             row(named(name), lambda d, n=name: d.metrics.get(n), reduce=True)
     for i, c in enumerate(problem.objective.constraints, start=1):
         name = c.label if sc else c.measure.name
-        row(f"g{i} = `{name}` - {c.limit:g}{suffix(name, result.units)}",
-            lambda d, c=c: (c.value(d.metrics, sc) - c.limit) if d.metrics else None)
+        g = (f"`{name}` - {c.limit:g}" if c.sense == "max" else f"{c.limit:g} - `{name}`")
+        row(f"g{i} = {g}{suffix(name, result.units)}",
+            lambda d, c=c: c.g(c.value(d.metrics, sc)) if d.metrics else None)
+    if problem.objective.constraints:
+        row("**feasible**", lambda d: "yes" if d.feasible else "**no**")
     row("**F** (objective)", lambda d: d.objective, reduce=True)
     lines.append("")
     if reductions:
         lines.append(f"Reductions are relative to the {report.baseline_label} design "
                      "(positive = lower; none for a quantity that is not positive there).")
-    lines += ["A constraint holds where g <= 0.", ""]
-    return lines
+    if problem.objective.constraints:
+        lines += ["A constraint holds where g <= 0.", ""]
+        lines += [f"- {name}: {violated(d.violations)}" for name, d in cols]
+    return lines + [""]
+
+
+def violated(violations: list[dict] | None) -> str:
+    """``feasible (every constraint holds)``, or ``**infeasible**: DLC_r[max] = 0.3505 > 0.35
+    (by 0.0005); ...``: what a design violates, by how much."""
+    if not violations:
+        return "feasible (every constraint holds)"
+    return "**infeasible**: " + "; ".join(
+        f"`{v['measure']}` = {_fmt(v['value'])} {'>' if v['relation'] == '<=' else '<'} "
+        f"{v['limit']:g} (by {v['by']:.3g})" for v in violations)
 
 
 def _per_scenario(cols, problem, units: dict[str, str]) -> list[str]:
@@ -186,7 +214,9 @@ def _pareto(result, problem) -> list[str]:
     from .outputs import objective_labels
     labels = objective_labels(problem)
     lines = ["## Pareto front", "",
-             f"{len(result.front)} non-dominated feasible designs (`pareto.csv`, `pareto.png`)."]
+             f"{len(result.front)} non-dominated feasible designs (`pareto.csv`, `pareto.png`)."
+             + (" No design of the run met every constraint." if not result.front
+                and problem.objective.constraints else "")]
     if result.history:
         h = result.history[-1]
         ref = ", ".join(f"{r:.6g}" for r in result.hypervolume_reference)

@@ -35,6 +35,11 @@ class RunFolderError(ConfigError):
     """A run folder cannot be used: locked by another process, damaged, or not a run folder."""
 
 
+#: The label of a study's best design where it violates a constraint (instead of the
+#: config's ``best_label``).
+INFEASIBLE_LABEL = "best found (infeasible)"
+
+
 @dataclass
 class DesignResult:
     """A design with its objective and metrics."""
@@ -45,9 +50,20 @@ class DesignResult:
     reason: str = ""
     #: A Pareto study's objectives (weight x term value, per term).
     objectives: tuple[float, ...] = ()
+    #: The constraints the design violates (:meth:`Objective.violations`); ``None``: the
+    #: study has no constraints.
+    violations: list[dict] | None = None
+
+    @property
+    def feasible(self) -> bool | None:
+        """Whether every constraint holds (``None`` without constraints)."""
+        return None if self.violations is None else not self.violations
 
     def to_dict(self) -> dict:
         d = {"design": self.design, "objective": self.objective, "metrics": self.metrics}
+        if self.violations is not None:
+            d["feasible"] = not self.violations
+            d["violations"] = self.violations
         if self.objectives:
             d["objectives"] = list(self.objectives)
         if self.status != "ok":
@@ -82,6 +98,8 @@ class CampaignResult:
     sensitivity: dict = field(default_factory=dict)
     #: Units of the design variables and measures, from the FMU (:mod:`optimizer.units`).
     units: dict[str, str] = field(default_factory=dict)
+    #: How many evaluations met every constraint (``None``: the study has no constraints).
+    feasible_evaluations: int | None = None
 
     @property
     def failed_count(self) -> int:
@@ -98,7 +116,9 @@ class CampaignResult:
         (the optimum or the knee), whose label ends with ``mine``."""
         out = self.others(report)
         if self.best is not None:
-            out.append((f"{report.best_label}{mine}", self.best))
+            # A design that breaks a constraint is no optimum, whatever the config calls one.
+            label = report.best_label if self.best.feasible is not False else INFEASIBLE_LABEL
+            out.append((f"{label}{mine}", self.best))
         elif self.knee is not None:
             out.append((f"knee{mine}", self.front[self.knee]))
         return out
@@ -114,6 +134,8 @@ class CampaignResult:
              "wall_time": self.wall_time}
         if self.units:
             d["units"] = dict(self.units)
+        if self.feasible_evaluations is not None:
+            d["feasible_evaluations"] = self.feasible_evaluations
         if self.kind != "pso":
             d["kind"] = self.kind
         if self.kind != "pso" or self.simulations != self.evaluations:  # scenarios

@@ -92,7 +92,10 @@ class PsoStudy:
     def tell(self, scored: list[Scored], evaluations: int) -> dict:
         f = np.array([s.objective for s in scored])
         k = self.swarm.state.k
-        self.swarm.tell(f)
+        if self.settings.constraint_handling == "feasibility":
+            self.swarm.tell(f, np.array([s.violation for s in scored]))
+        else:
+            self.swarm.tell(f)
         return {"iteration": k, "evaluations": evaluations, "best": self.swarm.state.gbest_f,
                 "mean": _finite_mean(f),
                 "spread": float(np.mean(np.std(self._x, axis=0) / (self.upper - self.lower))),

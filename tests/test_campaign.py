@@ -44,7 +44,7 @@ def test_end_to_end_campaign_writes_a_complete_run_folder(fmu_path, tmp_path):
     data = json.loads((d / "result.json").read_text())
     assert set(data) == {"best", "baseline", "references", "evaluations", "failed", "seed",
                          "config", "fmu", "versions", "provenance", "history", "wall_time",
-                         "units"}
+                         "units", "feasible_evaluations"}
     assert data["evaluations"] == 6 * 4
     assert data["baseline"]["objective"] == pytest.approx(F_UNOPTIMIZED, rel=5e-4)
     assert data["references"]["table2"]["objective"] == pytest.approx(F_TABLE2, rel=5e-4)

@@ -378,8 +378,26 @@ def _check_flags(args: argparse.Namespace) -> None:
                               f"(it takes {flags})")
 
 
+def _one_line_warnings() -> None:
+    """A campaign's warnings (:class:`campaign.CampaignWarning`) as ``warning: ...`` lines."""
+    import warnings
+    warnings.simplefilter("always", campaign.CampaignWarning)  # every run says its own
+    shown = warnings.showwarning
+    if getattr(shown, "one_line", False):
+        return
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        if issubclass(category, campaign.CampaignWarning):
+            print(f"warning: {message}", file=sys.stderr)
+        else:
+            shown(message, category, filename, lineno, file, line)
+    show.one_line = True
+    warnings.showwarning = show
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_intermixed_args(argv)
+    _one_line_warnings()
     try:
         _check_flags(args)
         if args.command == "config":

@@ -281,14 +281,43 @@ def _figure_series(cfg: CampaignConfig, result: CampaignResult,
 
 # -- public API ----------------------------------------------------------------------------
 
-def _executor(cfg: CampaignConfig, spec: PlantSpec, limit: TimeLimit) -> Executor:
-    return make_executor(spec, cfg.run.executor, cfg.run.workers, cfg.run.scheduler, limit)
+class CampaignWarning(UserWarning):
+    """A value that is legal but almost surely not what was meant, or a setting the campaign
+    adjusted (the command line prints each as one ``warning:`` line)."""
+
+
+def local_workers(cfg: CampaignConfig, study: Study) -> int:
+    """The local worker processes to start: ``run.workers`` (0: one per core), but no more
+    than one batch has simulations (a worker more would only cost its start-up); a warning
+    says so when ``run.workers`` asked for more."""
+    import warnings
+    from .executor import default_workers
+    asked = cfg.run.workers or default_workers()
+    if cfg.run.executor == "serial":
+        return 1
+    work = study.batch_size * cfg.problem().simulations_per_design
+    if asked <= work:
+        return asked
+    if cfg.run.workers:
+        per = (f" ({study.batch_size} x {len(cfg.scenarios)} scenarios)" if cfg.scenarios
+               else "")
+        warnings.warn(CampaignWarning(
+            f"run.workers = {cfg.run.workers}: each {study.step_name} has {work} simulations"
+            f"{per}; starting {work} workers"), stacklevel=2)
+    return work
+
+
+def _executor(cfg: CampaignConfig, spec: PlantSpec, limit: TimeLimit,
+              study: Study) -> Executor:
+    dask = cfg.run.executor == "dask" or cfg.run.scheduler
+    workers = cfg.run.workers if dask else local_workers(cfg, study)
+    return make_executor(spec, cfg.run.executor, workers, cfg.run.scheduler, limit)
 
 
 def _execute(state: _Run, spec: PlantSpec, store: RunStore, progress: bool,
              executor: Executor | None = None) -> CampaignResult:
     try:
-        executor = executor or _executor(state.cfg, spec, state.limit)
+        executor = executor or _executor(state.cfg, spec, state.limit, state.study)
         try:
             if not state.study.done:
                 _iterate(state, executor, store, progress)
@@ -320,11 +349,12 @@ def run(cfg: CampaignConfig, progress: bool = True) -> CampaignResult:
     fmu_path = halfcar.resolve_fmu(cfg)
     spec, info = check(cfg, fmu_path)
     limit = TimeLimit.create(cfg.run.time_limit)
+    study = make_study(cfg)
     # Workers (or the cluster connection) first: a run that cannot start leaves no folder.
-    executor = _executor(cfg, spec, limit)
+    executor = _executor(cfg, spec, limit, study)
     try:
         store = RunStore.create(cfg.run.out, cfg.name, cfg.run.seed)
-        state = _Run(cfg, fmu_identity(fmu_path, info), make_study(cfg), limit)
+        state = _Run(cfg, fmu_identity(fmu_path, info), study, limit)
         state.commit(store)
     except BaseException:
         executor.close()

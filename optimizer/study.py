@@ -37,6 +37,10 @@ class Study(Protocol):
     @property
     def total(self) -> int: ...
 
+    @property
+    def batch_size(self) -> int:
+        """The most designs one :meth:`ask` gives (more workers than that would idle)."""
+
     def ask(self) -> np.ndarray: ...
 
     def tell(self, scored: list[Scored], evaluations: int) -> dict: ...
@@ -84,6 +88,10 @@ class PsoStudy:
     @property
     def total(self) -> int:
         return self.settings.iterations + 1
+
+    @property
+    def batch_size(self) -> int:
+        return self.settings.swarm_size
 
     def ask(self) -> np.ndarray:
         self._x = self.swarm.ask()
@@ -141,6 +149,10 @@ class ParetoStudy:
     @property
     def total(self) -> int:
         return self.settings.generations
+
+    @property
+    def batch_size(self) -> int:
+        return self.settings.population
 
     def ask(self) -> np.ndarray:
         return self.search.ask()
@@ -205,6 +217,10 @@ class _Batched:
     @property
     def total(self) -> int:
         return math.ceil(len(self.algorithm.X) / self.algorithm.settings.batch)
+
+    @property
+    def batch_size(self) -> int:
+        return min(self.algorithm.settings.batch, len(self.algorithm.X))
 
     def ask(self) -> np.ndarray:
         return self.algorithm.ask()

@@ -193,3 +193,37 @@ def test_the_feasibility_rule_resumes_bit_for_bit(fmu_path, tmp_path, monkeypatc
     assert (resumed.best.design, resumed.best.objective, resumed.history) == \
         (full.best.design, full.best.objective, full.history)
     assert full.best.feasible is True
+
+
+# -- workers for the work there is ---------------------------------------------------------
+
+def test_more_workers_than_work_are_capped_and_said(fmu_path, tmp_path, capsys, monkeypatch):
+    from optimizer import executor as executor_mod
+    started = []
+    real_init = executor_mod.WorkerPool.__init__
+
+    def counting(self, spec, workers, limit=None):
+        started.append(workers)
+        real_init(self, spec, workers, limit)
+    monkeypatch.setattr(executor_mod.WorkerPool, "__init__", counting)
+    code = main(["--fmu", str(fmu_path), "--swarm-size", "2", "--iterations", "1",
+                 "--workers", "64", "--quiet", "--out", str(tmp_path)])
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    assert started[0] == 2
+    assert ("warning: run.workers = 64: each iteration has 2 simulations; starting 2 workers\n"
+            in err)
+
+
+def test_the_work_of_a_batch_is_its_designs_times_the_scenarios():
+    from optimizer import campaign as campaign_mod
+    robust = config.named("robust").with_overrides(swarm_size=1, workers=64)
+    with pytest.warns(campaign_mod.CampaignWarning,
+                      match=r"^run.workers = 64: each iteration has 12 simulations \(1 x 12 "
+                            r"scenarios\); starting 12 workers$"):
+        assert campaign_mod.local_workers(robust, campaign_mod.make_study(robust)) == 12
+    robust = robust.with_overrides(workers=5)  # less than the work: as asked, no warning
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert campaign_mod.local_workers(robust, campaign_mod.make_study(robust)) == 5

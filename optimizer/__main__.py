@@ -220,8 +220,8 @@ def _simulate(args: argparse.Namespace) -> int:
             raise ConfigError(f"simulate: {pair!r} must be name=value")
         if name == "stop_time":
             stop_time = _typed(name, text, "Real")
-            if not stop_time > 0:
-                raise ConfigError(f"simulate: stop_time = {text} must be > 0")
+            if not (math.isfinite(stop_time) and stop_time > 0):
+                raise ConfigError(f"simulate: stop_time = {text} must be finite and > 0")
         elif name in design:
             design[name] = _typed(name, text, "Real")
         else:  # any other parameter of the FMU, in its own type (checked with the config)
@@ -258,8 +258,15 @@ def _simulate(args: argparse.Namespace) -> int:
     _refused(ev)
     for message in ev.warnings:
         print(f"warning: {message}", file=sys.stderr)
+    from .units import units
+    unit = {**units(list(design) + list(fixed), tuple(cfg.measures) + finals, info.variables),
+            "stop_time": "s"}
+    for m in finals:  # an output's final value is printed under the output's own name
+        unit.setdefault(m.output, unit.get(m.name, ""))
+    line = lambda n, v: (f"{n:22s}{v:>14}" if isinstance(v, str)
+                         else f"{n:22s}{v:14.6g}  {unit.get(n, '')}".rstrip())
     for n, v in {**design, **fixed, "stop_time": stop_time}.items():
-        print(f"{n:22s}{v:>14}" if isinstance(v, str) else f"{n:22s}{v:14.6g}")
+        print(line(n, v))
     # A non-finite extra final is a value to show (ride_measures = 0 makes the ride outputs
     # NaN by design); only the config's own measures failing fails the simulation.
     bad = [m.name for m in cfg.measures if not math.isfinite(ev.metrics.get(m.name, math.nan))]
@@ -270,11 +277,11 @@ def _simulate(args: argparse.Namespace) -> int:
     final_names = {m.name for m in finals}
     for n, v in ev.metrics.items():
         if n not in final_names:
-            print(f"{n:22s}{v:14.6g}")
+            print(line(n, v))
     for m in finals:
         if m.output not in ev.metrics:  # not printed above as a measure of the same name
-            print(f"{m.output:22s}{ev.metrics[m.name]:14.6g}")
-    print(f"{'F':22s}{cfg.objective(ev.metrics):14.6g}")
+            print(line(m.output, ev.metrics[m.name]))
+    print(line("F", cfg.objective(ev.metrics)))
     return 0
 
 

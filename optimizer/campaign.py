@@ -22,6 +22,7 @@ from . import halfcar, outputs
 from . import study as study_mod
 from .config import CampaignConfig, ConfigError
 from .executor import Executor, TimeLimit, WorkerPool, make_executor
+from .fmi import REAL_TYPES
 from .plant import Condition, ModelInfo, PlantError, PlantSpec
 from .problem import Scored
 from .store import CHECKPOINT, CampaignResult, DesignResult, RunFolderError, RunStore
@@ -75,6 +76,8 @@ def check(cfg: CampaignConfig, fmu_path: Path) -> tuple[PlantSpec, ModelInfo]:
     spec = plant_spec(cfg, fmu_path)
     info = ModelInfo.read(fmu_path)
     try:
+        spec = _enumerations(spec, info)
+        _check_outputs(cfg, info)
         info.check(spec, {d.name: (d.lower, d.upper) for d in cfg.design})
         # Only the FMU's range binds them: a reference may lie outside the design box (the
         # paper's Table 2 has c_sr = 99.99 below its 100).
@@ -83,7 +86,6 @@ def check(cfg: CampaignConfig, fmu_path: Path) -> tuple[PlantSpec, ModelInfo]:
         for where, point in points.items():
             for name, value in point.items():
                 info.check_value(name, value, f"{where}.{name}")
-        _check_outputs(cfg, info)
         plotted = {s.output for f in cfg.report.figures for s in f.signals}
         for name in sorted(plotted - set(info.variables)):
             raise PlantError(f"report.figures: {name!r} is not a variable of the FMU")
@@ -102,6 +104,41 @@ def _check_outputs(cfg: CampaignConfig, info: ModelInfo) -> None:
     for where, m in fields:
         if m.output not in info.variables:
             raise PlantError(f"{where}.output = {m.output!r} is not a variable of the FMU")
+        read = info.variables[m.running_output or m.output] \
+            if (m.running_output or m.output) in info.variables else None
+        if read is not None and read.type not in REAL_TYPES:
+            what = "running_output" if m.running_output else "output"
+            raise PlantError(f"{where}.{what} = {read.name!r} is not a Real variable of the "
+                             f"FMU (it is {read.type})")
+        if m.running_output:
+            v = info.variables.get(m.running_output)
+            if v is None:
+                raise PlantError(f"{where}.running_output = {m.running_output!r} is not a "
+                                 f"variable of the FMU")
+            if v.causality != "output":
+                raise PlantError(f"{where}.running_output = {m.running_output!r} is not an "
+                                 f"output of the FMU (it is {v.causality})")
+
+
+def _enumerations(spec: PlantSpec, info: ModelInfo) -> PlantSpec:
+    """``spec`` with each Enumeration parameter given by its item's name (``road =
+    "iso8608"``) set to that item's value, as the FMU takes it."""
+    def value(name: str, v, where: str):
+        var = info.variables.get(name)
+        items = getattr(getattr(var, "declaredType", None), "items", None) or ()
+        if not isinstance(v, str) or var is None or var.type != "Enumeration":
+            return v
+        named = {i.name: int(i.value) for i in items}
+        if v not in named:
+            allowed = ", ".join(f"{k} ({n})" for k, n in named.items()) or "integers"
+            raise PlantError(f"{where}.{name} = {v!r} must be one of {allowed}")
+        return named[v]
+
+    import dataclasses
+    return dataclasses.replace(
+        spec, parameters=tuple((n, value(n, v, "fmu.parameters")) for n, v in spec.parameters),
+        conditions=tuple(dataclasses.replace(c, parameters=tuple(
+            (n, value(n, v, c.where)) for n, v in c.parameters)) for c in spec.conditions))
 
 
 def fmu_identity(path: Path, info: ModelInfo) -> dict:

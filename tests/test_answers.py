@@ -227,3 +227,73 @@ def test_the_work_of_a_batch_is_its_designs_times_the_scenarios():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert campaign_mod.local_workers(robust, campaign_mod.make_study(robust)) == 5
+
+
+# -- names, refusals and columns ------------------------------------------------------------
+
+def _paper_dict(fmu_path) -> dict:
+    d = tomllib.loads(config.paper_text())
+    d["fmu"]["path"] = str(fmu_path)
+    return d
+
+
+def test_an_enumeration_is_given_by_name_in_a_config(fmu_path):
+    from optimizer.campaign import check
+    d = _paper_dict(fmu_path)
+    d["fmu"]["parameters"] = {"road": "iso8608", "road_class": 3}
+    d["scenarios"] = [{"name": "bump", "parameters": {"road": "bump"}},
+                      {"name": "road", "parameters": {"road": 2}}]
+    spec, _ = check(config.from_dict(d), fmu_path)
+    assert dict(spec.parameters)["road"] == 2
+    assert [dict(c.parameters)["road"] for c in spec.conditions] == [1, 2]
+    d["scenarios"][0]["parameters"]["road"] = "iso"
+    with pytest.raises(ConfigError) as e:
+        check(config.from_dict(d), fmu_path)
+    assert str(e.value) == ("scenarios.bump.parameters.road = 'iso' must be one of external (0), "
+                            "bump (1), iso8608 (2), file (3)")
+
+
+def test_a_bad_report_measure_is_named_as_report_measures(fmu_path):
+    from optimizer.campaign import check
+    d = _paper_dict(fmu_path)
+    d["report"]["measures"][1]["running_output"] = "susp_defl_r_absmaxx"
+    with pytest.raises(ConfigError) as e:
+        check(config.from_dict(d), fmu_path)
+    assert str(e.value) == ("report.measures[1].running_output = 'susp_defl_r_absmaxx' is not "
+                            "a variable of the FMU")
+    d["report"]["measures"][1]["running_output"] = "k_sf"   # a parameter, not an output
+    with pytest.raises(ConfigError, match=r"^report.measures\[1\].running_output = 'k_sf' is "
+                                          r"not an output of the FMU \(it is parameter\)$"):
+        check(config.from_dict(d), fmu_path)
+
+
+@pytest.mark.parametrize("value", ["inf", "nan", "-1", "0"])
+def test_simulate_refuses_a_stop_time_that_is_not_finite_and_positive(value, capsys):
+    assert main(["simulate", f"stop_time={value}"]) == 2
+    assert capsys.readouterr().err == (f"error: simulate: stop_time = {value} must be finite "
+                                       f"and > 0\n")
+
+
+def test_simulate_prints_values_with_their_units(fmu_path, capsys):
+    assert main(["simulate", "--fmu", str(fmu_path), "road_class=3"]) == 0
+    rows = {line.split()[0]: line.split()[1:] for line in capsys.readouterr().out.splitlines()}
+    assert rows["k_sf"][1:] == ["N/m"] and rows["c_p"][1:] == ["N.s/m"]
+    assert rows["stop_time"][1:] == ["s"] and rows["dt"][1:] == ["s"]
+    assert rows["a_p_absmax"][1:] == ["m/s2"] and rows["tire_defl_f_absmax"][1:] == ["m"]
+    assert rows["theta"][1:] == ["rad"]       # an output's final value, from its variable
+    assert rows["road_class"][1:] == [] and rows["F"][1:] == []   # without a unit: none
+
+
+def test_a_long_label_never_runs_into_the_next_column(fmu_path, tmp_path, capsys):
+    text = _paper_with('baseline_label = "un-optimized"', 'baseline_label = "stock"')
+    text = text.replace('best_label = "optimized"',
+                        'best_label = "comfort optimum of the long name"')
+    text = text.replace("[references.table2]", "[references.t2]")
+    code, out, err, _, _ = _run(tmp_path, capsys, text, "--fmu", str(fmu_path),
+                                "--swarm-size", "3", "--iterations", "0", "--workers", "1")
+    assert code == 0, err
+    head = out.splitlines()[0]
+    labels = ["stock", "t2", "best found (infeasible)"
+              if "best found (infeasible)" in head else "comfort optimum of the long name"]
+    cells = [c for c in re.split(r"\s{2,}", head.strip()) if c]
+    assert cells[:3] == labels

@@ -118,17 +118,51 @@ def begin(slave, t0: float, y_start: tuple = model.ZERO_STATE,
     slave._m, slave._a = kernel.start(slave._p, slave.road, slave._r, tab, t0, slave._y)
 
 
+#: A bump higher than this (m) is almost surely a height in mm (the paper's is 0.05 m).
+BUMP_HEIGHT_WARN = 1.0
+
+
 def road_warning(slave, t0: float, t_stop: float | None) -> str:
-    """``""``, or why the run's road is not what its length suggests: an ISO 8608 road
-    (periodic, :data:`iso8608.PERIOD`) that the front wheel drives past one period."""
-    if slave.road != ROAD_ISO8608 or t_stop is None:
+    """``""``, or (in one line) why the run's road is almost surely not what was meant: an ISO
+    8608 road (periodic, :data:`iso8608.PERIOD`) that the front wheel drives past one
+    period; a bump higher than :data:`BUMP_HEIGHT_WARN` (a height in mm); a ``road_file``
+    that the road source does not read; a road file flat over the part the run drives."""
+    found = []
+    if slave.road == ROAD_ISO8608 and t_stop is not None:
+        distance = abs(float(slave.V)) * (t_stop - t0)
+        if distance > iso8608.PERIOD:
+            found.append(
+                f"road = 2: the ISO 8608 profile repeats every {iso8608.PERIOD:g} m and this "
+                f"run drives {distance:g} m (V = {float(slave.V):g} m/s for {t_stop - t0:g} s): "
+                f"its second period adds no new road; another road_seed gives another profile")
+    if slave.road == ROAD_BUMP and abs(float(slave.h)) > BUMP_HEIGHT_WARN:
+        found.append(f"h = {float(slave.h):g} m: a bump higher than {BUMP_HEIGHT_WARN:g} m "
+                     f"(h is in m: the paper's bump is 0.05 m)")
+    if slave.road_file and slave.road != ROAD_FILE:
+        found.append(f"road_file = {slave.road_file!r} is not read: road = {int(slave.road)}, "
+                     f"not 3 (file)")
+    if slave.road == ROAD_FILE and t_stop is not None:
+        found.append(_flat_file(slave, t0, t_stop))
+    return "; ".join(f for f in found if f)
+
+
+def _flat_file(slave, t0: float, t_stop: float) -> str:
+    """``""``, or that the wheels drive only over a flat part of the road file (its events,
+    where the height changes, lie elsewhere)."""
+    tab = _file(slave)[0]
+    x0, V, wheelbase = slave._r[0], slave._r[1], slave._r[2]
+    lo, hi = x0 + V * t0 - wheelbase, x0 + V * t_stop   # the rear wheel's start, the front's end
+    n = len(tab) // 2
+    d, z = tab[0::2], tab[1::2]
+    changes = [i for i in range(n - 1) if z[i + 1] != z[i]]
+    if not changes:
+        return ""  # a flat file is flat wherever it is driven: nothing was missed
+    if any(d[i] < hi and d[i + 1] > lo for i in changes):
         return ""
-    distance = abs(float(slave.V)) * (t_stop - t0)
-    if distance <= iso8608.PERIOD:
-        return ""
-    return (f"road = 2: the ISO 8608 profile repeats every {iso8608.PERIOD:g} m and this run "
-            f"drives {distance:g} m (V = {float(slave.V):g} m/s for {t_stop - t0:g} s): "
-            f"its second period adds no new road; another road_seed gives another profile")
+    first, last = d[changes[0]], d[changes[-1] + 1]
+    return (f"road_file {slave.road_file!r}: the wheels drive over {lo:g} to {hi:g} m of it, "
+            f"where it is flat; its height changes only between {first:g} and {last:g} m "
+            f"(road_x0 = {x0:g} m, V = {V:g} m/s, {t_stop - t0:g} s)")
 
 
 @functools.lru_cache(maxsize=1)

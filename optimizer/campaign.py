@@ -215,7 +215,10 @@ def _iterate(run: _Run, executor: Executor, store: RunStore, progress: bool) -> 
             x = study.ask()
             step = study.step
             designs, conditions = problem.tasks(x)
-            scored = problem.score(x, executor.map(designs, conditions))
+            evaluations = executor.map(designs, conditions)
+            if not run.history:
+                _warn_fmu(cfg, evaluations, conditions)
+            scored = problem.score(x, evaluations)
             base = len(run.records)
             row = study.tell(scored, base + len(scored))
             run.records += [_record(base + i, step, i, s) for i, s in enumerate(scored)]
@@ -235,6 +238,19 @@ def _iterate(run: _Run, executor: Executor, store: RunStore, progress: bool) -> 
         bar.close()
         raise CampaignInterrupted(store.run_dir, len(run.history) - 1) from None
     bar.close()
+
+
+def _warn_fmu(cfg: CampaignConfig, evaluations, conditions) -> None:
+    """The FMU's warnings in the first batch (a value it takes but doubts, the same for
+    every design), each once, as :class:`CampaignWarning`: one line, with its scenario."""
+    import warnings
+    seen: dict[str, None] = {}
+    for ev, c in zip(evaluations, conditions):
+        where = f" (scenario {cfg.scenarios[c].name})" if cfg.scenarios else ""
+        for message in getattr(ev, "warnings", ()):
+            seen.setdefault(f"the FMU warns{where}: {' '.join(message.split())}")
+    for line in seen:
+        warnings.warn(CampaignWarning(line), stacklevel=3)
 
 
 def _design_result(s: Scored, problem) -> DesignResult:

@@ -297,3 +297,58 @@ def test_a_long_label_never_runs_into_the_next_column(fmu_path, tmp_path, capsys
               if "best found (infeasible)" in head else "comfort optimum of the long name"]
     cells = [c for c in re.split(r"\s{2,}", head.strip()) if c]
     assert cells[:3] == labels
+
+
+# -- legal, but almost surely not meant ------------------------------------------------------
+
+def _warnings(fmu_path, capsys, *pairs) -> tuple[list[str], dict[str, str]]:
+    assert main(["simulate", "--fmu", str(fmu_path), *pairs]) == 0
+    out, err = capsys.readouterr()
+    values = {line.split()[0]: line.split()[1] for line in out.splitlines()}
+    return [line for line in err.splitlines() if line.startswith("warning:")], values
+
+
+def test_a_bump_height_in_mm_is_warned_about(fmu_path, capsys):
+    [line], values = _warnings(fmu_path, capsys, "h=50")
+    assert line == "warning: h = 50 m: a bump higher than 1 m (h is in m: the paper's bump is 0.05 m)"
+    assert float(values["a_p_absmax"]) > 9000                    # and it still runs as asked
+    assert _warnings(fmu_path, capsys, "h=0.05")[0] == []
+    assert _warnings(fmu_path, capsys, "h=50", "road=2")[0] == []  # no bump: h is not read
+
+
+def _pothole(tmp_path):
+    path = tmp_path / "pothole.csv"
+    path.write_text("distance,height\n0,0\n38,0\n40,-0.05\n42,0\n100,0\n")
+    return path
+
+
+def test_a_road_file_the_road_does_not_read_is_warned_about(fmu_path, tmp_path, capsys):
+    path = _pothole(tmp_path)
+    [line], _ = _warnings(fmu_path, capsys, f"road_file={path}")
+    assert line == f"warning: road_file = {str(path)!r} is not read: road = 1, not 3 (file)"
+    lines, _ = _warnings(fmu_path, capsys, f"road_file={path}", "road=file", "road_x0=30",
+                         "V=10")
+    assert lines == []
+
+
+def test_a_road_file_event_beyond_the_distance_driven_is_warned_about(fmu_path, tmp_path, capsys):
+    # road_x0 = 5 m, V = 10 m/s, 3 s: the front wheel ends at 35 m, the pothole is at 38-42 m
+    path = _pothole(tmp_path)
+    run = (f"road_file={path}", "road=3", "road_x0=5", "V=10")
+    [line], values = _warnings(fmu_path, capsys, *run)
+    assert line == (f"warning: road_file {str(path)!r}: the wheels drive over 2.1 to 35 m of "
+                    f"it, where it is flat; its height changes only between 38 and 42 m "
+                    f"(road_x0 = 5 m, V = 10 m/s, 3 s)")
+    assert float(values["a_p_absmax"]) == 0.0
+    lines, values = _warnings(fmu_path, capsys, *run, "stop_time=4")  # reaches 45 m
+    assert lines == [] and float(values["a_p_absmax"]) > 1.0
+
+
+def test_a_campaign_shows_the_fmus_warnings_once(fmu_path, tmp_path, capsys):
+    text = _paper_with("[fmu.parameters]          #", "[fmu.parameters]\nh = 50.0  #")
+    code, out, err, _, _ = _run(tmp_path, capsys, text, "--fmu", str(fmu_path),
+                                "--swarm-size", "3", "--iterations", "1", "--workers", "1")
+    assert code == 0, err
+    assert [line for line in err.splitlines() if line.startswith("warning:")] == [
+        "warning: the FMU warns: h = 50 m: a bump higher than 1 m (h is in m: the paper's "
+        "bump is 0.05 m)"]

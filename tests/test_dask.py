@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import os
 import signal
+import sys
 import threading
 import time
 
@@ -151,16 +152,45 @@ def test_ctrl_c_while_the_loop_is_busy_raises_cleanly_and_cancels(fmu_path, tmp_
     from optimizer.campaign import plant_spec
     ex = dask_executor.DaskExecutor(plant_spec(cfg(fmu_path, tmp_path), fmu_path),
                                     scheduler=cluster.scheduler_address)
+    main = threading.main_thread().ident
+    go, held = threading.Event(), threading.Event()
+
+    def in_sync() -> bool:  # the main thread waits in distributed's sync() for the loop
+        frame = sys._current_frames().get(main)
+        while frame is not None:
+            if frame.f_code.co_name == "sync" and "distributed" in frame.f_code.co_filename:
+                return True
+            frame = frame.f_back
+        return False
+
+    def hold_the_loop():
+        # Events, not delays: once the main thread waits in sync() for this loop, interrupt
+        # it while the loop is still held here, before it can start sync's coroutine.
+        go.wait(60)
+        deadline = time.monotonic() + 60
+        while not in_sync() and time.monotonic() < deadline:
+            time.sleep(0.001)
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.3)
+        held.set()
+
+    def loop_idle():  # every callback queued before this one has run
+        done = threading.Event()
+        ex.client.loop.add_callback(done.set)
+        assert done.wait(60)
+
     try:
         design = list(paper_config().baseline.values())
         [ok] = ex.map([design])
-        ex.client.loop.add_callback(time.sleep, 0.3)
-        threading.Timer(0.05, os.kill, (os.getpid(), signal.SIGINT)).start()
+        ex.client.loop.add_callback(hold_the_loop)
         sent = time.monotonic()
         with caplog.at_level("ERROR"), pytest.raises(KeyboardInterrupt):
+            go.set()
             ex.map([design] * 40)
-        assert time.monotonic() - sent < 5
-        time.sleep(0.5)  # a late callback would log now
+        assert time.monotonic() - sent < 60  # a last guard: the interrupt is the event
+        assert held.wait(60)
+        loop_idle()
+        loop_idle()  # a late callback of the interrupted map has logged by now
         assert not [r for r in caplog.records if r.levelname == "ERROR"], caplog.text
         assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
         [again] = ex.map([design])  # the cancelled chunks left nothing behind

@@ -234,10 +234,13 @@ def _pareto(result, problem) -> list[str]:
 
 def _sensitivity(result, problem) -> list[str]:
     from .plots import ranking
-    lines = ["## Sensitivity", "",
-             "Sobol first-order (S1) and total (ST) indices with 95 % confidence half-widths "
-             "(SALib); every measure's in `sobol.csv`, the objective's in `sobol.png`. "
-             "Variables ranked by ST:", ""]
+    lines = ["## Sensitivity", ""]
+    if result.feasible_evaluations is not None:
+        lines += [f"Every constraint holds at {result.feasible_evaluations} of "
+                  f"{result.evaluations} samples.", ""]
+    lines += ["Sobol first-order (S1) and total (ST) indices with 95 % confidence half-widths "
+              "(SALib); every measure's in `sobol.csv`, the objective's in `sobol.png`. "
+              "Variables ranked by ST:", ""]
     for measure in problem.headline:
         ix = result.sensitivity[measure]
         lines.append(f"`{measure}`:")

@@ -579,7 +579,7 @@ def test_cli_simulate_takes_any_parameter_and_prints_the_new_measures(fmu_path, 
     p = subprocess.run([sys.executable, "-m", "optimizer", "simulate", "--fmu", str(fmu_path),
                         *args], capture_output=True, text=True, env=env)
     assert p.returncode == 0, p.stderr
-    printed = dict(line.split(None, 1) for line in p.stdout.splitlines())
+    printed = dict(line.split()[:2] for line in p.stdout.splitlines())  # name, value (unit)
     direct = simulate(fmu_path, {"road": 3, "road_file": str(path), "road_x0": 5.0, "V": 10.0,
                                  "tire_contact": 1}, 3.0, ["lift_off_time_r", "a_p_vdv", "DLC_f"])
     for name in ("lift_off_time_r", "a_p_vdv", "DLC_f"):

@@ -517,8 +517,10 @@ def test_an_enumeration_is_set_by_item_name_in_simulate_and_named_in_errors(fmu_
     assert bad.stderr == ("error: simulate: road = 'gravel' must be one of external (0), "
                           "bump (1), iso8608 (2), file (3)\n")
     d = tomllib.loads(config.paper_text())
-    d["fmu"]["parameters"]["road"] = "iso8608"
-    with pytest.raises(config.ConfigError, match=r"fmu.parameters.road = 'iso8608' must be an "
-                       r"integer \(the FMU's road is Enumeration: external = 0, bump = 1, "
-                       r"iso8608 = 2, file = 3\)"):
+    d["fmu"]["parameters"]["road"] = "iso8608"   # a config names an item as simulate does
+    spec, _ = campaign_mod.check(config.from_dict(d), fmu_path)
+    assert dict(spec.parameters)["road"] == 2
+    d["fmu"]["parameters"]["road"] = "gravel"
+    with pytest.raises(config.ConfigError, match=r"^fmu.parameters.road = 'gravel' must be one "
+                       r"of external \(0\), bump \(1\), iso8608 \(2\), file \(3\)$"):
         campaign_mod.check(config.from_dict(d), fmu_path)

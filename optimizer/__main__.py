@@ -267,8 +267,8 @@ def _simulate(args: argparse.Namespace) -> int:
                          else f"{n:22s}{v:14.6g}  {unit.get(n, '')}".rstrip())
     for n, v in {**design, **fixed, "stop_time": stop_time}.items():
         print(line(n, v))
-    # A non-finite extra final is a value to show (ride_measures = 0 makes the ride outputs
-    # NaN by design); only the config's own measures failing fails the simulation.
+    # A non-finite extra final is a value to show (an FMU may give NaN); only the config's
+    # own measures failing fails the simulation.
     bad = [m.name for m in cfg.measures if not math.isfinite(ev.metrics.get(m.name, math.nan))]
     if not ev.ok and (ev.status != "nonfinite" or bad):
         reason = f"non-finite {', '.join(bad)}" if ev.status == "nonfinite" else ev.reason

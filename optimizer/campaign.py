@@ -12,7 +12,7 @@ from __future__ import annotations
 import hashlib
 import platform
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -105,20 +105,18 @@ def _check_outputs(cfg: CampaignConfig, info: ModelInfo) -> None:
     for where, m in fields:
         if m.output not in info.variables:
             raise PlantError(f"{where}.output = {m.output!r} is not a variable of the FMU")
-        read = info.variables[m.running_output or m.output] \
-            if (m.running_output or m.output) in info.variables else None
-        if read is not None and read.type not in REAL_TYPES:
-            what = "running_output" if m.running_output else "output"
-            raise PlantError(f"{where}.{what} = {read.name!r} is not a Real variable of the "
-                             f"FMU (it is {read.type})")
-        if m.running_output:
-            v = info.variables.get(m.running_output)
-            if v is None:
-                raise PlantError(f"{where}.running_output = {m.running_output!r} is not a "
-                                 f"variable of the FMU")
-            if v.causality != "output":
-                raise PlantError(f"{where}.running_output = {m.running_output!r} is not an "
-                                 f"output of the FMU (it is {v.causality})")
+        # what the plant reads: the running output if one is declared, else the output
+        what, name = (("running_output", m.running_output) if m.running_output
+                      else ("output", m.output))
+        v = info.variables.get(name)
+        if v is None:
+            raise PlantError(f"{where}.{what} = {name!r} is not a variable of the FMU")
+        if m.running_output and v.causality != "output":
+            raise PlantError(f"{where}.{what} = {name!r} is not an output of the FMU (it is "
+                             f"{v.causality})")
+        if v.type not in REAL_TYPES:
+            raise PlantError(f"{where}.{what} = {name!r} is not a Real variable of the FMU "
+                             f"(it is {v.type})")
 
 
 def _enumerations(spec: PlantSpec, info: ModelInfo) -> PlantSpec:
@@ -135,11 +133,11 @@ def _enumerations(spec: PlantSpec, info: ModelInfo) -> PlantSpec:
             raise PlantError(f"{where}.{name} = {v!r} must be one of {allowed}")
         return named[v]
 
-    import dataclasses
-    return dataclasses.replace(
+    return replace(
         spec, parameters=tuple((n, value(n, v, "fmu.parameters")) for n, v in spec.parameters),
-        conditions=tuple(dataclasses.replace(c, parameters=tuple(
-            (n, value(n, v, c.where)) for n, v in c.parameters)) for c in spec.conditions))
+        conditions=tuple(replace(c, parameters=tuple((n, value(n, v, c.where))
+                                                     for n, v in c.parameters))
+                         for c in spec.conditions))
 
 
 def fmu_identity(path: Path, info: ModelInfo) -> dict:

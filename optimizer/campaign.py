@@ -22,7 +22,6 @@ from . import halfcar, outputs
 from . import study as study_mod
 from .config import CampaignConfig, ConfigError
 from .executor import Executor, TimeLimit, WorkerPool, make_executor
-from .fmi import REAL_TYPES
 from .plant import Condition, ModelInfo, PlantError, PlantSpec
 from .problem import Scored
 from .store import CHECKPOINT, CampaignResult, DesignResult, RunFolderError, RunStore
@@ -108,6 +107,7 @@ def _check_outputs(cfg: CampaignConfig, info: ModelInfo) -> None:
         if m.output not in info.variables:
             raise PlantError(f"{where}.output = {m.output!r} is not a variable of the FMU")
         # what the plant reads: the running output if one is declared, else the output
+        # (its type the plant checks, ModelInfo.check)
         what, name = (("running_output", m.running_output) if m.running_output
                       else ("output", m.output))
         v = info.variables.get(name)
@@ -116,9 +116,6 @@ def _check_outputs(cfg: CampaignConfig, info: ModelInfo) -> None:
         if m.running_output and v.causality != "output":
             raise PlantError(f"{where}.{what} = {name!r} is not an output of the FMU (it is "
                              f"{v.causality})")
-        if v.type not in REAL_TYPES:
-            raise PlantError(f"{where}.{what} = {name!r} is not a Real variable of the FMU "
-                             f"(it is {v.type})")
 
 
 def _enumerations(spec: PlantSpec, info: ModelInfo) -> PlantSpec:

@@ -190,9 +190,9 @@ def run_cli(*args: str, env: dict | None = None, timeout: float = 300):
 
 
 def printed(stdout: str) -> dict[str, str]:
-    """``name value`` lines of simulate."""
+    """``name value [unit]`` lines of simulate."""
     return {line.split()[0]: line.split()[1] for line in stdout.splitlines()
-            if len(line.split()) == 2}
+            if len(line.split()) in (2, 3)}
 
 
 def early_config(fmu, tmp_path, **extra) -> dict:

@@ -106,6 +106,7 @@ def begin(slave, t0: float, y_start: tuple = model.ZERO_STATE,
     at ``t0``; zero for the paper's bump) plus ``y_start``. Raises :class:`SetupError` if
     the road cannot be used (also if a road file is too short for a known ``t_stop``).
     """
+    kernel.refresh()  # the compiled kernel, once another process has finished compiling it
     slave._r = road_data(slave, t0)
     tab = road_table(slave)
     if slave.road == ROAD_FILE:
@@ -165,11 +166,9 @@ def _flat_file(slave, t0: float, t_stop: float) -> str:
             f"(road_x0 = {x0:g} m, V = {V:g} m/s, {t_stop - t0:g} s)")
 
 
-@functools.lru_cache(maxsize=1)
 def kernel_note() -> str:
-    """One line for the FMU's log: which integration path runs, on which Python, with the
-    numpy it loaded (numba runs against it: it must be the build environment's; the same
-    for every instance in the process)."""
+    """One line for the FMU's log: which integration path runs now, on which Python, with
+    the numpy it loaded (numba runs against it: it must be the build environment's)."""
     numpy = sys.modules.get("numpy")
     where = (f"; numpy {numpy.__version__} from {os.path.dirname(os.path.dirname(numpy.__file__))}"
              if numpy is not None and getattr(numpy, "__file__", None) else "")

@@ -10,10 +10,10 @@ your own: PSO, Pareto, sensitivity, sweep, over scenarios), resume a run, or sim
     python -m optimizer config [NAME] > my.toml   # a shipped config, to edit into your own
 
 Flags override the config: --seed, --swarm-size, --iterations, --workers, --out,
---executor, --scheduler, --time-limit, --fmu. --swarm-size and --iterations scale the
+--executor, --scheduler, --tls-ca-file, --tls-cert, --tls-key, --time-limit, --fmu. --swarm-size and --iterations scale the
 budget of any study kind: PSO particles and iterations, Pareto population and
 generations, Sobol base samples N, sweep points. A resume takes only --workers, --executor,
---scheduler and --fmu (where the run's FMU is now); simulate only --fmu and --time-limit;
+--scheduler, --tls-* and --fmu (where the run's FMU is now); simulate only --fmu and --time-limit;
 config and studies none. --quiet is accepted everywhere.
 """
 from __future__ import annotations
@@ -39,9 +39,15 @@ except KeyboardInterrupt:
 _FIXED_ON_RESUME = ("seed", "swarm_size", "iterations", "out", "time_limit")
 #: Every flag but --quiet (which only silences a progress bar, so it is harmless anywhere).
 _FLAGS = ("seed", "swarm_size", "iterations", "workers", "out", "executor", "scheduler",
-          "time_limit", "fmu")
+          "time_limit", "fmu", *config.TLS_FIELDS)
 #: The flags each command that runs no campaign takes; any other is refused, not ignored.
 _TAKES = {"simulate": ("fmu", "time_limit"), "config": (), "studies": ()}
+
+
+def _absolute(path: str) -> str:
+    """A path flag as an absolute path: the run records it, and a resume may run elsewhere."""
+    import os
+    return os.path.abspath(path) if path else path
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -57,10 +63,17 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, help="worker processes (default: one per core)")
     p.add_argument("--out", help="parent folder of the run folder (default: runs)")
     p.add_argument("--executor", choices=list(config.EXECUTORS))
-    p.add_argument("--scheduler", help="dask.distributed scheduler address, tcp://HOST:PORT")
+    p.add_argument("--scheduler", help="dask.distributed scheduler address, tcp://HOST:PORT "
+                                       "or tls://HOST:PORT")
+    p.add_argument("--tls-ca-file", type=_absolute,
+                   help="TLS with Dask: the CA certificate (PEM) that signed the cluster's")
+    p.add_argument("--tls-cert", type=_absolute, help="TLS with Dask: this client's certificate")
+    p.add_argument("--tls-key", type=_absolute,
+                   help="TLS with Dask: this client's private key (if not in --tls-cert)")
     p.add_argument("--time-limit", type=float,
                    help="seconds per evaluation (default: derived from the first evaluations)")
-    p.add_argument("--fmu", help="FMU to optimize (default: the project's HalfCarSeat.fmu)")
+    p.add_argument("--fmu", help="FMU to optimize (default: the project's HalfCarSeat.fmu, "
+                                 "built once into ~/.cache/halfcar-fmu/fmu-<hash>/)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
 
@@ -76,7 +89,8 @@ def _load(cmd: str, args: argparse.Namespace) -> config.CampaignConfig:
     return cfg.with_overrides(seed=args.seed, swarm_size=args.swarm_size,
                               iterations=args.iterations, workers=args.workers, out=args.out,
                               executor=args.executor, scheduler=args.scheduler,
-                              time_limit=args.time_limit, fmu=args.fmu)
+                              time_limit=args.time_limit, fmu=args.fmu,
+                              **{n: getattr(args, n) for n in config.TLS_FIELDS})
 
 
 def _config(name: str) -> config.CampaignConfig:
@@ -275,6 +289,7 @@ def _simulate(args: argparse.Namespace) -> int:
     spec, _ = campaign.check(cfg, fmu_path)
     spec = dataclasses.replace(spec, measures=tuple(spec.measures) + finals)
     from .executor import TimeLimit, WorkerPool
+    halfcar.kernel_warmup(fmu_path)  # a cold kernel: compiled in the background, said
     pool = WorkerPool(spec, 1, TimeLimit.create(cfg.run.time_limit))
     try:
         [ev] = pool.map([[float(design[n]) for n in cfg.design_names]])
@@ -336,6 +351,7 @@ def _simulate_scenarios(cfg: config.CampaignConfig, fmu_path, design: dict) -> i
     from .executor import TimeLimit, WorkerPool
     x = [float(design[n]) for n in cfg.design_names]
     designs, conditions = problem.tasks([x])
+    halfcar.kernel_warmup(fmu_path)
     pool = WorkerPool(spec, min(len(designs), executor_mod.default_workers()),
                       TimeLimit.create(cfg.run.time_limit))
     try:
@@ -398,9 +414,11 @@ def _resume(args: argparse.Namespace):
     if given:
         flag = "--" + given[0].replace("_", "-")
         raise ConfigError(f"resume: {flag} cannot apply (a run continues as it started); "
-                          f"a resume takes --workers, --executor, --scheduler, --fmu, --quiet")
+                          f"a resume takes --workers, --executor, --scheduler, --tls-*, --fmu, "
+                          f"--quiet")
     return campaign.resume(args.args[0], progress=not args.quiet, workers=args.workers,
-                           executor=args.executor, scheduler=args.scheduler, fmu=args.fmu)
+                           executor=args.executor, scheduler=args.scheduler, fmu=args.fmu,
+                           **{n: getattr(args, n) for n in config.TLS_FIELDS})
 
 
 def _check_flags(args: argparse.Namespace) -> None:
@@ -440,11 +458,10 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "config":
             if len(args.args) > 1:
                 raise ConfigError("config takes at most one shipped study name")
-            print(config.shipped_text(args.args[0]) if args.args else config.paper_text(), end="")
-            return 0
+            return _print(config.shipped_text(args.args[0]) if args.args
+                          else config.paper_text(), end="")
         if args.command == "studies":
-            print(_studies())
-            return 0
+            return _print(_studies())
         if args.command == "simulate":
             return _simulate(args)
         if args.command == "resume":
@@ -472,7 +489,18 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {where}{e.strerror or e}; results already committed stay resumable",
               file=sys.stderr)
         return 1
-    print(_summary(result, config.from_dict(result.config)))
+    return _print(_summary(result, config.from_dict(result.config)))
+
+
+def _print(text: str, end: str = "\n") -> int:
+    """Print ``text``; a reader that stops early (``| head``) ends the output quietly."""
+    import os
+    try:
+        print(text, end=end)
+        sys.stdout.flush()
+    except BrokenPipeError:
+        # Python would report the failed flush of stdout again at exit: point it elsewhere.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
     return 0
 
 

@@ -268,8 +268,8 @@ def test_a_bad_report_measure_is_named_as_report_measures(fmu_path):
 
 
 @pytest.mark.parametrize("value", ["inf", "nan", "-1", "0"])
-def test_simulate_refuses_a_stop_time_that_is_not_finite_and_positive(value, capsys):
-    assert main(["simulate", f"stop_time={value}"]) == 2
+def test_simulate_refuses_a_stop_time_that_is_not_finite_and_positive(value, fmu_path, capsys):
+    assert main(["simulate", "--fmu", str(fmu_path), f"stop_time={value}"]) == 2
     assert capsys.readouterr().err == (f"error: simulate: stop_time = {value} must be finite "
                                        f"and > 0\n")
 

@@ -129,20 +129,23 @@ def _summary(result: campaign.CampaignResult, cfg: config.CampaignConfig) -> str
     names = list(result.design_names) + shown + ["F"]
     shown_as = {n: labelled(n, result.units) for n in names}
     width = max(len(n) for n in shown_as.values()) + 2
-    head = "".ljust(width) + "".join(n.rjust(15) for n, _ in cols)
+    # each column as wide as its label and two spaces: a long label never runs into the next
+    widths = [max(15, len(label) + 2) for label, _ in cols]
+    head = "".ljust(width) + "".join(label.rjust(w) for (label, _), w in zip(cols, widths))
     # a study without a design of note (sensitivity, sweep) and no baseline: no table
     lines = [head + ("   reduction" if result.baseline and len(cols) > 1 else "")] * bool(cols)
     for n in names if cols else ():
         vals = [d.objective if n == "F" else d.design.get(n, m.get(n))
                 for (_, d), m in zip(cols, values)]
-        line = shown_as[n].ljust(width) + "".join(f"{v:15.6g}" if v is not None else " " * 15
-                                                  for v in vals)
+        line = shown_as[n].ljust(width) + "".join(f"{v:{w}.6g}" if v is not None else " " * w
+                                                  for v, w in zip(vals, widths))
         base, best = vals[0], vals[-1]
         if (result.baseline and len(cols) > 1 and n not in result.design_names
                 and base is not None and best is not None):
             r = reduction(best, base)
             line += f"{r:11.1f} %" if r is not None else "          -"
         lines.append(line)
+    lines += _feasibility(result, cols, problem)
     if result.kind == "pareto":
         lines.append(f"\n{len(result.front)} non-dominated designs (pareto.csv); hypervolume "
                      f"{result.history[-1]['hypervolume']:.6g}")
@@ -161,6 +164,36 @@ def _summary(result: campaign.CampaignResult, cfg: config.CampaignConfig) -> str
             lines.append(f"{label} failed when simulated again ({d.status}): "
                          f"{' '.join(d.reason.split())}")
     return "\n".join(lines)
+
+
+def _feasibility(result: campaign.CampaignResult, cols, problem) -> list[str]:
+    """Whether each compared design meets every constraint, and what it violates by how much;
+    for a study with no design that does, that it has none."""
+    constraints = problem.objective.constraints
+    if not constraints:
+        return []
+    sc = bool(problem.scenarios)
+    lines = ["", "constraints: " + ", ".join(c.text(sc) for c in constraints)]
+    width = max([len(label) for label, _ in cols] + [0]) + 2
+    for label, d in cols:
+        lines.append(f"  {label.ljust(width)}{_violated(d.violations)}")
+    if result.kind == "pareto" and not result.front:
+        lines.append("  no design of the run meets every constraint: the front is empty")
+    if result.kind in ("sweep", "sensitivity"):
+        ok = result.feasible_evaluations
+        lines.append(f"  {ok} of {result.evaluations} {'points' if result.kind == 'sweep' else 'samples'} "
+                     f"meet every constraint")
+    return lines
+
+
+def _violated(violations: list[dict] | None) -> str:
+    """``feasible``, or ``INFEASIBLE: DLC_r[max] = 0.3505 > 0.35 (by 0.0005); ...``."""
+    if not violations:
+        return "feasible (every constraint holds)"
+    broken = "; ".join(f"{v['measure']} = {v['value']:.6g} "
+                       f"{'>' if v['relation'] == '<=' else '<'} {v['limit']:g} "
+                       f"(by {v['by']:.3g})" for v in violations)
+    return f"INFEASIBLE: {broken}"
 
 
 def _own_fmu(cfg: config.CampaignConfig) -> config.CampaignConfig:
@@ -232,8 +265,8 @@ def _simulate(args: argparse.Namespace) -> int:
             raise ConfigError(f"simulate: {pair!r} must be name=value")
         if name == "stop_time":
             stop_time = _typed(name, text, "Real")
-            if not stop_time > 0:
-                raise ConfigError(f"simulate: stop_time = {text} must be > 0")
+            if not (math.isfinite(stop_time) and stop_time > 0):
+                raise ConfigError(f"simulate: stop_time = {text} must be finite and > 0")
         elif name in design:
             design[name] = _typed(name, text, "Real")
         else:  # any other parameter of the FMU, in its own type (checked with the config)
@@ -272,10 +305,17 @@ def _simulate(args: argparse.Namespace) -> int:
     _refused(ev)
     for message in ev.warnings:
         print(f"warning: {message}", file=sys.stderr)
+    from .units import units
+    unit = {**units(list(design) + list(fixed), tuple(cfg.measures) + finals, info.variables),
+            "stop_time": "s"}
+    for m in finals:  # an output's final value is printed under the output's own name
+        unit.setdefault(m.output, unit.get(m.name, ""))
+    line = lambda n, v: (f"{n:22s}{v:>14}" if isinstance(v, str)
+                         else f"{n:22s}{v:14.6g}  {unit.get(n, '')}".rstrip())
     for n, v in {**design, **fixed, "stop_time": stop_time}.items():
         if isinstance(v, bool):
             v = "true" if v else "false"
-        print(f"{n:22s}{v:>14}" if isinstance(v, str) else f"{n:22s}{v:14.6g}")
+        print(line(n, v))
     # A non-finite extra final is a value to show (an FMU may give NaN); only the config's
     # own measures failing fails the simulation.
     bad = [m.name for m in cfg.measures if not math.isfinite(ev.metrics.get(m.name, math.nan))]
@@ -286,12 +326,12 @@ def _simulate(args: argparse.Namespace) -> int:
     final_names = {m.name for m in finals}
     for n, v in ev.metrics.items():
         if n not in final_names:
-            print(f"{n:22s}{v:14.6g}")
+            print(line(n, v))
     for m in finals:
         if m.output not in ev.metrics:  # not printed above as a measure of the same name
-            print(f"{m.output:22s}{ev.metrics[m.name]:14.6g}")
+            print(line(m.output, ev.metrics[m.name]))
     if cfg.objective.terms:
-        print(f"{'F':22s}{cfg.objective(ev.metrics):14.6g}")
+        print(line("F", cfg.objective(ev.metrics)))
     return 0
 
 
@@ -403,8 +443,26 @@ def _check_flags(args: argparse.Namespace) -> None:
                               f"(it takes {flags})")
 
 
+def _one_line_warnings() -> None:
+    """A campaign's warnings (:class:`campaign.CampaignWarning`) as ``warning: ...`` lines."""
+    import warnings
+    warnings.simplefilter("always", campaign.CampaignWarning)  # every run says its own
+    shown = warnings.showwarning
+    if getattr(shown, "one_line", False):
+        return
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        if issubclass(category, campaign.CampaignWarning):
+            print(f"warning: {message}", file=sys.stderr)
+        else:
+            shown(message, category, filename, lineno, file, line)
+    show.one_line = True
+    warnings.showwarning = show
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_intermixed_args(argv)
+    _one_line_warnings()
     try:
         _check_flags(args)
         if args.command == "config":

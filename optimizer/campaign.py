@@ -12,7 +12,8 @@ from __future__ import annotations
 import math
 import platform
 import time
-from dataclasses import dataclass, field
+from collections.abc import Iterable
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -85,6 +86,8 @@ def checked(cfg: CampaignConfig,
     spec = plant_spec(cfg, fmu_path)
     info = ModelInfo.read(fmu_path)
     try:
+        spec = _enumerations(spec, info)
+        _check_outputs(cfg, info)
         info.check(spec, {d.name: (d.lower, d.upper) for d in cfg.design})
         # Only the FMU's range binds them: a reference may lie outside the design box (the
         # paper's Table 2 has c_sr = 99.99 below its 100).
@@ -93,7 +96,6 @@ def checked(cfg: CampaignConfig,
         for where, point in points.items():
             for name, value in point.items():
                 info.check_value(name, value, f"{where}.{name}")
-        _check_outputs(cfg, info)
         plotted = {s.output for f in cfg.report.figures for s in f.signals}
         for name in sorted(plotted - set(info.variables)):
             raise PlantError(f"report.figures: {name!r} is not a variable of the FMU")
@@ -115,6 +117,37 @@ def _check_outputs(cfg: CampaignConfig, info: ModelInfo) -> None:
     for where, m in fields:
         if m.output not in info.variables:
             raise PlantError(f"{where}.output = {m.output!r} is not a variable of the FMU")
+        # what the plant reads: the running output if one is declared, else the output
+        # (its type the plant checks, ModelInfo.check)
+        what, name = (("running_output", m.running_output) if m.running_output
+                      else ("output", m.output))
+        v = info.variables.get(name)
+        if v is None:
+            raise PlantError(f"{where}.{what} = {name!r} is not a variable of the FMU")
+        if m.running_output and v.causality != "output":
+            raise PlantError(f"{where}.{what} = {name!r} is not an output of the FMU (it is "
+                             f"{v.causality})")
+
+
+def _enumerations(spec: PlantSpec, info: ModelInfo) -> PlantSpec:
+    """``spec`` with each Enumeration parameter given by its item's name (``road =
+    "iso8608"``) set to that item's value, as the FMU takes it."""
+    def value(name: str, v, where: str):
+        var = info.variables.get(name)
+        items = getattr(getattr(var, "declaredType", None), "items", None) or ()
+        if not isinstance(v, str) or var is None or var.type != "Enumeration":
+            return v
+        named = {i.name: int(i.value) for i in items}
+        if v not in named:
+            allowed = ", ".join(f"{k} ({n})" for k, n in named.items()) or "integers"
+            raise PlantError(f"{where}.{name} = {v!r} must be one of {allowed}")
+        return named[v]
+
+    return replace(
+        spec, parameters=tuple((n, value(n, v, "fmu.parameters")) for n, v in spec.parameters),
+        conditions=tuple(replace(c, parameters=tuple((n, value(n, v, c.where))
+                                                     for n, v in c.parameters))
+                         for c in spec.conditions))
 
 
 def fmu_identity(path: Path, info: ModelInfo) -> dict:
@@ -215,7 +248,10 @@ def _iterate(run: _Run, executor: Executor, store: RunStore, progress: bool) -> 
             x = study.ask()
             step = study.step
             designs, conditions = problem.tasks(x)
-            scored = problem.score(x, executor.map(designs, conditions))
+            evaluations = executor.map(designs, conditions)
+            if not run.history:
+                _warn_fmu(cfg, evaluations, conditions)
+            scored = problem.score(x, evaluations)
             base = run.evaluations
             row = study.tell(scored, base + len(scored))
             run.pending = [_record(base + i, step, i, s) for i, s in enumerate(scored)]
@@ -239,8 +275,23 @@ def _iterate(run: _Run, executor: Executor, store: RunStore, progress: bool) -> 
     bar.close()
 
 
-def _design_result(s: Scored) -> DesignResult:
-    return DesignResult(s.design, s.objective, s.metrics, s.status, s.reason, s.objectives)
+def _warn_fmu(cfg: CampaignConfig, evaluations, conditions) -> None:
+    """The FMU's warnings in the first batch (a value it takes but doubts, the same for
+    every design), each once, as :class:`CampaignWarning`: one line, with its scenario."""
+    import warnings
+    seen: dict[str, None] = {}
+    for ev, c in zip(evaluations, conditions):
+        where = f" (scenario {cfg.scenarios[c].name})" if cfg.scenarios else ""
+        for message in getattr(ev, "warnings", ()):
+            seen.setdefault(f"the FMU warns{where}: {' '.join(message.split())}")
+    for line in seen:
+        warnings.warn(CampaignWarning(line), stacklevel=3)
+
+
+def _design_result(s: Scored, problem) -> DesignResult:
+    violations = (problem.violations(s.metrics) if problem.objective.constraints else None)
+    return DesignResult(s.design, s.objective, s.metrics, s.status, s.reason, s.objectives,
+                        violations)
 
 
 def _simulate(executor: Executor, problem, points: list[list[float]]) -> list[DesignResult]:
@@ -248,7 +299,8 @@ def _simulate(executor: Executor, problem, points: list[list[float]]) -> list[De
     if not points:
         return []
     designs, conditions = problem.tasks(points)
-    return [_design_result(s) for s in problem.score(points, executor.map(designs, conditions))]
+    return [_design_result(s, problem)
+            for s in problem.score(points, executor.map(designs, conditions))]
 
 
 def _finish(run: _Run, spec: PlantSpec, executor: Executor, store: RunStore) -> CampaignResult:
@@ -278,7 +330,8 @@ def _finish(run: _Run, spec: PlantSpec, executor: Executor, store: RunStore) -> 
             history=run.history, provenance=run.provenance(),
             wall_time=run.elapsed, kind=study.kind,
             simulations=run.evaluations * problem.simulations_per_design,
-            units=units(names, cfg.measures, ModelInfo.read(spec.fmu_path).variables))
+            units=units(names, cfg.measures, ModelInfo.read(spec.fmu_path).variables),
+            feasible_evaluations=_feasible(store.records, problem))
         study.conclude(result, mine, problem)
         outputs.write_tables(result, store.records, problem, study, store.run_dir)
         series = _figure_series(cfg, result, local)
@@ -328,6 +381,15 @@ def _check_final(run: _Run, store: RunStore, own: list[list[float]],
                                  f"simulates {ev.status}")
 
 
+def _feasible(records: Iterable[dict], problem) -> int | None:
+    """How many evaluated designs met every constraint (``None`` without constraints)."""
+    if not problem.objective.constraints:
+        return None
+    return sum(r["status"] == "ok"
+               and problem.holds({k: float(v) for k, v in r["metrics"].items()})
+               for r in records)
+
+
 def _figure_series(cfg: CampaignConfig, result: CampaignResult,
                    local: WorkerPool) -> dict[str, dict[str, dict[str, np.ndarray]]]:
     """``{scenario: {design label: signals}}`` for the figures: one simulation per design
@@ -347,16 +409,45 @@ def _figure_series(cfg: CampaignConfig, result: CampaignResult,
 
 # -- public API ----------------------------------------------------------------------------
 
-def _executor(cfg: CampaignConfig, spec: PlantSpec, limit: TimeLimit) -> Executor:
+class CampaignWarning(UserWarning):
+    """A value that is legal but almost surely not what was meant, or a setting the campaign
+    adjusted (the command line prints each as one ``warning:`` line)."""
+
+
+def local_workers(cfg: CampaignConfig, study: Study) -> int:
+    """The local worker processes to start: ``run.workers`` (0: one per core), but no more
+    than one batch has simulations (a worker more would only cost its start-up); a warning
+    says so when ``run.workers`` asked for more."""
+    import warnings
+    from .executor import default_workers
+    asked = cfg.run.workers or default_workers()
+    if cfg.run.executor == "serial":
+        return 1
+    work = study.batch_size * cfg.problem().simulations_per_design
+    if asked <= work:
+        return asked
+    if cfg.run.workers:
+        per = (f" ({study.batch_size} x {len(cfg.scenarios)} scenarios)" if cfg.scenarios
+               else "")
+        warnings.warn(CampaignWarning(
+            f"run.workers = {cfg.run.workers}: each {study.step_name} has {work} simulations"
+            f"{per}; starting {work} workers"), stacklevel=2)
+    return work
+
+
+def _executor(cfg: CampaignConfig, spec: PlantSpec, limit: TimeLimit,
+              study: Study) -> Executor:
     halfcar.kernel_warmup(spec.fmu_path)  # a cold kernel compiles once, beside the workers
-    return make_executor(spec, cfg.run.executor, cfg.run.workers, cfg.run.scheduler, limit,
+    dask = cfg.run.executor == "dask" or cfg.run.scheduler
+    workers = cfg.run.workers if dask else local_workers(cfg, study)
+    return make_executor(spec, cfg.run.executor, workers, cfg.run.scheduler, limit,
                          tls=tuple(getattr(cfg.run, n) for n in config_mod.TLS_FIELDS))
 
 
 def _execute(state: _Run, spec: PlantSpec, store: RunStore, progress: bool,
              executor: Executor | None = None) -> CampaignResult:
     try:
-        executor = executor or _executor(state.cfg, spec, state.limit)
+        executor = executor or _executor(state.cfg, spec, state.limit, state.study)
         try:
             if not state.study.done:
                 _iterate(state, executor, store, progress)
@@ -391,11 +482,12 @@ def run(cfg: CampaignConfig, progress: bool = True) -> CampaignResult:
     fmu_path = halfcar.resolve_fmu(cfg)
     spec, info, files = checked(cfg, fmu_path)
     limit = TimeLimit.create(cfg.run.time_limit)
+    study = make_study(cfg)
     # Workers (or the cluster connection) first: a run that cannot start leaves no folder.
-    executor = _executor(cfg, spec, limit)
+    executor = _executor(cfg, spec, limit, study)
     try:
         # Everything slow comes before the folder: it appears with its first checkpoint.
-        state = _Run(cfg, fmu_identity(fmu_path, info), make_study(cfg), limit, data=files)
+        state = _Run(cfg, fmu_identity(fmu_path, info), study, limit, data=files)
         store = RunStore.create(cfg.run.out, cfg.name, cfg.run.seed)
         try:
             state.commit(store)

@@ -41,6 +41,10 @@ class Study(Protocol):
     @property
     def total(self) -> int: ...
 
+    @property
+    def batch_size(self) -> int:
+        """The most designs one :meth:`ask` gives (more workers than that would idle)."""
+
     def ask(self) -> np.ndarray: ...
 
     def tell(self, scored: list[Scored], evaluations: int) -> dict: ...
@@ -177,6 +181,10 @@ class PsoStudy:
     def total(self) -> int:
         return self.settings.iterations + 1
 
+    @property
+    def batch_size(self) -> int:
+        return self.settings.swarm_size
+
     def ask(self) -> np.ndarray:
         self._x = self.swarm.ask()
         return self._x
@@ -184,7 +192,10 @@ class PsoStudy:
     def tell(self, scored: list[Scored], evaluations: int) -> dict:
         f = np.array([s.objective for s in scored])
         k = self.swarm.state.k
-        self.swarm.tell(f)
+        if self.settings.constraint_handling == "feasibility":
+            self.swarm.tell(f, np.array([s.violation for s in scored]))
+        else:
+            self.swarm.tell(f)
         return {"iteration": k, "evaluations": evaluations, "best": self.swarm.state.gbest_f,
                 "mean": _finite_mean(f),
                 "spread": float(np.mean(np.std(self._x, axis=0) / (self.upper - self.lower))),
@@ -233,6 +244,10 @@ class ParetoStudy:
     @property
     def total(self) -> int:
         return self.settings.generations
+
+    @property
+    def batch_size(self) -> int:
+        return self.settings.population
 
     def ask(self) -> np.ndarray:
         return self.search.ask()
@@ -305,6 +320,10 @@ class _Batched:
     @property
     def total(self) -> int:
         return math.ceil(len(self.algorithm.X) / self.algorithm.settings.batch)
+
+    @property
+    def batch_size(self) -> int:
+        return min(self.algorithm.settings.batch, len(self.algorithm.X))
 
     def ask(self) -> np.ndarray:
         return self.algorithm.ask()

@@ -90,7 +90,11 @@ def main(argv: list[str]) -> None:
     (the first message is the :class:`PlantSpec`)."""
     from multiprocessing.connection import Connection
     conn = Connection(int(argv[0]))
-    serve(conn, conn.recv(), int(argv[1]), argv[2])
+    try:
+        spec = conn.recv()
+    except (EOFError, OSError):  # the parent was gone (interrupted) before it sent the spec
+        os._exit(0)
+    serve(conn, spec, int(argv[1]), argv[2])
 
 
 def failed(spec: PlantSpec, design, status: str, reason: str) -> Evaluation:

@@ -208,7 +208,8 @@ def test_ctrl_c_after_the_first_checkpoint_gives_the_resume_hint(fmu_path, tmp_p
     assert "continue with: python -m optimizer resume" in str(stopped)
     assert (stopped.run_dir / "checkpoint.json").is_file()
     monkeypatch.undo()
-    assert campaign_mod.resume(stopped.run_dir, progress=False).evaluations == 3 * 2
+    resumed = campaign_mod.resume(stopped.run_dir, progress=False, fmu=str(fmu_path))
+    assert resumed.evaluations == 3 * 2
 
 
 def _interrupted(call) -> campaign_mod.CampaignInterrupted:
@@ -233,7 +234,8 @@ def test_ctrl_c_while_a_resume_starts_its_workers_gives_the_resume_hint(fmu_path
     monkeypatch.setattr(campaign_mod, "_iterate", interrupted)
     first = _interrupted(lambda: run_campaign(cfg, progress=False))
     monkeypatch.setattr(campaign_mod, "make_executor", interrupted)
-    again = _interrupted(lambda: campaign_mod.resume(first.run_dir, progress=False))
+    again = _interrupted(lambda: campaign_mod.resume(first.run_dir, progress=False,
+                                                     fmu=str(fmu_path)))
     assert f"continue with: python -m optimizer resume {first.run_dir}" in str(again)
 
 

@@ -45,11 +45,9 @@ from pythonfmu3.variable_types import EnumerationType
 
 if __package__:  # imported as fmu_src.HalfCarSeat_fmi3 (development)
     from . import binary, model, slave, variables
-    from .road import ROAD_BUMP
     from .slave import SETTABLE, Mode, Refused, SlaveBase, entry
 else:  # loaded by the FMU's binary from resources/
     from halfcar_core import binary, model, slave, variables
-    from halfcar_core.road import ROAD_BUMP
     from halfcar_core.slave import SETTABLE, Mode, Refused, SlaveBase, entry
 
 _CAUSALITY = {"parameter": Fmi3Causality.parameter, "input": Fmi3Causality.input,
@@ -383,15 +381,13 @@ class HalfCarSeat(SlaveBase, Fmi3SlaveBase, ModelExchange, CoSimulation):
 
     @entry(Mode.STEP)
     def update_discrete_states(self):
-        """No discrete states; the next kink of the bump is announced as a time event. The
-        point is one of the solution: the running extrema take it."""
+        """No discrete states; the model's next time event (the bump's kinks) is announced.
+        The point is one of the solution: the running extrema take it."""
         self._enter_me()
         self._accept_point()
-        if self.road == ROAD_BUMP and self._r is not None:
-            T, xi = self._r[2], self._r[3]
-            later = [t for t in (0.0, T, xi, xi + T) if t > self.time * (1 + 1e-12) + 1e-12]
-            if later:
-                return DiscreteStatesResult(nextEventTimeDefined=True, nextEventTime=min(later))
+        t = self._next_event()
+        if t is not None:
+            return DiscreteStatesResult(nextEventTimeDefined=True, nextEventTime=t)
         return DiscreteStatesResult()
 
     # -- modelDescription ------------------------------------------------------------------

@@ -19,7 +19,7 @@ import sys
 
 from . import iso8608, kernel, model
 from .road import (ROAD_BUMP, ROAD_DISTANCE_MAX, ROAD_EXTERNAL, ROAD_FILE, ROAD_ISO8608,
-                   ROAD_SAMPLED, RoadFileError, read_road_file)
+                   RoadFileError, bump_kinks, read_road_file)
 
 
 class SetupError(ValueError):
@@ -75,7 +75,7 @@ def road_data(slave, t: float) -> tuple:
         return model.bump_road(slave._p, V=slave.V, h=slave.h, wavelength=slave.wavelength)
     if slave.road == ROAD_EXTERNAL:
         return (t, slave.u_f, slave.du_f, slave.u_r, slave.du_r)
-    wheelbase = slave._p[9] + slave._p[10]
+    wheelbase = slave._p[model.P.L_f] + slave._p[model.P.L_r]
     if slave.road == ROAD_ISO8608:
         return (float(slave.road_x0), float(slave.V), wheelbase, 1.0 / iso8608.DX,
                 float(iso8608.GRID))
@@ -101,7 +101,7 @@ def _check_distance(slave, t: float) -> str:
 def _check_file_range(slave, t_from: float, t_to: float) -> str:
     """``""`` if both wheels stay on the road file over ``[t_from, t_to]``, else the reason."""
     _, _, first, last = _file(slave)
-    x0, V, wheelbase = slave._r[0], slave._r[1], slave._r[2]
+    x0, V, wheelbase, _, _ = slave._r
     if x0 + V * t_from - wheelbase < first:
         return (f"road_x0 = {x0:g} m puts the rear wheel at {x0 + V * t_from - wheelbase:g} m, "
                 f"before the start of road_file {slave.road_file!r} ({first:g} m); road_x0 must "
@@ -170,7 +170,7 @@ def _flat_file(slave, t0: float, t_stop: float) -> str:
     """``""``, or that the wheels drive only over a flat part of the road file (its events,
     where the height changes, lie elsewhere)."""
     tab = _file(slave)[0]
-    x0, V, wheelbase = slave._r[0], slave._r[1], slave._r[2]
+    x0, V, wheelbase, _, _ = slave._r
     lo, hi = x0 + V * t0 - wheelbase, x0 + V * t_stop   # the rear wheel's start, the front's end
     n = len(tab) // 2
     d, z = tab[0::2], tab[1::2]
@@ -211,11 +211,20 @@ def snapped(slave, t: float, tolerance: float) -> float:
     if abs(t - grid) <= limit:
         return grid
     if slave.road == ROAD_BUMP and slave._r is not None:
-        T, xi = slave._r[2], slave._r[3]
-        for kink in (T, xi, xi + T):
+        for kink in bump_kinks(slave._r)[1:]:
             if abs(t - kink) <= limit:
                 return kink
     return t
+
+
+def next_event(slave) -> float | None:
+    """The time of the next time event after the slave's current time: on the bump its next
+    kink (:func:`road.bump_kinks`), where the road's rates jump; else None."""
+    if slave.road != ROAD_BUMP or slave._r is None:
+        return None
+    t = slave.time
+    later = [k for k in bump_kinks(slave._r) if k > t * (1 + 1e-12) + 1e-12]
+    return min(later) if later else None
 
 
 def step(slave, current_time: float, step_size: float) -> str:
@@ -236,10 +245,11 @@ def step(slave, current_time: float, step_size: float) -> str:
             return problem
     road, tab, h = slave.road, road_table(slave), step_size / n
     if road != ROAD_EXTERNAL and SAMPLED_MIN_STEPS <= n <= SAMPLED_MAX_STEPS:
-        tab = _sampled_road(_road_key(slave), road, slave._r, tab, current_time, h, n)
-        road = ROAD_SAMPLED
-    y, m, a, ok = kernel.advance(slave._y, slave._m, slave._p, road, slave._r, tab,
-                                 current_time, h, n)
+        samples = _sampled_road(_road_key(slave), road, slave._r, tab, current_time, h, n)
+        y, m, a, ok = kernel.integrate(slave._y, slave._m, slave._p, samples, h, n)
+    else:
+        y, m, a, ok = kernel.advance(slave._y, slave._m, slave._p, road, slave._r, tab,
+                                     current_time, h, n)
     if not ok:
         return (f"simulation diverged in [{current_time:g}, {current_time + step_size:g}] s: "
                 f"the state became non-finite (dt = {slave.dt:g} s too large for the "
@@ -253,7 +263,7 @@ def step(slave, current_time: float, step_size: float) -> str:
 #: floating-point operation is about 100 times slower. 1e-280 m is no physics.
 TINY = 1e-280
 #: The decaying entries of the metrics: the Wk filter states and the running mean square.
-_DECAYING = tuple(range(9, 17)) + (20,)
+_DECAYING = tuple(range(model.FILTER.start, model.FILTER.stop)) + (model.M.ms_a_p_w,)
 
 
 def _flushed(y, m, a) -> tuple:
@@ -268,11 +278,11 @@ def _flushed(y, m, a) -> tuple:
 
 
 #: doSteps of this many internal steps take the road from a table of its values at the RK4
-#: stage times (:func:`model.road_samples`), made once per process for each road, start
-#: time, step and length: an optimizer's evaluations are one such doStep each, so they read
-#: 8 floats per step instead of evaluating the bump's sines or two cubic lookups per stage
-#: time. Shorter steps compute the road in the loop (a table would not be reused); the upper
-#: bound keeps a table at 4 MB (65 s at dt = 1 ms).
+#: stage times (:func:`model.road_samples`) kept per process for each road, start time,
+#: step and length: an optimizer's evaluations are one such doStep each, so the bump's sines
+#: or the profile's cubic lookups are evaluated once per process. Other doSteps sample their
+#: road afresh (:func:`model.advance`: a short table would not be reused); the upper bound
+#: keeps a table at 4 MB (65 s at dt = 1 ms).
 SAMPLED_MIN_STEPS, SAMPLED_MAX_STEPS = 64, 2 ** 16
 _SAMPLED: dict = {}
 #: Bytes of sampled roads kept per process, least recently used dropped first: a robust
@@ -298,8 +308,8 @@ def _sampled_road(key, road, r, tab, t0: float, h: float, n: int) -> array.array
     full = (road, r, key, t0, h, n)
     out = _SAMPLED.pop(full, None)
     if out is None:
-        out = array.array("d", bytes(8 * (4 + 8 * n)))
-        kernel.road_samples(out, road, r, tab, t0, h, n)
+        out = model.sample_table(n)
+        kernel.road_samples(out, road, r, tab, t0, h, 0, n)
         kept = sum(len(a) for a in _SAMPLED.values()) * 8
         while _SAMPLED and kept + 8 * len(out) > _SAMPLED_BYTES:
             kept -= 8 * len(_SAMPLED.pop(next(iter(_SAMPLED))))  # the least recently used

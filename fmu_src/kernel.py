@@ -1,9 +1,10 @@
 """The integration loop the FMU runs: numba-compiled when numba is importable, else pure Python.
 
-``advance`` is :func:`model.advance` compiled by ``numba.njit`` from the same source, or
-``model.advance`` itself when numba is missing, disabled (``HALFCAR_NUMBA=0``) or fails;
+``integrate`` is :func:`model.integrate` compiled by ``numba.njit`` from the same source, or
+``model.integrate`` itself when numba is missing, disabled (``HALFCAR_NUMBA=0``) or fails;
 the other :data:`FUNCTIONS` likewise (the road tabulated at the RK4 stage times of one
-doStep, the initial sample, the metric outputs).
+doStep, the initial sample, the metric outputs). ``advance`` is :func:`model.advance` over
+the active ``integrate`` and ``road_samples`` (a road of any kind, sampled in tables here).
 :data:`COMPILED` says which path is active and :data:`INFO` why. Both are resolved on
 first access (module ``__getattr__``), so importing this module costs nothing and
 building the FMU never compiles.
@@ -21,12 +22,12 @@ copied into a stable per-user folder named by a hash of their contents::
     ${XDG_CACHE_HOME:-~/.cache}/halfcar-fmu/<sha256[:16]>/halfcar_kernel_<sha256[:16]>/
 
 (``HALFCAR_CACHE_DIR`` overrides the root), imported from there as package
-``halfcar_kernel_<hash>``, and its ``advance`` is compiled with ``cache=True``. Same
+``halfcar_kernel_<hash>``, and its functions are compiled with ``cache=True``. Same
 contents, same path, same fixed mtime: every later process, run, worker or FMU
 extraction on the machine loads the machine code from that folder's ``__pycache__``.
 A change to any of the sources gives a new folder, so a stale kernel is never loaded
 (numba itself would not notice a change in ``road.py`` or ``_jit.py``, only in the
-file holding ``advance``). The folder is written under a temporary name and renamed
+file holding ``integrate``). The folder is written under a temporary name and renamed
 into place, so concurrent workers never see a half-written copy; numba writes its own
 index and data files with write-then-rename too.
 
@@ -46,6 +47,7 @@ each of them compiling the same kernel at once.
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib
 import importlib.util
@@ -136,31 +138,24 @@ def _import_staged(package: Path):
     return importlib.import_module(name + ".model")
 
 
-#: The one signature compiled: y, m, p, road, r, tab, t0, h, n (see :func:`model.advance`);
-#: ``tab`` is an ``array.array("d")`` (numba reads it through the buffer protocol, no numpy
-#: array is needed on the pure-Python path).
-def _signature(numba):
-    f8 = numba.float64
-    i8 = numba.int64
-    tup = numba.types.UniTuple
-    return (tup(f8, 10), tup(f8, len(model.EMPTY_METRICS)), tup(f8, len(model.PARAMETER_NAMES)),
-            i8, tup(f8, 5), numba.typeof(model.NO_TABLE), f8, f8, i8)
-
-
-def _helper_signatures(numba):
-    """The other compiled functions of one evaluation, by name: :func:`model.road_samples`
-    (``out`` typed like ``tab``), :func:`model.start` (the initial sample) and
-    :func:`model.metric_values` (the metric outputs), each a few microseconds in Python."""
+def _signatures(numba):
+    """The one signature compiled of each of :data:`FUNCTIONS`: :func:`model.integrate` (y, m,
+    p, the road samples, h, n), :func:`model.road_samples`, :func:`model.start` (the initial
+    sample) and :func:`model.metric_values` (the metric outputs), the last three a few
+    microseconds each in Python. Tables are ``array.array("d")`` (numba reads them through the
+    buffer protocol, no numpy array is needed on the pure-Python path)."""
     f8, i8, tup = numba.float64, numba.int64, numba.types.UniTuple
     table = numba.typeof(model.NO_TABLE)
-    m, p = tup(f8, len(model.EMPTY_METRICS)), tup(f8, len(model.PARAMETER_NAMES))
-    return {"road_samples": (table, i8, tup(f8, 5), table, f8, f8, i8),
-            "start": (p, i8, tup(f8, 5), table, f8, tup(f8, 10)),
+    y, m = tup(f8, len(model.STATE_NAMES)), tup(f8, len(model.METRIC_SLOT_NAMES))
+    p, r = tup(f8, len(model.PARAMETER_NAMES)), tup(f8, 5)
+    return {"integrate": (y, m, p, table, f8, i8),
+            "road_samples": (table, i8, r, table, f8, f8, i8, i8),
+            "start": (p, i8, r, table, f8, y),
             "metric_values": (m, p)}
 
 
-#: The functions this module provides, compiled or as :mod:`model` has them.
-FUNCTIONS = ("advance", "road_samples", "start", "metric_values")
+#: The functions compiled, or as :mod:`model` has them.
+FUNCTIONS = ("integrate", "road_samples", "start", "metric_values")
 #: numba's fast-math flags for the kernel: none. {"contract"} (LLVM fuses a multiplication
 #: and an addition into one FMA, one rounding instead of two) takes a quarter off the 3 s
 #: evaluation (measured 0.20 -> 0.15 ms), but moves the results by about 1e-15 from the
@@ -228,7 +223,7 @@ def _compile(held: bool = False):
         import numba
     except ImportError as exc:  # pragma: no cover - _jit imported it already
         return pure, False, f"pure Python (numba import failed: {exc})"
-    signatures = {"advance": _signature(numba), **_helper_signatures(numba)}
+    signatures = _signatures(numba)
     lock = None
     try:
         package = cache_package()
@@ -255,13 +250,19 @@ def _compile(held: bool = False):
             os.close(lock)
 
 
+def _activate(fns: dict, compiled: bool, info: str) -> None:
+    """Make ``fns`` (and ``advance`` over them) this module's functions."""
+    advance = functools.partial(model.advance, integrate_fn=fns["integrate"],
+                                samples_fn=fns["road_samples"])
+    _state.update(fns, advance=advance, COMPILED=compiled, INFO=info)
+    globals().update(_state)  # later attribute lookups bypass __getattr__
+
+
 def load():
-    """Resolve (once per process) and return ``advance``; also sets the other
-    :data:`FUNCTIONS`, ``COMPILED`` and ``INFO``."""
+    """Resolve (once per process) and return ``advance``; also sets :data:`FUNCTIONS`,
+    ``COMPILED`` and ``INFO``."""
     if not _state:
-        fns, compiled, info = _compile()
-        _state.update(fns, COMPILED=compiled, INFO=info)
-        globals().update(_state)  # later attribute lookups bypass __getattr__
+        _activate(*_compile())
     return _state["advance"]
 
 
@@ -279,14 +280,12 @@ def compile_now() -> str:
     """Compile (or load) the kernel into the disk cache in this process, whose caller holds
     the compile lock already (see :func:`lock_path`); return :data:`INFO`."""
     _state.clear()
-    fns, compiled, info = _compile(held=True)
-    _state.update(fns, COMPILED=compiled, INFO=info)
-    globals().update(_state)
-    return info
+    _activate(*_compile(held=True))
+    return _state["INFO"]
 
 
 def __getattr__(name):
-    if name in FUNCTIONS or name in ("COMPILED", "INFO"):
+    if name in FUNCTIONS or name in ("advance", "COMPILED", "INFO"):
         load()
         return _state[name]
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -7,22 +7,26 @@ tuples, with no knowledge of FMI: the FMU slave, the tests and the compiled kern
 
 Conventions
 -----------
-State ``y`` (10 floats): ``x_p, x_wf, x_wr, x_v, theta, v_p, v_wf, v_wr, v_v, v_theta``.
-Parameters ``p`` (23 floats, in :data:`PARAMETER_NAMES` order: Table 1, the design, then
-gravity ``g``, ``tire_contact`` (0 bilateral, 1 unilateral), ``susp_travel`` and
-``ride_measures`` (0: the co-simulation kernel skips the ISO 2631-1 and road-holding measures,
-which then read 0, :data:`RIDE_MEASURE_NAMES`)).
+Every tuple the core passes is laid out by a table of names, and the code reads it by
+name through a slot tuple derived from that table once (:func:`slots`): ``p[P.k_sf]``,
+``y[Y.theta]``, ``m[M.a_p_max]``, groups as slices (``m[PEAKS]``). numba reads a module-level
+tuple as a constant, so ``p[P.k_sf]`` compiles to a fixed offset, as a literal index would.
+
+State ``y`` (:data:`STATE_NAMES`, slots :data:`Y`). Parameters ``p`` (:data:`PARAMETER_NAMES`,
+slots :data:`P`: Table 1, the design, then gravity ``g``, ``tire_contact`` (0 bilateral,
+1 unilateral), ``susp_travel`` and ``ride_measures`` (0: the co-simulation kernel skips the
+ISO 2631-1 and road-holding measures, which then read 0, :data:`RIDE_MEASURE_NAMES`)).
 Road ``(road, r, tab)``: ``road`` is :data:`~fmu_src.road.ROAD_BUMP` with
 ``r = (h, omega, T, xi, 0)``, :data:`~fmu_src.road.ROAD_EXTERNAL` with
 ``r = (t0, u_f0, du_f, u_r0, du_r)``, or a profile road (ISO 8608, file) with
 ``r = (x0, V, wheelbase, 1/dx, n)`` and its table ``tab`` (see :mod:`fmu_src.road`; an empty
-array for the first two). Inside :func:`advance` the code :data:`~fmu_src.road.ROAD_SAMPLED`
-stands for any road whose values at the RK4 stage times are already in ``tab``
-(:func:`road_samples`).
-Metrics ``m`` (31 floats), updated at every internal step: the paper's peaks and the
-``a_p**2`` sum and sample count (9, :data:`PEAK_SLOTS`), the eight ISO 2631-1 Wk filter
-states (:mod:`fmu_src.iso2631`), its six running measures, and eight road-holding and
-working-space accumulators (:data:`HOLDING_SLOTS`).
+array for the first two). The integrator (:func:`integrate`) reads the road only from its
+samples at the RK4 stage times (:func:`road_samples`), whatever the road.
+Metrics ``m`` (:data:`METRIC_SLOT_NAMES`, slots :data:`M`), updated at every internal step:
+the paper's peaks and the ``a_p**2`` sum and sample count (:data:`PEAKS`), the eight
+ISO 2631-1 Wk filter states (:data:`FILTER`, :mod:`fmu_src.iso2631`), its six running
+measures (:data:`COMFORT`), and eight road-holding and working-space accumulators
+(:data:`HOLDING`).
 
 Gravity enters only through the static tire loads (:func:`static_loads`): the equations
 stay deviations from static equilibrium, as in the paper. With ``tire_contact = 1`` the
@@ -31,12 +35,13 @@ dynamic tire force is bounded below by minus the static load, so the total never
 from __future__ import annotations
 
 import array
+import collections
 import math
 from dataclasses import dataclass
 
 from . import iso2631
 from ._jit import jitable
-from .road import ROAD_BUMP, ROAD_EXTERNAL, ROAD_SAMPLED, bump, bump_constants, linear, profile
+from .road import ROAD_BUMP, ROAD_EXTERNAL, bump, bump_constants, linear, profile
 
 STATE_NAMES = ("x_p", "x_wf", "x_wr", "x_v", "theta", "v_p", "v_wf", "v_wr", "v_v", "v_theta")
 ACCELERATION_NAMES = ("a_p", "a_wf", "a_wr", "a_v", "a_theta")
@@ -53,7 +58,7 @@ DESIGN_NAMES = ("k_sf", "k_sr", "k_p", "k_pn", "c_sf", "c_sr", "c_p")
 #: Instantaneous deflections, in the order :func:`deflections` returns them.
 DEFLECTION_NAMES = ("tire_defl_f", "tire_defl_r", "susp_defl_f", "susp_defl_r", "seat_defl")
 
-#: Running metrics, in the order of the metric tuple ``m`` (before its two accumulators).
+#: Running metrics, the values :func:`metric_values` forms from the metric tuple ``m``.
 METRIC_NAMES = (
     "a_p_max", "a_p_absmax", "a_v_absmax", "tire_defl_f_absmax", "tire_defl_r_absmax",
     "susp_defl_f_absmax", "susp_defl_r_absmax", "a_p_rms",
@@ -65,13 +70,49 @@ METRIC_NAMES = (
 )
 #: The ISO 2631-1 and road-holding measures: co-simulation with ``ride_measures = 0`` skips
 #: them, and they read 0 there (the parameter ``ride_measures`` says they are not computed).
-RIDE_MEASURE_NAMES = METRIC_NAMES[8:]
+RIDE_MEASURE_NAMES = METRIC_NAMES[METRIC_NAMES.index("a_p_w"):]
 #: Instantaneous dynamic tire forces (compression positive), as :func:`tire_forces` returns.
 TIRE_FORCE_NAMES = ("F_tire_f", "F_tire_r")
-#: Slots of the metric tuple ``m``: paper peaks and the a_p RMS accumulators, the Wk filter
-#: states, the ISO 2631-1 measures, then road holding: sums of F_t^2 front/rear, minimum
-#: total tire force front/rear, lift-off time front/rear, time beyond the travel front/rear.
-PEAK_SLOTS, FILTER_SLOTS, COMFORT_SLOTS, HOLDING_SLOTS = 9, 8, 6, 8
+#: The Wk filter's states (modal coordinates, :mod:`fmu_src.iso2631`).
+FILTER_NAMES = ("wk_1", "wk_2", "wk_3", "wk_4", "wk_5", "wk_6", "wk_7", "wk_8")
+
+#: Slots of the metric tuple ``m``, in four groups: the paper's peaks with the a_p r.m.s.
+#: accumulators (:func:`record`), the Wk filter states, the ISO 2631-1 measures
+#: (:func:`iso2631.record`), road holding (:func:`record_holding`: sums of F_t^2, minimum total
+#: tire forces, lift-off time, time beyond the travel, front and rear).
+PEAK_SLOT_NAMES = METRIC_NAMES[:METRIC_NAMES.index("a_p_rms")] + ("sum_a_p2", "n_samples")
+COMFORT_SLOT_NAMES = ("sum_a_p_w2", "n_a_p_w", "int_a_p_w4", "ms_a_p_w", "ms_a_p_w_max",
+                      "a_p_w_absmax")
+HOLDING_SLOT_NAMES = ("sum_F_tire_f2", "sum_F_tire_r2", "F_tire_f_min", "F_tire_r_min",
+                      "lift_off_time_f", "lift_off_time_r", "susp_over_time_f", "susp_over_time_r")
+METRIC_SLOT_NAMES = PEAK_SLOT_NAMES + FILTER_NAMES + COMFORT_SLOT_NAMES + HOLDING_SLOT_NAMES
+
+
+def slots(name: str, names: tuple[str, ...]):
+    """A named tuple of the positions of ``names`` (``slots("P", ("a", "b")).b == 1``)."""
+    return collections.namedtuple(name, names)(*range(len(names)))
+
+
+def _span(first: str, last: str, of) -> slice:
+    """The slice of slots ``first`` to ``last`` (inclusive) of slot tuple ``of``."""
+    return slice(getattr(of, first), getattr(of, last) + 1)
+
+
+P = slots("ParameterSlots", PARAMETER_NAMES)
+Y = slots("StateSlots", STATE_NAMES)
+A = slots("AccelerationSlots", ACCELERATION_NAMES)
+M = slots("MetricSlots", METRIC_SLOT_NAMES)
+#: The groups of ``m``.
+PEAKS = _span(PEAK_SLOT_NAMES[0], PEAK_SLOT_NAMES[-1], M)
+FILTER = _span(FILTER_NAMES[0], FILTER_NAMES[-1], M)
+COMFORT = _span(COMFORT_SLOT_NAMES[0], COMFORT_SLOT_NAMES[-1], M)
+HOLDING = _span(HOLDING_SLOT_NAMES[0], HOLDING_SLOT_NAMES[-1], M)
+#: The displacements and the velocities of ``y``; in a derivative of ``y`` (:func:`rates`)
+#: the slots of the velocities hold the accelerations.
+POSITIONS = _span("x_p", "theta", Y)
+VELOCITIES = _span("v_p", "v_theta", Y)
+#: Floats per road sample ``(u_f, du_f, u_r, du_r)`` in a table of :func:`road_samples`.
+SAMPLE = 4
 
 #: Paper Table 1 (SI units) with the un-optimized design as the design values.
 TABLE1 = {
@@ -107,18 +148,25 @@ def prepare(p):
     tire forces (``-inf``: the paper's bilateral tire; minus the static load: unilateral)
     in place of the rest (``g, tire_contact, susp_travel, ride_measures``).
 
-    Formed once per :func:`advance` call: inside the RK4 loop the stage derivatives are a
+    Formed once per :func:`integrate` call: inside the RK4 loop the stage derivatives are a
     chain of dependent operations, where a division costs 3-4 multiplications' latency and
     a branch calling :func:`static_loads` kept LLVM from inlining the derivative (measured:
     0.21 -> 0.145 ms per 3 s of the bare RK4). The results differ from dividing by the
     masses in the last bit only."""
     lo_f, lo_r = -math.inf, -math.inf
-    if p[20] != 0.0:  # unilateral: the total tire force F_static + F_t cannot pull
+    if p[P.tire_contact] != 0.0:  # unilateral: the total tire force F_static + F_t cannot pull
         F_sf, F_sr = static_loads(p)
         lo_f, lo_r = -F_sf, -F_sr
-    return (1.0 / p[0], 1.0 / p[1], 1.0 / p[2], 1.0 / p[3], 1.0 / p[4],
-            p[5], p[6], p[7], p[8], p[9], p[10], p[11],
-            p[12], p[13], p[14], p[15], p[16], p[17], p[18], lo_f, lo_r)
+    return (1.0 / p[P.m_wf], 1.0 / p[P.m_wr], 1.0 / p[P.m_v], 1.0 / p[P.m_p], 1.0 / p[P.I_v],
+            p[P.k_wf], p[P.k_wr], p[P.c_wf], p[P.c_wr], p[P.L_f], p[P.L_r], p[P.L_p],
+            p[P.k_sf], p[P.k_sr], p[P.k_p], p[P.k_pn], p[P.c_sf], p[P.c_sr], p[P.c_p], lo_f, lo_r)
+
+
+@jitable
+def tire_force(k_w, c_w, u, du, x_w, v_w):
+    """Dynamic force of one tire's spring and damper (compression positive), before the
+    unilateral tire's bound: ``k_w (u - x_w) + c_w (du - v_w)``."""
+    return k_w * (u - x_w) + c_w * (du - v_w)
 
 
 @jitable
@@ -128,13 +176,15 @@ def rates(y, q, u):
     (r_wf, r_wr, r_v, r_p, r_I, k_wf, k_wr, c_wf, c_wr, L_f, L_r, L_p,
      k_sf, k_sr, k_p, k_pn, c_sf, c_sr, c_p, lo_f, lo_r) = q
     u_f, du_f, u_r, du_r = u
+    # The spring arguments are summed in the paper's order (eqs. 2-6), which rounds
+    # differently from the deflection outputs' (deflections): both are kept as they are.
     d = x_v - x_p - L_p * theta                      # seat spring deflection
     dd = v_v - v_p - L_p * v_theta
     F_p = k_p * d + k_pn * d * d * d + c_p * dd      # cubic seat spring (eq. 1) and damper
     F_f = k_sf * (x_wf - x_v + L_f * theta) + c_sf * (v_wf - v_v + L_f * v_theta)
     F_r = k_sr * (x_wr - x_v - L_r * theta) + c_sr * (v_wr - v_v - L_r * v_theta)
-    F_tf = k_wf * (u_f - x_wf) + c_wf * (du_f - v_wf)   # dynamic tire forces
-    F_tr = k_wr * (u_r - x_wr) + c_wr * (du_r - v_wr)
+    F_tf = tire_force(k_wf, c_wf, u_f, du_f, x_wf, v_wf)
+    F_tr = tire_force(k_wr, c_wr, u_r, du_r, x_wr, v_wr)
     if F_tf < lo_f:  # never with the bilateral tire (lo = -inf); no call, no parameter test
         F_tf = lo_f
     if F_tr < lo_r:
@@ -151,20 +201,27 @@ def rates(y, q, u):
 def static_loads(p):
     """Static tire loads ``(F_f, F_r)`` from gravity ``g`` (MODEL.md (ride) 4; the seat is ``L_p``
     ahead of the centre of gravity)."""
-    m_wf, m_wr, m_v, m_p, L_f, L_r, L_p, g = p[0], p[1], p[2], p[3], p[9], p[10], p[11], p[19]
+    m_wf, m_wr, m_v, m_p = p[P.m_wf], p[P.m_wr], p[P.m_v], p[P.m_p]
+    L_f, L_r, L_p, g = p[P.L_f], p[P.L_r], p[P.L_p], p[P.g]
     L = L_f + L_r
     return (g * (m_wf + (m_v * L_r + m_p * (L_r + L_p)) / L),
             g * (m_wr + (m_v * L_f + m_p * (L_f - L_p)) / L))
 
 
 @jitable
+def raw_tire_forces(y, p, u):
+    """The spring-damper forces of both tires (:func:`tire_force`) of state ``y`` on road ``u``."""
+    u_f, du_f, u_r, du_r = u
+    return (tire_force(p[P.k_wf], p[P.c_wf], u_f, du_f, y[Y.x_wf], y[Y.v_wf]),
+            tire_force(p[P.k_wr], p[P.c_wr], u_r, du_r, y[Y.x_wr], y[Y.v_wr]))
+
+
+@jitable
 def tire_forces(y, p, u):
     """Dynamic tire forces ``(F_tf, F_tr)`` (compression positive) the model applies: the
     spring-damper force, bounded below by minus the static load if ``tire_contact = 1``."""
-    u_f, du_f, u_r, du_r = u
-    F_tf = p[5] * (u_f - y[1]) + p[7] * (du_f - y[6])
-    F_tr = p[6] * (u_r - y[2]) + p[8] * (du_r - y[7])
-    if p[20] != 0.0:
+    F_tf, F_tr = raw_tire_forces(y, p, u)
+    if p[P.tire_contact] != 0.0:
         F_sf, F_sr = static_loads(p)
         if F_tf < -F_sf:
             F_tf = -F_sf
@@ -176,28 +233,34 @@ def tire_forces(y, p, u):
 @jitable
 def accelerations(y, p, u_f, du_f, u_r, du_r):
     """Accelerations ``(a_p, a_wf, a_wr, a_v, a_theta)`` of state ``y`` under road ``u``."""
-    k = derivative(y, p, (u_f, du_f, u_r, du_r))
-    return k[5], k[6], k[7], k[8], k[9]
+    return derivative(y, p, (u_f, du_f, u_r, du_r))[VELOCITIES]
+
+
+@jitable
+def susp_deflections(y, p):
+    """Front and rear suspension deflections ``x_w - (x_v -+ L theta)`` of state ``y``."""
+    x_v, theta = y[Y.x_v], y[Y.theta]
+    return y[Y.x_wf] - (x_v - p[P.L_f] * theta), y[Y.x_wr] - (x_v + p[P.L_r] * theta)
 
 
 @jitable
 def deflections(y, p, u_f, u_r):
     """Tire, suspension and seat deflections of state ``y`` over road heights ``u_f, u_r``."""
-    x_p, x_wf, x_wr, x_v, theta = y[0], y[1], y[2], y[3], y[4]
-    L_f, L_r, L_p = p[9], p[10], p[11]
-    return (x_wf - u_f,                       # tire_defl_f
-            x_wr - u_r,                       # tire_defl_r
-            x_wf - (x_v - L_f * theta),       # susp_defl_f
-            x_wr - (x_v + L_r * theta),       # susp_defl_r
-            x_v - L_p * theta - x_p)          # seat_defl
+    e_sf, e_sr = susp_deflections(y, p)
+    return (y[Y.x_wf] - u_f,                                      # tire_defl_f
+            y[Y.x_wr] - u_r,                                      # tire_defl_r
+            e_sf, e_sr,                                           # susp_defl_f, susp_defl_r
+            y[Y.x_v] - p[P.L_p] * y[Y.theta] - y[Y.x_p])          # seat_defl
 
 
 @jitable
 def road_at(road, r, t):
     """Road ``(u_f, du_f, u_r, du_r)`` at time ``t`` for the bump or the external road."""
     if road == ROAD_BUMP:
-        return bump(t, r[0], r[1], r[2], r[3])
-    return linear(t, r[0], r[1], r[2], r[3], r[4])
+        h, omega, T, xi, _ = r
+        return bump(t, h, omega, T, xi)
+    t0, u_f0, du_f, u_r0, du_r = r
+    return linear(t, t0, u_f0, du_f, u_r0, du_r)
 
 
 @jitable
@@ -210,10 +273,11 @@ def road_sample(road, r, tab, t):
 
 @jitable
 def record(m, y, a, p, u_f, u_r):
-    """Metrics ``m`` updated with one sample: state ``y``, accelerations ``a``, road heights."""
+    """Peaks ``m`` (:data:`PEAK_SLOT_NAMES`) updated with one sample: state ``y``,
+    accelerations ``a``, road heights."""
     a_p_max, a_p_absmax, a_v_absmax, tf, tr, sf, sr, sumsq, count = m
-    a_p = a[0]
-    a_v = a[3]
+    a_p = a[A.a_p]
+    a_v = a[A.a_v]
     e_tf, e_tr, e_sf, e_sr, _ = deflections(y, p, u_f, u_r)
     # Comparisons rather than max()/abs() calls: this runs at every internal step.
     if a_p > a_p_max:
@@ -241,33 +305,31 @@ def record(m, y, a, p, u_f, u_r):
 
 @jitable
 def record_holding(c, y, p, u, h, F_sf, F_sr):
-    """Road-holding accumulators ``c`` updated with the sample ending a step of size ``h``
-    (``h = 0`` for the initial sample); ``F_sf, F_sr`` are the static loads."""
+    """Road-holding accumulators ``c`` (:data:`HOLDING_SLOT_NAMES`) updated with the sample
+    ending a step of size ``h`` (``h = 0`` for the initial sample); ``F_sf, F_sr`` are the
+    static loads."""
     sum_f, sum_r, min_f, min_r, lift_f, lift_r, over_f, over_r = c
-    u_f, du_f, u_r, du_r = u
-    raw_f = p[5] * (u_f - y[1]) + p[7] * (du_f - y[6])
-    raw_r = p[6] * (u_r - y[2]) + p[8] * (du_r - y[7])
+    raw_f, raw_r = raw_tire_forces(y, p, u)
     # The wheel is off the ground where the spring-damper total would pull; the bilateral
     # tire (tire_contact = 0) pulls there, the unilateral one applies zero.
     F_f, F_r = raw_f, raw_r
     if raw_f + F_sf < 0.0:
         lift_f += h
-        if p[20] != 0.0:
+        if p[P.tire_contact] != 0.0:
             F_f = -F_sf
     if raw_r + F_sr < 0.0:
         lift_r += h
-        if p[20] != 0.0:
+        if p[P.tire_contact] != 0.0:
             F_r = -F_sr
     if F_f + F_sf < min_f:
         min_f = F_f + F_sf
     if F_r + F_sr < min_r:
         min_r = F_r + F_sr
-    travel = p[21]
-    e = y[1] - (y[3] - p[9] * y[4])           # susp_defl_f
-    if e >= travel or -e >= travel:
+    travel = p[P.susp_travel]
+    e_f, e_r = susp_deflections(y, p)
+    if e_f >= travel or -e_f >= travel:
         over_f += h
-    e = y[2] - (y[3] + p[10] * y[4])          # susp_defl_r
-    if e >= travel or -e >= travel:
+    if e_r >= travel or -e_r >= travel:
         over_r += h
     return sum_f + F_f * F_f, sum_r + F_r * F_r, min_f, min_r, lift_f, lift_r, over_f, over_r
 
@@ -295,90 +357,49 @@ def _rk4_combine(y, h6, k1, k2, k3, k4):
             y[9] + h6 * (k1[9] + 2.0 * (k2[9] + k3[9]) + k4[9]))
 
 
-def advance(y, m, p, road, r, tab, t0, h, n):
-    """Take ``n`` RK4 steps of size ``h`` from ``(t0, y)``; record metrics after each step.
+@jitable
+def _sample(tab, b):
+    """The road sample ``(u_f, du_f, u_r, du_r)`` at offset ``b`` of a road-sample table."""
+    return tab[b], tab[b + 1], tab[b + 2], tab[b + 3]
 
-    Returns ``(y, m, a, ok)``: the new state, the updated metrics, the accelerations at
-    the final time, and ``False`` if the state became non-finite (the caller then keeps
-    its previous state). Time is ``t0 + i*h``, not accumulated, so long runs do not drift.
-    The Wk filter states (in ``m``) take the same RK4 step, driven by the seat
-    acceleration of the four stages. With ``road = ROAD_SAMPLED``, ``tab`` holds the road at
-    the stage times (:func:`road_samples` of the same ``t0, h, n``): the results are
-    bit-identical to computing it here.
+
+def integrate(y, m, p, u, h, n):
+    """Take ``n`` RK4 steps of size ``h`` from ``y``; record metrics after each step.
+
+    ``u`` is the road at the stage times (:func:`road_samples`: the road at the start, then
+    at the midpoint and the end of each step). Returns ``(y, m, a, ok)``: the new state, the
+    updated metrics, the accelerations at the final time, and ``False`` if the state became
+    non-finite (the caller then keeps its previous state). The Wk filter states (in ``m``)
+    take the same RK4 step, driven by the seat acceleration of the four stages.
+
+    The road comes in as samples so that the loop is the same for every road: a road
+    dispatch inside the loop cost 25 % of the bump evaluation (measured), and an evaluation
+    reads its samples from a table made once per process (:mod:`fmu_src.cosim`).
     """
     h2 = 0.5 * h
+    h6 = h / 6.0
     decay = math.exp(-h / iso2631.TAU_MTVV)
     wc = iso2631.step_coefficients(h)
     F_sf, F_sr = static_loads(p)
     q = prepare(p)
-    ride = p[22] != 0.0  # the ISO 2631-1 and road-holding measures (ride_measures)
-    peaks, w, comfort, holding = m[0:9], m[9:17], m[17:23], m[23:31]
-    if road == ROAD_SAMPLED:
-        k1 = rates(y, q, (tab[0], tab[1], tab[2], tab[3]))
-    else:
-        k1 = rates(y, q, road_sample(road, r, tab, t0))
-    # One loop per kind of road, the same body: the road read from its samples at the stage
-    # times (a whole evaluation, see cosim.step), or computed there. A road dispatch inside
-    # the loop cost 25 % of the bump evaluation (measured), and numba does not inline a step
-    # function taking the road values as well as it inlines this.
-    if road == ROAD_SAMPLED and ride:
-        # (the whole evaluation: its loop without the ride switch's branches, 4 % faster)
-        for i in range(n):
-            b = 4 + 8 * i
-            um = (tab[b], tab[b + 1], tab[b + 2], tab[b + 3])
-            u = (tab[b + 4], tab[b + 5], tab[b + 6], tab[b + 7])
-            k2 = rates(_axpy(y, h2, k1), q, um)
-            k3 = rates(_axpy(y, h2, k2), q, um)
-            k4 = rates(_axpy(y, h, k3), q, u)
-            w = iso2631.rk4_step(w, wc, k1[5], k2[5], k3[5], k4[5])
-            y = _rk4_combine(y, h / 6.0, k1, k2, k3, k4)
-            k1 = rates(y, q, u)       # the next step's k1 gives this sample's accelerations
-            peaks = record(peaks, y, (k1[5], k1[6], k1[7], k1[8], k1[9]), p, u[0], u[2])
+    ride = p[P.ride_measures] != 0.0  # the ISO 2631-1 and road-holding measures
+    peaks, w, comfort, holding = m[PEAKS], m[FILTER], m[COMFORT], m[HOLDING]
+    k1 = rates(y, q, _sample(u, 0))
+    for i in range(n):
+        b = SAMPLE + 2 * SAMPLE * i
+        um = _sample(u, b)
+        ue = _sample(u, b + SAMPLE)
+        k2 = rates(_axpy(y, h2, k1), q, um)
+        k3 = rates(_axpy(y, h2, k2), q, um)
+        k4 = rates(_axpy(y, h, k3), q, ue)
+        if ride:
+            w = iso2631.rk4_step(w, wc, k1[Y.v_p], k2[Y.v_p], k3[Y.v_p], k4[Y.v_p])
+        y = _rk4_combine(y, h6, k1, k2, k3, k4)
+        k1 = rates(y, q, ue)       # the next step's k1 gives this sample's accelerations
+        peaks = record(peaks, y, k1[VELOCITIES], p, ue[0], ue[2])
+        if ride:
             comfort = iso2631.record(comfort, iso2631.output(w), h, decay)
-            holding = record_holding(holding, y, p, u, h, F_sf, F_sr)
-    elif road == ROAD_SAMPLED:
-        for i in range(n):
-            b = 4 + 8 * i
-            um = (tab[b], tab[b + 1], tab[b + 2], tab[b + 3])
-            u = (tab[b + 4], tab[b + 5], tab[b + 6], tab[b + 7])
-            k2 = rates(_axpy(y, h2, k1), q, um)
-            k3 = rates(_axpy(y, h2, k2), q, um)
-            k4 = rates(_axpy(y, h, k3), q, u)
-            y = _rk4_combine(y, h / 6.0, k1, k2, k3, k4)
-            k1 = rates(y, q, u)
-            peaks = record(peaks, y, (k1[5], k1[6], k1[7], k1[8], k1[9]), p, u[0], u[2])
-    elif road == ROAD_BUMP or road == ROAD_EXTERNAL:
-        for i in range(n):
-            t = t0 + i * h
-            um = road_at(road, r, t + h2)
-            k2 = rates(_axpy(y, h2, k1), q, um)
-            k3 = rates(_axpy(y, h2, k2), q, um)
-            u = road_at(road, r, t0 + (i + 1) * h)
-            k4 = rates(_axpy(y, h, k3), q, u)
-            if ride:
-                w = iso2631.rk4_step(w, wc, k1[5], k2[5], k3[5], k4[5])
-            y = _rk4_combine(y, h / 6.0, k1, k2, k3, k4)
-            k1 = rates(y, q, u)       # the next step's k1 gives this sample's accelerations
-            peaks = record(peaks, y, (k1[5], k1[6], k1[7], k1[8], k1[9]), p, u[0], u[2])
-            if ride:
-                comfort = iso2631.record(comfort, iso2631.output(w), h, decay)
-                holding = record_holding(holding, y, p, u, h, F_sf, F_sr)
-    else:
-        for i in range(n):
-            t = t0 + i * h
-            um = profile(road, r, tab, t + h2)
-            k2 = rates(_axpy(y, h2, k1), q, um)
-            k3 = rates(_axpy(y, h2, k2), q, um)
-            u = profile(road, r, tab, t0 + (i + 1) * h)
-            k4 = rates(_axpy(y, h, k3), q, u)
-            if ride:
-                w = iso2631.rk4_step(w, wc, k1[5], k2[5], k3[5], k4[5])
-            y = _rk4_combine(y, h / 6.0, k1, k2, k3, k4)
-            k1 = rates(y, q, u)       # the next step's k1 gives this sample's accelerations
-            peaks = record(peaks, y, (k1[5], k1[6], k1[7], k1[8], k1[9]), p, u[0], u[2])
-            if ride:
-                comfort = iso2631.record(comfort, iso2631.output(w), h, decay)
-                holding = record_holding(holding, y, p, u, h, F_sf, F_sr)
+            holding = record_holding(holding, y, p, ue, h, F_sf, F_sr)
     m = peaks + w + comfort + holding
     ok = True
     for v in y:
@@ -387,31 +408,58 @@ def advance(y, m, p, road, r, tab, t0, h, n):
     for v in m:  # a^4 (VDV) overflows before the state does
         if not math.isfinite(v):
             ok = False
-    return y, m, (k1[5], k1[6], k1[7], k1[8], k1[9]), ok
+    return y, m, k1[VELOCITIES], ok
 
 
 @jitable
-def road_samples(out, road, r, tab, t0, h, n):
-    """Write into ``out`` (``4 + 8 n`` floats) the road ``(u_f, du_f, u_r, du_r)`` at ``t0``,
-    then for each of ``n`` RK4 steps of size ``h`` at its midpoint and its end, from the
-    same expressions :func:`advance` evaluates (so :data:`ROAD_SAMPLED` over ``out`` gives
-    bit-identical results)."""
-    u = road_sample(road, r, tab, t0)
+def road_samples(out, road, r, tab, t0, h, i0, n):
+    """Write into ``out`` (``4 + 8 n`` floats) the road ``(u_f, du_f, u_r, du_r)`` at the
+    start of step ``i0`` of a run of steps ``h`` from ``t0``, then for each of the ``n``
+    steps ``i0 ... i0 + n - 1`` at its midpoint and its end: the table :func:`integrate`
+    reads. Times are ``t0 + i h`` (not accumulated, so long runs do not drift)."""
+    u = road_sample(road, r, tab, t0 if i0 == 0 else t0 + i0 * h)
     out[0], out[1], out[2], out[3] = u[0], u[1], u[2], u[3]
     h2 = 0.5 * h
-    for i in range(n):
-        b = 4 + 8 * i
+    for i in range(i0, i0 + n):
+        b = SAMPLE + 2 * SAMPLE * (i - i0)
         um = road_sample(road, r, tab, t0 + i * h + h2)
         u = road_sample(road, r, tab, t0 + (i + 1) * h)
         out[b], out[b + 1], out[b + 2], out[b + 3] = um[0], um[1], um[2], um[3]
         out[b + 4], out[b + 5], out[b + 6], out[b + 7] = u[0], u[1], u[2], u[3]
 
 
+def sample_table(n: int) -> array.array:
+    """A zeroed table for :func:`road_samples` of ``n`` steps."""
+    return array.array("d", bytes(8 * SAMPLE * (1 + 2 * n)))
+
+
+#: Steps per table when :func:`advance` samples the road itself (4 MB of samples).
+CHUNK_STEPS = 2 ** 16
+
+
+def advance(y, m, p, road, r, tab, t0, h, n, integrate_fn=integrate, samples_fn=road_samples):
+    """:func:`integrate` over ``n`` steps of size ``h`` from ``(t0, y)`` on road
+    ``(road, r, tab)``, its samples made here in tables of at most :data:`CHUNK_STEPS`
+    steps (``integrate_fn``, ``samples_fn``: the compiled kernel's, :mod:`fmu_src.kernel`).
+    Returns what :func:`integrate` returns, bit for bit that of one table of all steps."""
+    i0, a, ok = 0, None, True
+    while True:
+        count = min(n - i0, CHUNK_STEPS)
+        u = sample_table(count)
+        samples_fn(u, road, r, tab, t0, h, i0, count)
+        y, m, a, ok = integrate_fn(y, m, p, u, h, count)
+        i0 += count
+        if i0 >= n or not ok:
+            return y, m, a, ok
+
+
 ZERO_STATE = (0.0,) * 10
 #: The table argument of the analytic roads (bump, external): an empty float array.
 NO_TABLE = array.array("d")
+#: The metric tuple before the first sample.
 EMPTY_METRICS = ((-math.inf, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0) + iso2631.ZERO_FILTER
                  + iso2631.EMPTY_MEASURES + (0.0, 0.0, math.inf, math.inf, 0.0, 0.0, 0.0, 0.0))
+assert len(EMPTY_METRICS) == len(METRIC_SLOT_NAMES)
 
 
 @jitable
@@ -423,15 +471,16 @@ def start(p, road, r, tab, t0, y=ZERO_STATE):
     a = accelerations(y, p, u[0], u[1], u[2], u[3])
     e = EMPTY_METRICS
     F_sf, F_sr = static_loads(p)
-    m = (record(e[0:9], y, a, p, u[0], u[2]) + e[9:17] + iso2631.record(e[17:23], 0.0, 0.0, 1.0)
-         + record_holding(e[23:31], y, p, u, 0.0, F_sf, F_sr))
+    m = (record(e[PEAKS], y, a, p, u[0], u[2]) + e[FILTER]
+         + iso2631.record(e[COMFORT], 0.0, 0.0, 1.0)
+         + record_holding(e[HOLDING], y, p, u, 0.0, F_sf, F_sr))
     return m, a
 
 
 def rest_state(p, u_f: float, u_r: float) -> tuple:
     """The state at rest on road heights ``u_f, u_r``: wheels on the road, every spring
     unloaded (an equilibrium of the nonlinear model too), velocities zero."""
-    L_f, L_r, L_p = p[9], p[10], p[11]
+    L_f, L_r, L_p = p[P.L_f], p[P.L_r], p[P.L_p]
     theta = (u_r - u_f) / (L_f + L_r)
     x_v = u_f + L_f * theta
     return (x_v - L_p * theta, u_f, u_r, x_v, theta, 0.0, 0.0, 0.0, 0.0, 0.0)
@@ -446,17 +495,25 @@ def metrics_dict(m, p) -> dict[str, float]:
 @jitable
 def metric_values(m, p):
     """The values of :data:`METRIC_NAMES` from the metric tuple ``m`` (see :func:`metrics_dict`)."""
-    count = m[8]
-    rms = math.sqrt(m[7] / count) if count > 0 else 0.0
-    if p[22] == 0.0:  # ride_measures = 0: the kernel did not form them; 0 = "not computed"
-        return (m[0], m[1], m[2], m[3], m[4], m[5], m[6], rms,
-                0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    w_rms, vdv, mtvv, crest = iso2631.measures(m[17:23])
+    count = m[M.n_samples]
+    rms = math.sqrt(m[M.sum_a_p2] / count) if count > 0 else 0.0
+    peaks = m[_PEAK_VALUES] + (rms,)
+    if p[P.ride_measures] == 0.0:  # the kernel did not form them; 0 = "not computed"
+        return peaks + _NOT_COMPUTED
+    w_rms, vdv, mtvv, crest = iso2631.measures(m[COMFORT])
     F_sf, F_sr = static_loads(p)
-    dlc_f = math.sqrt(m[23] / count) / F_sf if count > 0 else 0.0
-    dlc_r = math.sqrt(m[24] / count) / F_sr if count > 0 else 0.0
-    return (m[0], m[1], m[2], m[3], m[4], m[5], m[6], rms, iso2631.output(m[9:17]),
-            w_rms, vdv, mtvv, crest, dlc_f, dlc_r, m[25], m[26], m[27], m[28], m[29], m[30])
+    dlc_f = math.sqrt(m[M.sum_F_tire_f2] / count) / F_sf if count > 0 else 0.0
+    dlc_r = math.sqrt(m[M.sum_F_tire_r2] / count) / F_sr if count > 0 else 0.0
+    return peaks + (iso2631.output(m[FILTER]), w_rms, vdv, mtvv, crest, dlc_f, dlc_r) + m[_HELD]
+
+
+#: The metric slots that are metric values as they are: the peaks before a_p_rms, and the
+#: road-holding slots from F_tire_f_min on.
+_PEAK_VALUES = _span("a_p_max", "susp_defl_r_absmax", M)
+_HELD = _span("F_tire_f_min", "susp_over_time_r", M)
+assert METRIC_SLOT_NAMES[_PEAK_VALUES] + ("a_p_rms",) == METRIC_NAMES[:METRIC_NAMES.index("a_p_w")]
+assert METRIC_SLOT_NAMES[_HELD] == METRIC_NAMES[METRIC_NAMES.index("F_tire_f_min"):]
+_NOT_COMPUTED = (0.0,) * len(RIDE_MEASURE_NAMES)
 
 
 def parameter_tuple(values: dict[str, float]) -> tuple:
@@ -469,7 +526,7 @@ def parameter_tuple(values: dict[str, float]) -> tuple:
 def bump_road(p, V: float = ROAD["V"], h: float = ROAD["h"],
               wavelength: float = ROAD["wavelength"]):
     """Road data ``r`` for the paper's bump with the wheelbase of ``p``."""
-    omega, T, xi = bump_constants(V, wavelength, p[9], p[10])
+    omega, T, xi = bump_constants(V, wavelength, p[P.L_f], p[P.L_r])
     return (h, omega, T, xi, 0.0)
 
 
@@ -480,11 +537,13 @@ def bump_road(p, V: float = ROAD["V"], h: float = ROAD["h"],
 #: (MODEL.md (ride) 3, 4): of a_w^2 and a_w^4, the exponential running mean square of a_w
 #: (1 s), of a_p^2, of the applied dynamic tire forces squared, and of the lift-off and
 #: beyond-travel indicators. All start at zero.
-RIDE_STATE_NAMES = (
-    "wk_1", "wk_2", "wk_3", "wk_4", "wk_5", "wk_6", "wk_7", "wk_8",
+RIDE_STATE_NAMES = FILTER_NAMES + (
     "int_a_p_w2", "int_a_p_w4", "ms_a_p_w", "int_a_p2", "int_F_tire_f2", "int_F_tire_r2",
     "int_lift_off_f", "int_lift_off_r", "int_susp_over_f", "int_susp_over_r",
 )
+Z = slots("RideStateSlots", RIDE_STATE_NAMES)
+#: The Wk filter's states among the ride states.
+WK = _span(FILTER_NAMES[0], FILTER_NAMES[-1], Z)
 ZERO_RIDE = (0.0,) * len(RIDE_STATE_NAMES)
 #: Metrics that are maxima or minima over the run: no integral gives them. In Model Exchange
 #: they are running extrema over the points the host accepted (:func:`me_record`: the initial
@@ -492,21 +551,26 @@ ZERO_RIDE = (0.0,) * len(RIDE_STATE_NAMES)
 EXTREMUM_NAMES = ("a_p_max", "a_p_absmax", "a_v_absmax", "tire_defl_f_absmax",
                   "tire_defl_r_absmax", "susp_defl_f_absmax", "susp_defl_r_absmax",
                   "a_p_mtvv", "a_p_w_crest", "F_tire_f_min", "F_tire_r_min")
-#: Model Exchange's running extrema ``x``: the nine peak slots of the metric tuple
+#: Model Exchange's running extrema ``x``: the peak slots of the metric tuple
 #: (:func:`record`), then max |a_p_w|, the maximum of the running mean square ``ms_a_p_w``
 #: and the minimum total tire force front and rear.
-EMPTY_ME_EXTREMA = EMPTY_METRICS[0:9] + (0.0, 0.0, math.inf, math.inf)
+EXTREMA_SLOT_NAMES = PEAK_SLOT_NAMES + ("a_p_w_absmax", "ms_a_p_w_max", "F_tire_f_min",
+                                        "F_tire_r_min")
+X = slots("ExtremumSlots", EXTREMA_SLOT_NAMES)
+EMPTY_ME_EXTREMA = EMPTY_METRICS[PEAKS] + (0.0, 0.0, math.inf, math.inf)
+_X_PEAKS = _span(PEAK_SLOT_NAMES[0], PEAK_SLOT_NAMES[-1], X)
 
 
 def me_record(x, y, z, p, u) -> tuple:
     """Model Exchange's extrema ``x`` (:data:`EMPTY_ME_EXTREMA`) updated with one accepted
     point: mechanical state ``y``, ride states ``z``, road ``u = (u_f, du_f, u_r, du_r)``."""
     a = accelerations(y, p, u[0], u[1], u[2], u[3])
-    a_w = iso2631.output(z[0:8])
+    a_w = iso2631.output(z[WK])
     F_f, F_r = tire_forces(y, p, u)
     F_sf, F_sr = static_loads(p)
-    return record(x[0:9], y, a, p, u[0], u[2]) + (
-        max(x[9], abs(a_w)), max(x[10], z[10]), min(x[11], F_f + F_sf), min(x[12], F_r + F_sr))
+    return record(x[_X_PEAKS], y, a, p, u[0], u[2]) + (
+        max(x[X.a_p_w_absmax], abs(a_w)), max(x[X.ms_a_p_w_max], z[Z.ms_a_p_w]),
+        min(x[X.F_tire_f_min], F_f + F_sf), min(x[X.F_tire_r_min], F_r + F_sr))
 
 
 def ride_rates(z, y, p, u, a_p: float) -> tuple:
@@ -514,19 +578,16 @@ def ride_rates(z, y, p, u, a_p: float) -> tuple:
     road ``u`` and seat acceleration ``a_p``: the Wk filter's ODE (:func:`iso2631.derivative`)
     and the integrands of the measures, as the co-simulation kernel samples them
     (:func:`iso2631.record`, :func:`record_holding`)."""
-    w = z[0:8]
+    w = z[WK]
     a_w = iso2631.output(w)
     a2 = a_w * a_w
     F_sf, F_sr = static_loads(p)
-    u_f, du_f, u_r, du_r = u
-    raw_f = p[5] * (u_f - y[1]) + p[7] * (du_f - y[6])
-    raw_r = p[6] * (u_r - y[2]) + p[8] * (du_r - y[7])
+    raw_f, raw_r = raw_tire_forces(y, p, u)
     F_f, F_r = tire_forces(y, p, u)
-    travel = p[21]
-    e_f = y[1] - (y[3] - p[9] * y[4])
-    e_r = y[2] - (y[3] + p[10] * y[4])
+    travel = p[P.susp_travel]
+    e_f, e_r = susp_deflections(y, p)
     return iso2631.derivative(w, a_p) + (
-        a2, a2 * a2, (a2 - z[10]) / iso2631.TAU_MTVV, a_p * a_p, F_f * F_f, F_r * F_r,
+        a2, a2 * a2, (a2 - z[Z.ms_a_p_w]) / iso2631.TAU_MTVV, a_p * a_p, F_f * F_f, F_r * F_r,
         1.0 if raw_f + F_sf < 0.0 else 0.0, 1.0 if raw_r + F_sr < 0.0 else 0.0,
         1.0 if abs(e_f) >= travel else 0.0, 1.0 if abs(e_r) >= travel else 0.0)
 
@@ -540,17 +601,17 @@ def me_metric_values(z, p, duration: float, x=EMPTY_ME_EXTREMA) -> tuple:
 
     def rms(integral):
         return math.sqrt(max(integral, 0.0) / duration) if duration > 0.0 else 0.0
-    w_rms = rms(z[8])
-    values = {
-        "a_p_max": x[0], "a_p_absmax": x[1], "a_v_absmax": x[2], "tire_defl_f_absmax": x[3],
-        "tire_defl_r_absmax": x[4], "susp_defl_f_absmax": x[5], "susp_defl_r_absmax": x[6],
-        "a_p_rms": rms(z[11]), "a_p_w": iso2631.output(z[0:8]), "a_p_w_rms": w_rms,
-        "a_p_vdv": max(z[9], 0.0) ** 0.25, "a_p_mtvv": math.sqrt(max(x[10], 0.0)),
-        "a_p_w_crest": x[9] / w_rms if w_rms > 0.0 else 0.0,
-        "DLC_f": rms(z[12]) / F_sf, "DLC_r": rms(z[13]) / F_sr,
-        "F_tire_f_min": x[11], "F_tire_r_min": x[12],
-        "lift_off_time_f": z[14], "lift_off_time_r": z[15],
-        "susp_over_time_f": z[16], "susp_over_time_r": z[17]}
+    w_rms = rms(z[Z.int_a_p_w2])
+    values = {name: x[getattr(X, name)] for name in PEAK_SLOT_NAMES if name in METRIC_NAMES}
+    values.update({
+        "a_p_rms": rms(z[Z.int_a_p2]), "a_p_w": iso2631.output(z[WK]), "a_p_w_rms": w_rms,
+        "a_p_vdv": max(z[Z.int_a_p_w4], 0.0) ** 0.25,
+        "a_p_mtvv": math.sqrt(max(x[X.ms_a_p_w_max], 0.0)),
+        "a_p_w_crest": x[X.a_p_w_absmax] / w_rms if w_rms > 0.0 else 0.0,
+        "DLC_f": rms(z[Z.int_F_tire_f2]) / F_sf, "DLC_r": rms(z[Z.int_F_tire_r2]) / F_sr,
+        "F_tire_f_min": x[X.F_tire_f_min], "F_tire_r_min": x[X.F_tire_r_min],
+        "lift_off_time_f": z[Z.int_lift_off_f], "lift_off_time_r": z[Z.int_lift_off_r],
+        "susp_over_time_f": z[Z.int_susp_over_f], "susp_over_time_r": z[Z.int_susp_over_r]})
     return tuple(values[name] for name in METRIC_NAMES)
 
 

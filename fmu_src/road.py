@@ -25,9 +25,6 @@ ROAD_EXTERNAL = 0
 ROAD_BUMP = 1
 ROAD_ISO8608 = 2
 ROAD_FILE = 3
-#: Internal code (never an FMU value): ``tab`` holds the road already sampled at the RK4
-#: stage times of one ``advance`` call (:func:`fmu_src.model.road_samples`).
-ROAD_SAMPLED = -1
 #: Largest distance (m) along a profile road a wheel may be at: a double resolves 1.2e-7 m
 #: there, 2.5e5 times finer than the ISO 8608 grid; at 1e17 m it resolves 16 m, and the
 #: "road" is a few samples held for the whole run.
@@ -58,6 +55,14 @@ def bump(t: float, h: float, omega: float, T: float, xi: float):
         u_r = 0.0
         du_r = 0.0
     return u_f, du_f, u_r, du_r
+
+
+def bump_kinks(r) -> tuple[float, float, float, float]:
+    """The times where the bump's road rates jump, from its road data ``r = (h, omega, T,
+    xi, 0)``: the front wheel meets it (0) and leaves it (``T``), the rear wheel meets it
+    (``xi``) and leaves it (``xi + T``)."""
+    _, _, T, xi, _ = r
+    return 0.0, T, xi, xi + T
 
 
 def bump_constants(V: float, wavelength: float, L_f: float, L_r: float):

@@ -475,6 +475,10 @@ class SlaveBase:
         """Set an output's value directly (FMI 3.0: a state's start value; a restored state)."""
         self._out[name] = value
 
+    def _next_event(self) -> Optional[float]:
+        """The time of the model's next time event after the current time, or None."""
+        return cosim.next_event(self)
+
     def _road_now(self) -> tuple:
         """Road ``(u_f, du_f, u_r, du_r)`` at the current time, the inputs taken as they are."""
         if self.road == ROAD_EXTERNAL:

@@ -14,7 +14,7 @@ Rows:
   campaign   the paper campaign (1530 evaluations) in a fresh process at 1 and 2 workers,
              numba and pure Python: start-up (imports, worker processes, FMU extraction) plus
              the evaluations; the report and plots are timed separately
-  kernel     the compiled advance called directly, no FMI, as an evaluation runs it (the road
+  kernel     the compiled integrate called directly, no FMI, as an evaluation runs it (the road
              read from its samples at the RK4 stage times)
   floor      a minimal compiled scalar RK4 of the same equations written here (road tabulated
              at the half steps, reciprocal masses, the paper's five peaks only, the kernel's
@@ -26,7 +26,7 @@ Rows:
   road       one evaluation (reset ... doStep(0, 3 s) ... getReal) on the paper's bump and on
              an ISO 8608 class-C road (road = 2) through the same FMU2Slave calls, numba,
              in one fresh process; the road's one-time generation is reported apart
-  kernel-road the compiled advance on the class-C road (3 s), beside the bump's
+  kernel-road the compiled integrate on the class-C road (3 s), beside the bump's
 
 ``--compare-fmu OLD.fmu`` (repeatable) adds the bump evaluation of other builds (e.g. the commit
 before the ride measures) in the same run, for before/after ratios.
@@ -245,33 +245,31 @@ def measure_plant(fmu, repeats, numba=True):
 
 
 def _kernel_case(road_code, ride_measures=1):
-    """``run(x)``: the compiled advance over 3 s at 1 ms from rest, as one FMU evaluation runs
+    """``run(x)``: the compiled integrate over 3 s at 1 ms from rest, as one FMU evaluation runs
     it (the road read from its samples at the stage times, made once: fmu_src.cosim.step);
     ``road_code`` 1 is the paper's bump, 2 a class-C ISO 8608 road at 22.2 m/s."""
-    import array
     from fmu_src import iso8608, kernel
-    from fmu_src.road import ROAD_SAMPLED
     kernel.load()
     p0 = model.parameter_tuple({})
     if road_code == 1:
         tab, r = model.NO_TABLE, model.bump_road(p0)
     else:
         tab = iso8608.table(3, 1)
-        r = (0.0, 22.2, p0[9] + p0[10], 1 / iso8608.DX, float(iso8608.GRID))
-    samples = array.array("d", bytes(8 * (4 + 8 * 3000)))
-    kernel.road_samples(samples, road_code, r, tab, 0.0, 1e-3, 3000)
+        r = (0.0, 22.2, p0[model.P.L_f] + p0[model.P.L_r], 1 / iso8608.DX, float(iso8608.GRID))
+    samples = model.sample_table(3000)
+    kernel.road_samples(samples, road_code, r, tab, 0.0, 1e-3, 0, 3000)
 
     def run(x):
         p = model.parameter_tuple({**dict(zip(model.DESIGN_NAMES, x)),
                                    "ride_measures": ride_measures})
         m, _ = kernel.start(p, road_code, r, tab, 0.0, model.ZERO_STATE)
-        return kernel.advance(model.ZERO_STATE, m, p, ROAD_SAMPLED, r, samples, 0.0, 1e-3, 3000)
+        return kernel.integrate(model.ZERO_STATE, m, p, samples, 1e-3, 3000)
     return run, kernel.INFO
 
 
 def _kernel_cases(xs):
     """``{name: fn(i)}``: the floor (:func:`_floor_kernel`, and with FMA contraction) and the
-    compiled advance on the bump and on the class-C road, called directly (no FMI) as an
+    compiled integrate on the bump and on the class-C road, called directly (no FMI) as an
     evaluation runs it, for design ``xs[i]``; ``notes``: what they say."""
     bump, info = _kernel_case(1)
     road, _ = _kernel_case(2)

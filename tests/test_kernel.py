@@ -2,6 +2,7 @@
 and a JIT cost paid once per machine (numba's on-disk cache survives FMU re-extraction)."""
 from __future__ import annotations
 
+import array
 import json
 import math
 import os
@@ -83,39 +84,40 @@ def test_external_road_and_divergence_match(kernel):
     assert model.advance(*args)[3] is False
 
 
-def test_sampled_road_gives_the_results_of_the_road_computed_in_the_loop(kernel):
-    """cosim.step hands the kernel the road sampled at the RK4 stage times (road_samples);
-    on the bump, an ISO 8608 road and a road file, from t0 = 0 and from another start,
-    compiled and pure Python: bit for bit the state, metrics and accelerations of the road
-    computed in the loop (the same expressions; the kernel uses no fast-math flags)."""
-    import array
+def test_road_samples_in_tables_of_any_length_give_one_table_of_all_steps(kernel, monkeypatch):
+    """cosim.step hands the kernel the road sampled at the RK4 stage times (road_samples), in
+    one table kept per process or in tables of at most CHUNK_STEPS steps (advance); on the
+    bump, an ISO 8608 road and a road file, from t0 = 0 and from another start, compiled and
+    pure Python: bit for bit the state, metrics and accelerations of one table of all steps,
+    and the compiled results those of the pure-Python path (the kernel uses no fast-math
+    flags)."""
     from fmu_src import iso8608
-    from fmu_src.road import ROAD_SAMPLED
     p = model.parameter_tuple(model.TABLE2)
     n, h = 500, 1e-3
+    wheelbase = p[model.P.L_f] + p[model.P.L_r]
     xs = [0.0, 1.0, 2.5, 4.0, 30.0]
     file_tab = array.array("d", [v for x in xs for v in (x, 0.01 * math.sin(x))])
     roads = [(1, model.bump_road(p), model.NO_TABLE),
-             (2, (7.0, 22.2, p[9] + p[10], 1 / iso8608.DX, float(iso8608.GRID)),
+             (2, (7.0, 22.2, wheelbase, 1 / iso8608.DX, float(iso8608.GRID)),
               iso8608.table(3, 2)),
-             (3, (3.0, 10.0, p[9] + p[10], (len(xs) - 1) / (xs[-1] - xs[0]), float(len(xs))),
+             (3, (3.0, 10.0, wheelbase, (len(xs) - 1) / (xs[-1] - xs[0]), float(len(xs))),
               file_tab)]
     for road, r, tab in roads:
         for t0 in (0.0, 0.123):
             m, _ = model.start(p, road, r, tab, t0)
-            samples = array.array("d", bytes(8 * (4 + 8 * n)))
-            model.road_samples(samples, road, r, tab, t0, h, n)
-            fast_samples = array.array("d", bytes(8 * (4 + 8 * n)))
-            kernel.road_samples(fast_samples, road, r, tab, t0, h, n)
-            direct = model.advance(model.ZERO_STATE, m, p, road, r, tab, t0, h, n)
-            assert model.advance(model.ZERO_STATE, m, p, ROAD_SAMPLED, r, samples, t0, h,
-                                 n) == direct  # the same arithmetic in Python: bit for bit
+            samples, fast_samples = model.sample_table(n), model.sample_table(n)
+            model.road_samples(samples, road, r, tab, t0, h, 0, n)
+            kernel.road_samples(fast_samples, road, r, tab, t0, h, 0, n)
             assert fast_samples == samples
-            fast = kernel.advance(model.ZERO_STATE, m, p, road, r, tab, t0, h, n)
-            assert fast[3] and direct[3]
-            assert kernel.advance(model.ZERO_STATE, m, p, ROAD_SAMPLED, r, fast_samples, t0, h,
-                                  n) == fast, (road, t0)
-            for part_fast, part_pure in zip(fast[:3], direct[:3]):
+            whole = model.integrate(model.ZERO_STATE, m, p, samples, h, n)
+            fast = kernel.integrate(model.ZERO_STATE, m, p, fast_samples, h, n)
+            assert whole[3] and fast[3]
+            for chunk in (n, 7, 1):
+                monkeypatch.setattr(model, "CHUNK_STEPS", chunk)
+                assert model.advance(model.ZERO_STATE, m, p, road, r, tab, t0, h, n) == whole
+                assert kernel.advance(model.ZERO_STATE, m, p, road, r, tab, t0, h, n) == fast, \
+                    (road, t0, chunk)
+            for part_fast, part_pure in zip(fast[:3], whole[:3]):
                 assert all(_close(a, b) for a, b in zip(part_fast, part_pure)), (road, t0)
 
 
@@ -124,12 +126,15 @@ def test_one_signature(kernel):
     p = model.parameter_tuple({})
     r = model.bump_road(p)
     m, _ = model.start(p, 1, r, model.NO_TABLE, 0.0)
-    tab = model.NO_TABLE
-    kernel.advance(model.ZERO_STATE, m, p, 1, r, tab, 0.0, 1e-3, 10)
-    kernel.advance(model.ZERO_STATE, m, p, True, r, tab, 0, 1e-3, 10)   # bool/int where float/int
-    kernel.advance((0,) * 10, m, p, 1, r, tab, 0.0, 1e-3, 10)          # ints inside a tuple
-    assert len(kernel.advance.signatures) == 1
-    assert len(kernel.advance.overloads) == 1
+    tab = model.sample_table(10)
+    kernel.road_samples(tab, 1, r, model.NO_TABLE, 0.0, 1e-3, 0, 10)
+    kernel.road_samples(tab, True, r, model.NO_TABLE, 0, 1e-3, 0, 10)  # bool/int for int/float
+    kernel.integrate(model.ZERO_STATE, m, p, tab, 1e-3, 10)
+    kernel.integrate(model.ZERO_STATE, m, p, tab, 1e-3, True)
+    kernel.integrate((0,) * 10, m, p, tab, 1e-3, 10)          # ints inside a tuple
+    for name in ("integrate", "road_samples"):
+        assert len(getattr(kernel, name).signatures) == 1
+        assert len(getattr(kernel, name).overloads) == 1
 
 
 def _run(code: str, **env) -> dict:
@@ -166,7 +171,7 @@ metrics = dict(zip(names, s.getReal([vr[n] for n in names])))
 k = sys.modules["halfcar_core.kernel"]
 stats = {}
 if k.COMPILED:
-    st = k.advance.stats
+    st = k.integrate.stats
     stats = {"hits": sum(st.cache_hits.values()), "misses": sum(st.cache_misses.values())}
 print(json.dumps({"metrics": metrics, "compiled": k.COMPILED, "info": k.INFO, "stats": stats}))
 sys.stdout.flush()
@@ -200,14 +205,14 @@ def test_cache_survives_fmu_reextraction(fmu_path, tmp_path):
     cache = tmp_path / "cache"
     first = _fmu_run(fmu_path, model.UNOPTIMIZED, HALFCAR_CACHE_DIR=str(cache))
     assert first["compiled"] and first["stats"] == {"hits": 0, "misses": 1}, first
-    index = list(cache.glob("*/halfcar_kernel_*/__pycache__/model.advance-*.nbi"))
-    data = list(cache.glob("*/halfcar_kernel_*/__pycache__/model.advance-*.nbc"))
+    index = list(cache.glob("*/halfcar_kernel_*/__pycache__/model.integrate-*.nbi"))
+    data = list(cache.glob("*/halfcar_kernel_*/__pycache__/model.integrate-*.nbc"))
     assert len(index) == 1 and len(data) == 1, sorted(map(str, cache.rglob("*")))
     second = _fmu_run(fmu_path, model.UNOPTIMIZED, HALFCAR_CACHE_DIR=str(cache))
     assert second["stats"] == {"hits": 1, "misses": 0}, second
     assert second["metrics"] == first["metrics"]
     # the development tree shares the cache folder (same sources, same key)
-    dev = _run("import json; from fmu_src import kernel; kernel.load(); st = kernel.advance.stats;"
+    dev = _run("import json; from fmu_src import kernel; kernel.load(); st = kernel.integrate.stats;"
                "print(json.dumps({'hits': sum(st.cache_hits.values()),"
                " 'misses': sum(st.cache_misses.values())}))", HALFCAR_CACHE_DIR=str(cache))
     assert dev == {"hits": 1, "misses": 0}
@@ -231,8 +236,8 @@ def test_cache_key_follows_sources(tmp_path):
 
 def test_pure_path_flag():
     out = _run("import json; from fmu_src import kernel;"
-               "print(json.dumps({'c': kernel.COMPILED, 'same': kernel.advance is"
-               " __import__('fmu_src.model', fromlist=['x']).advance, 'info': kernel.INFO}))",
+               "print(json.dumps({'c': kernel.COMPILED, 'same': kernel.integrate is"
+               " __import__('fmu_src.model', fromlist=['x']).integrate, 'info': kernel.INFO}))",
                HALFCAR_NUMBA="0")
     assert out["c"] is False and out["same"] is True and "HALFCAR_NUMBA=0" in out["info"]
 

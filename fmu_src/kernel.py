@@ -47,6 +47,7 @@ each of them compiling the same kernel at once.
 """
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import importlib
@@ -54,6 +55,7 @@ import importlib.util
 import os
 import sys
 import uuid
+import warnings
 from pathlib import Path
 
 from . import _jit, model
@@ -210,6 +212,15 @@ def _take_lock(path: Path):
     return fd
 
 
+@contextlib.contextmanager
+def _quiet(numba):
+    """Compile with numba's pedantic IR-assumption check silent: it warns, in the host's
+    stderr, about the variables of a loop its inliner copied (``model._steps``)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", numba.errors.NumbaIRAssumptionWarning)
+        yield
+
+
 def _compile(held: bool = False):
     """Resolve the active path: ``({name: function}, compiled, info)`` over :data:`FUNCTIONS`.
 
@@ -235,13 +246,15 @@ def _compile(held: bool = False):
                                      f"kernel into {package}")
         staged = _import_staged(package)
         # Explicit signatures: numba compiles (or loads) here, while the lock is held.
-        fns = {name: numba.njit(signatures[name], cache=True, fastmath=set(FASTMATH))(
-            getattr(staged, name)) for name in FUNCTIONS}
+        with _quiet(numba):
+            fns = {name: numba.njit(signatures[name], cache=True, fastmath=set(FASTMATH))(
+                getattr(staged, name)) for name in FUNCTIONS}
         return fns, True, f"numba {numba.__version__}, cached in {package}"
     except Exception as cache_exc:  # unwritable cache, odd filesystem, ...
         try:
-            fns = {name: numba.njit(signatures[name], fastmath=set(FASTMATH))(pure[name])
-                   for name in FUNCTIONS}
+            with _quiet(numba):
+                fns = {name: numba.njit(signatures[name], fastmath=set(FASTMATH))(pure[name])
+                       for name in FUNCTIONS}
         except Exception as exc:  # pragma: no cover - compile failure
             return pure, False, f"pure Python (numba compile failed: {exc})"
         return fns, True, f"numba {numba.__version__}, not cached ({cache_exc})"

@@ -40,7 +40,7 @@ import math
 from dataclasses import dataclass
 
 from . import iso2631
-from ._jit import jitable
+from ._jit import inlined, jitable
 from .road import ROAD_BUMP, ROAD_EXTERNAL, bump, bump_constants, linear, profile
 
 STATE_NAMES = ("x_p", "x_wf", "x_wr", "x_v", "theta", "v_p", "v_wf", "v_wr", "v_v", "v_theta")
@@ -111,8 +111,14 @@ HOLDING = _span(HOLDING_SLOT_NAMES[0], HOLDING_SLOT_NAMES[-1], M)
 #: the slots of the velocities hold the accelerations.
 POSITIONS = _span("x_p", "theta", Y)
 VELOCITIES = _span("v_p", "v_theta", Y)
-#: Floats per road sample ``(u_f, du_f, u_r, du_r)`` in a table of :func:`road_samples`.
-SAMPLE = 4
+#: Runs of ``p`` that the per-step functions read at once (a slice and an unpacking cost the
+#: pure-Python path less than a slot lookup per value).
+_TIRES = _span("k_wf", "c_wr", P)
+_LENGTHS = _span("L_f", "L_p", P)
+_CONTACT = _span("tire_contact", "susp_travel", P)
+assert PARAMETER_NAMES[_TIRES] == ("k_wf", "k_wr", "c_wf", "c_wr")
+assert PARAMETER_NAMES[_LENGTHS] == ("L_f", "L_r", "L_p")
+assert PARAMETER_NAMES[_CONTACT] == ("tire_contact", "susp_travel")
 
 #: Paper Table 1 (SI units) with the un-optimized design as the design values.
 TABLE1 = {
@@ -163,10 +169,12 @@ def prepare(p):
 
 
 @jitable
-def tire_force(k_w, c_w, u, du, x_w, v_w):
-    """Dynamic force of one tire's spring and damper (compression positive), before the
-    unilateral tire's bound: ``k_w (u - x_w) + c_w (du - v_w)``."""
-    return k_w * (u - x_w) + c_w * (du - v_w)
+def tire_spring_dampers(k_wf, c_wf, k_wr, c_wr, u, x_wf, v_wf, x_wr, v_wr):
+    """Dynamic forces of the tires' springs and dampers (compression positive), before the
+    unilateral tire's bound: ``k_w (u - x_w) + c_w (du - v_w)``, front and rear, on road
+    ``u = (u_f, du_f, u_r, du_r)``."""
+    u_f, du_f, u_r, du_r = u
+    return k_wf * (u_f - x_wf) + c_wf * (du_f - v_wf), k_wr * (u_r - x_wr) + c_wr * (du_r - v_wr)
 
 
 @jitable
@@ -175,7 +183,6 @@ def rates(y, q, u):
     x_p, x_wf, x_wr, x_v, theta, v_p, v_wf, v_wr, v_v, v_theta = y
     (r_wf, r_wr, r_v, r_p, r_I, k_wf, k_wr, c_wf, c_wr, L_f, L_r, L_p,
      k_sf, k_sr, k_p, k_pn, c_sf, c_sr, c_p, lo_f, lo_r) = q
-    u_f, du_f, u_r, du_r = u
     # The spring arguments are summed in the paper's order (eqs. 2-6), which rounds
     # differently from the deflection outputs' (deflections): both are kept as they are.
     d = x_v - x_p - L_p * theta                      # seat spring deflection
@@ -183,8 +190,7 @@ def rates(y, q, u):
     F_p = k_p * d + k_pn * d * d * d + c_p * dd      # cubic seat spring (eq. 1) and damper
     F_f = k_sf * (x_wf - x_v + L_f * theta) + c_sf * (v_wf - v_v + L_f * v_theta)
     F_r = k_sr * (x_wr - x_v - L_r * theta) + c_sr * (v_wr - v_v - L_r * v_theta)
-    F_tf = tire_force(k_wf, c_wf, u_f, du_f, x_wf, v_wf)
-    F_tr = tire_force(k_wr, c_wr, u_r, du_r, x_wr, v_wr)
+    F_tf, F_tr = tire_spring_dampers(k_wf, c_wf, k_wr, c_wr, u, x_wf, v_wf, x_wr, v_wr)
     if F_tf < lo_f:  # never with the bilateral tire (lo = -inf); no call, no parameter test
         F_tf = lo_f
     if F_tr < lo_r:
@@ -210,10 +216,11 @@ def static_loads(p):
 
 @jitable
 def raw_tire_forces(y, p, u):
-    """The spring-damper forces of both tires (:func:`tire_force`) of state ``y`` on road ``u``."""
-    u_f, du_f, u_r, du_r = u
-    return (tire_force(p[P.k_wf], p[P.c_wf], u_f, du_f, y[Y.x_wf], y[Y.v_wf]),
-            tire_force(p[P.k_wr], p[P.c_wr], u_r, du_r, y[Y.x_wr], y[Y.v_wr]))
+    """The spring-damper forces of both tires (:func:`tire_spring_dampers`) of state ``y`` on
+    road ``u``."""
+    _, x_wf, x_wr, _, _, _, v_wf, v_wr, _, _ = y
+    k_wf, k_wr, c_wf, c_wr = p[_TIRES]
+    return tire_spring_dampers(k_wf, c_wf, k_wr, c_wr, u, x_wf, v_wf, x_wr, v_wr)
 
 
 @jitable
@@ -239,18 +246,20 @@ def accelerations(y, p, u_f, du_f, u_r, du_r):
 @jitable
 def susp_deflections(y, p):
     """Front and rear suspension deflections ``x_w - (x_v -+ L theta)`` of state ``y``."""
-    x_v, theta = y[Y.x_v], y[Y.theta]
-    return y[Y.x_wf] - (x_v - p[P.L_f] * theta), y[Y.x_wr] - (x_v + p[P.L_r] * theta)
+    _, x_wf, x_wr, x_v, theta = y[POSITIONS]
+    L_f, L_r, _ = p[_LENGTHS]
+    return x_wf - (x_v - L_f * theta), x_wr - (x_v + L_r * theta)
 
 
 @jitable
 def deflections(y, p, u_f, u_r):
     """Tire, suspension and seat deflections of state ``y`` over road heights ``u_f, u_r``."""
+    x_p, x_wf, x_wr, x_v, theta = y[POSITIONS]
     e_sf, e_sr = susp_deflections(y, p)
-    return (y[Y.x_wf] - u_f,                                      # tire_defl_f
-            y[Y.x_wr] - u_r,                                      # tire_defl_r
-            e_sf, e_sr,                                           # susp_defl_f, susp_defl_r
-            y[Y.x_v] - p[P.L_p] * y[Y.theta] - y[Y.x_p])          # seat_defl
+    return (x_wf - u_f,                                   # tire_defl_f
+            x_wr - u_r,                                   # tire_defl_r
+            e_sf, e_sr,                                   # susp_defl_f, susp_defl_r
+            x_v - p[P.L_p] * theta - x_p)                 # seat_defl
 
 
 @jitable
@@ -276,8 +285,7 @@ def record(m, y, a, p, u_f, u_r):
     """Peaks ``m`` (:data:`PEAK_SLOT_NAMES`) updated with one sample: state ``y``,
     accelerations ``a``, road heights."""
     a_p_max, a_p_absmax, a_v_absmax, tf, tr, sf, sr, sumsq, count = m
-    a_p = a[A.a_p]
-    a_v = a[A.a_v]
+    a_p, _, _, a_v, _ = a
     e_tf, e_tr, e_sf, e_sr, _ = deflections(y, p, u_f, u_r)
     # Comparisons rather than max()/abs() calls: this runs at every internal step.
     if a_p > a_p_max:
@@ -310,22 +318,22 @@ def record_holding(c, y, p, u, h, F_sf, F_sr):
     static loads."""
     sum_f, sum_r, min_f, min_r, lift_f, lift_r, over_f, over_r = c
     raw_f, raw_r = raw_tire_forces(y, p, u)
+    unilateral, travel = p[_CONTACT]
     # The wheel is off the ground where the spring-damper total would pull; the bilateral
     # tire (tire_contact = 0) pulls there, the unilateral one applies zero.
     F_f, F_r = raw_f, raw_r
     if raw_f + F_sf < 0.0:
         lift_f += h
-        if p[P.tire_contact] != 0.0:
+        if unilateral != 0.0:
             F_f = -F_sf
     if raw_r + F_sr < 0.0:
         lift_r += h
-        if p[P.tire_contact] != 0.0:
+        if unilateral != 0.0:
             F_r = -F_sr
     if F_f + F_sf < min_f:
         min_f = F_f + F_sf
     if F_r + F_sr < min_r:
         min_r = F_r + F_sr
-    travel = p[P.susp_travel]
     e_f, e_r = susp_deflections(y, p)
     if e_f >= travel or -e_f >= travel:
         over_f += h
@@ -357,12 +365,6 @@ def _rk4_combine(y, h6, k1, k2, k3, k4):
             y[9] + h6 * (k1[9] + 2.0 * (k2[9] + k3[9]) + k4[9]))
 
 
-@jitable
-def _sample(tab, b):
-    """The road sample ``(u_f, du_f, u_r, du_r)`` at offset ``b`` of a road-sample table."""
-    return tab[b], tab[b + 1], tab[b + 2], tab[b + 3]
-
-
 def integrate(y, m, p, u, h, n):
     """Take ``n`` RK4 steps of size ``h`` from ``y``; record metrics after each step.
 
@@ -376,28 +378,36 @@ def integrate(y, m, p, u, h, n):
     dispatch inside the loop cost 25 % of the bump evaluation (measured), and an evaluation
     reads its samples from a table made once per process (:mod:`fmu_src.cosim`).
     """
+    if p[P.ride_measures] != 0.0:  # the ISO 2631-1 and road-holding measures
+        return _steps(y, m, p, u, h, n, True)
+    return _steps(y, m, p, u, h, n, False)
+
+
+@inlined
+def _steps(y, m, p, u, h, n, ride):
+    """The loop of :func:`integrate`, inlined there once with ``ride`` true and once false:
+    a ride switch tested inside the loop cost 3 % of the evaluation (measured)."""
     h2 = 0.5 * h
     h6 = h / 6.0
     decay = math.exp(-h / iso2631.TAU_MTVV)
     wc = iso2631.step_coefficients(h)
     F_sf, F_sr = static_loads(p)
     q = prepare(p)
-    ride = p[P.ride_measures] != 0.0  # the ISO 2631-1 and road-holding measures
     peaks, w, comfort, holding = m[PEAKS], m[FILTER], m[COMFORT], m[HOLDING]
-    k1 = rates(y, q, _sample(u, 0))
+    k1 = rates(y, q, (u[0], u[1], u[2], u[3]))
     for i in range(n):
-        b = SAMPLE + 2 * SAMPLE * i
-        um = _sample(u, b)
-        ue = _sample(u, b + SAMPLE)
+        b = 8 * i  # the samples of step i: u[b + 4 : b + 8] at its midpoint, then at its end
+        um = (u[b + 4], u[b + 5], u[b + 6], u[b + 7])
+        ue = (u[b + 8], u[b + 9], u[b + 10], u[b + 11])
         k2 = rates(_axpy(y, h2, k1), q, um)
         k3 = rates(_axpy(y, h2, k2), q, um)
         k4 = rates(_axpy(y, h, k3), q, ue)
-        if ride:
-            w = iso2631.rk4_step(w, wc, k1[Y.v_p], k2[Y.v_p], k3[Y.v_p], k4[Y.v_p])
         y = _rk4_combine(y, h6, k1, k2, k3, k4)
+        a_p1 = k1[_A_P]
         k1 = rates(y, q, ue)       # the next step's k1 gives this sample's accelerations
         peaks = record(peaks, y, k1[VELOCITIES], p, ue[0], ue[2])
         if ride:
+            w = iso2631.rk4_step(w, wc, a_p1, k2[_A_P], k3[_A_P], k4[_A_P])
             comfort = iso2631.record(comfort, iso2631.output(w), h, decay)
             holding = record_holding(holding, y, p, ue, h, F_sf, F_sr)
     m = peaks + w + comfort + holding
@@ -421,18 +431,20 @@ def road_samples(out, road, r, tab, t0, h, i0, n):
     out[0], out[1], out[2], out[3] = u[0], u[1], u[2], u[3]
     h2 = 0.5 * h
     for i in range(i0, i0 + n):
-        b = SAMPLE + 2 * SAMPLE * (i - i0)
+        b = 8 * (i - i0)
         um = road_sample(road, r, tab, t0 + i * h + h2)
         u = road_sample(road, r, tab, t0 + (i + 1) * h)
-        out[b], out[b + 1], out[b + 2], out[b + 3] = um[0], um[1], um[2], um[3]
-        out[b + 4], out[b + 5], out[b + 6], out[b + 7] = u[0], u[1], u[2], u[3]
+        out[b + 4], out[b + 5], out[b + 6], out[b + 7] = um[0], um[1], um[2], um[3]
+        out[b + 8], out[b + 9], out[b + 10], out[b + 11] = u[0], u[1], u[2], u[3]
 
 
 def sample_table(n: int) -> array.array:
     """A zeroed table for :func:`road_samples` of ``n`` steps."""
-    return array.array("d", bytes(8 * SAMPLE * (1 + 2 * n)))
+    return array.array("d", bytes(8 * (4 + 8 * n)))
 
 
+#: The seat acceleration's slot in a derivative of ``y`` (the Wk filter's input).
+_A_P = Y.v_p
 #: Steps per table when :func:`advance` samples the road itself (4 MB of samples).
 CHUNK_STEPS = 2 ** 16
 

@@ -1,9 +1,9 @@
 """pythonfmu slave: the half-car model as an FMI 2.0 co-simulation FMU.
 
 A thin FMI 2.0 layer over :class:`slave.SlaveBase`, which holds the entry guard, the state
-machine, the checks, the FMU state and the ModelStructure for both FMUs. This module maps
-pythonfmu's method names and status enum, and writes FMI 2.0's XML (units, ranges, the
-road's enumeration type, ModelStructure by index). Its variables are the rows of
+machine, the checks and the FMU state for both FMUs. This module maps pythonfmu's method
+names and status enum, registers the variables for the modelDescription, which
+:mod:`model_description` completes. Its variables are the rows of
 :mod:`variables` (value reference = row); :mod:`cosim` advances the core's RK4 with internal
 steps of ``dt`` inside each ``doStep``. Parameters are read at ``exitInitializationMode``
 (pythonfmu also instantiates this class at build time, so ``__init__`` derives nothing from
@@ -16,28 +16,18 @@ modules, named apart so that it never clashes with an installed ``fmu_src``).
 from pythonfmu import DefaultExperiment, Fmi2Causality, Fmi2Variability, Integer, Real, String
 from pythonfmu import Fmi2Slave as _PythonFmuSlave
 from pythonfmu.enums import Fmi2Status
-from xml.etree.ElementTree import Element, SubElement
 
 if __package__:  # imported as fmu_src.HalfCarSeat (development)
-    from . import binary, model, slave, variables
+    from . import model, model_description, pythonfmu_fixes, slave, variables
     from .slave import SETTABLE, SlaveBase, entry
 else:  # loaded by the FMU's binary from resources/
-    from halfcar_core import binary, model, slave, variables
+    from halfcar_core import model, model_description, pythonfmu_fixes, slave, variables
     from halfcar_core.slave import SETTABLE, SlaveBase, entry
 
 _CAUSALITY = {"parameter": Fmi2Causality.parameter, "input": Fmi2Causality.input,
               "output": Fmi2Causality.output}
 _VARIABILITY = {"parameter": Fmi2Variability.fixed, "input": Fmi2Variability.continuous,
                 "output": Fmi2Variability.continuous}
-_CAPABILITIES = {
-    "needsExecutionTool": "true",  # a Python 3 interpreter (libpython) on the host
-    "canHandleVariableCommunicationStepSize": "true",
-    "canInterpolateInputs": "false",  # inputs are extrapolated with du_f/du_r, not set derivatives
-    "canBeInstantiatedOnlyOncePerProcess": "false",
-    "canGetAndSetFMUstate": "true",
-    "canSerializeFMUstate": "true",
-    "providesDirectionalDerivative": "false",
-}
 
 
 class Fmi2Slave(SlaveBase, _PythonFmuSlave):
@@ -69,7 +59,7 @@ class HalfCarSeat(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        binary.release_at_exit(kwargs.get("resources"))
+        pythonfmu_fixes.release_at_exit(kwargs.get("resources"))
         # fmi2Reset re-creates this object, once per evaluation in an optimizer: start values
         # are copied in one go, and the pythonfmu variable objects are made only for to_xml.
         self._init_core()
@@ -111,58 +101,6 @@ class HalfCarSeat(Fmi2Slave):
         assert [sv.name for sv in self.vars.values()] == [v.name for v in variables.VARIABLES]
 
     def to_xml(self, model_options=dict()):
-        """pythonfmu's description, completed: units, ranges, capabilities, ModelStructure."""
+        """pythonfmu's description, completed (:func:`model_description.complete_fmi2`)."""
         self._register_all()
-        root = super().to_xml(model_options)
-        root.find("CoSimulation").attrib.update(_CAPABILITIES)
-        _add_unit_definitions(root)
-        rows = {v.name: v for v in variables.VARIABLES}
-        index = {}
-        for i, sv in enumerate(root.find("ModelVariables"), start=1):
-            v = rows[sv.get("name")]
-            index[v.name] = i
-            typed = sv[0]
-            if v.enumeration is not None:
-                # pythonfmu has no Enumeration variables: an Integer element renamed (FMI 2.0
-                # accesses enumerations through fmi2Get/SetInteger, so nothing else changes).
-                typed.tag = "Enumeration"
-                typed.set("declaredType", v.enumeration.name)
-            elif not (v.integer or v.string):
-                typed.set("unit", v.unit)
-            typed.attrib.update(slave.range_attributes(v))
-        structure = root.find("ModelStructure")
-        structure.clear()
-        # FMI 2.0 CS: the knowns at a communication point are the inputs (slave.py derives
-        # the same dependencies for the FMI 3.0 FMU, which adds its ME knowns).
-        deps = slave.output_dependencies()
-        out_node = SubElement(structure, "Outputs")
-        init_node = SubElement(structure, "InitialUnknowns")
-        outputs = [v.name for v in variables.VARIABLES if v.kind == "output"]
-        for name in outputs:
-            SubElement(out_node, "Unknown", index=str(index[name]),
-                       dependencies=" ".join(str(index[k]) for k in deps.inputs[name]))
-        for name in outputs:
-            SubElement(init_node, "Unknown", index=str(index[name]))
-        return root
-
-
-def _add_unit_definitions(root):
-    """UnitDefinitions and TypeDefinitions (the road's enumeration), in FMI 2.0's order:
-    CoSimulation, UnitDefinitions, TypeDefinitions, LogCategories, ..."""
-    used = sorted({v.unit for v in variables.VARIABLES if not (v.integer or v.string)})
-    units = Element("UnitDefinitions")
-    for unit in used:
-        u = SubElement(units, "Unit", name=unit)
-        if variables.UNITS[unit] is not None:  # None: no integer exponents (VDV's m/s1.75)
-            SubElement(u, "BaseUnit", {k: str(e) for k, e in variables.UNITS[unit].items()})
-    types = Element("TypeDefinitions")
-    for etype in {v.enumeration.name: v.enumeration for v in variables.VARIABLES
-                  if v.enumeration is not None}.values():
-        simple = SubElement(types, "SimpleType", name=etype.name)
-        node = SubElement(simple, "Enumeration")
-        for item in etype.items:
-            SubElement(node, "Item", name=item.name, value=str(item.value),
-                       description=item.description)
-    position = list(root).index(root.find("CoSimulation")) + 1
-    root.insert(position, units)
-    root.insert(position + 1, types)
+        return model_description.complete_fmi2(super().to_xml(model_options))

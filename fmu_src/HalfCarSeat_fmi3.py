@@ -1,8 +1,9 @@
 """pythonfmu3 slave: the half-car model as an FMI 3.0 Model Exchange + Co-Simulation FMU.
 
 A thin FMI 3.0 layer over :class:`slave.SlaveBase` (entry guard, state machine, checks, FMU
-state, ModelStructure, shared with the FMI 2.0 FMU): this module maps pythonfmu3's method
-names, status enum and output flags, writes FMI 3.0's XML, and adds the Model Exchange calls.
+state, shared with the FMI 2.0 FMU): this module maps pythonfmu3's method names, status enum
+and output flags, adds the Model Exchange calls, and registers the variables for the
+modelDescription, which :mod:`model_description` completes.
 Same model core, same variable table (:mod:`variables`, same value references) as the
 FMI 2.0 co-simulation FMU (:mod:`HalfCarSeat`); the module is named apart so that both
 FMUs can be loaded into one Python interpreter. Inside the FMU the core is the package
@@ -44,41 +45,16 @@ from pythonfmu3.fmi3slave import Fmi3StepResult
 from pythonfmu3.variable_types import EnumerationType
 
 if __package__:  # imported as fmu_src.HalfCarSeat_fmi3 (development)
-    from . import binary, model, slave, variables
+    from . import model, model_description, pythonfmu_fixes, slave, variables
     from .slave import SETTABLE, Mode, Refused, SlaveBase, entry
 else:  # loaded by the FMU's binary from resources/
-    from halfcar_core import binary, model, slave, variables
+    from halfcar_core import model, model_description, pythonfmu_fixes, slave, variables
     from halfcar_core.slave import SETTABLE, Mode, Refused, SlaveBase, entry
 
 _CAUSALITY = {"parameter": Fmi3Causality.parameter, "input": Fmi3Causality.input,
               "output": Fmi3Causality.output}
 _VARIABILITY = {"parameter": Fmi3Variability.fixed, "input": Fmi3Variability.continuous,
                 "output": Fmi3Variability.continuous}
-
-#: Capability flags, written over pythonfmu3's (whose loop copies the value of
-#: canSerializeFMUState into canHandleVariableCommunicationStepSize and
-#: needsCompletedIntegratorStep, and which defaults state handling to false).
-_COMMON = {
-    "needsExecutionTool": "true",  # a Python 3 interpreter (libpython) on the host
-    "canBeInstantiatedOnlyOncePerProcess": "false",
-    "canGetAndSetFMUState": "true",
-    "canSerializeFMUState": "true",
-    "providesDirectionalDerivatives": "false",
-    "providesAdjointDerivatives": "false",
-}
-_ME = {**_COMMON,
-       # the running extrema take the accepted points (the shim forwards the call: pythonfmu3's
-       # library does not)
-       "needsCompletedIntegratorStep": "true",
-       "providesEvaluateDiscreteStates": "false"}
-_CS = {**_COMMON,
-       "canHandleVariableCommunicationStepSize": "true",
-       "maxOutputDerivativeOrder": "0",  # fmi3GetOutputDerivatives is not implemented
-       "providesIntermediateUpdate": "false",
-       "mightReturnEarlyFromDoStep": "false",
-       "canReturnEarlyAfterIntermediateUpdate": "false",
-       "hasEventMode": "false",
-       "providesEvaluateDiscreteStates": "false"}
 
 #: The mechanical states (outputs of the table, settable before initialization) and, for
 #: each, the variable that is its derivative.
@@ -97,10 +73,7 @@ RIDE_VR = {row.name: TIME_VR + 1 + 2 * i for i, (row, _) in enumerate(variables.
 RIDE_DER_VR = {row.name: TIME_VR + 2 + 2 * i for i, (row, _) in enumerate(variables.ME_STATES)}
 _RIDE_INDEX = {vr: i for i, vr in enumerate(RIDE_VR.values())}
 _RIDE_DER_INDEX = {vr: i for i, vr in enumerate(RIDE_DER_VR.values())}
-#: The value reference, of no variable, through which the FMU's binary says that the host
-#: completed an integrator step (``native/fmi3_shim.c``: pythonfmu3's library does not pass
-#: fmi3CompletedIntegratorStep on); setting it is that call.
-ACCEPTED_POINT_VR = 0x7FFFFFFF
+ACCEPTED_POINT_VR = variables.ACCEPTED_POINT_VR
 
 
 def description(v) -> str:
@@ -159,7 +132,7 @@ class HalfCarSeat(SlaveBase, Fmi3SlaveBase, ModelExchange, CoSimulation):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        binary.release_at_exit(kwargs.get("resources"))
+        pythonfmu_fixes.release_at_exit(kwargs.get("resources"))
         # Fmi3SlaveBase.__init__ sets these to None on the instance, so they go here.
         self.author = slave.AUTHOR
         self.description = (slave.DESCRIPTION
@@ -169,59 +142,10 @@ class HalfCarSeat(SlaveBase, Fmi3SlaveBase, ModelExchange, CoSimulation):
         self.version = slave.VERSION
         self.default_experiment = DefaultExperiment(start_time=0.0, stop_time=model.T_END,
                                                     step_size=slave.DEFAULT_STEP)
+        # fmi3Reset re-creates this object, once per evaluation in an optimizer: start values
+        # are copied in one go, and the pythonfmu3 variable objects are made only for to_xml
+        # (every call the wrapper makes on the variables is this class's own).
         self._init_core()
-        used = {v.unit for v in variables.VARIABLES if not (v.integer or v.string)} | {
-            v.unit for pair in variables.ME_STATES for v in pair}
-        self.register_units([Unit(name, **(exps or {})) for name, exps in variables.UNITS.items()
-                             if name in used])
-        index = {}
-        for v in variables.VARIABLES:
-            index[v.name] = len(self.vars)
-            self._register(v, index)
-        self.register_variable(Float64("time", causality=Fmi3Causality.independent,
-                                       variability=Fmi3Variability.continuous,
-                                       description="Simulation time", unit="s",
-                                       getter=lambda: self.time, setter=None))
-        for i, (state, der) in enumerate(variables.ME_STATES):
-            self.register_variable(Float64(
-                state.name, causality=Fmi3Causality.local, variability=Fmi3Variability.continuous,
-                initial=Fmi3Initial.exact, start=0.0, description=state.description,
-                unit=state.unit, getter=lambda i=i: self._z[i], setter=None))
-            self.register_variable(Float64(
-                der.name, causality=Fmi3Causality.local, variability=Fmi3Variability.continuous,
-                description=der.description, unit=der.unit, derivative=RIDE_VR[state.name],
-                getter=lambda i=i: self._ride_rates()[i], setter=None))
-
-    # -- registration ------------------------------------------------------------------------
-
-    def _register(self, v, index):
-        kwargs = dict(causality=_CAUSALITY[v.kind], variability=_VARIABILITY[v.kind],
-                      description=description(v))
-        if v.kind == "output":
-            kwargs["getter"] = lambda name=v.name: getattr(self, name)
-            if v.name in STATES:  # a continuous state: its start value may be set before init
-                kwargs["initial"] = Fmi3Initial.exact
-            kwargs["setter"] = None
-        else:
-            kwargs["getter"] = lambda name=v.name: getattr(self, name)
-            kwargs["setter"] = None
-        if v.enumeration is not None:
-            e = v.enumeration
-            etype = EnumerationType(e.name, values=())
-            for item in e.items:
-                etype.add_value(item.name, item.value, item.description)
-            self.register_variable(Enumeration(v.name, declared_type=e.name, **kwargs),
-                                   var_type=etype)
-            return
-        if v.integer:
-            var = Int32(v.name, **kwargs)
-        elif v.string:
-            var = String(v.name, **kwargs)
-        else:
-            derivative = DERIVATIVE_OF.get(v.name)
-            var = Float64(v.name, unit=v.unit,
-                          derivative=None if derivative is None else index[derivative], **kwargs)
-        self.register_variable(var)
 
     # -- variables: value reference = row index in variables.VARIABLES, then time ----------
 
@@ -392,33 +316,64 @@ class HalfCarSeat(SlaveBase, Fmi3SlaveBase, ModelExchange, CoSimulation):
 
     # -- modelDescription ------------------------------------------------------------------
 
+    def _register_all(self):
+        """pythonfmu3's units and variable objects, in value-reference order: the table's
+        rows, ``time``, then each ride state and its derivative (for the modelDescription)."""
+        if self.vars:
+            return
+        used = {v.unit for v in variables.VARIABLES if not (v.integer or v.string)} | {
+            v.unit for pair in variables.ME_STATES for v in pair}
+        self.register_units([Unit(name, **(exps or {})) for name, exps in variables.UNITS.items()
+                             if name in used])
+        index = {}
+        for v in variables.VARIABLES:
+            index[v.name] = len(self.vars)
+            self._register(v, index)
+        self.register_variable(Float64("time", causality=Fmi3Causality.independent,
+                                       variability=Fmi3Variability.continuous,
+                                       description="Simulation time", unit="s",
+                                       getter=lambda: self.time, setter=None))
+        for i, (state, der) in enumerate(variables.ME_STATES):
+            self.register_variable(Float64(
+                state.name, causality=Fmi3Causality.local, variability=Fmi3Variability.continuous,
+                initial=Fmi3Initial.exact, start=0.0, description=state.description,
+                unit=state.unit, getter=lambda i=i: self._z[i], setter=None))
+            self.register_variable(Float64(
+                der.name, causality=Fmi3Causality.local, variability=Fmi3Variability.continuous,
+                description=der.description, unit=der.unit, derivative=RIDE_VR[state.name],
+                getter=lambda i=i: self._ride_rates()[i], setter=None))
+        assert len(self.vars) == RIDE_DER_VR[variables.ME_STATES[-1][0].name] + 1
+
+    def _register(self, v, index):
+        kwargs = dict(causality=_CAUSALITY[v.kind], variability=_VARIABILITY[v.kind],
+                      description=description(v))
+        if v.kind == "output":
+            kwargs["getter"] = lambda name=v.name: getattr(self, name)
+            if v.name in STATES:  # a continuous state: its start value may be set before init
+                kwargs["initial"] = Fmi3Initial.exact
+            kwargs["setter"] = None
+        else:
+            kwargs["getter"] = lambda name=v.name: getattr(self, name)
+            kwargs["setter"] = None
+        if v.enumeration is not None:
+            e = v.enumeration
+            etype = EnumerationType(e.name, values=())
+            for item in e.items:
+                etype.add_value(item.name, item.value, item.description)
+            self.register_variable(Enumeration(v.name, declared_type=e.name, **kwargs),
+                                   var_type=etype)
+            return
+        if v.integer:
+            var = Int32(v.name, **kwargs)
+        elif v.string:
+            var = String(v.name, **kwargs)
+        else:
+            derivative = DERIVATIVE_OF.get(v.name)
+            var = Float64(v.name, unit=v.unit,
+                          derivative=None if derivative is None else index[derivative], **kwargs)
+        self.register_variable(var)
+
     def to_xml(self, model_options=dict()):
-        """pythonfmu3's description, completed: capability flags, min/max, dependencies."""
-        root = super().to_xml(model_options)
-        me, cs = root.find("ModelExchange"), root.find("CoSimulation")
-        me.attrib.update(_ME)
-        cs.attrib.update(_CS)
-        for unit in root.iter("Unit"):  # no BaseUnit for a unit without integer exponents
-            if variables.UNITS.get(unit.get("name"), {}) is None:
-                for base in unit.findall("BaseUnit"):
-                    unit.remove(base)
-        rows = {v.name: v for v in variables.VARIABLES}
-        vr = {}
-        for sv in root.find("ModelVariables"):
-            vr[sv.get("name")] = sv.get("valueReference")
-            v = rows.get(sv.get("name"))
-            if v is None:
-                continue
-            sv.attrib.update(slave.range_attributes(v))
-        # The knowns of FMI 3.0 ME: inputs, continuous states and time (slave.py derives them
-        # once; the FMI 2.0 FMU declares the same inputs).
-        deps = slave.output_dependencies()
-        names = {str(i): v.name for i, v in enumerate(variables.VARIABLES)}
-        for node in root.find("ModelStructure").findall("Output"):
-            name = names[node.get("valueReference")]
-            knowns = list(deps.inputs[name]) + list(deps.states[name])
-            timed = name in deps.time or name in deps.ride_time
-            refs = (sorted(int(vr[k]) for k in knowns) + ([TIME_VR] if timed else [])
-                    + [int(vr[k]) for k in deps.ride.get(name, ())])  # ME: the ride states
-            node.set("dependencies", " ".join(map(str, refs)))
-        return root
+        """pythonfmu3's description, completed (:func:`model_description.complete_fmi3`)."""
+        self._register_all()
+        return model_description.complete_fmi3(super().to_xml(model_options), TIME_VR)

@@ -26,8 +26,9 @@ from . import shim
 
 HERE = Path(__file__).parent
 #: Modules of the model core that travel inside the FMU (as package ``halfcar_core``).
-CORE_MODULES = ("_jit.py", "binary.py", "cosim.py", "kernel.py", "model.py", "road.py",
-                "slave.py", "variables.py", "iso2631.py", "iso8608.py")
+CORE_MODULES = ("_jit.py", "pythonfmu_fixes.py", "cosim.py", "kernel.py", "model.py",
+                "model_description.py", "road.py", "slave.py", "variables.py", "iso2631.py",
+                "iso8608.py")
 CORE_PACKAGE = "halfcar_core"
 FMU_NAME = "HalfCarSeat.fmu"
 #: The FMI 3.0 Model Exchange + Co-Simulation FMU (slave module ``HalfCarSeat_fmi3``).

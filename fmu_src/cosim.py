@@ -322,13 +322,6 @@ def road_now(slave, t: float) -> tuple:
     return model.road_sample(slave.road, slave._r, road_table(slave), t)
 
 
-def outputs(slave, t: float, metrics: bool = True) -> dict[str, float]:
-    """Output values at time ``t``: state, accelerations, deflections, tire forces, metrics."""
-    out = instant_outputs(slave, t)
-    out.update(metric_outputs(slave, me=not metrics))
-    return out
-
-
 def instant_outputs(slave, t: float) -> dict[str, float]:
     """State, accelerations, deflections and tire forces at time ``t``."""
     y = slave._y

@@ -46,11 +46,6 @@ DX = PERIOD / GRID
 _CELL_LO, _CELL_HI = round(N1 / DN), round(N2 / DN)  # cells [k DN, (k+1) DN], k = 11..2829
 
 
-def gd(n: float, road_class: int) -> float:
-    """Displacement PSD ``Gd(n)`` of class ``road_class`` (1 = A ... 8 = H), m^3."""
-    return GD_N0[road_class - 1] * (n / N0) ** (-WAVINESS)
-
-
 def sigma2(road_class: int) -> float:
     """Profile variance over the band, ``Gd(n0) n0^2 (1/n1 - 1/n2)`` (w = 2), m^2."""
     return GD_N0[road_class - 1] * N0 ** 2 * (1.0 / N1 - 1.0 / N2)

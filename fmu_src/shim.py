@@ -60,11 +60,21 @@ def compile_shim(version: int, out: Path) -> Path:
         raise ShimError("no C compiler (set CC, or install gcc)")
     sources = [NATIVE / f"fmi{version}_shim.c", NATIVE / "pyhost.c", NATIVE / "fmuargs.c", NATIVE / "guard.c"]
     cmd = [cc, "-std=c11", "-O2", "-Wall", "-fPIC", "-shared", "-fvisibility=hidden",
-           f"-I{fmi_headers()}", f"-I{NATIVE}", "-o", str(out), *map(str, sources), "-ldl", "-lpthread", "-lm"]
+           f"-I{fmi_headers()}", f"-I{NATIVE}", *defines(), "-o", str(out), *map(str, sources),
+           "-ldl", "-lpthread", "-lm"]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
         raise ShimError(f"{Path(cc).name} failed: {proc.stderr.strip().splitlines()[-1:]}")
     return out
+
+
+def defines() -> list[str]:
+    """The constants the C sources share with the Python side, as ``-D`` options: stated
+    once, here and in :mod:`variables`."""
+    from .variables import ACCEPTED_POINT_VR
+    return [f'-DINNER_NAME="{INNER_NAME}"', f'-DRECORD_NAME="{RECORD_NAME}"',
+            f'-DOVERRIDE_ENV="{OVERRIDE_ENV}"', f"-DMIN_MINOR={min(MIN_PYTHON.values())[1]}",
+            f"-DACCEPTED_POINT_VR={ACCEPTED_POINT_VR:#x}u"]
 
 
 def find_libpython() -> Optional[Path]:

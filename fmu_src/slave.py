@@ -10,7 +10,7 @@ the FMU does lives here once:
   wrapper calls on the slave is decorated with it. It checks the mode (:class:`Mode`),
   turns a refusal (:class:`Refused`) into the error status the wrapper can express, and on
   *every* exception that leaves for the wrapper applies the reference-count workaround of
-  :func:`binary.balance_fatal_release` first (the wrapper over-releases the slave on that
+  :func:`pythonfmu_fixes.balance_fatal_release` first (the wrapper over-releases the slave on that
   path; without the balance the host crashes later in ``fmi2FreeInstance``).
 * **Arguments**: value references, types, settability, the fixed-parameter rule, the
   range checks of :mod:`variables`, and ``doStep``'s communication point and step size.
@@ -41,7 +41,8 @@ import math
 from dataclasses import dataclass
 from typing import Any, Callable, Optional
 
-from . import binary, cosim, model, variables
+from . import cosim, model, pythonfmu_fixes, variables
+from .variables import in_real_range
 from .road import ROAD_EXTERNAL
 
 #: Metadata of both FMUs (each version adds what its interfaces do to DESCRIPTION).
@@ -110,7 +111,7 @@ def entry(*modes: Mode, refused: Optional[str] = None) -> Callable:
                 if refused is not None:
                     return getattr(self, refused)()
                 self._mode = Mode.ERROR
-                binary.balance_fatal_release(self)
+                pythonfmu_fixes.balance_fatal_release(self)
                 # no local name for the new exception: its traceback holds this frame, and
                 # a cycle would keep the slave alive past the wrapper's last release
                 raise _balanced(ValueError(str(e))) from None
@@ -119,7 +120,7 @@ def entry(*modes: Mode, refused: Optional[str] = None) -> Callable:
                     raise
                 self._mode = Mode.ERROR
                 self._log_error(f"{self._fmi_name(name)} failed: {type(e).__name__}: {e}")
-                binary.balance_fatal_release(self)
+                pythonfmu_fixes.balance_fatal_release(self)
                 e.balanced = True
                 raise
 
@@ -147,12 +148,10 @@ _START = {k: v for k, v in _start_values().items() if k not in _OUTPUT_SET}
 _START_OUTPUTS = dict.fromkeys(_OUTPUT_NAMES, 0.0)
 #: Name of each Real variable by value reference (None for the other types).
 _REAL_NAMES = tuple(None if v.integer or v.string else v.name for v in variables.VARIABLES)
-#: Real parameters by value reference: (name, lower bound, bound excluded, upper bound), the
-#: range :func:`variables.check_value` checks.
+#: Real parameters by value reference: (name, their range as :func:`variables.in_real_range`
+#: takes it).
 _REAL_PARAMETER_RANGES = {
-    vr: (v.name, -math.inf if v.min is None else v.min, bool(v.positive and v.min is not None),
-         math.inf if v.max is None else v.max)
-    for vr, v in enumerate(variables.VARIABLES)
+    vr: (v.name, variables.real_range(v)) for vr, v in enumerate(variables.VARIABLES)
     if v.kind == "parameter" and not (v.integer or v.string)}
 #: FMI instances (name, resources) that have logged their first initialization.
 _INITIALIZED: set = set()
@@ -294,12 +293,9 @@ class SlaveBase:
             # Real parameters before initialization: an admissible value is stored at once;
             # anything else takes the full path, which refuses it with its reason.
             row = fast.get(vr) if fast is not None and type(vr) is int else None
-            if row is not None and type(value) is float:
-                name, lo, positive, hi = row
-                if (value > lo if positive else value >= lo) and value <= hi \
-                        and -math.inf < value < math.inf:
-                    d[name] = value
-                    continue
+            if row is not None and type(value) is float and in_real_range(value, *row[1]):
+                d[row[0]] = value
+                continue
             self._set_checked(self._variable(vr, integer, settable=True), value)
 
     def _no_variables_of(self, type_name: str, vrs) -> list:
@@ -389,11 +385,13 @@ class SlaveBase:
         self._publish(t0)
 
     def _step_problem(self, current_time: float, step_size: float) -> str:
-        """Why ``doStep(current_time, step_size)`` is refused, or ``""``."""
-        if not math.isfinite(step_size) or step_size <= 0.0:
+        """Why ``doStep(current_time, step_size)`` is refused, or ``""``: the step-acceptance
+        rule. A step of finite positive size from the end of the previous step (within
+        :data:`TIME_TOLERANCE`), or from any finite point while the start time is unknown."""
+        if not 0.0 < step_size < math.inf:
             return (f"{self.FMI_PREFIX}DoStep: communicationStepSize = {step_size!r} must be "
                     f"finite and > 0")
-        if not math.isfinite(current_time):
+        if not -math.inf < current_time < math.inf:
             return (f"{self.FMI_PREFIX}DoStep: currentCommunicationPoint = {current_time!r} "
                     f"is not finite")
         if (self._stepped or self.START_TIME_KNOWN) and \
@@ -410,11 +408,9 @@ class SlaveBase:
     def _step(self, current_time: float, step_size: float) -> Optional[str]:
         """Advance one communication step. ``None`` on success, else why it diverged
         (the state stays at ``current_time``). Raises :class:`Refused` for bad arguments."""
-        time = self.time
-        if not (0.0 < step_size < math.inf and (
-                abs(current_time - time) <= TIME_TOLERANCE * max(1.0, abs(time))
-                or not (self._stepped or self.START_TIME_KNOWN) and math.isfinite(current_time))):
-            raise Refused(self._step_problem(current_time, step_size))
+        problem = self._step_problem(current_time, step_size)
+        if problem:
+            raise Refused(problem)
         if not self.START_TIME_KNOWN and not self._stepped and current_time != self._t_init:
             self._begin(current_time)  # FMI 3.0: pythonfmu3 drops the start time
         current_time = cosim.snapped(self, current_time, TIME_TOLERANCE)
@@ -531,100 +527,3 @@ class SlaveBase:
             return state if isinstance(state, dict) else {_INVALID: "not a JSON object"}
         except Exception as e:  # noqa: BLE001 - any malformed input
             return {_INVALID: f"{type(e).__name__}: {e}"}
-
-
-#: The smallest positive normal double: the declared ``min`` of a variable that must be > 0.
-#: FMI's min is inclusive, so ``min="0"`` would tell a host (an optimizer checking a design
-#: box, a GUI) that 0 is allowed where the FMU refuses it (a mass, a speed, a stiffness).
-POSITIVE_MIN = 2.2250738585072014e-308
-
-
-def _xml_real(x: float) -> str:
-    """The shortest text that reads back as ``x`` (``8``, not ``8.0``)."""
-    text = repr(float(x))
-    return text[:-2] if text.endswith(".0") else text
-
-
-def range_attributes(v: variables.Variable) -> dict[str, str]:
-    """The modelDescription's ``min``/``max`` of ``v`` (its valid range), as XML text."""
-    fmt = (lambda x: str(int(x))) if v.integer else _xml_real
-    low = POSITIVE_MIN if v.positive and v.min == 0.0 and not v.integer else v.min
-    return {k: fmt(x) for k, x in (("min", low), ("max", v.max)) if x is not None}
-
-
-# -- ModelStructure --------------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class Dependencies:
-    """Which knowns each output depends on at the same instant (FMI's ``dependencies``)."""
-    #: output name -> names of the inputs it depends on (the knowns of FMI 2.0 CS)
-    inputs: dict
-    #: output name -> names of the continuous states it depends on (FMI 3.0 ME knowns)
-    states: dict
-    #: outputs that depend on time (through the bump road), FMI 3.0's independent variable
-    time: frozenset
-    #: FMI 3.0 Model Exchange: output name -> the ride states (model.RIDE_STATE_NAMES) it is
-    #: formed from, and the outputs that also depend on time there (r.m.s. over the elapsed time)
-    ride: dict = None
-    ride_time: frozenset = frozenset()
-
-
-def output_dependencies() -> Dependencies:
-    """Derive the dependencies from the model functions themselves, by perturbing each known
-    at a generic point (default parameters, non-zero state and road): an output depends on a
-    known iff its value changes. The running metrics depend on the history, not on any known
-    at the same instant. Called when the modelDescription is written (plain Python: the
-    model functions are not compiled when called from Python)."""
-    p = model.parameter_tuple({})
-    y0 = (0.011, -0.007, 0.013, 0.005, 0.0031, 0.07, -0.05, 0.09, 0.02, -0.013)
-    u0 = (0.01, 0.2, -0.02, 0.3)  # u_f, du_f, u_r, du_r
-    road_inputs = ("u_f", "du_f", "u_r", "du_r")
-
-    def instant(y, u):
-        out = dict(zip(model.STATE_NAMES, y))
-        out.update(zip(model.ACCELERATION_NAMES, model.accelerations(y, p, *u)))
-        out.update(zip(model.DEFLECTION_NAMES, model.deflections(y, p, u[0], u[2])))
-        out.update(zip(model.TIRE_FORCE_NAMES, model.tire_forces(y, p, u)))
-        return out
-
-    base = instant(y0, u0)
-    instant_names = variables.INSTANT_NAMES + model.TIRE_FORCE_NAMES
-    on_states = {name: [] for name in instant_names}
-    on_inputs = {name: [] for name in instant_names}
-    for i, known in enumerate(model.STATE_NAMES):
-        y = list(y0)
-        y[i] += 1e-3
-        for name, value in instant(tuple(y), u0).items():
-            if value != base[name]:
-                on_states[name].append(known)
-    for i, known in enumerate(road_inputs):
-        u = list(u0)
-        u[i] += 1e-3
-        for name, value in instant(y0, tuple(u)).items():
-            if value != base[name]:
-                on_inputs[name].append(known)
-    for name in model.METRIC_NAMES:
-        on_states[name], on_inputs[name] = [], []
-    # FMI order: knowns in value-reference order
-    order = {v.name: i for i, v in enumerate(variables.VARIABLES)}
-    inputs = {k: tuple(sorted(v, key=order.get)) for k, v in on_inputs.items()}
-    states = {k: tuple(sorted(v, key=order.get)) for k, v in on_states.items()}
-    # Model Exchange's metrics from the ride states, derived the same way
-    z0 = tuple(0.3 + 0.01 * i for i in range(len(model.RIDE_STATE_NAMES)))
-    x0 = tuple(0.2 + 0.01 * i for i in range(len(model.EMPTY_ME_EXTREMA)))  # running extrema
-    base_me = model.me_metric_values(z0, p, 1.5, x0)
-    ride = {name: [] for name in model.METRIC_NAMES}
-    for i, known in enumerate(model.RIDE_STATE_NAMES):
-        z = list(z0)
-        z[i] += 1e-3
-        for name, a, b in zip(model.METRIC_NAMES, model.me_metric_values(tuple(z), p, 1.5, x0),
-                              base_me):
-            if a != b and not (math.isnan(a) and math.isnan(b)):
-                ride[name].append(known)
-    ride_time = frozenset(
-        name for name, a, b in zip(model.METRIC_NAMES, model.me_metric_values(z0, p, 1.6, x0),
-                                   base_me)
-        if a != b and not (math.isnan(a) and math.isnan(b)))
-    return Dependencies(inputs=inputs, states=states,
-                        time=frozenset(k for k, v in inputs.items() if v),
-                        ride={k: tuple(v) for k, v in ride.items()}, ride_time=ride_time)

@@ -6,6 +6,7 @@ is generated from the same rows (``python -m fmu_src variables``).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Optional
 
@@ -240,9 +241,13 @@ _SPEED_SETTINGS = [
              integer=True),
 ]
 
+#: The value reference, of no variable, through which the FMI 3.0 FMU's binary says that the
+#: host completed an integrator step (``native/fmi3_shim.c``: pythonfmu3's library does not
+#: pass fmi3CompletedIntegratorStep on); setting it is that call.
+ACCEPTED_POINT_VR = 0x7FFFFFFF
+
 VARIABLES: tuple[Variable, ...] = tuple(_TABLE1 + _DESIGN + _SETTINGS + _INPUTS + _INSTANT + _METRICS
                                         + _RIDE_SETTINGS + _RIDE_OUTPUTS + _SPEED_SETTINGS)
-PARAMETERS = tuple(v for v in VARIABLES if v.kind == "parameter")
 BY_NAME = {v.name: v for v in VARIABLES}
 
 
@@ -253,6 +258,19 @@ def allowed_range(v: Variable) -> str:
     hi_val = "inf" if v.max is None else f"{v.max:g}"
     hi = "]" if v.max is not None else ")"
     return f"{lo}{lo_val}, {hi_val}{hi}"
+
+
+def real_range(v: Variable) -> tuple[float, bool, float]:
+    """``(low, low excluded, high)`` of a Real variable, as :func:`in_real_range` takes it."""
+    return (-math.inf if v.min is None else v.min, bool(v.positive and v.min is not None),
+            math.inf if v.max is None else v.max)
+
+
+def in_real_range(value: float, low: float, low_excluded: bool, high: float) -> bool:
+    """The range rule of a Real variable: finite, above ``low`` (or at it, unless
+    ``low_excluded``) and at most ``high``. The slaves' fast path for parameters calls it too."""
+    return (value > low if low_excluded else value >= low) and value <= high \
+        and -math.inf < value < math.inf
 
 
 def check_value(v: Variable, value) -> Optional[str]:
@@ -274,13 +292,11 @@ def check_value(v: Variable, value) -> Optional[str]:
         if value != int(value) or not v.min <= value <= v.max:
             return f"{v.name} = {value} is outside the allowed range [{v.min:g}, {v.max:g}]"
         return None
-    if value != value or value in (float("inf"), float("-inf")):
+    if in_real_range(value, *real_range(v)):
+        return None
+    if not -math.inf < value < math.inf:
         return f"{v.name} = {value} is not finite; allowed range {allowed_range(v)} {v.unit}"
-    bad = ((v.min is not None and (value < v.min or (v.positive and value <= v.min)))
-           or (v.max is not None and value > v.max))
-    if bad:
-        return f"{v.name} = {value:g} is outside the allowed range {allowed_range(v)} {v.unit}"
-    return None
+    return f"{v.name} = {value:g} is outside the allowed range {allowed_range(v)} {v.unit}"
 
 
 def convert(v: Variable, value):

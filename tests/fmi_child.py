@@ -156,7 +156,7 @@ def refcounts(path, unzipdir, balance: str = "on") -> dict:
     """
     h = Host(path, unzipdir)
     (slave,) = _slave_objects()
-    binary = sys.modules["halfcar_core.binary"]  # the FMU's copy of fmu_src/binary.py
+    binary = sys.modules["halfcar_core.pythonfmu_fixes"]  # the FMU's copy of fmu_src/pythonfmu_fixes.py
     if balance == "off":
         binary.FIXED_IN = {}
     alive = weakref.ref(slave)

@@ -29,7 +29,7 @@ HOST = textwrap.dedent("""
 @pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind is not installed")
 def test_no_invalid_access_in_the_binary_at_exit(fmu_path, tmp_path):
     # pythonfmu's exit-time finalizePythonInterpreter releases a static shared_ptr that has
-    # already been destroyed (fmu_src/binary.py); the slave's atexit release prevents it.
+    # already been destroyed (fmu_src/pythonfmu_fixes.py); the slave's atexit release prevents it.
     script = tmp_path / "host.py"
     script.write_text(HOST)
     env = {**os.environ, "HALFCAR_NUMBA": "0"}  # keep valgrind's run short

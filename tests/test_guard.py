@@ -87,8 +87,8 @@ def test_bad_communication_point_is_refused_with_a_message(fmu, tmp_path, label,
 
 def test_reference_counts_survive_a_refused_call(fmu, tmp_path):
     """The wrapper over-releases the slave, its class and its log queue on every exception
-    (fmu_src/binary.py). Measured with the balance off: each count drops by exactly 1 (so the
-    installed wrapper version needs it: binary.FIXED_IN must not exclude it); with the balance
+    (fmu_src/pythonfmu_fixes.py). Measured with the balance off: each count drops by exactly 1 (so the
+    installed wrapper version needs it: pythonfmu_fixes.FIXED_IN must not exclude it); with the balance
     on: unchanged, and freeing the instance frees the slave (no leak either)."""
     kind, path = fmu
     off = child(path, tmp_path, "refcounts", "off")
@@ -173,29 +173,29 @@ def test_wrong_mode_is_refused_and_named():
 
 
 def test_version_gate_of_the_workaround(monkeypatch):
-    from fmu_src import binary
+    from fmu_src import pythonfmu_fixes
     from fmu_src.HalfCarSeat import HalfCarSeat as Two
     from fmu_src.HalfCarSeat_fmi3 import HalfCarSeat as Three
     import pythonfmu
     import pythonfmu3
-    assert binary.wrapper_of(Two(instance_name="v")) == ("pythonfmu", pythonfmu.__version__)
-    assert binary.wrapper_of(Three(instance_name="v")) == ("pythonfmu3", pythonfmu3.__version__)
-    assert binary.over_releases("pythonfmu", "0.7.0")  # no fixed release known
-    assert binary.over_releases("pythonfmu3", "0.3.4")
-    assert not binary.over_releases("somethingelse", "1.0")
-    monkeypatch.setitem(binary.FIXED_IN, "pythonfmu", "0.7.2")
-    assert binary.over_releases("pythonfmu", "0.7.1")
-    assert not binary.over_releases("pythonfmu", "0.7.2")
-    assert not binary.over_releases("pythonfmu", "0.10.0")
+    assert pythonfmu_fixes.wrapper_of(Two(instance_name="v")) == ("pythonfmu", pythonfmu.__version__)
+    assert pythonfmu_fixes.wrapper_of(Three(instance_name="v")) == ("pythonfmu3", pythonfmu3.__version__)
+    assert pythonfmu_fixes.over_releases("pythonfmu", "0.7.0")  # no fixed release known
+    assert pythonfmu_fixes.over_releases("pythonfmu3", "0.3.4")
+    assert not pythonfmu_fixes.over_releases("somethingelse", "1.0")
+    monkeypatch.setitem(pythonfmu_fixes.FIXED_IN, "pythonfmu", "0.7.2")
+    assert pythonfmu_fixes.over_releases("pythonfmu", "0.7.1")
+    assert not pythonfmu_fixes.over_releases("pythonfmu", "0.7.2")
+    assert not pythonfmu_fixes.over_releases("pythonfmu", "0.10.0")
 
 
 def test_an_exception_is_balanced_once_however_deep(monkeypatch):
     """pythonfmu3's to_xml calls the (guarded) getters from inside another entry: an exception
     crossing two guards must be balanced once (twice would leak, not at all would crash)."""
-    from fmu_src import binary
+    from fmu_src import pythonfmu_fixes
     from fmu_src.slave import Mode, Refused, SlaveBase, entry
     balanced = []
-    monkeypatch.setattr(binary, "balance_fatal_release", balanced.append)
+    monkeypatch.setattr(pythonfmu_fixes, "balance_fatal_release", balanced.append)
 
     class Toy(SlaveBase):
         def __init__(self):

@@ -108,7 +108,7 @@ def test_not_an_fmu(tmp_path):
 
 
 def test_many_refused_designs_in_a_row_do_not_crash_the_host(fmu_path, tmp_path):
-    # pythonfmu 0.7 over-releases the slave on every fmi2Fatal (fmu_src/binary.py): without
+    # pythonfmu 0.7 over-releases the slave on every fmi2Fatal (fmu_src/pythonfmu_fixes.py): without
     # the balance, the second or third refused design crashes the process. Run in a child
     # so that a crash is a failed test, not a dead test session.
     import subprocess

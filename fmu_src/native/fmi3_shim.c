@@ -760,8 +760,10 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
 /* pythonfmu3's library does not tell the slave of a completed integrator step; the slave
  * needs it (Model Exchange's running peaks are taken at the points the host accepted), so
  * the shim says it through fmi3SetFloat64 of a value reference that no variable has
- * (HalfCarSeat_fmi3.ACCEPTED_POINT_VR). */
-#define ACCEPTED_POINT_VR 0x7FFFFFFFu
+ * (variables.ACCEPTED_POINT_VR, passed with -D by fmu_src/shim.py). */
+#ifndef ACCEPTED_POINT_VR
+#error "compile through fmu_src/shim.py, which defines ACCEPTED_POINT_VR"
+#endif
 
 fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance, fmi3Boolean noSetFMUStatePriorToCurrentPoint,
                                        fmi3Boolean *enterEventMode, fmi3Boolean *terminateSimulation) {

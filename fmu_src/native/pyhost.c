@@ -28,10 +28,11 @@
 #include <sys/stat.h>
 #include <wchar.h>
 
-#define INNER_NAME "libpythonfmu-export.so"
-#define RECORD_NAME "python.txt"
-#define OVERRIDE_ENV "HALFCAR_LIBPYTHON"
-#define MIN_MINOR 8
+/* INNER_NAME, RECORD_NAME, OVERRIDE_ENV and MIN_MINOR are the build's (fmu_src/shim.py
+ * states them once and passes them with -D). */
+#if !defined(INNER_NAME) || !defined(RECORD_NAME) || !defined(OVERRIDE_ENV) || !defined(MIN_MINOR)
+#error "compile through fmu_src/shim.py, which defines INNER_NAME, RECORD_NAME, OVERRIDE_ENV, MIN_MINOR"
+#endif
 #define MAX_SITE 8
 
 typedef struct {

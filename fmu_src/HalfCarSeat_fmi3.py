@@ -164,18 +164,14 @@ class HalfCarSeat(SlaveBase, Fmi3SlaveBase, ModelExchange, CoSimulation):
         if vr == TIME_VR:
             return self.time
         if vr in _RIDE_INDEX:
-            return self._z[_RIDE_INDEX[vr]]
+            return self._sim.z[_RIDE_INDEX[vr]]
         if vr in _RIDE_DER_INDEX:
             return self._ride_rates()[_RIDE_DER_INDEX[vr]]
         raise Refused(f"no variable has valueReference {vr}")
 
     def _ride_rates(self) -> tuple:
         """Derivatives of the ride states at the current time and states."""
-        if self._p is None:
-            return model.ZERO_RIDE
-        u = self._road_now()
-        k = model.derivative(self._y, self._p, u)
-        return model.ride_rates(self._z, self._y, self._p, u, k[5])
+        return self._sim.ride_rates(self._inputs())
 
     @entry(*SETTABLE)
     def set_float64(self, vrs, values):
@@ -238,19 +234,19 @@ class HalfCarSeat(SlaveBase, Fmi3SlaveBase, ModelExchange, CoSimulation):
         self._no_variables_of("UInt64", vrs)
 
     def _set_start_state(self, v, value):
-        if self._p is not None:
+        if self._sim.p is not None:
             raise Refused(f"{v.name} is a continuous state: its start value can only be set "
                           f"before fmi3ExitInitializationMode (in Model Exchange use "
                           f"fmi3SetContinuousStates)")
         if not math.isfinite(value):
             raise Refused(f"{v.name} = {value} is not finite")
         self._set_output(v.name, float(value))
-        self._y_start = tuple(float(getattr(self, name)) for name in STATES)
+        self._sim.y_start = tuple(float(getattr(self, name)) for name in STATES)
 
     # -- Model Exchange ----------------------------------------------------------------------
 
     def _enter_me(self):
-        self._me = True
+        self._sim.me = True
         self._dirty = True
 
     @entry(Mode.INITIALIZATION, Mode.STEP)
@@ -283,7 +279,7 @@ class HalfCarSeat(SlaveBase, Fmi3SlaveBase, ModelExchange, CoSimulation):
 
     @entry(Mode.STEP)
     def get_continuous_states(self):
-        return list(self._y) + list(self._z)
+        return list(self._sim.y) + list(self._sim.z)
 
     @entry(Mode.STEP)
     def set_continuous_states(self, values):
@@ -294,14 +290,12 @@ class HalfCarSeat(SlaveBase, Fmi3SlaveBase, ModelExchange, CoSimulation):
         if not all(math.isfinite(v) for v in x):
             raise Refused(f"fmi3SetContinuousStates: a state is not finite: {list(x)}")
         self._me_start()
-        self._y, self._z = x[:len(STATES)], x[len(STATES):]
+        self._sim.y, self._sim.z = x[:len(STATES)], x[len(STATES):]
         self._enter_me()
 
     @entry(Mode.STEP)
     def get_continuous_state_derivatives(self):
-        u = self._road_now()
-        k = model.derivative(self._y, self._p, u)
-        return list(k) + list(model.ride_rates(self._z, self._y, self._p, u, k[5]))
+        return list(self._sim.derivatives(self._inputs()))
 
     @entry(Mode.STEP)
     def update_discrete_states(self):
@@ -337,7 +331,7 @@ class HalfCarSeat(SlaveBase, Fmi3SlaveBase, ModelExchange, CoSimulation):
             self.register_variable(Float64(
                 state.name, causality=Fmi3Causality.local, variability=Fmi3Variability.continuous,
                 initial=Fmi3Initial.exact, start=0.0, description=state.description,
-                unit=state.unit, getter=lambda i=i: self._z[i], setter=None))
+                unit=state.unit, getter=lambda i=i: self._sim.z[i], setter=None))
             self.register_variable(Float64(
                 der.name, causality=Fmi3Causality.local, variability=Fmi3Variability.continuous,
                 description=der.description, unit=der.unit, derivative=RIDE_VR[state.name],

@@ -1,21 +1,28 @@
-"""The co-simulation step both slaves (FMI 2.0 and FMI 3.0) share.
+"""The simulation one FMU instance runs: :class:`Simulation`, the state both slaves hold.
 
-A slave keeps its parameters and inputs as attributes named as in :mod:`variables`, and
-its integration state in ``_p`` (parameter tuple), ``_r`` (road data), ``_y`` (state),
-``_a`` (accelerations) and ``_m`` (metrics). These functions advance that state and
-compute the output attributes; the slaves only translate between FMI and them.
+Like the Reference-FMUs' ``ModelInstance`` with ``model.h``: :meth:`Simulation.begin` takes
+the initial sample, :meth:`~Simulation.step` advances one communication step, the outputs,
+the Model Exchange derivatives and the next time event are asked of it, and its fields
+(:meth:`~Simulation.state`) are the FMU state besides the variables. It knows no FMI: the
+slaves (FMI 2.0 and FMI 3.0) translate between FMI and it. What it reads of the FMU's
+parameters besides the parameter tuple is :class:`Settings`, taken at :meth:`begin` (the
+parameters are fixed from then on); the external road's inputs are handed to each call
+that needs them.
 
 Profile roads (``road`` 2 and 3) need a table: it is built from the road parameters by
-:func:`road_table`, memoized per process (see there), so the slave state stays small and
+:meth:`Simulation.table`, memoized per process (see there), so the state stays small and
 serializable and a campaign on one road generates or reads it once per worker.
 """
 from __future__ import annotations
 
 import array
+import dataclasses
 import functools
 import math
 import os
 import sys
+from dataclasses import dataclass
+from typing import Optional
 
 from . import iso8608, kernel, model
 from .road import (ROAD_BUMP, ROAD_DISTANCE_MAX, ROAD_EXTERNAL, ROAD_FILE, ROAD_ISO8608,
@@ -44,9 +51,8 @@ def _file_table(path: str, mtime_ns: int, size: int) -> tuple[array.array, float
     return tab, (last - first) / (len(f.distance) - 1), first, last
 
 
-def _file(slave) -> tuple[array.array, float, float, float]:
-    """:func:`_file_table` of the slave's ``road_file``; :class:`SetupError` if unusable."""
-    path = slave.road_file
+def _file(path: str) -> tuple[array.array, float, float, float]:
+    """:func:`_file_table` of the road file ``path``; :class:`SetupError` if unusable."""
     try:
         if not path:
             read_road_file(path)  # raises the "road_file is empty" error
@@ -59,130 +65,353 @@ def _file(slave) -> tuple[array.array, float, float, float]:
         raise SetupError(str(e)) from None
 
 
-def road_table(slave) -> array.array:
-    """The table of the slave's road (empty for the bump and the external road)."""
-    if slave.road == ROAD_ISO8608:
-        return _iso8608_table(int(slave.road_class), int(slave.road_seed))
-    if slave.road == ROAD_FILE:
-        return _file(slave)[0]
-    return model.NO_TABLE
+@dataclass(frozen=True)
+class Settings:
+    """The parameters the simulation reads besides the parameter tuple (its road and its
+    internal step), by their FMU variable names."""
+    road: int
+    V: float
+    h: float
+    wavelength: float
+    road_class: int
+    road_seed: int
+    road_x0: float
+    road_file: str
+    dt: float
+
+    @classmethod
+    def of(cls, values) -> "Settings":
+        """The settings among ``values`` (a mapping of variable names to values)."""
+        return cls(*[values[name] for name in _SETTING_NAMES])
 
 
-def road_data(slave, t: float) -> tuple:
-    """Road data ``r`` at communication point ``t``: the bump, the inputs held as lines, or
-    a profile road's ``(x0, V, wheelbase, 1/dx, n)``."""
-    if slave.road == ROAD_BUMP:
-        return model.bump_road(slave._p, V=slave.V, h=slave.h, wavelength=slave.wavelength)
-    if slave.road == ROAD_EXTERNAL:
-        return (t, slave.u_f, slave.du_f, slave.u_r, slave.du_r)
-    wheelbase = slave._p[model.P.L_f] + slave._p[model.P.L_r]
-    if slave.road == ROAD_ISO8608:
-        return (float(slave.road_x0), float(slave.V), wheelbase, 1.0 / iso8608.DX,
-                float(iso8608.GRID))
-    tab, dx, _, _ = _file(slave)
-    return (float(slave.road_x0), float(slave.V), wheelbase, 1.0 / dx, float(len(tab) // 2))
-
-
-def _check_distance(slave, t: float) -> str:
-    """``""`` if the front wheel's distance along a profile road at ``t`` is within
-    :data:`ROAD_DISTANCE_MAX` (where a double still resolves the road), else the reason."""
-    if slave.road not in (ROAD_ISO8608, ROAD_FILE):
-        return ""
-    x0, V = float(slave.road_x0), float(slave.V)
-    x = x0 + V * t
-    if abs(x) <= ROAD_DISTANCE_MAX:
-        return ""
-    return (f"road = {int(slave.road)}: the front wheel is at {x:g} m at t = {t:g} s "
-            f"(road_x0 = {x0:g} m, V = {V:g} m/s); a profile road is resolved only within "
-            f"+-{ROAD_DISTANCE_MAX:g} m (a double's spacing at {x:g} m is "
-            f"{math.ulp(x):g} m)")
-
-
-def _check_file_range(slave, t_from: float, t_to: float) -> str:
-    """``""`` if both wheels stay on the road file over ``[t_from, t_to]``, else the reason."""
-    _, _, first, last = _file(slave)
-    x0, V, wheelbase, _, _ = slave._r
-    if x0 + V * t_from - wheelbase < first:
-        return (f"road_x0 = {x0:g} m puts the rear wheel at {x0 + V * t_from - wheelbase:g} m, "
-                f"before the start of road_file {slave.road_file!r} ({first:g} m); road_x0 must "
-                f"be at least {first + wheelbase - V * t_from:g} m (the wheelbase behind it)")
-    if x0 + V * t_to > last:
-        return (f"road_file {slave.road_file!r} ends at {last:g} m: the front wheel reaches "
-                f"{x0 + V * t_to:g} m at t = {t_to:g} s (road_x0 = {x0:g} m, V = {V:g} m/s); "
-                f"the run needs a longer file")
-    return ""
-
-
-def begin(slave, t0: float, y_start: tuple = model.ZERO_STATE,
-          t_stop: float | None = None) -> None:
-    """Initial sample at ``t0``: road data, state, metrics, accelerations.
-
-    The vehicle starts at rest on the road (:func:`model.rest_state` over the road heights
-    at ``t0``; zero for the paper's bump) plus ``y_start``. Raises :class:`SetupError` if
-    the road cannot be used (also if a road file is too short for a known ``t_stop``).
-    """
-    problem = _check_distance(slave, t0) or (
-        "" if t_stop is None else _check_distance(slave, t_stop))
-    if problem:
-        raise SetupError(problem)
-    kernel.refresh()  # the compiled kernel, once another process has finished compiling it
-    slave._r = road_data(slave, t0)
-    tab = road_table(slave)
-    if slave.road == ROAD_FILE:
-        problem = _check_file_range(slave, t0, t0 if t_stop is None else t_stop)
-        if problem:
-            raise SetupError(problem)
-    u = model.road_sample(slave.road, slave._r, tab, t0)
-    rest = model.rest_state(slave._p, u[0], u[2])
-    slave._y = tuple(a + b for a, b in zip(y_start, rest))
-    slave._m, slave._a = kernel.start(slave._p, slave.road, slave._r, tab, t0, slave._y)
+_SETTING_NAMES = tuple(f.name for f in dataclasses.fields(Settings))
 
 
 #: A bump higher than this (m) is almost surely a height in mm (the paper's is 0.05 m).
 BUMP_HEIGHT_WARN = 1.0
+_NO_ACCELERATIONS = (0.0,) * len(model.ACCELERATION_NAMES)
 
 
-def road_warning(slave, t0: float, t_stop: float | None) -> str:
-    """``""``, or (in one line) why the run's road is almost surely not what was meant: an ISO
-    8608 road (periodic, :data:`iso8608.PERIOD`) that the front wheel drives past one
-    period; a bump higher than :data:`BUMP_HEIGHT_WARN` (a height in mm); a ``road_file``
-    that the road source does not read; a road file flat over the part the run drives."""
-    found = []
-    if slave.road == ROAD_ISO8608 and t_stop is not None:
-        distance = abs(float(slave.V)) * (t_stop - t0)
-        if distance > iso8608.PERIOD:
-            found.append(
-                f"road = 2: the ISO 8608 profile repeats every {iso8608.PERIOD:g} m and this "
-                f"run drives {distance:g} m (V = {float(slave.V):g} m/s for {t_stop - t0:g} s): "
-                f"its second period adds no new road; another road_seed gives another profile")
-    if slave.road == ROAD_BUMP and abs(float(slave.h)) > BUMP_HEIGHT_WARN:
-        found.append(f"h = {float(slave.h):g} m: a bump higher than {BUMP_HEIGHT_WARN:g} m "
-                     f"(h is in m: the paper's bump is 0.05 m)")
-    if slave.road_file and slave.road != ROAD_FILE:
-        found.append(f"road_file = {slave.road_file!r} is not read: road = {int(slave.road)}, "
-                     f"not 3 (file)")
-    if slave.road == ROAD_FILE and t_stop is not None:
-        found.append(_flat_file(slave, t0, t_stop))
-    return "; ".join(f for f in found if f)
+@dataclass
+class Simulation:
+    """The integration state of one FMU instance. Every field but :attr:`settings` is part
+    of the FMU state (:meth:`state`, :meth:`restore`)."""
+    #: the parameter tuple, fixed at :meth:`begin`; None before
+    p: Optional[tuple] = None
+    #: road data (:mod:`model`'s ``r``)
+    r: Optional[tuple] = None
+    y: tuple = model.ZERO_STATE
+    #: the state's start values (FMI 3.0 may set them before initialization)
+    y_start: tuple = model.ZERO_STATE
+    m: tuple = model.EMPTY_METRICS
+    #: accelerations at :attr:`time`
+    a: tuple = _NO_ACCELERATIONS
+    #: Model Exchange's ride states and running extrema (None before its first point)
+    z: tuple = model.ZERO_RIDE
+    x: Optional[tuple] = None
+    #: current time: the end of the last step
+    time: float = 0.0
+    #: time of the initial sample (peaks include it)
+    t_init: float = 0.0
+    #: stop time, when the host announced one (a road file's length)
+    t_stop: Optional[float] = None
+    #: a step has succeeded since initialization
+    stepped: bool = False
+    #: driven through Model Exchange (FMI 3.0)
+    me: bool = False
+    settings: Optional[Settings] = dataclasses.field(default=None, metadata={"state": False})
 
+    # -- FMU state ---------------------------------------------------------------------------
 
-def _flat_file(slave, t0: float, t_stop: float) -> str:
-    """``""``, or that the wheels drive only over a flat part of the road file (its events,
-    where the height changes, lie elsewhere)."""
-    tab = _file(slave)[0]
-    x0, V, wheelbase, _, _ = slave._r
-    lo, hi = x0 + V * t0 - wheelbase, x0 + V * t_stop   # the rear wheel's start, the front's end
-    n = len(tab) // 2
-    d, z = tab[0::2], tab[1::2]
-    changes = [i for i in range(n - 1) if z[i + 1] != z[i]]
-    if not changes:
-        return ""  # a flat file is flat wherever it is driven: nothing was missed
-    if any(d[i] < hi and d[i + 1] > lo for i in changes):
+    def state(self) -> dict:
+        """The fields as JSON-ready values (tuples as lists), by name."""
+        return {f.name: list(v) if isinstance(v, tuple) else v
+                for f, v in ((f, getattr(self, f.name)) for f in _STATE_FIELDS)}
+
+    def restore(self, state: dict, values) -> None:
+        """The fields from :meth:`state`'s ``state``; the settings from the variables
+        ``values`` (a mapping) if the simulation had begun."""
+        for f in _STATE_FIELDS:
+            value = state[f.name]
+            setattr(self, f.name, tuple(value) if f.name in _TUPLES and value is not None
+                    else value)
+        self.settings = Settings.of(values) if self.p is not None else None
+
+    # -- the road ----------------------------------------------------------------------------
+
+    def table(self) -> array.array:
+        """The table of the road (empty for the bump and the external road)."""
+        s = self.settings
+        if s.road == ROAD_ISO8608:
+            return _iso8608_table(int(s.road_class), int(s.road_seed))
+        if s.road == ROAD_FILE:
+            return _file(s.road_file)[0]
+        return model.NO_TABLE
+
+    def _road_data(self, t: float, inputs: tuple) -> tuple:
+        """Road data ``r`` at communication point ``t``: the bump, the inputs
+        ``(u_f, du_f, u_r, du_r)`` held as lines, or a profile road's ``(x0, V, wheelbase,
+        1/dx, n)``."""
+        s = self.settings
+        if s.road == ROAD_BUMP:
+            return model.bump_road(self.p, V=s.V, h=s.h, wavelength=s.wavelength)
+        if s.road == ROAD_EXTERNAL:
+            return (t,) + tuple(inputs)
+        wheelbase = self.p[model.P.L_f] + self.p[model.P.L_r]
+        if s.road == ROAD_ISO8608:
+            return (float(s.road_x0), float(s.V), wheelbase, 1.0 / iso8608.DX,
+                    float(iso8608.GRID))
+        tab, dx, _, _ = _file(s.road_file)
+        return (float(s.road_x0), float(s.V), wheelbase, 1.0 / dx, float(len(tab) // 2))
+
+    def road_now(self, t: float) -> tuple:
+        """Road ``(u_f, du_f, u_r, du_r)`` at ``t`` from the road data."""
+        return model.road_sample(self.settings.road, self.r, self.table(), t)
+
+    def hold_inputs(self, inputs: tuple) -> tuple:
+        """The road at the current time, the external road's ``inputs`` taken as they are."""
+        if self.settings.road == ROAD_EXTERNAL:
+            self.r = (self.time,) + tuple(inputs)
+        return self.road_now(self.time)
+
+    def _check_distance(self, t: float) -> str:
+        """``""`` if the front wheel's distance along a profile road at ``t`` is within
+        :data:`ROAD_DISTANCE_MAX` (where a double still resolves the road), else the reason."""
+        s = self.settings
+        if s.road not in (ROAD_ISO8608, ROAD_FILE):
+            return ""
+        x0, V = float(s.road_x0), float(s.V)
+        x = x0 + V * t
+        if abs(x) <= ROAD_DISTANCE_MAX:
+            return ""
+        return (f"road = {int(s.road)}: the front wheel is at {x:g} m at t = {t:g} s "
+                f"(road_x0 = {x0:g} m, V = {V:g} m/s); a profile road is resolved only within "
+                f"+-{ROAD_DISTANCE_MAX:g} m (a double's spacing at {x:g} m is "
+                f"{math.ulp(x):g} m)")
+
+    def _check_file_range(self, t_from: float, t_to: float) -> str:
+        """``""`` if both wheels stay on the road file over ``[t_from, t_to]``, else why."""
+        path = self.settings.road_file
+        _, _, first, last = _file(path)
+        x0, V, wheelbase, _, _ = self.r
+        if x0 + V * t_from - wheelbase < first:
+            return (f"road_x0 = {x0:g} m puts the rear wheel at {x0 + V * t_from - wheelbase:g} m, "
+                    f"before the start of road_file {path!r} ({first:g} m); road_x0 must "
+                    f"be at least {first + wheelbase - V * t_from:g} m (the wheelbase behind it)")
+        if x0 + V * t_to > last:
+            return (f"road_file {path!r} ends at {last:g} m: the front wheel reaches "
+                    f"{x0 + V * t_to:g} m at t = {t_to:g} s (road_x0 = {x0:g} m, V = {V:g} m/s); "
+                    f"the run needs a longer file")
         return ""
-    first, last = d[changes[0]], d[changes[-1] + 1]
-    return (f"road_file {slave.road_file!r}: the wheels drive over {lo:g} to {hi:g} m of it, "
-            f"where it is flat; its height changes only between {first:g} and {last:g} m "
-            f"(road_x0 = {x0:g} m, V = {V:g} m/s, {t_stop - t0:g} s)")
+
+    # -- life cycle --------------------------------------------------------------------------
+
+    def begin(self, p: tuple, settings: Settings, t0: float, inputs: tuple) -> None:
+        """Initial sample at ``t0``: road data, state, metrics, accelerations.
+
+        The vehicle starts at rest on the road (:func:`model.rest_state` over the road heights
+        at ``t0``; zero for the paper's bump) plus :attr:`y_start`. Raises :class:`SetupError`
+        if the road cannot be used (also if a road file is too short for a known
+        :attr:`t_stop`).
+        """
+        self.p, self.settings = p, settings
+        self.time = self.t_init = t0
+        self.z = model.ZERO_RIDE
+        t_stop = self.t_stop
+        problem = self._check_distance(t0) or (
+            "" if t_stop is None else self._check_distance(t_stop))
+        if problem:
+            raise SetupError(problem)
+        kernel.refresh()  # the compiled kernel, once another process has finished compiling it
+        self.r = self._road_data(t0, inputs)
+        tab = self.table()
+        if settings.road == ROAD_FILE:
+            problem = self._check_file_range(t0, t0 if t_stop is None else t_stop)
+            if problem:
+                raise SetupError(problem)
+        u = model.road_sample(settings.road, self.r, tab, t0)
+        rest = model.rest_state(p, u[0], u[2])
+        self.y = tuple(a + b for a, b in zip(self.y_start, rest))
+        self.m, self.a = kernel.start(p, settings.road, self.r, tab, t0, self.y)
+        self.x = None  # Model Exchange takes the initial sample at its first call
+
+    def warning(self) -> str:
+        """``""``, or (in one line) why the run's road is almost surely not what was meant: an
+        ISO 8608 road (periodic, :data:`iso8608.PERIOD`) that the front wheel drives past one
+        period; a bump higher than :data:`BUMP_HEIGHT_WARN` (a height in mm); a ``road_file``
+        that the road source does not read; a road file flat over the part the run drives."""
+        s, t0, t_stop = self.settings, self.t_init, self.t_stop
+        found = []
+        if s.road == ROAD_ISO8608 and t_stop is not None:
+            distance = abs(float(s.V)) * (t_stop - t0)
+            if distance > iso8608.PERIOD:
+                found.append(
+                    f"road = 2: the ISO 8608 profile repeats every {iso8608.PERIOD:g} m and this "
+                    f"run drives {distance:g} m (V = {float(s.V):g} m/s for {t_stop - t0:g} s): "
+                    f"its second period adds no new road; another road_seed gives another profile")
+        if s.road == ROAD_BUMP and abs(float(s.h)) > BUMP_HEIGHT_WARN:
+            found.append(f"h = {float(s.h):g} m: a bump higher than {BUMP_HEIGHT_WARN:g} m "
+                         f"(h is in m: the paper's bump is 0.05 m)")
+        if s.road_file and s.road != ROAD_FILE:
+            found.append(f"road_file = {s.road_file!r} is not read: road = {int(s.road)}, "
+                         f"not 3 (file)")
+        if s.road == ROAD_FILE and t_stop is not None:
+            found.append(self._flat_file(t0, t_stop))
+        return "; ".join(f for f in found if f)
+
+    def _flat_file(self, t0: float, t_stop: float) -> str:
+        """``""``, or that the wheels drive only over a flat part of the road file (its events,
+        where the height changes, lie elsewhere)."""
+        path = self.settings.road_file
+        tab = _file(path)[0]
+        x0, V, wheelbase, _, _ = self.r
+        lo, hi = x0 + V * t0 - wheelbase, x0 + V * t_stop   # the rear wheel's start, the front's end
+        n = len(tab) // 2
+        d, z = tab[0::2], tab[1::2]
+        changes = [i for i in range(n - 1) if z[i + 1] != z[i]]
+        if not changes:
+            return ""  # a flat file is flat wherever it is driven: nothing was missed
+        if any(d[i] < hi and d[i + 1] > lo for i in changes):
+            return ""
+        first, last = d[changes[0]], d[changes[-1] + 1]
+        return (f"road_file {path!r}: the wheels drive over {lo:g} to {hi:g} m of it, "
+                f"where it is flat; its height changes only between {first:g} and {last:g} m "
+                f"(road_x0 = {x0:g} m, V = {V:g} m/s, {t_stop - t0:g} s)")
+
+    def snapped(self, t: float, tolerance: float) -> float:
+        """The communication point ``t`` as the FMU takes it: the point of its own time grid
+        (``t_init + k dt``, the internal steps of one long doStep) or, on the bump, the kink
+        (``T``, ``xi``, ``xi + T``) that lies within ``tolerance * max(1, |t|)`` of ``t``;
+        else ``t`` itself.
+
+        A host that accumulates time (``t += h``, as OMSimulator does) hands over points a
+        few hundred ulps off its grid (0.49999999999998 for 0.5 after 500 steps of 1 ms); an
+        RK4 step from there straddles the bump's kink and moves the peaks by 1e-6. Snapped,
+        the run is the one a host that counts its steps (``t = k h``, as fmpy does) gives,
+        bit for bit."""
+        limit = tolerance * max(1.0, abs(t))
+        t0, dt = self.t_init, float(self.settings.dt)
+        grid = t0 + round((t - t0) / dt) * dt
+        if abs(t - grid) <= limit:
+            return grid
+        if self.settings.road == ROAD_BUMP and self.r is not None:
+            for kink in bump_kinks(self.r)[1:]:
+                if abs(t - kink) <= limit:
+                    return kink
+        return t
+
+    def next_event(self) -> Optional[float]:
+        """The time of the next time event after :attr:`time`: on the bump its next kink
+        (:func:`road.bump_kinks`), where the road's rates jump; else None."""
+        if self.settings is None or self.settings.road != ROAD_BUMP or self.r is None:
+            return None
+        t = self.time
+        later = [k for k in bump_kinks(self.r) if k > t * (1 + 1e-12) + 1e-12]
+        return min(later) if later else None
+
+    def step(self, current_time: float, step_size: float, inputs: tuple) -> str:
+        """Advance over one communication step with internal steps of at most ``dt``.
+
+        Returns ``""`` on success; otherwise the reason, and the state stays at
+        ``current_time`` (a diverged state is never published).
+        """
+        s = self.settings
+        n = max(1, math.ceil(step_size / s.dt - 1e-9))
+        problem = self._check_distance(current_time + step_size)
+        if problem:
+            return problem
+        if s.road == ROAD_EXTERNAL:
+            self.r = self._road_data(current_time, inputs)
+        elif s.road == ROAD_FILE:
+            problem = self._check_file_range(current_time, current_time + step_size)
+            if problem:
+                return problem
+        road, tab, h = s.road, self.table(), step_size / n
+        if road != ROAD_EXTERNAL and SAMPLED_MIN_STEPS <= n <= SAMPLED_MAX_STEPS:
+            samples = _sampled_road(self._road_key(), road, self.r, tab, current_time, h, n)
+            y, m, a, ok = kernel.integrate(self.y, self.m, self.p, samples, h, n)
+        else:
+            y, m, a, ok = kernel.advance(self.y, self.m, self.p, road, self.r, tab,
+                                         current_time, h, n)
+        if not ok:
+            return (f"simulation diverged in [{current_time:g}, {current_time + step_size:g}] s: "
+                    f"the state became non-finite (dt = {s.dt:g} s too large for the "
+                    f"stiffness, or non-physical parameters); outputs keep t = {current_time:g} s")
+        self.y, self.m, self.a = _flushed(y, m, a)
+        self.time = current_time + step_size
+        self.stepped = True
+        return ""
+
+    def _road_key(self) -> tuple:
+        """What, besides the road data ``r``, the road's values depend on: its table's source."""
+        s = self.settings
+        if s.road == ROAD_ISO8608:
+            return (int(s.road_class), int(s.road_seed))
+        if s.road == ROAD_FILE:
+            st = os.stat(s.road_file)  # _file has succeeded for this path at begin()
+            return (os.path.abspath(s.road_file), st.st_mtime_ns, st.st_size)
+        return ()
+
+    # -- outputs and Model Exchange ----------------------------------------------------------
+
+    def instant_outputs(self, t: float) -> dict[str, float]:
+        """State, accelerations, deflections and tire forces at time ``t``."""
+        y, p = self.y, self.p
+        u = self.road_now(t)
+        out = dict(zip(model.STATE_NAMES, y))
+        out.update(zip(model.ACCELERATION_NAMES, self.a))
+        out.update(zip(model.DEFLECTION_NAMES, model.deflections(y, p, u[0], u[2])))
+        out.update(zip(model.TIRE_FORCE_NAMES, model.tire_forces(y, p, u)))
+        return out
+
+    def metric_outputs(self) -> dict[str, float]:
+        """The running metrics: co-simulation's (from :attr:`m`), or in Model Exchange those
+        from the ride states over the time since the initial sample and the running extrema
+        over the accepted points (:func:`model.me_record`)."""
+        if self.me:
+            return dict(zip(model.METRIC_NAMES, model.me_metric_values(
+                self.z, self.p, self.time - self.t_init, self.x or model.EMPTY_ME_EXTREMA)))
+        return dict(zip(model.METRIC_NAMES, kernel.metric_values(self.m, self.p)))
+
+    def refresh(self, inputs: tuple) -> None:
+        """The accelerations at the current time after an input changed."""
+        u = self.hold_inputs(inputs)
+        self.a = tuple(model.accelerations(self.y, self.p, u[0], u[1], u[2], u[3]))
+
+    def me_start(self, inputs: tuple) -> None:
+        """Before a Model Exchange call changes time or state: the initial sample (time,
+        state and zero ride states of initialization) is the extrema's first point. Taken
+        here, not at :meth:`begin`, so that a co-simulation evaluation does not pay for it."""
+        if self.x is None and self.p is not None:
+            self.x = model.me_record(model.EMPTY_ME_EXTREMA, self.y, self.z, self.p,
+                                     self.hold_inputs(inputs))
+
+    def accept_point(self, inputs: tuple) -> None:
+        """Model Exchange: the current time and states are a point of the solution (a
+        completed integrator step, an event): the running extrema take it. Co-simulation's
+        peaks come from its internal steps."""
+        self.me_start(inputs)
+        self.x = model.me_record(self.x, self.y, self.z, self.p, self.hold_inputs(inputs))
+
+    def derivatives(self, inputs: tuple) -> tuple:
+        """Model Exchange: the derivatives of the mechanical states, then of the ride states."""
+        u = self.hold_inputs(inputs)
+        k = model.derivative(self.y, self.p, u)
+        return k + model.ride_rates(self.z, self.y, self.p, u, k[model.Y.v_p])
+
+    def ride_rates(self, inputs: tuple) -> tuple:
+        """Derivatives of the ride states at the current time and states."""
+        if self.p is None:
+            return model.ZERO_RIDE
+        return self.derivatives(inputs)[len(model.STATE_NAMES):]
+
+
+_STATE_FIELDS = tuple(f for f in dataclasses.fields(Simulation) if f.metadata.get("state", True))
+#: The fields that hold tuples (stored as lists; None where the type allows it).
+_TUPLES = frozenset(f.name for f in _STATE_FIELDS if "tuple" in str(f.type))
+#: The names of :meth:`Simulation.state`'s entries.
+STATE_FIELD_NAMES = frozenset(f.name for f in _STATE_FIELDS)
 
 
 def kernel_note() -> str:
@@ -192,70 +421,6 @@ def kernel_note() -> str:
     where = (f"; numpy {numpy.__version__} from {os.path.dirname(os.path.dirname(numpy.__file__))}"
              if numpy is not None and getattr(numpy, "__file__", None) else "")
     return f"kernel: {kernel.INFO}; Python {sys.version.split()[0]} ({sys.base_prefix}){where}"
-
-
-def snapped(slave, t: float, tolerance: float) -> float:
-    """The communication point ``t`` as the FMU takes it: the point of its own time grid
-    (``t_init + k dt``, the internal steps of one long doStep) or, on the bump, the kink
-    (``T``, ``xi``, ``xi + T``) that lies within ``tolerance * max(1, |t|)`` of ``t``;
-    else ``t`` itself.
-
-    A host that accumulates time (``t += h``, as OMSimulator does) hands over points a
-    few hundred ulps off its grid (0.49999999999998 for 0.5 after 500 steps of 1 ms); an
-    RK4 step from there straddles the bump's kink and moves the peaks by 1e-6. Snapped,
-    the run is the one a host that counts its steps (``t = k h``, as fmpy does) gives,
-    bit for bit."""
-    limit = tolerance * max(1.0, abs(t))
-    t0, dt = slave._t_init, float(slave.dt)
-    grid = t0 + round((t - t0) / dt) * dt
-    if abs(t - grid) <= limit:
-        return grid
-    if slave.road == ROAD_BUMP and slave._r is not None:
-        for kink in bump_kinks(slave._r)[1:]:
-            if abs(t - kink) <= limit:
-                return kink
-    return t
-
-
-def next_event(slave) -> float | None:
-    """The time of the next time event after the slave's current time: on the bump its next
-    kink (:func:`road.bump_kinks`), where the road's rates jump; else None."""
-    if slave.road != ROAD_BUMP or slave._r is None:
-        return None
-    t = slave.time
-    later = [k for k in bump_kinks(slave._r) if k > t * (1 + 1e-12) + 1e-12]
-    return min(later) if later else None
-
-
-def step(slave, current_time: float, step_size: float) -> str:
-    """Advance ``slave`` over one communication step with internal steps of at most ``dt``.
-
-    Returns ``""`` on success; otherwise the reason, and the slave keeps its state at
-    ``current_time`` (a diverged state is never published).
-    """
-    n = max(1, math.ceil(step_size / slave.dt - 1e-9))
-    problem = _check_distance(slave, current_time + step_size)
-    if problem:
-        return problem
-    if slave.road == ROAD_EXTERNAL:
-        slave._r = road_data(slave, current_time)
-    elif slave.road == ROAD_FILE:
-        problem = _check_file_range(slave, current_time, current_time + step_size)
-        if problem:
-            return problem
-    road, tab, h = slave.road, road_table(slave), step_size / n
-    if road != ROAD_EXTERNAL and SAMPLED_MIN_STEPS <= n <= SAMPLED_MAX_STEPS:
-        samples = _sampled_road(_road_key(slave), road, slave._r, tab, current_time, h, n)
-        y, m, a, ok = kernel.integrate(slave._y, slave._m, slave._p, samples, h, n)
-    else:
-        y, m, a, ok = kernel.advance(slave._y, slave._m, slave._p, road, slave._r, tab,
-                                     current_time, h, n)
-    if not ok:
-        return (f"simulation diverged in [{current_time:g}, {current_time + step_size:g}] s: "
-                f"the state became non-finite (dt = {slave.dt:g} s too large for the "
-                f"stiffness, or non-physical parameters); outputs keep t = {current_time:g} s")
-    slave._y, slave._m, slave._a = _flushed(y, m, a)
-    return ""
 
 
 #: Decaying values below this are set to zero at the end of a doStep: a vehicle left at rest
@@ -291,17 +456,6 @@ _SAMPLED: dict = {}
 _SAMPLED_BYTES = 64 * 2 ** 20
 
 
-def _road_key(slave) -> tuple:
-    """What, besides the road data ``r``, the road's values depend on: its table's source."""
-    if slave.road == ROAD_ISO8608:
-        return (int(slave.road_class), int(slave.road_seed))
-    if slave.road == ROAD_FILE:
-        path = slave.road_file
-        st = os.stat(path)  # _file has succeeded for this path at begin()
-        return (os.path.abspath(path), st.st_mtime_ns, st.st_size)
-    return ()
-
-
 def _sampled_road(key, road, r, tab, t0: float, h: float, n: int) -> array.array:
     """The road at ``t0`` and at the midpoint and end of ``n`` steps of ``h`` (memoized per
     process like the road tables; never written after it is filled)."""
@@ -317,28 +471,11 @@ def _sampled_road(key, road, r, tab, t0: float, h: float, n: int) -> array.array
     return out
 
 
+def road_table(slave) -> array.array:
+    """The road table of a slave's simulation (for tests and tools)."""
+    return slave._sim.table()
+
+
 def road_now(slave, t: float) -> tuple:
-    """Road ``(u_f, du_f, u_r, du_r)`` at ``t`` for the slave's road data."""
-    return model.road_sample(slave.road, slave._r, road_table(slave), t)
-
-
-def instant_outputs(slave, t: float) -> dict[str, float]:
-    """State, accelerations, deflections and tire forces at time ``t``."""
-    y = slave._y
-    u = road_now(slave, t)
-    out = dict(zip(model.STATE_NAMES, y))
-    out.update(zip(model.ACCELERATION_NAMES, slave._a))
-    out.update(zip(model.DEFLECTION_NAMES, model.deflections(y, slave._p, u[0], u[2])))
-    out.update(zip(model.TIRE_FORCE_NAMES, model.tire_forces(y, slave._p, u)))
-    return out
-
-
-def metric_outputs(slave, me: bool = False) -> dict[str, float]:
-    """The running metrics: co-simulation's (from ``_m``), or with ``me`` Model Exchange's,
-    from the ride states ``_z`` over the time since the initial sample and the running
-    extrema ``_x`` over the accepted points (:func:`model.me_record`)."""
-    if me:
-        return dict(zip(model.METRIC_NAMES,
-                        model.me_metric_values(slave._z, slave._p, slave.time - slave._t_init,
-                                               slave._x or model.EMPTY_ME_EXTREMA)))
-    return dict(zip(model.METRIC_NAMES, kernel.metric_values(slave._m, slave._p)))
+    """The road ``(u_f, du_f, u_r, du_r)`` of a slave's simulation at ``t`` (for tests and tools)."""
+    return slave._sim.road_now(t)

@@ -1,10 +1,12 @@
-"""The slave both FMUs share: FMI entry guard, state machine, checks, FMU state, ModelStructure.
+"""The slave both FMUs share: FMI entry guard, state machine, checks, FMU state.
 
 :mod:`HalfCarSeat` (FMI 2.0 CS, pythonfmu) and :mod:`HalfCarSeat_fmi3` (FMI 3.0 ME + CS,
 pythonfmu3) are thin classes over :class:`SlaveBase`, as the Modelica Reference-FMUs'
 ``fmi2Functions.c`` / ``fmi3Functions.c`` are over one ``model.c``: they map FMI's names,
-status enums and flags, write their version's XML, and add the Model Exchange calls. What
-the FMU does lives here once:
+status enums and flags, register their variables for the XML (:mod:`model_description`
+completes it), and add the Model Exchange calls. The slave holds one
+:class:`cosim.Simulation` (the Reference-FMUs' ``ModelInstance``) and translates between FMI
+and it. What the FMU does lives here once:
 
 * **One entry guard** (:func:`entry`): every method that pythonfmu's or pythonfmu3's C++
   wrapper calls on the slave is decorated with it. It checks the mode (:class:`Mode`),
@@ -14,8 +16,8 @@ the FMU does lives here once:
   path; without the balance the host crashes later in ``fmi2FreeInstance``).
 * **Arguments**: value references, types, settability, the fixed-parameter rule, the
   range checks of :mod:`variables`, and ``doStep``'s communication point and step size.
-* **FMU state** (get/set/serialize), **metadata**, and the **ModelStructure** (which knowns
-  each output depends on, :func:`output_dependencies`).
+* **FMU state** (get/set/serialize): the variables, the simulation's fields and the mode;
+  the **metadata** of both FMUs.
 
 Status mapping (what each wrapper lets the Python side say; the guard uses the most
 honest one):
@@ -155,9 +157,9 @@ _REAL_PARAMETER_RANGES = {
     if v.kind == "parameter" and not (v.integer or v.string)}
 #: FMI instances (name, resources) that have logged their first initialization.
 _INITIALIZED: set = set()
-#: Internal fields of the FMU state besides the variables (tuples are stored as lists).
-_STATE_FIELDS = ("_y", "_y_start", "_m", "_a", "_p", "_r", "time", "_t_init", "_t_stop", "_stepped",
-                 "_me", "_dirty", "_z", "_x")
+#: The FMU state: the variables, the simulation's fields (under this key) and the slave's own.
+_SIMULATION = "simulation"
+_STATE_KEYS = frozenset(_START) | _OUTPUT_SET | {_SIMULATION, "_mode", "_t_last", "_dirty"}
 _INVALID = "__invalid_fmu_state__"
 #: doStep accepts a communication point this close to the end of the previous step: a
 #: host's k*h and our (k-1)*h + h differ in the last bits (Reference-FMUs: an epsilon too).
@@ -186,24 +188,31 @@ class SlaveBase:
     START_TIME_KNOWN = True
     _mode = Mode.INSTANTIATED
 
+    @property
+    def time(self) -> float:
+        """The current time: the end of the last step (FMI 3.0's independent variable)."""
+        return self._sim.time
+
+    @time.setter
+    def time(self, value: float) -> None:
+        self._sim.time = value
+
+    @property
+    def _r(self) -> Optional[tuple]:
+        """The simulation's road data (read by tests and tools)."""
+        return self._sim.r
+
+    def _inputs(self) -> tuple:
+        """The external road's inputs ``(u_f, du_f, u_r, du_r)``."""
+        d = self.__dict__
+        return d["u_f"], d["du_f"], d["u_r"], d["du_r"]
+
     def _init_core(self) -> None:
         """The freshly instantiated state (pythonfmu's reset re-creates the object)."""
         self.__dict__.update(_START)
         self._out = dict(_START_OUTPUTS)  # output values (see _publish)
         self._out_time = 0.0
-        self._y = model.ZERO_STATE
-        self._y_start = model.ZERO_STATE  # FMI 3.0 may set the states' start values
-        self._m = model.EMPTY_METRICS
-        self._z = model.ZERO_RIDE  # Model Exchange's ride states (FMI 3.0)
-        self._x = None  # Model Exchange's running extrema (FMI 3.0; None before its first call)
-        self._a = (0.0,) * 5
-        self._p = None          # parameter tuple, set at exitInitializationMode: then fixed
-        self._r = None          # road data
-        self.time = 0.0         # current time: end of the last step
-        self._t_init = 0.0      # time of the initial sample (peaks include it)
-        self._t_stop = None     # stop time, when the host announced one (a road file's length)
-        self._stepped = False   # a doStep has succeeded since initialization
-        self._me = False        # driven through Model Exchange (FMI 3.0)
+        self._sim = cosim.Simulation()  # the integration state, begun at initialization
         self._dirty = False     # an input changed since the outputs were computed
         self._mode = Mode.INSTANTIATED
 
@@ -258,7 +267,7 @@ class SlaveBase:
 
     def _set_checked(self, v: variables.Variable, value) -> None:
         """Set ``v``: the fixed-parameter rule, then the range check of :mod:`variables`."""
-        if v.kind == "parameter" and self._p is not None:
+        if v.kind == "parameter" and self._sim.p is not None:
             raise Refused(f"parameter {v.name} is fixed: set it before "
                           f"{self.FMI_PREFIX}ExitInitializationMode (or after {self.FMI_PREFIX}Reset)")
         problem = variables.check_value(v, value)
@@ -270,7 +279,7 @@ class SlaveBase:
 
     def _get_values(self, vrs, integer: bool) -> list:
         """Values of ``vrs``: outputs that depend on an input just set are recomputed first."""
-        if self._dirty and self._p is not None:
+        if self._dirty and self._sim.p is not None:
             self._refresh()
         if not integer:  # the common case, without the checks' calls: Real variables by name
             try:
@@ -287,7 +296,7 @@ class SlaveBase:
     def _set_values(self, vrs, values, integer: bool) -> None:
         if len(vrs) != len(values):
             raise Refused(f"{len(vrs)} value references but {len(values)} values")
-        fast = None if integer or self._p is not None else _REAL_PARAMETER_RANGES
+        fast = None if integer or self._sim.p is not None else _REAL_PARAMETER_RANGES
         d = self.__dict__
         for vr, value in zip(vrs, values):
             # Real parameters before initialization: an admissible value is stored at once;
@@ -330,7 +339,7 @@ class SlaveBase:
     def setup_experiment(self, start_time=0.0, stop_time=None, tolerance=None):
         # pythonfmu calls this with the start time; pythonfmu3 never does (it drops it)
         self.time = float(start_time)
-        self._t_stop = None if stop_time is None else float(stop_time)
+        self._sim.t_stop = None if stop_time is None else float(stop_time)
 
     @entry(Mode.INSTANTIATED)
     def enter_initialization_mode(self):
@@ -361,8 +370,6 @@ class SlaveBase:
 
 
     def _exit_initialization(self) -> None:
-        d = self.__dict__
-        self._p = tuple([float(d[name]) for name in model.PARAMETER_NAMES])
         if self._first_initialization():  # which integration path and Python run this instance
             self._log_note(cosim.kernel_note())
         self._begin(self.time)
@@ -370,16 +377,15 @@ class SlaveBase:
 
     def _begin(self, t0: float) -> None:
         """Initial sample at ``t0``: the state (at rest on the road, plus the start state),
-        metrics and outputs. Refuses a road that cannot be used (file, wheel off the file)."""
-        self.time = t0
-        self._t_init = t0
-        self._z = model.ZERO_RIDE
+        metrics and outputs; the parameters are fixed from here on. Refuses a road that cannot
+        be used (file, wheel off the file)."""
+        d = self.__dict__
+        p = tuple([float(d[name]) for name in model.PARAMETER_NAMES])
         try:
-            cosim.begin(self, t0, self._y_start, t_stop=self._t_stop)
+            self._sim.begin(p, cosim.Settings.of(d), t0, self._inputs())
         except cosim.SetupError as e:
             raise Refused(str(e)) from None
-        self._x = None  # Model Exchange takes the initial sample at its first call
-        warning = cosim.road_warning(self, t0, self._t_stop)
+        warning = self._sim.warning()
         if warning:
             self.log(warning, self.STATUS_WARNING)
         self._publish(t0)
@@ -394,7 +400,7 @@ class SlaveBase:
         if not -math.inf < current_time < math.inf:
             return (f"{self.FMI_PREFIX}DoStep: currentCommunicationPoint = {current_time!r} "
                     f"is not finite")
-        if (self._stepped or self.START_TIME_KNOWN) and \
+        if (self._sim.stepped or self.START_TIME_KNOWN) and \
                 abs(current_time - self.time) > TIME_TOLERANCE * max(1.0, abs(self.time)):
             kind = ("a gap" if current_time > self.time else
                     "a repeated step" if current_time == self._t_last else "a step back")
@@ -411,24 +417,23 @@ class SlaveBase:
         problem = self._step_problem(current_time, step_size)
         if problem:
             raise Refused(problem)
-        if not self.START_TIME_KNOWN and not self._stepped and current_time != self._t_init:
+        sim = self._sim
+        if not self.START_TIME_KNOWN and not sim.stepped and current_time != sim.t_init:
             self._begin(current_time)  # FMI 3.0: pythonfmu3 drops the start time
-        current_time = cosim.snapped(self, current_time, TIME_TOLERANCE)
-        problem = cosim.step(self, current_time, step_size)
+        current_time = sim.snapped(current_time, TIME_TOLERANCE)
+        problem = sim.step(current_time, step_size, self._inputs())
         if problem:
             self._log_error(problem)
             return problem
         self._t_last = current_time
-        self.time = current_time + step_size
-        self._stepped = True
-        self._publish(self.time)
+        self._publish(sim.time)
         return None
 
     # -- outputs -----------------------------------------------------------------------------
 
     def _publish(self, t: float) -> None:
         """The outputs are those at time ``t`` from now on (in Model Exchange the running
-        metrics come from the ride states, :func:`cosim.metric_outputs`). They are formed
+        metrics come from the ride states, :meth:`cosim.Simulation.metric_outputs`). They are formed
         when first read (:meth:`__getattr__`), the instantaneous ones and the running
         metrics apart: an optimizer reads a few metrics once per evaluation, and forming
         every output at initialization and again after the step cost about 10 % of a 3 s
@@ -445,27 +450,21 @@ class SlaveBase:
             out = d["_out"]
             if name not in out:
                 if name in _METRIC_SET:
-                    out.update(cosim.metric_outputs(self, me=self._me))
+                    out.update(d["_sim"].metric_outputs())
                 else:
-                    out.update(cosim.instant_outputs(self, d["_out_time"]))
+                    out.update(d["_sim"].instant_outputs(d["_out_time"]))
             return out[name]
         raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
 
     def _accept_point(self) -> None:
         """Model Exchange: the current time and states are a point of the solution (a
-        completed integrator step, an event): the running extrema take it. Co-simulation's
-        peaks come from its internal steps (:mod:`cosim`)."""
-        self._me_start()
-        self._x = model.me_record(self._x, self._y, self._z, self._p, self._road_now())
+        completed integrator step, an event): the running extrema take it."""
+        self._sim.accept_point(self._inputs())
         self._dirty = True  # the metric outputs are formed again when read
 
     def _me_start(self) -> None:
-        """Before a Model Exchange call changes time or state: the initial sample (time,
-        state and zero ride states of initialization) is the extrema's first point. Taken
-        here, not at initialization, so that a co-simulation evaluation does not pay for it."""
-        if self._x is None and self._p is not None:
-            self._x = model.me_record(model.EMPTY_ME_EXTREMA, self._y, self._z, self._p,
-                                      self._road_now())
+        """Before a Model Exchange call changes time or state (:meth:`cosim.Simulation.me_start`)."""
+        self._sim.me_start(self._inputs())
 
     def _set_output(self, name: str, value: float) -> None:
         """Set an output's value directly (FMI 3.0: a state's start value; a restored state)."""
@@ -473,45 +472,36 @@ class SlaveBase:
 
     def _next_event(self) -> Optional[float]:
         """The time of the model's next time event after the current time, or None."""
-        return cosim.next_event(self)
-
-    def _road_now(self) -> tuple:
-        """Road ``(u_f, du_f, u_r, du_r)`` at the current time, the inputs taken as they are."""
-        if self.road == ROAD_EXTERNAL:
-            self._r = (self.time, self.u_f, self.du_f, self.u_r, self.du_r)
-        return cosim.road_now(self, self.time)
+        return self._sim.next_event()
 
     def _refresh(self) -> None:
         """Outputs at the current time after an input changed (the direct feedthrough that
-        :func:`output_dependencies` declares: accelerations and tire deflections)."""
-        u = self._road_now()
-        self._a = tuple(model.accelerations(self._y, self._p, u[0], u[1], u[2], u[3]))
+        :func:`model_description.output_dependencies` declares: accelerations and tire
+        deflections)."""
+        self._sim.refresh(self._inputs())
         self._publish(self.time)
 
     # -- FMU state ---------------------------------------------------------------------------
 
     def _state(self) -> dict:
         state = {v.name: getattr(self, v.name) for v in variables.VARIABLES}
-        for name in _STATE_FIELDS:
-            value = getattr(self, name)
-            state[name] = list(value) if isinstance(value, tuple) else value
-        state["_mode"] = self._mode.name
-        state["_t_last"] = self._t_last
+        state[_SIMULATION] = self._sim.state()
+        state.update(_mode=self._mode.name, _t_last=self._t_last, _dirty=self._dirty)
         return state
 
     def _restore(self, state) -> None:
-        expected = set(_START) | _OUTPUT_SET | set(_STATE_FIELDS) | {"_mode", "_t_last"}
-        if not isinstance(state, dict) or _INVALID in state or set(state) != expected:
+        if not isinstance(state, dict) or _INVALID in state or set(state) != _STATE_KEYS \
+                or not isinstance(state[_SIMULATION], dict) \
+                or set(state[_SIMULATION]) != cosim.STATE_FIELD_NAMES:
             reason = state.get(_INVALID) if isinstance(state, dict) else None
             raise Refused(f"not an FMU state of this FMU{': ' + reason if reason else ''}")
         self._out = {}
         for name, value in state.items():
-            if name in ("_y", "_y_start", "_m", "_a", "_p", "_r", "_z", "_x"):
-                value = None if value is None else tuple(value)
             if name in _OUTPUT_SET:
                 self._set_output(name, value)
-            else:
+            elif name != _SIMULATION:
                 setattr(self, name, value)
+        self._sim.restore(state[_SIMULATION], self.__dict__)
         self._mode = Mode[state["_mode"]]
 
     @staticmethod

@@ -196,7 +196,7 @@ def bad_state(path, unzipdir) -> dict:
     h.init()
     (slave,) = _slave_objects()
     state = slave._get_fmu_state()
-    state["_y"] = 5  # tuple(5) raises TypeError inside _set_fmu_state
+    state["simulation"]["y"] = 5  # tuple(5) raises TypeError inside _set_fmu_state
     if h.version == "2":
         real = h.s.serializeFMUstate(h.s.getFMUstate())
     else:

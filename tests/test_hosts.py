@@ -176,10 +176,10 @@ def test_the_c_host_loads_the_build_environments_numpy(host, fmu_path, tmp_path)
 
 
 def test_a_communication_point_within_the_tolerance_of_the_grid_or_a_kink_is_taken_as_it():
-    """The snap (fmu_src.cosim.snapped) on its own, on the FMU's slave class: the grid
+    """The snap (fmu_src.cosim.Simulation.snapped) on its own, on the FMU's slave class: the grid
     t_init + k dt, the bump's kinks off that grid (xi, xi + T), and points that are not near
     either (a host's own variable step) left as they are."""
-    from fmu_src import cosim, model
+    from fmu_src import model
     from fmu_src.HalfCarSeat import HalfCarSeat
     from fmu_src.slave import TIME_TOLERANCE
     s = HalfCarSeat(instance_name="snap")
@@ -190,10 +190,10 @@ def test_a_communication_point_within_the_tolerance_of_the_grid_or_a_kink_is_tak
     accumulated = 0.0
     for _ in range(500):
         accumulated += 1e-3
-    assert accumulated != 0.5 and cosim.snapped(s, accumulated, TIME_TOLERANCE) == 500 * 1e-3
+    assert accumulated != 0.5 and s._sim.snapped(accumulated, TIME_TOLERANCE) == 500 * 1e-3
     for kink in (xi, xi + T):
         assert kink != round(kink / 1e-3) * 1e-3  # not on the 1 ms grid
         for off in (-3e-15, 3e-15):
-            assert cosim.snapped(s, kink + off, TIME_TOLERANCE) == kink
+            assert s._sim.snapped(kink + off, TIME_TOLERANCE) == kink
     for t in (0.0123456, xi + 1e-9, 0.5 + 1e-10):
-        assert cosim.snapped(s, t, TIME_TOLERANCE) == t
+        assert s._sim.snapped(t, TIME_TOLERANCE) == t

@@ -246,7 +246,7 @@ def measure_plant(fmu, repeats, numba=True):
 
 def _kernel_case(road_code, ride_measures=1):
     """``run(x)``: the compiled integrate over 3 s at 1 ms from rest, as one FMU evaluation runs
-    it (the road read from its samples at the stage times, made once: fmu_src.cosim.step);
+    it (the road read from its samples at the stage times, made once: fmu_src.cosim.Simulation.step);
     ``road_code`` 1 is the paper's bump, 2 a class-C ISO 8608 road at 22.2 m/s."""
     from fmu_src import iso8608, kernel
     kernel.load()

@@ -85,7 +85,7 @@ def test_external_road_and_divergence_match(kernel):
 
 
 def test_road_samples_in_tables_of_any_length_give_one_table_of_all_steps(kernel, monkeypatch):
-    """cosim.step hands the kernel the road sampled at the RK4 stage times (road_samples), in
+    """Simulation.step hands the kernel the road sampled at the RK4 stage times (road_samples), in
     one table kept per process or in tables of at most CHUNK_STEPS steps (advance); on the
     bump, an ISO 8608 road and a road file, from t0 = 0 and from another start, compiled and
     pure Python: bit for bit the state, metrics and accelerations of one table of all steps,

@@ -19,10 +19,11 @@ import array
 import dataclasses
 import functools
 import math
+import operator
 import os
 import sys
 from dataclasses import dataclass
-from typing import Optional
+from typing import NamedTuple, Optional
 
 from . import iso8608, kernel, model
 from .road import (ROAD_BUMP, ROAD_DISTANCE_MAX, ROAD_EXTERNAL, ROAD_FILE, ROAD_ISO8608,
@@ -65,8 +66,7 @@ def _file(path: str) -> tuple[array.array, float, float, float]:
         raise SetupError(str(e)) from None
 
 
-@dataclass(frozen=True)
-class Settings:
+class Settings(NamedTuple):
     """The parameters the simulation reads besides the parameter tuple (its road and its
     internal step), by their FMU variable names."""
     road: int
@@ -82,12 +82,10 @@ class Settings:
     @classmethod
     def of(cls, values) -> "Settings":
         """The settings among ``values`` (a mapping of variable names to values)."""
-        return cls(*[values[name] for name in _SETTING_NAMES])
+        return cls._make(_PICK_SETTINGS(values))
 
 
-_SETTING_NAMES = tuple(f.name for f in dataclasses.fields(Settings))
-
-
+_PICK_SETTINGS = operator.itemgetter(*Settings._fields)
 #: A bump higher than this (m) is almost surely a height in mm (the paper's is 0.05 m).
 BUMP_HEIGHT_WARN = 1.0
 _NO_ACCELERATIONS = (0.0,) * len(model.ACCELERATION_NAMES)

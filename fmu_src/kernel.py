@@ -60,7 +60,7 @@ from pathlib import Path
 
 from . import _jit, model
 
-#: Core modules the compiled ``advance`` is built from (``model`` imports ``_jit``, ``road``,
+#: Core modules the compiled kernel is built from (``model`` imports ``_jit``, ``road``,
 #: ``iso2631``).
 SOURCES = ("_jit.py", "road.py", "iso2631.py", "model.py")
 #: mtime given to the cached copies (numba < 0.60 stamps a source by mtime and size).

@@ -400,12 +400,13 @@ class SlaveBase:
         if not -math.inf < current_time < math.inf:
             return (f"{self.FMI_PREFIX}DoStep: currentCommunicationPoint = {current_time!r} "
                     f"is not finite")
-        if (self._sim.stepped or self.START_TIME_KNOWN) and \
-                abs(current_time - self.time) > TIME_TOLERANCE * max(1.0, abs(self.time)):
-            kind = ("a gap" if current_time > self.time else
+        sim = self._sim
+        if (sim.stepped or self.START_TIME_KNOWN) and \
+                abs(current_time - sim.time) > TIME_TOLERANCE * max(1.0, abs(sim.time)):
+            kind = ("a gap" if current_time > sim.time else
                     "a repeated step" if current_time == self._t_last else "a step back")
             return (f"{self.FMI_PREFIX}DoStep: currentCommunicationPoint = {current_time!r} "
-                    f"is not the end of the previous step, t = {self.time!r} ({kind}; to go "
+                    f"is not the end of the previous step, t = {sim.time!r} ({kind}; to go "
                     f"back, restore an FMU state first)")
         return ""
 

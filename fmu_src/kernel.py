@@ -216,8 +216,10 @@ def _take_lock(path: Path):
 def _quiet(numba):
     """Compile with numba's pedantic IR-assumption check silent: it warns, in the host's
     stderr, about the variables of a loop its inliner copied (``model._steps``)."""
+    category = getattr(getattr(numba, "errors", None), "NumbaIRAssumptionWarning", None)
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", numba.errors.NumbaIRAssumptionWarning)
+        if category is not None:  # (a numba without the check has nothing to silence)
+            warnings.simplefilter("ignore", category)
         yield
 
 

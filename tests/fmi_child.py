@@ -156,7 +156,7 @@ def refcounts(path, unzipdir, balance: str = "on") -> dict:
     """
     h = Host(path, unzipdir)
     (slave,) = _slave_objects()
-    binary = sys.modules["halfcar_core.binary"]  # the FMU's copy of fmu_src/binary.py
+    binary = sys.modules["halfcar_core.pythonfmu_fixes"]  # the FMU's copy of fmu_src/pythonfmu_fixes.py
     if balance == "off":
         binary.FIXED_IN = {}
     alive = weakref.ref(slave)
@@ -196,7 +196,7 @@ def bad_state(path, unzipdir) -> dict:
     h.init()
     (slave,) = _slave_objects()
     state = slave._get_fmu_state()
-    state["_y"] = 5  # tuple(5) raises TypeError inside _set_fmu_state
+    state["simulation"]["y"] = 5  # tuple(5) raises TypeError inside _set_fmu_state
     if h.version == "2":
         real = h.s.serializeFMUstate(h.s.getFMUstate())
     else:

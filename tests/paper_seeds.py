@@ -1,4 +1,4 @@
-"""The paper campaign on 10 seeds: prints the README's table (not collected by pytest).
+"""The paper campaign on 10 seeds: prints the README's seed table (not collected by pytest).
 
     python tests/paper_seeds.py [--seeds 10] [--workers 2] [--out runs/seeds]
 

@@ -1,4 +1,4 @@
-"""The README's ride figure: ``python tests/ride_plot.py [OUT.png]`` (default docs/ride.png).
+"""The ride figure of docs/ride.md: ``python tests/ride_plot.py [OUT.png]`` (default docs/ride.png).
 
 A class-C ISO 8608 road at 20 m/s (road = 2, seed 1) through the FMI 2.0 FMU, built if
 missing: the profile under the front wheel, and the seat acceleration with its ISO 2631-1

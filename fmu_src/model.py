@@ -128,9 +128,6 @@ TABLE1 = {
 }
 UNOPTIMIZED = {"k_sf": 35e3, "k_sr": 35e3, "k_p": 55e3, "k_pn": 5.5e6,
                "c_sf": 750.0, "c_sr": 750.0, "c_p": 750.0}
-#: Paper Table 2: the published optimum.
-TABLE2 = {"k_sf": 15000.0, "k_sr": 15000.0, "k_p": 105000.0, "k_pn": 2.5e6,
-          "c_sf": 1216.62, "c_sr": 99.99, "c_p": 170.34}
 #: The paper's road (eqs. 7-8) and the default integration settings.
 ROAD = {"V": 22.2, "h": 0.05, "wavelength": 11.1}
 #: Beyond the paper (MODEL.md (ride) 4): gravity, the paper's bilateral tire, and an available

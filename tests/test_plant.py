@@ -6,14 +6,14 @@ import math
 import numpy as np
 import pytest
 
-from fmu_src import model
+from fmu_src import model, reference
 from optimizer import paper_config
 from optimizer.objective import Measure
 from optimizer.plant import FmuPlant, ModelInfo, PlantError, PlantSpec
 
 NAMES = model.DESIGN_NAMES
 UNOPT = [model.UNOPTIMIZED[n] for n in NAMES]
-TABLE2 = [model.TABLE2[n] for n in NAMES]
+TABLE2 = [reference.load().designs["table2"][n] for n in NAMES]
 
 
 def paper_objective():

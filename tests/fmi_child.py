@@ -240,8 +240,8 @@ def fixed_parameter(path, unzipdir) -> dict:
 
 def me_flags(path, unzipdir) -> dict:
     """FMI 3.0 Model Exchange with every output flag pre-set to true, as the FMI 3.0
-    reference host does: what the FMU writes back (issue 8: it used to leave
-    discreteStatesNeedUpdate true, so such a host iterated forever at t = 0)."""
+    reference host does: what the FMU writes back (left true, discreteStatesNeedUpdate would
+    make such a host iterate forever at t = 0)."""
     from ctypes import byref
     from fmpy.fmi3 import FMU3Model, fmi3Boolean, fmi3Float64
     md = read_model_description(path)

@@ -1,4 +1,4 @@
-"""Campaigns that survive their FMU, their workers and damaged run folders (issue 12).
+"""Campaigns that survive their FMU, their workers and damaged run folders.
 
 A foreign test FMU, built here with pythonfmu: ``y = (x - 0.3)**2`` over ``x`` in [0, 1],
 which for ``x > threshold`` misbehaves as its fixed parameter ``mode`` says: 1 segfault,

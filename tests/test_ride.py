@@ -1,4 +1,4 @@
-"""Roads, ride comfort and road holding (issue 9, MODEL.md (ride)), checked against computations
+"""Roads, ride comfort and road holding (MODEL.md (ride)), checked against computations
 that share no code with the core: MODEL.md (ride)'s printed check values, the standards' formulas
 written out here, a frequency-domain solution of the equations in matrix form (numpy),
 and a different integrator (scipy) for the unilateral tire.

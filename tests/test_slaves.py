@@ -1,6 +1,6 @@
 """What the two slaves share (fmu_src/slave.py) holds in both FMUs alike.
 
-* The fixed-parameter rule, through each FMU's binary (issue 11, defect 4).
+* The fixed-parameter rule, through each FMU's binary.
 * The output dependencies both modelDescriptions declare (read by fmpy), against a table
   derived here by hand from MODEL.md's equations, and against the slaves' behaviour.
 * FMI 3.0 output flags: every flag pythonfmu3's wrapper can copy is set on every call.

@@ -3,4 +3,3 @@
 The physics lives in :mod:`fmu_src.model`, road profiles in :mod:`fmu_src.road`; the
 pythonfmu slave in :mod:`fmu_src.HalfCarSeat` wraps them. Build with ``python -m fmu_src``.
 """
-__version__ = "0.1.0"

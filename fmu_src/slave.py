@@ -50,7 +50,7 @@ from .road import ROAD_EXTERNAL
 #: Metadata of both FMUs (each version adds what its interfaces do to DESCRIPTION).
 AUTHOR = "halfcar-pso contributors"
 LICENSE = "MIT"
-VERSION = "0.1.0"
+VERSION = "0.1.0"  # also the distribution's version (pyproject.toml reads it)
 DESCRIPTION = "5-DOF half vehicle with a nonlinear (cubic) seat spring, Yildiz 2019"
 #: DefaultExperiment: the paper's 3 s horizon, a 1 ms communication step.
 DEFAULT_STEP = 0.001

@@ -146,15 +146,7 @@ def _summary(result: campaign.CampaignResult, cfg: config.CampaignConfig) -> str
             line += f"{r:11.1f} %" if r is not None else "          -"
         lines.append(line)
     lines += _feasibility(result, cols, problem)
-    if result.kind == "pareto":
-        lines.append(f"\n{len(result.front)} non-dominated designs (pareto.csv); hypervolume "
-                     f"{result.history[-1]['hypervolume']:.6g}")
-    if result.kind == "sensitivity":
-        from .plots import ranking
-        for m in problem.headline:
-            ranked = ranking(result.design_names, result.sensitivity[m])
-            order = ", ".join(f"{v} {st:.2f}" for v, st, _ in ranked) or "undefined"
-            lines.append(f"\nST of {m}: {order}")
+    lines += result.study.summary_lines(result)
     sims = (f" x {len(problem.scenarios)} scenarios = {result.simulations} simulations"
             if problem.scenarios else "")
     lines.append(f"\n{result.evaluations} evaluations{sims} ({result.failed_count} failed) in "
@@ -177,13 +169,7 @@ def _feasibility(result: campaign.CampaignResult, cols, problem) -> list[str]:
     width = max([len(label) for label, _ in cols] + [0]) + 2
     for label, d in cols:
         lines.append(f"  {label.ljust(width)}{_violated(d.violations)}")
-    if result.kind == "pareto" and not result.front:
-        lines.append("  no design of the run meets every constraint: the front is empty")
-    if result.kind in ("sweep", "sensitivity"):
-        ok = result.feasible_evaluations
-        lines.append(f"  {ok} of {result.evaluations} {'points' if result.kind == 'sweep' else 'samples'} "
-                     f"meet every constraint")
-    return lines
+    return lines + result.study.feasibility_lines(result)
 
 
 def _violated(violations: list[dict] | None) -> str:

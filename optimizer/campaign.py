@@ -1,4 +1,4 @@
-"""A study: its algorithm (:mod:`optimizer.study`), the problem's scenarios and objective
+"""A study: its kind (:mod:`optimizer.kinds`), the problem's scenarios and objective
 (:mod:`optimizer.problem`) and the executor's FMU plants wired together in one loop.
 
 ``run(config)`` creates a run folder (:mod:`optimizer.store`), asks the study for a batch
@@ -19,15 +19,14 @@ from pathlib import Path
 import numpy as np
 
 from . import config as config_mod
-from . import datafiles, halfcar, outputs
-from . import study as study_mod
+from . import datafiles, halfcar, kinds, outputs
 from .config import CampaignConfig, ConfigError
 from .datafiles import DataFile
 from .executor import Executor, TimeLimit, WorkerPool, make_executor
 from .plant import Condition, ModelInfo, PlantError, PlantSpec
 from .problem import Scored
 from .store import CHECKPOINT, CampaignResult, DesignResult, RunFolderError, RunStore
-from .study import Study
+from .kinds import StudyKind as Study
 from .units import units
 
 
@@ -171,9 +170,7 @@ def versions() -> dict:
 
 def make_study(cfg: CampaignConfig, state: dict | None = None) -> Study:
     """The config's study (its kind, settings and seed), fresh or from a checkpoint's state."""
-    return study_mod.make(cfg.study.kind, cfg.design_names, [d.lower for d in cfg.design],
-                          [d.upper for d in cfg.design], cfg.settings, cfg.run.seed,
-                          cfg.problem(), state)
+    return kinds.make(cfg, state)
 
 
 # -- the loop ------------------------------------------------------------------------------
@@ -234,7 +231,7 @@ def _iterate(run: _Run, executor: Executor, store: RunStore, progress: bool) -> 
         from tqdm import tqdm
         problem = cfg.problem()
         bar = tqdm(total=study.total, initial=len(run.history),
-                   desc=f"{cfg.name} ({study.kind}) seed {cfg.run.seed}", unit=study.step_name,
+                   desc=f"{cfg.name} ({study.name}) seed {cfg.run.seed}", unit=study.step_name,
                    disable=not progress, dynamic_ncols=True)
         while not study.done:
             try:
@@ -327,13 +324,13 @@ def _finish(run: _Run, spec: PlantSpec, executor: Executor, store: RunStore) -> 
             failed=[{k: r[k] for k in ("index", "iteration", "particle", "design", "status",
                                        "reason")} for r in store.records if r["status"] != "ok"],
             seed=cfg.run.seed, config=cfg.to_dict(), fmu=run.fmu, versions=versions(),
-            history=run.history, provenance=run.provenance(),
-            wall_time=run.elapsed, kind=study.kind,
+            history=run.history, provenance=run.provenance(), study=study,
+            wall_time=run.elapsed,
             simulations=run.evaluations * problem.simulations_per_design,
             units=units(names, cfg.measures, ModelInfo.read(spec.fmu_path).variables),
             feasible_evaluations=_feasible(store.records, problem))
-        study.conclude(result, mine, problem)
-        outputs.write_tables(result, store.records, problem, study, store.run_dir)
+        study.conclude(result, mine)
+        outputs.write_tables(result, store.records, problem, store.run_dir)
         series = _figure_series(cfg, result, local)
         outputs.write_report(result, cfg, problem, series, store.run_dir, store.records)
     finally:
@@ -478,7 +475,7 @@ def _in(error: OSError, run_dir: Path) -> bool:
 
 def run(cfg: CampaignConfig, progress: bool = True) -> CampaignResult:
     """Run a whole campaign from scratch; returns its result (also written to its run folder)."""
-    study_mod.require(cfg.study.kind)
+    kinds.get(cfg.study.kind).require()
     fmu_path = halfcar.resolve_fmu(cfg)
     spec, info, files = checked(cfg, fmu_path)
     limit = TimeLimit.create(cfg.run.time_limit)
@@ -561,7 +558,7 @@ def resume(run_dir: str | Path, progress: bool = True, workers: int | None = Non
             raise RunFolderError(f"{where} is damaged: {CHECKPOINT} lacks {e}") from None
         except (AttributeError, TypeError, ValueError) as e:
             raise RunFolderError(f"{where} is damaged: {CHECKPOINT}: {e}") from None
-        study_mod.require(cfg.study.kind)
+        kinds.get(cfg.study.kind).require()
         fmu_path = _trusted_fmu(cfg, recorded, fmu, trust_fmu)
         spec, info, files = checked(cfg, fmu_path)
         now = {f.path: f for f in files}
@@ -578,8 +575,8 @@ def resume(run_dir: str | Path, progress: bool = True, workers: int | None = Non
         _, history = store.load_rows(ck, keep_records=False)
         try:
             study = make_study(cfg, state)
-            study.restore(store.records, cfg.problem(), history)
-        except study_mod.Damaged as e:
+            study.restore(store.records, history)
+        except kinds.Damaged as e:
             raise RunFolderError(f"{where} is damaged: {e}") from None
         except (KeyError, TypeError, ValueError) as e:
             raise RunFolderError(f"{where} is damaged: its study state cannot be restored "

@@ -15,14 +15,10 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from . import kinds
 from .objective import Constraint, Measure, Objective, Term
-from .pareto import ParetoSettings
 from .problem import Problem
-from .pso import CONSTRAINT_HANDLING, PSOSettings
 from .scenarios import Combine, Scenario, check_unique
-from .sensitivity import SobolSettings
-from .study import KINDS
-from .sweep import SweepSettings
 
 EXECUTORS = ("local", "dask", "serial")
 
@@ -103,14 +99,23 @@ class ReportConfig:
         return self.labels.get(reference, reference)
 
 
+def _default_sections() -> dict[str, Any]:
+    return {kinds.DEFAULT: kinds.get(kinds.DEFAULT).settings_type()}
+
+
 @dataclass(frozen=True)
 class StudyConfig:
-    """Which study runs (``[study] kind``; the paper's PSO campaign by default) and the
-    settings of each kind (``[pso]``, ``[pareto]``, ``[sensitivity]``, ``[sweep]``)."""
-    kind: str = "pso"
-    pareto: ParetoSettings = field(default_factory=ParetoSettings)
-    sensitivity: SobolSettings = field(default_factory=SobolSettings)
-    sweep: SweepSettings = field(default_factory=SweepSettings)
+    """Which study runs (``[study] kind``; :data:`kinds.DEFAULT`, the paper's PSO, if not
+    given) and the settings tables read, by kind: the study's own (its kind's table, e.g.
+    ``[pareto]``) and the default kind's, which every config holds (format 2 of the run
+    folder writes it for any kind; a study of another kind ignores it)."""
+    kind: str = kinds.DEFAULT
+    sections: dict[str, Any] = field(default_factory=_default_sections)
+
+    @property
+    def settings(self):
+        """The settings of the study's kind."""
+        return self.sections[self.kind]
 
 
 @dataclass(frozen=True)
@@ -120,7 +125,6 @@ class CampaignConfig:
     fmu: FmuConfig
     design: tuple[DesignVariable, ...]
     objective: Objective
-    pso: PSOSettings
     run: RunConfig
     baseline: dict[str, float]
     references: dict[str, dict[str, float]]
@@ -132,8 +136,7 @@ class CampaignConfig:
     @property
     def settings(self):
         """The settings of the study's kind."""
-        k = self.study.kind
-        return self.pso if k == "pso" else getattr(self.study, k)
+        return self.study.settings
 
     @property
     def measures(self) -> tuple[Measure, ...]:
@@ -165,17 +168,13 @@ class CampaignConfig:
                                                 "time_limit", *TLS_FIELDS)
                                                if k in o})
         _check_run(run)
-        pso, study = self.pso, self.study
+        study = self.study
         budget = {k: o[k] for k in ("swarm_size", "iterations") if k in o}
-        try:  # --swarm-size / --iterations scale the budget of whichever kind runs
-            if study.kind == "pso":
-                pso = dataclasses.replace(pso, **budget)
-            elif budget:
-                study = dataclasses.replace(study, **{study.kind: _budget(study, budget)})
-        except ValueError as e:
-            raise ConfigError(str(e)) from None
+        if budget:  # --swarm-size / --iterations scale the budget of whichever kind runs
+            settings = kinds.get(study.kind).with_budget(study.settings, budget)
+            study = dataclasses.replace(study, sections={**study.sections, study.kind: settings})
         fmu = dataclasses.replace(self.fmu, path=str(o["fmu"])) if "fmu" in o else self.fmu
-        return dataclasses.replace(self, run=run, pso=pso, fmu=fmu, study=study)
+        return dataclasses.replace(self, run=run, fmu=fmu, study=study)
 
     def to_dict(self) -> dict:
         """The configuration as plain data that :func:`from_dict` reads back (result.json,
@@ -194,7 +193,7 @@ class CampaignConfig:
                                  **_combine_dict(c.combine)}
                                 for c in self.objective.constraints],
             },
-            "pso": dataclasses.asdict(self.pso),
+            kinds.DEFAULT: _settings_dict(self.study, kinds.DEFAULT),
             "run": dataclasses.asdict(self.run),
             "references": {k: dict(v) for k, v in self.references.items()},
             "report": {"measures": [_measure_dict(m) for m in r.measures],
@@ -207,9 +206,9 @@ class CampaignConfig:
         }
         if self.baseline:  # no [baseline] table at all when the config has none
             d["baseline"] = dict(self.baseline)
-        if self.study.kind != "pso":
+        if self.study.kind != kinds.DEFAULT:
             d["study"] = {"kind": self.study.kind}
-            d[self.study.kind] = _settings_dict(self.settings)
+            d[self.study.kind] = _settings_dict(self.study, self.study.kind)
         if self.scenarios:
             d["scenarios"] = [{"name": s.name, "weight": s.weight,
                                "parameters": dict(s.parameters),
@@ -218,30 +217,12 @@ class CampaignConfig:
         return d
 
 
-def _settings_dict(settings) -> dict:
-    d = dataclasses.asdict(settings)
-    return {k: list(v) if isinstance(v, tuple) else v for k, v in d.items()
-            if not (isinstance(v, tuple) and not v)}
+def _settings_dict(study: StudyConfig, kind: str) -> dict:
+    return kinds.get(kind).settings_dict(study.sections[kind])
 
 
 def _combine_dict(c: Combine) -> dict:
     return {"combine": c.rule} if c.rule != "mean" else {}
-
-
-#: What --swarm-size and --iterations set for each study kind but ``pso``.
-BUDGET = {"pareto": {"swarm_size": "population", "iterations": "generations"},
-          "sensitivity": {"swarm_size": "base"},
-          "sweep": {"swarm_size": "points"}}
-
-
-def _budget(study: StudyConfig, budget: dict):
-    names = BUDGET[study.kind]
-    for flag in budget:
-        if flag not in names:
-            raise ConfigError(f"--{flag.replace('_', '-')} does not apply to a {study.kind} "
-                              f"study (it takes {', '.join('--' + f.replace('_', '-') for f in names)})")
-    return dataclasses.replace(getattr(study, study.kind),
-                               **{names[k]: v for k, v in budget.items()})
 
 
 def _measure_dict(m: Measure) -> dict:
@@ -427,65 +408,23 @@ def _objective(d: dict, scenarios: tuple[Scenario, ...] = ()) -> Objective:
     return Objective(terms, constraints, penalty)
 
 
-def _pso(d: dict) -> PSOSettings:
-    fields = {f.name for f in dataclasses.fields(PSOSettings)}
-    _table(d, "pso", fields)
-    for k, v in d.items():
-        if k == "constraint_handling":
-            if not isinstance(v, str):
-                raise ConfigError(f"pso.constraint_handling = {v!r} must be one of "
-                                  f"{', '.join(CONSTRAINT_HANDLING)}")
-        else:
-            _number(v, f"pso.{k}")
-    try:
-        return PSOSettings(**d)
-    except ValueError as e:
-        raise ConfigError(str(e)) from None
+def _default_settings(d: dict):
+    """The default kind's table (every config holds it, whatever its kind)."""
+    return kinds.get(kinds.DEFAULT).parse_settings(d.get(kinds.DEFAULT, {}), kinds.DEFAULT)
 
 
-def _settings(cls, d: Any, section: str):
-    """A kind's settings table (``[pareto]``, ``[sensitivity]``, ``[sweep]``)."""
-    fields = {f.name for f in dataclasses.fields(cls)}
-    d = _table(d, section, fields)
-    values = {}
-    for k, v in d.items():
-        if k == "reference":
-            if not isinstance(v, list) or not v:
-                raise ConfigError(f"{section}.reference = {v!r} must be a list of numbers, one "
-                                  f"per objective")
-            values[k] = tuple(_number(x, f"{section}.reference") for x in v)
-        elif k == "kind":
-            values[k] = v
-        else:
-            if isinstance(v, bool) or not isinstance(v, int):
-                raise ConfigError(f"{section}.{k} = {v!r} must be an integer")
-            values[k] = v
-    try:
-        return cls(**values)
-    except ValueError as e:
-        raise ConfigError(str(e)) from None
-
-
-def _study(d: dict, objective: Objective) -> StudyConfig:
+def _study(d: dict, objective: Objective, default) -> StudyConfig:
     s = _table(d.get("study", {}), "study", {"kind"})
-    kind = s.get("kind", "pso")
-    if kind not in KINDS:
-        raise ConfigError(f"study.kind = {kind!r} must be one of {', '.join(KINDS)}")
-    for other in ("pareto", "sensitivity", "sweep"):
-        if other in d and other != kind:
+    kind = s.get("kind", kinds.DEFAULT)
+    cls = kinds.get(kind)
+    for other in kinds.KINDS:
+        if other in d and other not in (kind, kinds.DEFAULT):
             raise ConfigError(f"[{other}] is given but study.kind = {kind!r}")
-    study = StudyConfig(kind, _settings(ParetoSettings, d.get("pareto", {}), "pareto"),
-                        _settings(SobolSettings, d.get("sensitivity", {}), "sensitivity"),
-                        _settings(SweepSettings, d.get("sweep", {}), "sweep"))
-    if kind == "pareto":
-        n = len(objective.terms)
-        if n not in (2, 3):
-            raise ConfigError(f"objective.terms: a pareto study takes 2 or 3 objectives (one "
-                              f"per term), got {n}")
-        if study.pareto.reference and len(study.pareto.reference) != n:
-            raise ConfigError(f"pareto.reference has {len(study.pareto.reference)} values for "
-                              f"{n} objectives")
-    return study
+    sections = {kinds.DEFAULT: default}
+    if kind != kinds.DEFAULT:
+        sections[kind] = cls.parse_settings(d.get(kind, {}), kind)
+    cls.check(sections[kind], objective)
+    return StudyConfig(kind, sections)
 
 
 def _scenarios(d: Any, names: tuple[str, ...]) -> tuple[Scenario, ...]:
@@ -594,9 +533,8 @@ def _point(d: Any, where: str, names: tuple[str, ...]) -> dict[str, float]:
 
 def from_dict(d: dict) -> CampaignConfig:
     """Build and check a configuration from parsed TOML."""
-    _table(d, "config", {"name", "fmu", "design", "objective", "pso", "run", "baseline",
-                         "references", "report", "study", "pareto", "sensitivity", "sweep",
-                         "scenarios"})
+    _table(d, "config", {"name", "fmu", "design", "objective", "run", "baseline",
+                         "references", "report", "study", "scenarios", *kinds.KINDS})
     design = _design(d.get("design", {}))
     names = tuple(v.name for v in design)
     scenarios = _scenarios(d["scenarios"], names) if "scenarios" in d else ()
@@ -615,17 +553,17 @@ def from_dict(d: dict) -> CampaignConfig:
     name = d.get("name", "campaign")
     if not isinstance(name, str) or not name or "/" in name or name.startswith("."):
         raise ConfigError(f"name = {name!r} must be a non-empty name without '/'")
+    default = _default_settings(d)
     return CampaignConfig(
         name=name,
         fmu=fmu,
         design=design,
         objective=objective,
-        pso=_pso(d.get("pso", {})),
         run=_run(d.get("run", {})),
         baseline=baseline,
         references=refs,
         report=_report(d.get("report", {}), scenarios),
-        study=_study(d, objective),
+        study=_study(d, objective, default),
         scenarios=scenarios,
     )
 

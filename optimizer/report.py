@@ -10,7 +10,7 @@ from .results import atomic_write
 from .units import suffix
 
 
-def _fmt(x) -> str:
+def fmt(x) -> str:
     if x is None:
         return "-"
     if isinstance(x, str):
@@ -33,22 +33,6 @@ def _reduction(new: float, old: float) -> str:
     return "-" if r is None else f"{r:.1f} %"
 
 
-def _budget(result) -> str:
-    c, kind = result.config, result.kind
-    if kind == "pso":
-        return (f"PSO: {c['pso']['swarm_size']} particles, {c['pso']['iterations']} iterations")
-    if kind == "pareto":
-        return (f"NSGA-II (pymoo): population {c['pareto']['population']}, "
-                f"{c['pareto']['generations']} generations")
-    if kind == "sensitivity":
-        return f"Sobol sensitivity (SALib, Saltelli sampling): N = {c['sensitivity']['base']}"
-    sweep = c["sweep"]
-    if sweep["kind"] == "grid":
-        d = len(result.design_names)
-        return f"Sweep: a grid of {' x '.join([str(sweep['points'])] * d)} points"
-    return f"Sweep: {sweep['kind']}, {sweep['points']} points"
-
-
 def report_markdown(result, cfg, problem, records: list[dict] = ()) -> str:
     """report.md: the study's designs of note beside the baseline and the references (the
     values its objective reads, then each measure per scenario), and the kind's section.
@@ -60,7 +44,7 @@ def report_markdown(result, cfg, problem, records: list[dict] = ()) -> str:
     sims = (f", {result.simulations} simulations in {len(problem.scenarios)} scenarios"
             if problem.scenarios else "")
     lines = [f"# Study `{result.config['name']}` ({result.kind}), seed {result.seed}", "",
-             f"{_budget(result)}; {result.evaluations} evaluations{sims} "
+             f"{result.study.describe()}; {result.evaluations} evaluations{sims} "
              f"({result.failed_count} failed). FMU `{result.fmu['path']}` "
              f"(sha256 {result.fmu['sha256'][:12]}).", ""]
     if problem.scenarios:
@@ -69,50 +53,14 @@ def report_markdown(result, cfg, problem, records: list[dict] = ()) -> str:
         lines += _designs(result, cols, problem, report)
     if problem.scenarios and cols:
         lines += _per_scenario(cols, problem, result.units)
-    if result.kind == "pareto":
-        lines += _pareto(result, problem)
-    elif result.kind == "sensitivity":
-        lines += _sensitivity(result, problem)
-    elif result.kind == "sweep":
-        lines += _sweep(result, cfg, problem, records)
+    lines += result.study.report_section(result, cfg, records)
     if report.figures:
         lines += _figures(cfg)
     return "\n".join(lines)
 
 
-def _sweep(result, cfg, problem, records) -> list[str]:
-    """Where the constraints hold, the best point, and where the table and plot are."""
-    plotted = len(result.design_names) <= 2
-    lines = ["## Sweep", "", f"{result.evaluations} points; every measure of every point is in "
-             "`evaluations.csv`" + ("; `sweep.png` plots the objective's measures"
-                                    + (" with each constraint's limit" if
-                                       problem.objective.constraints else "") + "."
-                                    if plotted else "."), ""]
-    ok = [r for r in records if r["status"] == "ok"]
-    for c in problem.objective.constraints:
-        n = sum(c.g(c.value(_floats(r["metrics"]), problem.scenarios)) <= 0.0 for r in ok)
-        name = c.label if problem.scenarios else c.measure.name
-        lines.append(f"- `{name}` {c.relation} {c.limit:g} holds at {n} of {len(records)} "
-                     f"points.")
-    if problem.objective.constraints:
-        lines.append(f"- Every constraint holds at {result.feasible_evaluations} of "
-                     f"{len(records)} points.")
-    if len(ok) < len(records):
-        lines.append(f"- {len(records) - len(ok)} points failed (see `evaluations.csv`).")
-    if result.best is not None:
-        where = ", ".join(f"`{n}` = {result.best.design[n]:.6g}" for n in result.design_names)
-        if result.best.feasible is False:
-            lines.append(f"- No point meets every constraint: none is an optimum. The lowest F "
-                         f"is at {where}; F = {_fmt(result.best.objective)}, "
-                         f"{violated(result.best.violations)}.")
-        else:
-            rule = " where every constraint holds" if problem.objective.constraints else ""
-            lines.append(f"- Best point (lowest F{rule}): {where}; "
-                         f"F = {_fmt(result.best.objective)}.")
-    return lines + [""]
-
-
-def _floats(metrics: dict) -> dict[str, float]:
+def floats(metrics: dict) -> dict[str, float]:
+    """Metrics as a run folder's JSON holds them ("inf", "nan" as strings) back to floats."""
     return {k: float(v) for k, v in metrics.items()}
 
 
@@ -149,7 +97,7 @@ def _designs(result, cols, problem, report) -> list[str]:
 
     def row(label, getter, reduce=False):
         vals = [getter(d) for _, d in cols]
-        cells = [_fmt(v) for v in vals]
+        cells = [fmt(v) for v in vals]
         if reductions:
             base = vals[0]
             cells += [_reduction(v, base) if reduce and v is not None and base is not None else ""
@@ -193,7 +141,7 @@ def violated(violations: list[dict] | None) -> str:
     if not violations:
         return "feasible (every constraint holds)"
     return "**infeasible**: " + "; ".join(
-        f"`{v['measure']}` = {_fmt(v['value'])} {'>' if v['relation'] == '<=' else '<'} "
+        f"`{v['measure']}` = {fmt(v['value'])} {'>' if v['relation'] == '<=' else '<'} "
         f"{v['limit']:g} (by {v['by']:.3g})" for v in violations)
 
 
@@ -204,56 +152,8 @@ def _per_scenario(cols, problem, units: dict[str, str]) -> list[str]:
         lines += [f"`{m.name}`{suffix(m.name, units)}:", "", "| scenario | " + " | ".join(n for n, _ in cols) + " |",
                   "|" + "---|" * (len(cols) + 1)]
         for s in problem.scenarios:
-            cells = [_fmt(d.metrics.get(scenario_key(s.name, m.name))) for _, d in cols]
+            cells = [fmt(d.metrics.get(scenario_key(s.name, m.name))) for _, d in cols]
             lines.append(f"| `{s.name}` | " + " | ".join(cells) + " |")
-        lines.append("")
-    return lines
-
-
-def _pareto(result, problem) -> list[str]:
-    from .outputs import objective_labels
-    labels = objective_labels(problem)
-    lines = ["## Pareto front", "",
-             f"{len(result.front)} non-dominated feasible designs (`pareto.csv`, `pareto.png`)."
-             + (" No design of the run met every constraint." if not result.front
-                and problem.objective.constraints else "")]
-    if result.history:
-        h = result.history[-1]
-        ref = ", ".join(f"{r:.6g}" for r in result.hypervolume_reference)
-        lines.append(f"Hypervolume after generation {h['generation']}: {h['hypervolume']:.6g} "
-                     f"(reference point {ref}; per generation in `history.csv`, "
-                     f"`hypervolume.png`).")
-    if result.knee is not None:
-        k = result.front[result.knee]
-        values = ", ".join(f"{lab} = {v:.6g}" for lab, v in zip(labels, k.objectives))
-        design = ", ".join(f"`{n}` = {k.design[n]:.6g}" for n in result.design_names)
-        lines += ["", f"**Knee** (front index {result.knee}; nearest the ideal point after "
-                  f"normalizing each objective over the front): {values}; {design}."]
-    return lines + [""]
-
-
-def _sensitivity(result, problem) -> list[str]:
-    from .plots import ranking
-    lines = ["## Sensitivity", ""]
-    if result.feasible_evaluations is not None:
-        lines += [f"Every constraint holds at {result.feasible_evaluations} of "
-                  f"{result.evaluations} samples.", ""]
-    lines += ["Sobol first-order (S1) and total (ST) indices with 95 % confidence half-widths "
-              "(SALib); every measure's in `sobol.csv`, the objective's in `sobol.png`. "
-              "Variables ranked by ST:", ""]
-    for measure in problem.headline:
-        ix = result.sensitivity[measure]
-        lines.append(f"`{measure}`:")
-        lines.append("")
-        ranked = ranking(result.design_names, ix)
-        if not ranked:
-            lines += [f"undefined ({ix.failures} failed evaluations)", ""]
-            continue
-        j = {n: i for i, n in enumerate(result.design_names)}
-        lines += ["| rank | variable | ST | S1 |", "|---|---|---|---|"]
-        for r, (name, st, s1) in enumerate(ranked, start=1):
-            lines.append(f"| {r} | `{name}` | {st:.3f} ± {ix.ST_conf[j[name]]:.3f} | "
-                         f"{s1:.3f} ± {ix.S1_conf[j[name]]:.3f} |")
         lines.append("")
     return lines
 

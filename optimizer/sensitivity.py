@@ -1,6 +1,6 @@
 """Global sensitivity: Sobol first-order and total indices with SALib (Saltelli sampling).
 
-:class:`SobolStudy` samples the box once (SALib's Sobol sequence, scrambled with the
+:class:`SobolSampler` samples the box once (SALib's Sobol sequence, scrambled with the
 seed), hands the samples out in batches through the same ask/tell protocol as the other
 algorithms, so that one loop, one checkpoint and any executor serve it, and analyses each
 measure when all are told. A failed evaluation (``inf``/``NaN``) makes the indices of
@@ -39,7 +39,7 @@ class Indices:
     failures: int = 0
 
 
-class SobolStudy:
+class SobolSampler:
     """Sobol indices of ``n_out`` measures to the variables ``names`` over ``[lower, upper]``."""
 
     def __init__(self, names, lower, upper, settings: SobolSettings = SobolSettings(), seed: int = 0):

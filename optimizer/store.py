@@ -24,8 +24,10 @@ import time
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
+from typing import Any
 
 from .config import ConfigError
+from .kinds import DEFAULT as DEFAULT_KIND
 from .results import jsonable, write_json
 
 CHECKPOINT = "checkpoint.json"
@@ -37,11 +39,6 @@ FORMAT = 2
 
 class RunFolderError(ConfigError):
     """A run folder cannot be used: locked by another process, damaged, or not a run folder."""
-
-
-#: The label of a study's best design where it violates a constraint (instead of the
-#: config's ``best_label``).
-INFEASIBLE_LABEL = "best found (infeasible)"
 
 
 @dataclass
@@ -77,9 +74,10 @@ class DesignResult:
 
 @dataclass
 class CampaignResult:
-    """What a finished study found, and everything needed to reproduce it. ``best``: a PSO
-    study's optimum; ``front`` and ``knee``: a Pareto study's; ``sensitivity``: Sobol indices
-    per measure (:class:`~optimizer.sensitivity.Indices`)."""
+    """What a finished study found, and everything needed to reproduce it. ``best``: the
+    study's optimum, if its kind has one; ``study``: the concluded study
+    (:class:`~optimizer.kinds.StudyKind`), which holds the rest of its kind's result (a
+    Pareto front, Sobol indices)."""
     run_dir: Path
     design_names: tuple[str, ...]
     best: DesignResult | None
@@ -93,17 +91,17 @@ class CampaignResult:
     versions: dict
     history: list[dict]
     provenance: dict
+    study: Any = None
     wall_time: float = 0.0
-    kind: str = "pso"
     simulations: int = 0
-    front: list[DesignResult] = field(default_factory=list)
-    knee: int | None = None
-    hypervolume_reference: list[float] = field(default_factory=list)
-    sensitivity: dict = field(default_factory=dict)
     #: Units of the design variables and measures, from the FMU (:mod:`optimizer.units`).
     units: dict[str, str] = field(default_factory=dict)
     #: How many evaluations met every constraint (``None``: the study has no constraints).
     feasible_evaluations: int | None = None
+
+    @property
+    def kind(self) -> str:
+        return self.study.name
 
     @property
     def failed_count(self) -> int:
@@ -118,14 +116,7 @@ class CampaignResult:
     def compared(self, report, mine: str = "") -> list[tuple[str, DesignResult]]:
         """The designs the outputs set side by side: :meth:`others`, then this study's own
         (the optimum or the knee), whose label ends with ``mine``."""
-        out = self.others(report)
-        if self.best is not None:
-            # A design that breaks a constraint is no optimum, whatever the config calls one.
-            label = report.best_label if self.best.feasible is not False else INFEASIBLE_LABEL
-            out.append((f"{label}{mine}", self.best))
-        elif self.knee is not None:
-            out.append((f"knee{mine}", self.front[self.knee]))
-        return out
+        return self.others(report) + self.study.own(self, report, mine)
 
     def to_dict(self) -> dict:
         """result.json: result keys at the top, user-named references under their own key."""
@@ -139,20 +130,13 @@ class CampaignResult:
              "units": dict(self.units)}  # empty when the FMU declares none: the key stays
         if self.feasible_evaluations is not None:
             d["feasible_evaluations"] = self.feasible_evaluations
-        if self.kind != "pso":
+        # The default kind is not named, nor its simulations where they are its evaluations.
+        default = self.kind == DEFAULT_KIND
+        if not default:
             d["kind"] = self.kind
-        if self.kind != "pso" or self.simulations != self.evaluations:  # scenarios
+        if not default or self.simulations != self.evaluations:  # scenarios
             d["simulations"] = self.simulations
-        if self.kind == "pareto":
-            d["front"] = [x.to_dict() for x in self.front]
-            d["knee"] = self.knee
-            d["hypervolume_reference"] = self.hypervolume_reference
-        if self.kind == "sensitivity":
-            d["sensitivity"] = {k: {"S1": list(v.S1), "S1_conf": list(v.S1_conf),
-                                    "ST": list(v.ST), "ST_conf": list(v.ST_conf),
-                                    "failures": v.failures}
-                                for k, v in self.sensitivity.items()}
-        return d
+        return {**d, **self.study.result_fields()}
 
 
 def _canonical(data) -> bytes:

@@ -55,7 +55,7 @@ def timed(cfg) -> tuple[float, float, int]:
         result = run(cfg, progress=False)
     finally:
         WorkerPool.map = real
-    batches = cfg.pso.iterations + 1
+    batches = cfg.settings.iterations + 1
     return result.wall_time, sum(maps[1:batches]), result.simulations
 
 
@@ -92,7 +92,7 @@ def main(argv=None) -> int:
             e = statistics.median(d[1]) / (2 * statistics.median(d[2]))
             print(f"  parallel efficiency T1 / (2 T2), {name}: {100 * e:.0f} % (target >= 85 %)")
         if not a.quick:  # the shipped study at its own budget, once each
-            config_budget = config.named("robust").pso
+            config_budget = config.named("robust").settings
             shipped = {w: timed(robust(a.fmu, out, w, config_budget.swarm_size,
                                        config_budget.iterations)) for w in (1, 2)}
             n = shipped[1][2]

@@ -161,7 +161,7 @@ def test_the_penalty_lets_a_limit_be_exceeded_and_the_feasibility_rule_does_not(
 def test_the_feasibility_rule_is_a_config_choice():
     d = tomllib.loads(config.paper_text())
     d["pso"]["constraint_handling"] = "feasibility"
-    assert config.from_dict(d).pso.constraint_handling == "feasibility"
+    assert config.from_dict(d).settings.constraint_handling == "feasibility"
     d["pso"]["constraint_handling"] = "deb"
     with pytest.raises(ConfigError, match=r"^pso.constraint_handling = 'deb' must be one of "
                                           r"penalty, feasibility$"):

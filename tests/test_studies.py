@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from optimizer.pareto import ParetoSearch, ParetoSettings, hypervolume, knee
-from optimizer.sensitivity import SobolSettings, SobolStudy
+from optimizer.sensitivity import SobolSettings, SobolSampler
 from optimizer.sweep import Sweep, SweepSettings
 
 ZDT1_HV = (0.1 + 2.0 / 3.0) + 0.1 * 1.1
@@ -129,7 +129,7 @@ def test_sobol_indices_of_ishigami_within_their_confidence_intervals():
     S1, ST = ishigami_indices()
     assert np.allclose(S1, [0.314, 0.442, 0.0], atol=1e-3)
     assert np.allclose(ST, [0.558, 0.442, 0.244], atol=1e-3)
-    study = SobolStudy(["x1", "x2", "x3"], [-math.pi] * 3, [math.pi] * 3,
+    study = SobolSampler(["x1", "x2", "x3"], [-math.pi] * 3, [math.pi] * 3,
                        SobolSettings(base=2 ** 13, batch=5000), seed=11)
     while not study.done:
         study.tell(ishigami(study.ask()))
@@ -140,7 +140,7 @@ def test_sobol_indices_of_ishigami_within_their_confidence_intervals():
 
 
 def test_sobol_with_failures_reports_nan_and_the_count():
-    study = SobolStudy(["a", "b"], [0, 0], [1, 1], SobolSettings(base=8, batch=100), seed=0)
+    study = SobolSampler(["a", "b"], [0, 0], [1, 1], SobolSettings(base=8, batch=100), seed=0)
     X = study.ask()
     Y = np.stack([X[:, 0], np.where(X[:, 1] > 0.5, np.inf, X[:, 1])], axis=1)
     study.tell(Y)

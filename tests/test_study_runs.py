@@ -320,9 +320,9 @@ def test_a_scenario_parameter_outside_the_fmus_range_is_refused(fmu_path, tmp_pa
 
 
 def test_budget_flags_scale_each_kind_and_refuse_what_does_not_apply():
-    assert config.named("pareto").with_overrides(swarm_size=12, iterations=3).study.pareto \
+    assert config.named("pareto").with_overrides(swarm_size=12, iterations=3).settings \
         .population == 12
-    assert config.named("sensitivity").with_overrides(swarm_size=64).study.sensitivity.base == 64
+    assert config.named("sensitivity").with_overrides(swarm_size=64).settings.base == 64
     with pytest.raises(ConfigError, match="--iterations does not apply to a sensitivity study"):
         config.named("sensitivity").with_overrides(iterations=3)
     with pytest.raises(ConfigError, match="sensitivity.base = 48 must be a power of 2"):

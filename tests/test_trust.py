@@ -115,7 +115,7 @@ def test_a_pareto_run_resumes_by_replaying_its_records(pareto_run, tmp_path):
     ck = json.loads((d / "checkpoint.json").read_text())
     assert "search" not in ck["state"]  # data only: no pickled algorithm
     again = resume_campaign(d, progress=False, trust_fmu=True)
-    assert [x.design for x in again.front] == [x.design for x in pareto_run.front]
+    assert [x.design for x in again.study.front] == [x.design for x in pareto_run.study.front]
     assert (d / "pareto.csv").read_bytes() == (pareto_run.run_dir / "pareto.csv").read_bytes()
 
 

@@ -1,0 +1,301 @@
+"""What every study kind is: its settings, its algorithm behind ask/tell, its result and
+its outputs, in one class (pymoo's ``Algorithm`` owns its result and its display).
+
+A kind wraps an algorithm that asks and tells on its own (:mod:`optimizer.pso`,
+:mod:`optimizer.pareto`, :mod:`optimizer.sensitivity`, :mod:`optimizer.sweep`):
+``ask()`` gives the next batch of designs, ``tell(scored)`` takes them scored by the
+:class:`~optimizer.problem.Problem` and returns the batch's history row, ``state()`` is the
+JSON a checkpoint stores, and ``restore`` continues a run by replaying the study from its
+seed with the committed records (:func:`replay`: every record checked against what the
+study asks): a run folder is data, and no algorithm is ever unpickled from it. After the
+run, ``conclude`` keeps the kind's result, which its tables, plots, report section and
+summary lines show. The loop in :mod:`optimizer.campaign` knows nothing else about kinds.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from itertools import islice
+from pathlib import Path
+from typing import Any, ClassVar, Iterable, Sequence
+
+import numpy as np
+
+from ..problem import Problem, Scored
+
+
+class Damaged(ValueError):
+    """The committed records are not what the study, replayed from its seed, asks and
+    scores: a record was edited, forged, or belongs to another run."""
+
+
+#: The label of a study's best design where it violates a constraint (instead of the
+#: config's ``best_label``).
+INFEASIBLE_LABEL = "best found (infeasible)"
+
+
+class StudyKind:
+    """One study kind. Class attributes say what the config and the files call it; an
+    instance is one run's study, fresh from its seed or restored from a checkpoint's
+    ``state`` (then :meth:`restore` it with the committed records)."""
+
+    #: ``[study] kind`` and the name of the kind's settings table (``[pareto]``).
+    name: ClassVar[str]
+    #: The frozen dataclass of the kind's settings (constructor arguments, checked there).
+    settings_type: ClassVar[type]
+    #: What ``--swarm-size`` and ``--iterations`` set in the settings (flag: field).
+    budget: ClassVar[dict[str, str]]
+    #: Libraries the kind needs beyond the paper campaign's (the ``studies`` extra).
+    needs: ClassVar[tuple[str, ...]] = ()
+    #: The batch's and its member's names in records and tables.
+    step_name: ClassVar[str] = "batch"
+    member_name: ClassVar[str] = "sample"
+    history_columns: ClassVar[tuple[str, ...]]
+    #: History values the progress bar shows.
+    progress_keys: ClassVar[tuple[str, ...]] = ()
+
+    def __init__(self, names: Sequence[str], lower, upper, settings, seed: int,
+                 problem: Problem, state: dict | None = None):
+        self.names = tuple(names)
+        self.lower, self.upper = np.asarray(lower, float), np.asarray(upper, float)
+        self.settings = settings
+        self.seed = seed
+        self.problem = problem
+        self._stored = state
+
+    # -- settings ----------------------------------------------------------------------------
+
+    @classmethod
+    def parse_settings(cls, d: Any, section: str):
+        """The kind's settings table as TOML gives it, checked (one-line ConfigErrors):
+        integers, a ``reference`` list of numbers, a ``kind`` string."""
+        from ..config import ConfigError, _number, _table
+        fields = {f.name for f in dataclasses.fields(cls.settings_type)}
+        d = _table(d, section, fields)
+        values = {}
+        for k, v in d.items():
+            if k == "reference":
+                if not isinstance(v, list) or not v:
+                    raise ConfigError(f"{section}.reference = {v!r} must be a list of numbers, "
+                                      f"one per objective")
+                values[k] = tuple(_number(x, f"{section}.reference") for x in v)
+            elif k == "kind":
+                values[k] = v
+            else:
+                if isinstance(v, bool) or not isinstance(v, int):
+                    raise ConfigError(f"{section}.{k} = {v!r} must be an integer")
+                values[k] = v
+        return cls.make_settings(values)
+
+    @classmethod
+    def make_settings(cls, values: dict):
+        from ..config import ConfigError
+        try:
+            return cls.settings_type(**values)
+        except ValueError as e:
+            raise ConfigError(str(e)) from None
+
+    @classmethod
+    def settings_dict(cls, settings) -> dict:
+        """The settings as the config's plain data holds them (an empty tuple left out)."""
+        d = dataclasses.asdict(settings)
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in d.items()
+                if not (isinstance(v, tuple) and not v)}
+
+    @classmethod
+    def check(cls, settings, objective) -> None:
+        """Refuse (ConfigError) settings that do not fit the config's objective."""
+
+    @classmethod
+    def with_budget(cls, settings, budget: dict[str, int]):
+        """``settings`` with the ``--swarm-size`` / ``--iterations`` values ``budget``."""
+        from ..config import ConfigError
+        flags = ", ".join("--" + f.replace("_", "-") for f in cls.budget)
+        for flag in budget:
+            if flag not in cls.budget:
+                raise ConfigError(f"--{flag.replace('_', '-')} does not apply to a {cls.name} "
+                                  f"study (it takes {flags})")
+        try:
+            return dataclasses.replace(settings, **{cls.budget[k]: v for k, v in budget.items()})
+        except ValueError as e:
+            raise ConfigError(str(e)) from None
+
+    @classmethod
+    def require(cls) -> None:
+        """Raise ConfigError (one line) if a library the kind needs is not installed."""
+        import importlib.util
+        from ..config import ConfigError
+        for module in cls.needs:
+            if importlib.util.find_spec(module) is None:
+                raise ConfigError(f"study.kind = {cls.name!r} needs {module}, which is not "
+                                  f"installed: pip install 'halfcar-pso[studies]' (or "
+                                  f"\".[studies]\" in a clone)")
+
+    # -- the algorithm -----------------------------------------------------------------------
+
+    @property
+    def done(self) -> bool:
+        raise NotImplementedError
+
+    @property
+    def step(self) -> int:
+        """The batch :meth:`ask` gives (its number in records and history)."""
+        raise NotImplementedError
+
+    @property
+    def total(self) -> int:
+        raise NotImplementedError
+
+    @property
+    def batch_size(self) -> int:
+        """The most designs one :meth:`ask` gives (more workers than that would idle)."""
+        raise NotImplementedError
+
+    def ask(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def tell(self, scored: list[Scored], evaluations: int) -> dict:
+        """Tell the batch's scores; returns its history row."""
+        raise NotImplementedError
+
+    def state(self) -> dict | None:
+        """What a checkpoint holds: data only."""
+        raise NotImplementedError
+
+    def restore(self, records: Iterable[dict], history: Sequence[dict] | None = None) -> None:
+        """Continue from the committed records: the study is replayed from its seed, each
+        recorded batch checked against what it asks and told again (:func:`replay`), and
+        the result checked against the state given at construction."""
+        raise NotImplementedError
+
+    def noted(self) -> list[list[float]]:
+        """The designs the result names (the optimum, the front), re-simulated at the end."""
+        return []
+
+    def conclude(self, result, noted: list) -> None:
+        """Keep the kind's result from the re-simulated ``noted`` designs (DesignResults);
+        ``result``: the CampaignResult, whose ``best`` a single-optimum kind sets."""
+
+    # -- the result and its outputs ----------------------------------------------------------
+
+    def own(self, result, report, mine: str = "") -> list[tuple[str, Any]]:
+        """This study's designs of note beside the baseline and the references: its optimum
+        (labelled ``best_label``, or :data:`INFEASIBLE_LABEL` if it breaks a constraint),
+        the label ending with ``mine``."""
+        if result.best is None:
+            return []
+        # A design that breaks a constraint is no optimum, whatever the config calls one.
+        label = report.best_label if result.best.feasible is not False else INFEASIBLE_LABEL
+        return [(f"{label}{mine}", result.best)]
+
+    def result_fields(self) -> dict:
+        """The kind's keys in result.json (after the common ones)."""
+        return {}
+
+    def describe(self) -> str:
+        """The algorithm and its budget, one line of the report."""
+        raise NotImplementedError
+
+    def write_tables(self, result, run_dir: Path) -> None:
+        """The kind's own tables beside evaluations.csv and history.csv."""
+
+    def plot(self, result, cfg, records, run_dir: Path) -> None:
+        """The kind's own plots."""
+
+    def report_section(self, result, cfg, records) -> list[str]:
+        """The kind's section of report.md."""
+        return []
+
+    def summary_lines(self, result) -> list[str]:
+        """Lines the command line prints after the designs' table."""
+        return []
+
+    def feasibility_lines(self, result) -> list[str]:
+        """Lines after each compared design's feasibility (constraints only)."""
+        return []
+
+
+def finite_mean(f: np.ndarray) -> float:
+    finite = f[np.isfinite(f)]
+    return float(finite.mean()) if finite.size else math.inf
+
+
+_STATUSES = ("ok", "fmu_error", "nonfinite", "worker_died", "timeout")
+
+
+def _number(x, where: str) -> float:
+    """A recorded value: a JSON number, or "inf"/"-inf"/"nan" as :func:`results.jsonable`
+    writes them."""
+    if isinstance(x, bool) or not isinstance(x, (int, float, str)):
+        raise Damaged(f"{where} = {x!r} is not a number")
+    if isinstance(x, str) and x not in ("inf", "-inf", "nan"):
+        raise Damaged(f"{where} = {x!r} is not a number")
+    return float(x)
+
+
+def _rescored(r, x: np.ndarray, names: Sequence[str], problem: Problem, where: str) -> Scored:
+    """Record ``r`` as the study was told it, checked: the design the study asked (``x``),
+    a known status, numeric metrics, and the objective those metrics give."""
+    if not isinstance(r, dict) or not isinstance(r.get("design"), dict) \
+            or not isinstance(r.get("metrics"), dict):
+        raise Damaged(f"{where} is not an evaluation record")
+    design = r["design"]
+    if list(design) != list(names) or any(_number(design[n], f"{where}.design.{n}") != float(v)
+                                          for n, v in zip(names, x)):
+        raise Damaged(f"{where}: its design is not the one the study asks there")
+    if r.get("status") not in _STATUSES or not isinstance(r.get("reason"), str):
+        raise Damaged(f"{where}: status {r.get('status')!r} is not one of {', '.join(_STATUSES)}")
+    metrics = {str(k): _number(v, f"{where}.metrics.{k}") for k, v in r["metrics"].items()}
+    if r["status"] == "ok" and set(problem.metric_keys) - set(metrics):
+        raise Damaged(f"{where}: an ok evaluation without "
+                      f"{sorted(set(problem.metric_keys) - set(metrics))[0]!r}")
+    s = problem.rescore({n: float(v) for n, v in zip(names, x)}, metrics, r["status"],
+                        r["reason"])
+    recorded = _number(r.get("objective"), f"{where}.objective")
+    if not (recorded == s.objective or (math.isnan(recorded) and math.isnan(s.objective))):
+        raise Damaged(f"{where}: objective {recorded!r} is not what its metrics give "
+                      f"({s.objective!r})")
+    return s
+
+
+def canonical(row: dict) -> str:
+    from ..results import jsonable
+    return json.dumps(jsonable(row), sort_keys=True)
+
+
+def replay(study: StudyKind, records: Iterable[dict], problem: Problem, names: Sequence[str],
+           history: Sequence[dict] | None = None) -> int:
+    """Tell ``study`` (fresh from its seed) the committed ``records`` again, batch by batch,
+    as the run told them; every record is checked against the batch the study asks, and
+    each batch's history row against ``history``. Returns the records told. Raises
+    :class:`Damaged` where they disagree."""
+    it = iter(records)
+    told = step = 0
+    while True:
+        first = next(it, None)
+        if first is None:
+            break
+        if study.done:
+            raise Damaged(f"record {told}: the study was complete before it")
+        x = study.ask()
+        at = study.step
+        batch = [first, *islice(it, len(x) - 1)]
+        if len(batch) < len(x):
+            raise Damaged(f"the last batch has {len(batch)} of its {len(x)} records")
+        scored = []
+        for j, (r, xj) in enumerate(zip(batch, x)):
+            where = f"record {told + j}"
+            if not isinstance(r, dict) or (r.get("index"), r.get("iteration"),
+                                           r.get("particle")) != (told + j, at, j):
+                raise Damaged(f"{where} is not record {told + j} of batch {at}")
+            scored.append(_rescored(r, xj, names, problem, where))
+        row = study.tell(scored, told + len(x))
+        if history is not None:
+            if step >= len(history) or canonical(row) != canonical(history[step]):
+                raise Damaged(f"history row {step} is not what its records give")
+        told += len(x)
+        step += 1
+    if history is not None and step != len(history):
+        raise Damaged(f"{len(history)} history rows for {step} batches of records")
+    return told

@@ -1,0 +1,100 @@
+"""The paper's campaign: one objective F, the paper's PSO (:mod:`optimizer.pso`)."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+
+from ..problem import Scored
+from ..pso import CONSTRAINT_HANDLING, ParticleSwarm, PSOSettings
+from .base import Damaged, StudyKind, canonical, finite_mean, replay
+
+
+class PsoStudy(StudyKind):
+    """The paper's PSO over the design box; its result is the best design found."""
+    name = "pso"
+    settings_type = PSOSettings
+    budget = {"swarm_size": "swarm_size", "iterations": "iterations"}
+    step_name, member_name = "iteration", "particle"
+    history_columns = ("iteration", "evaluations", "best", "mean", "spread", "failed")
+    progress_keys = ("best",)
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.swarm = ParticleSwarm(self.lower, self.upper, self.settings, seed=self.seed)
+
+    @classmethod
+    def parse_settings(cls, d: Any, section: str) -> PSOSettings:
+        """``[pso]``: numbers, and ``constraint_handling`` by name."""
+        import dataclasses
+        from ..config import ConfigError, _number, _table
+        _table(d, section, {f.name for f in dataclasses.fields(PSOSettings)})
+        for k, v in d.items():
+            if k == "constraint_handling":
+                if not isinstance(v, str):
+                    raise ConfigError(f"{section}.constraint_handling = {v!r} must be one of "
+                                      f"{', '.join(CONSTRAINT_HANDLING)}")
+            else:
+                _number(v, f"{section}.{k}")
+        return cls.make_settings(d)
+
+    @property
+    def done(self) -> bool:
+        return self.swarm.done
+
+    @property
+    def step(self) -> int:
+        s = self.swarm.state
+        return 0 if s is None else s.k + int(s.evaluated)
+
+    @property
+    def total(self) -> int:
+        return self.settings.iterations + 1
+
+    @property
+    def batch_size(self) -> int:
+        return self.settings.swarm_size
+
+    def ask(self) -> np.ndarray:
+        self._x = self.swarm.ask()
+        return self._x
+
+    def tell(self, scored: list[Scored], evaluations: int) -> dict:
+        f = np.array([s.objective for s in scored])
+        k = self.swarm.state.k
+        if self.settings.constraint_handling == "feasibility":
+            self.swarm.tell(f, np.array([s.violation for s in scored]))
+        else:
+            self.swarm.tell(f)
+        return {"iteration": k, "evaluations": evaluations, "best": self.swarm.state.gbest_f,
+                "mean": finite_mean(f),
+                "spread": float(np.mean(np.std(self._x, axis=0) / (self.upper - self.lower))),
+                "failed": int(np.sum(~np.isfinite(f)))}
+
+    def state(self) -> dict | None:
+        return self.swarm.state.to_json() if self.swarm.state else None
+
+    def restore(self, records: Iterable[dict], history: Sequence[dict] | None = None) -> None:
+        """Replay the swarm from its seed (positions asked, objectives from the recorded
+        metrics); its state must then be the checkpoint's."""
+        replay(self, records, self.problem, self.names, history)
+        if canonical(self.state() or {}) != canonical(self._stored or {}):
+            raise Damaged("the swarm's state is not what its records give")
+
+    def noted(self) -> list[list[float]]:
+        return [list(self.swarm.state.gbest_x)]
+
+    def conclude(self, result, noted: list) -> None:
+        result.best = noted[0]
+
+    def describe(self) -> str:
+        return f"PSO: {self.settings.swarm_size} particles, {self.settings.iterations} iterations"
+
+    def plot(self, result, cfg, records, run_dir: Path) -> None:
+        """convergence.png: best and mean F per iteration, the references' F beside."""
+        from ..report import plot_convergence
+        refs = {cfg.report.label(k): v.objective for k, v in result.references.items()
+                if math.isfinite(v.objective)}
+        plot_convergence(result.history, run_dir / "convergence.png", refs)

@@ -1,0 +1,84 @@
+"""Global sensitivity: Sobol indices (SALib, :mod:`optimizer.sensitivity`) of every column
+of the problem to every design variable."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..sensitivity import SobolSettings
+from .batched import Batched
+
+
+class SensitivityStudy(Batched):
+    """Saltelli's sample of the box; the result is each measure's S1 and ST."""
+    name = "sensitivity"
+    settings_type = SobolSettings
+    budget = {"swarm_size": "base"}
+    needs = ("SALib", "scipy")
+
+    def sample(self):
+        from ..sensitivity import SobolSampler
+        return SobolSampler(self.names, self.lower, self.upper, self.settings, seed=self.seed)
+
+    def conclude(self, result, noted: list) -> None:
+        #: Sobol indices per column (:class:`~optimizer.sensitivity.Indices`).
+        self.indices = dict(zip(self.problem.columns, self.algorithm.analyze()))
+
+    def result_fields(self) -> dict:
+        return {"sensitivity": {k: {"S1": list(v.S1), "S1_conf": list(v.S1_conf),
+                                    "ST": list(v.ST), "ST_conf": list(v.ST_conf),
+                                    "failures": v.failures}
+                                for k, v in self.indices.items()}}
+
+    def describe(self) -> str:
+        return f"Sobol sensitivity (SALib, Saltelli sampling): N = {self.settings.base}"
+
+    def write_tables(self, result, run_dir: Path) -> None:
+        """sobol.csv: S1, ST and their confidence half-widths, every measure and variable."""
+        from ..results import write_csv
+        write_csv(run_dir / "sobol.csv",
+                  ["measure", "variable", "S1", "S1_conf", "ST", "ST_conf", "failures"],
+                  ([m, v, float(ix.S1[j]), float(ix.S1_conf[j]), float(ix.ST[j]),
+                    float(ix.ST_conf[j]), ix.failures]
+                   for m, ix in self.indices.items() for j, v in enumerate(result.design_names)))
+
+    def plot(self, result, cfg, records, run_dir: Path) -> None:
+        """sobol.png: the indices of the objective's measures."""
+        from .. import plots
+        shown = {k: self.indices[k] for k in self.problem.headline}
+        plots.plot_sobol(result.design_names, shown, run_dir / "sobol.png",
+                         f"{cfg.name}: Sobol indices")
+
+    def report_section(self, result, cfg, records) -> list[str]:
+        """A ranking of the variables by ST, for each measure the objective reads."""
+        from ..plots import ranking
+        lines = ["## Sensitivity", ""]
+        if result.feasible_evaluations is not None:
+            lines += [f"Every constraint holds at {result.feasible_evaluations} of "
+                      f"{result.evaluations} samples.", ""]
+        lines += ["Sobol first-order (S1) and total (ST) indices with 95 % confidence "
+                  "half-widths (SALib); every measure's in `sobol.csv`, the objective's in "
+                  "`sobol.png`. Variables ranked by ST:", ""]
+        for measure in self.problem.headline:
+            ix = self.indices[measure]
+            lines.append(f"`{measure}`:")
+            lines.append("")
+            ranked = ranking(result.design_names, ix)
+            if not ranked:
+                lines += [f"undefined ({ix.failures} failed evaluations)", ""]
+                continue
+            j = {n: i for i, n in enumerate(result.design_names)}
+            lines += ["| rank | variable | ST | S1 |", "|---|---|---|---|"]
+            for r, (name, st, s1) in enumerate(ranked, start=1):
+                lines.append(f"| {r} | `{name}` | {st:.3f} ± {ix.ST_conf[j[name]]:.3f} | "
+                             f"{s1:.3f} ± {ix.S1_conf[j[name]]:.3f} |")
+            lines.append("")
+        return lines
+
+    def summary_lines(self, result) -> list[str]:
+        from ..plots import ranking
+        lines = []
+        for m in self.problem.headline:
+            ranked = ranking(result.design_names, self.indices[m])
+            order = ", ".join(f"{v} {st:.2f}" for v, st, _ in ranked) or "undefined"
+            lines.append(f"\nST of {m}: {order}")
+        return lines

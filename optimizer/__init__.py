@@ -17,7 +17,8 @@ import importlib
 _EXPORTS = {
     "CampaignResult": ("campaign", "CampaignResult"),
     "CampaignInterrupted": ("campaign", "CampaignInterrupted"),
-    "DesignResult": ("campaign", "DesignResult"),
+    "Trial": ("trial", "Trial"),
+    "TrialState": ("trial", "TrialState"),
     "resume_campaign": ("campaign", "resume"),
     "run_campaign": ("campaign", "run"),
     "CampaignConfig": ("config", "CampaignConfig"),
@@ -42,5 +43,5 @@ def __getattr__(name: str):
 
 
 __all__ = ["CampaignConfig", "CampaignInterrupted", "CampaignResult", "ConfigError",
-           "DesignResult", "Objective", "ParticleSwarm", "PSOSettings", "load_config",
+           "Objective", "ParticleSwarm", "PSOSettings", "Trial", "TrialState", "load_config",
            "paper_config", "paper_objective", "resume_campaign", "run_campaign", "study_config"]

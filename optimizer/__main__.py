@@ -342,13 +342,13 @@ def _simulate_scenarios(cfg: config.CampaignConfig, fmu_path, design: dict) -> i
     problem = cfg.problem()
     spec, _ = campaign.check(cfg, fmu_path)
     from .executor import TimeLimit, WorkerPool
+    from .trial import evaluate
     x = [float(design[n]) for n in cfg.design_names]
-    designs, conditions = problem.tasks([x])
     halfcar.kernel_warmup(fmu_path)
-    pool = WorkerPool(spec, min(len(designs), executor_mod.default_workers()),
+    pool = WorkerPool(spec, min(problem.simulations_per_design, executor_mod.default_workers()),
                       TimeLimit.create(cfg.run.time_limit))
     try:
-        [scored] = problem.score([x], pool.map(designs, conditions))
+        [scored] = evaluate(pool, problem, [x])
     finally:
         pool.close()
     _refused(scored)

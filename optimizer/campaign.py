@@ -24,8 +24,8 @@ from .config import CampaignConfig, ConfigError
 from .datafiles import DataFile
 from .executor import Executor, TimeLimit, WorkerPool, make_executor
 from .plant import Condition, ModelInfo, PlantError, PlantSpec
-from .problem import Scored
-from .store import CHECKPOINT, CampaignResult, DesignResult, RunFolderError, RunStore
+from .store import CHECKPOINT, CampaignResult, RunFolderError, RunStore
+from .trial import Trial, evaluate
 from .kinds import StudyKind as Study
 from .units import units
 
@@ -212,12 +212,6 @@ class _Run:
         self.pending, self.saved_history = [], len(self.history)
 
 
-def _record(index: int, step: int, member: int, s: Scored) -> dict:
-    return {"index": index, "iteration": step, "particle": member, "design": s.design,
-            "metrics": s.metrics, "objective": s.objective, "status": s.status,
-            "reason": s.reason}
-
-
 def _postfix(study: Study, row: dict, rate: float) -> dict:
     out = {k: format(row[k], ".5g") for k in study.progress_keys}
     out["sims_per_s"] = f"{rate:.0f}"
@@ -244,14 +238,11 @@ def _iterate(run: _Run, executor: Executor, store: RunStore, progress: bool) -> 
             t0 = time.perf_counter()
             x = study.ask()
             step = study.step
-            designs, conditions = problem.tasks(x)
-            evaluations = executor.map(designs, conditions)
+            scored = evaluate(executor, problem, x, run.evaluations, step)
             if not run.history:
-                _warn_fmu(cfg, evaluations, conditions)
-            scored = problem.score(x, evaluations)
-            base = run.evaluations
-            row = study.tell(scored, base + len(scored))
-            run.pending = [_record(base + i, step, i, s) for i, s in enumerate(scored)]
+                _warn_fmu(cfg, scored)
+            row = study.tell(scored, run.evaluations + len(scored))
+            run.pending = [t.to_record() for t in scored]
             run.evaluations += len(scored)
             run.history.append(row)
             dt = time.perf_counter() - t0
@@ -263,7 +254,8 @@ def _iterate(run: _Run, executor: Executor, store: RunStore, progress: bool) -> 
                     f"every evaluation of the first {study.step_name} failed ({len(scored)} of "
                     f"{len(scored)}; first: {first.status}: {' '.join(first.reason.split())}); "
                     f"see {store.run_dir / 'evaluations.jsonl'}")
-            bar.set_postfix(_postfix(study, row, len(designs) / dt))
+            bar.set_postfix(_postfix(study, row,
+                                     len(scored) * problem.simulations_per_design / dt))
             bar.update(1)
     except KeyboardInterrupt:
         if bar is not None:
@@ -272,32 +264,18 @@ def _iterate(run: _Run, executor: Executor, store: RunStore, progress: bool) -> 
     bar.close()
 
 
-def _warn_fmu(cfg: CampaignConfig, evaluations, conditions) -> None:
+def _warn_fmu(cfg: CampaignConfig, trials: list[Trial]) -> None:
     """The FMU's warnings in the first batch (a value it takes but doubts, the same for
     every design), each once, as :class:`CampaignWarning`: one line, with its scenario."""
     import warnings
     seen: dict[str, None] = {}
-    for ev, c in zip(evaluations, conditions):
+    for c in range(max(1, len(cfg.scenarios))):  # in the order they were simulated
         where = f" (scenario {cfg.scenarios[c].name})" if cfg.scenarios else ""
-        for message in getattr(ev, "warnings", ()):
-            seen.setdefault(f"the FMU warns{where}: {' '.join(message.split())}")
+        for t in trials:
+            for message in t.warnings[c]:
+                seen.setdefault(f"the FMU warns{where}: {' '.join(message.split())}")
     for line in seen:
         warnings.warn(CampaignWarning(line), stacklevel=3)
-
-
-def _design_result(s: Scored, problem) -> DesignResult:
-    violations = (problem.violations(s.metrics) if problem.objective.constraints else None)
-    return DesignResult(s.design, s.objective, s.metrics, s.status, s.reason, s.objectives,
-                        violations)
-
-
-def _simulate(executor: Executor, problem, points: list[list[float]]) -> list[DesignResult]:
-    """Score ``points`` in every scenario, in one map."""
-    if not points:
-        return []
-    designs, conditions = problem.tasks(points)
-    return [_design_result(s, problem)
-            for s in problem.score(points, executor.map(designs, conditions))]
 
 
 def _finish(run: _Run, spec: PlantSpec, executor: Executor, store: RunStore) -> CampaignResult:
@@ -312,7 +290,7 @@ def _finish(run: _Run, spec: PlantSpec, executor: Executor, store: RunStore) -> 
         own = study.noted()
         fixed = ([[cfg.baseline[n] for n in names]] if cfg.baseline else []) + \
             [[v[n] for n in names] for v in cfg.references.values()]
-        evs = _simulate(local, problem, own + fixed)
+        evs = evaluate(local, problem, own + fixed)
         _check_final(run, store, own, evs)
         mine, evs = evs[:len(own)], evs[len(own):]
         baseline = evs.pop(0) if cfg.baseline else None
@@ -321,36 +299,31 @@ def _finish(run: _Run, spec: PlantSpec, executor: Executor, store: RunStore) -> 
             run_dir=store.run_dir, design_names=names,
             best=None, baseline=baseline,
             references=refs, evaluations=run.evaluations,
-            failed=[{k: r[k] for k in ("index", "iteration", "particle", "design", "status",
-                                       "reason")} for r in store.records if r["status"] != "ok"],
+            failed=[t.failure() for t in store.trials if not t.ok],
             seed=cfg.run.seed, config=cfg.to_dict(), fmu=run.fmu, versions=versions(),
             history=run.history, provenance=run.provenance(), study=study,
             wall_time=run.elapsed,
             simulations=run.evaluations * problem.simulations_per_design,
             units=units(names, cfg.measures, ModelInfo.read(spec.fmu_path).variables),
-            feasible_evaluations=_feasible(store.records, problem))
+            feasible_evaluations=_feasible(store.trials, problem))
         study.conclude(result, mine)
-        outputs.write_tables(result, store.records, problem, store.run_dir)
+        outputs.write_tables(result, store.trials, problem, store.run_dir)
         series = _figure_series(cfg, result, local)
-        outputs.write_report(result, cfg, problem, series, store.run_dir, store.records)
+        outputs.write_report(result, cfg, problem, series, store.run_dir, store.trials)
     finally:
         if local is not executor:
             local.close()
     return result
 
 
-#: Outcomes that say nothing about a design (the machine's, not the FMU's).
-TRANSIENT = ("timeout", "worker_died")
-
-
 def _check_final(run: _Run, store: RunStore, own: list[list[float]],
-                 evs: list[DesignResult]) -> None:
+                 evs: list[Trial]) -> None:
     """Before any output is written: no final simulation may have failed for the machine's
     reasons (a result.json already there must not be overwritten by a timeout), and on a
     resume each design of note must simulate to what its record says (a record forged
     consistently with its checkpoint passes every other check)."""
     for ev in evs:
-        if ev.status in TRANSIENT:
+        if ev.status.transient:
             raise CampaignFailed(
                 f"a final simulation failed ({ev.status}: {' '.join(ev.reason.split())}) for "
                 f"design {ev.design}; no output was written; continue with: python -m "
@@ -359,32 +332,29 @@ def _check_final(run: _Run, store: RunStore, own: list[list[float]],
         return
     names = run.cfg.design_names
     wanted = {tuple(map(float, d)) for d in own}
-    found: dict[tuple, dict] = {}
-    for r in store.records:
-        key = tuple(float(r["design"][n]) for n in names)
+    found: dict[tuple, Trial] = {}
+    for r in store.trials:
+        key = tuple(r.design[n] for n in names)
         if key in wanted and key not in found:
             found[key] = r
     for d, ev in zip(own, evs):
         r = found.get(tuple(map(float, d)))
         if r is None:
             raise store._damaged(f"design {dict(zip(names, d))} of the result has no record")
-        recorded = float(r["objective"])
-        if r["status"] == "ok" and ev.status == "ok" and not math.isclose(
-                recorded, ev.objective, rel_tol=1e-6, abs_tol=1e-12):
-            raise store._damaged(f"record {r['index']} says objective {recorded!r}, but its "
+        if r.ok and ev.ok and not math.isclose(r.objective, ev.objective, rel_tol=1e-6,
+                                               abs_tol=1e-12):
+            raise store._damaged(f"record {r.index} says objective {r.objective!r}, but its "
                                  f"design simulates to {ev.objective!r}")
-        if (r["status"] == "ok") != (ev.status == "ok"):
-            raise store._damaged(f"record {r['index']} says {r['status']}, but its design "
+        if r.ok != ev.ok:
+            raise store._damaged(f"record {r.index} says {r.status}, but its design "
                                  f"simulates {ev.status}")
 
 
-def _feasible(records: Iterable[dict], problem) -> int | None:
+def _feasible(trials: Iterable[Trial], problem) -> int | None:
     """How many evaluated designs met every constraint (``None`` without constraints)."""
     if not problem.objective.constraints:
         return None
-    return sum(r["status"] == "ok"
-               and problem.holds({k: float(v) for k, v in r["metrics"].items()})
-               for r in records)
+    return sum(t.ok and problem.holds(t.metrics) for t in trials)
 
 
 def _figure_series(cfg: CampaignConfig, result: CampaignResult,

@@ -6,34 +6,36 @@ run folder never holds half a file; all of them can be rewritten from the run st
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Iterable
 
 import numpy as np
 
 from .config import CampaignConfig, ReportConfig
 from .problem import Problem
-from .report import floats, plot_signals, report_markdown
+from .report import plot_signals, report_markdown
 from .results import atomic_write, write_csv, write_json
 from .store import CampaignResult
+from .trial import Trial
 
 
-def write_tables(result: CampaignResult, records: list[dict], problem: Problem,
+def write_tables(result: CampaignResult, trials: Iterable[Trial], problem: Problem,
                  run_dir: Path) -> None:
     """evaluations.csv (every design: its metrics in each scenario, the combined values, F),
     history.csv (per batch), the kind's own tables (pareto.csv, sobol.csv) and result.json."""
     study = result.study
     names = result.design_names
-    metric_names = list(dict.fromkeys(n for r in records for n in r["metrics"]))
+    metric_names = list(dict.fromkeys(n for t in trials for n in t.metrics))
     combined = problem.combined_labels
 
-    def row(r):
-        values = problem.combined(floats(r["metrics"])) if combined else {}
-        return [r["index"], r["iteration"], r["particle"], *[r["design"][n] for n in names],
-                *[r["metrics"].get(n, "") for n in metric_names],
-                *[values[c] for c in combined], r["objective"], r["status"], r["reason"]]
+    def row(t: Trial):
+        values = problem.combined(t.metrics) if combined else {}
+        return [t.index, t.step, t.member, *[t.design[n] for n in names],
+                *[t.metrics.get(n, "") for n in metric_names],
+                *[values[c] for c in combined], t.objective, t.status.value, t.reason]
 
     write_csv(run_dir / "evaluations.csv",
               ["index", study.step_name, study.member_name, *names, *metric_names, *combined,
-               "objective", "status", "reason"], map(row, records))
+               "objective", "status", "reason"], map(row, trials))
     cols = study.history_columns
     write_csv(run_dir / "history.csv", list(cols), ([h[k] for k in cols] for h in result.history))
     study.write_tables(result, run_dir)
@@ -47,14 +49,14 @@ def plotted_designs(result: CampaignResult, report: ReportConfig) -> dict[str, d
 
 def write_report(result: CampaignResult, cfg: CampaignConfig, problem: Problem,
                  series: dict[str, dict[str, dict[str, np.ndarray]]], run_dir: Path,
-                 records: list[dict]) -> None:
+                 trials: Iterable[Trial]) -> None:
     """The kind's plots, the configured signal figures and report.md. ``series``: the
     figures' signals by scenario name (``""``: the first), then by design label."""
     report = cfg.report
-    result.study.plot(result, cfg, records, run_dir)
+    result.study.plot(result, cfg, trials, run_dir)
     for fig in report.figures:
         shown = cfg.figure_scenario(fig)
         title = f"{fig.title} (scenario {shown})" if shown else fig.title
         plot_signals(series.get(fig.scenario, {}), [(s.output, s.label) for s in fig.signals],
                      run_dir / fig.file, title.strip())
-    atomic_write(run_dir / "report.md", report_markdown(result, cfg, problem, records))
+    atomic_write(run_dir / "report.md", report_markdown(result, cfg, problem, trials))

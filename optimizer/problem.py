@@ -18,30 +18,7 @@ import numpy as np
 from .objective import Measure, Objective, scenario_key
 from .plant import Evaluation
 from .scenarios import Scenario
-
-
-@dataclass(frozen=True)
-class Scored:
-    """One design, scored. ``status`` is ``ok`` or the first failing scenario's status."""
-    design: dict[str, float]
-    metrics: dict[str, float]
-    status: str
-    reason: str
-    objective: float                 # F; inf if any simulation failed
-    objectives: tuple[float, ...]    # weight x term value, per term (Pareto objectives)
-    constraints: tuple[float, ...]   # g (<= 0 where it holds), per constraint
-
-    @property
-    def ok(self) -> bool:
-        return self.status == "ok"
-
-    @property
-    def violation(self) -> float:
-        """The total violation ``sum(max(0, g))``: 0 for a feasible design, inf for a failed
-        one (Deb's feasibility rules compare it)."""
-        if not self.ok or not all(math.isfinite(g) for g in self.constraints):
-            return math.inf
-        return float(sum(max(0.0, g) for g in self.constraints))
+from .trial import Trial, TrialState
 
 
 @dataclass(frozen=True)
@@ -63,14 +40,14 @@ class Problem:
         designs = [list(map(float, x)) for _ in range(n) for x in X]
         return designs, [s for s in range(n) for _ in X]
 
-    def score(self, X: Sequence[Sequence[float]], evaluations: list[Evaluation]) -> list[Scored]:
+    def score(self, X: Sequence[Sequence[float]], evaluations: list[Evaluation]) -> list[Trial]:
         """Score each design of ``X`` from its simulations (in :meth:`tasks` order)."""
         n, m = self.simulations_per_design, len(X)
         if len(evaluations) != n * m:
             raise ValueError(f"{len(evaluations)} evaluations for {m} designs x {n}")
         return [self._one(evaluations[i::m]) for i in range(m)]
 
-    def _one(self, evs: list[Evaluation]) -> Scored:
+    def _one(self, evs: list[Evaluation]) -> Trial:
         if not self.scenarios:
             [ev] = evs
             metrics, status, reason = dict(ev.metrics), ev.status, ev.reason
@@ -80,20 +57,22 @@ class Problem:
                 metrics.update((scenario_key(s.name, k), v) for k, v in ev.metrics.items())
                 if not ev.ok and status == "ok":
                     status, reason = ev.status, f"{s.name}: {ev.reason}"
-        return self.rescore(evs[0].design, metrics, status, reason)
+        return self.rescore(evs[0].design, metrics, status, reason,
+                            tuple(tuple(ev.warnings) for ev in evs))
 
     def rescore(self, design: dict[str, float], metrics: dict[str, float], status: str,
-                reason: str) -> Scored:
+                reason: str, warnings: tuple[tuple[str, ...], ...] = ()) -> Trial:
         """A design scored from its (flat) metrics, e.g. as a run folder recorded them."""
-        ok = status == "ok"
+        state = TrialState(status)
         terms = self.objective.term_values(metrics, self.scenarios)
         gs = self.objective.constraint_values(metrics, self.scenarios)
-        if not ok:
-            return Scored(design, metrics, status, reason, math.inf,
-                          (math.inf,) * len(terms), (math.inf,) * len(gs))
+        violations = self.violations(metrics) if self.objective.constraints else None
+        if state is not TrialState.OK:
+            return Trial(design, metrics, state, reason, math.inf, (math.inf,) * len(terms),
+                         (math.inf,) * len(gs), violations, warnings=warnings)
         objectives = tuple(t.weight * v for t, v in zip(self.objective.terms, terms))
-        return Scored(design, metrics, status, reason, self.objective.of(terms, gs),
-                      objectives, gs)
+        return Trial(design, metrics, state, reason, self.objective.of(terms, gs), objectives,
+                     gs, violations, warnings=warnings)
 
     # -- measures as columns (sensitivity, sweeps, tables) ---------------------------------
 

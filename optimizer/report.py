@@ -33,11 +33,11 @@ def _reduction(new: float, old: float) -> str:
     return "-" if r is None else f"{r:.1f} %"
 
 
-def report_markdown(result, cfg, problem, records: list[dict] = ()) -> str:
+def report_markdown(result, cfg, problem, trials=()) -> str:
     """report.md: the study's designs of note beside the baseline and the references (the
     values its objective reads, then each measure per scenario), and the kind's section.
     ``cfg``: the :class:`~optimizer.config.CampaignConfig`; ``problem``: its
-    :class:`~optimizer.problem.Problem`; ``records``: the evaluations (a sweep counts where
+    :class:`~optimizer.problem.Problem`; ``trials``: the evaluations (a sweep counts where
     its constraints hold)."""
     report = cfg.report
     cols = result.compared(report, " (this run)")
@@ -53,15 +53,10 @@ def report_markdown(result, cfg, problem, records: list[dict] = ()) -> str:
         lines += _designs(result, cols, problem, report)
     if problem.scenarios and cols:
         lines += _per_scenario(cols, problem, result.units)
-    lines += result.study.report_section(result, cfg, records)
+    lines += result.study.report_section(result, cfg, trials)
     if report.figures:
         lines += _figures(cfg)
     return "\n".join(lines)
-
-
-def floats(metrics: dict) -> dict[str, float]:
-    """Metrics as a run folder's JSON holds them ("inf", "nan" as strings) back to floats."""
-    return {k: float(v) for k, v in metrics.items()}
 
 
 def _figures(cfg) -> list[str]:

@@ -29,6 +29,7 @@ from typing import Any
 from .config import ConfigError
 from .kinds import DEFAULT as DEFAULT_KIND
 from .results import jsonable, write_json
+from .trial import Trial
 
 CHECKPOINT = "checkpoint.json"
 RECORDS = "evaluations.jsonl"
@@ -42,37 +43,6 @@ class RunFolderError(ConfigError):
 
 
 @dataclass
-class DesignResult:
-    """A design with its objective and metrics."""
-    design: dict[str, float]
-    objective: float
-    metrics: dict[str, float]
-    status: str = "ok"
-    reason: str = ""
-    #: A Pareto study's objectives (weight x term value, per term).
-    objectives: tuple[float, ...] = ()
-    #: The constraints the design violates (:meth:`Objective.violations`); ``None``: the
-    #: study has no constraints.
-    violations: list[dict] | None = None
-
-    @property
-    def feasible(self) -> bool | None:
-        """Whether every constraint holds (``None`` without constraints)."""
-        return None if self.violations is None else not self.violations
-
-    def to_dict(self) -> dict:
-        d = {"design": self.design, "objective": self.objective, "metrics": self.metrics}
-        if self.violations is not None:
-            d["feasible"] = not self.violations
-            d["violations"] = self.violations
-        if self.objectives:
-            d["objectives"] = list(self.objectives)
-        if self.status != "ok":
-            d.update(status=self.status, reason=self.reason)
-        return d
-
-
-@dataclass
 class CampaignResult:
     """What a finished study found, and everything needed to reproduce it. ``best``: the
     study's optimum, if its kind has one; ``study``: the concluded study
@@ -80,9 +50,9 @@ class CampaignResult:
     Pareto front, Sobol indices)."""
     run_dir: Path
     design_names: tuple[str, ...]
-    best: DesignResult | None
-    baseline: DesignResult | None
-    references: dict[str, DesignResult]
+    best: Trial | None
+    baseline: Trial | None
+    references: dict[str, Trial]
     evaluations: int
     failed: list[dict]
     seed: int
@@ -107,13 +77,13 @@ class CampaignResult:
     def failed_count(self) -> int:
         return len(self.failed)
 
-    def others(self, report) -> list[tuple[str, DesignResult]]:
+    def others(self, report) -> list[tuple[str, Trial]]:
         """The baseline and the references, by display label (``report``: the config's
         ReportConfig)."""
         out = [(report.baseline_label, self.baseline)] if self.baseline is not None else []
         return out + [(report.label(k), v) for k, v in self.references.items()]
 
-    def compared(self, report, mine: str = "") -> list[tuple[str, DesignResult]]:
+    def compared(self, report, mine: str = "") -> list[tuple[str, Trial]]:
         """The designs the outputs set side by side: :meth:`others`, then this study's own
         (the optimum or the knee), whose label ends with ``mine``."""
         return self.others(report) + self.study.own(self, report, mine)
@@ -257,6 +227,20 @@ class _Lines:
                 yield json.loads(line)
 
 
+class _Trials:
+    """The committed records as :class:`~optimizer.trial.Trial` s, read again from the
+    file at each pass (a long campaign's records need not stay in memory)."""
+
+    def __init__(self, lines: _Lines):
+        self.lines = lines
+
+    def __len__(self) -> int:
+        return len(self.lines)
+
+    def __iter__(self):
+        return map(Trial.from_record, self.lines)
+
+
 class RunStore:
     """One run folder, locked for as long as this object is open."""
 
@@ -269,6 +253,11 @@ class RunStore:
         self.history = _Lines(self.run_dir / HISTORY)
         self._lock = None
         self._final: Path | None = None
+
+    @property
+    def trials(self) -> _Trials:
+        """The committed records, as trials (:attr:`records`: as the file holds them)."""
+        return _Trials(self.records)
 
     # -- opening ---------------------------------------------------------------------------
 

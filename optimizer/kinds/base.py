@@ -22,7 +22,8 @@ from typing import Any, ClassVar, Iterable, Sequence
 
 import numpy as np
 
-from ..problem import Problem, Scored
+from ..problem import Problem
+from ..trial import Trial, TrialState
 
 
 class Damaged(ValueError):
@@ -155,7 +156,7 @@ class StudyKind:
     def ask(self) -> np.ndarray:
         raise NotImplementedError
 
-    def tell(self, scored: list[Scored], evaluations: int) -> dict:
+    def tell(self, scored: list[Trial], evaluations: int) -> dict:
         """Tell the batch's scores; returns its history row."""
         raise NotImplementedError
 
@@ -174,7 +175,7 @@ class StudyKind:
         return []
 
     def conclude(self, result, noted: list) -> None:
-        """Keep the kind's result from the re-simulated ``noted`` designs (DesignResults);
+        """Keep the kind's result from the re-simulated ``noted`` designs (Trials);
         ``result``: the CampaignResult, whose ``best`` a single-optimum kind sets."""
 
     # -- the result and its outputs ----------------------------------------------------------
@@ -200,10 +201,10 @@ class StudyKind:
     def write_tables(self, result, run_dir: Path) -> None:
         """The kind's own tables beside evaluations.csv and history.csv."""
 
-    def plot(self, result, cfg, records, run_dir: Path) -> None:
+    def plot(self, result, cfg, trials, run_dir: Path) -> None:
         """The kind's own plots."""
 
-    def report_section(self, result, cfg, records) -> list[str]:
+    def report_section(self, result, cfg, trials) -> list[str]:
         """The kind's section of report.md."""
         return []
 
@@ -221,7 +222,7 @@ def finite_mean(f: np.ndarray) -> float:
     return float(finite.mean()) if finite.size else math.inf
 
 
-_STATUSES = ("ok", "fmu_error", "nonfinite", "worker_died", "timeout")
+_STATUSES = tuple(s.value for s in TrialState)
 
 
 def _number(x, where: str) -> float:
@@ -234,7 +235,7 @@ def _number(x, where: str) -> float:
     return float(x)
 
 
-def _rescored(r, x: np.ndarray, names: Sequence[str], problem: Problem, where: str) -> Scored:
+def _rescored(r, x: np.ndarray, names: Sequence[str], problem: Problem, where: str) -> Trial:
     """Record ``r`` as the study was told it, checked: the design the study asked (``x``),
     a known status, numeric metrics, and the objective those metrics give."""
     if not isinstance(r, dict) or not isinstance(r.get("design"), dict) \

@@ -6,7 +6,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
-from ..problem import Scored
+from ..trial import Trial
 from .base import Damaged, StudyKind, replay
 
 
@@ -46,7 +46,7 @@ class Batched(StudyKind):
     def ask(self) -> np.ndarray:
         return self.algorithm.ask()
 
-    def tell(self, scored: list[Scored], evaluations: int) -> dict:
+    def tell(self, scored: list[Trial], evaluations: int) -> dict:
         rows = np.array([self.problem.vector(s.metrics, s.objective) for s in scored])
         self.algorithm.tell(rows.reshape(len(rows), self.columns))
         self._step += 1

@@ -8,7 +8,8 @@ from typing import Iterable, Sequence
 import numpy as np
 
 from ..pareto import ParetoSettings
-from ..problem import Problem, Scored
+from ..problem import Problem
+from ..trial import Trial
 from ..units import labelled
 from .base import Damaged, StudyKind, canonical, replay
 
@@ -75,7 +76,7 @@ class ParetoStudy(StudyKind):
     def ask(self) -> np.ndarray:
         return self.search.ask()
 
-    def tell(self, scored: list[Scored], evaluations: int) -> dict:
+    def tell(self, scored: list[Trial], evaluations: int) -> dict:
         from ..pareto import hypervolume
         F = np.array([s.objectives for s in scored], dtype=float)
         G = np.array([s.constraints for s in scored], dtype=float).reshape(len(scored), -1)
@@ -140,7 +141,7 @@ class ParetoStudy(StudyKind):
         write_csv(run_dir / "pareto.csv",
                   ["index", "knee", *names, *labels, *g, *metric_names, "objective"], rows)
 
-    def plot(self, result, cfg, records, run_dir: Path) -> None:
+    def plot(self, result, cfg, trials, run_dir: Path) -> None:
         """pareto.png (the baseline and references marked) and hypervolume.png."""
         from .. import plots
         labels = objective_labels(self.problem, result.units)
@@ -152,7 +153,7 @@ class ParetoStudy(StudyKind):
                                [h["hypervolume"] for h in result.history],
                                run_dir / "hypervolume.png", f"{cfg.name}: hypervolume")
 
-    def report_section(self, result, cfg, records) -> list[str]:
+    def report_section(self, result, cfg, trials) -> list[str]:
         problem = self.problem
         labels = objective_labels(problem)
         lines = ["## Pareto front", "",

@@ -7,7 +7,7 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-from ..problem import Scored
+from ..trial import Trial
 from ..pso import CONSTRAINT_HANDLING, ParticleSwarm, PSOSettings
 from .base import Damaged, StudyKind, canonical, finite_mean, replay
 
@@ -61,7 +61,7 @@ class PsoStudy(StudyKind):
         self._x = self.swarm.ask()
         return self._x
 
-    def tell(self, scored: list[Scored], evaluations: int) -> dict:
+    def tell(self, scored: list[Trial], evaluations: int) -> dict:
         f = np.array([s.objective for s in scored])
         k = self.swarm.state.k
         if self.settings.constraint_handling == "feasibility":
@@ -92,7 +92,7 @@ class PsoStudy(StudyKind):
     def describe(self) -> str:
         return f"PSO: {self.settings.swarm_size} particles, {self.settings.iterations} iterations"
 
-    def plot(self, result, cfg, records, run_dir: Path) -> None:
+    def plot(self, result, cfg, trials, run_dir: Path) -> None:
         """convergence.png: best and mean F per iteration, the references' F beside."""
         from ..report import plot_convergence
         refs = {cfg.report.label(k): v.objective for k, v in result.references.items()

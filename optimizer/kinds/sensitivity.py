@@ -41,14 +41,14 @@ class SensitivityStudy(Batched):
                     float(ix.ST_conf[j]), ix.failures]
                    for m, ix in self.indices.items() for j, v in enumerate(result.design_names)))
 
-    def plot(self, result, cfg, records, run_dir: Path) -> None:
+    def plot(self, result, cfg, trials, run_dir: Path) -> None:
         """sobol.png: the indices of the objective's measures."""
         from .. import plots
         shown = {k: self.indices[k] for k in self.problem.headline}
         plots.plot_sobol(result.design_names, shown, run_dir / "sobol.png",
                          f"{cfg.name}: Sobol indices")
 
-    def report_section(self, result, cfg, records) -> list[str]:
+    def report_section(self, result, cfg, trials) -> list[str]:
         """A ranking of the variables by ST, for each measure the objective reads."""
         from ..plots import ranking
         lines = ["## Sensitivity", ""]

@@ -50,14 +50,14 @@ class SweepStudy(Batched):
             return f"Sweep: a grid of {' x '.join([str(s.points)] * len(self.names))} points"
         return f"Sweep: {s.kind}, {s.points} points"
 
-    def plot(self, result, cfg, records, run_dir: Path) -> None:
+    def plot(self, result, cfg, trials, run_dir: Path) -> None:
         """sweep.png for one or two variables, each constraint's limit drawn."""
         from .. import plots
         from ..units import labelled
         if len(result.design_names) > 2:
             return
         problem = self.problem
-        x, y = self.table(result, records)
+        x, y = self.table(result, trials)
         limits = {c.label if problem.scenarios else c.measure.name: c.limit
                   for c in problem.objective.constraints}
 
@@ -67,19 +67,18 @@ class SweepStudy(Batched):
                          {named(k): v for k, v in y.items()}, run_dir / "sweep.png",
                          f"{cfg.name}: sweep", {named(k): v for k, v in limits.items()})
 
-    def table(self, result, records) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    def table(self, result, trials) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """The points and their headline measures (:attr:`Problem.headline`)."""
-        from ..report import floats
         problem = self.problem
-        x = np.array([[float(r["design"][n]) for n in result.design_names] for r in records])
+        x = np.array([[t.design[n] for n in result.design_names] for t in trials])
         columns = {c: j for j, c in enumerate(problem.columns)}
-        v = np.array([problem.vector(floats(r["metrics"]), float(r["objective"]))
-                      for r in records]).reshape(len(records), -1)
-        return x.reshape(len(records), -1), {h: v[:, columns[h]] for h in problem.headline}
+        v = np.array([problem.vector(t.metrics, t.objective)
+                      for t in trials]).reshape(len(trials), -1)
+        return x.reshape(len(trials), -1), {h: v[:, columns[h]] for h in problem.headline}
 
-    def report_section(self, result, cfg, records) -> list[str]:
+    def report_section(self, result, cfg, trials) -> list[str]:
         """Where the constraints hold, the best point, and where the table and plot are."""
-        from ..report import fmt, floats, violated
+        from ..report import fmt, violated
         problem = self.problem
         plotted = len(result.design_names) <= 2
         lines = ["## Sweep", "", f"{result.evaluations} points; every measure of every point is "
@@ -87,17 +86,17 @@ class SweepStudy(Batched):
                                            + (" with each constraint's limit" if
                                               problem.objective.constraints else "") + "."
                                            if plotted else "."), ""]
-        ok = [r for r in records if r["status"] == "ok"]
+        ok = [t for t in trials if t.ok]
         for c in problem.objective.constraints:
-            n = sum(c.g(c.value(floats(r["metrics"]), problem.scenarios)) <= 0.0 for r in ok)
+            n = sum(c.g(c.value(t.metrics, problem.scenarios)) <= 0.0 for t in ok)
             name = c.label if problem.scenarios else c.measure.name
-            lines.append(f"- `{name}` {c.relation} {c.limit:g} holds at {n} of {len(records)} "
+            lines.append(f"- `{name}` {c.relation} {c.limit:g} holds at {n} of {len(trials)} "
                          f"points.")
         if problem.objective.constraints:
             lines.append(f"- Every constraint holds at {result.feasible_evaluations} of "
-                         f"{len(records)} points.")
-        if len(ok) < len(records):
-            lines.append(f"- {len(records) - len(ok)} points failed (see `evaluations.csv`).")
+                         f"{len(trials)} points.")
+        if len(ok) < len(trials):
+            lines.append(f"- {len(trials) - len(ok)} points failed (see `evaluations.csv`).")
         if result.best is not None:
             where = ", ".join(f"`{n}` = {result.best.design[n]:.6g}" for n in result.design_names)
             if result.best.feasible is False:

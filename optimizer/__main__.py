@@ -342,6 +342,7 @@ def _simulate_scenarios(cfg: config.CampaignConfig, fmu_path, design: dict) -> i
     problem = cfg.problem()
     spec, _ = campaign.check(cfg, fmu_path)
     from .executor import TimeLimit, WorkerPool
+    from .objective import scenario_key
     from .trial import evaluate
     x = [float(design[n]) for n in cfg.design_names]
     halfcar.kernel_warmup(fmu_path)
@@ -360,7 +361,7 @@ def _simulate_scenarios(cfg: config.CampaignConfig, fmu_path, design: dict) -> i
     for sc in cfg.scenarios:
         cells = []
         for n in names:
-            v = scored.metrics.get(f"{sc.name}.{n}")
+            v = scored.metrics.get(scenario_key(sc.name, n))
             cells.append(("-" if v is None else f"{v:.6g}").rjust(width))
         print(sc.name.ljust(14) + "".join(cells))
     print()

@@ -299,17 +299,17 @@ def _finish(run: _Run, spec: PlantSpec, executor: Executor, store: RunStore) -> 
             run_dir=store.run_dir, design_names=names,
             best=None, baseline=baseline,
             references=refs, evaluations=run.evaluations,
-            failed=[t.failure() for t in store.trials if not t.ok],
+            failed=[t.failure() for t in store.trials(problem.metric_key) if not t.ok],
             seed=cfg.run.seed, config=cfg.to_dict(), fmu=run.fmu, versions=versions(),
             history=run.history, provenance=run.provenance(), study=study,
             wall_time=run.elapsed,
             simulations=run.evaluations * problem.simulations_per_design,
             units=units(names, cfg.measures, ModelInfo.read(spec.fmu_path).variables),
-            feasible_evaluations=_feasible(store.trials, problem))
+            feasible_evaluations=_feasible(store.trials(problem.metric_key), problem))
         study.conclude(result, mine)
-        outputs.write_tables(result, store.trials, problem, store.run_dir)
+        outputs.write_tables(result, store.trials(problem.metric_key), problem, store.run_dir)
         series = _figure_series(cfg, result, local)
-        outputs.write_report(result, cfg, problem, series, store.run_dir, store.trials)
+        outputs.write_report(result, cfg, problem, series, store.run_dir, store.trials(problem.metric_key))
     finally:
         if local is not executor:
             local.close()
@@ -333,7 +333,7 @@ def _check_final(run: _Run, store: RunStore, own: list[list[float]],
     names = run.cfg.design_names
     wanted = {tuple(map(float, d)) for d in own}
     found: dict[tuple, Trial] = {}
-    for r in store.trials:
+    for r in store.trials():  # their metrics are not read here
         key = tuple(r.design[n] for n in names)
         if key in wanted and key not in found:
             found[key] = r

@@ -45,9 +45,24 @@ class Measure:
         return f"{self.output}_{self.reduction}"
 
 
-def scenario_key(scenario: str, measure: str) -> str:
-    """The metric key of ``measure`` in ``scenario`` (``C20.a_p_w_rms``)."""
-    return f"{scenario}.{measure}"
+#: A metric's key in a design's metrics: the measure's name, or ``(scenario, measure name)``
+#: in a study with scenarios (:func:`metric_name` gives its name in files and tables).
+MetricKey = str | tuple[str, str]
+
+
+def scenario_key(scenario: str, measure: str) -> tuple[str, str]:
+    """The metric key of ``measure`` in ``scenario``."""
+    return (scenario, measure)
+
+
+def metric_name(key: MetricKey) -> str:
+    """A metric key as files and tables name it: ``C20.a_p_w_rms`` in scenario ``C20``."""
+    return key if isinstance(key, str) else f"{key[0]}.{key[1]}"
+
+
+def named_metrics(metrics: dict) -> dict[str, float]:
+    """``metrics`` keyed by :func:`metric_name` (for a file)."""
+    return {metric_name(k): v for k, v in metrics.items()}
 
 
 class _Combined:

@@ -11,6 +11,7 @@ from typing import Iterable
 import numpy as np
 
 from .config import CampaignConfig, ReportConfig
+from .objective import metric_name
 from .problem import Problem
 from .report import plot_signals, report_markdown
 from .results import atomic_write, write_csv, write_json
@@ -34,7 +35,8 @@ def write_tables(result: CampaignResult, trials: Iterable[Trial], problem: Probl
                 *[values[c] for c in combined], t.objective, t.status.value, t.reason]
 
     write_csv(run_dir / "evaluations.csv",
-              ["index", study.step_name, study.member_name, *names, *metric_names, *combined,
+              ["index", study.step_name, study.member_name, *names,
+               *map(metric_name, metric_names), *combined,
                "objective", "status", "reason"], map(row, trials))
     cols = study.history_columns
     write_csv(run_dir / "history.csv", list(cols), ([h[k] for k in cols] for h in result.history))

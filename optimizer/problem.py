@@ -11,11 +11,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Sequence
 
 import numpy as np
 
-from .objective import Measure, Objective, scenario_key
+from .objective import Measure, MetricKey, Objective, metric_name, scenario_key
 from .plant import Evaluation
 from .scenarios import Scenario
 from .trial import Trial, TrialState
@@ -76,13 +77,21 @@ class Problem:
 
     # -- measures as columns (sensitivity, sweeps, tables) ---------------------------------
 
-    @property
-    def metric_keys(self) -> tuple[str, ...]:
+    @cached_property
+    def metric_keys(self) -> tuple[MetricKey, ...]:
         """Every metric a scored design has: each measure, in each scenario."""
         names = [m.name for m in self.measures]
         if not self.scenarios:
             return tuple(names)
         return tuple(scenario_key(s.name, n) for s in self.scenarios for n in names)
+
+    @cached_property
+    def _keys_by_name(self) -> dict[str, MetricKey]:
+        return {metric_name(k): k for k in self.metric_keys}
+
+    def metric_key(self, name: str) -> MetricKey:
+        """The key of the metric a file names ``name`` (an unknown name is its own key)."""
+        return self._keys_by_name.get(name, name)
 
     @property
     def combined_labels(self) -> tuple[str, ...]:
@@ -94,7 +103,7 @@ class Problem:
         return tuple(dict.fromkeys(x.label for x in items))
 
     @property
-    def columns(self) -> tuple[str, ...]:
+    def columns(self) -> tuple[MetricKey, ...]:
         """What :meth:`vector` holds: every metric, the combined values, then ``F``."""
         return self.metric_keys + self.combined_labels + ("F",)
 

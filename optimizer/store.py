@@ -231,14 +231,14 @@ class _Trials:
     """The committed records as :class:`~optimizer.trial.Trial` s, read again from the
     file at each pass (a long campaign's records need not stay in memory)."""
 
-    def __init__(self, lines: _Lines):
-        self.lines = lines
+    def __init__(self, lines: _Lines, key):
+        self.lines, self.key = lines, key
 
     def __len__(self) -> int:
         return len(self.lines)
 
     def __iter__(self):
-        return map(Trial.from_record, self.lines)
+        return (Trial.from_record(r, self.key) for r in self.lines)
 
 
 class RunStore:
@@ -254,10 +254,10 @@ class RunStore:
         self._lock = None
         self._final: Path | None = None
 
-    @property
-    def trials(self) -> _Trials:
-        """The committed records, as trials (:attr:`records`: as the file holds them)."""
-        return _Trials(self.records)
+    def trials(self, key=str) -> _Trials:
+        """The committed records, as trials (:attr:`records`: as the file holds them);
+        ``key``: a metric's key from its name in the file (:meth:`Problem.metric_key`)."""
+        return _Trials(self.records, key)
 
     # -- opening ---------------------------------------------------------------------------
 

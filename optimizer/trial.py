@@ -13,7 +13,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import StrEnum
-from typing import Sequence
+from typing import Callable, Sequence
+
+from .objective import named_metrics
 
 
 class TrialState(StrEnum):
@@ -33,7 +35,8 @@ class TrialState(StrEnum):
 @dataclass(frozen=True)
 class Trial:
     """One design, evaluated in every scenario and scored. ``metrics`` are keyed
-    ``scenario.measure`` with scenarios, ``measure`` without; ``objective`` is F (inf if any
+    ``(scenario, measure)`` with scenarios, ``measure`` without (strings only in files:
+    :func:`~optimizer.objective.metric_name`); ``objective`` is F (inf if any
     simulation failed), ``objectives`` the weighted terms (a Pareto study's objectives),
     ``constraints`` the g values (<= 0 where one holds); ``violations`` what the design
     violates (:meth:`Objective.violations`; ``None`` without constraints). ``index``,
@@ -81,22 +84,25 @@ class Trial:
         """Its line in ``evaluations.jsonl`` (the batch and member under the keys format 2
         of the run folder names them for every kind)."""
         return {"index": self.index, "iteration": self.step, "particle": self.member,
-                "design": self.design, "metrics": self.metrics, "objective": self.objective,
-                "status": self.status.value, "reason": self.reason}
+                "design": self.design, "metrics": named_metrics(self.metrics),
+                "objective": self.objective, "status": self.status.value,
+                "reason": self.reason}
 
     @classmethod
-    def from_record(cls, r: dict) -> "Trial":
+    def from_record(cls, r: dict, key: Callable[[str], object] = str) -> "Trial":
         """A committed line of ``evaluations.jsonl`` (checked when its folder was opened:
-        :func:`optimizer.kinds.replay`); not scored again, so it has no objectives,
-        constraint values or violations."""
+        :func:`optimizer.kinds.replay`); ``key``: a metric's key from its name in the file
+        (:meth:`Problem.metric_key`). Not scored again, so it has no objectives, constraint
+        values or violations."""
         return cls({n: float(v) for n, v in r["design"].items()},
-                   {k: float(v) for k, v in r["metrics"].items()}, TrialState(r["status"]),
+                   {key(k): float(v) for k, v in r["metrics"].items()}, TrialState(r["status"]),
                    r["reason"], float(r["objective"]), index=r["index"], step=r["iteration"],
                    member=r["particle"])
 
     def to_dict(self) -> dict:
         """As ``result.json`` holds a design of note."""
-        d = {"design": self.design, "objective": self.objective, "metrics": self.metrics}
+        d = {"design": self.design, "objective": self.objective,
+             "metrics": named_metrics(self.metrics)}
         if self.violations is not None:
             d["feasible"] = not self.violations
             d["violations"] = self.violations

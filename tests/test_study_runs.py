@@ -19,7 +19,7 @@ from optimizer.__main__ import main
 from optimizer.campaign import plant_spec, resume as resume_campaign
 from optimizer.config import ConfigError
 from optimizer.executor import WorkerPool
-from optimizer.objective import scenario_key
+from optimizer.objective import metric_name, scenario_key
 from optimizer.plant import FmuPlant, PlantSpec
 
 from test_campaign import KILLER
@@ -102,13 +102,13 @@ def test_shipped_robust_study_end_to_end_and_one_vs_two_workers(fmu_path, tmp_pa
     problem = cfg.problem()
     # every measure in every scenario, for the optimum, the baseline and Table 2
     for key in ("best", "baseline"):
-        assert set(data[key]["metrics"]) == set(problem.metric_keys)
+        assert set(data[key]["metrics"]) == set(map(metric_name, problem.metric_keys))
     table2 = data["references"]["table2"]
-    assert set(table2["metrics"]) == set(problem.metric_keys)
+    assert set(table2["metrics"]) == set(map(metric_name, problem.metric_keys))
     # F of a design is recomputed from its per-scenario metrics by the combination rules
     m = data["baseline"]["metrics"]
-    mean = sum(m[scenario_key(s.name, "a_p_w_rms")] for s in cfg.scenarios) / 12
-    g = [max(m[scenario_key(s.name, f"DLC_{a}_final")] for s in cfg.scenarios) - 0.35
+    mean = sum(m[metric_name(scenario_key(s.name, "a_p_w_rms"))] for s in cfg.scenarios) / 12
+    g = [max(m[metric_name(scenario_key(s.name, f"DLC_{a}_final"))] for s in cfg.scenarios) - 0.35
          for a in "fr"]
     f = mean + 100.0 * sum(max(0.0, x) ** 2 for x in g)
     assert data["baseline"]["objective"] == pytest.approx(f, rel=1e-12)

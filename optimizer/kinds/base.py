@@ -22,6 +22,7 @@ from typing import Any, ClassVar, Iterable, Sequence
 
 import numpy as np
 
+from ..objective import metric_name
 from ..problem import Problem
 from ..trial import Trial, TrialState
 
@@ -247,10 +248,11 @@ def _rescored(r, x: np.ndarray, names: Sequence[str], problem: Problem, where: s
         raise Damaged(f"{where}: its design is not the one the study asks there")
     if r.get("status") not in _STATUSES or not isinstance(r.get("reason"), str):
         raise Damaged(f"{where}: status {r.get('status')!r} is not one of {', '.join(_STATUSES)}")
-    metrics = {str(k): _number(v, f"{where}.metrics.{k}") for k, v in r["metrics"].items()}
-    if r["status"] == "ok" and set(problem.metric_keys) - set(metrics):
-        raise Damaged(f"{where}: an ok evaluation without "
-                      f"{sorted(set(problem.metric_keys) - set(metrics))[0]!r}")
+    metrics = {problem.metric_key(str(k)): _number(v, f"{where}.metrics.{k}")
+               for k, v in r["metrics"].items()}
+    missing = {metric_name(k) for k in set(problem.metric_keys) - set(metrics)}
+    if r["status"] == "ok" and missing:
+        raise Damaged(f"{where}: an ok evaluation without {sorted(missing)[0]!r}")
     s = problem.rescore({n: float(v) for n, v in zip(names, x)}, metrics, r["status"],
                         r["reason"])
     recorded = _number(r.get("objective"), f"{where}.objective")

@@ -7,6 +7,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
+from ..objective import metric_name
 from ..pareto import ParetoSettings
 from ..problem import Problem
 from ..trial import Trial
@@ -139,7 +140,8 @@ class ParetoStudy(StudyKind):
             rows.append([i, int(i == self.knee), *[d.design[n] for n in names], *d.objectives,
                          *gs, *[d.metrics.get(n, "") for n in metric_names], d.objective])
         write_csv(run_dir / "pareto.csv",
-                  ["index", "knee", *names, *labels, *g, *metric_names, "objective"], rows)
+                  ["index", "knee", *names, *labels, *g, *map(metric_name, metric_names),
+                   "objective"], rows)
 
     def plot(self, result, cfg, trials, run_dir: Path) -> None:
         """pareto.png (the baseline and references marked) and hypervolume.png."""

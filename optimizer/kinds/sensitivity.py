@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ..objective import metric_name
 from ..sensitivity import SobolSettings
 from .batched import Batched
 
@@ -24,7 +25,7 @@ class SensitivityStudy(Batched):
         self.indices = dict(zip(self.problem.columns, self.algorithm.analyze()))
 
     def result_fields(self) -> dict:
-        return {"sensitivity": {k: {"S1": list(v.S1), "S1_conf": list(v.S1_conf),
+        return {"sensitivity": {metric_name(k): {"S1": list(v.S1), "S1_conf": list(v.S1_conf),
                                     "ST": list(v.ST), "ST_conf": list(v.ST_conf),
                                     "failures": v.failures}
                                 for k, v in self.indices.items()}}
@@ -37,7 +38,7 @@ class SensitivityStudy(Batched):
         from ..results import write_csv
         write_csv(run_dir / "sobol.csv",
                   ["measure", "variable", "S1", "S1_conf", "ST", "ST_conf", "failures"],
-                  ([m, v, float(ix.S1[j]), float(ix.S1_conf[j]), float(ix.ST[j]),
+                  ([metric_name(m), v, float(ix.S1[j]), float(ix.S1_conf[j]), float(ix.ST[j]),
                     float(ix.ST_conf[j]), ix.failures]
                    for m, ix in self.indices.items() for j, v in enumerate(result.design_names)))
 

@@ -284,35 +284,32 @@ def _finish(run: _Run, spec: PlantSpec, executor: Executor, store: RunStore) -> 
     cfg, study = run.cfg, run.study
     names = cfg.design_names
     problem = cfg.problem()
-    # The final simulations run on this machine even for a Dask campaign (one worker).
-    local = executor if isinstance(executor, WorkerPool) else WorkerPool(spec, 1, run.limit)
-    try:
-        own = study.noted()
-        fixed = ([[cfg.baseline[n] for n in names]] if cfg.baseline else []) + \
-            [[v[n] for n in names] for v in cfg.references.values()]
-        evs = evaluate(local, problem, own + fixed)
-        _check_final(run, store, own, evs)
-        mine, evs = evs[:len(own)], evs[len(own):]
-        baseline = evs.pop(0) if cfg.baseline else None
-        refs = dict(zip(cfg.references, evs))
-        result = CampaignResult(
-            run_dir=store.run_dir, design_names=names,
-            best=None, baseline=baseline,
-            references=refs, evaluations=run.evaluations,
-            failed=[t.failure() for t in store.trials(problem.metric_key) if not t.ok],
-            seed=cfg.run.seed, config=cfg.to_dict(), fmu=run.fmu, versions=versions(),
-            history=run.history, provenance=run.provenance(), study=study,
-            wall_time=run.elapsed,
-            simulations=run.evaluations * problem.simulations_per_design,
-            units=units(names, cfg.measures, ModelInfo.read(spec.fmu_path).variables),
-            feasible_evaluations=_feasible(store.trials(problem.metric_key), problem))
-        study.conclude(result, mine)
-        outputs.write_tables(result, store.trials(problem.metric_key), problem, store.run_dir)
-        series = _figure_series(cfg, result, local)
-        outputs.write_report(result, cfg, problem, series, store.run_dir, store.trials(problem.metric_key))
-    finally:
-        if local is not executor:
-            local.close()
+    # The final simulations run on this machine even for a Dask campaign.
+    local = executor.local()
+    own = study.noted()
+    fixed = ([[cfg.baseline[n] for n in names]] if cfg.baseline else []) + \
+        [[v[n] for n in names] for v in cfg.references.values()]
+    evs = evaluate(local, problem, own + fixed)
+    _check_final(run, store, own, evs)
+    mine, evs = evs[:len(own)], evs[len(own):]
+    baseline = evs.pop(0) if cfg.baseline else None
+    refs = dict(zip(cfg.references, evs))
+    trials = store.trials(problem.metric_key)
+    result = CampaignResult(
+        run_dir=store.run_dir, design_names=names,
+        best=None, baseline=baseline,
+        references=refs, evaluations=run.evaluations,
+        failed=[t.failure() for t in trials if not t.ok],
+        seed=cfg.run.seed, config=cfg.to_dict(), fmu=run.fmu, versions=versions(),
+        history=run.history, provenance=run.provenance(), study=study,
+        wall_time=run.elapsed,
+        simulations=run.evaluations * problem.simulations_per_design,
+        units=units(names, cfg.measures, ModelInfo.read(spec.fmu_path).variables),
+        feasible_evaluations=_feasible(trials, problem))
+    study.conclude(result, mine)
+    outputs.write_tables(result, trials, problem, store.run_dir)
+    series = _figure_series(cfg, result, local)
+    outputs.write_report(result, cfg, problem, series, store.run_dir, trials)
     return result
 
 

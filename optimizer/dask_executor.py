@@ -18,7 +18,6 @@ from __future__ import annotations
 import atexit
 import dataclasses
 import hashlib
-import math
 import os
 import shutil
 import signal
@@ -29,7 +28,7 @@ from typing import Iterator
 
 from . import datafiles
 from .config import ConfigError
-from .executor import WORKDIR_PREFIX, ExecutorLost, TimeLimit, WorkerPool
+from .executor import WORKDIR_PREFIX, Executor, ExecutorLost, TimeLimit, WorkerPool
 from .plant import Evaluation, PlantSpec
 
 # Per Dask worker process: FMU files written from scattered bytes, and one pool per thread.
@@ -184,7 +183,7 @@ def _stop_http(dask_worker=None) -> None:
     server.services.pop("dashboard", None)
 
 
-class DaskExecutor:
+class DaskExecutor(Executor):
     """Maps designs over a Dask cluster; starts a loopback LocalCluster if no address is given."""
 
     def __init__(self, spec: PlantSpec, scheduler: str = "", workers: int = 0,
@@ -193,6 +192,7 @@ class DaskExecutor:
         """``tls``: the CA's certificate, this client's certificate and key (PEM paths; see
         :func:`security`); all empty: dask's own configuration."""
         self._cluster = self.client = None
+        self._local: WorkerPool | None = None
         self._tls = tls
         try:
             with _sigint_held():
@@ -244,18 +244,21 @@ class DaskExecutor:
     def _scatter(self) -> None:
         [self._payload] = self.client.scatter([self._data], broadcast=True, hash=False)
 
-    def map(self, designs, conditions=None):
-        """Evaluate ``designs`` on the cluster, in order, design ``i`` in condition
-        ``conditions[i]`` (default 0); chunks lost with a worker are rerun."""
-        with _sigint_held() as held:
-            return self._map(designs, conditions, held)
+    def local(self) -> WorkerPool:
+        """One worker process on this machine (started on first use, closed with this)."""
+        if self._local is None:
+            self._local = WorkerPool(self._data[0], 1, self.limit)
+        return self._local
 
-    def _map(self, designs, conditions, held: _Held):
+    def _map(self, designs: list[list[float]], conditions: list[int]) -> list[Evaluation]:
+        """Chunks lost with a worker are rerun."""
+        with _sigint_held() as held:
+            return self._chunks(designs, conditions, held)
+
+    def _chunks(self, designs, conditions, held: _Held) -> list[Evaluation]:
         from distributed import wait
-        designs = [list(map(float, d)) for d in designs]
-        conditions = [0] * len(designs) if conditions is None else [int(c) for c in conditions]
         workers = max(1, len(self.client.scheduler_info()["workers"]))
-        size = max(1, math.ceil(len(designs) / (workers * 2)))
+        size = self.chunk_size(len(designs), workers)
         chunks = [(designs[i:i + size], conditions[i:i + size])
                   for i in range(0, len(designs), size)]
         parts: list[list[Evaluation] | None] = [None] * len(chunks)
@@ -291,6 +294,9 @@ class DaskExecutor:
         return [ev for part in parts for ev in part]
 
     def close(self):
+        if self._local is not None:
+            self._local.close()
+            self._local = None
         with _sigint_held():
             if self.client is not None:
                 self.client.close()

@@ -28,7 +28,7 @@ from collections import deque
 from dataclasses import dataclass, field, replace
 from multiprocessing import connection
 from pathlib import Path
-from typing import Protocol, Sequence
+from typing import Sequence
 
 from . import datafiles, worker
 from .plant import Evaluation, PlantError, PlantSpec
@@ -39,16 +39,40 @@ class ExecutorLost(RuntimeError):
     holding a chunk, round after round); the committed batches stay resumable."""
 
 
-class Executor(Protocol):
+class Executor:
     """Evaluates batches of designs, each in one condition of the plant spec (a scenario;
-    ``conditions`` omitted: condition 0 for all); ``close()`` releases workers and FMU
+    ``conditions`` omitted: condition 0 for all), and returns their evaluations in order.
+    The front every executor shares: :meth:`map` takes the designs as floats and the
+    conditions as indices and hands them to the executor's own :meth:`_map`, which cuts
+    them into chunks of :meth:`chunk_size`; :meth:`local` is this machine's pool for the
+    final simulations and the figures' signals; :meth:`close` releases workers and FMU
     instances."""
     workers: int
+    #: Chunks per worker and batch: balances load against per-task overhead.
+    CHUNKS_PER_WORKER = 2
 
     def map(self, designs: Sequence[Sequence[float]],
-            conditions: Sequence[int] | None = None) -> list[Evaluation]: ...
+            conditions: Sequence[int] | None = None) -> list[Evaluation]:
+        """Evaluate ``designs`` (in order), design ``i`` in condition ``conditions[i]``
+        (default 0); a failure is a failed evaluation, never an exception."""
+        designs = [list(map(float, d)) for d in designs]
+        conditions = [0] * len(designs) if conditions is None else [int(c) for c in conditions]
+        return self._map(designs, conditions)
 
-    def close(self) -> None: ...
+    def chunk_size(self, n: int, workers: int) -> int:
+        """Designs per chunk when ``n`` of them go to ``workers`` workers."""
+        return max(1, math.ceil(n / (workers * self.CHUNKS_PER_WORKER)))
+
+    def _map(self, designs: list[list[float]], conditions: list[int]) -> list[Evaluation]:
+        raise NotImplementedError
+
+    def local(self) -> "WorkerPool":
+        """Worker processes on this machine (the final simulations run there, and the
+        figures' signals are sampled there, whatever ran the study)."""
+        raise NotImplementedError
+
+    def close(self) -> None:
+        raise NotImplementedError
 
 
 @dataclass
@@ -214,13 +238,11 @@ _PACKAGE_ROOT = str(Path(__file__).resolve().parents[1])
 _WORKER_MAIN = "import sys; from optimizer.worker import main; main(sys.argv[1:])"
 
 
-class WorkerPool:
+class WorkerPool(Executor):
     """Worker processes, each keeping one FMU plant between tasks."""
 
     #: Seconds a worker may take to start and load the FMU.
     START_LIMIT = 120.0
-    #: Chunks per worker and batch: balances load against per-task overhead.
-    CHUNKS_PER_WORKER = 2
     #: Attempts of a design whose worker died (an outside kill should not fail a design).
     ATTEMPTS = 2
     #: Seconds between looks at the progress of a chunk still running.
@@ -283,17 +305,16 @@ class WorkerPool:
             fresh.conn.send(msg)
             return fresh
 
-    def map(self, designs: Sequence[Sequence[float]],
-            conditions: Sequence[int] | None = None) -> list[Evaluation]:
-        """Evaluate ``designs`` (in order), design ``i`` in condition ``conditions[i]`` (default
-        0); crashes and timeouts become failed evaluations."""
-        designs = [list(map(float, d)) for d in designs]
-        conditions = [0] * len(designs) if conditions is None else [int(c) for c in conditions]
+    def local(self) -> "WorkerPool":
+        return self
+
+    def _map(self, designs: list[list[float]], conditions: list[int]) -> list[Evaluation]:
+        """Crashes and timeouts become failed evaluations (a worker that died is replaced)."""
         results: list[Evaluation | None] = [None] * len(designs)
         attempts = [0] * len(designs)
         timeouts = [0] * len(designs)
         pending = deque(range(len(designs)))
-        size = max(1, math.ceil(len(designs) / (self.workers * self.CHUNKS_PER_WORKER)))
+        size = self.chunk_size(len(designs), self.workers)
 
         def fail(w: _Worker, status: str, reason: str, retry: bool) -> None:
             """The chunk in flight ends: its running design is retried or recorded as

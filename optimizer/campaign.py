@@ -465,10 +465,6 @@ def run(cfg: CampaignConfig, progress: bool = True) -> CampaignResult:
     return _execute(state, spec, store, progress, executor)
 
 
-#: Run settings a resume may change: where the evaluations run, not what they are.
-RESUMABLE = ("workers", "executor", "scheduler", *config_mod.TLS_FIELDS)
-
-
 def _trusted_fmu(cfg: CampaignConfig, recorded: dict, fmu: str | None,
                  trust_fmu: bool) -> Path:
     """The FMU a resume may load. A run folder is data: the FMU path it names is code, run

@@ -1,6 +1,6 @@
 """The outputs of a finished campaign: tables, result.json, report.md and the plots.
 
-Each file is written whole to a temporary name and renamed (:mod:`optimizer.results`), so a
+Each file is written whole to a temporary name and renamed (:mod:`optimizer.atomic`), so a
 run folder never holds half a file; all of them can be rewritten from the run store.
 """
 from __future__ import annotations
@@ -14,7 +14,7 @@ from .config import CampaignConfig, ReportConfig
 from .objective import metric_name
 from .problem import Problem
 from .report import plot_signals, report_markdown
-from .results import atomic_write, write_csv, write_json
+from .atomic import atomic_write, write_csv, write_json
 from .store import CampaignResult
 from .trial import Trial
 

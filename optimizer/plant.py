@@ -470,11 +470,6 @@ class FmuPlant:
                               warnings)
         return Evaluation(design, metrics, warnings=warnings)
 
-    @property
-    def messages(self) -> list[tuple[int, str]]:
-        """``(status, message)`` the FMU logged (warnings and worse) during the last evaluation."""
-        return list(self._log)
-
     def _sampled_metrics(self, stop_time: float) -> dict[str, float]:
         rows = self._sample(self._signal_names, stop_time)
         signals = dict(zip(self._signal_names, rows.T))

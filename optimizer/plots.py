@@ -5,7 +5,7 @@ Every function renders one PNG to ``path``. Figures are built as plain
 never registered in pyplot's global figure list, so nothing leaks however many plots a
 study writes, it is safe from worker threads, and it does not switch the caller's
 backend. PNG output goes through matplotlib's Agg renderer as in :mod:`.report`. The
-bytes are rendered into memory and written with :func:`~optimizer.results.atomic_write`,
+bytes are rendered into memory and written with :func:`~optimizer.atomic.atomic_write`,
 so a run folder never holds half a PNG.
 
 Inputs may be plain lists or arrays. Non-finite values (failed evaluations) are
@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Mapping, Sequence
 
 import numpy as np
 
-from .results import atomic_write
+from .atomic import atomic_write
 
 if TYPE_CHECKING:
     # Only for the hints: importing sensitivity pulls in SALib, which a Pareto or sweep

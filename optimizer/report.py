@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .results import atomic_write
+from .atomic import atomic_write
 from .units import suffix
 
 

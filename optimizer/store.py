@@ -28,7 +28,7 @@ from typing import Any
 
 from .config import ConfigError
 from .kinds import DEFAULT as DEFAULT_KIND
-from .results import jsonable, write_json
+from .atomic import jsonable, write_json
 from .trial import Trial
 
 CHECKPOINT = "checkpoint.json"

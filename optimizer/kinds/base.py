@@ -227,7 +227,7 @@ _STATUSES = tuple(s.value for s in TrialState)
 
 
 def _number(x, where: str) -> float:
-    """A recorded value: a JSON number, or "inf"/"-inf"/"nan" as :func:`results.jsonable`
+    """A recorded value: a JSON number, or "inf"/"-inf"/"nan" as :func:`atomic.jsonable`
     writes them."""
     if isinstance(x, bool) or not isinstance(x, (int, float, str)):
         raise Damaged(f"{where} = {x!r} is not a number")
@@ -263,7 +263,7 @@ def _rescored(r, x: np.ndarray, names: Sequence[str], problem: Problem, where: s
 
 
 def canonical(row: dict) -> str:
-    from ..results import jsonable
+    from ..atomic import jsonable
     return json.dumps(jsonable(row), sort_keys=True)
 
 

@@ -128,7 +128,7 @@ class ParetoStudy(StudyKind):
     def write_tables(self, result, run_dir: Path) -> None:
         """pareto.csv: the front's variables, objectives ``f1 ...``, constraint values
         ``g1 ...``, every measure, the knee marked."""
-        from ..results import write_csv
+        from ..atomic import write_csv
         problem, names = self.problem, result.design_names
         labels = [f"f{i} {label}" for i, label in enumerate(objective_labels(problem), start=1)]
         g = [f"g{i} {c.label if problem.scenarios else c.measure.name}"

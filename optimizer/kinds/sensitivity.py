@@ -35,7 +35,7 @@ class SensitivityStudy(Batched):
 
     def write_tables(self, result, run_dir: Path) -> None:
         """sobol.csv: S1, ST and their confidence half-widths, every measure and variable."""
-        from ..results import write_csv
+        from ..atomic import write_csv
         write_csv(run_dir / "sobol.csv",
                   ["measure", "variable", "S1", "S1_conf", "ST", "ST_conf", "failures"],
                   ([metric_name(m), v, float(ix.S1[j]), float(ix.S1_conf[j]), float(ix.ST[j]),

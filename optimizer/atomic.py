@@ -1,4 +1,5 @@
-"""Result files of a run folder, each written whole to a temporary name and renamed."""
+"""Atomic writes of a run folder's files (JSON, CSV, bytes): each written whole to a
+temporary name and renamed, so a reader sees the old file or the new one, never half."""
 from __future__ import annotations
 
 import csv
@@ -43,10 +44,6 @@ def jsonable(x: Any) -> Any:
 def write_json(path: Path, data: Any, indent: int | None = 1) -> None:
     """``data`` as JSON (inf/nan as strings), written atomically."""
     atomic_write(path, json.dumps(jsonable(data), indent=indent, allow_nan=False) + "\n")
-
-
-def read_json(path: Path) -> Any:
-    return json.loads(Path(path).read_text())
 
 
 def write_csv(path: Path, header: list[str], rows: Iterable[list[Any]]) -> None:

@@ -238,6 +238,49 @@ def test_shipped_sweep_tabulates_and_plots_the_grid(fmu_path, tmp_path):
     _tables_are_rectangular(report)
 
 
+def test_a_new_kind_is_one_class_and_one_registry_entry(fmu_path, tmp_path, monkeypatch):
+    """A kind the package does not ship (the box's corners, told in batches of 3), registered
+    by one entry in kinds.KINDS: its table is read and written back, it runs through the one
+    loop, and its records, history, result.json and report name it."""
+    import dataclasses
+    from optimizer import kinds
+    from optimizer.campaign import run
+    from optimizer.kinds.batched import Batched
+    from optimizer.sweep import Sweep, SweepSettings
+
+    @dataclasses.dataclass(frozen=True)
+    class CornerSettings:
+        batch: int = 2
+
+    class Corners(Batched):
+        name, settings_type, budget, member_name = "corners", CornerSettings, {}, "corner"
+
+        def sample(self):
+            return Sweep(self.lower, self.upper, SweepSettings("grid", 2, self.settings.batch))
+
+        def describe(self) -> str:
+            return "the box's corners"
+
+    monkeypatch.setitem(kinds.KINDS, "corners", Corners)
+    d = tomllib.loads(config.shipped_text("seat-sweep"))
+    del d["sweep"]
+    d["study"], d["corners"] = {"kind": "corners"}, {"batch": 3}
+    d["run"]["out"] = str(tmp_path)
+    cfg = config.from_dict(d).with_overrides(fmu=str(fmu_path), workers=1)
+    assert cfg.settings == CornerSettings(3)
+    assert config.from_dict(cfg.to_dict()).to_dict() == cfg.to_dict()
+    assert cfg.to_dict()["corners"] == {"batch": 3}
+    result = run(cfg, progress=False)
+    rows = _csv(result.run_dir / "evaluations.csv")
+    assert [(r["batch"], r["corner"]) for r in rows] == [("0", "0"), ("0", "1"), ("0", "2"),
+                                                         ("1", "0")]
+    assert {(float(r["k_p"]), float(r["c_p"])) for r in rows} == {
+        (25000.0, 100.0), (25000.0, 1500.0), (105000.0, 100.0), (105000.0, 1500.0)}
+    data = json.loads((result.run_dir / "result.json").read_text())
+    assert data["kind"] == "corners" and data["evaluations"] == 4 and len(data["history"]) == 2
+    assert "the box's corners; 4 evaluations" in (result.run_dir / "report.md").read_text()
+
+
 def _tables_are_rectangular(markdown: str) -> None:
     """Every row of every table in ``markdown`` has its header's number of cells."""
     width = None

@@ -153,9 +153,13 @@ class Objective:
                    scenarios: Sequence[Scenario] = ()) -> list[dict]:
         """Each constraint that does not hold for ``metrics`` (a non-finite value does not):
         ``{measure, relation, limit, value, by}`` (``by`` = g > 0, inf if not finite)."""
+        return self.violated([c.value(metrics, scenarios) for c in self.constraints],
+                             bool(scenarios))
+
+    def violated(self, values: Sequence[float], scenarios: bool) -> list[dict]:
+        """:meth:`violations` from each constraint's (combined) value."""
         out = []
-        for c in self.constraints:
-            v = c.value(metrics, scenarios)
+        for c, v in zip(self.constraints, values):
             g = c.g(v)
             if not g <= 0.0:
                 out.append({"measure": c.label if scenarios else c.measure.name,

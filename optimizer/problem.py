@@ -65,9 +65,11 @@ class Problem:
                 reason: str, warnings: tuple[tuple[str, ...], ...] = ()) -> Trial:
         """A design scored from its (flat) metrics, e.g. as a run folder recorded them."""
         state = TrialState(status)
-        terms = self.objective.term_values(metrics, self.scenarios)
-        gs = self.objective.constraint_values(metrics, self.scenarios)
-        violations = self.violations(metrics) if self.objective.constraints else None
+        o = self.objective
+        terms = o.term_values(metrics, self.scenarios)
+        values = [c.value(metrics, self.scenarios) for c in o.constraints]
+        gs = tuple(c.g(v) for c, v in zip(o.constraints, values))
+        violations = o.violated(values, bool(self.scenarios)) if o.constraints else None
         if state is not TrialState.OK:
             return Trial(design, metrics, state, reason, math.inf, (math.inf,) * len(terms),
                          (math.inf,) * len(gs), violations, warnings=warnings)

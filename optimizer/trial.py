@@ -75,8 +75,9 @@ class Trial:
 
     def placed(self, index: int, step: int, member: int) -> "Trial":
         """This trial at its place in the study."""
-        from dataclasses import replace
-        return replace(self, index=index, step=step, member=member)
+        return Trial(self.design, self.metrics, self.status, self.reason, self.objective,
+                     self.objectives, self.constraints, self.violations, index, step, member,
+                     self.warnings)
 
     # -- the file boundary -----------------------------------------------------------------
 

@@ -1,4 +1,4 @@
-"""A study: its algorithm (:mod:`optimizer.study`), the problem's scenarios and objective
+"""A study: its kind (:mod:`optimizer.kinds`), the problem's scenarios and objective
 (:mod:`optimizer.problem`) and the executor's FMU plants wired together in one loop.
 
 ``run(config)`` creates a run folder (:mod:`optimizer.store`), asks the study for a batch
@@ -19,15 +19,14 @@ from pathlib import Path
 import numpy as np
 
 from . import config as config_mod
-from . import datafiles, halfcar, outputs
-from . import study as study_mod
+from . import datafiles, halfcar, kinds, outputs
 from .config import CampaignConfig, ConfigError
 from .datafiles import DataFile
 from .executor import Executor, TimeLimit, WorkerPool, make_executor
 from .plant import Condition, ModelInfo, PlantError, PlantSpec
-from .problem import Scored
-from .store import CHECKPOINT, CampaignResult, DesignResult, RunFolderError, RunStore
-from .study import Study
+from .store import CHECKPOINT, CampaignResult, RunFolderError, RunStore
+from .trial import Trial, evaluate
+from .kinds import StudyKind as Study
 from .units import units
 
 
@@ -171,9 +170,7 @@ def versions() -> dict:
 
 def make_study(cfg: CampaignConfig, state: dict | None = None) -> Study:
     """The config's study (its kind, settings and seed), fresh or from a checkpoint's state."""
-    return study_mod.make(cfg.study.kind, cfg.design_names, [d.lower for d in cfg.design],
-                          [d.upper for d in cfg.design], cfg.settings, cfg.run.seed,
-                          cfg.problem(), state)
+    return kinds.make(cfg, state)
 
 
 # -- the loop ------------------------------------------------------------------------------
@@ -215,12 +212,6 @@ class _Run:
         self.pending, self.saved_history = [], len(self.history)
 
 
-def _record(index: int, step: int, member: int, s: Scored) -> dict:
-    return {"index": index, "iteration": step, "particle": member, "design": s.design,
-            "metrics": s.metrics, "objective": s.objective, "status": s.status,
-            "reason": s.reason}
-
-
 def _postfix(study: Study, row: dict, rate: float) -> dict:
     out = {k: format(row[k], ".5g") for k in study.progress_keys}
     out["sims_per_s"] = f"{rate:.0f}"
@@ -234,7 +225,7 @@ def _iterate(run: _Run, executor: Executor, store: RunStore, progress: bool) -> 
         from tqdm import tqdm
         problem = cfg.problem()
         bar = tqdm(total=study.total, initial=len(run.history),
-                   desc=f"{cfg.name} ({study.kind}) seed {cfg.run.seed}", unit=study.step_name,
+                   desc=f"{cfg.name} ({study.name}) seed {cfg.run.seed}", unit=study.step_name,
                    disable=not progress, dynamic_ncols=True)
         while not study.done:
             try:
@@ -247,14 +238,11 @@ def _iterate(run: _Run, executor: Executor, store: RunStore, progress: bool) -> 
             t0 = time.perf_counter()
             x = study.ask()
             step = study.step
-            designs, conditions = problem.tasks(x)
-            evaluations = executor.map(designs, conditions)
+            scored = evaluate(executor, problem, x, run.evaluations, step)
             if not run.history:
-                _warn_fmu(cfg, evaluations, conditions)
-            scored = problem.score(x, evaluations)
-            base = run.evaluations
-            row = study.tell(scored, base + len(scored))
-            run.pending = [_record(base + i, step, i, s) for i, s in enumerate(scored)]
+                _warn_fmu(cfg, scored)
+            row = study.tell(scored, run.evaluations + len(scored))
+            run.pending = [t.to_record() for t in scored]
             run.evaluations += len(scored)
             run.history.append(row)
             dt = time.perf_counter() - t0
@@ -266,7 +254,8 @@ def _iterate(run: _Run, executor: Executor, store: RunStore, progress: bool) -> 
                     f"every evaluation of the first {study.step_name} failed ({len(scored)} of "
                     f"{len(scored)}; first: {first.status}: {' '.join(first.reason.split())}); "
                     f"see {store.run_dir / 'evaluations.jsonl'}")
-            bar.set_postfix(_postfix(study, row, len(designs) / dt))
+            bar.set_postfix(_postfix(study, row,
+                                     len(scored) * problem.simulations_per_design / dt))
             bar.update(1)
     except KeyboardInterrupt:
         if bar is not None:
@@ -275,32 +264,18 @@ def _iterate(run: _Run, executor: Executor, store: RunStore, progress: bool) -> 
     bar.close()
 
 
-def _warn_fmu(cfg: CampaignConfig, evaluations, conditions) -> None:
+def _warn_fmu(cfg: CampaignConfig, trials: list[Trial]) -> None:
     """The FMU's warnings in the first batch (a value it takes but doubts, the same for
     every design), each once, as :class:`CampaignWarning`: one line, with its scenario."""
     import warnings
     seen: dict[str, None] = {}
-    for ev, c in zip(evaluations, conditions):
+    for c in range(max(1, len(cfg.scenarios))):  # in the order they were simulated
         where = f" (scenario {cfg.scenarios[c].name})" if cfg.scenarios else ""
-        for message in getattr(ev, "warnings", ()):
-            seen.setdefault(f"the FMU warns{where}: {' '.join(message.split())}")
+        for t in trials:
+            for message in t.warnings[c]:
+                seen.setdefault(f"the FMU warns{where}: {' '.join(message.split())}")
     for line in seen:
         warnings.warn(CampaignWarning(line), stacklevel=3)
-
-
-def _design_result(s: Scored, problem) -> DesignResult:
-    violations = (problem.violations(s.metrics) if problem.objective.constraints else None)
-    return DesignResult(s.design, s.objective, s.metrics, s.status, s.reason, s.objectives,
-                        violations)
-
-
-def _simulate(executor: Executor, problem, points: list[list[float]]) -> list[DesignResult]:
-    """Score ``points`` in every scenario, in one map."""
-    if not points:
-        return []
-    designs, conditions = problem.tasks(points)
-    return [_design_result(s, problem)
-            for s in problem.score(points, executor.map(designs, conditions))]
 
 
 def _finish(run: _Run, spec: PlantSpec, executor: Executor, store: RunStore) -> CampaignResult:
@@ -309,51 +284,43 @@ def _finish(run: _Run, spec: PlantSpec, executor: Executor, store: RunStore) -> 
     cfg, study = run.cfg, run.study
     names = cfg.design_names
     problem = cfg.problem()
-    # The final simulations run on this machine even for a Dask campaign (one worker).
-    local = executor if isinstance(executor, WorkerPool) else WorkerPool(spec, 1, run.limit)
-    try:
-        own = study.noted()
-        fixed = ([[cfg.baseline[n] for n in names]] if cfg.baseline else []) + \
-            [[v[n] for n in names] for v in cfg.references.values()]
-        evs = _simulate(local, problem, own + fixed)
-        _check_final(run, store, own, evs)
-        mine, evs = evs[:len(own)], evs[len(own):]
-        baseline = evs.pop(0) if cfg.baseline else None
-        refs = dict(zip(cfg.references, evs))
-        result = CampaignResult(
-            run_dir=store.run_dir, design_names=names,
-            best=None, baseline=baseline,
-            references=refs, evaluations=run.evaluations,
-            failed=[{k: r[k] for k in ("index", "iteration", "particle", "design", "status",
-                                       "reason")} for r in store.records if r["status"] != "ok"],
-            seed=cfg.run.seed, config=cfg.to_dict(), fmu=run.fmu, versions=versions(),
-            history=run.history, provenance=run.provenance(),
-            wall_time=run.elapsed, kind=study.kind,
-            simulations=run.evaluations * problem.simulations_per_design,
-            units=units(names, cfg.measures, ModelInfo.read(spec.fmu_path).variables),
-            feasible_evaluations=_feasible(store.records, problem))
-        study.conclude(result, mine, problem)
-        outputs.write_tables(result, store.records, problem, study, store.run_dir)
-        series = _figure_series(cfg, result, local)
-        outputs.write_report(result, cfg, problem, series, store.run_dir, store.records)
-    finally:
-        if local is not executor:
-            local.close()
+    # The final simulations run on this machine even for a Dask campaign.
+    local = executor.local()
+    own = study.noted()
+    fixed = ([[cfg.baseline[n] for n in names]] if cfg.baseline else []) + \
+        [[v[n] for n in names] for v in cfg.references.values()]
+    evs = evaluate(local, problem, own + fixed)
+    _check_final(run, store, own, evs)
+    mine, evs = evs[:len(own)], evs[len(own):]
+    baseline = evs.pop(0) if cfg.baseline else None
+    refs = dict(zip(cfg.references, evs))
+    trials = store.trials(problem.metric_key)
+    result = CampaignResult(
+        run_dir=store.run_dir, design_names=names,
+        best=None, baseline=baseline,
+        references=refs, evaluations=run.evaluations,
+        failed=[t.failure() for t in trials if not t.ok],
+        seed=cfg.run.seed, config=cfg.to_dict(), fmu=run.fmu, versions=versions(),
+        history=run.history, provenance=run.provenance(), study=study,
+        wall_time=run.elapsed,
+        simulations=run.evaluations * problem.simulations_per_design,
+        units=units(names, cfg.measures, ModelInfo.read(spec.fmu_path).variables),
+        feasible_evaluations=_feasible(trials, problem))
+    study.conclude(result, mine)
+    outputs.write_tables(result, trials, problem, store.run_dir)
+    series = _figure_series(cfg, result, local)
+    outputs.write_report(result, cfg, problem, series, store.run_dir, trials)
     return result
 
 
-#: Outcomes that say nothing about a design (the machine's, not the FMU's).
-TRANSIENT = ("timeout", "worker_died")
-
-
 def _check_final(run: _Run, store: RunStore, own: list[list[float]],
-                 evs: list[DesignResult]) -> None:
+                 evs: list[Trial]) -> None:
     """Before any output is written: no final simulation may have failed for the machine's
     reasons (a result.json already there must not be overwritten by a timeout), and on a
     resume each design of note must simulate to what its record says (a record forged
     consistently with its checkpoint passes every other check)."""
     for ev in evs:
-        if ev.status in TRANSIENT:
+        if ev.status.transient:
             raise CampaignFailed(
                 f"a final simulation failed ({ev.status}: {' '.join(ev.reason.split())}) for "
                 f"design {ev.design}; no output was written; continue with: python -m "
@@ -362,32 +329,29 @@ def _check_final(run: _Run, store: RunStore, own: list[list[float]],
         return
     names = run.cfg.design_names
     wanted = {tuple(map(float, d)) for d in own}
-    found: dict[tuple, dict] = {}
-    for r in store.records:
-        key = tuple(float(r["design"][n]) for n in names)
+    found: dict[tuple, Trial] = {}
+    for r in store.trials():  # their metrics are not read here
+        key = tuple(r.design[n] for n in names)
         if key in wanted and key not in found:
             found[key] = r
     for d, ev in zip(own, evs):
         r = found.get(tuple(map(float, d)))
         if r is None:
             raise store._damaged(f"design {dict(zip(names, d))} of the result has no record")
-        recorded = float(r["objective"])
-        if r["status"] == "ok" and ev.status == "ok" and not math.isclose(
-                recorded, ev.objective, rel_tol=1e-6, abs_tol=1e-12):
-            raise store._damaged(f"record {r['index']} says objective {recorded!r}, but its "
+        if r.ok and ev.ok and not math.isclose(r.objective, ev.objective, rel_tol=1e-6,
+                                               abs_tol=1e-12):
+            raise store._damaged(f"record {r.index} says objective {r.objective!r}, but its "
                                  f"design simulates to {ev.objective!r}")
-        if (r["status"] == "ok") != (ev.status == "ok"):
-            raise store._damaged(f"record {r['index']} says {r['status']}, but its design "
+        if r.ok != ev.ok:
+            raise store._damaged(f"record {r.index} says {r.status}, but its design "
                                  f"simulates {ev.status}")
 
 
-def _feasible(records: Iterable[dict], problem) -> int | None:
+def _feasible(trials: Iterable[Trial], problem) -> int | None:
     """How many evaluated designs met every constraint (``None`` without constraints)."""
     if not problem.objective.constraints:
         return None
-    return sum(r["status"] == "ok"
-               and problem.holds({k: float(v) for k, v in r["metrics"].items()})
-               for r in records)
+    return sum(t.ok and problem.holds(t.metrics) for t in trials)
 
 
 def _figure_series(cfg: CampaignConfig, result: CampaignResult,
@@ -478,7 +442,7 @@ def _in(error: OSError, run_dir: Path) -> bool:
 
 def run(cfg: CampaignConfig, progress: bool = True) -> CampaignResult:
     """Run a whole campaign from scratch; returns its result (also written to its run folder)."""
-    study_mod.require(cfg.study.kind)
+    kinds.get(cfg.study.kind).require()
     fmu_path = halfcar.resolve_fmu(cfg)
     spec, info, files = checked(cfg, fmu_path)
     limit = TimeLimit.create(cfg.run.time_limit)
@@ -499,10 +463,6 @@ def run(cfg: CampaignConfig, progress: bool = True) -> CampaignResult:
         executor.close()
         raise
     return _execute(state, spec, store, progress, executor)
-
-
-#: Run settings a resume may change: where the evaluations run, not what they are.
-RESUMABLE = ("workers", "executor", "scheduler", *config_mod.TLS_FIELDS)
 
 
 def _trusted_fmu(cfg: CampaignConfig, recorded: dict, fmu: str | None,
@@ -561,7 +521,7 @@ def resume(run_dir: str | Path, progress: bool = True, workers: int | None = Non
             raise RunFolderError(f"{where} is damaged: {CHECKPOINT} lacks {e}") from None
         except (AttributeError, TypeError, ValueError) as e:
             raise RunFolderError(f"{where} is damaged: {CHECKPOINT}: {e}") from None
-        study_mod.require(cfg.study.kind)
+        kinds.get(cfg.study.kind).require()
         fmu_path = _trusted_fmu(cfg, recorded, fmu, trust_fmu)
         spec, info, files = checked(cfg, fmu_path)
         now = {f.path: f for f in files}
@@ -578,8 +538,8 @@ def resume(run_dir: str | Path, progress: bool = True, workers: int | None = Non
         _, history = store.load_rows(ck, keep_records=False)
         try:
             study = make_study(cfg, state)
-            study.restore(store.records, cfg.problem(), history)
-        except study_mod.Damaged as e:
+            study.restore(store.records, history)
+        except kinds.Damaged as e:
             raise RunFolderError(f"{where} is damaged: {e}") from None
         except (KeyError, TypeError, ValueError) as e:
             raise RunFolderError(f"{where} is damaged: its study state cannot be restored "

@@ -11,37 +11,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Sequence
 
 import numpy as np
 
-from .objective import Measure, Objective, scenario_key
+from .objective import Measure, MetricKey, Objective, metric_name, scenario_key
 from .plant import Evaluation
 from .scenarios import Scenario
-
-
-@dataclass(frozen=True)
-class Scored:
-    """One design, scored. ``status`` is ``ok`` or the first failing scenario's status."""
-    design: dict[str, float]
-    metrics: dict[str, float]
-    status: str
-    reason: str
-    objective: float                 # F; inf if any simulation failed
-    objectives: tuple[float, ...]    # weight x term value, per term (Pareto objectives)
-    constraints: tuple[float, ...]   # g (<= 0 where it holds), per constraint
-
-    @property
-    def ok(self) -> bool:
-        return self.status == "ok"
-
-    @property
-    def violation(self) -> float:
-        """The total violation ``sum(max(0, g))``: 0 for a feasible design, inf for a failed
-        one (Deb's feasibility rules compare it)."""
-        if not self.ok or not all(math.isfinite(g) for g in self.constraints):
-            return math.inf
-        return float(sum(max(0.0, g) for g in self.constraints))
+from .trial import Trial, TrialState
 
 
 @dataclass(frozen=True)
@@ -63,14 +41,14 @@ class Problem:
         designs = [list(map(float, x)) for _ in range(n) for x in X]
         return designs, [s for s in range(n) for _ in X]
 
-    def score(self, X: Sequence[Sequence[float]], evaluations: list[Evaluation]) -> list[Scored]:
+    def score(self, X: Sequence[Sequence[float]], evaluations: list[Evaluation]) -> list[Trial]:
         """Score each design of ``X`` from its simulations (in :meth:`tasks` order)."""
         n, m = self.simulations_per_design, len(X)
         if len(evaluations) != n * m:
             raise ValueError(f"{len(evaluations)} evaluations for {m} designs x {n}")
         return [self._one(evaluations[i::m]) for i in range(m)]
 
-    def _one(self, evs: list[Evaluation]) -> Scored:
+    def _one(self, evs: list[Evaluation]) -> Trial:
         if not self.scenarios:
             [ev] = evs
             metrics, status, reason = dict(ev.metrics), ev.status, ev.reason
@@ -80,30 +58,42 @@ class Problem:
                 metrics.update((scenario_key(s.name, k), v) for k, v in ev.metrics.items())
                 if not ev.ok and status == "ok":
                     status, reason = ev.status, f"{s.name}: {ev.reason}"
-        return self.rescore(evs[0].design, metrics, status, reason)
+        return self.rescore(evs[0].design, metrics, status, reason,
+                            tuple(tuple(ev.warnings) for ev in evs))
 
     def rescore(self, design: dict[str, float], metrics: dict[str, float], status: str,
-                reason: str) -> Scored:
+                reason: str, warnings: tuple[tuple[str, ...], ...] = ()) -> Trial:
         """A design scored from its (flat) metrics, e.g. as a run folder recorded them."""
-        ok = status == "ok"
-        terms = self.objective.term_values(metrics, self.scenarios)
-        gs = self.objective.constraint_values(metrics, self.scenarios)
-        if not ok:
-            return Scored(design, metrics, status, reason, math.inf,
-                          (math.inf,) * len(terms), (math.inf,) * len(gs))
+        state = TrialState(status)
+        o = self.objective
+        terms = o.term_values(metrics, self.scenarios)
+        values = [c.value(metrics, self.scenarios) for c in o.constraints]
+        gs = tuple(c.g(v) for c, v in zip(o.constraints, values))
+        violations = o.violated(values, bool(self.scenarios)) if o.constraints else None
+        if state is not TrialState.OK:
+            return Trial(design, metrics, state, reason, math.inf, (math.inf,) * len(terms),
+                         (math.inf,) * len(gs), violations, warnings=warnings)
         objectives = tuple(t.weight * v for t, v in zip(self.objective.terms, terms))
-        return Scored(design, metrics, status, reason, self.objective.of(terms, gs),
-                      objectives, gs)
+        return Trial(design, metrics, state, reason, self.objective.of(terms, gs), objectives,
+                     gs, violations, warnings=warnings)
 
     # -- measures as columns (sensitivity, sweeps, tables) ---------------------------------
 
-    @property
-    def metric_keys(self) -> tuple[str, ...]:
+    @cached_property
+    def metric_keys(self) -> tuple[MetricKey, ...]:
         """Every metric a scored design has: each measure, in each scenario."""
         names = [m.name for m in self.measures]
         if not self.scenarios:
             return tuple(names)
         return tuple(scenario_key(s.name, n) for s in self.scenarios for n in names)
+
+    @cached_property
+    def _keys_by_name(self) -> dict[str, MetricKey]:
+        return {metric_name(k): k for k in self.metric_keys}
+
+    def metric_key(self, name: str) -> MetricKey:
+        """The key of the metric a file names ``name`` (an unknown name is its own key)."""
+        return self._keys_by_name.get(name, name)
 
     @property
     def combined_labels(self) -> tuple[str, ...]:
@@ -115,7 +105,7 @@ class Problem:
         return tuple(dict.fromkeys(x.label for x in items))
 
     @property
-    def columns(self) -> tuple[str, ...]:
+    def columns(self) -> tuple[MetricKey, ...]:
         """What :meth:`vector` holds: every metric, the combined values, then ``F``."""
         return self.metric_keys + self.combined_labels + ("F",)
 

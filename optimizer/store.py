@@ -24,9 +24,12 @@ import time
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
+from typing import Any
 
 from .config import ConfigError
-from .results import jsonable, write_json
+from .kinds import DEFAULT as DEFAULT_KIND
+from .atomic import jsonable, write_json
+from .trial import Trial
 
 CHECKPOINT = "checkpoint.json"
 RECORDS = "evaluations.jsonl"
@@ -39,52 +42,17 @@ class RunFolderError(ConfigError):
     """A run folder cannot be used: locked by another process, damaged, or not a run folder."""
 
 
-#: The label of a study's best design where it violates a constraint (instead of the
-#: config's ``best_label``).
-INFEASIBLE_LABEL = "best found (infeasible)"
-
-
-@dataclass
-class DesignResult:
-    """A design with its objective and metrics."""
-    design: dict[str, float]
-    objective: float
-    metrics: dict[str, float]
-    status: str = "ok"
-    reason: str = ""
-    #: A Pareto study's objectives (weight x term value, per term).
-    objectives: tuple[float, ...] = ()
-    #: The constraints the design violates (:meth:`Objective.violations`); ``None``: the
-    #: study has no constraints.
-    violations: list[dict] | None = None
-
-    @property
-    def feasible(self) -> bool | None:
-        """Whether every constraint holds (``None`` without constraints)."""
-        return None if self.violations is None else not self.violations
-
-    def to_dict(self) -> dict:
-        d = {"design": self.design, "objective": self.objective, "metrics": self.metrics}
-        if self.violations is not None:
-            d["feasible"] = not self.violations
-            d["violations"] = self.violations
-        if self.objectives:
-            d["objectives"] = list(self.objectives)
-        if self.status != "ok":
-            d.update(status=self.status, reason=self.reason)
-        return d
-
-
 @dataclass
 class CampaignResult:
-    """What a finished study found, and everything needed to reproduce it. ``best``: a PSO
-    study's optimum; ``front`` and ``knee``: a Pareto study's; ``sensitivity``: Sobol indices
-    per measure (:class:`~optimizer.sensitivity.Indices`)."""
+    """What a finished study found, and everything needed to reproduce it. ``best``: the
+    study's optimum, if its kind has one; ``study``: the concluded study
+    (:class:`~optimizer.kinds.StudyKind`), which holds the rest of its kind's result (a
+    Pareto front, Sobol indices)."""
     run_dir: Path
     design_names: tuple[str, ...]
-    best: DesignResult | None
-    baseline: DesignResult | None
-    references: dict[str, DesignResult]
+    best: Trial | None
+    baseline: Trial | None
+    references: dict[str, Trial]
     evaluations: int
     failed: list[dict]
     seed: int
@@ -93,39 +61,32 @@ class CampaignResult:
     versions: dict
     history: list[dict]
     provenance: dict
+    study: Any = None
     wall_time: float = 0.0
-    kind: str = "pso"
     simulations: int = 0
-    front: list[DesignResult] = field(default_factory=list)
-    knee: int | None = None
-    hypervolume_reference: list[float] = field(default_factory=list)
-    sensitivity: dict = field(default_factory=dict)
     #: Units of the design variables and measures, from the FMU (:mod:`optimizer.units`).
     units: dict[str, str] = field(default_factory=dict)
     #: How many evaluations met every constraint (``None``: the study has no constraints).
     feasible_evaluations: int | None = None
 
     @property
+    def kind(self) -> str:
+        return self.study.name
+
+    @property
     def failed_count(self) -> int:
         return len(self.failed)
 
-    def others(self, report) -> list[tuple[str, DesignResult]]:
+    def others(self, report) -> list[tuple[str, Trial]]:
         """The baseline and the references, by display label (``report``: the config's
         ReportConfig)."""
         out = [(report.baseline_label, self.baseline)] if self.baseline is not None else []
         return out + [(report.label(k), v) for k, v in self.references.items()]
 
-    def compared(self, report, mine: str = "") -> list[tuple[str, DesignResult]]:
+    def compared(self, report, mine: str = "") -> list[tuple[str, Trial]]:
         """The designs the outputs set side by side: :meth:`others`, then this study's own
         (the optimum or the knee), whose label ends with ``mine``."""
-        out = self.others(report)
-        if self.best is not None:
-            # A design that breaks a constraint is no optimum, whatever the config calls one.
-            label = report.best_label if self.best.feasible is not False else INFEASIBLE_LABEL
-            out.append((f"{label}{mine}", self.best))
-        elif self.knee is not None:
-            out.append((f"knee{mine}", self.front[self.knee]))
-        return out
+        return self.others(report) + self.study.own(self, report, mine)
 
     def to_dict(self) -> dict:
         """result.json: result keys at the top, user-named references under their own key."""
@@ -139,20 +100,13 @@ class CampaignResult:
              "units": dict(self.units)}  # empty when the FMU declares none: the key stays
         if self.feasible_evaluations is not None:
             d["feasible_evaluations"] = self.feasible_evaluations
-        if self.kind != "pso":
+        # The default kind is not named, nor its simulations where they are its evaluations.
+        default = self.kind == DEFAULT_KIND
+        if not default:
             d["kind"] = self.kind
-        if self.kind != "pso" or self.simulations != self.evaluations:  # scenarios
+        if not default or self.simulations != self.evaluations:  # scenarios
             d["simulations"] = self.simulations
-        if self.kind == "pareto":
-            d["front"] = [x.to_dict() for x in self.front]
-            d["knee"] = self.knee
-            d["hypervolume_reference"] = self.hypervolume_reference
-        if self.kind == "sensitivity":
-            d["sensitivity"] = {k: {"S1": list(v.S1), "S1_conf": list(v.S1_conf),
-                                    "ST": list(v.ST), "ST_conf": list(v.ST_conf),
-                                    "failures": v.failures}
-                                for k, v in self.sensitivity.items()}
-        return d
+        return {**d, **self.study.result_fields()}
 
 
 def _canonical(data) -> bytes:
@@ -273,6 +227,20 @@ class _Lines:
                 yield json.loads(line)
 
 
+class _Trials:
+    """The committed records as :class:`~optimizer.trial.Trial` s, read again from the
+    file at each pass (a long campaign's records need not stay in memory)."""
+
+    def __init__(self, lines: _Lines, key):
+        self.lines, self.key = lines, key
+
+    def __len__(self) -> int:
+        return len(self.lines)
+
+    def __iter__(self):
+        return (Trial.from_record(r, self.key) for r in self.lines)
+
+
 class RunStore:
     """One run folder, locked for as long as this object is open."""
 
@@ -285,6 +253,11 @@ class RunStore:
         self.history = _Lines(self.run_dir / HISTORY)
         self._lock = None
         self._final: Path | None = None
+
+    def trials(self, key=str) -> _Trials:
+        """The committed records, as trials (:attr:`records`: as the file holds them);
+        ``key``: a metric's key from its name in the file (:meth:`Problem.metric_key`)."""
+        return _Trials(self.records, key)
 
     # -- opening ---------------------------------------------------------------------------
 

@@ -19,7 +19,7 @@ from optimizer.__main__ import main
 from optimizer.campaign import plant_spec, resume as resume_campaign
 from optimizer.config import ConfigError
 from optimizer.executor import WorkerPool
-from optimizer.objective import scenario_key
+from optimizer.objective import metric_name, scenario_key
 from optimizer.plant import FmuPlant, PlantSpec
 
 from test_campaign import KILLER
@@ -102,13 +102,13 @@ def test_shipped_robust_study_end_to_end_and_one_vs_two_workers(fmu_path, tmp_pa
     problem = cfg.problem()
     # every measure in every scenario, for the optimum, the baseline and Table 2
     for key in ("best", "baseline"):
-        assert set(data[key]["metrics"]) == set(problem.metric_keys)
+        assert set(data[key]["metrics"]) == set(map(metric_name, problem.metric_keys))
     table2 = data["references"]["table2"]
-    assert set(table2["metrics"]) == set(problem.metric_keys)
+    assert set(table2["metrics"]) == set(map(metric_name, problem.metric_keys))
     # F of a design is recomputed from its per-scenario metrics by the combination rules
     m = data["baseline"]["metrics"]
-    mean = sum(m[scenario_key(s.name, "a_p_w_rms")] for s in cfg.scenarios) / 12
-    g = [max(m[scenario_key(s.name, f"DLC_{a}_final")] for s in cfg.scenarios) - 0.35
+    mean = sum(m[metric_name(scenario_key(s.name, "a_p_w_rms"))] for s in cfg.scenarios) / 12
+    g = [max(m[metric_name(scenario_key(s.name, f"DLC_{a}_final"))] for s in cfg.scenarios) - 0.35
          for a in "fr"]
     f = mean + 100.0 * sum(max(0.0, x) ** 2 for x in g)
     assert data["baseline"]["objective"] == pytest.approx(f, rel=1e-12)
@@ -238,6 +238,49 @@ def test_shipped_sweep_tabulates_and_plots_the_grid(fmu_path, tmp_path):
     _tables_are_rectangular(report)
 
 
+def test_a_new_kind_is_one_class_and_one_registry_entry(fmu_path, tmp_path, monkeypatch):
+    """A kind the package does not ship (the box's corners, told in batches of 3), registered
+    by one entry in kinds.KINDS: its table is read and written back, it runs through the one
+    loop, and its records, history, result.json and report name it."""
+    import dataclasses
+    from optimizer import kinds
+    from optimizer.campaign import run
+    from optimizer.kinds.batched import Batched
+    from optimizer.sweep import Sweep, SweepSettings
+
+    @dataclasses.dataclass(frozen=True)
+    class CornerSettings:
+        batch: int = 2
+
+    class Corners(Batched):
+        name, settings_type, budget, member_name = "corners", CornerSettings, {}, "corner"
+
+        def sample(self):
+            return Sweep(self.lower, self.upper, SweepSettings("grid", 2, self.settings.batch))
+
+        def describe(self) -> str:
+            return "the box's corners"
+
+    monkeypatch.setitem(kinds.KINDS, "corners", Corners)
+    d = tomllib.loads(config.shipped_text("seat-sweep"))
+    del d["sweep"]
+    d["study"], d["corners"] = {"kind": "corners"}, {"batch": 3}
+    d["run"]["out"] = str(tmp_path)
+    cfg = config.from_dict(d).with_overrides(fmu=str(fmu_path), workers=1)
+    assert cfg.settings == CornerSettings(3)
+    assert config.from_dict(cfg.to_dict()).to_dict() == cfg.to_dict()
+    assert cfg.to_dict()["corners"] == {"batch": 3}
+    result = run(cfg, progress=False)
+    rows = _csv(result.run_dir / "evaluations.csv")
+    assert [(r["batch"], r["corner"]) for r in rows] == [("0", "0"), ("0", "1"), ("0", "2"),
+                                                         ("1", "0")]
+    assert {(float(r["k_p"]), float(r["c_p"])) for r in rows} == {
+        (25000.0, 100.0), (25000.0, 1500.0), (105000.0, 100.0), (105000.0, 1500.0)}
+    data = json.loads((result.run_dir / "result.json").read_text())
+    assert data["kind"] == "corners" and data["evaluations"] == 4 and len(data["history"]) == 2
+    assert "the box's corners; 4 evaluations" in (result.run_dir / "report.md").read_text()
+
+
 def _tables_are_rectangular(markdown: str) -> None:
     """Every row of every table in ``markdown`` has its header's number of cells."""
     width = None
@@ -320,9 +363,9 @@ def test_a_scenario_parameter_outside_the_fmus_range_is_refused(fmu_path, tmp_pa
 
 
 def test_budget_flags_scale_each_kind_and_refuse_what_does_not_apply():
-    assert config.named("pareto").with_overrides(swarm_size=12, iterations=3).study.pareto \
+    assert config.named("pareto").with_overrides(swarm_size=12, iterations=3).settings \
         .population == 12
-    assert config.named("sensitivity").with_overrides(swarm_size=64).study.sensitivity.base == 64
+    assert config.named("sensitivity").with_overrides(swarm_size=64).settings.base == 64
     with pytest.raises(ConfigError, match="--iterations does not apply to a sensitivity study"):
         config.named("sensitivity").with_overrides(iterations=3)
     with pytest.raises(ConfigError, match="sensitivity.base = 48 must be a power of 2"):

@@ -14,23 +14,24 @@ from pathlib import Path
 
 import pytest
 
-from fmu_src import model
+from fmu_src import model, reference
 
 ROOT = Path(__file__).resolve().parents[1]
 #: The paper's design box: the study's, not the model's (optimizer/paper.toml, [design]).
 DESIGN_BOX = tomllib.loads((ROOT / "optimizer" / "paper.toml").read_text())["design"]
 numba = pytest.importorskip("numba")
+TABLE2 = reference.load().designs["table2"]  # the paper's published optimum
 
 RTOL = 1e-12
 
 
 def _designs():
     rng = random.Random(4)
-    designs = [("unoptimized", dict(model.UNOPTIMIZED)), ("table2", dict(model.TABLE2))]
+    designs = [("unoptimized", dict(model.UNOPTIMIZED)), ("table2", dict(TABLE2))]
     for i in range(4):
         designs.append((f"random{i}", {k: rng.uniform(*DESIGN_BOX[k])
                                        for k in model.DESIGN_NAMES}))
-    designs.append(("table2-ride-measures-off", {**model.TABLE2, "ride_measures": 0}))
+    designs.append(("table2-ride-measures-off", {**TABLE2, "ride_measures": 0}))
     return designs
 
 
@@ -92,7 +93,7 @@ def test_road_samples_in_tables_of_any_length_give_one_table_of_all_steps(kernel
     and the compiled results those of the pure-Python path (the kernel uses no fast-math
     flags)."""
     from fmu_src import iso8608
-    p = model.parameter_tuple(model.TABLE2)
+    p = model.parameter_tuple(TABLE2)
     n, h = 500, 1e-3
     wheelbase = p[model.P.L_f] + p[model.P.L_r]
     xs = [0.0, 1.0, 2.5, 4.0, 30.0]
@@ -246,8 +247,8 @@ def test_fmu_without_numba(fmu_path, tmp_path):
     """numba unimportable in the host Python (as if not installed): the FMU runs pure Python."""
     code = "import sys; sys.modules['numba'] = None\n" + FMU_SCRIPT.replace(
         "sys.argv[1]", repr(str(fmu_path))).replace(
-        "sys.argv[2]", repr(json.dumps(model.TABLE2)))
+        "sys.argv[2]", repr(json.dumps(TABLE2)))
     out = _run(code, HALFCAR_CACHE_DIR=str(tmp_path / "cache"))
     assert out["compiled"] is False and "not importable" in out["info"], out["info"]
-    ref = model.simulate(model.TABLE2).metrics
+    ref = model.simulate(TABLE2).metrics
     assert all(_close(out["metrics"][k], v) for k, v in ref.items())

@@ -1,9 +1,32 @@
-"""Shared fixtures: the FMU is built once per test session from the working tree."""
+"""Shared fixtures: the FMU is built once per test session from the working tree.
+
+The default run (``python -m pytest``) leaves out the tests marked ``slow`` (whole campaigns,
+validations, host processes), ``dask`` (a cluster) and ``valgrind``; ``--all`` runs them too
+(what CI runs), as does naming test files or a ``-m`` expression.
+"""
 from __future__ import annotations
 
 from pathlib import Path
 
 import pytest
+
+OPTIONAL = ("slow", "dask", "valgrind")
+
+
+def pytest_addoption(parser) -> None:
+    parser.addoption("--all", action="store_true", default=False,
+                     help=f"also the tests marked {', '.join(OPTIONAL)} (what CI runs)")
+
+
+def pytest_collection_modifyitems(config, items) -> None:
+    if (config.getoption("--all") or config.option.markexpr
+            or config.args_source != pytest.Config.ArgsSource.TESTPATHS):
+        return
+    left_out = [i for i in items if any(i.get_closest_marker(m) for m in OPTIONAL)]
+    if left_out:
+        config.hook.pytest_deselected(items=left_out)
+        gone = set(left_out)
+        items[:] = [i for i in items if i not in gone]
 
 
 @pytest.fixture(scope="session")

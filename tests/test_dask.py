@@ -9,6 +9,8 @@ import time
 
 import pytest
 
+pytestmark = pytest.mark.dask
+
 distributed = pytest.importorskip("distributed")
 
 from optimizer import ConfigError, paper_config, run_campaign  # noqa: E402

@@ -12,6 +12,8 @@ from optimizer.config import ConfigError
 from optimizer.dask_executor import DaskExecutor
 from optimizer.executor import WorkerPool
 
+pytestmark = pytest.mark.dask
+
 DESIGNS = [[15000.0, 15000.0, 105000.0, 2.5e6, 1216.62, 99.99, 170.34],
            [35000.0, 35000.0, 55000.0, 5.5e6, 750.0, 750.0, 750.0],
            [20000.0, 30000.0, 60000.0, 1e6, 900.0, 300.0, 500.0]]

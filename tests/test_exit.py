@@ -9,6 +9,8 @@ import textwrap
 
 import pytest
 
+pytestmark = pytest.mark.valgrind
+
 HOST = textwrap.dedent("""
     import sys
     from fmpy import extract, read_model_description

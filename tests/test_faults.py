@@ -31,6 +31,8 @@ from optimizer.__main__ import main
 from optimizer.plant import PlantError
 from optimizer.store import RunStore
 
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
 

@@ -18,6 +18,8 @@ import pytest
 from optimizer import ConfigError, config, halfcar, paper_config, run_campaign
 from optimizer import campaign as campaign_mod
 
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[1]
 
 

@@ -18,6 +18,8 @@ from scipy.optimize import minimize_scalar
 
 from optimizer import config, run_campaign
 
+pytestmark = pytest.mark.slow
+
 SLAVE = textwrap.dedent('''
     from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 

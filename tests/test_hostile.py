@@ -24,6 +24,8 @@ import pytest
 
 from fmu_src import chost, shim
 
+pytestmark = pytest.mark.slow
+
 HERE = Path(__file__).parent
 needs_cc = pytest.mark.skipif(shim.compiler() is None, reason="no C compiler")
 

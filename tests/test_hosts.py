@@ -16,6 +16,8 @@ from fmu_src.checks import PASS, run_check, tools
 from fmu_src.checks.harness import Fmu, free_instance
 from fmu_src.validate import Context
 
+pytestmark = pytest.mark.slow
+
 needs_cc = pytest.mark.skipif(shim.compiler() is None, reason="no C compiler")
 pytestmark = needs_cc
 

@@ -193,6 +193,7 @@ def test_record_names_this_interpreter():
 
 
 @needs_cc
+@pytest.mark.valgrind
 @pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind is not installed")
 def test_c_host_exit_is_clean_under_valgrind(fmu_path, tmp_path):
     """The shim starts Python in a C host and releases pythonfmu's state once at exit."""

@@ -24,6 +24,8 @@ from optimizer.plant import FmuPlant, PlantSpec
 
 from test_campaign import KILLER
 
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).parents[1]
 
 

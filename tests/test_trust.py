@@ -23,6 +23,8 @@ import pytest
 from optimizer import ConfigError, config, paper_config, resume_campaign, run_campaign
 from optimizer.store import _canonical
 
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
 

@@ -19,6 +19,8 @@ from fmu_src.road import ROAD_BUMP
 
 import pythonfmu3  # noqa: F401  (a dependency: the FMI 3.0 FMU must be built in CI, not skipped)
 
+pytestmark = pytest.mark.slow
+
 #: Checks that may print SKIP, and why: libcosim reads FMI 1.0/2.0 only.
 NOT_APPLICABLE = {"fmi3": {"libcosim"}, "fmi2": set()}
 REQUIRED = {

@@ -13,15 +13,16 @@ from pathlib import Path
 
 import pytest
 
+from fmu_src import reference
 from optimizer import ConfigError, config, paper_config, resume_campaign, run_campaign
 from optimizer import campaign as campaign_mod
 from optimizer import executor as executor_mod
 from optimizer.config import DesignVariable
 from optimizer.objective import Measure
 
-# MODEL.md reference objective values (eq. 12, squared penalty).
-F_UNOPTIMIZED = 10.5133
-F_TABLE2 = 2.7422
+# MODEL.md's reference objective values (eq. 12, squared penalty), from their one copy.
+F_UNOPTIMIZED = reference.load().numbers("unoptimized")["F"]
+F_TABLE2 = reference.load().numbers("table2")["F"]
 
 
 def small(fmu_path, tmp_path, **overrides):
@@ -76,7 +77,7 @@ def test_report_shows_the_known_values_and_reductions(fmu_path, tmp_path):
     assert float(f[0]) == pytest.approx(F_UNOPTIMIZED, rel=5e-4)
     assert float(f[1]) == pytest.approx(F_TABLE2, rel=5e-4)
     assert float(f[2]) == pytest.approx(result.best.objective, rel=1e-5)
-    # Table 2 reduces F by (10.5133 - 2.7422) / 10.5133 = 73.9 % (MODEL.md numbers).
+    # Table 2 reduces F by (10.5133 - 2.7422) / 10.5133 = 73.9 % (MODEL.md's numbers).
     assert f[3] == f"{100 * (F_UNOPTIMIZED - F_TABLE2) / F_UNOPTIMIZED:.1f} %"
     # g1 = max a_p - 4.5 at Table 2: 3.1811 - 4.5 (MODEL.md).
     assert float(rows["g1 = `a_p_max` - 4.5 (m/s2)"][1]) == pytest.approx(3.1811 - 4.5, rel=5e-4)

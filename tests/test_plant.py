@@ -64,7 +64,8 @@ def test_failures_are_outcomes_and_the_plant_recovers(fmu_path):
         assert bad.status == "fmu_error" and "k_pn = -1 is outside the allowed range [0, inf)" in bad.reason
         assert obj(bad.metrics) == math.inf
         good = plant.evaluate(UNOPT)  # a new instance after the fatal status
-        assert good.ok and obj(good.metrics) == pytest.approx(10.5133, rel=5e-4)
+        assert good.ok and obj(good.metrics) == pytest.approx(
+            reference.load().numbers("unoptimized")["F"], rel=5e-4)
     with FmuPlant(spec(fmu_path, parameters=(("dt", 0.05),))) as plant:
         diverged = plant.evaluate(UNOPT)
         assert diverged.status == "fmu_error" and "diverged" in diverged.reason

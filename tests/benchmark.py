@@ -25,7 +25,9 @@ Rows:
   rss        RSS of one process after 1,000 and 10,000 plant evaluations
   road       one evaluation (reset ... doStep(0, 3 s) ... getReal) on the paper's bump and on
              an ISO 8608 class-C road (road = 2) through the same FMU2Slave calls, numba,
-             in one fresh process; the road's one-time generation is reported apart
+             in one fresh process; the road's one-time generation is reported apart; in the
+             same loop the plant's evaluation of the paper's study (the measures it reads),
+             the ratio to the floor that the performance target is about
   kernel-road the compiled integrate on the class-C road (3 s), beside the bump's
 
 ``--compare-fmu OLD.fmu`` (repeatable) adds the bump evaluation of other builds (e.g. the commit
@@ -66,12 +68,14 @@ def designs(n, seed=1):
 
 
 def Plant(fmu):
-    """The optimizer's plant for the paper objective: ``evaluate(x)`` is one design evaluation
-    (reset, setupExperiment, enterInitializationMode, setReal, exitInitializationMode,
+    """The optimizer's plant for the paper's study, as a campaign builds it: ``evaluate(x)``
+    is one design evaluation (reset, setupExperiment, the set calls of the design and the
+    fixed values, enterInitializationMode, exitInitializationMode, getReal of the values set,
     doStep(0, 3 s), getReal of the running metrics)."""
     from optimizer import paper_config
-    from optimizer.plant import FmuPlant, PlantSpec
-    return FmuPlant(PlantSpec(str(fmu), model.DESIGN_NAMES, paper_config().measures))
+    from optimizer.campaign import plant_spec
+    from optimizer.plant import FmuPlant
+    return FmuPlant(plant_spec(paper_config(), Path(fmu)))
 
 
 def _median_ms(fn, xs, repeats):
@@ -170,6 +174,8 @@ def worker_road(fmu, repeats):
         return s.getReal(read_vr)
     xs = designs(50)
     out = {}
+    plant = Plant(fmu)
+    plant.evaluate(xs[0])
     roads = (1, 2) if "road_class" in vr else (1,)
     for road in roads:
         t = time.perf_counter()
@@ -188,6 +194,8 @@ def worker_road(fmu, repeats):
                  for road in roads}
         if T == 3.0:
             cases.update(kernels)
+            # the optimizer's own evaluation of the paper's study (what it reads: the peaks)
+            cases["plant"] = lambda i: plant.evaluate(xs[i % len(xs)])
             if "ride_measures" in vr:  # the switch: the paper's peaks only
                 cases["off"] = lambda i: evaluate(xs[i % len(xs)], 1, T, measures=False)
         times = {k: [] for k in cases}
@@ -317,10 +325,13 @@ def measure_road(fmu, repeats, compare=None):
                  "value": f"{r['mskroad'] / r['mskbump']:.2f} x"})
     rows.append({"row": "compiled kernel (all measures) / floor (paper peaks only)",
                  "value": f"{r['mskbump'] / r['msfloor']:.2f} x"})
-    rows.append({"row": "paper evaluation on the bump (FMI, 3 s) / floor (target <= 1.5)",
+    rows.append({"row": "evaluation on the bump, all measures read (FMI, 3 s) / floor",
                  "value": f"{r['ms1'] / r['msfloor']:.2f} x",
                  "note": f"FMI and the slave's Python: {r['ms1'] - r['mskbump']:.3f} ms per "
                          f"evaluation beside the kernel's {r['mskbump']:.3f} ms"})
+    rows.append({"row": "paper evaluation, the optimizer's plant (FMI, 3 s)", "ms": r["msplant"]})
+    rows.append({"row": "paper evaluation, the optimizer's plant / floor (target <= 1.5)",
+                 "value": f"{r['msplant'] / r['msfloor']:.2f} x"})
     rows.append({"row": "compiled kernel, ride_measures = 0 (paper peaks only)", "ms": r["mskoff"]})
     rows.append({"row": "evaluation on the bump, 3 s, ride_measures = 0", "ms": r["msoff"]})
     rows.append({"row": "all new measures: evaluation on / off (target <= 1.3)",

@@ -58,10 +58,11 @@ class HalfCarSeat(Fmi2Slave):
     START_TIME_KNOWN = True
 
     def __init__(self, **kwargs):
-        super().__init__(**kwargs)
+        # fmi2Reset re-creates this object, once per evaluation in an optimizer: pythonfmu's
+        # base attributes are set without its uuid, start values are copied in one go, and
+        # the pythonfmu variable objects are made only for to_xml.
+        pythonfmu_fixes.init_base(self, _PythonFmuSlave, kwargs)
         pythonfmu_fixes.release_at_exit(kwargs.get("resources"))
-        # fmi2Reset re-creates this object, once per evaluation in an optimizer: start values
-        # are copied in one go, and the pythonfmu variable objects are made only for to_xml.
         self._init_core()
 
     # -- variables: value reference = row index in variables.VARIABLES -----------------------

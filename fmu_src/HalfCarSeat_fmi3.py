@@ -131,7 +131,8 @@ class HalfCarSeat(SlaveBase, Fmi3SlaveBase, ModelExchange, CoSimulation):
         self.log(message, debug=True)
 
     def __init__(self, **kwargs):
-        super().__init__(**kwargs)
+        # fmi3Reset re-creates this object (see the end of this method)
+        pythonfmu_fixes.init_base(self, Fmi3SlaveBase, kwargs)
         pythonfmu_fixes.release_at_exit(kwargs.get("resources"))
         # Fmi3SlaveBase.__init__ sets these to None on the instance, so they go here.
         self.author = slave.AUTHOR
@@ -142,9 +143,10 @@ class HalfCarSeat(SlaveBase, Fmi3SlaveBase, ModelExchange, CoSimulation):
         self.version = slave.VERSION
         self.default_experiment = DefaultExperiment(start_time=0.0, stop_time=model.T_END,
                                                     step_size=slave.DEFAULT_STEP)
-        # fmi3Reset re-creates this object, once per evaluation in an optimizer: start values
-        # are copied in one go, and the pythonfmu3 variable objects are made only for to_xml
-        # (every call the wrapper makes on the variables is this class's own).
+        # fmi3Reset re-creates this object, once per evaluation in an optimizer: pythonfmu3's
+        # base attributes are set without its uuid, start values are copied in one go, and
+        # the pythonfmu3 variable objects are made only for to_xml (every call the wrapper
+        # makes on the variables is this class's own).
         self._init_core()
 
     # -- variables: value reference = row index in variables.VARIABLES, then time ----------

@@ -1,4 +1,6 @@
-"""Work around an exit-time double free in the pythonfmu / pythonfmu3 binaries.
+"""Work around pythonfmu's and pythonfmu3's costs and faults: an exit-time double free in
+their binaries (:func:`release_at_exit`), an over-release on an exception
+(:func:`balance_fatal_release`), the uuid drawn at every reset (:func:`init_base`).
 
 Both wrappers keep their interpreter state in a static ``std::shared_ptr`` and also reset
 it from an ``__attribute__((destructor))`` (``finalizePythonInterpreter``). At process
@@ -19,6 +21,8 @@ import atexit
 import ctypes
 import os
 import sys
+import uuid
+from collections import OrderedDict
 from pathlib import Path
 
 # Binaries already registered in this process (a loaded library's state is per path).
@@ -107,3 +111,61 @@ def balance_fatal_release(slave) -> None:
     incref.restype = None
     for obj in (slave, type(slave), slave.log_queue):
         incref(obj)
+
+
+#: What the base ``__init__`` of pythonfmu's ``Fmi2Slave`` / pythonfmu3's ``Fmi3SlaveBase``
+#: sets, per slave class and set of keyword names: ``(constants, fresh containers, taken
+#: from the keywords)``, or None where it sets something else (then it runs every time).
+_BASE_ATTRIBUTES: dict = {}
+#: Values an instance may share with the others of its class (immutable).
+_CONSTANT_TYPES = (type(None), bool, int, float, str, uuid.UUID)
+#: Containers the base ``__init__`` creates empty, one per instance.
+_FRESH_TYPES = (list, dict, OrderedDict)
+
+
+def init_base(slave, base: type, kwargs: dict) -> None:
+    """``base.__init__(slave, **kwargs)`` for pythonfmu's / pythonfmu3's slave base, at a
+    fraction of its cost.
+
+    Both wrappers call the slave class again at every fmi2Reset / fmi3Reset (an optimizer
+    resets once per evaluation), and the base ``__init__`` draws a ``uuid1`` there, 8 of its
+    11 µs. That uuid is only the ``guid`` pythonfmu writes into a modelDescription at build
+    time, which :mod:`fmu_src.build` replaces by the content-derived one; nothing reads it at
+    run time. So the first construction per class runs the real ``__init__`` and records
+    what it set: the keyword values, empty containers (made anew for every instance) and
+    constants (the uuid among them, shared by the instances of the process). Later ones set
+    the same. Anything else it sets (a newer pythonfmu) makes every construction run it.
+    """
+    key = (type(slave), frozenset(kwargs))
+    if key not in _BASE_ATTRIBUTES:
+        base.__init__(slave, **kwargs)
+        _BASE_ATTRIBUTES[key] = _recorded(slave.__dict__, kwargs)
+        return
+    known = _BASE_ATTRIBUTES[key]
+    if known is None:
+        base.__init__(slave, **kwargs)
+        return
+    constants, fresh, given = known
+    d = slave.__dict__
+    d.update(constants)
+    for name, make in fresh:
+        d[name] = make()
+    for name in given:
+        d[name] = kwargs[name]
+
+
+def _recorded(values: dict, kwargs: dict):
+    """:data:`_BASE_ATTRIBUTES`' entry for the attributes ``values`` a base ``__init__``
+    set from ``kwargs``, or None if one is neither a keyword, an empty container nor a
+    constant."""
+    constants, fresh, given = {}, [], []
+    for name, value in values.items():
+        if name in kwargs and value is kwargs[name]:
+            given.append(name)
+        elif type(value) in _FRESH_TYPES and not value:
+            fresh.append((name, type(value)))
+        elif type(value) in _CONSTANT_TYPES:
+            constants[name] = value
+        else:
+            return None
+    return constants, tuple(fresh), tuple(given)

@@ -62,13 +62,15 @@ class CampaignFailed(ConfigError):
 
 def plant_spec(cfg: CampaignConfig, fmu_path: Path) -> PlantSpec:
     """What a worker needs to simulate ``cfg``'s designs on the FMU at ``fmu_path``: the
-    fixed parameters, and one condition per scenario."""
+    fixed parameters, one condition per scenario, and the speed switch of the project's
+    FMU (set only where the FMU declares it and nothing read depends on it)."""
     conditions = tuple(Condition(tuple(s.parameters.items()), s.stop_time,
                                  f"scenarios.{s.name}.parameters") for s in cfg.scenarios)
     return PlantSpec(fmu_path=str(fmu_path), design_names=cfg.design_names,
                      measures=cfg.measures, parameters=tuple(cfg.fmu.parameters.items()),
                      stop_time=cfg.fmu.stop_time, output_interval=cfg.fmu.output_interval,
-                     conditions=conditions, tolerance=cfg.fmu.tolerance)
+                     conditions=conditions, tolerance=cfg.fmu.tolerance,
+                     switches=halfcar.output_switches())
 
 
 def check(cfg: CampaignConfig, fmu_path: Path) -> tuple[PlantSpec, ModelInfo]:

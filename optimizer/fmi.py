@@ -68,10 +68,16 @@ class _Slave:
                 pass
 
     def _set(self, settings) -> None:
-        """Set ``settings`` (ordered as given), one call per run of the same type."""
-        for kind, group in itertools.groupby(settings, key=lambda s: s[0]):
-            group = list(group)
-            getattr(self._fmu, self._SET[kind])([s[1] for s in group], [s[2] for s in group])
+        """Set ``settings``: one call per type, in the order the types first appear, each
+        type's values in the order given (FMI gives the order of values set before or in
+        Initialization Mode no meaning)."""
+        by_kind: dict[str, tuple[list, list]] = {}
+        for kind, vr, value, _ in settings:
+            vrs, values = by_kind.setdefault(kind, ([], []))
+            vrs.append(vr)
+            values.append(value)
+        for kind, (vrs, values) in by_kind.items():
+            getattr(self._fmu, self._SET[kind])(vrs, values)
 
     def get(self, kind: str, vrs: list[int]) -> list:
         if not vrs:

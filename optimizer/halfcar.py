@@ -116,6 +116,16 @@ def paper_objective() -> Objective:
     return paper_config().objective
 
 
+def output_switches() -> tuple:
+    """The project's FMU's speed switch for the plant (:class:`~optimizer.plant.OutputSwitch`):
+    ``ride_measures = 0`` leaves the ISO 2631-1 and road-holding measures uncomputed (they
+    read 0) and every other output bit for bit as it is, in about a quarter less time. The
+    plant sets it only on an FMU that declares that parameter and those outputs."""
+    from fmu_src.model import RIDE_MEASURE_NAMES
+    from .plant import OutputSwitch
+    return (OutputSwitch("ride_measures", 0, frozenset(RIDE_MEASURE_NAMES)),)
+
+
 def check_ride_measures(cfg: CampaignConfig) -> None:
     """:class:`ConfigError` if a setting of ``cfg`` (``[fmu.parameters]``, or a scenario's
     parameters over them) has ``ride_measures = 0`` and a measure of the config reads one of the

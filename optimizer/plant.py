@@ -6,13 +6,14 @@ some exporters read them only then), initialized, checked to hold every value it
 (read back), simulated and read. Any FMI scalar type can be given; numeric ones are read.
 Measures whose ``running_output`` is declared (the FMU computes the reduction itself) are
 read after one ``doStep`` over the horizon; the others' output signals are sampled every
-``output_interval`` and reduced here. Nothing is inferred from variable names. A failing
+``output_interval`` and reduced here. Nothing is inferred from variable names. An FMU's
+speed switch (:class:`OutputSwitch`, named by the spec) is set where nothing the plant reads
+depends on it. A failing
 FMI call or a non-finite result is returned as a failed :class:`Evaluation` with its reason,
 never raised.
 """
 from __future__ import annotations
 
-import itertools
 import math
 import shutil
 import sys
@@ -43,6 +44,19 @@ class Condition:
 
 
 @dataclass(frozen=True)
+class OutputSwitch:
+    """An integer parameter of an FMU that, set to ``value``, leaves ``outputs`` uncomputed
+    (they read a placeholder) and every other output as it is, bit for bit, in less time
+    (this project's FMU: ``ride_measures = 0``). The plant sets it for a simulation that
+    reads none of ``outputs``, where the FMU declares the parameter (a settable integer
+    parameter whose range holds ``value``) and every one of ``outputs``, and the spec does
+    not fix the parameter itself."""
+    parameter: str
+    value: int
+    outputs: frozenset[str]
+
+
+@dataclass(frozen=True)
 class PlantSpec:
     """What a worker needs to build a plant (picklable, small)."""
     fmu_path: str
@@ -61,6 +75,8 @@ class PlantSpec:
     #: Data files among the fixed parameters, ``(absolute path, sha256)``: an executor gives
     #: its workers pinned copies (:func:`optimizer.datafiles.pin`).
     data: tuple[tuple[str, str], ...] = ()
+    #: Speed switches the plant may set (:class:`OutputSwitch`).
+    switches: tuple[OutputSwitch, ...] = ()
 
     def condition(self, index: int) -> tuple[tuple[tuple[str, float | int | str], ...], float]:
         """Fixed parameters and stop time of condition ``index`` (its values over the spec's)."""
@@ -295,18 +311,37 @@ def _hex(text: str) -> bytes | None:
         return None
 
 
+def _rounded(value) -> int:
+    """``value`` rounded to the nearest integer, halves away from zero."""
+    x = float(value)
+    return int(math.floor(x + 0.5) if x >= 0 else -math.floor(-x + 0.5))
+
+
+def _single(value) -> float:
+    """``value`` rounded to single precision."""
+    return float(np.float32(value))
+
+
+def _same(value):
+    return value
+
+
+def _conversion(v):
+    """How the FMU variable ``v`` takes a value (:func:`_as_set`)."""
+    kind = _fixed_kind(v)
+    if kind == "integer":
+        return _rounded
+    if kind == "float":
+        return _single if v.type == "Float32" else float
+    if kind == "binary":
+        return _hex
+    return _same
+
+
 def _as_set(v, value):
     """``value`` as the FMU variable ``v`` takes it: an integer type's rounded to the nearest
     integer (halves away from zero), a Float32's rounded to single precision, Binary as bytes."""
-    kind = _fixed_kind(v)
-    if kind == "integer":
-        x = float(value)
-        return int(math.floor(x + 0.5) if x >= 0 else -math.floor(-x + 0.5))
-    if kind == "float":
-        return float(np.float32(value)) if v.type == "Float32" else float(value)
-    if kind == "binary":
-        return _hex(value)
-    return value
+    return _conversion(v)(value)
 
 
 def _setting(v, value) -> tuple:
@@ -316,10 +351,17 @@ def _setting(v, value) -> tuple:
 
 @dataclass(frozen=True)
 class _Setup:
-    """One condition's fixed values as FMI calls take them."""
+    """One condition's fixed values as FMI calls take them; ``switches``: the speed switches
+    it may set, each ``(outputs it leaves uncomputed, setting, parameter name)``."""
     settings: list
     names: list
     stop_time: float
+    switches: tuple = ()
+
+    def switched(self, outputs) -> list:
+        """The settings of the switches a simulation that reads ``outputs`` sets: those that
+        leave none of them uncomputed."""
+        return [st for skipped, st, _ in self.switches if skipped.isdisjoint(outputs)]
 
 
 class NotHeld(Exception):
@@ -334,6 +376,7 @@ class FmuPlant:
     _dir: str = field(default="", init=False)
     _fmu: object = field(default=None, init=False)
     _log: list = field(default_factory=list, init=False)
+    _readers: dict = field(default_factory=dict, init=False)
 
     def __post_init__(self):
         from fmpy import extract
@@ -343,6 +386,10 @@ class FmuPlant:
         extract(self.spec.fmu_path, self._dir)
         v = self.info.variables
         self._design_vars = [v[n] for n in self.spec.design_names]
+        self._design_names = list(self.spec.design_names)
+        #: per design variable: its setting without the value, and how it takes a value
+        self._design_setters = [(x.type, x.valueReference, _before(x), _conversion(x))
+                                for x in self._design_vars]
         self._setups = [self._setup(i) for i in range(max(1, len(self.spec.conditions)))]
         self._tolerance = self.spec.tolerance or self.info.tolerance
         running = [m for m in self.spec.measures if m.running_output]
@@ -350,6 +397,9 @@ class FmuPlant:
         self._read_names = [m.name for m in running]
         self._read = [m.running_output for m in running]
         self._signal_names = sorted({m.output for m in self._sampled})
+        #: per condition, the speed switches an evaluation sets (by what it reads)
+        self._switches = [setup.switched(set(self._read) | set(self._signal_names))
+                          for setup in self._setups]
         try:
             self._instantiate()
         except Exception as e:  # a missing or broken binary, a refused instantiation
@@ -366,8 +416,24 @@ class FmuPlant:
         """The FMI calls that fix condition ``condition``'s parameters, prepared once."""
         v = self.info.variables
         parameters, stop_time = self.spec.condition(condition)
+        fixed = {n for n, _ in parameters}
+        switches = tuple((sw.outputs, _setting(v[sw.parameter], sw.value), sw.parameter)
+                         for sw in self.spec.switches
+                         if sw.parameter not in fixed and self._switchable(sw))
         return _Setup([_setting(v[n], x) for n, x in parameters], [n for n, _ in parameters],
-                      stop_time)
+                      stop_time, switches)
+
+    def _switchable(self, sw: OutputSwitch) -> bool:
+        """Whether the FMU declares ``sw``: its parameter (a settable integer parameter
+        whose range holds the value) and each of its outputs."""
+        v = self.info.variables.get(sw.parameter)
+        if v is None or v.causality != "parameter" or _fixed_kind(v) != "integer" \
+                or v.type == "Enumeration" or not _before(v) or getattr(v, "dimensions", None):
+            return False
+        lo, hi = self.info._range(sw.parameter)
+        outputs = self.info.variables
+        return lo <= sw.value <= hi and all(
+            name in outputs and outputs[name].causality == "output" for name in sw.outputs)
 
     def _probe(self) -> None:
         """Initialize once per condition, the design variables at the FMU's start values, and
@@ -399,41 +465,61 @@ class FmuPlant:
         self._fmu.free()
         self._instantiate()
 
-    def _initialize(self, design_values: list[float], setup: "_Setup") -> None:
+    def _initialize(self, design_values: list[float], setup: "_Setup",
+                    switches: list = ()) -> None:
+        """Reset, set the condition's fixed values, the design and ``switches`` (settings of
+        speed switches), initialize, read the values back (not the switches: one the FMU
+        ignored costs time, never a value)."""
         if not self._fresh:
             self._fmu.reset()
         self._fresh = False
-        design = [_setting(v, x) for v, x in zip(self._design_vars, design_values)]
-        self._fmu.initialize(setup.stop_time, setup.settings + design, self._tolerance)
-        self._check_held(setup.settings + design, setup.names + list(self.spec.design_names))
+        settings = setup.settings + [
+            (kind, vr, convert(x), before)
+            for (kind, vr, before, convert), x in zip(self._design_setters, design_values)]
+        self._fmu.initialize(setup.stop_time, settings + switches if switches else settings,
+                             self._tolerance)
+        self._check_held(settings, setup.names + self._design_names)
 
     def _check_held(self, settings: list, names: list[str]) -> None:
         """Raise :class:`NotHeld` naming the first value the FMU does not hold after
-        initialization (read back with the getter of its type)."""
-        for kind, group in itertools.groupby(zip(settings, names), key=lambda s: s[0][0]):
-            group = list(group)
-            got = self._fmu.get(kind, [st[1] for st, _ in group])
-            for (st, name), value in zip(group, got):
-                if kind in STRING_TYPES:
-                    value = value.decode("utf-8", "replace") if isinstance(value, bytes) else value
-                if value != st[2] and not (isinstance(value, float) and math.isnan(value)
-                                           and math.isnan(st[2])):
-                    when = ("before enterInitializationMode" if st[3]
-                            else "in Initialization Mode")
-                    raise NotHeld(f"{name} = {st[2]!r} set {when} reads {value!r} after "
-                                  f"initialization (the FMU ignores or replaces values set "
-                                  f"where FMI allows it)")
+        initialization (read back with one getter call per type)."""
+        by_kind: dict[str, list] = {}
+        for st in settings:
+            by_kind.setdefault(st[0], []).append(st[1])
+        got = {kind: iter(self._fmu.get(kind, vrs)) for kind, vrs in by_kind.items()}
+        for st, name in zip(settings, names):
+            value = next(got[st[0]])
+            if value == st[2]:
+                continue
+            if st[0] in STRING_TYPES:
+                value = value.decode("utf-8", "replace") if isinstance(value, bytes) else value
+            if value != st[2] and not (isinstance(value, float) and math.isnan(value)
+                                       and math.isnan(st[2])):
+                when = ("before enterInitializationMode" if st[3]
+                        else "in Initialization Mode")
+                raise NotHeld(f"{name} = {st[2]!r} set {when} reads {value!r} after "
+                              f"initialization (the FMU ignores or replaces values set "
+                              f"where FMI allows it)")
 
     def _values(self, names: list[str]) -> list[float]:
         """The current values of numeric variables ``names``, as floats, in that order."""
-        v = self.info.variables
+        key = tuple(names)
+        calls = self._readers.get(key)
+        if calls is None:  # one getter call per type (formed once per list of names)
+            v = self.info.variables
+            by_kind: dict[str, list[str]] = {}
+            for n in names:
+                by_kind.setdefault(v[n].type, []).append(n)
+            calls = [(kind, [v[n].valueReference for n in group], group)
+                     for kind, group in by_kind.items()]
+            if len(calls) == 1 and calls[0][2] == list(names):
+                calls = calls[0][:2]  # one type, in order: the values as they come
+            self._readers[key] = calls
+        if isinstance(calls, tuple):
+            return [float(x) for x in self._fmu.get(*calls)]
         out: dict[str, float] = {}
-        by_kind: dict[str, list[str]] = {}
-        for n in names:
-            by_kind.setdefault(v[n].type, []).append(n)
-        for kind, group in by_kind.items():
-            got = self._fmu.get(kind, [v[n].valueReference for n in group])
-            out.update(zip(group, map(float, got)))
+        for kind, vrs, group in calls:
+            out.update(zip(group, map(float, self._fmu.get(kind, vrs))))
         return [out[n] for n in names]
 
     # -- evaluation --------------------------------------------------------------------------
@@ -448,7 +534,7 @@ class FmuPlant:
         setup = self._setups[condition]
         self._log.clear()
         try:
-            self._initialize(values, setup)
+            self._initialize(values, setup, self._switches[condition])
             metrics = self._sampled_metrics(setup.stop_time) if self._sampled else {}
             if not self._sampled:
                 self._fmu.step(0.0, setup.stop_time)
@@ -492,7 +578,7 @@ class FmuPlant:
         every ``output_interval``."""
         values = [float(design[n]) for n in self.spec.design_names]
         setup = self._setups[condition]
-        self._initialize(values, setup)
+        self._initialize(values, setup, setup.switched(outputs))
         rows = self._sample(list(outputs), setup.stop_time)
         out = {"time": np.arange(rows.shape[0]) * self.spec.output_interval}
         out.update(zip(outputs, rows.T))

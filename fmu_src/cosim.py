@@ -230,7 +230,7 @@ class Simulation:
                 raise SetupError(problem)
         u = model.road_sample(settings.road, self.r, tab, t0)
         rest = model.rest_state(p, u[0], u[2])
-        self.y = tuple(a + b for a, b in zip(self.y_start, rest))
+        self.y = tuple(map(operator.add, self.y_start, rest))
         self.m, self.a = kernel.start(p, settings.road, self.r, tab, t0, self.y)
         self.x = None  # Model Exchange takes the initial sample at its first call
 
@@ -427,17 +427,27 @@ def kernel_note() -> str:
 TINY = 1e-280
 #: The decaying entries of the metrics: the Wk filter states and the running mean square.
 _DECAYING = tuple(range(model.FILTER.start, model.FILTER.stop)) + (model.M.ms_a_p_w,)
+_PICK_DECAYING = operator.itemgetter(*_DECAYING)
+_ZERO = frozenset((0.0,))
 
 
 def _flushed(y, m, a) -> tuple:
     """``(y, m, a)`` as tuples, with the state, the accelerations and the decaying metrics
     below :data:`TINY` in magnitude set to zero."""
-    y = tuple(0.0 if -TINY < v < TINY else v for v in y)
-    a = tuple(0.0 if -TINY < v < TINY else v for v in a)
     m = tuple(m)
-    if any(-TINY < m[i] < TINY and m[i] != 0.0 for i in _DECAYING):
+    # their smallest nonzero magnitude (zeros: ride_measures = 0), in C
+    if min(set(map(abs, _PICK_DECAYING(m))) - _ZERO, default=math.inf) < TINY:
         m = tuple(0.0 if i in _DECAYING and -TINY < v < TINY else v for i, v in enumerate(m))
-    return y, m, a
+    return _flush(y), m, _flush(a)
+
+
+def _flush(values) -> tuple:
+    """``values`` as a tuple, those below :data:`TINY` in magnitude set to zero (-0.0 too);
+    the common case, none of them, decided by one pass in C."""
+    values = tuple(values)
+    if min(map(abs, values)) >= TINY:
+        return values
+    return tuple(0.0 if -TINY < v < TINY else v for v in values)
 
 
 #: doSteps of this many internal steps take the road from a table of its values at the RK4

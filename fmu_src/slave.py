@@ -40,6 +40,7 @@ import enum
 import functools
 import json
 import math
+import operator
 from dataclasses import dataclass
 from typing import Any, Callable, Optional
 
@@ -155,6 +156,8 @@ _REAL_NAMES = tuple(None if v.integer or v.string else v.name for v in variables
 _REAL_PARAMETER_RANGES = {
     vr: (v.name, variables.real_range(v)) for vr, v in enumerate(variables.VARIABLES)
     if v.kind == "parameter" and not (v.integer or v.string)}
+#: The parameter tuple's values among the variables (by name).
+_PICK_PARAMETERS = operator.itemgetter(*model.PARAMETER_NAMES)
 #: FMI instances (name, resources) that have logged their first initialization.
 _INITIALIZED: set = set()
 #: The FMU state: the variables, the simulation's fields (under this key) and the slave's own.
@@ -380,7 +383,7 @@ class SlaveBase:
         metrics and outputs; the parameters are fixed from here on. Refuses a road that cannot
         be used (file, wheel off the file)."""
         d = self.__dict__
-        p = tuple([float(d[name]) for name in model.PARAMETER_NAMES])
+        p = tuple(map(float, _PICK_PARAMETERS(d)))
         try:
             self._sim.begin(p, cosim.Settings.of(d), t0, self._inputs())
         except cosim.SetupError as e:

@@ -77,7 +77,10 @@ class _Slave:
             vrs.append(vr)
             values.append(value)
         for kind, (vrs, values) in by_kind.items():
-            getattr(self._fmu, self._SET[kind])(vrs, values)
+            self._set_values(kind, vrs, values)
+
+    def _set_values(self, kind: str, vrs: list[int], values: list) -> None:
+        getattr(self._fmu, self._SET[kind])(vrs, values)
 
     def get(self, kind: str, vrs: list[int]) -> list:
         if not vrs:
@@ -165,6 +168,17 @@ def release_callbacks(callbacks) -> None:
     _targets.pop(callbacks.componentEnvironment or 0, None)
 
 
+#: FMI 2.0 types set and read through ctypes arrays kept per list of value references:
+#: ``(C type, getter, setter)`` of fmpy's FMU2Slave. fmpy's ``getReal``/``setReal`` make both
+#: arrays at every call and read the values back element by element, about 3 µs each of the
+#: four calls an evaluation makes (about 5 % of the paper's evaluation).
+_FMI2_ARRAYS = {"Real": ("fmi2Real", "fmi2GetReal", "fmi2SetReal"),
+                "Integer": ("fmi2Integer", "fmi2GetInteger", "fmi2SetInteger"),
+                "Enumeration": ("fmi2Integer", "fmi2GetInteger", "fmi2SetInteger")}
+#: Lists of value references whose arrays an instance keeps (a plant reads a few).
+_KEPT_ARRAYS = 64
+
+
 class Fmi2Instance(_Slave):
     """An FMI 2.0 co-simulation instance (fmpy ``FMU2Slave``)."""
     _SET, _GET = _accessors(2)
@@ -187,6 +201,37 @@ class Fmi2Instance(_Slave):
     def free(self) -> None:
         super().free()
         release_callbacks(self._callbacks)
+
+    def _arrays(self, kind: str, vrs) -> tuple:
+        """``(value references, values, count, getter, setter)`` for ``vrs`` of ``kind``: the
+        ctypes arrays made once per list of value references."""
+        key = (kind, tuple(vrs))
+        kept = self.__dict__.setdefault("_kept", {})
+        arrays = kept.get(key)
+        if arrays is None:
+            from fmpy import fmi2
+            ctype, getter, setter = _FMI2_ARRAYS[kind]
+            n = len(key[1])
+            if len(kept) >= _KEPT_ARRAYS:
+                kept.clear()
+            arrays = kept[key] = ((fmi2.fmi2ValueReference * n)(*key[1]),
+                                  (getattr(fmi2, ctype) * n)(), n,
+                                  getattr(self._fmu, getter), getattr(self._fmu, setter))
+        return arrays
+
+    def get(self, kind: str, vrs: list[int]) -> list:
+        if kind not in _FMI2_ARRAYS or not vrs:
+            return super().get(kind, vrs)
+        refs, values, n, getter, _ = self._arrays(kind, vrs)
+        getter(self._fmu.component, refs, n, values)
+        return values[:]
+
+    def _set_values(self, kind: str, vrs: list[int], values: list) -> None:
+        if kind not in _FMI2_ARRAYS:
+            return super()._set_values(kind, vrs, values)
+        refs, buffer, n, _, setter = self._arrays(kind, vrs)
+        buffer[:] = values
+        setter(self._fmu.component, refs, n, buffer)
 
     def initialize(self, stop_time, settings, tolerance=None):
         # Values go in before enterInitializationMode wherever FMI allows it (fmpy does the

@@ -116,3 +116,28 @@ def test_a_switch_whose_outputs_the_fmu_lacks_is_not_set(fmu_path):
     switch = OutputSwitch("ride_measures", 0, frozenset({"no_such_output"}))
     with FmuPlant(_paper(fmu_path, switches=(switch,))) as plant:
         assert _switch_settings(plant) == []
+
+
+def test_the_flush_of_tiny_values_follows_its_rule_on_any_mix():
+    # the rule, written here: state and accelerations below TINY in magnitude read +0.0 (-0.0
+    # too); in the metrics only the decaying slots, and only if one of them is tiny and not 0
+    import random
+    from fmu_src import cosim
+    tiny, decaying = cosim.TINY, set(cosim._DECAYING)
+
+    def rule(y, m, a):
+        flat = lambda vs: tuple(0.0 if abs(v) < tiny else v for v in vs)  # noqa: E731
+        if any(i in decaying and 0.0 < abs(v) < tiny for i, v in enumerate(m)):
+            m = tuple(0.0 if i in decaying and abs(v) < tiny else v for i, v in enumerate(m))
+        return flat(y), tuple(m), flat(a)
+
+    rng = random.Random(7)
+    pool = [0.0, -0.0, 1e-300, -1e-300, 5e-324, 0.99e-280, -1.01e-280, 1.0, -2.5, 1e-200]
+    for _ in range(5000):
+        y = tuple(rng.choice(pool) for _ in range(10))
+        a = tuple(rng.choice(pool) for _ in range(5))
+        m = tuple(rng.choice(pool) if rng.random() < 0.3 else 0.0
+                  for _ in range(len(model.METRIC_SLOT_NAMES)))
+        got, want = cosim._flushed(y, m, a), rule(y, m, a)
+        assert [[repr(v) for v in part] for part in got] == \
+            [[repr(v) for v in part] for part in want], (y, m, a)

@@ -241,22 +241,17 @@ def accelerations(y, p, u_f, du_f, u_r, du_r):
 
 
 @jitable
-def susp_deflections(y, p):
-    """Front and rear suspension deflections ``x_w - (x_v -+ L theta)`` of state ``y``."""
-    _, x_wf, x_wr, x_v, theta = y[POSITIONS]
-    L_f, L_r, _ = p[_LENGTHS]
-    return x_wf - (x_v - L_f * theta), x_wr - (x_v + L_r * theta)
-
-
-@jitable
 def deflections(y, p, u_f, u_r):
-    """Tire, suspension and seat deflections of state ``y`` over road heights ``u_f, u_r``."""
+    """Tire, suspension (``x_w - (x_v -+ L theta)``) and seat deflections of state ``y``
+    over road heights ``u_f, u_r``, in :data:`DEFLECTION_NAMES`' order (the suspension's
+    do not depend on the road)."""
     x_p, x_wf, x_wr, x_v, theta = y[POSITIONS]
-    e_sf, e_sr = susp_deflections(y, p)
+    L_f, L_r, L_p = p[_LENGTHS]
     return (x_wf - u_f,                                   # tire_defl_f
             x_wr - u_r,                                   # tire_defl_r
-            e_sf, e_sr,                                   # susp_defl_f, susp_defl_r
-            x_v - p[P.L_p] * theta - x_p)                 # seat_defl
+            x_wf - (x_v - L_f * theta),                   # susp_defl_f
+            x_wr - (x_v + L_r * theta),                   # susp_defl_r
+            x_v - L_p * theta - x_p)                      # seat_defl
 
 
 @jitable
@@ -331,7 +326,7 @@ def record_holding(c, y, p, u, h, F_sf, F_sr):
         min_f = F_f + F_sf
     if F_r + F_sr < min_r:
         min_r = F_r + F_sr
-    e_f, e_r = susp_deflections(y, p)
+    _, _, e_f, e_r, _ = deflections(y, p, 0.0, 0.0)
     if e_f >= travel or -e_f >= travel:
         over_f += h
     if e_r >= travel or -e_r >= travel:
@@ -594,7 +589,7 @@ def ride_rates(z, y, p, u, a_p: float) -> tuple:
     raw_f, raw_r = raw_tire_forces(y, p, u)
     F_f, F_r = tire_forces(y, p, u)
     travel = p[P.susp_travel]
-    e_f, e_r = susp_deflections(y, p)
+    _, _, e_f, e_r, _ = deflections(y, p, 0.0, 0.0)
     return iso2631.derivative(w, a_p) + (
         a2, a2 * a2, (a2 - z[Z.ms_a_p_w]) / iso2631.TAU_MTVV, a_p * a_p, F_f * F_f, F_r * F_r,
         1.0 if raw_f + F_sf < 0.0 else 0.0, 1.0 if raw_r + F_sr < 0.0 else 0.0,

@@ -1,4 +1,5 @@
-"""The outputs of a finished campaign: tables, result.json, report.md and the plots.
+"""The outputs of a finished campaign: tables, result.json, the SSP files, report.md and
+the plots.
 
 Each file is written whole to a temporary name and renamed (:mod:`optimizer.atomic`), so a
 run folder never holds half a file; all of them can be rewritten from the run store.
@@ -42,6 +43,51 @@ def write_tables(result: CampaignResult, trials: Iterable[Trial], problem: Probl
     write_csv(run_dir / "history.csv", list(cols), ([h[k] for k in cols] for h in result.history))
     study.write_tables(result, run_dir)
     write_json(run_dir / "result.json", result.to_dict())
+
+
+def step_of(cfg: CampaignConfig, stop_time: float) -> float:
+    """The plant's communication step: one step over the run where the FMU reduces every
+    measure itself, else the output interval (:class:`~optimizer.plant.FmuPlant`)."""
+    return stop_time if all(m.running_output for m in cfg.measures) else cfg.fmu.output_interval
+
+
+def write_handover(result: CampaignResult, cfg: CampaignConfig, fmu_path: Path,
+                   run_dir: Path) -> list[str]:
+    """The designs in SSP (:mod:`optimizer.ssp`) for the tools engineers work in: the
+    kind's designs of note (``best.ssv``, ``knee.ssv``), ``baseline.ssv`` and
+    ``reference-NAME.ssv`` (the design variables in the FMU's units), and per design of
+    note a system package (``best.ssp``: the FMU, the design, each scenario's fixed values
+    and stop time). Returns the files written."""
+    from . import ssp
+    from .campaign import plant_spec
+    model = ssp.Model.read(fmu_path)
+    names = result.design_names
+    report = cfg.report
+    noted = result.study.handed_over(result, report)
+    sets = [(stem, label, t) for stem, label, t in noted]
+    if result.baseline is not None:
+        sets.append(("baseline", report.baseline_label, result.baseline))
+    sets += [(f"reference-{ssp.safe_stem(k)}", report.label(k), t)
+             for k, t in result.references.items()]
+    written = []
+    for stem, label, t in sets:
+        design = {n: t.design[n] for n in names}
+        ssp.write_parameter_set(run_dir / f"{stem}.ssv", stem, design, model,
+                                f"{label}: {cfg.name}")
+        written.append(f"{stem}.ssv")
+    spec = plant_spec(cfg, fmu_path)
+    conditions = []
+    for i in range(max(1, len(cfg.scenarios))):
+        parameters, stop_time = spec.condition(i)
+        conditions.append(ssp.Condition(cfg.scenarios[i].name if cfg.scenarios else "",
+                                        dict(parameters), stop_time, step_of(cfg, stop_time)))
+    read = list(dict.fromkeys(m.running_output or m.output for m in cfg.measures))
+    for stem, label, t in noted:
+        ssp.system_package(run_dir / f"{stem}.ssp", model, stem,
+                           {n: t.design[n] for n in names}, conditions, read,
+                           f"{label}: {cfg.name}")
+        written.append(f"{stem}.ssp")
+    return written
 
 
 def plotted_designs(result: CampaignResult, report: ReportConfig) -> dict[str, dict[str, float]]:

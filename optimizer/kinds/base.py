@@ -191,6 +191,15 @@ class StudyKind:
         label = report.best_label if result.best.feasible is not False else INFEASIBLE_LABEL
         return [(f"{label}{mine}", result.best)]
 
+    #: The file stem of the kind's designs of note in the run folder's SSP parameter sets
+    #: and system packages (``best.ssv``, ``best.ssp``).
+    handover_stem: ClassVar[str] = "best"
+
+    def handed_over(self, result, report) -> list[tuple[str, str, Any]]:
+        """The designs of note as the run folder hands them to other tools (SSP files):
+        ``(file stem, label, Trial)`` for each of :meth:`own`'s."""
+        return [(self.handover_stem, label, t) for label, t in self.own(result, report)]
+
     def result_fields(self) -> dict:
         """The kind's keys in result.json (after the common ones)."""
         return {}

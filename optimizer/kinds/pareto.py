@@ -35,6 +35,7 @@ class ParetoStudy(StudyKind):
     step_name, member_name = "generation", "individual"
     history_columns = ("generation", "evaluations", "front", "hypervolume", "failed")
     progress_keys = ("front", "hypervolume")
+    handover_stem = "knee"
 
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)

@@ -7,6 +7,7 @@ your own: PSO, Pareto, sensitivity, sweep, over scenarios), resume a run, or sim
     python -m optimizer run FILE.toml         # a study from a config file
     python -m optimizer resume RUN_DIR        # continue an interrupted run
     python -m optimizer simulate [FILE.toml|NAME] [name=value ...] [scenario=S]   # one design
+    python -m optimizer simulate [FILE.toml|NAME] --ssv best.ssv   # an SSP parameter set
     python -m optimizer config [NAME] > my.toml   # a shipped config, to edit into your own
 
 Flags override the config: --seed, --swarm-size, --iterations, --workers, --out,
@@ -14,7 +15,7 @@ Flags override the config: --seed, --swarm-size, --iterations, --workers, --out,
 budget of any study kind: PSO particles and iterations, Pareto population and
 generations, Sobol base samples N, sweep points. A resume takes only --workers, --executor,
 --scheduler, --tls-*, --fmu (the run's FMU: a resume runs no FMU the run folder names
-unless given --trust-fmu) and --trust-fmu; simulate only --fmu and --time-limit; config and
+unless given --trust-fmu) and --trust-fmu; simulate only --fmu, --time-limit and --ssv; config and
 studies none. --quiet is accepted everywhere.
 """
 from __future__ import annotations
@@ -40,9 +41,9 @@ except KeyboardInterrupt:
 _FIXED_ON_RESUME = ("seed", "swarm_size", "iterations", "out", "time_limit")
 #: Every flag but --quiet (which only silences a progress bar, so it is harmless anywhere).
 _FLAGS = ("seed", "swarm_size", "iterations", "workers", "out", "executor", "scheduler",
-          "time_limit", "fmu", *config.TLS_FIELDS)
+          "time_limit", "fmu", "ssv", *config.TLS_FIELDS)
 #: The flags each command that runs no campaign takes; any other is refused, not ignored.
-_TAKES = {"simulate": ("fmu", "time_limit"), "config": (), "studies": ()}
+_TAKES = {"simulate": ("fmu", "time_limit", "ssv"), "config": (), "studies": ()}
 
 
 def _absolute(path: str) -> str:
@@ -75,6 +76,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="seconds per evaluation (default: derived from the first evaluations)")
     p.add_argument("--fmu", help="FMU to optimize (default: the project's HalfCarSeat.fmu, "
                                  "built once into ~/.cache/halfcar-fmu/fmu-<hash>/)")
+    p.add_argument("--ssv", help="simulate: the values of an SSP parameter set (.ssv: a run "
+                                 "folder's best.ssv, or one from another tool), in its units")
     p.add_argument("--trust-fmu", action="store_true",
                    help="resume: load the FMU the run folder names (its code runs)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -245,6 +248,17 @@ def _simulate(args: argparse.Namespace) -> int:
               for n in cfg.design_names}
     fixed = dict(cfg.fmu.parameters)
     stop_time = cfg.fmu.stop_time
+    if args.ssv:  # before the name=value pairs, which override it
+        from .ssp import Model, read_parameters
+        for p in read_parameters(args.ssv, Model.read(fmu_path)):
+            if p.name in design:
+                design[p.name] = float(p.value)
+            else:
+                try:  # settable, as a fixed value of the config would have to be
+                    info._check_fixed(p.name, p.value, f'{args.ssv}: <Parameter name="{p.name}">')
+                except PlantError as e:
+                    raise ConfigError(str(e)) from None
+                fixed[p.name] = p.value
     for pair in pairs:
         name, sep, text = pair.partition("=")
         if not sep or not name:

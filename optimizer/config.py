@@ -533,6 +533,7 @@ def _point(d: Any, where: str, names: tuple[str, ...]) -> dict[str, float]:
 
 def from_dict(d: dict) -> CampaignConfig:
     """Build and check a configuration from parsed TOML."""
+    d = _ssv_designs(d, os.getcwd())
     _table(d, "config", {"name", "fmu", "design", "objective", "run", "baseline",
                          "references", "report", "study", "scenarios", *kinds.KINDS})
     design = _design(d.get("design", {}))
@@ -580,7 +581,17 @@ def load(path: str | Path) -> CampaignConfig:
         d = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"config file {str(path)!r}: {e}") from None
-    return _tls_beside(_beside(from_dict(d), path.parent), path.parent)
+    return _tls_beside(_beside(from_dict(_ssv_designs(d, path.parent)), path.parent),
+                       path.parent)
+
+
+def _ssv_designs(d: dict, folder) -> dict:
+    """``[baseline] ssv = "file.ssv"`` and ``[references.NAME] ssv = ...``: the designs
+    those SSP parameter sets hold (:func:`optimizer.ssp.designs_from_ssv`)."""
+    if not isinstance(d, dict):
+        return d
+    from .ssp import designs_from_ssv
+    return designs_from_ssv(d, folder)
 
 
 def _beside(cfg: CampaignConfig, folder: Path) -> CampaignConfig:

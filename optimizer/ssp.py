@@ -1,8 +1,8 @@
 """SSP 1.0 (System Structure and Parameterization, Modelica Association) for any FMU.
 
 Parameter sets (``.ssv``) name the FMU's variables in SSP's types (Real, Integer, Boolean,
-String, Enumeration by item name, Binary) with the units the modelDescription declares,
-defined as SSP ``Unit`` elements from its ``UnitDefinitions``. A system package (``.ssp``)
+String, Binary; an Enumeration as the Integer FMI sets) with the units the modelDescription
+declares, defined as SSP ``Unit`` elements from its ``UnitDefinitions``. A system package (``.ssp``)
 holds a ``SystemStructure.ssd`` with the FMU as its one component, the parameter sets bound
 to it (the fixed values, then the design: a later binding wins) and the run's stop time as
 the default experiment; the plant's communication step, which SSP 1.0 has no element for,
@@ -123,12 +123,10 @@ def _typed(parent: ET.Element, ns: str, v, value: Any, unit: str) -> None:
         _el(parent, ns, "Real", **attrs(value=None if value is None else _double(value)),
             unit=unit or None)
     elif v.type == "Enumeration":
-        names = {n: i for i, n in _items(v).items()}.get(int(value)) if value is not None \
-            and not isinstance(value, str) else value
-        if value is None or names is not None:
-            _el(parent, ns, "Enumeration", **attrs(value=names))
-        else:  # a value no item names: written as its number
-            _el(parent, ns, "Integer", value=str(int(value)))
+        # As the number FMI sets (fmi2SetInteger): fmpy's and OMSimulator's SSP importers
+        # read no <Enumeration> (an item name); an item name given is written as its value.
+        _el(parent, ns, "Integer", **attrs(value=None if value is None else str(
+            _items(v)[value] if isinstance(value, str) else int(value))))
     elif v.type in INTEGER_TYPES:
         _el(parent, ns, "Integer", **attrs(value=None if value is None else str(int(value))))
     elif v.type in BOOLEAN_TYPES:
@@ -240,21 +238,29 @@ def _definable(model: Model) -> set[str]:
     return {n for n, u in model.units.items() if u.exponents is not None}
 
 
+def variant(scenario: str) -> str:
+    """The SSD of scenario ``scenario`` in a system package (scenario names are letters,
+    digits, ``_`` and ``-``, so it never is ``SystemStructure.ssd``)."""
+    return f"scenario-{scenario}.ssd"
+
+
 def system_package(path: Path, model: Model, design_name: str, design: Mapping[str, Any],
                    conditions: list[Condition], outputs: Iterable[str],
                    description: str = "") -> None:
     """Write ``path`` (``.ssp``): the FMU, the design as ``resources/<design_name>.ssv``, and
     per condition its fixed values as a parameter set and an SSD binding them before the
     design. The first condition's SSD is ``SystemStructure.ssd`` (what a tool opens by
-    default); with scenarios each has its own SSD too, ``<scenario>.ssd`` (an SSP variant),
-    all sharing the one FMU and the one design."""
+    default); with scenarios each has its own SSD too, :func:`variant` (an SSP variant), all
+    sharing the one FMU and the one design: one archive per design, not per scenario, so
+    that the FMU and the design are stored once and a tool offers the scenarios as the
+    variants of one system."""
     fmu = f"{RESOURCES}/{Path(model.path).name}"
     design_file = f"{RESOURCES}/{safe_stem(design_name)}.ssv"
     files: dict[str, bytes] = {design_file: parameter_set(design_name, design, model,
                                                           description)}
     outputs = list(outputs)
     for i, c in enumerate(conditions):
-        fixed = f"{RESOURCES}/{safe_stem(c.name) if c.name else 'fixed'}.ssv"
+        fixed = f"{RESOURCES}/fixed{'-' + c.name if c.name else ''}.ssv"
         files[fixed] = parameter_set(c.name or "fixed", c.parameters, model,
                                      f"fixed values of scenario {c.name}" if c.name
                                      else "fixed values of the run")
@@ -263,7 +269,7 @@ def system_package(path: Path, model: Model, design_name: str, design: Mapping[s
         if i == 0:
             files["SystemStructure.ssd"] = ssd
         if c.name:
-            files[f"{safe_stem(c.name)}.ssd"] = ssd
+            files[variant(c.name)] = ssd
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
         # fixed timestamps: the same run writes the same archive
@@ -359,6 +365,9 @@ def _value(p, v, units: dict[str, Unit], model: Model, where: str):
             x = items[p.value]
         elif kind == "Integer":
             x = int(p.value)
+            if items and x not in items.values():
+                raise SspError(f"{where}: <Integer value=\"{x}\"> must be one of "
+                               f"{', '.join(f'{i} ({n})' for n, i in items.items())}")
         else:
             raise SspError(f"{where}: <{kind}> given, the FMU's {p.name} is an Enumeration "
                            f"({', '.join(items)})")
@@ -376,8 +385,9 @@ def _value(p, v, units: dict[str, Unit], model: Model, where: str):
             raise SspError(f"{where}: <{kind}> given, the FMU's {p.name} is String")
         x = p.value
     elif v.type in BINARY_TYPES:
-        raise SspError(f"{where}: the FMU's {p.name} is Binary; parameter sets are read for "
-                       f"numbers, booleans and strings")
+        if kind != "Binary":
+            raise SspError(f"{where}: <{kind}> given, the FMU's {p.name} is Binary")
+        x = p.value.lower()  # hexadecimal digits, as a fixed value of the config
     else:
         raise SspError(f"{where}: the FMU's {p.name} is {v.type}, which cannot be set")
     if isinstance(x, (int, float)) and not isinstance(x, bool):
@@ -430,3 +440,57 @@ def read_design(path: str | Path, model: Model, names: Iterable[str], where: str
         raise SspError(f"{path}: no <Parameter name=\"{missing[0]}\"> (every design variable "
                        f"needs a value; {where})")
     return {n: design[n] for n in names}
+
+
+def designs_from_ssv(d: dict, folder: str | os.PathLike) -> dict:
+    """``d`` (a configuration as TOML parses it) with each ``[baseline]`` and
+    ``[references.NAME]`` that names a parameter set (``ssv = "file.ssv"``, a relative path
+    taken from ``folder``) replaced by the design the file holds, read against the config's
+    FMU (:func:`read_design`). Without such a table, ``d`` itself."""
+    refs = d.get("references")
+    tables = [("baseline", d.get("baseline"))] + (
+        [(f"references.{k}", v) for k, v in refs.items()] if isinstance(refs, dict) else [])
+    wanted = [(where, t) for where, t in tables if isinstance(t, dict) and "ssv" in t]
+    if not wanted:
+        return d
+    design = d.get("design")
+    names = tuple(design) if isinstance(design, dict) else ()
+    model = _config_model(d, folder, wanted[0][0])
+    out = {**d, "references": dict(refs) if isinstance(refs, dict) else refs}
+    for where, t in wanted:
+        others = sorted(set(t) - {"ssv"})
+        if others:
+            raise SspError(f"{where}: ssv names the whole design; {others[0]} cannot stand "
+                           f"beside it")
+        if not isinstance(t["ssv"], str) or not t["ssv"]:
+            raise SspError(f"{where}.ssv = {t['ssv']!r} must be the path of an .ssv file")
+        path = Path(folder, t["ssv"]) if not os.path.isabs(t["ssv"]) else Path(t["ssv"])
+        values = read_design(os.path.normpath(path), model, names, f"[{where}]")
+        if where == "baseline":
+            out["baseline"] = values
+        else:
+            out["references"][where.split(".", 1)[1]] = values
+    return out
+
+
+def _config_model(d: dict, folder, where: str) -> Model:
+    """The modelDescription of the FMU configuration ``d`` names (the project's for an
+    empty ``fmu.path``)."""
+    fmu = d.get("fmu") if isinstance(d.get("fmu"), dict) else {}
+    path = fmu.get("path", "")
+    if not isinstance(path, str):
+        raise ConfigError(f"fmu.path = {path!r} must be a string")
+    if path:
+        path = path if os.path.isabs(path) else os.path.join(folder, path)
+        if not os.path.isfile(path):
+            raise SspError(f"{where}.ssv: fmu.path = {path!r} does not exist (a parameter "
+                           f"set is read against the FMU's variables and units)")
+    else:
+        from .halfcar import project_fmu
+        path = str(project_fmu())
+    from .plant import ModelInfo, PlantError
+    try:
+        ModelInfo.read(path)  # a readable FMI 2.0/3.0 co-simulation FMU, else one line
+    except PlantError as e:
+        raise SspError(f"{where}.ssv: {e}") from None
+    return Model.read(path)

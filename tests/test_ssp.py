@@ -348,17 +348,25 @@ def compare(run_dir: Path) -> None:
     best = result["best"]
     print(f"{run_dir.name}: F = {best['objective']!r} (result.json)")
     scenarios = [s.name for s in cfg.scenarios] or [""]
+    problem = cfg.problem()
     worst = 0.0
+    metrics = {}
     with tempfile.TemporaryDirectory() as tmp:
         for sc in scenarios:
             got = simulate_package(run_dir / "best.ssp", sc, Path(tmp))
             for m in cfg.measures:
-                want = best["metrics"][f"{sc}.{m.name}" if sc else m.name]
-                r = rel(got[m.running_output or m.output], want)
+                key = f"{sc}.{m.name}" if sc else m.name
+                want = best["metrics"][key]
+                value = got[m.running_output or m.output]
+                metrics[problem.metric_key(key)] = value
+                r = rel(value, want)
                 worst = max(worst, r)
-                print(f"  {sc or '-':10s} {m.name:22s} fmpy {got[m.running_output]!r:24} "
-                      f"report {want!r:24} rel {r:.1e}")
-    print(f"  largest relative difference: {worst:.1e}")
+                print(f"  {sc or '-':10s} {m.name:22s} fmpy {value!r:24} report {want!r:24} "
+                      f"rel {r:.1e}")
+    f = problem.rescore(best["design"], metrics, "ok", "").objective
+    same = "bit for bit" if f == best["objective"] else f"rel {rel(f, best['objective']):.1e}"
+    print(f"  F from fmpy's measures {f!r}, report {best['objective']!r} ({same})")
+    print(f"  largest relative difference of a measure: {worst:.1e}")
 
 
 if __name__ == "__main__":

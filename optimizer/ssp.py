@@ -90,6 +90,13 @@ class Model:
             unit = getattr(declared, "unit", None)
         return unit or ""
 
+    def ssp_unit(self, name: str) -> str:
+        """The unit an SSP file gives the Real variable ``name``: its declared unit where
+        the modelDescription defines it with a BaseUnit (SSP's Unit needs one), else none."""
+        unit = self.unit_of(name)
+        u = self.units.get(unit)
+        return unit if u is not None and u.exponents is not None else ""
+
 
 # -- writing -------------------------------------------------------------------------------
 
@@ -117,34 +124,38 @@ def _items(v) -> dict[str, int]:
 def _typed(parent: ET.Element, ns: str, v, value: Any, unit: str) -> None:
     """The type element of a parameter (``ssv``) or connector (``ssc``) of variable ``v``;
     ``value`` None: a connector's (no value)."""
-    def attrs(**a):
-        return a if value is not None else {k: x for k, x in a.items() if k != "value"}
-    if v.type in FLOAT_TYPES:
-        _el(parent, ns, "Real", **attrs(value=None if value is None else _double(value)),
-            unit=unit or None)
-    elif v.type == "Enumeration":
-        # As the number FMI sets (fmi2SetInteger): fmpy's and OMSimulator's SSP importers
-        # read no <Enumeration> (an item name); an item name given is written as its value.
-        _el(parent, ns, "Integer", **attrs(value=None if value is None else str(
-            _items(v)[value] if isinstance(value, str) else int(value))))
-    elif v.type in INTEGER_TYPES:
-        _el(parent, ns, "Integer", **attrs(value=None if value is None else str(int(value))))
-    elif v.type in BOOLEAN_TYPES:
-        _el(parent, ns, "Boolean", **attrs(value=None if value is None else
-                                           ("true" if value else "false")))
-    elif v.type in STRING_TYPES:
-        _el(parent, ns, "String", **attrs(value=None if value is None else str(value)))
-    elif v.type in BINARY_TYPES:
-        _el(parent, ns, "Binary", **attrs(value=None if value is None else str(value)))
+    kind = _ssp_type(v)
+    if kind:
+        _el(parent, ns, kind, value=None if value is None else _text(v, kind, value),
+            unit=(unit or None) if kind == "Real" else None)
 
 
-def _units(parent: ET.Element, ns: str, model: Model, names: Iterable[str]) -> set[str]:
-    """A ``Units`` element defining the units of variables ``names`` that the
-    modelDescription defines with a BaseUnit; returns the units defined."""
-    used = sorted({u for u in map(model.unit_of, names)
-                   if u in model.units and model.units[u].exponents is not None})
+def _ssp_type(v) -> str:
+    """The SSP type of FMU variable ``v`` (``""``: none, a Clock). An Enumeration is the
+    Integer FMI sets (fmi2SetInteger): fmpy's and OMSimulator's SSP importers read no
+    ``<Enumeration>`` (an item name)."""
+    return ("Real" if v.type in FLOAT_TYPES else "Integer" if v.type in INTEGER_TYPES
+            else "Boolean" if v.type in BOOLEAN_TYPES else "String" if v.type in STRING_TYPES
+            else "Binary" if v.type in BINARY_TYPES else "")
+
+
+def _text(v, kind: str, value: Any) -> str:
+    if kind == "Real":
+        return _double(value)
+    if kind == "Integer":  # an Enumeration's item name as its value
+        return str(_items(v)[value] if isinstance(value, str) else int(value))
+    if kind == "Boolean":
+        return "true" if value else "false"
+    return str(value)
+
+
+def _units(parent: ET.Element, ns: str, model: Model, names: Iterable[str]) -> None:
+    """A ``Units`` element defining the units of the Real variables ``names`` that the
+    modelDescription defines with a BaseUnit (the units the values name)."""
+    used = sorted({model.ssp_unit(n) for n in names
+                   if _ssp_type(model.variables[n]) == "Real"} - {""})
     if not used:
-        return set()
+        return
     units = _el(parent, ns, "Units")
     for name in used:
         u = model.units[name]
@@ -154,7 +165,6 @@ def _units(parent: ET.Element, ns: str, model: Model, names: Iterable[str]) -> s
         if u.offset != 0.0:
             base["offset"] = _double(u.offset)
         _el(_el(units, SSC, "Unit", name=name), SSC, "BaseUnit", **base)
-    return set(used)
 
 
 def _xml(root: ET.Element) -> bytes:
@@ -171,11 +181,9 @@ def parameter_set(name: str, values: Mapping[str, Any], model: Model,
                description=description or None,
                generationTool="halfcar-pso (python -m optimizer)")
     params = _el(root, SSV, "Parameters")
-    defined = _definable(model)
     for n, value in values.items():
-        unit = model.unit_of(n)
         _typed(_el(params, SSV, "Parameter", name=n), SSV, model.variables[n], value,
-               unit if unit in defined else "")
+               model.ssp_unit(n))
     _units(root, SSV, model, values)
     return _xml(root)
 
@@ -221,8 +229,7 @@ def system_description(name: str, model: Model, fmu: str, bindings: list[str],
         connectors = _el(comp, SSD, "Connectors")
         for n in outputs:
             _typed(_el(connectors, SSD, "Connector", name=n, kind="output"), SSC,
-                   model.variables[n], None, model.unit_of(n) if model.unit_of(n) in
-                   _definable(model) else "")
+                   model.variables[n], None, model.ssp_unit(n))
     pb = _el(comp, SSD, "ParameterBindings")
     for source in bindings:
         _el(pb, SSD, "ParameterBinding", source=source)
@@ -232,10 +239,6 @@ def system_description(name: str, model: Model, fmu: str, bindings: list[str],
     _units(root, SSD, model, outputs)
     _el(root, SSD, "DefaultExperiment", startTime="0.0", stopTime=_double(condition.stop_time))
     return _xml(root)
-
-
-def _definable(model: Model) -> set[str]:
-    return {n for n, u in model.units.items() if u.exponents is not None}
 
 
 def variant(scenario: str) -> str:
@@ -254,7 +257,7 @@ def system_package(path: Path, model: Model, design_name: str, design: Mapping[s
     sharing the one FMU and the one design: one archive per design, not per scenario, so
     that the FMU and the design are stored once and a tool offers the scenarios as the
     variants of one system."""
-    fmu = f"{RESOURCES}/{Path(model.path).name}"
+    fmu = f"{RESOURCES}/{safe_stem(Path(model.path).name)}"
     design_file = f"{RESOURCES}/{safe_stem(design_name)}.ssv"
     files: dict[str, bytes] = {design_file: parameter_set(design_name, design, model,
                                                           description)}

@@ -161,7 +161,7 @@ FUNCTIONS = ("integrate", "road_samples", "start", "metric_values")
 #: numba's fast-math flags for the kernel: none. {"contract"} (LLVM fuses a multiplication
 #: and an addition into one FMA, one rounding instead of two) takes a quarter off the 3 s
 #: evaluation (measured 0.20 -> 0.15 ms), but moves the results by about 1e-15 from the
-#: pure-Python path, which the FMU gives bit for bit (tests/test_fmu.py, the validator's
+#: pure-Python path, which the FMU gives bit for bit (tests/fmu_src/test_fmu.py, the validator's
 #: c-host-other-python); "no NaN/inf" would void the divergence check, reassociation the
 #: order of the sums.
 FASTMATH: set = set()

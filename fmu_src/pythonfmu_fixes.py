@@ -62,7 +62,7 @@ def _embedded() -> bool:
 #: (fmi2FreeInstance) and ``initialize`` (fmi2Reset) release them again. Upstream source:
 #: https://github.com/NTNU-IHB/PythonFMU and https://github.com/stephensmith25/PythonFMU3,
 #: ``pythonfmu-export/src/pythonfmu/PySlaveInstance.cpp``. Measured in pythonfmu 0.7.0 and
-#: pythonfmu3 0.3.4 by tests/test_guard.py::test_reference_counts_survive_a_refused_call
+#: pythonfmu3 0.3.4 by tests/fmu_src/test_guard.py::test_reference_counts_survive_a_refused_call
 #: (which fails once an installed version no longer over-releases). First fixed release of
 #: each (None: none known); from that version on the balance is not applied.
 FIXED_IN: dict[str, str | None] = {"pythonfmu": None, "pythonfmu3": None}

@@ -1,6 +1,6 @@
 """The FMI entry guard of both slaves (fmu_src/slave.py), through the FMUs' binaries.
 
-Each FMI call sequence runs in a child process (tests/fmi_child.py): before the guard, a NaN
+Each FMI call sequence runs in a child process (tests/fmu_src/fmi_child.py): before the guard, a NaN
 step size crashed the host (pythonfmu's over-release on an exception that skipped the
 reference balance, then a double free in fmi2FreeInstance), and a crash must be a failed
 test, not the end of the session.
@@ -32,7 +32,7 @@ def fmu(request, fmu_path, fmu3_path):
 
 
 def child(path: Path, tmp_path: Path, scenario: str, *args: str) -> dict:
-    """Run ``scenario`` of tests/fmi_child.py on the FMU in a fresh process; its JSON result."""
+    """Run ``scenario`` of tests/fmu_src/fmi_child.py on the FMU in a fresh process; its JSON result."""
     p = subprocess.run([sys.executable, str(HERE / "fmi_child.py"), str(path),
                         str(tmp_path / "unzipped"), scenario, *args],
                        capture_output=True, text=True, timeout=300)

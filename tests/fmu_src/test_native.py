@@ -267,7 +267,7 @@ def test_generic_validation_of_a_foreign_pythonfmu_fmu_before_and_after_the_shim
     def generic(path):
         proc = subprocess.run([sys.executable, "-m", "fmu_src", "validate", "--generic", str(path)],
                               capture_output=True, text=True, timeout=300,
-                              cwd=Path(__file__).resolve().parents[1])
+                              cwd=Path(__file__).resolve().parents[2])
         return {ln.split(":")[0].split(" ", 1)[1]: ln.split(" ", 1)[0]
                 for ln in proc.stdout.splitlines() if ln.startswith(("PASS", "FAIL", "SKIP"))}, proc
 

@@ -1,6 +1,6 @@
 """Random interruptions and resumes of every study kind (not collected by pytest: slow).
 
-    python tests/chaos.py [--trials N] [--fmu PATH] [--kinds pso,pareto,...] [--seed S]
+    python tests/scripts/chaos.py [--trials N] [--fmu PATH] [--kinds pso,pareto,...] [--seed S]
 
 For each study kind a reference run goes uninterrupted; then each trial starts the same run
 and sends it SIGKILL, SIGTERM or SIGINT at a random moment, resumes it (``resume --fmu``)
@@ -23,7 +23,7 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
 
 SENSITIVITY = None  # written at start: the shipped study at N = 16, batches of 32

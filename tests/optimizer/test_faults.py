@@ -33,7 +33,7 @@ from optimizer.store import RunStore
 
 pytestmark = pytest.mark.slow
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
 
 SLAVE = textwrap.dedent('''
@@ -616,7 +616,7 @@ def test_a_really_full_disk_is_one_line_and_resumes_after_space_is_freed(fmu_pat
     # No monkeypatching: the run folder is on a filesystem that fills up mid-campaign.
     args = ["--fmu", str(fmu_path), "--swarm-size", "30", "--iterations", "40", "--workers",
             "1", "--quiet", "--out", str(small_disk)]
-    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])}
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[2])}
     proc = subprocess.run([sys.executable, "-m", "optimizer", *args], env=env,
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 1, proc.stderr[-2000:]

@@ -1,4 +1,4 @@
-"""The ride figure of docs/ride.md: ``python tests/ride_plot.py [OUT.png]`` (default docs/ride.png).
+"""The ride figure of docs/ride.md: ``python tests/scripts/ride_plot.py [OUT.png]`` (default docs/ride.png).
 
 A class-C ISO 8608 road at 20 m/s (road = 2, seed 1) through the FMI 2.0 FMU, built if
 missing: the profile under the front wheel, and the seat acceleration with its ISO 2631-1
@@ -9,7 +9,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 

@@ -575,7 +575,7 @@ def test_cli_simulate_takes_any_parameter_and_prints_the_new_measures(fmu_path, 
     import os
     import subprocess
     import sys
-    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])}
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[2])}
     path = _drop_file(tmp_path)
     args = ["road=3", f"road_file={path}", "road_x0=5", "V=10", "tire_contact=1", "stop_time=3"]
     p = subprocess.run([sys.executable, "-m", "optimizer", "simulate", "--fmu", str(fmu_path),
@@ -718,7 +718,7 @@ def test_a_run_longer_than_the_iso_road_period_is_warned_about(fmu_path):
     import os
     import subprocess
     import sys
-    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])}
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[2])}
 
     def warned(*args):
         p = subprocess.run([sys.executable, "-m", "optimizer", "simulate", "--fmu",

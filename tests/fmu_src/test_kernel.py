@@ -16,7 +16,7 @@ import pytest
 
 from fmu_src import model, reference
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 #: The paper's design box: the study's, not the model's (optimizer/paper.toml, [design]).
 DESIGN_BOX = tomllib.loads((ROOT / "optimizer" / "paper.toml").read_text())["design"]
 numba = pytest.importorskip("numba")

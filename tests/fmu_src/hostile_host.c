@@ -1,5 +1,5 @@
 /* A hostile FMI host: every call sequence a buggy or malicious host can make, each in its own
- * process, counted. Run by tests/test_hostile.py with an empty environment.
+ * process, counted. Run by tests/fmu_src/test_hostile.py with an empty environment.
  *
  * usage: hostile_host VERSION LIBRARY RESOURCES TOKEN VR_PARAMETER VR_OUTPUT VR_STRING [CASE...]
  *   VERSION 2 or 3; RESOURCES a file:// URI (FMI 2.0) or a path ending in '/' (FMI 3.0);

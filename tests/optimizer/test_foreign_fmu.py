@@ -134,7 +134,7 @@ def test_simulate_any_fmu_and_any_of_its_parameters(oscillator, tmp_path):
         [objective]
         terms = [{{ output = "x", reduction = "rms", weight = 1.0 }}]
     '''))
-    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])}
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[2])}
     p = subprocess.run([sys.executable, "-m", "optimizer", "simulate", str(study), "c=4", "k=4"],
                        capture_output=True, text=True, env=env, timeout=120)
     assert p.returncode == 0, p.stderr
@@ -186,7 +186,7 @@ def run_cli(*args: str, env: dict | None = None, timeout: float = 300):
     import subprocess
     import sys
     from pathlib import Path
-    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1]), **(env or {})}
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[2]), **(env or {})}
     return subprocess.run([sys.executable, *args], capture_output=True, text=True, env=env,
                           timeout=timeout)
 

@@ -42,7 +42,7 @@ REQUIRED = {
 def _validate(*args) -> tuple[int, dict, str]:
     proc = subprocess.run([sys.executable, "-m", "fmu_src", "validate", *map(str, args)],
                           capture_output=True, text=True, timeout=600,
-                          cwd=Path(__file__).resolve().parents[1])
+                          cwd=Path(__file__).resolve().parents[2])
     results = {}
     for line in proc.stdout.splitlines():
         status, _, rest = line.partition(" ")

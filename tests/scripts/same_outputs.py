@@ -1,7 +1,7 @@
 """Whether a change leaves every output the project prints unchanged (not collected by pytest).
 
-    python tests/same_outputs.py capture DIR     # this tree's outputs into DIR
-    python tests/same_outputs.py compare A B     # every file of A equal to B's
+    python tests/scripts/same_outputs.py capture DIR     # this tree's outputs into DIR
+    python tests/scripts/same_outputs.py compare A B     # every file of A equal to B's
 
 A refactoring must not move a bit. ``capture`` builds both FMUs from this tree and records:
 every output at every communication point through fmpy (FMI 2.0 CS, FMI 3.0 CS and ME, eight
@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 INTERVALS = {"1ms": 1e-3, "7ms": 0.007, "100ms": 0.1, "3s": 3.0}
 #: Each run: its name and the optimizer's arguments.

@@ -130,7 +130,7 @@ print("ok")
 """)
     p = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
                        cwd=str(tmp_path), env={**__import__("os").environ,
-                                               "PYTHONPATH": str(__import__("pathlib").Path(__file__).parents[1])})
+                                               "PYTHONPATH": str(__import__("pathlib").Path(__file__).parents[2])})
     assert p.returncode == 0 and p.stdout.strip() == "ok", p.stderr[-2000:]
 
 

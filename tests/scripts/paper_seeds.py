@@ -1,6 +1,6 @@
 """The paper campaign on 10 seeds: prints the README's seed table (not collected by pytest).
 
-    python tests/paper_seeds.py [--seeds 10] [--workers 2] [--out runs/seeds]
+    python tests/scripts/paper_seeds.py [--seeds 10] [--workers 2] [--out runs/seeds]
 
 Each seed is a full campaign (30 particles, 50 iterations, 1530 evaluations) through the
 FMU. Compares every seed's best F with the paper's Table 2 design (2.7422 on eq. 12) and
@@ -13,7 +13,7 @@ import statistics
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout too
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # run from a checkout too
 
 from optimizer import paper_config, run_campaign  # noqa: E402
 

@@ -1,7 +1,7 @@
 """Benchmark of the study loop: the shipped robust study on 1 and 2 workers, simulations
 per second, and how the wall time grows with the number of scenarios.
 
-    python tests/benchmark_studies.py [--quick] [--fmu build/HalfCarSeat.fmu]
+    python tests/scripts/benchmark_studies.py [--quick] [--fmu build/HalfCarSeat.fmu]
 
 Prints one row per measurement (medians over repeats, runs of one row interleaved so that a
 shared machine's load falls on all of them alike). The wall time is the study loop's
@@ -21,7 +21,7 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 from optimizer import config  # noqa: E402

@@ -1,4 +1,4 @@
-"""Benchmark of the plant: ``python tests/benchmark.py [--quick]`` prints one table.
+"""Benchmark of the plant: ``python tests/scripts/benchmark.py [--quick]`` prints one table.
 
 Not a test (pytest collects only ``test_*.py``). Every row is one function returning a dict;
 ``main`` builds the FMU once, runs the rows and prints the table, so more rows (campaign wall
@@ -49,7 +49,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 from fmu_src import model  # noqa: E402

@@ -8,9 +8,9 @@ Two problems of pythonfmu 0.7's binary shape how these tests drive the FMU:
 
 * It turns a Python exception into ``fmi2Fatal`` and, on that path, releases its references
   to the slave object, its class and its log queue once too often; the slave balances them
-  before it raises (fmu_src/pythonfmu_fixes.py; test_plant.py refuses 25 designs in a row). FMI 2.0
-  allows no call after ``fmi2Fatal`` but ``fmi2FreeInstance``, so the bad-value tests use a
-  fresh instance per value and never touch it again.
+  before it raises (fmu_src/pythonfmu_fixes.py; tests/optimizer/test_plant.py refuses 25
+  designs in a row). FMI 2.0 allows no call after ``fmi2Fatal`` but ``fmi2FreeInstance``, so
+  the bad-value tests use a fresh instance per value and never touch it again.
 * Its exit-time ``finalizePythonInterpreter`` releases a static ``shared_ptr`` that exit has
   already destroyed (valgrind: "Invalid read ... inside a block free'd"); depending on the
   heap this aborted the host ("corrupted double-linked list", exit status 134). The slave

@@ -26,7 +26,7 @@ from test_campaign import KILLER
 
 pytestmark = pytest.mark.slow
 
-ROOT = Path(__file__).parents[1]
+ROOT = Path(__file__).parents[2]
 
 
 def _run(args, out, capsys=None) -> Path:
@@ -171,7 +171,7 @@ def test_shipped_pareto_study_end_to_end_and_one_vs_two_workers(fmu_path, tmp_pa
 
 
 def _kill_and_resume(args, tmp_path, kill_at, env_extra=None):
-    env = {**os.environ, "PYTHONPATH": f"{ROOT}{os.pathsep}{ROOT / 'tests'}",
+    env = {**os.environ, "PYTHONPATH": str(ROOT),
            "KILL_AT_COMMIT": str(kill_at)}
     proc = subprocess.run([sys.executable, "-c", KILLER, *args, "--workers", "1", "--quiet",
                            "--out", str(tmp_path / "cut")], env=env, capture_output=True,

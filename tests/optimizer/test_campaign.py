@@ -161,7 +161,7 @@ def test_kill_9_then_resume_gives_the_identical_result(fmu_path, tmp_path, kill_
     # The campaign process kills itself with SIGKILL at a chosen commit (no timing involved).
     args = ["--fmu", str(fmu_path), "--swarm-size", "6", "--iterations", "6", "--seed", "2",
             "--workers", "1", "--quiet"]
-    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1]),
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[2]),
            "KILL_AT_COMMIT": str(kill_at)}
     proc = subprocess.run([sys.executable, "-c", KILLER, *args, "--out", str(tmp_path / "cut")],
                           env=env, capture_output=True, timeout=300)
@@ -291,7 +291,7 @@ def test_cli_reports_config_errors_in_one_line(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text("name = 'x'\n[design]\nk_sf = [2.0, 1.0]\n[objective]\n"
                    "terms = [{output = 'a_p', reduction = 'absmax', weight = 1}]\n")
-    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])}
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[2])}
     p = subprocess.run([sys.executable, "-m", "optimizer", "run", str(bad)], capture_output=True,
                        text=True, env=env, cwd=tmp_path)
     assert p.returncode == 2
@@ -302,7 +302,7 @@ def test_cli_reports_config_errors_in_one_line(tmp_path):
 
 
 def test_cli_simulate_prints_the_reference_metrics(fmu_path):
-    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])}
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[2])}
     p = subprocess.run([sys.executable, "-m", "optimizer", "simulate", "--fmu", str(fmu_path),
                         "k_sf=15000", "k_sr=15000", "k_p=105000", "k_pn=2.5e6", "c_sf=1216.62",
                         "c_sr=99.99", "c_p=170.34"], capture_output=True, text=True, env=env)
@@ -313,7 +313,7 @@ def test_cli_simulate_prints_the_reference_metrics(fmu_path):
 
 
 def test_cli_config_writes_the_embedded_default_that_loads_back(tmp_path):
-    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])}
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[2])}
     p = subprocess.run([sys.executable, "-m", "optimizer", "config"], capture_output=True,
                        text=True, env=env)
     assert p.returncode == 0
@@ -328,7 +328,7 @@ def test_the_cli_imports_no_plotting_or_statistics_library_it_does_not_use():
     code = ("import sys, optimizer.__main__, optimizer.worker; "
             "print(' '.join(m for m in ('scipy.stats', 'matplotlib', 'pymoo', 'SALib') "
             "if m in sys.modules))")
-    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])}
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[2])}
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
     assert p.returncode == 0, p.stderr
     assert p.stdout.split() == []
@@ -507,7 +507,7 @@ def test_a_relative_fmu_path_is_relative_to_the_config_file(fmu_path, tmp_path, 
 
 
 def test_an_enumeration_is_set_by_item_name_in_simulate_and_named_in_errors(fmu_path):
-    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])}
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[2])}
 
     def simulate(*args):
         return subprocess.run([sys.executable, "-m", "optimizer", "simulate", "--fmu",

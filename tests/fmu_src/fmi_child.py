@@ -1,6 +1,6 @@
-"""A host for one FMI call sequence, run as a child process by tests/test_guard.py.
+"""A host for one FMI call sequence, run as a child process by tests/fmu_src/test_guard.py.
 
-``python tests/fmi_child.py FMU UNZIPDIR SCENARIO`` runs ``SCENARIO`` (a function below) on
+``python tests/fmu_src/fmi_child.py FMU UNZIPDIR SCENARIO`` runs ``SCENARIO`` (a function below) on
 the FMU (FMI 2.0 or 3.0, co-simulation, through fmpy's thin ctypes layer) and prints one
 JSON line with what it observed. A crash of the binary (a double free, a segfault) is then
 the child's exit status, which the test reports, instead of the end of the test session.

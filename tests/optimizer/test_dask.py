@@ -210,7 +210,7 @@ def test_ctrl_c_on_a_dask_campaign_saves_and_resumes_to_the_same_result(fmu_path
     from pathlib import Path
     args = ["--fmu", str(fmu_path), "--swarm-size", "8", "--iterations", "400", "--seed", "4",
             "--quiet"]
-    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])}
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[2])}
     out = tmp_path / "cut"
     proc = subprocess.Popen([sys.executable, "-m", "optimizer", *args, "--executor", "dask",
                              "--workers", "2", "--out", str(out)], env=env,

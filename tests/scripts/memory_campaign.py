@@ -1,6 +1,6 @@
 """A campaign's memory against its number of designs (not collected by pytest).
 
-    python tests/memory_campaign.py [STUDY] [--swarm-size N] [--iterations K] [--workers W]
+    python tests/scripts/memory_campaign.py [STUDY] [--swarm-size N] [--iterations K] [--workers W]
 
 Runs the study (default: the paper's) and prints the campaign process's resident memory
 (VmRSS) after the commits at which 1000, 2000, ... designs have been evaluated, and the
@@ -15,7 +15,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 
 def rss_kb() -> int:

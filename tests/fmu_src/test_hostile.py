@@ -1,6 +1,6 @@
 """A host's misuse of the FMI API must not crash the FMU's host, and must get FMI's status.
 
-``tests/hostile_host.c`` is a C host (no libpython, empty environment, as a Modelica tool or a
+``tests/fmu_src/hostile_host.c`` is a C host (no libpython, empty environment, as a Modelica tool or a
 co-simulation engine runs an FMU) that makes each call sequence of a buggy or malicious host
 in its own process: NULL, garbage, freed and foreign instance and FMU state handles, NULL
 output and array pointers, wrong array lengths, freeing twice, every call in every state the

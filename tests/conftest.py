@@ -6,6 +6,7 @@ validations, host processes), ``dask`` (a cluster) and ``valgrind``; ``--all`` r
 """
 from __future__ import annotations
 
+import importlib.util
 from pathlib import Path
 
 import pytest
@@ -43,6 +44,39 @@ def fmu3_path(tmp_path_factory) -> Path:
     return build_fmi3(tmp_path_factory.mktemp("fmu3"))
 
 
+def _test_fmus_build():
+    """``tests/fmus/build.py`` (a script folder, not a package)."""
+    spec = importlib.util.spec_from_file_location("test_fmus_build",
+                                                  Path(__file__).parent / "fmus" / "build.py")
+    build = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(build)
+    return build
+
+
+class _OnFirstUse(dict):
+    """name -> FMU path, each FMU built when a test first asks for it."""
+
+    def __init__(self, make):
+        super().__init__()
+        self._make = make
+
+    def __missing__(self, name: str) -> Path:
+        self[name] = path = self._make(name)
+        return path
+
+
+@pytest.fixture(scope="session")
+def python_fmus(tmp_path_factory) -> dict[str, Path]:
+    """Test FMUs written in Python (``tests/fmus/<Name>.py``), built by pythonfmu once per
+    session, on first use: ``python_fmus["Oscillator"]`` (a damped oscillator, not our model),
+    ``"Faulty"`` (crashes, exits or hangs as a parameter says), ``"Slow"`` (slow on a cold
+    process). Shared by the session: tests read them, never change them.
+    """
+    build = _test_fmus_build()
+    out = tmp_path_factory.mktemp("python_fmus")
+    return _OnFirstUse(lambda name: build.build_python(name, out))
+
+
 @pytest.fixture(scope="session")
 def c_fmus(tmp_path_factory) -> dict[str, Path]:
     """Test FMUs written in C (``tests/fmus``), compiled with the system ``cc``:
@@ -55,11 +89,7 @@ def c_fmus(tmp_path_factory) -> dict[str, Path]:
     ``strict``: ``adaptive`` whose DefaultExperiment asks 1e-14 and steps of 3 s: one such
     doStep is too much work for its solver.
     """
-    import importlib.util
-    spec = importlib.util.spec_from_file_location("c_fmus_build",
-                                                  Path(__file__).parent / "fmus" / "build.py")
-    build = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(build)
+    build = _test_fmus_build()
     out = tmp_path_factory.mktemp("c_fmus")
     fmus = {name: build.build(name, out) for name in ("early", "typed", "adaptive")}
     typed = (build.HERE / "typed" / "modelDescription.xml").read_text()

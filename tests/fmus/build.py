@@ -1,6 +1,7 @@
-"""Compile the test FMUs of this folder (``<name>/<name>.c`` + ``modelDescription.xml``).
+"""Build the test FMUs of this folder: ``<name>/<name>.c`` + ``modelDescription.xml`` compiled
+with the system C compiler (``build``), ``<Name>.py`` built by pythonfmu (``build_python``).
 
-Each FMU's C file defines the FMI functions its model needs; every other function of the
+Each C FMU's C file defines the FMI functions its model needs; every other function of the
 FMI version's standard header gets a stub that returns ``Error`` (fmpy loads every
 function of the interface, used or not), generated here from the header's typedefs. The
 headers are the standard's, as fmpy ships them (``fmpy/c-code``).
@@ -91,9 +92,22 @@ def build(name: str, out: Path, description: str | None = None) -> Path:
     return fmu
 
 
+def build_python(name: str, out: Path) -> Path:
+    """``out/<name>.fmu`` (FMI 2.0 co-simulation) built by pythonfmu from ``<name>.py``."""
+    from pythonfmu import FmuBuilder
+    # pythonfmu imports the script from a folder it puts on sys.path: a copy of its own, so
+    # that this folder (build.py) does not land on the test session's path.
+    src = out / f"{name}_src"
+    src.mkdir(parents=True, exist_ok=True)
+    shutil.copy2(HERE / f"{name}.py", src)
+    return Path(FmuBuilder.build_FMU(src / f"{name}.py", dest=out))
+
+
 if __name__ == "__main__":  # python tests/fmus/build.py OUT_DIR: every FMU of this folder
     import sys
     if len(sys.argv) != 2:
         sys.exit("usage: python tests/fmus/build.py OUT_DIR")
     for folder in sorted(p for p in HERE.iterdir() if (p / "modelDescription.xml").is_file()):
         print(build(folder.name, Path(sys.argv[1])))
+    for script in sorted(p for p in HERE.glob("*.py") if p.stem[0].isupper()):
+        print(build_python(script.stem, Path(sys.argv[1])))

@@ -1,10 +1,10 @@
 """Campaigns that survive their FMU, their workers and damaged run folders.
 
-A foreign test FMU, built here with pythonfmu: ``y = (x - 0.3)**2`` over ``x`` in [0, 1],
-which for ``x > threshold`` misbehaves as its fixed parameter ``mode`` says: 1 segfault,
-2 ``_exit(3)``, 3 spin in ``doStep``, 4 spin in ``exitInitializationMode``, 5 merely fail
-(``doStep`` returns an error status), 6 sleep 50 ms per step. Where a result is expected it is
-compared bit for bit with the run in which the same designs merely fail (mode 5).
+A foreign test FMU (tests/fmus/Faulty.py, built by pythonfmu): ``y = (x - 0.3)**2`` over ``x``
+in [0, 1], which for ``x > threshold`` misbehaves as its fixed parameter ``mode`` says: 1
+segfault, 2 ``_exit(3)``, 3 spin in ``doStep``, 4 spin in ``exitInitializationMode``, 5 merely
+fail (``doStep`` returns an error status), 6 sleep 50 ms per step. Where a result is expected it
+is compared bit for bit with the run in which the same designs merely fail (mode 5).
 """
 from __future__ import annotations
 
@@ -17,7 +17,6 @@ import signal
 import subprocess
 import sys
 import tempfile
-import textwrap
 import threading
 import time
 import zipfile
@@ -36,59 +35,10 @@ pytestmark = pytest.mark.slow
 ROOT = Path(__file__).resolve().parents[2]
 ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
 
-SLAVE = textwrap.dedent('''
-    import ctypes
-    import os
-    import time
-
-    from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
-
-
-    class Faulty(Fmi2Slave):
-        description = "y = (x - 0.3)^2, misbehaving for x > threshold as mode says (test FMU)"
-
-        def __init__(self, **kwargs):
-            super().__init__(**kwargs)
-            self.x, self.mode, self.threshold, self.y = 0.5, 0.0, 0.8, 0.0
-            for name in ("x", "mode", "threshold"):
-                self.register_variable(Real(name, causality=Fmi2Causality.parameter,
-                                            variability=Fmi2Variability.fixed))
-            self.register_variable(Real("y", causality=Fmi2Causality.output))
-
-        def _fault(self, where):
-            mode = int(self.mode)
-            if mode == 0 or self.x <= self.threshold:
-                return True
-            if mode == 1 and where == "step":
-                ctypes.string_at(0)
-            if mode == 2 and where == "step":
-                os._exit(3)
-            if (mode == 3 and where == "step") or (mode == 4 and where == "init"):
-                # A test waits for this file, not for CPU time, to know a worker hangs.
-                marker = os.environ.get("FAULTY_HANG_DIR")
-                if marker:
-                    open(os.path.join(marker, f"hang-{os.getpid()}"), "w").close()
-                while True:
-                    pass
-            if mode == 6 and where == "step":
-                time.sleep(0.05)
-            return not (mode == 5 and where == "step")
-
-        def exit_initialization_mode(self):
-            self._fault("init")
-
-        def do_step(self, t, h):
-            self.y = (self.x - 0.3) ** 2
-            return self._fault("step")
-''')
-
 
 @pytest.fixture(scope="module")
-def faulty(tmp_path_factory) -> Path:
-    from pythonfmu import FmuBuilder
-    src = tmp_path_factory.mktemp("faulty_src") / "Faulty.py"
-    src.write_text(SLAVE)
-    return Path(FmuBuilder.build_FMU(src, dest=tmp_path_factory.mktemp("faulty")))
+def faulty(python_fmus) -> Path:
+    return python_fmus["Faulty"]
 
 
 def study(fmu: Path, out: Path, mode: float, workers: int = 2, threshold: float = 0.8,

@@ -1,9 +1,9 @@
 """The optimizer on an FMU that is not ours: another model, other names, no running peaks.
 
-A damped oscillator ``m x'' + c x' + k x = 0``, ``x(0) = 1``, built here with pythonfmu. Its
-only output is ``x``, so the plant samples it and reduces it itself. Minimizing the RMS of
-``x`` over a long horizon minimizes the integral of ``x**2``, whose minimizer over ``c`` we
-get independently from the Lyapunov equation (scipy), not from the FMU.
+A damped oscillator ``m x'' + c x' + k x = 0``, ``x(0) = 1`` (tests/fmus/Oscillator.py, built by
+pythonfmu). Its only output is ``x``, so the plant samples it and reduces it itself. Minimizing
+the RMS of ``x`` over a long horizon minimizes the integral of ``x**2``, whose minimizer over
+``c`` we get independently from the Lyapunov equation (scipy), not from the FMU.
 """
 from __future__ import annotations
 
@@ -20,47 +20,10 @@ from optimizer import config, run_campaign
 
 pytestmark = pytest.mark.slow
 
-SLAVE = textwrap.dedent('''
-    from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
-
-
-    class Oscillator(Fmi2Slave):
-        description = "m x'' + c x' + k x = 0, x(0) = 1 (test FMU)"
-
-        def __init__(self, **kwargs):
-            super().__init__(**kwargs)
-            self.m, self.k, self.c, self.x, self.v = 1.0, 1.0, 0.5, 1.0, 0.0
-            for name, unit in (("m", "kg"), ("k", "N/m"), ("c", "N.s/m")):
-                self.register_variable(Real(name, causality=Fmi2Causality.parameter,
-                                            variability=Fmi2Variability.fixed))
-            self.register_variable(Real("x", causality=Fmi2Causality.output))
-            # Named like a running maximum, but it is not one: |x| at the end of the last
-            # step. Nothing may read it as max(x) unless a config says so.
-            self.x_max = 0.0
-            self.register_variable(Real("x_max", causality=Fmi2Causality.output))
-
-        def do_step(self, t, h):
-            n = max(1, round(h / 1e-3))
-            dt = h / n
-            f = lambda x, v: (v, -(self.c * v + self.k * x) / self.m)
-            for _ in range(n):  # RK4
-                a1 = f(self.x, self.v)
-                a2 = f(self.x + dt / 2 * a1[0], self.v + dt / 2 * a1[1])
-                a3 = f(self.x + dt / 2 * a2[0], self.v + dt / 2 * a2[1])
-                a4 = f(self.x + dt * a3[0], self.v + dt * a3[1])
-                self.x += dt / 6 * (a1[0] + 2 * a2[0] + 2 * a3[0] + a4[0])
-                self.v += dt / 6 * (a1[1] + 2 * a2[1] + 2 * a3[1] + a4[1])
-                self.x_max = abs(self.x)
-            return True
-''')
-
 
 @pytest.fixture(scope="module")
-def oscillator(tmp_path_factory):
-    from pythonfmu import FmuBuilder
-    src = tmp_path_factory.mktemp("osc_src") / "Oscillator.py"
-    src.write_text(SLAVE)
-    return FmuBuilder.build_FMU(src, dest=tmp_path_factory.mktemp("osc"))
+def oscillator(python_fmus):
+    return python_fmus["Oscillator"]
 
 
 def ise_optimal_damping(m: float, k: float) -> float:

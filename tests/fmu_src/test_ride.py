@@ -551,12 +551,24 @@ def test_iso_road_generated_once_and_reused_across_reset():
     assert info.misses == 2 and info.hits >= 2
 
 
+def _iso_road(slave, t: float) -> tuple:
+    """The road ``(u_f, du_f, u_r, du_r)`` of an ISO 8608 road at ``t`` for the slave's
+    parameters: the profile's table (iso8608.table) read under each wheel (the front at
+    ``road_x0 + V t``, the rear a wheelbase behind) by road.periodic_hermite."""
+    tab = iso8608.table(int(slave.road_class), int(slave.road_seed))
+    x = slave.road_x0 + slave.V * t
+    z_f, s_f = road.periodic_hermite(tab, 1.0 / iso8608.DX, iso8608.GRID, x)
+    z_r, s_r = road.periodic_hermite(tab, 1.0 / iso8608.DX, iso8608.GRID,
+                                     x - (slave.L_f + slave.L_r))
+    return z_f, slave.V * s_f, z_r, slave.V * s_r
+
+
 def test_rest_start_on_a_profile_road():
     """Profile roads start at rest on the road (every spring unloaded): no start transient
     in the tire forces, and the heights under both wheels are those of the profile."""
     s = _slave(road=2, road_class=5, road_x0=37.0)
     s.exit_initialization_mode()
-    u = cosim.road_now(s, 0.0)
+    u = _iso_road(s, 0.0)
     assert s.x_wf == u[0] and s.x_wr == u[2] and u[0] != 0.0
     assert s.tire_defl_f == 0.0 and abs(s.susp_defl_f) < 1e-15 and abs(s.seat_defl) < 1e-15
 
@@ -605,7 +617,7 @@ def test_model_exchange_on_the_random_road():
     s = _slave(road=2, road_class=4, road_x0=50.0, V=15.0)
     s.exit_initialization_mode()
     p = model.parameter_tuple({"V": 15.0})
-    u0 = model.road_sample(2, s._r, cosim.road_table(s), 0.0)  # the initial sample, at rest
+    u0 = _iso_road(s, 0.0)  # the initial sample, at rest
     y0 = model.rest_state(p, u0[0], u0[2])
     a0 = model.accelerations(y0, p, *u0)
     for t in (0.3, 1.7):
@@ -613,8 +625,7 @@ def test_model_exchange_on_the_random_road():
         y = tuple(0.001 * (i + 1) for i in range(10))
         z = tuple(0.01 * (i + 1) for i in range(len(model.RIDE_STATE_NAMES)))
         s.set_continuous_states(list(y + z))
-        u = cosim.road_now(s, t)
-        assert u == model.road_sample(2, s._r, cosim.road_table(s), t)
+        u = _iso_road(s, t)
         k = model.derivative(y, p, u)
         assert s.get_continuous_state_derivatives()[:10] == list(k)
         assert _out(s, "a_p_w_rms") == math.sqrt(z[8] / t)   # integral of a_w^2 over t

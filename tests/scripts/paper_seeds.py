@@ -15,9 +15,11 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # run from a checkout too
 
+from fmu_src import reference  # noqa: E402
 from optimizer import paper_config, run_campaign  # noqa: E402
 
-F_TABLE2 = 2.7422
+F_TABLE2 = reference.load().numbers("table2")["F"]
+#: MODEL.md, "Reference numbers": the best objective known over the design box
 F_BEST_KNOWN = 1.98867
 
 
@@ -38,7 +40,7 @@ def main() -> None:
         rows.append(f"| {seed} | {f:.5f} | {gap:+.3f} % | {'yes' if f < F_TABLE2 else 'NO'} | "
                     + " | ".join(f"{r.best.design[n]:.4g}" for n in names)
                     + f" | {r.evaluations} | {r.failed_count} | {r.wall_time:.1f} |")
-    print("| seed | best F | vs 1.98867 | beats Table 2 (2.7422) | "
+    print(f"| seed | best F | vs {F_BEST_KNOWN} | beats Table 2 ({F_TABLE2}) | "
           + " | ".join(names) + " | evaluations | failed | loop (s) |")
     print("|" + "---|" * (7 + len(names)))
     print("\n".join(rows))

@@ -361,9 +361,9 @@ def test_ctrl_c_in_simulate_says_interrupted_not_start_up(monkeypatch, capsys):
     (["config", "robust", "--seed", "1"], "--seed does not apply to config (it takes no flags)"),
     (["studies", "--seed", "3"], "--seed does not apply to studies (it takes no flags)"),
     (["simulate", "--iterations", "5"],
-     "--iterations does not apply to simulate (it takes --fmu, --time-limit)"),
+     "--iterations does not apply to simulate (it takes --fmu, --time-limit, --ssv)"),
     (["simulate", "k_sf=15000", "--workers", "2"],
-     "--workers does not apply to simulate (it takes --fmu, --time-limit)"),
+     "--workers does not apply to simulate (it takes --fmu, --time-limit, --ssv)"),
 ])
 def test_a_flag_that_means_nothing_for_the_command_is_refused(argv, message, capsys):
     from optimizer.__main__ import main

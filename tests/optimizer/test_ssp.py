@@ -3,7 +3,7 @@
 the run's measures, a parameter set read back gives the design bit for bit, and bad
 parameter sets are refused with one line naming the file and the element.
 
-``python tests/test_ssp.py RUN_DIR`` prints, per scenario, best.ssp simulated by fmpy
+``python tests/optimizer/test_ssp.py RUN_DIR`` prints, per scenario, best.ssp simulated by fmpy
 against the run's result.json (the numbers of the closing note).
 """
 from __future__ import annotations

@@ -3,8 +3,8 @@
 the run's measures, a parameter set read back gives the design bit for bit, and bad
 parameter sets are refused with one line naming the file and the element.
 
-``python tests/optimizer/test_ssp.py RUN_DIR`` prints, per scenario, best.ssp simulated by fmpy
-against the run's result.json (the numbers of the closing note).
+``python tests/optimizer/test_ssp.py RUN_DIR [--omsimulator BINARY]`` prints, per scenario,
+best.ssp simulated by fmpy (and OMSimulator) against the run's result.json.
 """
 from __future__ import annotations
 
@@ -60,6 +60,29 @@ def assert_run_valid(run_dir: Path) -> list[Path]:
     return files
 
 
+def opened(path: Path, scenario: str, workdir: Path | None) -> Path:
+    """The package as a tool opens scenario ``scenario``'s variant: fmpy and OMSimulator's
+    command line open SystemStructure.ssd only, so a copy with the variant in its place
+    (``""``: the package itself)."""
+    if not scenario:
+        return path
+    copy = Path(workdir) / f"{scenario}.ssp"
+    with zipfile.ZipFile(path) as src, zipfile.ZipFile(copy, "w") as dst:
+        for n in src.namelist():
+            if n != "SystemStructure.ssd":
+                dst.writestr(n, src.read(n))
+        dst.writestr("SystemStructure.ssd", src.read(ssp.variant(scenario)))
+    return copy
+
+
+def experiment(path: Path) -> tuple[float, float]:
+    """The default SSD's stop time and communication step."""
+    from lxml import etree
+    root = etree.fromstring(zipfile.ZipFile(path).read("SystemStructure.ssd"))
+    return (float(root.find("ssd:DefaultExperiment", SSD_NS).get("stopTime")),
+            float(root.find(".//oms:FixedStepMaster", SSD_NS).get("stepSize")))
+
+
 def simulate_package(path: Path, scenario: str = "", workdir: Path | None = None) -> dict:
     """Simulate the package with fmpy (``fmpy.ssp.simulation.simulate_ssp``) as a tool that
     opens scenario ``scenario``'s variant (``""``: the default SSD): its stop time and step,
@@ -67,18 +90,8 @@ def simulate_package(path: Path, scenario: str = "", workdir: Path | None = None
     end, by name."""
     from fmpy.ssp.simulation import simulate_ssp
     from fmpy.ssp.ssd import Parameter, ParameterSet, read_ssd
-    from lxml import etree
-    if scenario:  # fmpy opens SystemStructure.ssd only: a copy with the variant in its place
-        copy = Path(workdir) / f"{scenario}.ssp"
-        with zipfile.ZipFile(path) as src, zipfile.ZipFile(copy, "w") as dst:
-            for n in src.namelist():
-                if n != "SystemStructure.ssd":
-                    dst.writestr(n, src.read(n))
-            dst.writestr("SystemStructure.ssd", src.read(ssp.variant(scenario)))
-        path = copy
-    root = etree.fromstring(zipfile.ZipFile(path).read("SystemStructure.ssd"))
-    stop = float(root.find("ssd:DefaultExperiment", SSD_NS).get("stopTime"))
-    step = float(root.find(".//oms:FixedStepMaster", SSD_NS).get("stepSize"))
+    path = opened(path, scenario, workdir)
+    stop, step = experiment(path)
     description = read_ssd(str(path), validate=True)
     [component] = description.system.elements
     # simulate_ssp applies one parameter set, names prefixed with the component's
@@ -339,36 +352,70 @@ def test_a_config_naming_a_missing_or_linked_ssv_is_refused(fmu_path, tmp_path):
 
 # -- the closing note's numbers ------------------------------------------------------------
 
-def compare(run_dir: Path) -> None:
-    """Per scenario: each measure of best.ssp simulated in fmpy against result.json's."""
+def omsimulate(binary: str, path: Path, scenario: str, workdir: Path) -> dict:
+    """Run the package in OMSimulator (``OMSimulator --resultFile=R.mat --stopTime=T``: its
+    command line sets the stop time, default 1 s, over the SSD's) and read every variable's
+    last value from the .mat result (full doubles; the .csv has 12 digits)."""
+    import subprocess
+    import numpy as np
+    import scipy.io
+    path = opened(path, scenario, workdir)
+    stop, _ = experiment(path)  # the step: OMSimulator reads the SSD's FixedStepMaster
+    result = workdir / f"{scenario or 'default'}_res.mat"
+    subprocess.run([binary, f"--resultFile={result.name}", f"--stopTime={stop!r}",
+                    str(path.resolve())], cwd=workdir, check=True, capture_output=True,
+                   timeout=600)
+    m = scipy.io.loadmat(result, chars_as_strings=False)
+    chars = m["name"]
+    names = ["".join(chars[:, j]).rstrip() for j in range(chars.shape[1])]
+    out = {}
+    for j, n in enumerate(names):  # Dymola's format: dataInfo = (matrix, +-column)
+        matrix, column = int(m["dataInfo"][0][j]), int(m["dataInfo"][1][j])
+        data = m[f"data_{matrix or 2}"]
+        out[n.rsplit(".", 1)[-1]] = float(np.sign(column) * data[abs(column) - 1, -1])
+    return out
+
+
+def compare(run_dir: Path, omsimulator: str = "") -> None:
+    """Per scenario: each measure of best.ssp simulated in fmpy (and in OMSimulator, given
+    its binary) against result.json's, and F from those measures."""
     import tempfile
     run_dir = Path(run_dir)
     result = json.loads((run_dir / "result.json").read_text())
     cfg = config.from_dict(result["config"])
     best = result["best"]
-    print(f"{run_dir.name}: F = {best['objective']!r} (result.json)")
-    scenarios = [s.name for s in cfg.scenarios] or [""]
     problem = cfg.problem()
-    worst = 0.0
-    metrics = {}
-    with tempfile.TemporaryDirectory() as tmp:
-        for sc in scenarios:
-            got = simulate_package(run_dir / "best.ssp", sc, Path(tmp))
-            for m in cfg.measures:
-                key = f"{sc}.{m.name}" if sc else m.name
-                want = best["metrics"][key]
-                value = got[m.running_output or m.output]
-                metrics[problem.metric_key(key)] = value
-                r = rel(value, want)
-                worst = max(worst, r)
-                print(f"  {sc or '-':10s} {m.name:22s} fmpy {value!r:24} report {want!r:24} "
-                      f"rel {r:.1e}")
-    f = problem.rescore(best["design"], metrics, "ok", "").objective
-    same = "bit for bit" if f == best["objective"] else f"rel {rel(f, best['objective']):.1e}"
-    print(f"  F from fmpy's measures {f!r}, report {best['objective']!r} ({same})")
-    print(f"  largest relative difference of a measure: {worst:.1e}")
+    print(f"{run_dir.name}: F = {best['objective']!r} (result.json)")
+    tools = {"fmpy": lambda sc, tmp: simulate_package(run_dir / "best.ssp", sc, tmp)}
+    if omsimulator:
+        tools["OMSimulator"] = lambda sc, tmp: omsimulate(omsimulator, run_dir / "best.ssp",
+                                                          sc, tmp)
+    for tool, run in tools.items():
+        worst = 0.0
+        metrics = {}
+        with tempfile.TemporaryDirectory() as tmp:
+            for sc in [s.name for s in cfg.scenarios] or [""]:
+                got = run(sc, Path(tmp))
+                for m in cfg.measures:
+                    key = f"{sc}.{m.name}" if sc else m.name
+                    want = best["metrics"][key]
+                    value = got[m.running_output or m.output]
+                    metrics[problem.metric_key(key)] = value
+                    r = rel(value, want)
+                    worst = max(worst, r)
+                    print(f"  {tool:11s} {sc or '-':10s} {m.name:22s} {value!r:24} report "
+                          f"{want!r:24} rel {r:.1e}")
+        f = problem.rescore(best["design"], metrics, "ok", "").objective
+        same = "bit for bit" if f == best["objective"] else f"rel {rel(f, best['objective']):.1e}"
+        print(f"  {tool}: F from its measures {f!r}, report {best['objective']!r} ({same}); "
+              f"largest relative difference of a measure {worst:.1e}")
 
 
 if __name__ == "__main__":
-    for folder in sys.argv[1:]:
-        compare(Path(folder))
+    import argparse
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[-1])
+    parser.add_argument("run_dirs", nargs="+")
+    parser.add_argument("--omsimulator", default="", help="an OMSimulator binary: run it too")
+    args = parser.parse_args()
+    for folder in args.run_dirs:
+        compare(Path(folder), args.omsimulator)

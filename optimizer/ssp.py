@@ -237,7 +237,13 @@ def system_description(name: str, model: Model, fmu: str, bindings: list[str],
     info = _el(_el(annotation, OMS, "Annotations"), OMS, "SimulationInformation")
     _el(info, OMS, "FixedStepMaster", description="oms-ma", stepSize=_double(condition.step))
     _units(root, SSD, model, outputs)
-    _el(root, SSD, "DefaultExperiment", startTime="0.0", stopTime=_double(condition.stop_time))
+    experiment = _el(root, SSD, "DefaultExperiment", startTime="0.0",
+                     stopTime=_double(condition.stop_time))
+    # OMSimulator's result file (its doubles in full: a .mat; its .csv has 12 digits)
+    annotation = _el(_el(experiment, SSD, "Annotations"), SSC, "Annotation",
+                     type="org.openmodelica")
+    _el(_el(annotation, OMS, "Annotations"), OMS, "SimulationInformation",
+        resultFile=f"{safe_stem(name)}_res.mat", loggingInterval="0", bufferSize="10")
     return _xml(root)
 
 

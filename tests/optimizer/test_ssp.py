@@ -169,6 +169,27 @@ def test_a_robust_run_s_package_reproduces_every_scenario_in_fmpy(fmu_path, tmp_
             assert rel(got[m.running_output], want) <= 1e-9, (sc.name, m.name)
 
 
+@pytest.mark.slow
+def test_a_pareto_run_hands_over_its_knee_and_a_sensitivity_run_no_optimum(fmu_path, tmp_path):
+    pareto = config.named("pareto").with_overrides(fmu=str(fmu_path), out=str(tmp_path),
+                                                   swarm_size=8, iterations=2, workers=1)
+    result = run_campaign(pareto, progress=False)
+    files = [f.name for f in assert_run_valid(result.run_dir)]
+    assert files == ["baseline.ssv", "knee.ssv", "reference-table2.ssv", "knee.ssp"]
+    knee = result.study.front[result.study.knee]
+    got = simulate_package(result.run_dir / "knee.ssp")
+    recorded = json.loads((result.run_dir / "result.json").read_text())
+    metrics = recorded["front"][recorded["knee"]]["metrics"]
+    assert knee.design == recorded["front"][recorded["knee"]]["design"]
+    for m in pareto.measures:
+        assert rel(got[m.running_output], metrics[m.name]) <= 1e-9, m.name
+    sobol = config.named("sensitivity").with_overrides(fmu=str(fmu_path), out=str(tmp_path),
+                                                       swarm_size=8, workers=1)
+    result = run_campaign(sobol, progress=False)
+    assert [f.name for f in assert_run_valid(result.run_dir)] == ["baseline.ssv",
+                                                                   "reference-table2.ssv"]
+
+
 def test_a_foreign_fmu_s_run_writes_valid_files_fmpy_runs(c_fmus, tmp_path):
     cfg = config.from_dict({
         "name": "early",

@@ -434,6 +434,9 @@ def _check_flags(args: argparse.Namespace) -> None:
     """Refuse a flag that means nothing for the command (it would be silently ignored)."""
     if args.trust_fmu and args.command != "resume":
         raise ConfigError(f"--trust-fmu does not apply to {args.command} (only to resume)")
+    if args.ssv is not None and args.command != "simulate":
+        raise ConfigError(f"--ssv does not apply to {args.command} (only to simulate; a study "
+                          f"reads a design as [baseline] ssv = \"FILE.ssv\")")
     takes = _TAKES.get(args.command)
     if takes is None:  # a campaign (run, paper) takes every flag; resume checks its own
         return

@@ -276,6 +276,17 @@ def test_simulate_takes_an_ssv(fmu_path, tmp_path, capsys):
     assert "c_p                              500  N.s/m" in capsys.readouterr().out
 
 
+@pytest.mark.parametrize("command", [[], ["run", "robust"], ["resume", "somewhere"],
+                                     ["config"], ["studies"]])
+def test_ssv_is_refused_where_it_would_be_ignored(command, capsys):
+    from optimizer.__main__ import main
+    assert main([*command, "--ssv", "best.ssv"]) == 2
+    name = command[0] if command else "paper"
+    assert capsys.readouterr().err == (
+        f'error: --ssv does not apply to {name} (only to simulate; a study reads a design as '
+        f'[baseline] ssv = "FILE.ssv")\n')
+
+
 UNITS = """
   <ssv:Units>
     <ssc:Unit name="kN/m"><ssc:BaseUnit kg="1" s="-2" factor="1000"/></ssc:Unit>

@@ -64,7 +64,7 @@ def write_handover(result: CampaignResult, cfg: CampaignConfig, fmu_path: Path,
     names = result.design_names
     report = cfg.report
     noted = result.study.handed_over(result, report)
-    sets = [(stem, label, t) for stem, label, t in noted]
+    sets = list(noted)
     if result.baseline is not None:
         sets.append(("baseline", report.baseline_label, result.baseline))
     sets += [(f"reference-{ssp.safe_stem(k)}", report.label(k), t)

@@ -156,6 +156,19 @@ _REAL_NAMES = tuple(None if v.integer or v.string else v.name for v in variables
 _REAL_PARAMETER_RANGES = {
     vr: (v.name, variables.real_range(v)) for vr, v in enumerate(variables.VARIABLES)
     if v.kind == "parameter" and not (v.integer or v.string)}
+#: Integer parameters but the enumerations by value reference: (name, their range as
+#: :func:`_in_integer_range` takes it).
+_INTEGER_PARAMETER_RANGES = {
+    vr: (v.name, (v.min, v.max)) for vr, v in enumerate(variables.VARIABLES)
+    if v.kind == "parameter" and v.integer and v.enumeration is None
+    and v.min is not None and v.max is not None}
+
+
+def _in_integer_range(value: int, low: int, high: int) -> bool:
+    """The range rule of an integer parameter given as an int (:func:`variables.check_value`)."""
+    return low <= value <= high
+
+
 #: The parameter tuple's values among the variables (by name).
 _PICK_PARAMETERS = operator.itemgetter(*model.PARAMETER_NAMES)
 #: FMI instances (name, resources) that have logged their first initialization.
@@ -299,13 +312,16 @@ class SlaveBase:
     def _set_values(self, vrs, values, integer: bool) -> None:
         if len(vrs) != len(values):
             raise Refused(f"{len(vrs)} value references but {len(values)} values")
-        fast = None if integer or self._sim.p is not None else _REAL_PARAMETER_RANGES
+        fast = None if self._sim.p is not None else (
+            _INTEGER_PARAMETER_RANGES if integer else _REAL_PARAMETER_RANGES)
+        kind, admissible = (int, _in_integer_range) if integer else (float, in_real_range)
         d = self.__dict__
         for vr, value in zip(vrs, values):
-            # Real parameters before initialization: an admissible value is stored at once;
-            # anything else takes the full path, which refuses it with its reason.
+            # Real and integer parameters before initialization: an admissible value of the
+            # stored type is stored at once; anything else takes the full path, which refuses
+            # it with its reason.
             row = fast.get(vr) if fast is not None and type(vr) is int else None
-            if row is not None and type(value) is float and in_real_range(value, *row[1]):
+            if row is not None and type(value) is kind and admissible(value, *row[1]):
                 d[row[0]] = value
                 continue
             self._set_checked(self._variable(vr, integer, settable=True), value)

@@ -177,6 +177,28 @@ _FMI2_ARRAYS = {"Real": ("fmi2Real", "fmi2GetReal", "fmi2SetReal"),
                 "Enumeration": ("fmi2Integer", "fmi2GetInteger", "fmi2SetInteger")}
 #: Lists of value references whose arrays an instance keeps (a plant reads a few).
 _KEPT_ARRAYS = 64
+#: The FMI 2.0 functions of an evaluation, called as fmpy's ctypes functions (their argument
+#: and result types set by fmpy) with fmpy's status rule (:func:`_ok`): fmpy's methods add
+#: two Python calls to each, about 0.5 µs of the 9 calls of an evaluation.
+_DIRECT = ("fmi2Reset", "fmi2SetupExperiment", "fmi2EnterInitializationMode",
+           "fmi2ExitInitializationMode", "fmi2DoStep", "fmi2GetReal", "fmi2SetReal",
+           "fmi2GetInteger", "fmi2SetInteger")
+
+
+def _direct_functions(fmu) -> dict:
+    """fmpy's ctypes function of each of :data:`_DIRECT`, or its method where fmpy logs the
+    calls (``fmiCallLogger``) or keeps no such function (another fmpy version)."""
+    functions = getattr(fmu, "_functions", None)
+    if getattr(fmu, "fmiCallLogger", None) is not None or not isinstance(functions, dict):
+        functions = {}
+    return {name: functions.get(name) or getattr(fmu, name) for name in _DIRECT}
+
+
+def _ok(function: str, status) -> None:
+    """fmpy's rule: a status above warning raises ``FMICallException``."""
+    if status > 1:
+        from fmpy.fmi1 import FMICallException
+        raise FMICallException(function=function, status=status)
 
 
 class Fmi2Instance(_Slave):
@@ -195,6 +217,8 @@ class Fmi2Instance(_Slave):
         self._fmu = FMU2Slave(guid=guid, unzipDirectory=unzip_dir,
                               modelIdentifier=model_identifier, instanceName="plant")
         self._fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
+        self._c = _direct_functions(self._fmu)
+        self._component = self._fmu.component
         if python_fmu:
             pythonfmu_host.release_at_exit(unzip_dir)
 
@@ -204,7 +228,7 @@ class Fmi2Instance(_Slave):
 
     def _arrays(self, kind: str, vrs) -> tuple:
         """``(value references, values, count, getter, setter)`` for ``vrs`` of ``kind``: the
-        ctypes arrays made once per list of value references."""
+        ctypes arrays made once per list of value references, and the FMI functions' names."""
         key = (kind, tuple(vrs))
         kept = self.__dict__.setdefault("_kept", {})
         arrays = kept.get(key)
@@ -215,15 +239,14 @@ class Fmi2Instance(_Slave):
             if len(kept) >= _KEPT_ARRAYS:
                 kept.clear()
             arrays = kept[key] = ((fmi2.fmi2ValueReference * n)(*key[1]),
-                                  (getattr(fmi2, ctype) * n)(), n,
-                                  getattr(self._fmu, getter), getattr(self._fmu, setter))
+                                  (getattr(fmi2, ctype) * n)(), n, getter, setter)
         return arrays
 
     def get(self, kind: str, vrs: list[int]) -> list:
         if kind not in _FMI2_ARRAYS or not vrs:
             return super().get(kind, vrs)
         refs, values, n, getter, _ = self._arrays(kind, vrs)
-        getter(self._fmu.component, refs, n, values)
+        _ok(getter, self._c[getter](self._component, refs, n, values))
         return values[:]
 
     def _set_values(self, kind: str, vrs: list[int], values: list) -> None:
@@ -231,20 +254,27 @@ class Fmi2Instance(_Slave):
             return super()._set_values(kind, vrs, values)
         refs, buffer, n, _, setter = self._arrays(kind, vrs)
         buffer[:] = values
-        setter(self._fmu.component, refs, n, buffer)
+        _ok(setter, self._c[setter](self._component, refs, n, buffer))
+
+    def reset(self) -> None:
+        _ok("fmi2Reset", self._c["fmi2Reset"](self._component))
 
     def initialize(self, stop_time, settings, tolerance=None):
         # Values go in before enterInitializationMode wherever FMI allows it (fmpy does the
         # same): some exporters read them only then and ignore later ones silently.
-        fmu = self._fmu
-        fmu.setupExperiment(tolerance=tolerance, startTime=0.0, stopTime=stop_time)
+        # setupExperiment's arguments as fmpy's FMU2Slave.setupExperiment forms them.
+        c, component = self._c, self._component
+        _ok("fmi2SetupExperiment", c["fmi2SetupExperiment"](
+            component, 0 if tolerance is None else 1, 0.0 if tolerance is None else tolerance,
+            0.0, 0 if stop_time is None else 1, 0.0 if stop_time is None else stop_time))
         self._set([s for s in settings if s[3]])
-        fmu.enterInitializationMode()
+        _ok("fmi2EnterInitializationMode", c["fmi2EnterInitializationMode"](component))
         self._set([s for s in settings if not s[3]])
-        fmu.exitInitializationMode()
+        _ok("fmi2ExitInitializationMode", c["fmi2ExitInitializationMode"](component))
 
     def step(self, t, h):
-        self._fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+        # noSetFMUStatePriorToCurrentPoint = fmi2True, as fmpy's FMU2Slave.doStep passes it
+        _ok("fmi2DoStep", self._c["fmi2DoStep"](self._component, t, h, 1))
 
 
 class Fmi3Instance(_Slave):

@@ -357,6 +357,9 @@ class _Setup:
     names: list
     stop_time: float
     switches: tuple = ()
+    #: ``(kind, value references)`` of the fixed values and the design, in that order, where
+    #: they are all of one type (read back in one call); None otherwise.
+    held: tuple | None = None
 
     def switched(self, outputs) -> list:
         """The settings of the switches a simulation that reads ``outputs`` sets: those that
@@ -420,8 +423,11 @@ class FmuPlant:
         switches = tuple((sw.outputs, _setting(v[sw.parameter], sw.value), sw.parameter)
                          for sw in self.spec.switches
                          if sw.parameter not in fixed and self._switchable(sw))
-        return _Setup([_setting(v[n], x) for n, x in parameters], [n for n, _ in parameters],
-                      stop_time, switches)
+        settings = [_setting(v[n], x) for n, x in parameters]
+        kinds = {st[0] for st in settings} | {ds[0] for ds in self._design_setters}
+        held = ((kinds.pop(), [st[1] for st in settings] + [ds[1] for ds in self._design_setters])
+                if len(kinds) == 1 else None)
+        return _Setup(settings, [n for n, _ in parameters], stop_time, switches, held)
 
     def _switchable(self, sw: OutputSwitch) -> bool:
         """Whether the FMU declares ``sw``: its parameter (a settable integer parameter
@@ -478,15 +484,22 @@ class FmuPlant:
             for (kind, vr, before, convert), x in zip(self._design_setters, design_values)]
         self._fmu.initialize(setup.stop_time, settings + switches if switches else settings,
                              self._tolerance)
-        self._check_held(settings, setup.names + self._design_names)
+        self._check_held(settings, setup.names + self._design_names, setup.held)
 
-    def _check_held(self, settings: list, names: list[str]) -> None:
+    def _check_held(self, settings: list, names: list[str], held: tuple | None = None) -> None:
         """Raise :class:`NotHeld` naming the first value the FMU does not hold after
-        initialization (read back with one getter call per type)."""
-        by_kind: dict[str, list] = {}
-        for st in settings:
-            by_kind.setdefault(st[0], []).append(st[1])
-        got = {kind: iter(self._fmu.get(kind, vrs)) for kind, vrs in by_kind.items()}
+        initialization (read back with one getter call per type; ``held``: the one call of
+        values all of one type, :attr:`_Setup.held`)."""
+        if held is not None:
+            values = self._fmu.get(*held)
+            if values == [st[2] for st in settings]:  # each equal: all held (the common case)
+                return
+            got = {held[0]: iter(values)}
+        else:
+            by_kind: dict[str, list] = {}
+            for st in settings:
+                by_kind.setdefault(st[0], []).append(st[1])
+            got = {kind: iter(self._fmu.get(kind, vrs)) for kind, vrs in by_kind.items()}
         for st, name in zip(settings, names):
             value = next(got[st[0]])
             if value == st[2]:

@@ -370,7 +370,11 @@ class Simulation:
         if self.me:
             return dict(zip(model.METRIC_NAMES, model.me_metric_values(
                 self.z, self.p, self.time - self.t_init, self.x or model.EMPTY_ME_EXTREMA)))
-        return dict(zip(model.METRIC_NAMES, kernel.metric_values(self.m, self.p)))
+        # Without the ride measures the metrics are a square root and copies: fewer
+        # operations than the compiled kernel's dispatch of the two tuples costs (1.5 µs).
+        values = (model.metric_values if self.p[model.P.ride_measures] == 0.0
+                  else kernel.metric_values)
+        return dict(zip(model.METRIC_NAMES, values(self.m, self.p)))
 
     def refresh(self, inputs: tuple) -> None:
         """The accelerations at the current time after an input changed."""

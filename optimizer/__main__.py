@@ -6,6 +6,7 @@ your own: PSO, Pareto, sensitivity, sweep, over scenarios), resume a run, or sim
     python -m optimizer run NAME              # a shipped study by name
     python -m optimizer run FILE.toml         # a study from a config file
     python -m optimizer resume RUN_DIR        # continue an interrupted run
+    python -m optimizer report RUN_DIR        # report.md, the PNGs, report.html again
     python -m optimizer simulate [FILE.toml|NAME] [name=value ...] [scenario=S]   # one design
     python -m optimizer config [NAME] > my.toml   # a shipped config, to edit into your own
 
@@ -42,7 +43,7 @@ _FIXED_ON_RESUME = ("seed", "swarm_size", "iterations", "out", "time_limit")
 _FLAGS = ("seed", "swarm_size", "iterations", "workers", "out", "executor", "scheduler",
           "time_limit", "fmu", *config.TLS_FIELDS)
 #: The flags each command that runs no campaign takes; any other is refused, not ignored.
-_TAKES = {"simulate": ("fmu", "time_limit"), "config": (), "studies": ()}
+_TAKES = {"simulate": ("fmu", "time_limit"), "config": (), "studies": (), "report": ()}
 
 
 def _absolute(path: str) -> str:
@@ -55,7 +56,8 @@ def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m optimizer", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("command", nargs="?", default="paper",
-                   choices=["paper", "run", "resume", "simulate", "config", "studies"])
+                   choices=["paper", "run", "resume", "simulate", "config", "studies",
+                            "report"])
     p.add_argument("args", nargs="*", help="config file or shipped study (run), run folder "
                                            "(resume), [config file] name=value pairs (simulate)")
     p.add_argument("--seed", type=int)
@@ -416,6 +418,15 @@ def _resume(args: argparse.Namespace):
                            **{n: getattr(args, n) for n in config.TLS_FIELDS})
 
 
+def _report(args: argparse.Namespace) -> int:
+    """report.md, the PNGs and report.html of a finished run folder, again (no FMU runs)."""
+    if len(args.args) != 1:
+        raise ConfigError("report takes exactly one run folder")
+    from .rebuild import report
+    result = report(args.args[0])
+    return _print(f"report.md, report.html and the figures written in {result.run_dir}")
+
+
 def _check_flags(args: argparse.Namespace) -> None:
     """Refuse a flag that means nothing for the command (it would be silently ignored)."""
     if args.trust_fmu and args.command != "resume":
@@ -461,6 +472,8 @@ def main(argv: list[str] | None = None) -> int:
             return _print(_studies())
         if args.command == "simulate":
             return _simulate(args)
+        if args.command == "report":
+            return _report(args)
         if args.command == "resume":
             result = _resume(args)
         else:

@@ -50,15 +50,21 @@ def plotted_designs(result: CampaignResult, report: ReportConfig) -> dict[str, d
 
 
 def write_report(result: CampaignResult, cfg: CampaignConfig, problem: Problem,
-                 series: dict[str, dict[str, dict[str, np.ndarray]]], run_dir: Path,
-                 trials: Iterable[Trial]) -> None:
-    """The kind's plots, the configured signal figures and report.md. ``series``: the
-    figures' signals by scenario name (``""``: the first), then by design label."""
+                 series: dict[str, dict[str, dict[str, np.ndarray]]] | None, run_dir: Path,
+                 trials: Iterable[Trial], record_series: bool = True) -> None:
+    """The kind's plots, the configured signal figures, report.md and report.html.
+    ``series``: the figures' signals by scenario name (``""``: the first), then by design
+    label (``None``: not recorded, the figures are left as they are); ``record_series``:
+    write them to signals.json too (:mod:`optimizer.histories`), as a run does."""
+    from . import histories, html_report
     report = cfg.report
+    if record_series and series is not None and report.figures:
+        histories.write(series, run_dir)
     result.study.plot(result, cfg, trials, run_dir)
-    for fig in report.figures:
+    for fig in report.figures if series is not None else ():
         shown = cfg.figure_scenario(fig)
         title = f"{fig.title} (scenario {shown})" if shown else fig.title
         plot_signals(series.get(fig.scenario, {}), [(s.output, s.label) for s in fig.signals],
                      run_dir / fig.file, title.strip())
     atomic_write(run_dir / "report.md", report_markdown(result, cfg, problem, trials))
+    html_report.write(result, cfg, problem, trials, series, run_dir)

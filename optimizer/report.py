@@ -41,12 +41,8 @@ def report_markdown(result, cfg, problem, trials=()) -> str:
     its constraints hold)."""
     report = cfg.report
     cols = result.compared(report, " (this run)")
-    sims = (f", {result.simulations} simulations in {len(problem.scenarios)} scenarios"
-            if problem.scenarios else "")
     lines = [f"# Study `{result.config['name']}` ({result.kind}), seed {result.seed}", "",
-             f"{result.study.describe()}; {result.evaluations} evaluations{sims} "
-             f"({result.failed_count} failed). FMU `{result.fmu['path']}` "
-             f"(sha256 {result.fmu['sha256'][:12]}).", ""]
+             describe_line(result, problem), ""]
     if problem.scenarios:
         lines += _scenarios(problem, cfg.fmu.stop_time)
     if cols:
@@ -57,6 +53,44 @@ def report_markdown(result, cfg, problem, trials=()) -> str:
     if report.figures:
         lines += _figures(cfg)
     return "\n".join(lines)
+
+
+def describe_line(result, problem) -> str:
+    """The study's algorithm, budget, evaluations and FMU, one line."""
+    sims = (f", {result.simulations} simulations in {len(problem.scenarios)} scenarios"
+            if problem.scenarios else "")
+    return (f"{result.study.describe()}; {result.evaluations} evaluations{sims} "
+            f"({result.failed_count} failed). FMU `{result.fmu['path']}` "
+            f"(sha256 {result.fmu['sha256'][:12]}).")
+
+
+def on_bounds(design: dict[str, float], cfg) -> list[tuple[str, str]]:
+    """The variables of ``design`` on a bound of the box, as ``(name, "lower"|"upper")``
+    (within a millionth of the variable's range: the algorithms clip to the bounds)."""
+    out = []
+    for d in cfg.design:
+        x, tol = design.get(d.name), 1e-6 * (d.upper - d.lower)
+        if x is None:
+            continue
+        if abs(x - d.lower) <= tol:
+            out.append((d.name, "lower"))
+        elif abs(x - d.upper) <= tol:
+            out.append((d.name, "upper"))
+    return out
+
+
+def bounds_lines(result, cfg, cols) -> list[str]:
+    """For each of the study's own designs of note with variables on a bound of the box:
+    a line saying so (there the box, not the physics, decided)."""
+    own = {label for label, _ in result.study.own(result, cfg.report, " (this run)")}
+    lines = []
+    for label, d in cols:
+        hits = on_bounds(d.design, cfg) if label in own else []
+        if hits:
+            where = ", ".join(f"`{n}` on its {side} bound" for n, side in hits)
+            lines.append(f"{label}: {where}. The design box, not the physics, stopped "
+                         f"{'it' if len(hits) == 1 else 'them'}; a wider box may do better.")
+    return lines
 
 
 def _figures(cfg) -> list[str]:

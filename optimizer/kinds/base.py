@@ -213,6 +213,28 @@ class StudyKind:
         """Lines the command line prints after the designs' table."""
         return []
 
+    # -- the page (report.html, :mod:`optimizer.html_report`) --------------------------------
+
+    #: The heading of the kind's section of the page (``None``: it has none).
+    page_heading: ClassVar[str | None] = None
+
+    def page_title(self) -> str | None:
+        return self.page_heading
+
+    def page_section(self, page, result, cfg, trials) -> None:
+        """The kind's section of report.html: headings, tables and plotly figures added to
+        ``page`` (:class:`~optimizer.html_report.Page`); the common sections (the designs
+        of note, the scenarios, the time histories) are the page's own."""
+
+    def own_src(self) -> tuple:
+        """Where in result.json this study's own design of note is (:meth:`own`)."""
+        return ("best",)
+
+    def noted_from(self, data: dict) -> list[dict]:
+        """The designs of note as result.json holds them, in the order of :meth:`noted`
+        (``python -m optimizer report`` rebuilds the result from them)."""
+        return [data["best"]] if data.get("best") is not None else []
+
     def feasibility_lines(self, result) -> list[str]:
         """Lines after each compared design's feasibility (constraints only)."""
         return []

@@ -176,6 +176,17 @@ class ParetoStudy(StudyKind):
                       f"normalizing each objective over the front): {values}; {design}."]
         return lines + [""]
 
+    page_heading = "Pareto front"
+
+    def page_section(self, page, result, cfg, trials) -> None:
+        _page_section(self, page, result, cfg)
+
+    def own_src(self) -> tuple:
+        return ("front", self.knee)
+
+    def noted_from(self, data: dict) -> list[dict]:
+        return list(data["front"])
+
     def summary_lines(self, result) -> list[str]:
         return [f"\n{len(self.front)} non-dominated designs (pareto.csv); hypervolume "
                 f"{result.history[-1]['hypervolume']:.6g}"]
@@ -191,3 +202,124 @@ def _reference(F: np.ndarray) -> tuple[float, ...]:
     worst, best = F.max(axis=0), F.min(axis=0)
     pad = np.where(worst > best, 0.1 * (worst - best), 0.1 * np.maximum(np.abs(worst), 1e-12))
     return tuple(float(x) for x in worst + pad)
+
+
+_PAIRS = {2: [(0, 1)], 3: [(0, 1), (0, 2), (1, 2)]}
+
+
+def _page_section(study: ParetoStudy, page, result, cfg) -> None:
+    """The front in pairwise panels (k = 3: each coloured by the third objective), the
+    knee, the baseline and the references marked; hovering a point shows its design and
+    measures, clicking one selects its row of the front's table; the hypervolume."""
+    import html
+    import math
+    import plotly.graph_objects as go
+    from plotly.subplots import make_subplots
+    from ..html_report import cell, design_text
+    from ..objective import metric_name
+    from ..units import unit_of
+    problem, names, units = study.problem, result.design_names, result.units
+    page.heading(study.page_heading)
+    labels = objective_labels(problem, units)
+    k = len(labels)
+    F = np.array([d.objectives for d in study.front], dtype=float).reshape(-1, k)
+    page.text(f"{len(study.front)} non-dominated feasible designs"
+              + (f"; the knee is front index {study.knee}" if study.knee is not None else "")
+              + ". Hover a point for its design and measures; click it to select its row "
+                "in the table below; drag to zoom, double-click to zoom out.")
+    pairs = _PAIRS[k]
+    fig = make_subplots(rows=1, cols=len(pairs), horizontal_spacing=0.09)
+    hover = []
+    for i, d in enumerate(study.front):
+        measures = "<br>".join(f"{metric_name(m)} = {v:.6g} {unit_of(metric_name(m), units)}"
+                               .rstrip() for m, v in d.metrics.items())
+        hover.append(f"<b>front index {i}</b>{' (knee)' if i == study.knee else ''}<br>"
+                     + "<br>".join(f"{lab} = {v:.6g}" for lab, v in zip(labels, d.objectives))
+                     + "<br>" + design_text(d.design, names, units) + "<br>" + measures)
+    marks = [(label, d) for label, d in result.others(cfg.report)]
+    off = []
+    for c, (i, j) in enumerate(pairs, start=1):
+        third = ({0, 1, 2} - {i, j}).pop() if k == 3 else None
+        marker = dict(size=8, line=dict(width=0.5, color="black"))
+        if third is not None:
+            marker.update(color=F[:, third], colorscale="Viridis", showscale=c == 1,
+                          colorbar=dict(title=dict(text=labels[third], side="right"),
+                                        len=0.9) if c == 1 else None)
+        fig.add_trace(go.Scatter(x=F[:, i], y=F[:, j], mode="markers", marker=marker,
+                                 name=f"non-dominated ({len(F)})", legendgroup="front",
+                                 showlegend=c == 1, customdata=list(range(len(F))),
+                                 hovertext=hover, hoverinfo="text"), row=1, col=c)
+        if study.knee is not None:
+            fig.add_trace(go.Scatter(x=[F[study.knee, i]], y=[F[study.knee, j]], mode="markers",
+                                     marker=dict(symbol="star", size=18, color="red",
+                                                 line=dict(width=1, color="black")),
+                                     name="knee", legendgroup="knee", showlegend=c == 1,
+                                     customdata=[study.knee], hovertext=[hover[study.knee]],
+                                     hoverinfo="text"), row=1, col=c)
+        for m, (label, d) in enumerate(marks):
+            v = d.objectives
+            if not v or not all(math.isfinite(x) for x in v):
+                continue
+            fig.add_trace(go.Scatter(
+                x=[v[i]], y=[v[j]], mode="markers", name=label, legendgroup=label,
+                showlegend=c == 1, marker=dict(symbol="diamond-x-dot" if m else "square",
+                                               size=12, line=dict(width=1, color="black")),
+                hovertext=[f"<b>{html.escape(label)}</b><br>" + "<br>".join(
+                    f"{lab} = {x:.6g}" for lab, x in zip(labels, v)) + "<br>"
+                    + design_text(d.design, names, units)], hoverinfo="text"), row=1, col=c)
+        if len(F):  # the axes fit the front; a far mark is listed, zoom out to see it
+            for axis, q in (("x", i), ("y", j)):
+                lo, hi = float(F[:, q].min()), float(F[:, q].max())
+                pad = 0.08 * (hi - lo or abs(hi) or 1.0)
+                rng = [lo - pad, hi + pad]
+                for label, d in marks:
+                    v = d.objectives
+                    if v and math.isfinite(v[q]) and not rng[0] <= v[q] <= rng[1]:
+                        lo2, hi2 = min(rng[0], v[q]), max(rng[1], v[q])
+                        if hi2 - lo2 > 4 * (rng[1] - rng[0]):
+                            off.append(f"{label} ({labels[q]} = {v[q]:.4g})")
+                        else:
+                            rng = [lo2 - pad, hi2 + pad]
+                getattr(fig, f"update_{axis}axes")(range=rng, row=1, col=c)
+        fig.update_xaxes(title_text=labels[i], row=1, col=c)
+        fig.update_yaxes(title_text=labels[j], row=1, col=c)
+    fig.update_layout(height=460, title="Non-dominated designs", hovermode="closest",
+                      legend=dict(orientation="h", y=-0.2))
+    fid = page.figure("pareto", fig)
+    if off:
+        page.text("Outside the axes (double-click a panel to see everything): "
+                  + "; ".join(dict.fromkeys(off)) + ".")
+    page.raw('<div id="pareto-selected" class="note">No design selected: click a point.</div>')
+    header = ["index", "knee", *[f"`{n}`{' (' + unit_of(n, units) + ')' if unit_of(n, units) else ''}"
+                                 for n in names], *labels, "F"]
+    rows = [[cell(i), cell(int(i == study.knee)),
+             *[cell(d.design[n], ("front", i, "design", n)) for n in names],
+             *[cell(v, ("front", i, "objectives", q)) for q, v in enumerate(d.objectives)],
+             cell(d.objective, ("front", i, "objective"))]
+            for i, d in enumerate(study.front)]
+    tid = page.table("front", header, rows, caption="The front (`pareto.csv` has every "
+                     "measure and constraint value)", row_ids=range(len(rows)))
+    page.on_load(_SELECT.replace("FIG", fid).replace("TABLE", tid))
+    h = result.history
+    hv = go.Figure(go.Scatter(x=[r["generation"] for r in h], y=[r["hypervolume"] for r in h],
+                              mode="lines+markers", name="hypervolume",
+                              hovertemplate="generation %{x}<br>hypervolume %{y:.6g}"
+                                            "<extra></extra>"))
+    ref = ", ".join(f"{r:.6g}" for r in study.reference)
+    hv.update_layout(xaxis_title="generation", yaxis_title="hypervolume", height=360,
+                     title=f"Hypervolume per generation (reference point {ref})")
+    page.figure("hypervolume", hv)
+
+
+#: Clicking a front point selects its table row and shows its values above the table.
+_SELECT = """
+(function(){var gd=document.getElementById('FIG'),table=document.getElementById('TABLE');
+ gd.on('plotly_click',function(ev){var p=ev.points[0];if(p.customdata===undefined)return;
+  var i=p.customdata;table.querySelectorAll('tr.selected').forEach(function(r){
+   r.classList.remove('selected');});
+  var row=table.tBodies[0].querySelector('tr[data-index="'+i+'"]');
+  if(row){row.classList.add('selected');}
+  var box=document.getElementById('pareto-selected');box.className='selected-design';
+  box.innerHTML='<b>Selected:</b><br>'+(Array.isArray(p.hovertext)?p.hovertext[0]:
+   (p.hovertext||p.data.hovertext[p.pointNumber]));});})();
+"""

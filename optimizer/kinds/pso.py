@@ -98,3 +98,43 @@ class PsoStudy(StudyKind):
         refs = {cfg.report.label(k): v.objective for k, v in result.references.items()
                 if math.isfinite(v.objective)}
         plot_convergence(result.history, run_dir / "convergence.png", refs)
+
+    page_heading = "Convergence"
+
+    def page_section(self, page, result, cfg, trials) -> None:
+        """Best and mean F per iteration, the baseline's and the references' F beside; the
+        history as a table."""
+        import plotly.graph_objects as go
+        page.heading(self.page_heading)
+        h = result.history
+        k = [r["iteration"] for r in h]
+        fig = go.Figure()
+        fig.add_trace(go.Scatter(x=k, y=[r["best"] for r in h], mode="lines+markers",
+                                 name="best F", hovertemplate="iteration %{x}<br>best F = "
+                                 "%{y:.6g}<extra></extra>"))
+        fig.add_trace(go.Scatter(x=k, y=[r["mean"] for r in h], mode="lines", name="swarm "
+                                 "mean F (finite)", opacity=0.7,
+                                 hovertemplate="iteration %{x}<br>mean F = %{y:.6g}"
+                                 "<extra></extra>"))
+        best = [r["best"] for r in h if math.isfinite(r["best"])]
+        top = max(best) if best else 1.0
+        far = []
+        for label, d in result.others(cfg.report):
+            if not math.isfinite(d.objective):
+                continue
+            if d.objective > 3 * top:  # drawn, it would squeeze the swarm's curve flat
+                far.append(f"{label}: F = {d.objective:.6g}")
+                continue
+            fig.add_trace(go.Scatter(x=[k[0], k[-1]], y=[d.objective] * 2, mode="lines",
+                                     name=f"{label}: F = {d.objective:.4g}",
+                                     line=dict(dash="dash", width=1),
+                                     hovertemplate=f"{label}<br>F = %{{y:.6g}}<extra></extra>"))
+        fig.update_layout(xaxis_title="iteration", yaxis_title="objective F", height=420,
+                          title="Best and mean F per iteration")
+        page.figure("convergence", fig)
+        if far:
+            page.text("Beyond the plotted range (not drawn): " + "; ".join(far) + ".")
+        from ..html_report import cell
+        page.table("history", list(self.history_columns),
+                   [[cell(r[c], ("history", i, c)) for c in self.history_columns]
+                    for i, r in enumerate(h)])

@@ -83,3 +83,54 @@ class SensitivityStudy(Batched):
             order = ", ".join(f"{v} {st:.2f}" for v, st, _ in ranked) or "undefined"
             lines.append(f"\nST of {m}: {order}")
         return lines
+
+    page_heading = "Sensitivity"
+
+    def page_section(self, page, result, cfg, trials) -> None:
+        """S1 and ST bars with their 95 % intervals for each measure the objective reads;
+        every measure's indices in a table."""
+        import plotly.graph_objects as go
+        from plotly.subplots import make_subplots
+        from ..html_report import cell
+        from ..plots import ranking
+        names = list(result.design_names)
+        page.heading(self.page_heading)
+        page.text("Sobol first-order (S1) and total (ST) indices (SALib); the error bars are "
+                  "95 % confidence intervals (bootstrap). Where two variables' intervals "
+                  "overlap, their order is not significant.")
+        shown = list(self.problem.headline)
+        cols = min(3, len(shown)) or 1
+        rows = -(-len(shown) // cols) or 1
+        fig = make_subplots(rows=rows, cols=cols, subplot_titles=shown,
+                            horizontal_spacing=0.07, vertical_spacing=0.2)
+        for n, m in enumerate(shown):
+            ix = self.indices[m]
+            r, c = n // cols + 1, n % cols + 1
+            for what, colour in (("S1", "#1f77b4"), ("ST", "#ff7f0e")):
+                v, e = getattr(ix, what), getattr(ix, f"{what}_conf")
+                fig.add_trace(go.Bar(
+                    x=names, y=list(v), name=f"{what} ({'first order' if what == 'S1' else 'total'})",
+                    legendgroup=what, showlegend=n == 0, marker_color=colour,
+                    error_y=dict(type="data", array=[abs(x) for x in e], visible=True),
+                    hovertemplate=f"{m}<br>%{{x}}: {what} = %{{y:.3f}} ± %{{error_y.array:.3f}}"
+                                  "<extra></extra>"), row=r, col=c)
+            fig.update_yaxes(title_text="Sobol index" if c == 1 else None, row=r, col=c)
+        fig.update_layout(barmode="group", height=330 * rows + 80,
+                          title="Sobol indices with 95 % confidence intervals")
+        page.figure("sobol", fig)
+        for m in shown:
+            ranked = ranking(names, self.indices[m])
+            if not ranked:
+                page.text(f"`{m}`: undefined ({self.indices[m].failures} failed evaluations).")
+        table = []
+        for m, ix in self.indices.items():
+            mn = metric_name(m)
+            for j, v in enumerate(names):
+                src = ("sensitivity", mn)
+                table.append([cell(mn, text=f"`{mn}`"), cell(v, text=f"`{v}`"),
+                              cell(float(ix.S1[j]), (*src, "S1", j)),
+                              cell(float(ix.S1_conf[j]), (*src, "S1_conf", j)),
+                              cell(float(ix.ST[j]), (*src, "ST", j)),
+                              cell(float(ix.ST_conf[j]), (*src, "ST_conf", j))])
+        page.table("sobol", ["measure", "variable", "S1", "S1 ± (95 %)", "ST", "ST ± (95 %)"],
+                   table, caption="Every measure's indices (as `sobol.csv`)")

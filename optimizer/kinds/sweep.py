@@ -108,3 +108,88 @@ class SweepStudy(Batched):
                 lines.append(f"- Best point (lowest F{rule}): {where}; "
                              f"F = {fmt(result.best.objective)}.")
         return lines + [""]
+
+    page_heading = "Sweep"
+
+    def page_section(self, page, result, cfg, trials) -> None:
+        """The map of each measure the objective reads over one or two variables, each
+        constraint's limit and its feasible side, the best point and the baseline marked;
+        every point in a table."""
+        import plotly.graph_objects as go
+        from plotly.subplots import make_subplots
+        from ..html_report import cell, design_text
+        from ..units import labelled
+        problem, names, units = self.problem, list(result.design_names), result.units
+        trials = list(trials)
+        page.heading(self.page_heading)
+        x, y = self.table(result, trials)
+        limits = {c.label if problem.scenarios else c.measure.name: c
+                  for c in problem.objective.constraints}
+        marks = [(label, d) for label, d in result.compared(cfg.report, " (this run)")]
+        if len(names) <= 2 and len(trials):
+            shown = list(y)
+            cols = min(2, len(shown))
+            rows = -(-len(shown) // cols)
+            fig = make_subplots(rows=rows, cols=cols, subplot_titles=[
+                labelled(s, units) for s in shown], horizontal_spacing=0.12,
+                vertical_spacing=0.16)
+            hover = [design_text(t.design, names, units) for t in trials]
+            for n, s in enumerate(shown):
+                r, c = n // cols + 1, n % cols + 1
+                v = y[s]
+                text = [f"{h}<br>{s} = {val:.6g}" for h, val in zip(hover, v)]
+                if len(names) == 1:
+                    order = np.argsort(x[:, 0], kind="stable")
+                    fig.add_trace(go.Scatter(x=x[order, 0], y=v[order], mode="lines+markers",
+                                             name=s, showlegend=False,
+                                             hovertext=[text[i] for i in order],
+                                             hoverinfo="text"), row=r, col=c)
+                    if s in limits:
+                        fig.add_hline(y=limits[s].limit, line_dash="dash", line_color="red",
+                                      annotation_text=f"limit {limits[s].limit:g} "
+                                      f"({'feasible below' if limits[s].sense == 'max' else 'feasible above'})",
+                                      row=r, col=c)
+                else:
+                    fig.add_trace(go.Scatter(
+                        x=x[:, 0], y=x[:, 1], mode="markers", showlegend=False,
+                        marker=dict(size=14, symbol="square", color=v, colorscale="Viridis",
+                                    colorbar=dict(len=0.8 / rows, y=1 - (r - 0.5) / rows,
+                                                  x=(c / cols) - 0.02, thickness=12)),
+                        hovertext=text, hoverinfo="text", name=s), row=r, col=c)
+                    if s in limits:  # feasible points ringed: the side where it holds
+                        lim = limits[s]
+                        ok = np.array([lim.g(val) <= 0.0 for val in v])
+                        fig.add_trace(go.Scatter(
+                            x=x[ok, 0], y=x[ok, 1], mode="markers", showlegend=False,
+                            marker=dict(size=20, symbol="square-open", color="red"),
+                            name=f"{s} {lim.relation} {lim.limit:g}", hoverinfo="skip"),
+                            row=r, col=c)
+                    for m, (label, d) in enumerate(marks):
+                        fig.add_trace(go.Scatter(
+                            x=[d.design[names[0]]], y=[d.design[names[1]]], mode="markers",
+                            name=label, legendgroup=label, showlegend=n == 0,
+                            marker=dict(symbol="star" if m == len(marks) - 1 else "x",
+                                        size=16, color="red" if m == len(marks) - 1
+                                        else "black"),
+                            hovertext=[f"<b>{label}</b><br>"
+                                       + design_text(d.design, names, units)],
+                            hoverinfo="text"), row=r, col=c)
+                    fig.update_yaxes(title_text=labelled(names[1], units), row=r, col=c)
+                fig.update_xaxes(title_text=labelled(names[0], units), row=r, col=c)
+            fig.update_layout(height=380 * rows + 80, title="The sweep" + (
+                "; red squares: where the constraint holds" if limits and len(names) == 2
+                else ""), legend=dict(orientation="h", y=-0.12))
+            page.figure("sweep", fig)
+        for c in problem.objective.constraints:
+            name = c.label if problem.scenarios else c.measure.name
+            held = sum(t.ok and c.g(c.value(t.metrics, problem.scenarios)) <= 0.0
+                       for t in trials)
+            if not held:
+                page.text(f"`{name}` {c.relation} {c.limit:g} holds at no point of the sweep.")
+        header = ["index", *[labelled(n, units) for n in names],
+                  *[labelled(s, units) for s in y], "status"]
+        rows_ = [[cell(t.index), *[cell(t.design[n]) for n in names],
+                  *[cell(float(y[s][i])) for s in y], t.status.value]
+                 for i, t in enumerate(trials)]
+        page.table("points", header, rows_, caption="Every point (`evaluations.csv` has "
+                   "every measure)")

@@ -1,7 +1,7 @@
 """Shared fixtures: the FMU is built once per test session from the working tree.
 
 The default run (``python -m pytest``) leaves out the tests marked ``slow`` (whole campaigns,
-validations, host processes), ``dask`` (a cluster) and ``valgrind``; ``--all`` runs them too
+validations, host processes), ``dask`` (a cluster), ``valgrind`` and ``browser`` (a headless chromium); ``--all`` runs them too
 (what CI runs), as does naming test files or a ``-m`` expression.
 """
 from __future__ import annotations
@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-OPTIONAL = ("slow", "dask", "valgrind")
+OPTIONAL = ("slow", "dask", "valgrind", "browser")
 
 
 def pytest_addoption(parser) -> None:

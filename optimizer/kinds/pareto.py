@@ -262,7 +262,7 @@ def _page_section(study: ParetoStudy, page, result, cfg) -> None:
                 continue
             fig.add_trace(go.Scatter(
                 x=[v[i]], y=[v[j]], mode="markers", name=label, legendgroup=label,
-                showlegend=c == 1, marker=dict(symbol="diamond-x-dot" if m else "square",
+                showlegend=c == 1, marker=dict(symbol=("square", "diamond", "triangle-up", "cross", "x")[m % 5],
                                                size=12, line=dict(width=1, color="black")),
                 hovertext=[f"<b>{html.escape(label)}</b><br>" + "<br>".join(
                     f"{lab} = {x:.6g}" for lab, x in zip(labels, v)) + "<br>"

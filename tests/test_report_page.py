@@ -1,0 +1,291 @@
+"""report.html and ``python -m optimizer report``: the page of every shipped study opened in
+a real browser (Debian's chromium through selenium, headless, offline), and the command that
+rebuilds a run folder's report from the folder alone.
+
+In the browser: every plot rendered (its SVG), no console error, no request but the page's
+own file, a hover or a click shows the design's values, and every table number that names
+its place in result.json (``data-src``) equals the value there.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+from optimizer.__main__ import main
+
+#: The shipped studies at small budgets (as tests/same_outputs.py runs them).
+STUDIES = {
+    "paper": ["--swarm-size", "6", "--iterations", "3"],
+    "robust": ["run", "robust", "--swarm-size", "6", "--iterations", "2"],
+    "pareto": ["run", "pareto", "--swarm-size", "12", "--iterations", "4"],
+    "sensitivity": ["run", "sensitivity", "--swarm-size", "8"],
+    "seat-sweep": ["run", "seat-sweep", "--swarm-size", "4"],
+}
+#: What the run folder's human-readable files are (rewritten by ``report``).
+REPORT_FILES = ("report.md", "report.html")
+
+
+def _run(args, out: Path, fmu: Path) -> Path:
+    before = set(out.iterdir()) if out.exists() else set()
+    assert main([*args, "--fmu", str(fmu), "--out", str(out), "--quiet", "--workers", "2"]) == 0
+    [run_dir] = set(out.iterdir()) - before
+    return run_dir
+
+
+def _digests(run_dir: Path) -> dict[str, str]:
+    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(run_dir.iterdir())
+            if p.name != "lock"}
+
+
+@pytest.fixture(scope="module")
+def paper_run(fmu_path, tmp_path_factory) -> Path:
+    return _run(STUDIES["paper"], tmp_path_factory.mktemp("paper"), fmu_path)
+
+
+def test_report_on_a_copied_folder_writes_the_same_bytes(paper_run, tmp_path, capsys):
+    """report.md, the PNGs and report.html: the run's own bytes again, in another
+    directory, without the FMU (its path in the folder points nowhere)."""
+    before = _digests(paper_run)
+    assert {"report.html", "signals.json", "accelerations.png", "convergence.png"} <= set(before)
+    copy = tmp_path / "elsewhere" / paper_run.name
+    shutil.copytree(paper_run, copy)
+    for name in (*REPORT_FILES, "accelerations.png", "displacements.png", "convergence.png"):
+        (copy / name).unlink()
+    assert main(["report", str(copy)]) == 0
+    assert f"written in {copy}" in capsys.readouterr().out
+    assert _digests(copy) == before
+
+
+def test_a_page_is_one_file_that_loads_nothing(paper_run):
+    page = (paper_run / "report.html").read_text()
+    assert page.count("<script") == page.count("</script>")
+    # plotly.js once, and no address it would fetch from
+    assert page.count("plotly.js v") <= 2 and "cdn.plot.ly" not in page.split("</head>", 1)[1]
+    assert '<script src=' not in page
+
+
+@pytest.mark.parametrize("damage, message", [
+    ("missing", "does not exist"),
+    ("no-checkpoint", "has no checkpoint.json"),
+    ("unfinished", "holds an unfinished run (no result.json): finish it first with python -m "
+                   "optimizer resume"),
+    ("edited-result", "is damaged: result.json is not this run's result"),
+    ("bad-signals", "is damaged: signals.json is not readable JSON"),
+    ("edited-record", "is damaged:"),
+])
+def test_report_refuses_what_is_not_a_finished_run_folder(paper_run, tmp_path, capsys, damage,
+                                                         message):
+    folder = tmp_path / "run"
+    shutil.copytree(paper_run, folder)
+    if damage == "missing":
+        folder = tmp_path / "nothing"
+    elif damage == "no-checkpoint":
+        (folder / "checkpoint.json").unlink()
+    elif damage == "unfinished":
+        (folder / "result.json").unlink()
+    elif damage == "edited-result":
+        data = json.loads((folder / "result.json").read_text())
+        data["best"]["objective"] *= 0.5
+        (folder / "result.json").write_text(json.dumps(data))
+    elif damage == "bad-signals":
+        (folder / "signals.json").write_text("{")
+    elif damage == "edited-record":
+        lines = (folder / "evaluations.jsonl").read_text().splitlines(keepends=True)
+        lines[2] = lines[2].replace('"objective": ', '"objective": 1')
+        (folder / "evaluations.jsonl").write_text("".join(lines))
+    before = {p.name: p.read_bytes() for p in folder.iterdir()} if folder.exists() else {}
+    assert main(["report", str(folder)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("error: ") and message in err, err
+    if damage != "missing":  # nothing of the report is rewritten from a refused folder
+        after = {p.name: p.read_bytes() for p in folder.iterdir()}
+        assert {n: after[n] for n in REPORT_FILES if n in before} == \
+            {n: before[n] for n in REPORT_FILES if n in before}
+
+
+def test_report_takes_one_folder_and_no_flags(capsys):
+    assert main(["report"]) == 2
+    assert main(["report", "--seed", "3", "x"]) == 2
+    err = capsys.readouterr().err
+    assert "report takes exactly one run folder" in err
+    assert "--seed does not apply to report" in err
+
+
+# -- in the browser ---------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def study_runs(fmu_path, tmp_path_factory) -> dict[str, Path]:
+    out = tmp_path_factory.mktemp("studies")
+    return {name: _run(args, out / name, fmu_path) for name, args in STUDIES.items()}
+
+
+@pytest.fixture(scope="module")
+def browser():
+    """Headless chromium; every host name resolves to nothing, so a page that fetched
+    anything would show it (a failed request is a console error)."""
+    selenium = pytest.importorskip("selenium")
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+    chromium, driver = shutil.which("chromium"), shutil.which("chromedriver")
+    if not (chromium and driver):
+        pytest.skip("needs Debian's chromium and chromium-driver (apt-get install chromium "
+                    "chromium-driver)")
+    assert selenium
+    options = webdriver.ChromeOptions()
+    options.binary_location = chromium
+    for arg in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
+                "--window-size=1300,1000", "--host-resolver-rules=MAP * ~NOTFOUND"):
+        options.add_argument(arg)
+    options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
+    d = webdriver.Chrome(service=Service(driver), options=options)
+    d.set_page_load_timeout(120)
+    yield d
+    d.quit()
+
+
+def _open(browser, page: Path) -> list:
+    """Load ``page`` and wait until every plotly div has drawn; returns the plot divs."""
+    from selenium.webdriver.support.ui import WebDriverWait
+    browser.get(page.as_uri())
+    WebDriverWait(browser, 120).until(lambda d: d.execute_script(
+        "var g=document.querySelectorAll('.js-plotly-plot');return g.length>0&&"
+        "Array.prototype.every.call(g,function(x){return x._fullLayout&&"
+        "x.querySelector('svg.main-svg');});"))
+    return browser.find_elements("css selector", ".js-plotly-plot")
+
+
+def _at(data, path):
+    for k in path:
+        data = data[k]
+    return data
+
+
+def _hover_text(browser, fid: str, curve: int, point: int) -> str:
+    """Hover point ``point`` of trace ``curve`` the way plotly does under the mouse."""
+    from selenium.webdriver.support.ui import WebDriverWait
+    browser.execute_script("Plotly.Fx.hover(document.getElementById(arguments[0]),"
+                           "[{curveNumber:arguments[1],pointNumber:arguments[2]}]);",
+                           fid, curve, point)
+    return WebDriverWait(browser, 30).until(lambda d: d.execute_script(
+        "var h=document.getElementById(arguments[0]).querySelector('.hoverlayer');"
+        "return h&&h.textContent;", fid))
+
+
+@pytest.mark.browser
+@pytest.mark.parametrize("study", list(STUDIES))
+def test_every_shipped_page_renders_offline_and_shows_result_jsons_numbers(
+        study, study_runs, browser):
+    run_dir = study_runs[study]
+    data = json.loads((run_dir / "result.json").read_text())
+    plots = _open(browser, run_dir / "report.html")
+    page = (run_dir / "report.html").read_text()
+    assert len(plots) == page.count('class="plotly-graph-div"') > 0
+    # every trace shown drew: plotly gives each a group in the SVG (a menu hides the rest)
+    drawn = browser.execute_script(
+        "return Array.prototype.map.call(document.querySelectorAll('.js-plotly-plot'),"
+        "function(g){return [g._fullData.filter(function(t){return t.visible===true;})"
+        ".length,g.querySelectorAll('.trace').length];});")
+    assert all(n > 0 and shown >= n for n, shown in drawn), drawn
+    logs = [e for e in browser.get_log("browser") if e["level"] in ("SEVERE", "WARNING")]
+    assert not logs, logs
+    fetched = browser.execute_script(
+        "return performance.getEntriesByType('resource').map(function(e){return e.name;});")
+    assert all(u.startswith(("file:", "data:", "blob:")) for u in fetched), fetched
+    # the numbers the tables take from result.json are its values, exactly
+    cells = browser.execute_script(
+        "return Array.prototype.map.call(document.querySelectorAll('td[data-src]'),"
+        "function(td){return [td.dataset.src,td.dataset.value||null,td.textContent];});")
+    assert len(cells) >= 10
+    for src, value, text in cells:
+        expected = _at(data, json.loads(src))
+        if isinstance(expected, bool):
+            assert text == ("yes" if expected else "no"), (src, text)
+        else:
+            assert float(value) == float(expected), (src, value, expected)
+            assert text == f"{float(expected):.6g}", (src, text)
+    # a hover shows the values of a point, as result.json holds them
+    for fid, check in _HOVERS[study](data):
+        x, y = browser.execute_script("var t=document.getElementById(arguments[0])._fullData[0];"
+                                      "return [Array.from(t.x)[0], Array.from(t.y)[0]];", fid)
+        text = _hover_text(browser, fid, 0, 0)
+        check(x, y, text)
+
+
+def _convergence(data):
+    def check(x, y, text):
+        assert x == 0 and y == data["history"][0]["best"] and f"best F = {y:.6g}" in text
+    return [("fig-convergence", check)]
+
+
+def _per_scenario(data):
+    def check(x, y, text):
+        assert y == data["baseline"]["metrics"][f"{x}.a_p_w_rms"] and f"{y:.6g}" in text
+    return [("fig-per-scenario", check)]
+
+
+def _front(data):
+    def check(x, y, text):
+        d = data["front"][0]
+        assert (x, y) == tuple(d["objectives"][:2]) and "front index 0" in text
+        assert all(f"{n} = {v:.6g}" in text for n, v in d["design"].items())
+    return [("fig-pareto", check)]
+
+
+def _sobol(data):
+    def check(x, y, text):
+        first = data["sensitivity"]["a_p_w_rms"]
+        assert x == "k_sf" and y == first["S1"][0] and f"S1 = {y:.3f}" in text
+    return [("fig-sobol", check)]
+
+
+def _sweep(data):
+    def check(x, y, text):
+        assert f"k_p = {x:.6g}" in text and f"c_p = {y:.6g}" in text
+    return [("fig-sweep", check)]
+
+
+_HOVERS = {"paper": _convergence, "robust": lambda d: _convergence(d) + _per_scenario(d),
+           "pareto": _front, "sensitivity": _sobol, "seat-sweep": _sweep}
+
+
+@pytest.mark.browser
+def test_clicking_a_pareto_point_selects_its_design(study_runs, browser):
+    """A real click on a front point (at its pixel): the panel shows that design and its
+    table row is marked; its values are result.json's front's."""
+    from selenium.webdriver.common.action_chains import ActionChains
+    from selenium.webdriver.support.ui import WebDriverWait
+    run_dir = study_runs["pareto"]
+    data = json.loads((run_dir / "result.json").read_text())
+    _open(browser, run_dir / "report.html")
+    fid = "fig-pareto"
+    i = len(data["front"]) // 2
+    # the point's place on the screen, from the axes plotly drew
+    px, py = browser.execute_script(
+        "var gd=document.getElementById(arguments[0]),t=gd._fullData[0],L=gd._fullLayout;"
+        "var xa=L.xaxis,ya=L.yaxis,x=Array.from(t.x),y=Array.from(t.y);"
+        "return [xa._offset+xa.l2p(x[arguments[1]]),ya._offset+ya.l2p(y[arguments[1]])];",
+        fid, i)
+    svg = browser.find_element("css selector", f"#{fid} .main-svg")
+    origin = svg.rect
+    ActionChains(browser).move_to_element_with_offset(
+        svg, int(px - origin["width"] / 2), int(py - origin["height"] / 2)).click().perform()
+    box = WebDriverWait(browser, 30).until(lambda d: d.find_element(
+        "id", "pareto-selected") if "Selected" in d.find_element(
+        "id", "pareto-selected").text else False)
+    text = box.text
+    [picked] = [int(s.split()[2]) for s in text.splitlines() if s.startswith("front index")]
+    d = data["front"][picked]
+    for name, v in d["design"].items():
+        assert f"{name} = {v:.6g}" in text
+    for m, v in d["metrics"].items():
+        assert f"{m} = {v:.6g}" in text
+    marked = browser.find_elements("css selector", "tr.selected")
+    assert [r.get_attribute("data-index") for r in marked] == [str(picked)]
+    # the point clicked is the one under the pointer, or one as close to it
+    xs = browser.execute_script("return Array.from(document.getElementById(arguments[0])"
+                                "._fullData[0].x);", fid)
+    assert abs(xs[picked] - xs[i]) <= 0.05 * (max(xs) - min(xs) or 1)

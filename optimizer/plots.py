@@ -110,29 +110,56 @@ def _mark_arrays(marks: Mapping[str, Sequence[float]], k: int) -> dict[str, np.n
     return out
 
 
-def _pareto_panel(ax, F: np.ndarray, i: int, j: int, labels: Sequence[str],
-                  marks: dict[str, np.ndarray], knee: int | None) -> None:
-    """Objectives ``i`` and ``j`` of the front, the marked designs and the knee."""
+def _pareto_panel(fig, ax, F: np.ndarray, i: int, j: int, labels: Sequence[str],
+                  marks: dict[str, np.ndarray], knee: int | None, third: int | None) -> None:
+    """Objectives ``i`` and ``j`` of the front (coloured by objective ``third``, so that a
+    point that looks dominated in this projection shows why it is not), the marked designs
+    and the knee. The axes fit the front; a mark far outside them is named in a note."""
     if len(F):
-        ax.scatter(F[:, i], F[:, j], s=16, color="tab:blue", alpha=0.8,
-                   label=f"non-dominated ({len(F)})")
+        colour = {} if third is None else {"c": F[:, third], "cmap": "viridis"}
+        sc = ax.scatter(F[:, i], F[:, j], s=16, alpha=0.85, label=f"non-dominated ({len(F)})",
+                        **({"color": "tab:blue"} if third is None else colour))
+        if third is not None:
+            fig.colorbar(sc, ax=ax, label=labels[third])
     else:
         _note(ax, "no feasible design", y=0.9)  # high: marks may sit in the middle
     if knee is not None:
         ax.scatter([F[knee, i]], [F[knee, j]], s=140, marker="*", color="tab:red",
                    edgecolor="black", zorder=5, label="knee")
     symbols = "sD^vP<>Xph"
+    limits = [_fit(F[:, q], [v[q] for v in marks.values()]) if len(F) else None
+              for q in (i, j)]
     for n, (name, v) in enumerate(marks.items()):
-        if np.all(np.isfinite(v)):
-            ax.scatter([v[i]], [v[j]], s=60, marker=symbols[n % len(symbols)],
-                       edgecolor="black", zorder=4, label=name)
-        else:
+        if not np.all(np.isfinite(v)):
             # Keep the design in the legend so its absence is visible, not silent.
             ax.plot([], [], " ", label=f"{name} (not finite, not shown)")
+            continue
+        if limits[0] and not all(lim[0] <= v[q] <= lim[1] for lim, q in zip(limits, (i, j))):
+            out = [f"{labels[q].split(' (')[0]} = {v[q]:.4g}" for lim, q in
+                   zip(limits, (i, j)) if not lim[0] <= v[q] <= lim[1]]
+            ax.plot([], [], " ", label=f"{name}: off the axes ({', '.join(out)})")
+            continue
+        ax.scatter([v[i]], [v[j]], s=60, marker=symbols[n % len(symbols)],
+                   edgecolor="black", zorder=4, label=name)
+    if limits[0]:
+        ax.set_xlim(*limits[0])
+        ax.set_ylim(*limits[1])
     ax.set_xlabel(labels[i])
     ax.set_ylabel(labels[j])
     ax.grid(True, alpha=0.3)
     _legend(ax)
+
+
+def _fit(values: np.ndarray, marks: Sequence[float]) -> tuple[float, float]:
+    """Axis limits around ``values`` (a front's objective), widened to take in a mark
+    unless that would make the front a sliver (more than 4 times its span)."""
+    lo, hi = float(np.min(values)), float(np.max(values))
+    span = hi - lo or abs(hi) or 1.0
+    for m in marks:
+        if np.isfinite(m) and min(lo, m) >= lo - 1.5 * span and max(hi, m) <= hi + 1.5 * span:
+            lo, hi = min(lo, m), max(hi, m)
+    pad = 0.08 * (hi - lo or span)
+    return lo - pad, hi + pad
 
 
 def plot_pareto(F: np.ndarray, labels: Sequence[str], path: Path,
@@ -140,11 +167,12 @@ def plot_pareto(F: np.ndarray, labels: Sequence[str], path: Path,
                 title: str = "") -> None:
     """Scatter of a non-dominated set ``F`` (n, k), k = 2 or 3 objectives, minimized.
 
-    k = 2 gives one panel; k = 3 gives the pairwise panels (0, 1), (0, 2), (1, 2).
-    ``marks`` maps a label (e.g. "un-optimized") to a k-vector of objectives of another
-    design; a mark with any non-finite value is not drawn but listed in the legend as
-    "not finite". ``knee`` is an index into ``F`` drawn as a star. An empty ``F`` (n = 0,
-    also ``[]``) writes a figure saying "no feasible design".
+    k = 2 gives one panel; k = 3 gives the pairwise panels (0, 1), (0, 2), (1, 2), each
+    coloured by the third objective. ``marks`` maps a label (e.g. "un-optimized") to a
+    k-vector of objectives of another design; a mark with any non-finite value is not
+    drawn but listed in the legend as "not finite", one far outside the front is named in a
+    note. ``knee`` is an index into ``F`` drawn as a star. An empty ``F`` (n = 0, also
+    ``[]``) writes a figure saying "no feasible design".
 
     Raises ValueError if k is not 2 or 3, ``len(labels) != k``, a mark is not a
     k-vector, or ``knee`` is not an index into ``F``.
@@ -155,10 +183,12 @@ def plot_pareto(F: np.ndarray, labels: Sequence[str], path: Path,
     if knee is not None and not 0 <= int(knee) < len(F):
         raise ValueError(f"knee = {knee!r} is not an index into F with {len(F)} rows")
     pairs = [(0, 1)] if k == 2 else [(0, 1), (0, 2), (1, 2)]
-    fig = _figure(figsize=(5.5 * len(pairs), 4.5))
+    fig = _figure(figsize=(6.2 * len(pairs), 4.8))
     axes = fig.subplots(1, len(pairs), squeeze=False)[0]
     for ax, (i, j) in zip(axes, pairs):
-        _pareto_panel(ax, F, i, j, labels, mk, None if knee is None else int(knee))
+        third = ({0, 1, 2} - {i, j}).pop() if k == 3 else None
+        _pareto_panel(fig, ax, F, i, j, labels, mk, None if knee is None else int(knee),
+                      third)
     _save(fig, path, title)
 
 
@@ -226,9 +256,9 @@ def _sobol_panel(ax, variables: Sequence[str], name: str, ix: Indices) -> None:
         return
     w = 0.38
     ax.bar(pos - w / 2, np.asarray(ix.S1, float).ravel(), w, yerr=_conf(ix.S1_conf),
-           capsize=2, label="S1 (first order)")
+           capsize=2, label="S1 (first order) ± 95 % interval")
     ax.bar(pos + w / 2, np.asarray(ix.ST, float).ravel(), w, yerr=_conf(ix.ST_conf),
-           capsize=2, label="ST (total)")
+           capsize=2, label="ST (total) ± 95 % interval")
     # Estimated S1 can dip below 0; the zero line shows that is noise, not a value.
     ax.axhline(0.0, color="black", linewidth=0.6)
     ax.set_ylabel("Sobol index")
@@ -323,10 +353,21 @@ def _full_grid(x: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     return u, w
 
 
+def _norm(v: np.ndarray):
+    """A log colour scale for positive values spanning more than a factor 3 (one corner of
+    the box would otherwise take the whole scale), else a linear one."""
+    from matplotlib.colors import LogNorm
+    finite = v[np.isfinite(v)]
+    if finite.size and finite.min() > 0 and finite.max() / finite.min() > 3:
+        return LogNorm(finite.min(), finite.max())
+    return None
+
+
 def _sweep_grid(fig, ax, x: np.ndarray, v: np.ndarray, u: np.ndarray, w: np.ndarray,
-                limit: float | None = None) -> None:
+                limit: float | None = None, sense: str = "max") -> None:
     """A pcolormesh of the value on the full grid; non-finite cells stay blank; a white
-    contour where the value crosses ``limit`` (a constraint's)."""
+    contour where the value crosses ``limit`` (a constraint's), the side where it does
+    not hold hatched, and a note where it holds nowhere (or everywhere)."""
     z = np.full((len(w), len(u)), np.nan)
     z[np.searchsorted(w, x[:, 1]), np.searchsorted(u, x[:, 0])] = v
     z = np.ma.masked_invalid(z)
@@ -334,11 +375,20 @@ def _sweep_grid(fig, ax, x: np.ndarray, v: np.ndarray, u: np.ndarray, w: np.ndar
         _note(ax, "no finite value")
         return
     # "nearest" puts cell centres on the sampled points, so uneven grids are drawn right.
-    mesh = ax.pcolormesh(u, w, z, shading="nearest", cmap="viridis")
+    mesh = ax.pcolormesh(u, w, z, shading="nearest", cmap="viridis", norm=_norm(v))
     fig.colorbar(mesh, ax=ax)
-    if limit is not None and len(u) > 1 and len(w) > 1 and z.min() < limit < z.max():
+    if limit is None:
+        return
+    bad = (z > limit) if sense == "max" else (z < limit)
+    if not bad.any():
+        _note(ax, f"limit {limit:g} holds at every point", y=0.1)
+    elif bad.all():
+        _note(ax, f"limit {limit:g} holds at no point", y=0.1)
+    elif len(u) > 1 and len(w) > 1:
         ax.contour(u, w, z, levels=[limit], colors="white", linewidths=1.5)
-        ax.plot([], [], color="white", label=f"limit {limit:g}")
+        ax.contourf(u, w, np.ma.masked_array(bad.astype(float), z.mask), levels=[0.5, 1.5],
+                    colors="none", hatches=["//"])
+        ax.plot([], [], color="white", label=f"limit {limit:g} (hatched: violated)")
         _legend(ax)
 
 
@@ -347,7 +397,7 @@ def _sweep_scatter(fig, ax, x: np.ndarray, v: np.ndarray) -> None:
     ok = np.isfinite(v) & np.all(np.isfinite(x), axis=1)
     bad = ~np.isfinite(v) & np.all(np.isfinite(x), axis=1)
     if ok.any():
-        sc = ax.scatter(x[ok, 0], x[ok, 1], c=v[ok], s=22, cmap="viridis")
+        sc = ax.scatter(x[ok, 0], x[ok, 1], c=v[ok], s=22, cmap="viridis", norm=_norm(v[ok]))
         fig.colorbar(sc, ax=ax)
     else:
         _note(ax, "no finite value")
@@ -358,15 +408,21 @@ def _sweep_scatter(fig, ax, x: np.ndarray, v: np.ndarray) -> None:
 
 
 def plot_sweep(x: np.ndarray, names: Sequence[str], y: Mapping[str, np.ndarray], path: Path,
-               title: str = "", limits: Mapping[str, float] | None = None) -> None:
+               title: str = "", limits: Mapping[str, float] | None = None,
+               marks: Mapping[str, Sequence[float]] | None = None,
+               senses: Mapping[str, str] | None = None) -> None:
     """Measures over a sweep of one or two variables, one panel per measure in ``y``.
 
     ``x`` is (n, d), d = 1 or 2 (a flat list is taken as d = 1); ``names`` the d variable
     names; ``y`` maps a measure to its n values. d = 1: measure against the variable,
     sorted, line and points, non-finite values dropped. d = 2: a pcolormesh when the
     points form a full grid (each pair of the unique axis values exactly once), else a
-    scatter coloured by the value, with a colorbar either way. ``limits``: a constraint's
-    limit per measure, drawn as a line (d = 1) or a contour on the grid (d = 2).
+    scatter coloured by the value, with a colorbar either way (a log scale for positive
+    values over more than a factor 3). ``limits``: a constraint's limit per measure, drawn
+    as a line (d = 1) or a contour on the grid with the violated side hatched (d = 2);
+    ``senses``: ``"max"`` (the default: the measure must stay below) or ``"min"`` per
+    measure. ``marks``: designs to mark (the best point, the baseline) by label, each a
+    d-vector of the variables (d = 2).
 
     Raises ValueError if d is not 1 or 2, ``len(names) != d`` or a measure does not
     have n values.
@@ -384,9 +440,16 @@ def plot_sweep(x: np.ndarray, names: Sequence[str], y: Mapping[str, np.ndarray],
             ax.set_ylabel(name)
             ax.grid(True, alpha=0.3)
         elif grid is not None:
-            _sweep_grid(fig, ax, x, v, *grid, limit=(limits or {}).get(name))
+            _sweep_grid(fig, ax, x, v, *grid, limit=(limits or {}).get(name),
+                        sense=(senses or {}).get(name, "max"))
             ax.set_ylabel(names[1])
         else:
             _sweep_scatter(fig, ax, x, v)
             ax.set_ylabel(names[1])
+        if x.shape[1] == 2:
+            for n, (label, at) in enumerate((marks or {}).items()):
+                ax.scatter([at[0]], [at[1]], s=120, marker="*XP"[n % 3], color="tab:red"
+                           if n == 0 else "black", edgecolor="white", zorder=6, label=label)
+            if marks:
+                _legend(ax)
     _save(fig, path, title)

@@ -46,12 +46,19 @@ def report_markdown(result, cfg, problem, trials=()) -> str:
     if problem.scenarios:
         lines += _scenarios(problem, cfg.fmu.stop_time)
     if cols:
-        lines += _designs(result, cols, problem, report)
+        lines += _designs(result, cols, problem, cfg)
     if problem.scenarios and cols:
         lines += _per_scenario(cols, problem, result.units)
     lines += result.study.report_section(result, cfg, trials)
+    shown = result.study.plot_files(result)
+    if shown:
+        lines += ["## Plots", ""]
+        for file, title in shown:
+            lines += [f"`{file}`: {title}", "", f"![{title}]({file})", ""]
     if report.figures:
         lines += _figures(cfg)
+    lines += ["The interactive page of this run, every table sortable, is `report.html` "
+              "(it opens offline).", ""]
     return "\n".join(lines)
 
 
@@ -116,12 +123,14 @@ def _scenarios(problem, stop_time: float) -> list[str]:
                     f"(weighted `mean`, `max`, or one scenario's value): {rules}.", ""]
 
 
-def _designs(result, cols, problem, report) -> list[str]:
+def _designs(result, cols, problem, cfg) -> list[str]:
+    report = cfg.report
     lines = []
     head = "| quantity | " + " | ".join(n for n, _ in cols)
     reductions = result.baseline is not None and len(cols) > 1
     if reductions:
-        head += " | " + " | ".join(f"reduction ({n})" for n, _ in cols[1:])
+        head += " | " + " | ".join(f"{n}: reduction from {report.baseline_label}"
+                                   for n, _ in cols[1:])
     lines += [head + " |", "|" + "---|" * (head.count("|"))]
 
     def row(label, getter, reduce=False):
@@ -153,15 +162,30 @@ def _designs(result, cols, problem, report) -> list[str]:
             lambda d, c=c: c.g(c.value(d.metrics, sc)) if d.metrics else None)
     if problem.objective.constraints:
         row("**feasible**", lambda d: "yes" if d.feasible else "**no**")
-    row("**F** (objective)", lambda d: d.objective, reduce=True)
+    mixed = mixed_units(problem, result.units)
+    row("**F** (objective" + ("; it adds terms of different units)" if mixed else ")"),
+        lambda d: d.objective, reduce=not mixed)
     lines.append("")
     if reductions:
         lines.append(f"Reductions are relative to the {report.baseline_label} design "
-                     "(positive = lower; none for a quantity that is not positive there).")
+                     "(positive = lower; none for a quantity that is not positive there"
+                     + (", nor for F, whose terms have different units" if mixed else "")
+                     + ").")
     if problem.objective.constraints:
         lines += ["A constraint holds where g <= 0.", ""]
         lines += [f"- {name}: {violated(d.violations)}" for name, d in cols]
+    bounds = bounds_lines(result, cfg, cols)
+    if bounds:
+        lines += [""] + [f"- {b}" for b in bounds]
     return lines + [""]
+
+
+def mixed_units(problem, units: dict[str, str]) -> bool:
+    """Whether F adds terms of different units (a reduction of it then means nothing)."""
+    from .units import unit_of
+    terms = problem.objective.terms
+    return len({unit_of(t.label if problem.scenarios else t.measure.name, units)
+                for t in terms}) > 1
 
 
 def violated(violations: list[dict] | None) -> str:
@@ -202,20 +226,40 @@ def _save(fig, path: Path) -> None:
 
 def plot_convergence(history: list[dict], path: Path,
                      references: dict[str, float] | None = None) -> None:
-    """Best and mean F per iteration; reference designs' F as dashed lines."""
+    """Best and mean F per iteration; the other designs' F (the baseline, the references) as
+    dashed lines where they fall near the curves, else named in a note (a far one would
+    squeeze the curves flat). A log scale only where the curves span more than a decade."""
+    from matplotlib.ticker import NullFormatter, ScalarFormatter
     plt = _figure()
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig, ax = plt.subplots(figsize=(6, 4.3))
     k = [h["iteration"] for h in history]
-    ax.plot(k, [h["best"] for h in history], label="best F")
-    ax.plot(k, [h["mean"] for h in history], label="swarm mean F (finite)", alpha=0.7)
+    best = np.array([h["best"] for h in history], float)
+    mean = np.array([h["mean"] for h in history], float)
+    ax.plot(k, best, label="best F")
+    ax.plot(k, mean, label="swarm mean F (finite)", alpha=0.7)
+    shown = np.concatenate([best[np.isfinite(best)], mean[np.isfinite(mean)]])
+    lo, hi = (float(shown.min()), float(shown.max())) if shown.size else (1.0, 1.0)
+    log = lo > 0 and hi / lo > 10
+    far = []
     for name, f in (references or {}).items():
-        ax.axhline(f, linestyle="--", linewidth=1, color="gray")
-        ax.annotate(f"{name}: F = {f:.4g}", (k[-1], f), ha="right", va="bottom", fontsize=8)
-    ax.set_yscale("log")
+        if lo / 2 <= f <= 2 * hi or (not log and lo - (hi - lo) <= f <= hi + (hi - lo)):
+            ax.axhline(f, linestyle="--", linewidth=1, color="gray")
+            ax.annotate(f"{name}: F = {f:.4g}", (k[-1], f), ha="right", va="bottom", fontsize=8)
+        else:
+            far.append(f"{name}: F = {f:.4g}")
+    if far:
+        ax.text(0.98, 0.97, "off the axes:\n" + "\n".join(far), transform=ax.transAxes,
+                ha="right", va="top", fontsize=8, color="dimgray",
+                bbox={"facecolor": "white", "edgecolor": "lightgray", "alpha": 0.9})
+    if log:
+        ax.set_yscale("log")
+        ax.yaxis.set_major_formatter(ScalarFormatter())
+        ax.yaxis.set_minor_formatter(NullFormatter())
     ax.set_xlabel("iteration")
     ax.set_ylabel("objective F")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend()
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.15), ncol=2, fontsize=8,
+              frameon=False)
     fig.tight_layout()
     _save(fig, path)
     plt.close(fig)
@@ -223,19 +267,27 @@ def plot_convergence(history: list[dict], path: Path,
 
 def plot_signals(series: dict[str, dict[str, np.ndarray]], outputs: list[tuple[str, str]],
                  path: Path, title: str) -> None:
-    """One panel per ``(output, label)``, one line per design (as the paper's Figs. 2 and 3)."""
+    """One panel per ``(output, label)``, one line per design (as the paper's Figs. 2 and 3);
+    one legend above the panels, where it covers no data."""
     plt = _figure()
-    fig, axes = plt.subplots(len(outputs), 1, figsize=(7, 2.6 * len(outputs)), sharex=True,
-                             squeeze=False)
+    fig, axes = plt.subplots(len(outputs), 1, figsize=(7, 2.6 * len(outputs) + 0.5),
+                             sharex=True, squeeze=False)
+    dense = max((len(s["time"]) for s in series.values()), default=0) > 4000
     for ax, (name, label) in zip(axes[:, 0], outputs):
         for design, s in series.items():
             if name in s:
-                ax.plot(s["time"], s[name], label=design)
+                ax.plot(s["time"], s[name], label=design, linewidth=0.7 if dense else 1.5,
+                        alpha=0.85 if dense else 1.0)
         ax.set_ylabel(label)
         ax.grid(True, alpha=0.3)
-        ax.legend(loc="upper right")
     axes[-1, 0].set_xlabel("time (s)")
-    axes[0, 0].set_title(title)
-    fig.tight_layout()
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.suptitle(title)
+    height = 2.6 * len(outputs) + 0.5
+    top = 1 - 0.4 / height
+    if handles:
+        fig.legend(handles, labels, loc="upper center", ncol=min(len(labels), 3), fontsize=8,
+                   bbox_to_anchor=(0.5, top), frameon=False)
+    fig.tight_layout(rect=(0, 0, 1, top - 0.3 / height))
     _save(fig, path)
     plt.close(fig)

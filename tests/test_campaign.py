@@ -72,7 +72,8 @@ def test_report_shows_the_known_values_and_reductions(fmu_path, tmp_path):
     rows = _report_rows((result.run_dir / "report.md").read_text())
     head = rows["quantity"]
     assert head[:3] == ["un-optimized", "paper Table 2", "optimized (this run)"]
-    assert head[3:] == ["reduction (paper Table 2)", "reduction (optimized (this run))"]
+    assert head[3:] == ["paper Table 2: reduction from un-optimized",
+                        "optimized (this run): reduction from un-optimized"]
     f = rows["**F** (objective)"]
     assert float(f[0]) == pytest.approx(F_UNOPTIMIZED, rel=5e-4)
     assert float(f[1]) == pytest.approx(F_TABLE2, rel=5e-4)

@@ -87,8 +87,16 @@ def test_pareto_three_objectives_has_the_three_pairs(tmp_path, figures):
     path = tmp_path / "pareto3.png"
     plots.plot_pareto(front(40, 3), ["a", "b", "c"], path, knee=0)
     assert_png(path)
-    pairs = [(ax.get_xlabel(), ax.get_ylabel()) for ax in figures[0].axes]
+    panels = [ax for ax in figures[0].axes if ax.get_label() != "<colorbar>"]
+    pairs = [(ax.get_xlabel(), ax.get_ylabel()) for ax in panels]
     assert pairs == [("a", "b"), ("a", "c"), ("b", "c")]
+    # each panel coloured by the objective it does not plot, its colour bar named so
+    bars = [ax.get_ylabel() for ax in figures[0].axes if ax.get_label() == "<colorbar>"]
+    assert bars == ["c", "b", "a"]
+    F = front(40, 3)
+    for ax, third in zip(panels, (2, 1, 0)):
+        [points] = [c for c in ax.collections if len(c.get_offsets()) == len(F)]
+        assert np.array_equal(points.get_array(), F[:, third])
 
 
 @pytest.mark.parametrize("empty", [[], np.zeros((0, 2))])

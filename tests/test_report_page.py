@@ -289,3 +289,19 @@ def test_clicking_a_pareto_point_selects_its_design(study_runs, browser):
     xs = browser.execute_script("return Array.from(document.getElementById(arguments[0])"
                                 "._fullData[0].x);", fid)
     assert abs(xs[picked] - xs[i]) <= 0.05 * (max(xs) - min(xs) or 1)
+
+
+def test_report_md_shows_every_plot_and_flags_optima_on_the_box(paper_run):
+    """Every PNG of the folder is embedded, and a design of note with a variable on a bound
+    of the design box says so (the box, not the physics, stopped it there)."""
+    from optimizer import config
+    text = (paper_run / "report.md").read_text()
+    for png in sorted(p.name for p in paper_run.glob("*.png")):
+        assert f"]({png})" in text, png
+    data = json.loads((paper_run / "result.json").read_text())
+    box = {d.name: (d.lower, d.upper) for d in config.paper().design}
+    on = [(n, "lower" if v == box[n][0] else "upper") for n, v in data["best"]["design"].items()
+          if v in box[n]]
+    for name, side in on:
+        assert f"`{name}` on its {side} bound" in text
+    assert bool(on) == ("The design box, not the physics" in text)

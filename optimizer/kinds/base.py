@@ -205,6 +205,10 @@ class StudyKind:
     def plot(self, result, cfg, trials, run_dir: Path) -> None:
         """The kind's own plots."""
 
+    def plot_files(self, result) -> list[tuple[str, str]]:
+        """The PNGs :meth:`plot` writes, as ``(file, title)``: report.md shows each."""
+        return []
+
     def report_section(self, result, cfg, trials) -> list[str]:
         """The kind's section of report.md."""
         return []

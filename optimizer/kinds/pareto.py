@@ -176,6 +176,10 @@ class ParetoStudy(StudyKind):
                       f"normalizing each objective over the front): {values}; {design}."]
         return lines + [""]
 
+    def plot_files(self, result) -> list[tuple[str, str]]:
+        return [("pareto.png", "the non-dominated designs"),
+                ("hypervolume.png", "hypervolume per generation")]
+
     page_heading = "Pareto front"
 
     def page_section(self, page, result, cfg, trials) -> None:

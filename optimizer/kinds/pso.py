@@ -93,11 +93,15 @@ class PsoStudy(StudyKind):
         return f"PSO: {self.settings.swarm_size} particles, {self.settings.iterations} iterations"
 
     def plot(self, result, cfg, trials, run_dir: Path) -> None:
-        """convergence.png: best and mean F per iteration, the references' F beside."""
+        """convergence.png: best and mean F per iteration, the baseline's and the references'
+        F beside."""
         from ..report import plot_convergence
-        refs = {cfg.report.label(k): v.objective for k, v in result.references.items()
+        refs = {label: v.objective for label, v in result.others(cfg.report)
                 if math.isfinite(v.objective)}
         plot_convergence(result.history, run_dir / "convergence.png", refs)
+
+    def plot_files(self, result) -> list[tuple[str, str]]:
+        return [("convergence.png", "best and mean F per iteration")]
 
     page_heading = "Convergence"
 

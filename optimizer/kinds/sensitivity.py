@@ -73,6 +73,10 @@ class SensitivityStudy(Batched):
                 lines.append(f"| {r} | `{name}` | {st:.3f} ± {ix.ST_conf[j[name]]:.3f} | "
                              f"{s1:.3f} ± {ix.S1_conf[j[name]]:.3f} |")
             lines.append("")
+            runs = overlapping(ranked, [abs(float(ix.ST_conf[j[n]])) for n, _, _ in ranked])
+            if runs:
+                lines += ["Ranks whose ST intervals overlap, so that their order is not "
+                          "significant: " + ", ".join(f"{a}-{b}" for a, b in runs) + ".", ""]
         return lines
 
     def summary_lines(self, result) -> list[str]:
@@ -83,6 +87,9 @@ class SensitivityStudy(Batched):
             order = ", ".join(f"{v} {st:.2f}" for v, st, _ in ranked) or "undefined"
             lines.append(f"\nST of {m}: {order}")
         return lines
+
+    def plot_files(self, result) -> list[tuple[str, str]]:
+        return [("sobol.png", "Sobol indices of the objective's measures, 95 % intervals")]
 
     page_heading = "Sensitivity"
 
@@ -134,3 +141,19 @@ class SensitivityStudy(Batched):
                               cell(float(ix.ST_conf[j]), (*src, "ST_conf", j))])
         page.table("sobol", ["measure", "variable", "S1", "S1 ± (95 %)", "ST", "ST ± (95 %)"],
                    table, caption="Every measure's indices (as `sobol.csv`)")
+
+
+def overlapping(ranked, conf) -> list[tuple[int, int]]:
+    """Runs of consecutive ranks (1-based, first and last) whose ST intervals
+    ``ST ± conf`` overlap their neighbour's: an order the sample cannot tell apart."""
+    runs, start = [], None
+    for r in range(1, len(ranked)):
+        hi, lo = ranked[r - 1][1] - conf[r - 1], ranked[r][1] + conf[r]
+        if lo >= hi:
+            start = r if start is None else start
+        elif start is not None:
+            runs.append((start, r))
+            start = None
+    if start is not None:
+        runs.append((start, len(ranked)))
+    return runs

@@ -63,9 +63,14 @@ class SweepStudy(Batched):
 
         def named(key: str) -> str:
             return labelled(key, result.units)
+        senses = {named(c.label if problem.scenarios else c.measure.name): c.sense
+                  for c in problem.objective.constraints}
+        shown = [(label, d) for label, d in reversed(result.compared(cfg.report, " (this run)"))]
+        marks = {label: [d.design[n] for n in result.design_names] for label, d in shown}
         plots.plot_sweep(x, [named(n) for n in result.design_names],
                          {named(k): v for k, v in y.items()}, run_dir / "sweep.png",
-                         f"{cfg.name}: sweep", {named(k): v for k, v in limits.items()})
+                         f"{cfg.name}: sweep", {named(k): v for k, v in limits.items()},
+                         marks, senses)
 
     def table(self, result, trials) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """The points and their headline measures (:attr:`Problem.headline`)."""
@@ -108,6 +113,10 @@ class SweepStudy(Batched):
                 lines.append(f"- Best point (lowest F{rule}): {where}; "
                              f"F = {fmt(result.best.objective)}.")
         return lines + [""]
+
+    def plot_files(self, result) -> list[tuple[str, str]]:
+        return [("sweep.png", "the objective's measures over the sweep")] \
+            if len(result.design_names) <= 2 else []
 
     page_heading = "Sweep"
 

@@ -124,7 +124,10 @@ class Page:
         fid = self._id(f"fig-{name}")
         if height:
             fig.update_layout(height=height)
-        fig.update_layout(template="plotly_white", margin=dict(l=60, r=20, t=50, b=50))
+        fig.update_layout(template="plotly_white")
+        fig.update_layout(margin={**dict(l=60, r=20, t=50, b=50),
+                                  **{k: v for k, v in (fig.layout.margin.to_plotly_json()
+                                                       or {}).items() if v is not None}})
         self.parts.append('<div class="figure">' + pio.to_html(
             fig, full_html=False, include_plotlyjs=False, div_id=fid,
             config={"displaylogo": False, "responsive": True}) + "</div>")
@@ -362,8 +365,8 @@ def histories_section(page: Page, result, cfg, series) -> None:
         fig.update_xaxes(title_text="time (s)", row=len(f.signals), col=1)
         title = (f.title or f.file) + (f" (scenario {shown})" if shown else "")
         fig.update_layout(title=title, height=230 * len(f.signals) + 120,
-                          legend=dict(orientation="h", y=1.02, yanchor="bottom", x=1,
-                                      xanchor="right"))
+                          legend=dict(orientation="h", y=1.02, yanchor="bottom", x=0,
+                                      xanchor="left"), margin=dict(t=90))
         page.figure(f.file.rsplit(".", 1)[0], fig)
 
 

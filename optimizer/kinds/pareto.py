@@ -209,6 +209,10 @@ def _reference(F: np.ndarray) -> tuple[float, ...]:
 
 
 _PAIRS = {2: [(0, 1)], 3: [(0, 1), (0, 2), (1, 2)]}
+#: Space between the panels (a fraction of the page's width): room for a colour bar.
+_GAP = 0.16
+_SYMBOLS = ("square", "diamond", "triangle-up", "cross", "x")
+_MARKS = ("#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f")
 
 
 def _page_section(study: ParetoStudy, page, result, cfg) -> None:
@@ -232,7 +236,7 @@ def _page_section(study: ParetoStudy, page, result, cfg) -> None:
               + ". Hover a point for its design and measures; click it to select its row "
                 "in the table below; drag to zoom, double-click to zoom out.")
     pairs = _PAIRS[k]
-    fig = make_subplots(rows=1, cols=len(pairs), horizontal_spacing=0.09)
+    fig = make_subplots(rows=1, cols=len(pairs), horizontal_spacing=_GAP)
     hover = []
     for i, d in enumerate(study.front):
         measures = "<br>".join(f"{metric_name(m)} = {v:.6g} {unit_of(metric_name(m), units)}"
@@ -245,10 +249,12 @@ def _page_section(study: ParetoStudy, page, result, cfg) -> None:
     for c, (i, j) in enumerate(pairs, start=1):
         third = ({0, 1, 2} - {i, j}).pop() if k == 3 else None
         marker = dict(size=8, line=dict(width=0.5, color="black"))
-        if third is not None:
-            marker.update(color=F[:, third], colorscale="Viridis", showscale=c == 1,
+        if third is not None:  # each panel its own colour bar, at its right edge
+            right = fig.layout["xaxis" if c == 1 else f"xaxis{c}"].domain[1]
+            marker.update(color=F[:, third], colorscale="Viridis", showscale=True,
                           colorbar=dict(title=dict(text=labels[third], side="right"),
-                                        len=0.9) if c == 1 else None)
+                                        len=0.85, thickness=10, x=right + 0.005,
+                                        xanchor="left"))
         fig.add_trace(go.Scatter(x=F[:, i], y=F[:, j], mode="markers", marker=marker,
                                  name=f"non-dominated ({len(F)})", legendgroup="front",
                                  showlegend=c == 1, customdata=list(range(len(F))),
@@ -266,8 +272,9 @@ def _page_section(study: ParetoStudy, page, result, cfg) -> None:
                 continue
             fig.add_trace(go.Scatter(
                 x=[v[i]], y=[v[j]], mode="markers", name=label, legendgroup=label,
-                showlegend=c == 1, marker=dict(symbol=("square", "diamond", "triangle-up", "cross", "x")[m % 5],
-                                               size=12, line=dict(width=1, color="black")),
+                showlegend=c == 1, marker=dict(symbol=_SYMBOLS[m % len(_SYMBOLS)],
+                                               color=_MARKS[m % len(_MARKS)], size=12,
+                                               line=dict(width=1, color="black")),
                 hovertext=[f"<b>{html.escape(label)}</b><br>" + "<br>".join(
                     f"{lab} = {x:.6g}" for lab, x in zip(labels, v)) + "<br>"
                     + design_text(d.design, names, units)], hoverinfo="text"), row=1, col=c)

@@ -1,5 +1,5 @@
 """Screenshots of each shipped study's report.html for the docs:
-``python tests/page_screenshots.py [OUT_DIR]`` (default docs/).
+``python tests/scripts/page_screenshots.py [OUT_DIR]`` (default docs/).
 
 Runs the paper campaign and each shipped study at a budget of a few minutes in all
 (``BUDGETS``) into a temporary folder, opens each run's page in Debian's headless chromium
@@ -15,7 +15,7 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 BUDGETS = {

@@ -487,6 +487,22 @@ def _trusted_fmu(cfg: CampaignConfig, recorded: dict, fmu: str | None,
     return path
 
 
+def restored(cfg: CampaignConfig, state: dict | None, store: RunStore, ck: dict,
+             where: str) -> tuple[Study, list[dict]]:
+    """The study of a run folder, replayed from its seed with the committed records (each
+    checked), and its history rows; RunFolderError (one line) where they disagree."""
+    _, history = store.load_rows(ck, keep_records=False)
+    try:
+        study = make_study(cfg, state)
+        study.restore(store.records, history)
+    except kinds.Damaged as e:
+        raise RunFolderError(f"{where} is damaged: {e}") from None
+    except (KeyError, TypeError, ValueError) as e:
+        raise RunFolderError(f"{where} is damaged: its study state cannot be restored "
+                             f"({type(e).__name__}: {e})") from None
+    return study, history
+
+
 def resume(run_dir: str | Path, progress: bool = True, workers: int | None = None,
            executor: str | None = None, scheduler: str | None = None,
            fmu: str | None = None, trust_fmu: bool = False, tls_ca_file: str | None = None,
@@ -535,15 +551,7 @@ def resume(run_dir: str | Path, progress: bool = True, workers: int | None = Non
             raise ConfigError(f"fmu.path = {str(fmu_path)!r} is not the FMU this run started "
                               f"with (sha256 {identity['sha256'][:12]} != "
                               f"{recorded['sha256'][:12]})")
-        _, history = store.load_rows(ck, keep_records=False)
-        try:
-            study = make_study(cfg, state)
-            study.restore(store.records, history)
-        except kinds.Damaged as e:
-            raise RunFolderError(f"{where} is damaged: {e}") from None
-        except (KeyError, TypeError, ValueError) as e:
-            raise RunFolderError(f"{where} is damaged: its study state cannot be restored "
-                                 f"({type(e).__name__}: {e})") from None
+        study, history = restored(cfg, state, store, ck, where)
         run_state = _Run(cfg, {**recorded, "path": identity["path"]}, study, limit,
                          store.records.count, history, elapsed, saved_history=len(history),
                          resumed=True, data=recorded_files or files)

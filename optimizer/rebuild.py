@@ -37,15 +37,8 @@ def report(run_dir: str | Path) -> CampaignResult:
         except KeyError as e:
             raise RunFolderError(f"{where} is damaged: {CHECKPOINT} lacks {e}") from None
         kinds.get(cfg.study.kind).require()
-        _, history = store.load_rows(ck, keep_records=False)
-        try:
-            study = kinds.make(cfg, ck.get("state"))
-            study.restore(store.records, history)
-        except kinds.Damaged as e:
-            raise RunFolderError(f"{where} is damaged: {e}") from None
-        except (KeyError, TypeError, ValueError) as e:
-            raise RunFolderError(f"{where} is damaged: its study state cannot be restored "
-                                 f"({type(e).__name__}: {e})") from None
+        from .campaign import restored
+        study, history = restored(cfg, ck.get("state"), store, ck, where)
         data = _result_json(store, where, done=study.done)
         problem = cfg.problem()
         try:

@@ -301,8 +301,8 @@ def _page_section(study: ParetoStudy, page, result, cfg) -> None:
         page.text("Outside the axes (double-click a panel to see everything): "
                   + "; ".join(dict.fromkeys(off)) + ".")
     page.raw('<div id="pareto-selected" class="note">No design selected: click a point.</div>')
-    header = ["index", "knee", *[f"`{n}`{' (' + unit_of(n, units) + ')' if unit_of(n, units) else ''}"
-                                 for n in names], *labels, "F"]
+    from ..units import suffix
+    header = ["index", "knee", *[f"`{n}`{suffix(n, units)}" for n in names], *labels, "F"]
     rows = [[cell(i), cell(int(i == study.knee)),
              *[cell(d.design[n], ("front", i, "design", n)) for n in names],
              *[cell(v, ("front", i, "objectives", q)) for q, v in enumerate(d.objectives)],

@@ -116,7 +116,8 @@ class SensitivityStudy(Batched):
             for what, colour in (("S1", "#1f77b4"), ("ST", "#ff7f0e")):
                 v, e = getattr(ix, what), getattr(ix, f"{what}_conf")
                 fig.add_trace(go.Bar(
-                    x=names, y=list(v), name=f"{what} ({'first order' if what == 'S1' else 'total'})",
+                    x=names, y=list(v),
+                    name=f"{what} ({'first order' if what == 'S1' else 'total'})",
                     legendgroup=what, showlegend=n == 0, marker_color=colour,
                     error_y=dict(type="data", array=[abs(x) for x in e], visible=True),
                     hovertemplate=f"{m}<br>%{{x}}: {what} = %{{y:.3f}} ± %{{error_y.array:.3f}}"

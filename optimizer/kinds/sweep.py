@@ -154,10 +154,10 @@ class SweepStudy(Batched):
                                              hovertext=[text[i] for i in order],
                                              hoverinfo="text"), row=r, col=c)
                     if s in limits:
+                        side = "below" if limits[s].sense == "max" else "above"
                         fig.add_hline(y=limits[s].limit, line_dash="dash", line_color="red",
-                                      annotation_text=f"limit {limits[s].limit:g} "
-                                      f"({'feasible below' if limits[s].sense == 'max' else 'feasible above'})",
-                                      row=r, col=c)
+                                      annotation_text=f"limit {limits[s].limit:g} (feasible "
+                                                      f"{side})", row=r, col=c)
                 else:
                     fig.add_trace(go.Scatter(
                         x=x[:, 0], y=x[:, 1], mode="markers", showlegend=False,

@@ -27,8 +27,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
-import numpy as np
-
 from .atomic import atomic_write
 from .units import labelled, suffix, unit_of
 
@@ -374,15 +372,6 @@ _COLOURS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#
             "#7f7f7f", "#bcbd22", "#17becf")
 
 
-def marks(result, cfg) -> list[tuple[str, Any]]:
-    """The baseline and the references (label, Trial), as the kinds' plots mark them."""
-    return result.others(cfg.report)
-
-
 def design_text(design: dict, names: Sequence[str], units: dict) -> str:
     """A design's variables as hover lines (``k_sf = 15000 N/m``)."""
     return "<br>".join(f"{n} = {design[n]:.6g} {unit_of(n, units)}".rstrip() for n in names)
-
-
-def array(values) -> np.ndarray:
-    return np.asarray(values, dtype=float)

@@ -208,10 +208,25 @@ def src_of(result, label: str, report) -> tuple:
     return result.study.own_src()
 
 
+_POWER = re.compile(r"(?<=[A-Za-z])([23])(?=$|[/.])")
+_EXPONENT = re.compile(r"(?<=[A-Za-z])(\d+\.\d+)$")
+
+
+def pretty_unit(unit: str) -> str:
+    """A unit as a page shows it: ``m/s2`` as ``m/s²``, ``N.s/m`` as ``N·s/m``, ``m/s1.75``
+    as ``m/s^1.75`` (the figures' labels are written so; the FMU's strings stay in files)."""
+    unit = _EXPONENT.sub(r"^\1", unit)
+    return _POWER.sub(lambda m: "²" if m.group(1) == "2" else "³", unit).replace(".", "·") \
+        if "^" not in unit else unit.replace("N.s", "N·s")
+
+
 def build(result, cfg, problem, trials, series, complete: bool = True) -> Page:
     """The page of a run (``series``: the figures' time histories, as signals.json holds
     them; ``None``: the folder recorded none)."""
+    import dataclasses
     from .report import describe_line
+    result = dataclasses.replace(result, units={k: pretty_unit(u) for k, u in
+                                                result.units.items()})
     page = Page(f"Study {result.config['name']} ({result.kind}), seed {result.seed}")
     page.raw('<p class="status">Complete run: every batch committed, the designs of note '
              're-simulated; the numbers here are result.json\'s.</p>' if complete else

@@ -140,7 +140,7 @@ class SweepStudy(Batched):
             cols = min(2, len(shown))
             rows = -(-len(shown) // cols)
             fig = make_subplots(rows=rows, cols=cols, subplot_titles=[
-                labelled(s, units) for s in shown], horizontal_spacing=0.12,
+                labelled(s, units) for s in shown], horizontal_spacing=0.2,
                 vertical_spacing=0.16)
             hover = [design_text(t.design, names, units) for t in trials]
             for n, s in enumerate(shown):
@@ -163,7 +163,8 @@ class SweepStudy(Batched):
                         x=x[:, 0], y=x[:, 1], mode="markers", showlegend=False,
                         marker=dict(size=14, symbol="square", color=v, colorscale="Viridis",
                                     colorbar=dict(len=0.8 / rows, y=1 - (r - 0.5) / rows,
-                                                  x=(c / cols) - 0.02, thickness=12)),
+                                                  x=_right(fig, n) + 0.005, xanchor="left",
+                                                  thickness=12)),
                         hovertext=text, hoverinfo="text", name=s), row=r, col=c)
                     if s in limits:  # feasible points ringed: the side where it holds
                         lim = limits[s]
@@ -202,3 +203,8 @@ class SweepStudy(Batched):
                  for i, t in enumerate(trials)]
         page.table("points", header, rows_, caption="Every point (`evaluations.csv` has "
                    "every measure)")
+
+
+def _right(fig, n: int) -> float:
+    """The right edge of subplot ``n`` (0-based) on the page, where its colour bar goes."""
+    return fig.layout["xaxis" if n == 0 else f"xaxis{n + 1}"].domain[1]

@@ -247,7 +247,27 @@ def build(result, cfg, problem, trials, series, complete: bool = True) -> Page:
     result.study.page_section(page, result, cfg, trials)
     if cfg.report.figures:
         histories_section(page, result, cfg, series)
+    files_section(page, Path(result.run_dir))
     return page
+
+
+#: What a run folder holds for a reader, in the order the page lists it (the resumable
+#: state, the lock and the page itself left out).
+_LISTED = ("report.md", "result.json", "evaluations.csv", "history.csv", "*.csv",
+           "signals.json", "*.png", "*.ssv", "*.ssp")
+
+
+def files_section(page: Page, run_dir: Path) -> None:
+    """Links to the folder's other files (relative: they open beside the page)."""
+    seen: dict[str, None] = {}
+    for pattern in _LISTED:
+        for f in sorted(run_dir.glob(pattern)):
+            if f.is_file() and not f.is_symlink() and not f.name.startswith("."):
+                seen.setdefault(f.name)
+    if seen:
+        page.heading("Files")
+        page.raw("<p>" + " · ".join(f'<a href="{html.escape(n)}">{html.escape(n)}</a>'
+                                    for n in seen) + "</p>")
 
 
 def write(result, cfg, problem, trials, series, run_dir: Path) -> None:

@@ -66,6 +66,14 @@ def test_a_page_is_one_file_that_loads_nothing(paper_run):
     # plotly.js once, and no address it would fetch from
     assert page.count("plotly.js v") <= 2 and "cdn.plot.ly" not in page.split("</head>", 1)[1]
     assert '<script src=' not in page
+    # it links the folder's files for a reader (not the resumable state, not itself)
+    listed = {f.name for f in paper_run.iterdir() if f.suffix in (".csv", ".png", ".ssv", ".ssp")
+              or f.name in ("report.md", "result.json", "signals.json")}
+    assert {"best.ssv", "evaluations.csv", "convergence.png"} <= listed
+    for name in listed:
+        assert f'<a href="{name}">' in page, name
+    for name in ("checkpoint.json", "evaluations.jsonl", "lock", "report.html"):
+        assert f'<a href="{name}">' not in page
 
 
 @pytest.mark.parametrize("damage, message", [

@@ -179,7 +179,7 @@ _FMI2_ARRAYS = {"Real": ("fmi2Real", "fmi2GetReal", "fmi2SetReal"),
 _KEPT_ARRAYS = 64
 #: The FMI 2.0 functions of an evaluation, called as fmpy's ctypes functions (their argument
 #: and result types set by fmpy) with fmpy's status rule (:func:`_ok`): fmpy's methods add
-#: two Python calls to each, about 0.5 µs of the 9 calls of an evaluation.
+#: two Python calls to each, about 0.4 µs of each of the 9 calls of an evaluation.
 _DIRECT = ("fmi2Reset", "fmi2SetupExperiment", "fmi2EnterInitializationMode",
            "fmi2ExitInitializationMode", "fmi2DoStep", "fmi2GetReal", "fmi2SetReal",
            "fmi2GetInteger", "fmi2SetInteger")

@@ -28,8 +28,9 @@ import sys
 try:  # numpy, fmpy, ... load here: a Ctrl-C meanwhile ends with one line, not a traceback
     from . import campaign, config, halfcar
     from . import executor as executor_mod
-    from .config import ConfigError
-    from .plant import NUMERIC_TYPES, PlantError
+    from .errors import (CampaignFailed, CampaignInterrupted, ConfigError, ExecutorLost,
+                         PlantError, RunFolderError, RunFolderFull)
+    from .plant import NUMERIC_TYPES
     from .report import reduction
     from .units import labelled
 except KeyboardInterrupt:
@@ -465,22 +466,22 @@ def main(argv: list[str] | None = None) -> int:
             result = _resume(args)
         else:
             result = campaign.run(_load(args.command, args), progress=not args.quiet)
-    except (ConfigError, PlantError) as e:
+    except (ConfigError, PlantError, RunFolderError, CampaignFailed) as e:
         print(f"error: {e}", file=sys.stderr)
-        return 2
-    except executor_mod.ExecutorLost as e:
+        return e.exit_code
+    except ExecutorLost as e:
         print(f"error: {e}; the committed batches stay resumable", file=sys.stderr)
-        return 1
-    except campaign.CampaignInterrupted as e:
+        return e.exit_code
+    except CampaignInterrupted as e:
         print(f"\n{e}", file=sys.stderr)
-        return 130
+        return e.exit_code
     except KeyboardInterrupt:  # a campaign's start-up (no run folder yet), or a simulate
         when = "" if args.command in ("simulate", "config", "studies") else " during start-up"
         print(f"\ninterrupted{when}", file=sys.stderr)
         return 130
-    except campaign.RunFolderFull as e:
+    except RunFolderFull as e:
         print(f"error: {e.strerror}", file=sys.stderr)
-        return 1
+        return e.exit_code
     except OSError as e:  # a full disk, a folder that cannot be written
         where = f"{e.filename}: " if e.filename else ""
         print(f"error: {where}{e.strerror or e}; results already committed stay resumable",

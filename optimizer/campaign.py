@@ -20,42 +20,16 @@ import numpy as np
 
 from . import config as config_mod
 from . import datafiles, halfcar, kinds, outputs
-from .config import CampaignConfig, ConfigError
+from .config import CampaignConfig
 from .datafiles import DataFile
+from .errors import (CampaignFailed, CampaignInterrupted, ConfigError, PlantError,
+                     RunFolderError, RunFolderFull)
 from .executor import Executor, TimeLimit, WorkerPool, make_executor
-from .plant import Condition, ModelInfo, PlantError, PlantSpec
-from .store import CHECKPOINT, CampaignResult, RunFolderError, RunStore
+from .plant import Condition, ModelInfo, PlantSpec
+from .store import CHECKPOINT, CampaignResult, RunStore
 from .trial import Trial, evaluate
 from .kinds import StudyKind as Study
 from .units import units
-
-
-class CampaignInterrupted(Exception):
-    """Raised on Ctrl-C after the last complete iteration has been saved."""
-
-    def __init__(self, run_dir: Path, iteration: int | None):
-        done = ("while the results were written (the search is complete)" if iteration is None
-                else f"after iteration {iteration}" if iteration >= 0
-                else "before the first iteration completed")
-        super().__init__(f"interrupted {done}; continue with: python -m optimizer resume "
-                         f"{run_dir}")
-        self.run_dir = run_dir
-
-
-class RunFolderFull(OSError):
-    """Writing the run folder failed (a full disk, a folder gone read-only); what was
-    committed before stays resumable."""
-
-    def __init__(self, run_dir: Path, error: OSError):
-        what = f"{Path(error.filename).name}: " if error.filename else ""
-        super().__init__(error.errno, f"run folder {run_dir}: {what}"
-                         f"{error.strerror or error}; the committed batches stay resumable: "
-                         f"python -m optimizer resume {run_dir}")
-        self.run_dir = run_dir
-
-
-class CampaignFailed(ConfigError):
-    """The campaign cannot produce a result (every evaluation of its first iteration failed)."""
 
 
 # -- set-up --------------------------------------------------------------------------------

@@ -16,15 +16,12 @@ from pathlib import Path
 from typing import Any
 
 from . import kinds
+from .errors import ConfigError
 from .objective import Constraint, Measure, Objective, Term
 from .problem import Problem
 from .scenarios import Combine, Scenario, check_unique
 
 EXECUTORS = ("local", "dask", "serial")
-
-
-class ConfigError(ValueError):
-    """A campaign configuration value is missing, unknown or out of range."""
 
 
 @dataclass(frozen=True)

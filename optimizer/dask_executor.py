@@ -27,8 +27,8 @@ from contextlib import contextmanager
 from typing import Iterator
 
 from . import datafiles
-from .config import ConfigError
-from .executor import WORKDIR_PREFIX, Executor, ExecutorLost, TimeLimit, WorkerPool
+from .errors import ConfigError, ExecutorLost
+from .executor import WORKDIR_PREFIX, Executor, TimeLimit, WorkerPool
 from .plant import Evaluation, PlantSpec
 
 # Per Dask worker process: FMU files written from scattered bytes, and one pool per thread.

@@ -19,16 +19,12 @@ import stat
 from dataclasses import dataclass
 from pathlib import Path
 
-from .config import ConfigError
+from .errors import DataFileError
 
 #: Largest data file read (a measured road of 10^7 samples is about 300 MB of CSV).
 DATA_MAX = 1 << 30
 #: Largest FMU read (a zip: the project's is about 100 kB, big co-simulation FMUs 100s of MB).
 FMU_MAX = 2 << 30
-
-
-class DataFileError(ConfigError):
-    """A file cannot be used (missing, not a regular file, too big, changed); one line."""
 
 
 def _open(path: str | Path, what: str, cap: int) -> int:

@@ -31,12 +31,8 @@ from pathlib import Path
 from typing import Sequence
 
 from . import datafiles, worker
+from .errors import ExecutorLost
 from .plant import Evaluation, PlantError, PlantSpec
-
-
-class ExecutorLost(RuntimeError):
-    """The executor cannot evaluate a batch at all (e.g. a Dask cluster lost every worker
-    holding a chunk, round after round); the committed batches stay resumable."""
 
 
 class Executor:

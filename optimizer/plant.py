@@ -25,11 +25,8 @@ import numpy as np
 from . import fmi, pythonfmu_host
 from .fmi import (BINARY_TYPES, BOOLEAN_TYPES, FLOAT_TYPES, INTEGER_RANGES, INTEGER_TYPES,
                   STRING_TYPES)
+from .errors import PlantError
 from .objective import Measure
-
-
-class PlantError(ValueError):
-    """The FMU cannot serve the requested design variables, parameters or measures."""
 
 
 @dataclass(frozen=True)

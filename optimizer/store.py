@@ -26,7 +26,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
-from .config import ConfigError
+from .errors import RunFolderError
 from .kinds import DEFAULT as DEFAULT_KIND
 from .atomic import jsonable, write_json
 from .trial import Trial
@@ -36,10 +36,6 @@ RECORDS = "evaluations.jsonl"
 HISTORY = "history.jsonl"
 LOCK = "lock"
 FORMAT = 2
-
-
-class RunFolderError(ConfigError):
-    """A run folder cannot be used: locked by another process, damaged, or not a run folder."""
 
 
 @dataclass

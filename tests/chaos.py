@@ -73,7 +73,7 @@ def _run_to_end(argv: list[str], out: Path, fmu: str, rng: random.Random, horizo
             return run_dir, log
         if run_dir is None:
             log.append("no folder yet: started again")
-        elif proc.returncode not in (-9, -15, 130, 2) or (proc.returncode == 2 and
+        elif proc.returncode not in (-9, -15, 130, 3) or (proc.returncode == 3 and
                                                           "in use" not in err):
             log.append(f"rc {proc.returncode}: {err.strip().splitlines()[-1:]}")
     # the last attempt was not interrupted: it must have finished

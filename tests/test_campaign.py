@@ -341,7 +341,7 @@ def test_an_out_that_is_a_file_is_refused_without_claiming_committed_results(fmu
     not_a_folder.write_text("")
     code = main(["--fmu", str(fmu_path), "--out", str(not_a_folder), "--swarm-size", "2",
                  "--iterations", "1", "--workers", "1", "--quiet"])
-    assert code == 2
+    assert code == 3  # RunFolderError: the run folder cannot be used
     assert capsys.readouterr().err == (f"error: run.out = {str(not_a_folder)!r}: the run folder "
                                        f"cannot be created there (Not a directory)\n")
 

@@ -28,7 +28,7 @@ import pytest
 from optimizer import ConfigError, config, resume_campaign, run_campaign
 from optimizer import executor as executor_mod
 from optimizer.__main__ import main
-from optimizer.plant import PlantError
+from optimizer.errors import CampaignFailed, PlantError, RunFolderError
 from optimizer.store import RunStore
 
 pytestmark = pytest.mark.slow
@@ -319,7 +319,7 @@ def test_a_second_process_on_a_run_folder_gets_one_line(finished, tmp_path):
                            env=ENV, capture_output=True, text=True, timeout=120)
     finally:
         store.close()
-    assert p.returncode == 2
+    assert p.returncode == 3  # RunFolderError
     assert p.stderr == (f"error: run folder {str(finished.run_dir)!r} is in use by process "
                         f"{os.getpid()} on {os.uname().nodename}\n")
 
@@ -385,7 +385,7 @@ def test_a_damaged_run_folder_is_a_one_line_error(finished, tmp_path, damage):
     shutil.copytree(finished.run_dir, d)
     spoil, expected = DAMAGE[damage]
     spoil(d)
-    with pytest.raises(ConfigError) as info:
+    with pytest.raises((ConfigError, RunFolderError)) as info:
         resume_campaign(d, progress=False, trust_fmu=True)
     message = str(info.value)
     assert "\n" not in message and str(d) in message
@@ -439,7 +439,7 @@ def test_resume_from_another_working_directory(faulty, tmp_path, monkeypatch):
 # -- errors are one line -------------------------------------------------------------------
 
 def test_a_first_iteration_that_fails_entirely_is_an_error(faulty, tmp_path):
-    with pytest.raises(ConfigError, match=r"^every evaluation of the first iteration failed "
+    with pytest.raises(CampaignFailed, match=r"^every evaluation of the first iteration failed "
                                           r"\(6 of 6; first: fmu_error: fmi2DoStep failed"):
         run_campaign(cfg(faulty, tmp_path, 5, threshold=-1.0), progress=False)
 

@@ -21,6 +21,7 @@ from pathlib import Path
 import pytest
 
 from optimizer import ConfigError, config, paper_config, resume_campaign, run_campaign
+from optimizer.errors import RunFolderError
 from optimizer.store import _canonical
 
 pytestmark = pytest.mark.slow
@@ -83,7 +84,7 @@ def forge_records(d: Path, edit) -> None:
 
 def refused(d: Path, expected: str, **kw) -> str:
     kw.setdefault("trust_fmu", True)
-    with pytest.raises(ConfigError) as info:
+    with pytest.raises((ConfigError, RunFolderError)) as info:
         resume_campaign(d, progress=False, **kw)
     message = str(info.value)
     assert "\n" not in message and expected in message, message
@@ -107,7 +108,7 @@ def test_a_pickle_in_a_pareto_checkpoint_is_never_loaded(pareto_run, tmp_path):
     marker = tmp_path / "payload-ran"
     blob = base64.b64encode(pickle.dumps(_Payload(str(marker)))).decode()
     forge(d, lambda ck: ck["state"].update(search=blob))
-    with pytest.raises(ConfigError):
+    with pytest.raises((ConfigError, RunFolderError)):
         resume_campaign(d, progress=False, trust_fmu=True)
     assert not marker.exists()
 

@@ -158,7 +158,7 @@ def source_key() -> str:
     """SHA-256 (hex) of everything an FMU built here depends on: the sources it is built
     from (core, slaves, build and shim code, native C sources), the Python environment the
     shim records, the builders' versions and ``SOURCE_DATE_EPOCH``. Equal keys, equal FMUs:
-    the key names a cached build (:func:`optimizer.halfcar.project_fmu`)."""
+    the key names a cached build (:func:`optimizer.default_fmu.project_fmu`)."""
     from importlib.metadata import PackageNotFoundError, version
     digest = hashlib.sha256()
     files = [HERE / n for n in (*CORE_MODULES, "HalfCarSeat.py", FMI3_SLAVE, "build.py",

@@ -26,7 +26,7 @@ _EXPORTS = {
     "load_config": ("config", "load"),
     "paper_config": ("config", "paper"),
     "study_config": ("config", "named"),
-    "paper_objective": ("halfcar", "paper_objective"),
+    "paper_objective": ("default_fmu", "paper_objective"),
     "Objective": ("objective", "Objective"),
     "ParticleSwarm": ("pso", "ParticleSwarm"),
     "PSOSettings": ("pso", "PSOSettings"),

@@ -26,7 +26,7 @@ import re
 import sys
 
 try:  # numpy, fmpy, ... load here: a Ctrl-C meanwhile ends with one line, not a traceback
-    from . import campaign, config, halfcar
+    from . import campaign, config, default_fmu
     from . import executor as executor_mod
     from .errors import (CampaignFailed, CampaignInterrupted, ConfigError, ExecutorLost,
                          PlantError, RunFolderError, RunFolderFull)
@@ -190,12 +190,12 @@ def _own_fmu(cfg: config.CampaignConfig) -> config.CampaignConfig:
     default), so that simulate runs the FMU's own defaults."""
     from .objective import Objective
     from .plant import ModelInfo
-    info = ModelInfo.read(halfcar.resolve_fmu(cfg))
+    info = ModelInfo.read(default_fmu.resolve_fmu(cfg))
     wanted = set(cfg.design_names) | {m.output for m in cfg.measures}
     if wanted <= set(info.variables):
         return cfg
     from fmpy import read_model_description
-    de = read_model_description(str(halfcar.resolve_fmu(cfg))).defaultExperiment
+    de = read_model_description(str(default_fmu.resolve_fmu(cfg))).defaultExperiment
     stop = float(de.stopTime) if de is not None and de.stopTime is not None else \
         config.FmuConfig().stop_time
     return dataclasses.replace(
@@ -238,7 +238,7 @@ def _simulate(args: argparse.Namespace) -> int:
         cfg = dataclasses.replace(cfg, scenarios=(), fmu=dataclasses.replace(
             cfg.fmu, parameters={**cfg.fmu.parameters, **sc.parameters},
             stop_time=cfg.fmu.stop_time if sc.stop_time is None else sc.stop_time))
-    fmu_path = halfcar.resolve_fmu(cfg)
+    fmu_path = default_fmu.resolve_fmu(cfg)
     from .objective import Measure
     from .plant import ModelInfo
     info = ModelInfo.read(fmu_path)
@@ -283,7 +283,7 @@ def _simulate(args: argparse.Namespace) -> int:
     spec, _ = campaign.check(cfg, fmu_path)
     spec = dataclasses.replace(spec, measures=tuple(spec.measures) + finals)
     from .executor import TimeLimit, WorkerPool
-    halfcar.kernel_warmup(fmu_path)  # a cold kernel: compiled in the background, said
+    default_fmu.kernel_warmup(fmu_path)  # a cold kernel: compiled in the background, said
     pool = WorkerPool(spec, 1, TimeLimit.create(cfg.run.time_limit))
     try:
         [ev] = pool.map([[float(design[n]) for n in cfg.design_names]])
@@ -346,7 +346,7 @@ def _simulate_scenarios(cfg: config.CampaignConfig, fmu_path, design: dict) -> i
     from .objective import scenario_key
     from .trial import evaluate
     x = [float(design[n]) for n in cfg.design_names]
-    halfcar.kernel_warmup(fmu_path)
+    default_fmu.kernel_warmup(fmu_path)
     pool = WorkerPool(spec, min(problem.simulations_per_design, executor_mod.default_workers()),
                       TimeLimit.create(cfg.run.time_limit))
     try:

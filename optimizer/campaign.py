@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from . import config as config_mod
-from . import datafiles, halfcar, kinds, outputs
+from . import datafiles, default_fmu, kinds, outputs
 from .config import CampaignConfig
 from .datafiles import DataFile
 from .errors import (CampaignFailed, CampaignInterrupted, ConfigError, PlantError,
@@ -55,7 +55,7 @@ def checked(cfg: CampaignConfig,
             fmu_path: Path) -> tuple[PlantSpec, ModelInfo, tuple[DataFile, ...]]:
     """:func:`check`, and the data files the run reads (read, hashed, and listed in the
     spec: :mod:`optimizer.datafiles`)."""
-    halfcar.check_ride_measures(cfg)
+    default_fmu.check_ride_measures(cfg)
     spec = plant_spec(cfg, fmu_path)
     info = ModelInfo.read(fmu_path)
     try:
@@ -375,7 +375,7 @@ def local_workers(cfg: CampaignConfig, study: Study) -> int:
 
 def _executor(cfg: CampaignConfig, spec: PlantSpec, limit: TimeLimit,
               study: Study) -> Executor:
-    halfcar.kernel_warmup(spec.fmu_path)  # a cold kernel compiles once, beside the workers
+    default_fmu.kernel_warmup(spec.fmu_path)  # a cold kernel compiles once, beside the workers
     dask = cfg.run.executor == "dask" or cfg.run.scheduler
     workers = cfg.run.workers if dask else local_workers(cfg, study)
     return make_executor(spec, cfg.run.executor, workers, cfg.run.scheduler, limit,
@@ -417,7 +417,7 @@ def _in(error: OSError, run_dir: Path) -> bool:
 def run(cfg: CampaignConfig, progress: bool = True) -> CampaignResult:
     """Run a whole campaign from scratch; returns its result (also written to its run folder)."""
     kinds.get(cfg.study.kind).require()
-    fmu_path = halfcar.resolve_fmu(cfg)
+    fmu_path = default_fmu.resolve_fmu(cfg)
     spec, info, files = checked(cfg, fmu_path)
     limit = TimeLimit.create(cfg.run.time_limit)
     study = make_study(cfg)
@@ -448,7 +448,7 @@ def _trusted_fmu(cfg: CampaignConfig, recorded: dict, fmu: str | None,
     if fmu:
         path = Path(fmu)
     elif not cfg.fmu.path:
-        path = halfcar.resolve_fmu(cfg)
+        path = default_fmu.resolve_fmu(cfg)
     elif trust_fmu:
         path = Path(str(recorded["path"]))
     else:

@@ -35,7 +35,7 @@ class DesignVariable:
 @dataclass(frozen=True)
 class FmuConfig:
     """Which FMU, how long to simulate, fixed parameters. ``path = ""``: the default FMU
-    (resolved by :mod:`optimizer.halfcar`, the project's half-car FMU)."""
+    (resolved by :mod:`optimizer.default_fmu`, the project's half-car FMU)."""
     path: str = ""
     stop_time: float = 3.0
     output_interval: float = 1e-3

@@ -492,7 +492,7 @@ def test_a_reference_outside_the_design_box_but_inside_the_fmus_range_is_legal(f
 
 def test_a_relative_fmu_path_is_relative_to_the_config_file(fmu_path, tmp_path, monkeypatch):
     import shutil
-    from optimizer import halfcar
+    from optimizer import default_fmu
     (tmp_path / "x" / "sub").mkdir(parents=True)
     (tmp_path / "x" / "build").mkdir()
     shutil.copy(fmu_path, tmp_path / "x" / "build" / "HalfCarSeat.fmu")
@@ -501,7 +501,7 @@ def test_a_relative_fmu_path_is_relative_to_the_config_file(fmu_path, tmp_path, 
     (tmp_path / "x" / "sub" / "rel.toml").write_text(text)
     monkeypatch.chdir(tmp_path)  # neither the config's folder nor its FMU's
     cfg = config.load("x/sub/rel.toml")
-    assert halfcar.resolve_fmu(cfg) == tmp_path / "x" / "build" / "HalfCarSeat.fmu"
+    assert default_fmu.resolve_fmu(cfg) == tmp_path / "x" / "build" / "HalfCarSeat.fmu"
     # a --fmu flag stays relative to the working directory
     assert cfg.with_overrides(fmu="x/build/HalfCarSeat.fmu").fmu.path == "x/build/HalfCarSeat.fmu"
 

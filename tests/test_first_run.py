@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from optimizer import ConfigError, config, halfcar, paper_config, run_campaign
+from optimizer import ConfigError, config, default_fmu, paper_config, run_campaign
 from optimizer import campaign as campaign_mod
 
 pytestmark = pytest.mark.slow
@@ -48,7 +48,7 @@ def test_the_default_fmu_is_one_per_machine_whatever_the_working_directory(
     for here in ("one", "two"):
         (tmp_path / here).mkdir()
         monkeypatch.chdir(tmp_path / here)
-        paths.append(halfcar.resolve_fmu(config.paper()))
+        paths.append(default_fmu.resolve_fmu(config.paper()))
         assert not (tmp_path / here / "build").exists()
     assert paths[0] == paths[1] and paths[0].is_file() and paths[0].is_absolute()
     assert paths[0].parent == cache / f"fmu-{fmu_build.source_key()[:16]}"
@@ -142,7 +142,7 @@ def test_no_compile_is_started_for_a_foreign_fmu(cache, tmp_path):
     import zipfile
     with zipfile.ZipFile(other, "w") as z:
         z.writestr("modelDescription.xml", "<fmiModelDescription/>")
-    assert halfcar.kernel_warmup(other, say=pytest.fail) is None
+    assert default_fmu.kernel_warmup(other, say=pytest.fail) is None
 
 
 # -- Ctrl-C at start-up -----------------------------------------------------------------------

@@ -1,4 +1,6 @@
-"""The half-car layer: the one place the optimizer knows this project's own FMU.
+"""The default FMU: the one place the optimizer knows this project's own FMU (resolving an
+empty ``fmu.path``, building and caching it, warming its kernel, its ride-measure switch).
+
 
 The optimizer drives any FMU; a config whose ``fmu.path`` is empty means "the project's
 HalfCarSeat FMU". That FMU is built from ``fmu_src`` once and kept in a per-user cache

@@ -1,7 +1,6 @@
 """The default FMU: the one place the optimizer knows this project's own FMU (resolving an
 empty ``fmu.path``, building and caching it, warming its kernel, its ride-measure switch).
 
-
 The optimizer drives any FMU; a config whose ``fmu.path`` is empty means "the project's
 HalfCarSeat FMU". That FMU is built from ``fmu_src`` once and kept in a per-user cache
 named by the build's source key (:func:`fmu_src.build.source_key`: sources, builders,

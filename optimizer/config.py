@@ -1,27 +1,35 @@
-"""Campaign configuration: TOML in, checked dataclasses out.
+"""Campaign configuration: TOML in, checked dataclasses out, and back.
 
-Every problem is reported as a one-line :class:`ConfigError` naming the field and what
-it allows. The paper's study is the embedded default (``paper.toml`` in this package).
+Each dataclass field below is one TOML key, stated once (:func:`optimizer.schema.key`): how
+it is read and checked, its default and how it is written back as plain data, which
+:func:`from_dict` reads again (``result.json``, checkpoints). Every problem is reported as
+a one-line :class:`~optimizer.errors.ConfigError` naming the key and what it allows. The
+paper's study is the embedded default (``paper.toml`` in this package).
 """
 from __future__ import annotations
 
 import dataclasses
-import math
 import os
 import re
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping
 
-from . import kinds
+from . import kinds, schema
 from .errors import ConfigError
 from .objective import Constraint, Measure, Objective, Term
 from .problem import Problem
 from .scenarios import Combine, Scenario, check_unique
+from .schema import key
 
 EXECUTORS = ("local", "dask", "serial")
+#: The run settings that name TLS files (paths; relative: to the config file's folder).
+TLS_FIELDS = ("tls_ca_file", "tls_cert", "tls_key")
+#: Address schemes of dask.distributed's comms; only tls:// (and wss://) are encrypted.
+SCHEMES = ("tcp", "tls", "ws", "wss", "ucx")
+ENCRYPTED = ("tls", "wss")
 
 
 @dataclass(frozen=True)
@@ -32,108 +40,401 @@ class DesignVariable:
     upper: float
 
 
+def fixed_parameters(value: Any, where: str, names: tuple[str, ...], by: str) -> dict:
+    """A table of fixed parameter values (``[fmu.parameters]``, a scenario's); none may be
+    a design variable (each design would overwrite it)."""
+    params = schema.table(value, where)
+    for p in params:
+        if p in names:
+            raise ConfigError(f"{where}.{p}: a design variable cannot be fixed by {by}")
+    return {k: schema.parameter(v, f"{where}.{k}") for k, v in params.items()}
+
+
+def _names(context: Mapping[str, Any]) -> tuple[str, ...]:
+    return tuple(d.name for d in context.get("design", ()))
+
+
 @dataclass(frozen=True)
 class FmuConfig:
     """Which FMU, how long to simulate, fixed parameters. ``path = ""``: the default FMU
     (resolved by :mod:`optimizer.default_fmu`, the project's half-car FMU)."""
-    path: str = ""
-    stop_time: float = 3.0
-    output_interval: float = 1e-3
-    parameters: dict[str, float | int | bool | str] = field(default_factory=dict)
+    path: str = key("", read=lambda v, where, c: str(v))
+    stop_time: float = key(3.0, read=schema.positive)
+    output_interval: float = key(1e-3, read=schema.positive)
+    parameters: dict[str, float | int | bool | str] = key(
+        factory=dict, read=lambda v, where, c: fixed_parameters(v, where, _names(c),
+                                                                "[fmu.parameters]"))
     #: Relative tolerance handed to a variable-step FMU; 0: its DefaultExperiment's.
-    tolerance: float = 0.0
+    tolerance: float = key(0.0, read=lambda v, where, c: schema.number(v, where, lo=0.0, hi=1.0))
+
+
+def _checked(rule, message: str):
+    """A reader that keeps the value as given if ``rule(value)`` holds, else says
+    ``PATH = VALUE message``."""
+    def read(value, where, context):
+        if not rule(value):
+            raise ConfigError(f"{where} = {value!r} {message}")
+        return value
+    return read
+
+
+def _count(value) -> bool:
+    return not isinstance(value, bool) and isinstance(value, int) and value >= 0
+
+
+def _scheduler(value, where, context):
+    if not isinstance(value, str):
+        raise ConfigError(f"{where} = {value!r} must be an address like tcp://host:8786")
+    scheme = value.partition("://")[0].lower() if "://" in value else ""
+    if scheme and scheme not in SCHEMES:
+        raise ConfigError(f"{where} = {value!r}: unknown scheme {scheme + '://'!r} "
+                          f"(one of {', '.join(s + '://' for s in SCHEMES)}; tls:// encrypts)")
+    return value
+
+
+def _time_limit(value, where, context):
+    limit = schema.number(value, where, lo=0.0)
+    # A limit below a second cuts ordinary evaluations at random (a loaded machine's
+    # scheduling jitter decides), so the run would not be reproducible.
+    if 0 < limit < 1:
+        raise ConfigError(f"{where} = {value!r} must be 0 (derived from the first "
+                          f"evaluations) or at least 1 s")
+    return value
+
+
+_path = _checked(lambda v: isinstance(v, str), "must be a path (a string)")
 
 
 @dataclass(frozen=True)
 class RunConfig:
-    """Seed, parallelism and where results go."""
-    seed: int = 0
-    workers: int = 0
-    out: str = "runs"
-    executor: str = "local"
-    scheduler: str = ""
+    """Seed, parallelism and where results go (values kept as TOML gives them)."""
+    seed: int = key(0, read=_checked(_count, "must be an integer >= 0"))
+    workers: int = key(0, read=_checked(_count, "must be an integer >= 0 (0: one per core)"))
+    out: str = key("runs")
+    executor: str = key("local", read=_checked(lambda v: v in EXECUTORS,
+                                               f"must be one of {', '.join(EXECUTORS)}"))
+    scheduler: str = key("", read=_scheduler)
     #: Seconds one evaluation may take before its worker is killed; 0: derived from the
     #: measured cost of the first evaluations (see :mod:`optimizer.executor`).
-    time_limit: float = 0.0
+    time_limit: float = key(0.0, read=_time_limit)
     #: TLS with a Dask cluster (distributed's ``Security``): the CA's certificate, this
     #: client's certificate and its key (PEM files; empty key: in the certificate). Empty:
     #: dask's own configuration, if any. With no scheduler, the LocalCluster uses them.
-    tls_ca_file: str = ""
-    tls_cert: str = ""
-    tls_key: str = ""
+    tls_ca_file: str = key("", read=_path)
+    tls_cert: str = key("", read=_path)
+    tls_key: str = key("", read=_path)
+
+    def validate(self, where: str) -> None:
+        """TLS files come in a set (the CA's and this client's certificates), with tls://."""
+        given = [n for n in TLS_FIELDS if getattr(self, n)]
+        if not given:
+            return
+        missing = [n for n in ("tls_ca_file", "tls_cert") if not getattr(self, n)]
+        if missing:
+            raise ConfigError(f"{where}.{given[0]} is set but {where}.{missing[0]} is not: TLS "
+                              f"needs the CA's certificate and this client's certificate (and "
+                              f"key)")
+        scheme = self.scheduler.partition("://")[0].lower() if "://" in self.scheduler else ""
+        if self.scheduler and scheme not in ENCRYPTED:
+            raise ConfigError(f"{where}.scheduler = {self.scheduler!r} is not encrypted but "
+                              f"{where}.{given[0]} is set: use tls://HOST:PORT")
+
+
+#: A signal's ``label`` when not given: its output's name.
+_OUTPUT = object()
 
 
 @dataclass(frozen=True)
 class Signal:
-    """One plotted output and its axis label."""
-    output: str
-    label: str
+    """One plotted output and its axis label (default: the output's name)."""
+    output: str = key(read=schema.variable)
+    label: str = key(read=lambda v, where, c: c["output"] if v is _OUTPUT
+                     else schema.string(v, where), absent=_OUTPUT, needs=("output",))
+
+
+def _png(value, where, context) -> str:
+    file = schema.string(value, where)
+    if not file.endswith(".png") or "/" in file or file.startswith("."):
+        raise ConfigError(f"{where} = {file!r} must be a file name ending in .png")
+    return file
+
+
+def _signals(value, where, context) -> tuple[Signal, ...]:
+    if not isinstance(value, list) or not value:
+        raise ConfigError(f"{where} must list at least one {{output, label}}")
+    return tuple(schema.load(Signal, s, f"{where}[{j}]") for j, s in enumerate(value))
+
+
+def _figure_scenario(value, where, context) -> str:
+    """One of the config's scenario names."""
+    name = schema.string(value, where)
+    names = [s.name for s in context.get("scenarios", ())]
+    if not names:
+        raise ConfigError(f"{where} needs [[scenarios]] (it names the one simulated)")
+    if name not in names:
+        raise ConfigError(f"{where} = {name!r} must be one of {', '.join(names)}")
+    return name
 
 
 @dataclass(frozen=True)
 class Figure:
     """One plot file of output signals over time, one panel per signal, one line per design,
     simulated in scenario ``scenario`` (``""``: the first, or the only condition)."""
-    file: str
-    title: str
-    signals: tuple[Signal, ...]
-    scenario: str = ""
+    file: str = key(read=_png, absent="")
+    title: str = key(read=schema.string, absent="")
+    signals: tuple[Signal, ...] = key(read=_signals, absent=[])
+    scenario: str = key("", read=_figure_scenario, keep=bool)
+
+
+def _lists(value, where, context) -> list:
+    if not isinstance(value, list):
+        raise ConfigError("report.measures and report.figures must be lists")
+    return value
+
+
+def _measure_dict(m: Measure) -> dict:
+    d = {"output": m.output, "reduction": m.reduction}
+    if m.running_output:
+        d["running_output"] = m.running_output
+    return d
+
+
+def _measure(d: Any, where: str, extra: str | None = None, combine: bool = False
+             ) -> tuple[Measure, float]:
+    """``{output, reduction, running_output}`` (and ``extra``, a number, and ``combine``)."""
+    schema.table(d, where, {"output", "reduction", "running_output"}
+                 | ({extra, "combine"} if extra else set()) | ({"combine"} if combine else set()))
+    for k in ("output", "reduction") + ((extra,) if extra else ()):
+        if k not in d:
+            raise ConfigError(f"{where}.{k} is missing")
+    output = schema.variable(d["output"], f"{where}.output")
+    running = (schema.variable(d["running_output"], f"{where}.running_output")
+               if "running_output" in d else "")
+    try:
+        m = Measure(output, d["reduction"], running)
+    except ValueError as e:
+        raise ConfigError(f"{where}.{e}") from None
+    return m, (schema.number(d[extra], f"{where}.{extra}") if extra else 0.0)
 
 
 @dataclass(frozen=True)
 class ReportConfig:
     """What the report shows besides the objective: extra measures, signal plots, labels."""
     #: Recorded for every evaluation and reported, not part of F.
-    measures: tuple[Measure, ...] = ()
-    figures: tuple[Figure, ...] = ()
-    baseline_label: str = "baseline"
-    best_label: str = "optimized"
+    measures: tuple[Measure, ...] = key(
+        (), read=lambda v, where, c: tuple(_measure(m, f"{where}[{i}]")[0]
+                                           for i, m in enumerate(_lists(v, where, c))),
+        write=lambda ms: [_measure_dict(m) for m in ms])
+    figures: tuple[Figure, ...] = key(
+        (), read=lambda v, where, c: tuple(schema.load(Figure, f, f"{where}[{i}]", c)
+                                           for i, f in enumerate(_lists(v, where, c))))
+    baseline_label: str = key("baseline", read=schema.string)
+    best_label: str = key("optimized", read=schema.string)
     #: Display names of reference designs (``[report.labels] NAME = "text"``).
-    labels: dict[str, str] = field(default_factory=dict)
+    labels: dict[str, str] = key(factory=dict, read=lambda v, where, c: {
+        k: schema.string(t, f"{where}.{k}") for k, t in schema.table(v, where).items()})
 
     def label(self, reference: str) -> str:
         """The display name of reference design ``reference``."""
         return self.labels.get(reference, reference)
 
 
-def _default_sections() -> dict[str, Any]:
-    return {kinds.DEFAULT: kinds.get(kinds.DEFAULT).settings_type()}
-
-
 @dataclass(frozen=True)
 class StudyConfig:
     """Which study runs (``[study] kind``; :data:`kinds.DEFAULT`, the paper's PSO, if not
-    given) and the settings tables read, by kind: the study's own (its kind's table, e.g.
-    ``[pareto]``) and the default kind's, which every config holds (format 2 of the run
-    folder writes it for any kind; a study of another kind ignores it)."""
+    given) and its settings, the kind's own table (``[pareto]``); None for the default
+    kind, whose table every config holds (:attr:`CampaignConfig.defaults`)."""
     kind: str = kinds.DEFAULT
-    sections: dict[str, Any] = field(default_factory=_default_sections)
-
-    @property
-    def settings(self):
-        """The settings of the study's kind."""
-        return self.sections[self.kind]
+    settings: Any = None
 
 
-@dataclass(frozen=True)
+def _study(value, where, context) -> StudyConfig:
+    """``[study] kind`` and the kind's table beside it; no other kind's table."""
+    s = schema.table(value, where, {"kind"})
+    kind = s.get("kind", kinds.DEFAULT)
+    cls = kinds.get(kind)
+    top = context[schema.TABLE]
+    for other in kinds.KINDS:
+        if other in top and other not in (kind, kinds.DEFAULT):
+            raise ConfigError(f"[{other}] is given but study.kind = {kind!r}")
+    settings = None if kind == kinds.DEFAULT else cls.parse_settings(top.get(kind, {}), kind)
+    cls.check(context["defaults"] if settings is None else settings, context["objective"])
+    return StudyConfig(kind, settings)
+
+
+def _study_dict(study: StudyConfig) -> dict:
+    return {"study": {"kind": study.kind},
+            study.kind: kinds.get(study.kind).settings_dict(study.settings)}
+
+
+def _design(value, where, context) -> tuple[DesignVariable, ...]:
+    if not isinstance(value, dict) or not value:
+        raise ConfigError(f"{where} must be a table of name = [lower, upper] with at least one "
+                          f"entry")
+    out = []
+    for name, pair in value.items():
+        at = f"{where}.{name}"
+        if not isinstance(pair, list) or len(pair) != 2:
+            raise ConfigError(f"{at} = {pair!r} must be [lower, upper]")
+        lo, hi = (schema.number(x, at) for x in pair)
+        if lo >= hi:
+            raise ConfigError(f"{at}: lower {lo:g} must be < upper {hi:g}")
+        out.append(DesignVariable(name, lo, hi))
+    return tuple(out)
+
+
+def _combine(d: dict, where: str, scenarios: tuple[Scenario, ...]) -> Combine:
+    if "combine" not in d:
+        return Combine()
+    if not scenarios:
+        raise ConfigError(f"{where}.combine needs [[scenarios]] (it says how the scenarios' "
+                          f"values combine)")
+    if not isinstance(d["combine"], str):
+        raise ConfigError(f"{where}.combine = {d['combine']!r} must be a string")
+    c = Combine(d["combine"])
+    try:
+        c.check(list(scenarios), where)
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+    return c
+
+
+def _combine_dict(c: Combine) -> dict:
+    return {"combine": c.rule} if c.rule != "mean" else {}
+
+
+#: A constraint's bound: ``max`` (or ``limit``, the same) an upper limit, ``min`` a lower one.
+_BOUNDS = {"limit": "max", "max": "max", "min": "min"}
+
+
+def _constraint(d: dict, where: str, scenarios: tuple[Scenario, ...]) -> Constraint:
+    """``{output, reduction, max = L}`` (``limit = L`` is the same), or ``min = L``: exactly one."""
+    schema.table(d, where, {"output", "reduction", "running_output", "combine", *_BOUNDS})
+    given = [k for k in _BOUNDS if k in d]
+    if len(given) != 1:
+        what = (f"gives {' and '.join(given)}" if given else "gives no bound")
+        raise ConfigError(f"{where} {what}: give exactly one of max = L (measure <= L; "
+                          f"limit = L is the same) or min = L (measure >= L)")
+    bound = given[0]
+    measure, _ = _measure({k: v for k, v in d.items() if k != bound}, where, None, combine=True)
+    return Constraint(measure, schema.number(d[bound], f"{where}.{bound}"),
+                      _combine(d, where, scenarios), _BOUNDS[bound])
+
+
+def _objective(value, where, context) -> Objective:
+    d = schema.table(value, where, {"penalty", "terms", "constraints"})
+    scenarios = context.get("scenarios", ())
+    for k in ("terms", "constraints"):
+        if not isinstance(d.get(k, []), list) or not all(isinstance(x, dict)
+                                                         for x in d.get(k, [])):
+            raise ConfigError(f"{where}.{k} must be a list of tables")
+    terms = tuple(Term(*_measure(t, f"{where}.terms[{i}]", "weight"),
+                       _combine(t, f"{where}.terms[{i}]", scenarios))
+                  for i, t in enumerate(d.get("terms", [])))
+    if not terms:
+        raise ConfigError(f"{where}.terms must list at least one term")
+    constraints = tuple(_constraint(c, f"{where}.constraints[{i}]", scenarios)
+                        for i, c in enumerate(d.get("constraints", [])))
+    penalty = schema.number(d.get("penalty", 1.0), f"{where}.penalty", lo=0.0)
+    return Objective(terms, constraints, penalty)
+
+
+def _objective_dict(o: Objective) -> dict:
+    return {"penalty": o.penalty,
+            "terms": [{**_measure_dict(t.measure), "weight": t.weight, **_combine_dict(t.combine)}
+                      for t in o.terms],
+            "constraints": [{**_measure_dict(c.measure),
+                             ("limit" if c.sense == "max" else "min"): c.limit,
+                             **_combine_dict(c.combine)} for c in o.constraints]}
+
+
+def _scenarios(value, where, context) -> tuple[Scenario, ...]:
+    if not isinstance(value, list) or not value or not all(isinstance(x, dict) for x in value):
+        raise ConfigError(f"{where} must be a list of tables ([[scenarios]]), at least one")
+    names, out = _names(context), []
+    for i, s in enumerate(value):
+        at = f"{where}[{i}]"
+        schema.table(s, at, {"name", "weight", "parameters", "stop_time"})
+        if "name" not in s:
+            raise ConfigError(f"{at}.name is missing")
+        name = schema.variable(s["name"], f"{at}.name")
+        at = f"{where}.{name}"
+        params = fixed_parameters(s.get("parameters", {}), f"{at}.parameters", names,
+                                  "a scenario")
+        try:
+            out.append(Scenario(
+                name, schema.number(s.get("weight", 1.0), f"{at}.weight", lo=0.0, open_lo=True),
+                params, (schema.positive(s["stop_time"], f"{at}.stop_time")
+                         if "stop_time" in s else None)))
+        except ValueError as e:
+            if isinstance(e, ConfigError):
+                raise
+            raise ConfigError(str(e)) from None
+    try:
+        check_unique(out)
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+    return tuple(out)
+
+
+def _scenario_dict(s: Scenario) -> dict:
+    return {"name": s.name, "weight": s.weight, "parameters": dict(s.parameters),
+            **({"stop_time": s.stop_time} if s.stop_time is not None else {})}
+
+
+def _point(value, where, context) -> dict[str, float]:
+    """A value for every design variable (the baseline, a reference design)."""
+    names = _names(context)
+    d = schema.table(value, where, set(names))
+    missing = [n for n in names if n not in d]
+    if missing:
+        raise ConfigError(f"{where}.{missing[0]} is missing (every design variable needs a value)")
+    return {n: schema.number(d[n], f"{where}.{n}") for n in names}
+
+
+def _name(value, where, context) -> str:
+    if not isinstance(value, str) or not value or "/" in value or value.startswith("."):
+        raise ConfigError(f"{where} = {value!r} must be a non-empty name without '/'")
+    return value
+
+
+def _default_kind():
+    return kinds.get(kinds.DEFAULT)
+
+
+@dataclass(frozen=True, kw_only=True)
 class CampaignConfig:
-    """A whole study: plant, design space, objective, scenarios, algorithm, run settings."""
-    name: str
-    fmu: FmuConfig
-    design: tuple[DesignVariable, ...]
-    objective: Objective
-    run: RunConfig
-    baseline: dict[str, float]
-    references: dict[str, dict[str, float]]
-    report: ReportConfig = field(default_factory=ReportConfig)
-    study: StudyConfig = field(default_factory=StudyConfig)
+    """A whole study: plant, design space, objective, scenarios, algorithm, run settings.
+    Its fields are the TOML file's top-level keys, in the order they are written."""
+    name: str = key("campaign", read=_name)
+    fmu: FmuConfig = key(factory=FmuConfig, read=schema.nested(FmuConfig), needs=("design",))
+    design: tuple[DesignVariable, ...] = key(
+        read=_design, absent={}, write=lambda ds: {d.name: [d.lower, d.upper] for d in ds})
+    objective: Objective = key(read=_objective, write=_objective_dict, needs=("scenarios",))
+    #: The default kind's settings (``[pso]``): every config holds them, whatever its kind
+    #: (format 2 of the run folder writes them; a study of another kind ignores them).
+    defaults: Any = key(name=kinds.DEFAULT, factory=lambda: _default_kind().settings_type(),
+                        absent={}, read=lambda v, where, c: _default_kind().parse_settings(v, where),
+                        write=lambda s: _default_kind().settings_dict(s))
+    run: RunConfig = key(factory=RunConfig, read=schema.nested(RunConfig))
+    references: dict[str, dict[str, float]] = key(
+        factory=dict, needs=("design", "baseline"), read=lambda v, where, c: {
+            k: _point(p, f"{where}.{k}", c) for k, p in schema.table(v, where).items()})
+    report: ReportConfig = key(factory=ReportConfig, read=schema.nested(ReportConfig),
+                               needs=("scenarios",))
+    #: No ``[baseline]`` table at all when the config has none.
+    baseline: dict[str, float] = key(factory=dict, read=_point, needs=("design",), keep=bool)
+    study: StudyConfig = key(factory=StudyConfig, read=_study, absent={}, spread=True,
+                             needs=("defaults", "objective"), write=_study_dict,
+                             keep=lambda s: s.kind != kinds.DEFAULT)
     #: Every design is evaluated in each; empty: once, with ``[fmu]``'s parameters.
-    scenarios: tuple[Scenario, ...] = ()
+    scenarios: tuple[Scenario, ...] = key((), read=_scenarios, needs=("design",), keep=bool,
+                                          write=lambda ss: [_scenario_dict(s) for s in ss])
 
     @property
     def settings(self):
         """The settings of the study's kind."""
-        return self.study.settings
+        return self.defaults if self.study.settings is None else self.study.settings
 
     @property
     def measures(self) -> tuple[Measure, ...]:
@@ -158,411 +459,30 @@ class CampaignConfig:
 
     def with_overrides(self, **overrides: Any) -> "CampaignConfig":
         """Copy with CLI-style overrides: seed, workers, out, executor, scheduler, time_limit,
-        swarm_size, iterations, fmu (path). ``None`` values are ignored."""
+        the TLS files, swarm_size, iterations, fmu (path). ``None`` values are ignored."""
         o = {k: v for k, v in overrides.items() if v is not None}
-        run = dataclasses.replace(self.run, **{k: o[k] for k in
-                                               ("seed", "workers", "out", "executor", "scheduler",
-                                                "time_limit", *TLS_FIELDS)
-                                               if k in o})
-        _check_run(run)
-        study = self.study
+        run = schema.load(RunConfig, {**schema.dump(self.run),
+                                      **{k: o[k] for k in schema.keys(RunConfig) if k in o}},
+                          "run")
+        cfg = dataclasses.replace(self, run=run)
         budget = {k: o[k] for k in ("swarm_size", "iterations") if k in o}
         if budget:  # --swarm-size / --iterations scale the budget of whichever kind runs
-            settings = kinds.get(study.kind).with_budget(study.settings, budget)
-            study = dataclasses.replace(study, sections={**study.sections, study.kind: settings})
-        fmu = dataclasses.replace(self.fmu, path=str(o["fmu"])) if "fmu" in o else self.fmu
-        return dataclasses.replace(self, run=run, fmu=fmu, study=study)
+            settings = kinds.get(self.study.kind).with_budget(self.settings, budget)
+            cfg = (dataclasses.replace(cfg, defaults=settings) if self.study.settings is None
+                   else dataclasses.replace(cfg, study=StudyConfig(self.study.kind, settings)))
+        if "fmu" in o:
+            cfg = dataclasses.replace(cfg, fmu=dataclasses.replace(self.fmu, path=str(o["fmu"])))
+        return cfg
 
     def to_dict(self) -> dict:
         """The configuration as plain data that :func:`from_dict` reads back (result.json,
         checkpoints)."""
-        r = self.report
-        d = {
-            "name": self.name,
-            "fmu": dataclasses.asdict(self.fmu),
-            "design": {d.name: [d.lower, d.upper] for d in self.design},
-            "objective": {
-                "penalty": self.objective.penalty,
-                "terms": [{**_measure_dict(t.measure), "weight": t.weight,
-                           **_combine_dict(t.combine)} for t in self.objective.terms],
-                "constraints": [{**_measure_dict(c.measure),
-                                 ("limit" if c.sense == "max" else "min"): c.limit,
-                                 **_combine_dict(c.combine)}
-                                for c in self.objective.constraints],
-            },
-            kinds.DEFAULT: _settings_dict(self.study, kinds.DEFAULT),
-            "run": dataclasses.asdict(self.run),
-            "references": {k: dict(v) for k, v in self.references.items()},
-            "report": {"measures": [_measure_dict(m) for m in r.measures],
-                       "figures": [{"file": f.file, "title": f.title,
-                                    "signals": [dataclasses.asdict(s) for s in f.signals],
-                                    **({"scenario": f.scenario} if f.scenario else {})}
-                                   for f in r.figures],
-                       "baseline_label": r.baseline_label, "best_label": r.best_label,
-                       "labels": dict(r.labels)},
-        }
-        if self.baseline:  # no [baseline] table at all when the config has none
-            d["baseline"] = dict(self.baseline)
-        if self.study.kind != kinds.DEFAULT:
-            d["study"] = {"kind": self.study.kind}
-            d[self.study.kind] = _settings_dict(self.study, self.study.kind)
-        if self.scenarios:
-            d["scenarios"] = [{"name": s.name, "weight": s.weight,
-                               "parameters": dict(s.parameters),
-                               **({"stop_time": s.stop_time} if s.stop_time is not None else {})}
-                              for s in self.scenarios]
-        return d
-
-
-def _settings_dict(study: StudyConfig, kind: str) -> dict:
-    return kinds.get(kind).settings_dict(study.sections[kind])
-
-
-def _combine_dict(c: Combine) -> dict:
-    return {"combine": c.rule} if c.rule != "mean" else {}
-
-
-def _measure_dict(m: Measure) -> dict:
-    d = {"output": m.output, "reduction": m.reduction}
-    if m.running_output:
-        d["running_output"] = m.running_output
-    return d
-
-
-# -- parsing -------------------------------------------------------------------------------
-
-def _number(value: Any, where: str, *, lo: float = -math.inf, hi: float = math.inf,
-            open_lo: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ConfigError(f"{where} = {value!r} must be a finite number")
-    if value < lo or (open_lo and value <= lo) or value > hi:
-        left = "(" if open_lo else "["
-        raise ConfigError(f"{where} = {value!r} must be in {left}{lo:g}, {hi:g}]")
-    return float(value)
-
-
-def _parameter(value: Any, where: str) -> float | int | bool | str:
-    """A fixed parameter's value as TOML gives it: a number (an integer stays one, for an
-    FMU's integer and Enumeration parameters), a Boolean or a string (String, or Binary in
-    hexadecimal digits); the FMU's type is checked later."""
-    if isinstance(value, (str, bool)):
-        return value
-    if isinstance(value, int) and not isinstance(value, bool):
-        return value
-    return _number(value, where)
-
-
-def _table(d: Any, where: str, allowed: set[str]) -> dict:
-    if not isinstance(d, dict):
-        raise ConfigError(f"{where} must be a table")
-    unknown = sorted(set(d) - allowed)
-    if unknown:
-        raise ConfigError(f"{where}.{unknown[0]} is not a known key; allowed: "
-                          f"{', '.join(sorted(allowed))}")
-    return d
-
-
-def _design(d: dict) -> tuple[DesignVariable, ...]:
-    if not isinstance(d, dict) or not d:
-        raise ConfigError("design must be a table of name = [lower, upper] with at least one entry")
-    out = []
-    for name, pair in d.items():
-        where = f"design.{name}"
-        if not isinstance(pair, list) or len(pair) != 2:
-            raise ConfigError(f"{where} = {pair!r} must be [lower, upper]")
-        lo, hi = (_number(x, where) for x in pair)
-        if lo >= hi:
-            raise ConfigError(f"{where}: lower {lo:g} must be < upper {hi:g}")
-        out.append(DesignVariable(name, lo, hi))
-    return tuple(out)
-
-
-def _name(d: dict, key: str, where: str) -> str:
-    if key not in d:
-        raise ConfigError(f"{where}.{key} is missing")
-    if not isinstance(d[key], str) or not d[key]:
-        raise ConfigError(f"{where}.{key} = {d[key]!r} must be a variable name")
-    return d[key]
-
-
-def _measure(d: dict, where: str, extra: str | None,
-             combine: bool = False) -> tuple[Measure, float]:
-    _table(d, where, {"output", "reduction", "running_output"} | ({extra, "combine"} if extra
-                                                                    else set())
-           | ({"combine"} if combine else set()))
-    for key in ("output", "reduction") + ((extra,) if extra else ()):
-        if key not in d:
-            raise ConfigError(f"{where}.{key} is missing")
-    output = _name(d, "output", where)
-    running = _name(d, "running_output", where) if "running_output" in d else ""
-    try:
-        m = Measure(output, d["reduction"], running)
-    except ValueError as e:
-        raise ConfigError(f"{where}.{e}") from None
-    return m, (_number(d[extra], f"{where}.{extra}") if extra else 0.0)
-
-
-def _text(d: dict, key: str, where: str, default: str) -> str:
-    value = d.get(key, default)
-    if not isinstance(value, str):
-        raise ConfigError(f"{where}.{key} = {value!r} must be a string")
-    return value
-
-
-def _report(d: Any, scenarios: tuple[Scenario, ...] = ()) -> ReportConfig:
-    _table(d, "report", {"measures", "figures", "baseline_label", "best_label", "labels"})
-    if not isinstance(d.get("measures", []), list) or not isinstance(d.get("figures", []), list):
-        raise ConfigError("report.measures and report.figures must be lists")
-    measures = tuple(_measure(m, f"report.measures[{i}]", None)[0]
-                     for i, m in enumerate(d.get("measures", [])))
-    figures = []
-    for i, f in enumerate(d.get("figures", [])):
-        where = f"report.figures[{i}]"
-        _table(f, where, {"file", "title", "signals", "scenario"})
-        file = _text(f, "file", where, "")
-        if not file.endswith(".png") or "/" in file or file.startswith("."):
-            raise ConfigError(f"{where}.file = {file!r} must be a file name ending in .png")
-        signals = f.get("signals", [])
-        if not isinstance(signals, list) or not signals:
-            raise ConfigError(f"{where}.signals must list at least one {{output, label}}")
-        sigs = []
-        for j, sig in enumerate(signals):
-            w = f"{where}.signals[{j}]"
-            _table(sig, w, {"output", "label"})
-            out = _name(sig, "output", w)
-            sigs.append(Signal(out, _text(sig, "label", w, out)))
-        figures.append(Figure(file, _text(f, "title", where, ""), tuple(sigs),
-                              _figure_scenario(f, where, scenarios)))
-    labels = _table(d.get("labels", {}), "report.labels", set(d.get("labels", {})))
-    return ReportConfig(measures, tuple(figures),
-                        _text(d, "baseline_label", "report", "baseline"),
-                        _text(d, "best_label", "report", "optimized"),
-                        {k: _text(labels, k, "report.labels", k) for k in labels})
-
-
-def _figure_scenario(f: dict, where: str, scenarios: tuple[Scenario, ...]) -> str:
-    """A figure's ``scenario``: one of the config's scenario names, or ``""``."""
-    if "scenario" not in f:
-        return ""
-    name = _text(f, "scenario", where, "")
-    names = [s.name for s in scenarios]
-    if not names:
-        raise ConfigError(f"{where}.scenario needs [[scenarios]] (it names the one simulated)")
-    if name not in names:
-        raise ConfigError(f"{where}.scenario = {name!r} must be one of {', '.join(names)}")
-    return name
-
-
-def _combine(d: dict, where: str, scenarios: tuple[Scenario, ...]) -> Combine:
-    if "combine" not in d:
-        return Combine()
-    if not scenarios:
-        raise ConfigError(f"{where}.combine needs [[scenarios]] (it says how the scenarios' "
-                          f"values combine)")
-    if not isinstance(d["combine"], str):
-        raise ConfigError(f"{where}.combine = {d['combine']!r} must be a string")
-    c = Combine(d["combine"])
-    try:
-        c.check(list(scenarios), where)
-    except ValueError as e:
-        raise ConfigError(str(e)) from None
-    return c
-
-
-#: A constraint's bound: ``max`` (or ``limit``, the same) an upper limit, ``min`` a lower one.
-_BOUNDS = {"limit": "max", "max": "max", "min": "min"}
-
-
-def _constraint(d: dict, where: str, scenarios: tuple[Scenario, ...]) -> Constraint:
-    """``{output, reduction, max = L}`` (``limit = L`` is the same), or ``min = L``: exactly one."""
-    _table(d, where, {"output", "reduction", "running_output", "combine", *_BOUNDS})
-    given = [k for k in _BOUNDS if k in d]
-    if len(given) != 1:
-        what = (f"gives {' and '.join(given)}" if given else "gives no bound")
-        raise ConfigError(f"{where} {what}: give exactly one of max = L (measure <= L; "
-                          f"limit = L is the same) or min = L (measure >= L)")
-    key = given[0]
-    rest = {k: v for k, v in d.items() if k != key}
-    measure, _ = _measure(rest, where, None, combine=True)
-    return Constraint(measure, _number(d[key], f"{where}.{key}"), _combine(d, where, scenarios),
-                      _BOUNDS[key])
-
-
-def _objective(d: dict, scenarios: tuple[Scenario, ...] = ()) -> Objective:
-    _table(d, "objective", {"penalty", "terms", "constraints"})
-    for key in ("terms", "constraints"):
-        if not isinstance(d.get(key, []), list) or not all(isinstance(x, dict)
-                                                           for x in d.get(key, [])):
-            raise ConfigError(f"objective.{key} must be a list of tables")
-    terms = tuple(Term(*_measure(t, f"objective.terms[{i}]", "weight"),
-                       _combine(t, f"objective.terms[{i}]", scenarios))
-                  for i, t in enumerate(d.get("terms", [])))
-    if not terms:
-        raise ConfigError("objective.terms must list at least one term")
-    constraints = tuple(_constraint(c, f"objective.constraints[{i}]", scenarios)
-                        for i, c in enumerate(d.get("constraints", [])))
-    penalty = _number(d.get("penalty", 1.0), "objective.penalty", lo=0.0)
-    return Objective(terms, constraints, penalty)
-
-
-def _default_settings(d: dict):
-    """The default kind's table (every config holds it, whatever its kind)."""
-    return kinds.get(kinds.DEFAULT).parse_settings(d.get(kinds.DEFAULT, {}), kinds.DEFAULT)
-
-
-def _study(d: dict, objective: Objective, default) -> StudyConfig:
-    s = _table(d.get("study", {}), "study", {"kind"})
-    kind = s.get("kind", kinds.DEFAULT)
-    cls = kinds.get(kind)
-    for other in kinds.KINDS:
-        if other in d and other not in (kind, kinds.DEFAULT):
-            raise ConfigError(f"[{other}] is given but study.kind = {kind!r}")
-    sections = {kinds.DEFAULT: default}
-    if kind != kinds.DEFAULT:
-        sections[kind] = cls.parse_settings(d.get(kind, {}), kind)
-    cls.check(sections[kind], objective)
-    return StudyConfig(kind, sections)
-
-
-def _scenarios(d: Any, names: tuple[str, ...]) -> tuple[Scenario, ...]:
-    if not isinstance(d, list) or not d or not all(isinstance(x, dict) for x in d):
-        raise ConfigError("scenarios must be a list of tables ([[scenarios]]), at least one")
-    out = []
-    for i, s in enumerate(d):
-        where = f"scenarios[{i}]"
-        _table(s, where, {"name", "weight", "parameters", "stop_time"})
-        name = _name(s, "name", where)
-        where = f"scenarios.{name}"
-        params = _table(s.get("parameters", {}), f"{where}.parameters",
-                        set(s.get("parameters", {})))
-        for p in params:
-            if p in names:
-                raise ConfigError(f"{where}.parameters.{p}: a design variable cannot be fixed "
-                                  f"by a scenario")
-        try:
-            out.append(Scenario(
-                name, _number(s.get("weight", 1.0), f"{where}.weight", lo=0.0, open_lo=True),
-                {k: _parameter(v, f"{where}.parameters.{k}") for k, v in params.items()},
-                (_number(s["stop_time"], f"{where}.stop_time", lo=0.0, open_lo=True)
-                 if "stop_time" in s else None)))
-        except ValueError as e:
-            raise ConfigError(str(e)) from None
-    try:
-        check_unique(out)
-    except ValueError as e:
-        raise ConfigError(str(e)) from None
-    return tuple(out)
-
-
-def _check_run(r: RunConfig) -> None:
-    if isinstance(r.seed, bool) or not isinstance(r.seed, int) or r.seed < 0:
-        raise ConfigError(f"run.seed = {r.seed!r} must be an integer >= 0")
-    if isinstance(r.workers, bool) or not isinstance(r.workers, int) or r.workers < 0:
-        raise ConfigError(f"run.workers = {r.workers!r} must be an integer >= 0 (0: one per core)")
-    if r.executor not in EXECUTORS:
-        raise ConfigError(f"run.executor = {r.executor!r} must be one of {', '.join(EXECUTORS)}")
-    if r.scheduler and not isinstance(r.scheduler, str):
-        raise ConfigError(f"run.scheduler = {r.scheduler!r} must be an address like tcp://host:8786")
-    _check_tls(r)
-    limit = _number(r.time_limit, "run.time_limit", lo=0.0)
-    # A limit below a second cuts ordinary evaluations at random (a loaded machine's
-    # scheduling jitter decides), so the run would not be reproducible.
-    if 0 < limit < 1:
-        raise ConfigError(f"run.time_limit = {r.time_limit!r} must be 0 (derived from the first "
-                          f"evaluations) or at least 1 s")
-
-
-#: The run settings that name TLS files (paths; relative: to the config file's folder).
-TLS_FIELDS = ("tls_ca_file", "tls_cert", "tls_key")
-#: Address schemes of dask.distributed's comms; only tls:// (and wss://) are encrypted.
-SCHEMES = ("tcp", "tls", "ws", "wss", "ucx")
-ENCRYPTED = ("tls", "wss")
-
-
-def _check_tls(r: RunConfig) -> None:
-    """The scheduler's scheme is one distributed knows, and TLS files come with tls://."""
-    for name in TLS_FIELDS:
-        if not isinstance(getattr(r, name), str):
-            raise ConfigError(f"run.{name} = {getattr(r, name)!r} must be a path (a string)")
-    scheme = r.scheduler.partition("://")[0].lower() if "://" in r.scheduler else ""
-    if scheme and scheme not in SCHEMES:
-        raise ConfigError(f"run.scheduler = {r.scheduler!r}: unknown scheme {scheme + '://'!r} "
-                          f"(one of {', '.join(s + '://' for s in SCHEMES)}; tls:// encrypts)")
-    given = [n for n in TLS_FIELDS if getattr(r, n)]
-    if given:
-        missing = [n for n in ("tls_ca_file", "tls_cert") if not getattr(r, n)]
-        if missing:
-            raise ConfigError(f"run.{given[0]} is set but run.{missing[0]} is not: TLS needs "
-                              f"the CA's certificate and this client's certificate (and key)")
-        if r.scheduler and scheme not in ENCRYPTED:
-            raise ConfigError(f"run.scheduler = {r.scheduler!r} is not encrypted but "
-                              f"run.{given[0]} is set: use tls://HOST:PORT")
-
-
-def _run(d: dict) -> RunConfig:
-    fields = {f.name for f in dataclasses.fields(RunConfig)}
-    _table(d, "run", fields)
-    r = RunConfig(**d)
-    _check_run(r)
-    return r
-
-
-def _fmu(d: dict) -> FmuConfig:
-    _table(d, "fmu", {"path", "stop_time", "output_interval", "parameters", "tolerance"})
-    params = _table(d.get("parameters", {}), "fmu.parameters", set(d.get("parameters", {})))
-    return FmuConfig(
-        path=str(d.get("path", "")),
-        stop_time=_number(d.get("stop_time", 3.0), "fmu.stop_time", lo=0.0, open_lo=True),
-        output_interval=_number(d.get("output_interval", 1e-3), "fmu.output_interval", lo=0.0,
-                                open_lo=True),
-        parameters={k: _parameter(v, f"fmu.parameters.{k}") for k, v in params.items()},
-        tolerance=_number(d.get("tolerance", 0.0), "fmu.tolerance", lo=0.0, hi=1.0),
-    )
-
-
-def _point(d: Any, where: str, names: tuple[str, ...]) -> dict[str, float]:
-    d = _table(d, where, set(names))
-    missing = [n for n in names if n not in d]
-    if missing:
-        raise ConfigError(f"{where}.{missing[0]} is missing (every design variable needs a value)")
-    return {n: _number(d[n], f"{where}.{n}") for n in names}
+        return schema.dump(self)
 
 
 def from_dict(d: dict) -> CampaignConfig:
     """Build and check a configuration from parsed TOML."""
-    _table(d, "config", {"name", "fmu", "design", "objective", "run", "baseline",
-                         "references", "report", "study", "scenarios", *kinds.KINDS})
-    design = _design(d.get("design", {}))
-    names = tuple(v.name for v in design)
-    scenarios = _scenarios(d["scenarios"], names) if "scenarios" in d else ()
-    baseline = _point(d["baseline"], "baseline", names) if "baseline" in d else {}
-    refs = {k: _point(v, f"references.{k}", names)
-            for k, v in _table(d.get("references", {}), "references",
-                               set(d.get("references", {}))).items()}
-    fmu = _fmu(d.get("fmu", {}))
-    for p in fmu.parameters:  # each design would overwrite it: refused, as in a scenario
-        if p in names:
-            raise ConfigError(f"fmu.parameters.{p}: a design variable cannot be fixed by "
-                              f"[fmu.parameters]")
-    if "objective" not in d:
-        raise ConfigError("objective is missing")
-    objective = _objective(d["objective"], scenarios)
-    name = d.get("name", "campaign")
-    if not isinstance(name, str) or not name or "/" in name or name.startswith("."):
-        raise ConfigError(f"name = {name!r} must be a non-empty name without '/'")
-    default = _default_settings(d)
-    return CampaignConfig(
-        name=name,
-        fmu=fmu,
-        design=design,
-        objective=objective,
-        run=_run(d.get("run", {})),
-        baseline=baseline,
-        references=refs,
-        report=_report(d.get("report", {}), scenarios),
-        study=_study(d, objective, default),
-        scenarios=scenarios,
-    )
+    return schema.load(CampaignConfig, d, also=kinds.KINDS)
 
 
 def load(path: str | Path) -> CampaignConfig:

@@ -231,15 +231,12 @@ class ModelInfo:
             if not (_before(v) or _in_initialization(v)):
                 raise PlantError(f"design: {name!r} cannot be set (FMI allows no fmiSet on a "
                                  f"{v.variability} {v.causality} with initial = {v.initial})")
-        for name, value in spec.parameters:
-            if name in spec.design_names:  # it would be overwritten by every design
-                raise PlantError(f"fmu.parameters.{name}: a design variable cannot be fixed")
-            self._check_fixed(name, value)
-        for c in spec.conditions:
-            for name, value in c.parameters:
-                if name in spec.design_names:
-                    raise PlantError(f"{c.where}.{name}: a design variable cannot be fixed")
-                self._check_fixed(name, value, c.where)
+        for where, parameters in (("fmu.parameters", spec.parameters),
+                                  *((c.where, c.parameters) for c in spec.conditions)):
+            for name, value in parameters:
+                if name in spec.design_names:  # it would be overwritten by every design
+                    raise PlantError(f"{where}.{name}: a design variable cannot be fixed")
+                self._check_fixed(name, value, where)
         for name, (lo, hi) in (bounds or {}).items():
             vmin, vmax = self._range(name)
             if lo < vmin or hi > vmax:

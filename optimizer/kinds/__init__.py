@@ -7,6 +7,7 @@ never ask which kind it is.
 """
 from __future__ import annotations
 
+from ..errors import ConfigError
 from .base import INFEASIBLE_LABEL, Damaged, StudyKind, replay
 from .pareto import ParetoStudy
 from .pso import PsoStudy
@@ -23,7 +24,6 @@ DEFAULT = next(iter(KINDS))
 def get(kind: str) -> type[StudyKind]:
     """The class of study ``kind`` (ConfigError, one line, for an unknown one)."""
     if kind not in KINDS:
-        from ..config import ConfigError
         raise ConfigError(f"study.kind = {kind!r} must be one of {', '.join(KINDS)}")
     return KINDS[kind]
 

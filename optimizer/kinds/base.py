@@ -22,6 +22,8 @@ from typing import Any, ClassVar, Iterable, Sequence
 
 import numpy as np
 
+from .. import schema
+from ..errors import ConfigError
 from ..objective import metric_name
 from ..problem import Problem
 from ..trial import Trial, TrialState
@@ -72,27 +74,23 @@ class StudyKind:
     def parse_settings(cls, d: Any, section: str):
         """The kind's settings table as TOML gives it, checked (one-line ConfigErrors):
         integers, a ``reference`` list of numbers, a ``kind`` string."""
-        from ..config import ConfigError, _number, _table
         fields = {f.name for f in dataclasses.fields(cls.settings_type)}
-        d = _table(d, section, fields)
+        d = schema.table(d, section, fields)
         values = {}
         for k, v in d.items():
             if k == "reference":
                 if not isinstance(v, list) or not v:
                     raise ConfigError(f"{section}.reference = {v!r} must be a list of numbers, "
                                       f"one per objective")
-                values[k] = tuple(_number(x, f"{section}.reference") for x in v)
+                values[k] = tuple(schema.number(x, f"{section}.reference") for x in v)
             elif k == "kind":
                 values[k] = v
             else:
-                if isinstance(v, bool) or not isinstance(v, int):
-                    raise ConfigError(f"{section}.{k} = {v!r} must be an integer")
-                values[k] = v
+                values[k] = schema.integer(v, f"{section}.{k}")
         return cls.make_settings(values)
 
     @classmethod
     def make_settings(cls, values: dict):
-        from ..config import ConfigError
         try:
             return cls.settings_type(**values)
         except ValueError as e:
@@ -112,7 +110,6 @@ class StudyKind:
     @classmethod
     def with_budget(cls, settings, budget: dict[str, int]):
         """``settings`` with the ``--swarm-size`` / ``--iterations`` values ``budget``."""
-        from ..config import ConfigError
         flags = ", ".join("--" + f.replace("_", "-") for f in cls.budget)
         for flag in budget:
             if flag not in cls.budget:
@@ -127,7 +124,6 @@ class StudyKind:
     def require(cls) -> None:
         """Raise ConfigError (one line) if a library the kind needs is not installed."""
         import importlib.util
-        from ..config import ConfigError
         for module in cls.needs:
             if importlib.util.find_spec(module) is None:
                 raise ConfigError(f"study.kind = {cls.name!r} needs {module}, which is not "

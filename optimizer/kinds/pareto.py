@@ -7,6 +7,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
+from ..errors import ConfigError
 from ..objective import metric_name
 from ..pareto import ParetoSettings
 from ..problem import Problem
@@ -49,7 +50,6 @@ class ParetoStudy(StudyKind):
 
     @classmethod
     def check(cls, settings: ParetoSettings, objective) -> None:
-        from ..config import ConfigError
         n = len(objective.terms)
         if n not in (2, 3):
             raise ConfigError(f"objective.terms: a pareto study takes 2 or 3 objectives (one "

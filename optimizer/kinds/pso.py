@@ -1,12 +1,15 @@
 """The paper's campaign: one objective F, the paper's PSO (:mod:`optimizer.pso`)."""
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 from typing import Any, Iterable, Sequence
 
 import numpy as np
 
+from .. import schema
+from ..errors import ConfigError
 from ..trial import Trial
 from ..pso import CONSTRAINT_HANDLING, ParticleSwarm, PSOSettings
 from .base import Damaged, StudyKind, canonical, finite_mean, replay
@@ -28,16 +31,14 @@ class PsoStudy(StudyKind):
     @classmethod
     def parse_settings(cls, d: Any, section: str) -> PSOSettings:
         """``[pso]``: numbers, and ``constraint_handling`` by name."""
-        import dataclasses
-        from ..config import ConfigError, _number, _table
-        _table(d, section, {f.name for f in dataclasses.fields(PSOSettings)})
+        schema.table(d, section, {f.name for f in dataclasses.fields(PSOSettings)})
         for k, v in d.items():
             if k == "constraint_handling":
                 if not isinstance(v, str):
                     raise ConfigError(f"{section}.constraint_handling = {v!r} must be one of "
                                       f"{', '.join(CONSTRAINT_HANDLING)}")
             else:
-                _number(v, f"{section}.{k}")
+                schema.number(v, f"{section}.{k}")
         return cls.make_settings(d)
 
     @property

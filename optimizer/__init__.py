@@ -21,6 +21,7 @@ _EXPORTS = {
     "TrialState": ("trial", "TrialState"),
     "resume_campaign": ("campaign", "resume"),
     "run_campaign": ("campaign", "run"),
+    "simulate": ("campaign", "simulate"),
     "CampaignConfig": ("config", "CampaignConfig"),
     "ConfigError": ("config", "ConfigError"),
     "load_config": ("config", "load"),
@@ -44,4 +45,5 @@ def __getattr__(name: str):
 
 __all__ = ["CampaignConfig", "CampaignInterrupted", "CampaignResult", "ConfigError",
            "Objective", "ParticleSwarm", "PSOSettings", "Trial", "TrialState", "load_config",
-           "paper_config", "paper_objective", "resume_campaign", "run_campaign", "study_config"]
+           "paper_config", "paper_objective", "resume_campaign", "run_campaign", "simulate",
+           "study_config"]

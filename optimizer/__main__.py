@@ -22,12 +22,11 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
-import re
 import sys
+from typing import ClassVar
 
 try:  # numpy, fmpy, ... load here: a Ctrl-C meanwhile ends with one line, not a traceback
     from . import campaign, config, default_fmu
-    from . import executor as executor_mod
     from .errors import (CampaignFailed, CampaignInterrupted, ConfigError, ExecutorLost,
                          PlantError, RunFolderError, RunFolderFull)
     from .plant import NUMERIC_TYPES
@@ -37,14 +36,6 @@ except KeyboardInterrupt:
     print("\ninterrupted during start-up", file=sys.stderr)
     sys.exit(130)
 
-#: Flags that change what a campaign computes, not where: refused on resume.
-_FIXED_ON_RESUME = ("seed", "swarm_size", "iterations", "out", "time_limit")
-#: Every flag but --quiet (which only silences a progress bar, so it is harmless anywhere).
-_FLAGS = ("seed", "swarm_size", "iterations", "workers", "out", "executor", "scheduler",
-          "time_limit", "fmu", *config.TLS_FIELDS)
-#: The flags each command that runs no campaign takes; any other is refused, not ignored.
-_TAKES = {"simulate": ("fmu", "time_limit"), "config": (), "studies": ()}
-
 
 def _absolute(path: str) -> str:
     """A path flag as an absolute path: the run records it, and a resume may run elsewhere."""
@@ -52,18 +43,12 @@ def _absolute(path: str) -> str:
     return os.path.abspath(path) if path else path
 
 
-def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m optimizer", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("command", nargs="?", default="paper",
-                   choices=["paper", "run", "resume", "simulate", "config", "studies"])
-    p.add_argument("args", nargs="*", help="config file or shipped study (run), run folder "
-                                           "(resume), [config file] name=value pairs (simulate)")
-    p.add_argument("--seed", type=int)
-    p.add_argument("--swarm-size", type=int)
-    p.add_argument("--iterations", type=int)
+def _workers_flag(p) -> None:
     p.add_argument("--workers", type=int, help="worker processes (default: one per core)")
-    p.add_argument("--out", help="parent folder of the run folder (default: runs)")
+
+
+def _cluster_flags(p) -> None:
+    """Where evaluations run, besides the workers: a campaign's and a resume's."""
     p.add_argument("--executor", choices=list(config.EXECUTORS))
     p.add_argument("--scheduler", help="dask.distributed scheduler address, tcp://HOST:PORT "
                                        "or tls://HOST:PORT")
@@ -72,29 +57,289 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--tls-cert", type=_absolute, help="TLS with Dask: this client's certificate")
     p.add_argument("--tls-key", type=_absolute,
                    help="TLS with Dask: this client's private key (if not in --tls-cert)")
-    p.add_argument("--time-limit", type=float,
-                   help="seconds per evaluation (default: derived from the first evaluations)")
+
+
+def _fmu_flag(p) -> None:
     p.add_argument("--fmu", help="FMU to optimize (default: the project's HalfCarSeat.fmu, "
                                  "built once into ~/.cache/halfcar-fmu/fmu-<hash>/)")
-    p.add_argument("--trust-fmu", action="store_true",
-                   help="resume: load the FMU the run folder names (its code runs)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    return p
 
 
-def _load(cmd: str, args: argparse.Namespace) -> config.CampaignConfig:
-    if cmd == "run":
+def _time_limit_flag(p) -> None:
+    p.add_argument("--time-limit", type=float,
+                   help="seconds per evaluation (default: derived from the first evaluations)")
+
+
+class _Flags:
+    """What a command's :meth:`~Command.add_arguments` declares: each flag's names and
+    argparse settings, in order."""
+
+    def __init__(self):
+        self.flags: list[tuple[tuple[str, ...], dict]] = []
+
+    def add_argument(self, *names: str, **settings) -> None:
+        self.flags.append((names, settings))
+
+    @property
+    def dests(self) -> list[str]:
+        return [names[0].lstrip("-").replace("-", "_") for names, _ in self.flags]
+
+
+class Command:
+    """One subcommand, as optuna's CLI has them: :meth:`add_arguments` declares the flags it
+    takes besides ``--quiet`` (any other is refused in one line, not ignored), and
+    :meth:`take_action` runs it and returns the exit code."""
+    name: ClassVar[str]
+    #: A Ctrl-C before it has a run folder is "interrupted during start-up".
+    starts_up: ClassVar[bool] = False
+
+    def add_arguments(self, parser) -> None:
+        """The command's flags (``parser.add_argument``)."""
+
+    def take_action(self, args: argparse.Namespace) -> int:
+        raise NotImplementedError
+
+    def flags(self) -> list[str]:
+        """The flags' destinations (``swarm_size``), in order."""
+        declared = _Flags()
+        self.add_arguments(declared)
+        return declared.dests
+
+    def refuse(self, flag: str) -> str:
+        """The one line refusing ``flag`` (``swarm_size``), which the command does not take."""
+        option = "--" + flag.replace("_", "-")
+        takers = [c.name for c in COMMANDS.values() if flag in c().flags()]
+        if len(takers) == 1:
+            return f"{option} does not apply to {self.name} (only to {takers[0]})"
+        takes = ", ".join("--" + f.replace("_", "-") for f in self.flags()) or "no flags"
+        return f"{option} does not apply to {self.name} (it takes {takes})"
+
+
+class Paper(Command):
+    """The paper's campaign (the embedded default config)."""
+    name = "paper"
+    starts_up = True
+
+    def add_arguments(self, p) -> None:
+        p.add_argument("--seed", type=int)
+        p.add_argument("--swarm-size", type=int)
+        p.add_argument("--iterations", type=int)
+        _workers_flag(p)
+        p.add_argument("--out", help="parent folder of the run folder (default: runs)")
+        _cluster_flags(p)
+        _time_limit_flag(p)
+        _fmu_flag(p)
+
+    def config(self, args: argparse.Namespace) -> config.CampaignConfig:
+        return config.paper()
+
+    def take_action(self, args: argparse.Namespace) -> int:
+        cfg = self.config(args).with_overrides(**{f: getattr(args, f) for f in self.flags()})
+        result = campaign.run(cfg, progress=not args.quiet)
+        return _print(_summary(result, config.from_dict(result.config)))
+
+
+class Run(Paper):
+    """A study from a config file, or a shipped study by name."""
+    name = "run"
+
+    def config(self, args: argparse.Namespace) -> config.CampaignConfig:
         if len(args.args) != 1:
             raise ConfigError("run takes exactly one config file or shipped study: "
                               "python -m optimizer run FILE.toml | NAME")
-        cfg = _config(args.args[0])
-    else:
-        cfg = config.paper()
-    return cfg.with_overrides(seed=args.seed, swarm_size=args.swarm_size,
-                              iterations=args.iterations, workers=args.workers, out=args.out,
-                              executor=args.executor, scheduler=args.scheduler,
-                              time_limit=args.time_limit, fmu=args.fmu,
-                              **{n: getattr(args, n) for n in config.TLS_FIELDS})
+        return _config(args.args[0])
+
+
+class Resume(Command):
+    """Continue an interrupted run from its run folder."""
+    name = "resume"
+    starts_up = True
+
+    def add_arguments(self, p) -> None:
+        _workers_flag(p)
+        _cluster_flags(p)
+        _fmu_flag(p)
+        p.add_argument("--trust-fmu", action="store_true",
+                       help="resume: load the FMU the run folder names (its code runs)")
+
+    def refuse(self, flag: str) -> str:
+        return (f"resume: --{flag.replace('_', '-')} cannot apply (a run continues as it "
+                f"started); a resume takes --workers, --executor, --scheduler, --tls-*, --fmu, "
+                f"--trust-fmu, --quiet")
+
+    def take_action(self, args: argparse.Namespace) -> int:
+        if len(args.args) != 1:
+            raise ConfigError("resume takes exactly one run folder")
+        result = campaign.resume(args.args[0], progress=not args.quiet,
+                                 **{f: getattr(args, f) for f in self.flags()})
+        return _print(_summary(result, config.from_dict(result.config)))
+
+
+class Simulate(Command):
+    """One design of any FMU (see :meth:`take_action`)."""
+    name = "simulate"
+
+    def add_arguments(self, p) -> None:
+        _fmu_flag(p)
+        _time_limit_flag(p)
+
+    def take_action(self, args: argparse.Namespace) -> int:
+        """One design of any FMU. ``name=value`` sets a design variable or any parameter of the
+        FMU (Real, Integer, Enumeration or String: ``road=2 road_class=3 road_file=r.csv``);
+        ``stop_time=60`` sets the run length. Prints the values set, the config's measures, every
+        output's value at the end of the run, and F. A config with scenarios: every scenario,
+        its measures side by side and F combined over them (``scenario=NAME``: that one alone,
+        with every output); ``name=value`` then applies in every scenario."""
+        # The config (a file or a shipped study) may stand anywhere among the assignments.
+        named = [a for a in args.args if a.endswith(".toml") or "=" not in a]
+        if len(named) > 1:
+            raise ConfigError(f"simulate takes at most one config file or shipped study, got "
+                              f"{named[0]!r} and {named[1]!r}")
+        pairs = [a for a in args.args if a not in named]
+        cfg = _config(named[0]) if named else config.paper()
+        cfg = cfg.with_overrides(fmu=args.fmu, time_limit=args.time_limit)
+        if not named and args.fmu:
+            cfg = _own_fmu(cfg)
+        chosen = [p for p in pairs if p.startswith("scenario=")]
+        pairs = [p for p in pairs if not p.startswith("scenario=")]
+        if chosen:
+            name = chosen[-1].partition("=")[2]
+            by_name = {sc.name: sc for sc in cfg.scenarios}
+            if name not in by_name:
+                raise ConfigError(f"simulate: scenario = {name!r} must be one of "
+                                  f"{', '.join(by_name) or '(the config has no scenarios)'}")
+            sc = by_name[name]
+            cfg = dataclasses.replace(cfg, scenarios=(), fmu=dataclasses.replace(
+                cfg.fmu, parameters={**cfg.fmu.parameters, **sc.parameters},
+                stop_time=cfg.fmu.stop_time if sc.stop_time is None else sc.stop_time))
+        fmu_path = default_fmu.resolve_fmu(cfg)
+        from .objective import Measure
+        from .plant import ModelInfo
+        info = ModelInfo.read(fmu_path)
+        design = {n: cfg.baseline.get(n, _start(info, n))
+                  for n in cfg.design_names}
+        fixed = dict(cfg.fmu.parameters)
+        stop_time = cfg.fmu.stop_time
+        for pair in pairs:
+            name, sep, text = pair.partition("=")
+            if not sep or not name:
+                raise ConfigError(f"simulate: {pair!r} must be name=value")
+            if name == "stop_time":
+                stop_time = _typed(name, text, "Real")
+                if not (math.isfinite(stop_time) and stop_time > 0):
+                    raise ConfigError(f"simulate: stop_time = {text} must be finite and > 0")
+            elif name in design:
+                design[name] = _typed(name, text, "Real")
+            else:  # any other parameter of the FMU, in its own type (checked with the config)
+                v = info.variables.get(name)
+                fixed[name] = (_enumerated(name, text, v) if v is not None and v.type == "Enumeration"
+                               else _typed(name, text, v.type if v is not None else "Real"))
+        missing = [n for n, v in design.items() if v is None]
+        if missing:
+            raise ConfigError(f"simulate: give {missing[0]}=VALUE (no baseline or start value)")
+        for n, v in design.items():  # up front, as fixed parameters are: not a failing FMU call
+            try:
+                info.check_value(n, v, f"simulate: {n}")
+            except PlantError as e:
+                raise ConfigError(str(e)) from None
+        if cfg.scenarios:
+            given = {k: v for k, v in fixed.items() if cfg.fmu.parameters.get(k, None) != v}
+            cfg = dataclasses.replace(cfg, scenarios=tuple(
+                dataclasses.replace(sc, parameters={**sc.parameters, **given}) for sc in cfg.scenarios),
+                fmu=dataclasses.replace(cfg.fmu, parameters=fixed, stop_time=stop_time))
+            scored = campaign.simulate(cfg, design, fmu_path=fmu_path)
+            _refused(scored)
+            return _print_scenarios(cfg, design, scored)
+        # every Real output's value at the end, read after the run (the FMU holds it then)
+        finals = tuple(Measure(n, "final", running_output=n) for n, v in info.variables.items()
+                       if v.causality == "output" and v.type in NUMERIC_TYPES
+                       and not getattr(v, "dimensions", None))
+        cfg = dataclasses.replace(cfg, fmu=dataclasses.replace(cfg.fmu, parameters=fixed,
+                                                               stop_time=stop_time))
+        ev = campaign.simulate(cfg, design, finals, fmu_path)
+        _refused(ev)
+        for message in ev.warnings[0]:
+            print(f"warning: {message}", file=sys.stderr)
+        from .units import units
+        unit = {**units(list(design) + list(fixed), tuple(cfg.measures) + finals, info.variables),
+                "stop_time": "s"}
+        for m in finals:  # an output's final value is printed under the output's own name
+            unit.setdefault(m.output, unit.get(m.name, ""))
+        line = lambda n, v: (f"{n:22s}{v:>14}" if isinstance(v, str)
+                             else f"{n:22s}{v:14.6g}  {unit.get(n, '')}".rstrip())
+        for n, v in {**design, **fixed, "stop_time": stop_time}.items():
+            if isinstance(v, bool):
+                v = "true" if v else "false"
+            print(line(n, v))
+        # A non-finite extra final is a value to show (an FMU may give NaN); only the config's
+        # own measures failing fails the simulation.
+        bad = [m.name for m in cfg.measures if not math.isfinite(ev.metrics.get(m.name, math.nan))]
+        if not ev.ok and (ev.status != "nonfinite" or bad):
+            reason = f"non-finite {', '.join(bad)}" if ev.status == "nonfinite" else ev.reason
+            print(f"simulation failed ({ev.status}): {' '.join(reason.split())}")
+            return 1
+        final_names = {m.name for m in finals}
+        for n, v in ev.metrics.items():
+            if n not in final_names:
+                print(line(n, v))
+        for m in finals:
+            if m.output not in ev.metrics:  # not printed above as a measure of the same name
+                print(line(m.output, ev.metrics[m.name]))
+        if cfg.objective.terms:
+            print(line("F", cfg.objective(ev.metrics)))
+        return 0
+
+
+
+
+class Config(Command):
+    """A shipped config's TOML, to edit into your own."""
+    name = "config"
+
+    def take_action(self, args: argparse.Namespace) -> int:
+        if len(args.args) > 1:
+            raise ConfigError("config takes at most one shipped study name")
+        return _print(config.shipped_text(args.args[0]) if args.args else config.paper_text(),
+                      end="")
+
+
+class Studies(Command):
+    """The shipped studies, each with the first sentence of its comment."""
+    name = "studies"
+
+    def take_action(self, args: argparse.Namespace) -> int:
+        import textwrap
+        lines = ["Shipped studies (python -m optimizer run NAME; python -m optimizer config NAME "
+                 "prints one):", ""]
+        for name, text in config.shipped().items():
+            kind = config.named(name).study.kind
+            lines.append(f"  {name} ({kind})")
+            lines += textwrap.wrap(text, 88, initial_indent="      ", subsequent_indent="      ")
+        return _print("\n".join(lines))
+
+
+#: Every command by name; the first runs when none is given.
+COMMANDS: dict[str, type[Command]] = {c.name: c for c in (
+    Paper, Run, Resume, Simulate, Config, Studies)}
+
+
+def _parser() -> argparse.ArgumentParser:
+    """One parser with every command's flags: a flag may stand anywhere among the arguments;
+    :func:`main` refuses those the command does not take."""
+    p = argparse.ArgumentParser(prog="python -m optimizer", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("command", nargs="?", default=next(iter(COMMANDS)), choices=list(COMMANDS))
+    p.add_argument("args", nargs="*", help="config file or shipped study (run), run folder "
+                                           "(resume), [config file] name=value pairs (simulate)")
+    seen: set[str] = set()
+    for command in COMMANDS.values():
+        declared = _Flags()
+        command().add_arguments(declared)
+        for names, settings in declared.flags:
+            if names[0] not in seen:
+                seen.add(names[0])
+                p.add_argument(*names, **settings)
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    return p
 
 
 def _config(name: str) -> config.CampaignConfig:
@@ -103,17 +348,6 @@ def _config(name: str) -> config.CampaignConfig:
     if name.endswith(".toml") or Path(name).exists():
         return config.load(name)
     return config.named(name)
-
-
-def _studies() -> str:
-    import textwrap
-    lines = ["Shipped studies (python -m optimizer run NAME; python -m optimizer config NAME "
-             "prints one):", ""]
-    for name, text in config.shipped().items():
-        kind = config.named(name).study.kind
-        lines.append(f"  {name} ({kind})")
-        lines += textwrap.wrap(text, 88, initial_indent="      ", subsequent_indent="      ")
-    return "\n".join(lines)
 
 
 def _summary(result: campaign.CampaignResult, cfg: config.CampaignConfig) -> str:
@@ -209,151 +443,23 @@ def _start(info, name: str) -> float | None:
     return float(v.start) if v is not None and v.start is not None else None
 
 
-def _simulate(args: argparse.Namespace) -> int:
-    """One design of any FMU. ``name=value`` sets a design variable or any parameter of the
-    FMU (Real, Integer, Enumeration or String: ``road=2 road_class=3 road_file=r.csv``);
-    ``stop_time=60`` sets the run length. Prints the values set, the config's measures, every
-    output's value at the end of the run, and F. A config with scenarios: every scenario,
-    its measures side by side and F combined over them (``scenario=NAME``: that one alone,
-    with every output); ``name=value`` then applies in every scenario."""
-    # The config (a file or a shipped study) may stand anywhere among the assignments.
-    named = [a for a in args.args if a.endswith(".toml") or "=" not in a]
-    if len(named) > 1:
-        raise ConfigError(f"simulate takes at most one config file or shipped study, got "
-                          f"{named[0]!r} and {named[1]!r}")
-    pairs = [a for a in args.args if a not in named]
-    cfg = _config(named[0]) if named else config.paper()
-    cfg = cfg.with_overrides(fmu=args.fmu, time_limit=args.time_limit)
-    if not named and args.fmu:
-        cfg = _own_fmu(cfg)
-    chosen = [p for p in pairs if p.startswith("scenario=")]
-    pairs = [p for p in pairs if not p.startswith("scenario=")]
-    if chosen:
-        name = chosen[-1].partition("=")[2]
-        by_name = {sc.name: sc for sc in cfg.scenarios}
-        if name not in by_name:
-            raise ConfigError(f"simulate: scenario = {name!r} must be one of "
-                              f"{', '.join(by_name) or '(the config has no scenarios)'}")
-        sc = by_name[name]
-        cfg = dataclasses.replace(cfg, scenarios=(), fmu=dataclasses.replace(
-            cfg.fmu, parameters={**cfg.fmu.parameters, **sc.parameters},
-            stop_time=cfg.fmu.stop_time if sc.stop_time is None else sc.stop_time))
-    fmu_path = default_fmu.resolve_fmu(cfg)
-    from .objective import Measure
-    from .plant import ModelInfo
-    info = ModelInfo.read(fmu_path)
-    design = {n: cfg.baseline.get(n, _start(info, n))
-              for n in cfg.design_names}
-    fixed = dict(cfg.fmu.parameters)
-    stop_time = cfg.fmu.stop_time
-    for pair in pairs:
-        name, sep, text = pair.partition("=")
-        if not sep or not name:
-            raise ConfigError(f"simulate: {pair!r} must be name=value")
-        if name == "stop_time":
-            stop_time = _typed(name, text, "Real")
-            if not (math.isfinite(stop_time) and stop_time > 0):
-                raise ConfigError(f"simulate: stop_time = {text} must be finite and > 0")
-        elif name in design:
-            design[name] = _typed(name, text, "Real")
-        else:  # any other parameter of the FMU, in its own type (checked with the config)
-            v = info.variables.get(name)
-            fixed[name] = (_enumerated(name, text, v) if v is not None and v.type == "Enumeration"
-                           else _typed(name, text, v.type if v is not None else "Real"))
-    missing = [n for n, v in design.items() if v is None]
-    if missing:
-        raise ConfigError(f"simulate: give {missing[0]}=VALUE (no baseline or start value)")
-    for n, v in design.items():  # up front, as fixed parameters are: not a failing FMU call
-        try:
-            info.check_value(n, v, f"simulate: {n}")
-        except PlantError as e:
-            raise ConfigError(str(e)) from None
-    if cfg.scenarios:
-        given = {k: v for k, v in fixed.items() if cfg.fmu.parameters.get(k, None) != v}
-        cfg = dataclasses.replace(cfg, scenarios=tuple(
-            dataclasses.replace(sc, parameters={**sc.parameters, **given}) for sc in cfg.scenarios),
-            fmu=dataclasses.replace(cfg.fmu, parameters=fixed, stop_time=stop_time))
-        return _simulate_scenarios(cfg, fmu_path, design)
-    # every Real output's value at the end, read after the run (the FMU holds it then)
-    finals = tuple(Measure(n, "final", running_output=n) for n, v in info.variables.items()
-                   if v.causality == "output" and v.type in NUMERIC_TYPES
-                   and not getattr(v, "dimensions", None))
-    cfg = dataclasses.replace(cfg, fmu=dataclasses.replace(cfg.fmu, parameters=fixed,
-                                                           stop_time=stop_time))
-    spec, _ = campaign.check(cfg, fmu_path)
-    spec = dataclasses.replace(spec, measures=tuple(spec.measures) + finals)
-    from .executor import TimeLimit, WorkerPool
-    default_fmu.kernel_warmup(fmu_path)  # a cold kernel: compiled in the background, said
-    pool = WorkerPool(spec, 1, TimeLimit.create(cfg.run.time_limit))
-    try:
-        [ev] = pool.map([[float(design[n]) for n in cfg.design_names]])
-    finally:
-        pool.close()
-    _refused(ev)
-    for message in ev.warnings:
-        print(f"warning: {message}", file=sys.stderr)
-    from .units import units
-    unit = {**units(list(design) + list(fixed), tuple(cfg.measures) + finals, info.variables),
-            "stop_time": "s"}
-    for m in finals:  # an output's final value is printed under the output's own name
-        unit.setdefault(m.output, unit.get(m.name, ""))
-    line = lambda n, v: (f"{n:22s}{v:>14}" if isinstance(v, str)
-                         else f"{n:22s}{v:14.6g}  {unit.get(n, '')}".rstrip())
-    for n, v in {**design, **fixed, "stop_time": stop_time}.items():
-        if isinstance(v, bool):
-            v = "true" if v else "false"
-        print(line(n, v))
-    # A non-finite extra final is a value to show (an FMU may give NaN); only the config's
-    # own measures failing fails the simulation.
-    bad = [m.name for m in cfg.measures if not math.isfinite(ev.metrics.get(m.name, math.nan))]
-    if not ev.ok and (ev.status != "nonfinite" or bad):
-        reason = f"non-finite {', '.join(bad)}" if ev.status == "nonfinite" else ev.reason
-        print(f"simulation failed ({ev.status}): {' '.join(reason.split())}")
-        return 1
-    final_names = {m.name for m in finals}
-    for n, v in ev.metrics.items():
-        if n not in final_names:
-            print(line(n, v))
-    for m in finals:
-        if m.output not in ev.metrics:  # not printed above as a measure of the same name
-            print(line(m.output, ev.metrics[m.name]))
-    if cfg.objective.terms:
-        print(line("F", cfg.objective(ev.metrics)))
-    return 0
 
 
-#: How fmpy words a refused setter call (a value the FMU will not take), before the FMU's
-#: own message; with scenarios, after the first failing scenario's name.
-_SET_REFUSED = re.compile(r"(?:(\S+): )?fmi[23]Set\w+ failed with status \d+ \(\w+\)\.?\s*(.*)")
-
-
-def _refused(ev) -> None:
-    """Raise :class:`ConfigError` if the FMU refused a value it was given: the FMU knows rules
-    its modelDescription cannot state (a mass must be > 0, not >= 0)."""
-    match = _SET_REFUSED.fullmatch(" ".join(ev.reason.split())) if ev.status == "fmu_error" \
-        else None
-    if match:
-        where = f" (scenario {match.group(1)})" if match.group(1) else ""
+def _refused(trial) -> None:
+    """Raise :class:`ConfigError` if the FMU refused a value it was given (the plant names
+    the FMI call): the FMU knows rules its modelDescription cannot state (a mass must be
+    > 0, not >= 0)."""
+    r = trial.refusal
+    if r is not None:
+        where = f" (scenario {r.scenario})" if r.scenario else ""
         raise ConfigError(f"simulate: the FMU refuses a value{where}: "
-                          f"{match.group(2) or ev.reason}")
+                          f"{' '.join(r.message.split()) or trial.reason}")
 
 
-def _simulate_scenarios(cfg: config.CampaignConfig, fmu_path, design: dict) -> int:
+def _print_scenarios(cfg: config.CampaignConfig, design: dict, scored) -> int:
     """One design in every scenario of ``cfg``: a row per scenario, F over all of them."""
-    problem = cfg.problem()
-    spec, _ = campaign.check(cfg, fmu_path)
-    from .executor import TimeLimit, WorkerPool
     from .objective import scenario_key
-    from .trial import evaluate
-    x = [float(design[n]) for n in cfg.design_names]
-    default_fmu.kernel_warmup(fmu_path)
-    pool = WorkerPool(spec, min(problem.simulations_per_design, executor_mod.default_workers()),
-                      TimeLimit.create(cfg.run.time_limit))
-    try:
-        [scored] = evaluate(pool, problem, [x])
-    finally:
-        pool.close()
-    _refused(scored)
+    problem = cfg.problem()
     for n, v in design.items():
         print(f"{n:22s}{v:14.6g}")
     names = [m.name for m in problem.measures]
@@ -402,35 +508,6 @@ def _typed(name: str, text: str, kind: str):
         raise ConfigError(f"simulate: {name} = {text!r} is not a valid {kind}") from None
 
 
-def _resume(args: argparse.Namespace):
-    if len(args.args) != 1:
-        raise ConfigError("resume takes exactly one run folder")
-    given = [k for k in _FIXED_ON_RESUME if getattr(args, k) is not None]
-    if given:
-        flag = "--" + given[0].replace("_", "-")
-        raise ConfigError(f"resume: {flag} cannot apply (a run continues as it started); "
-                          f"a resume takes --workers, --executor, --scheduler, --tls-*, --fmu, "
-                          f"--trust-fmu, --quiet")
-    return campaign.resume(args.args[0], progress=not args.quiet, workers=args.workers,
-                           executor=args.executor, scheduler=args.scheduler, fmu=args.fmu,
-                           trust_fmu=args.trust_fmu,
-                           **{n: getattr(args, n) for n in config.TLS_FIELDS})
-
-
-def _check_flags(args: argparse.Namespace) -> None:
-    """Refuse a flag that means nothing for the command (it would be silently ignored)."""
-    if args.trust_fmu and args.command != "resume":
-        raise ConfigError(f"--trust-fmu does not apply to {args.command} (only to resume)")
-    takes = _TAKES.get(args.command)
-    if takes is None:  # a campaign (run, paper) takes every flag; resume checks its own
-        return
-    for name in _FLAGS:
-        if getattr(args, name) is not None and name not in takes:
-            flags = ", ".join("--" + t.replace("_", "-") for t in takes) or "no flags"
-            raise ConfigError(f"--{name.replace('_', '-')} does not apply to {args.command} "
-                              f"(it takes {flags})")
-
-
 def _one_line_warnings() -> None:
     """A campaign's warnings (:class:`campaign.CampaignWarning`) as ``warning: ...`` lines."""
     import warnings
@@ -448,24 +525,18 @@ def _one_line_warnings() -> None:
     warnings.showwarning = show
 
 
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_intermixed_args(argv)
+    command = COMMANDS[args.command]()
     _one_line_warnings()
     try:
-        _check_flags(args)
-        if args.command == "config":
-            if len(args.args) > 1:
-                raise ConfigError("config takes at most one shipped study name")
-            return _print(config.shipped_text(args.args[0]) if args.args
-                          else config.paper_text(), end="")
-        if args.command == "studies":
-            return _print(_studies())
-        if args.command == "simulate":
-            return _simulate(args)
-        if args.command == "resume":
-            result = _resume(args)
-        else:
-            result = campaign.run(_load(args.command, args), progress=not args.quiet)
+        takes = set(command.flags())
+        for flag in (f for c in COMMANDS.values() for f in c().flags()):
+            if flag not in takes and getattr(args, flag) not in (None, False):
+                raise ConfigError(command.refuse(flag))
+        return command.take_action(args)
     except (ConfigError, PlantError, RunFolderError, CampaignFailed) as e:
         print(f"error: {e}", file=sys.stderr)
         return e.exit_code
@@ -476,8 +547,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"\n{e}", file=sys.stderr)
         return e.exit_code
     except KeyboardInterrupt:  # a campaign's start-up (no run folder yet), or a simulate
-        when = "" if args.command in ("simulate", "config", "studies") else " during start-up"
-        print(f"\ninterrupted{when}", file=sys.stderr)
+        print(f"\ninterrupted{' during start-up' if command.starts_up else ''}", file=sys.stderr)
         return 130
     except RunFolderFull as e:
         print(f"error: {e.strerror}", file=sys.stderr)
@@ -487,7 +557,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {where}{e.strerror or e}; results already committed stay resumable",
               file=sys.stderr)
         return 1
-    return _print(_summary(result, config.from_dict(result.config)))
 
 
 def _print(text: str, end: str = "\n") -> int:

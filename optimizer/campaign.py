@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 import platform
 import time
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -25,6 +25,7 @@ from .datafiles import DataFile
 from .errors import (CampaignFailed, CampaignInterrupted, ConfigError, PlantError,
                      RunFolderError, RunFolderFull)
 from .executor import Executor, TimeLimit, WorkerPool, make_executor
+from .objective import Measure
 from .plant import Condition, ModelInfo, PlantSpec
 from .store import CHECKPOINT, CampaignResult, RunStore
 from .trial import Trial, evaluate
@@ -49,6 +50,29 @@ def check(cfg: CampaignConfig, fmu_path: Path) -> tuple[PlantSpec, ModelInfo]:
     """Check the config against the FMU before anything runs (one-line errors)."""
     spec, info, _ = checked(cfg, fmu_path)
     return spec, info
+
+
+def simulate(cfg: CampaignConfig, design: Mapping[str, float], outputs: Sequence[Measure] = (),
+             fmu_path: str | Path | None = None) -> Trial:
+    """One design of ``cfg`` (``{name: value}`` of its design variables) simulated in each of
+    its scenarios (once without), in worker processes, and scored as a study scores it.
+    ``outputs``: more measures recorded beside the config's (e.g. an output's ``final``
+    value); ``fmu_path``: the FMU (default: the one ``cfg`` names). A value the FMU refuses
+    is named in the trial's ``refusal``."""
+    from .executor import default_workers
+    fmu_path = Path(fmu_path) if fmu_path else default_fmu.resolve_fmu(cfg)
+    spec, _ = check(cfg, fmu_path)
+    if outputs:
+        spec = replace(spec, measures=tuple(spec.measures) + tuple(outputs))
+    problem = cfg.problem()
+    default_fmu.kernel_warmup(fmu_path)  # a cold kernel: compiled in the background, said
+    pool = WorkerPool(spec, min(problem.simulations_per_design, default_workers()),
+                      TimeLimit.create(cfg.run.time_limit))
+    try:
+        [trial] = evaluate(pool, problem, [[float(design[n]) for n in cfg.design_names]])
+    finally:
+        pool.close()
+    return trial
 
 
 def checked(cfg: CampaignConfig,

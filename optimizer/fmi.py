@@ -3,7 +3,8 @@
 Each offers the few calls one evaluation needs, with the same meaning for both
 versions, and collects the FMU's warning and error messages into a list (``log``) as
 ``(status, message)``, formatted with their printf arguments. fmpy raises
-``FMICallException`` for a call that returns an error, and so do these.
+``FMICallException`` for a call that returns an error, and so do these; a setter's error
+is :class:`Refused` (the FMU refuses a value).
 """
 from __future__ import annotations
 
@@ -30,6 +31,16 @@ INTEGER_RANGES = {"Integer": (-2**31, 2**31 - 1), "Enumeration": (-2**63, 2**63 
 #: One value to set: ``(fmpy type name, value reference, value, before)``; ``before``: set
 #: before Initialization Mode (else in it).
 Setting = tuple
+
+
+class Refused(Exception):
+    """An fmiSet call returned an error status: the FMU refuses a value it was given (it
+    knows rules its modelDescription cannot state: a mass must be > 0, not >= 0). The
+    message is fmpy's; ``function`` names the call (``fmi2SetReal``)."""
+
+    def __init__(self, error):
+        super().__init__(str(error))
+        self.function, self.status = error.function, error.status
 
 
 class Instance(Protocol):
@@ -68,10 +79,15 @@ class _Slave:
                 pass
 
     def _set(self, settings) -> None:
-        """Set ``settings`` (ordered as given), one call per run of the same type."""
+        """Set ``settings`` (ordered as given), one call per run of the same type; a call
+        that returns an error raises :class:`Refused`."""
+        from fmpy.fmi1 import FMICallException
         for kind, group in itertools.groupby(settings, key=lambda s: s[0]):
             group = list(group)
-            getattr(self._fmu, self._SET[kind])([s[1] for s in group], [s[2] for s in group])
+            try:
+                getattr(self._fmu, self._SET[kind])([s[1] for s in group], [s[2] for s in group])
+            except FMICallException as e:
+                raise Refused(e) from None
 
     def get(self, kind: str, vrs: list[int]) -> list:
         if not vrs:

@@ -72,6 +72,15 @@ class PlantSpec:
 
 
 @dataclass(frozen=True)
+class Refusal:
+    """An FMI setter refused a value: the call (``fmi2SetReal``), the FMU's own message,
+    and the scenario it was set in (``""``: the only condition)."""
+    function: str
+    message: str
+    scenario: str = ""
+
+
+@dataclass(frozen=True)
 class Evaluation:
     """One simulation's outcome. ``status`` is ``ok``, ``fmu_error`` or ``nonfinite`` (and,
     from the executor, ``worker_died`` or ``timeout``)."""
@@ -81,6 +90,8 @@ class Evaluation:
     reason: str = ""
     #: Warnings the FMU logged during this evaluation (e.g. a value outside a design box).
     warnings: tuple[str, ...] = ()
+    #: The FMI call that refused a value it was given, if one did (not recorded).
+    refusal: "Refusal | None" = None
 
     @property
     def ok(self) -> bool:
@@ -447,10 +458,11 @@ class FmuPlant:
             if not self._sampled:
                 self._fmu.step(0.0, setup.stop_time)
             metrics.update(zip(self._read_names, self._values(self._read)))
-        except FMICallException as e:
+        except (FMICallException, fmi.Refused) as e:
             reason = _log_reason(self._log)
             self._reinstantiate()
-            return Evaluation(design, {}, "fmu_error", f"{e} {reason}")
+            refusal = Refusal(e.function, reason) if isinstance(e, fmi.Refused) else None
+            return Evaluation(design, {}, "fmu_error", f"{e} {reason}", refusal=refusal)
         except NotHeld as e:
             self._reinstantiate()
             return Evaluation(design, {}, "fmu_error", f"the FMU is unfit: {e}")

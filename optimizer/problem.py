@@ -10,7 +10,7 @@ values (combined across scenarios by each term's rule), and the vector of every 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 from typing import Sequence
 
@@ -52,14 +52,17 @@ class Problem:
         if not self.scenarios:
             [ev] = evs
             metrics, status, reason = dict(ev.metrics), ev.status, ev.reason
+            refusal = ev.refusal
         else:
-            metrics, status, reason = {}, "ok", ""
+            metrics, status, reason, refusal = {}, "ok", "", None
             for s, ev in zip(self.scenarios, evs):
                 metrics.update((scenario_key(s.name, k), v) for k, v in ev.metrics.items())
                 if not ev.ok and status == "ok":
                     status, reason = ev.status, f"{s.name}: {ev.reason}"
-        return self.rescore(evs[0].design, metrics, status, reason,
-                            tuple(tuple(ev.warnings) for ev in evs))
+                    refusal = ev.refusal and replace(ev.refusal, scenario=s.name)
+        trial = self.rescore(evs[0].design, metrics, status, reason,
+                             tuple(tuple(ev.warnings) for ev in evs))
+        return trial if refusal is None else replace(trial, refusal=refusal)
 
     def rescore(self, design: dict[str, float], metrics: dict[str, float], status: str,
                 reason: str, warnings: tuple[tuple[str, ...], ...] = ()) -> Trial:

@@ -55,6 +55,9 @@ class Trial:
     member: int | None = None
     #: The FMU's warnings, one tuple per simulation (scenario order); not recorded.
     warnings: tuple[tuple[str, ...], ...] = ()
+    #: The FMI setter that refused a value of the failed simulation, if one did
+    #: (:class:`~optimizer.plant.Refusal`); not recorded.
+    refusal: object = None
 
     @property
     def ok(self) -> bool:

@@ -349,9 +349,9 @@ def test_an_out_that_is_a_file_is_refused_without_claiming_committed_results(fmu
 def test_ctrl_c_in_simulate_says_interrupted_not_start_up(monkeypatch, capsys):
     import optimizer.__main__ as cli
 
-    def interrupted(args):
+    def interrupted(self, args):
         raise KeyboardInterrupt
-    monkeypatch.setattr(cli, "_simulate", interrupted)
+    monkeypatch.setattr(cli.Simulate, "take_action", interrupted)
     assert cli.main(["simulate", "stop_time=1e9"]) == 130
     assert capsys.readouterr().err == "\ninterrupted\n"
 

@@ -48,7 +48,7 @@ def _workers_flag(p) -> None:
 
 
 def _cluster_flags(p) -> None:
-    """Where evaluations run, besides the workers: a campaign's and a resume's."""
+    """Where evaluations run, besides the workers: a study's and a resume's."""
     p.add_argument("--executor", choices=list(config.EXECUTORS))
     p.add_argument("--scheduler", help="dask.distributed scheduler address, tcp://HOST:PORT "
                                        "or tls://HOST:PORT")
@@ -115,7 +115,7 @@ class Command:
 
 
 class Paper(Command):
-    """The paper's campaign (the embedded default config)."""
+    """The paper's study (the embedded default config)."""
     name = "paper"
     starts_up = True
 
@@ -546,7 +546,7 @@ def main(argv: list[str] | None = None) -> int:
     except CampaignInterrupted as e:
         print(f"\n{e}", file=sys.stderr)
         return e.exit_code
-    except KeyboardInterrupt:  # a campaign's start-up (no run folder yet), or a simulate
+    except KeyboardInterrupt:  # a study's start-up (no run folder yet), or a simulate
         print(f"\ninterrupted{' during start-up' if command.starts_up else ''}", file=sys.stderr)
         return 130
     except RunFolderFull as e:

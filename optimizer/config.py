@@ -1,4 +1,4 @@
-"""Campaign configuration: TOML in, checked dataclasses out, and back.
+"""Study configuration: TOML in, checked dataclasses out, and back.
 
 Each dataclass field below is one TOML key, stated once (:func:`optimizer.schema.key`): how
 it is read and checked, its default and how it is written back as plain data, which
@@ -486,7 +486,7 @@ def from_dict(d: dict) -> CampaignConfig:
 
 
 def load(path: str | Path) -> CampaignConfig:
-    """Read a campaign TOML file; a relative ``fmu.path`` in it is relative to the file's
+    """Read a study's TOML file; a relative ``fmu.path`` in it is relative to the file's
     folder."""
     path = Path(path)
     try:

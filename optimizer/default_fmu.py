@@ -63,7 +63,7 @@ def kernel_warmup(fmu_path: str | Path, say=None):
     of this project's FMUs (its ``halfcar_core`` kernel sources are ``fmu_src``'s) and the
     kernel is not cached on this machine yet; say so. Returns the process, or None.
 
-    The process holds the compile lock from before it starts, so the campaign's workers run
+    The process holds the compile lock from before it starts, so the study's workers run
     the pure-Python path (the same results, bit for bit) until it is done and then switch
     (:mod:`fmu_src.kernel`), instead of each compiling the kernel during an evaluation.
     """
@@ -91,7 +91,7 @@ def kernel_warmup(fmu_path: str | Path, say=None):
         root = str(Path(__file__).resolve().parents[1])
         env = {**os.environ, "PYTHONPATH": os.pathsep.join(
             [root] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p])}
-        # Its own process group: a Ctrl-C of the campaign does not interrupt it with a
+        # Its own process group: a Ctrl-C of the study does not interrupt it with a
         # traceback; it finishes the cache (a few seconds) and exits, releasing the lock.
         return subprocess.Popen([sys.executable, "-c",
                                  "from fmu_src import kernel; kernel.compile_now()"],

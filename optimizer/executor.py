@@ -1,7 +1,7 @@
 """Where evaluations run: worker processes on this machine, or a Dask cluster.
 
 Every executor maps a list of designs to a list of :class:`~optimizer.plant.Evaluation`
-in the same order, so a campaign's result does not depend on where it ran.
+in the same order, so a study's result does not depend on where it ran.
 
 The local :class:`WorkerPool` (``workers = 1`` too) supervises its worker processes
 (:mod:`optimizer.worker`): a worker that dies (an FMU that segfaults or calls ``_exit``)
@@ -159,13 +159,13 @@ def _death(process) -> str:
     return f"worker died: exit code {code}"
 
 
-#: Extraction folders of every worker live in one folder per campaign process, named after
-#: its pid, so that a campaign killed with SIGKILL can have its litter swept by the next one.
+#: Extraction folders of every worker live in one folder per study process, named after
+#: its pid, so that a study killed with SIGKILL can have its litter swept by the next one.
 WORKDIR_PREFIX = "optimizer-"
 
 
 def sweep_workdirs() -> None:
-    """Remove the worker folders of campaign processes that no longer exist."""
+    """Remove the worker folders of study processes that no longer exist."""
     for d in Path(tempfile.gettempdir()).glob(f"{WORKDIR_PREFIX}*-*"):
         try:
             pid = int(d.name[len(WORKDIR_PREFIX):].split("-")[0])
@@ -196,7 +196,7 @@ class _Worker:
                 [sys.executable, "-c", _WORKER_MAIN, str(theirs.fileno()), str(os.getpid()),
                  progress],
                 pass_fds=[theirs.fileno()], env=env, stdin=subprocess.DEVNULL,
-                # Its own process group: a terminal's Ctrl-C goes to the campaign alone (a
+                # Its own process group: a terminal's Ctrl-C goes to the study alone (a
                 # worker still importing would print a KeyboardInterrupt traceback).
                 process_group=0)
         self.conn = connection.Connection(mine.detach())
@@ -253,7 +253,7 @@ class WorkerPool(Executor):
         self.workers = workers
         self._pool: list[_Worker] = []
         try:
-            # The workers read copies of the data files: a file replaced during the campaign
+            # The workers read copies of the data files: a file replaced during the study
             # cannot change what they simulate.
             self.spec, self._origin = datafiles.pin(replace(spec, workdir=self._dir), self._dir,
                                                     contents)

@@ -1,4 +1,4 @@
-"""The outputs of a finished campaign: tables, result.json, report.md and the plots.
+"""The outputs of a finished study: tables, result.json, report.md and the plots.
 
 Each file is written whole to a temporary name and renamed (:mod:`optimizer.atomic`), so a
 run folder never holds half a file; all of them can be rewritten from the run store.

@@ -225,7 +225,7 @@ class _Lines:
 
 class _Trials:
     """The committed records as :class:`~optimizer.trial.Trial` s, read again from the
-    file at each pass (a long campaign's records need not stay in memory)."""
+    file at each pass (a long study's records need not stay in memory)."""
 
     def __init__(self, lines: _Lines, key):
         self.lines, self.key = lines, key

@@ -1,6 +1,6 @@
 """The child process that runs evaluations: one FMU plant, kept between tasks.
 
-Evaluations never run in the campaign's own process, so an FMU that crashes (a segfault,
+Evaluations never run in the study's own process, so an FMU that crashes (a segfault,
 ``_exit``) or hangs takes down only its worker; :mod:`optimizer.executor` scores that design,
 replaces the worker and goes on. A worker dies with its parent (``PR_SET_PDEATHSIG``), ignores
 Ctrl-C (the parent's to handle) and ends with ``os._exit`` after freeing its FMU instance, so
@@ -26,10 +26,10 @@ from .plant import Evaluation, FmuPlant, PlantSpec
 
 
 def _die_with(parent: int) -> None:
-    """Have the kernel kill this process when its parent dies (Linux), so that a campaign
+    """Have the kernel kill this process when its parent dies (Linux), so that a study
     killed with SIGKILL leaves no worker behind (one may be spinning in a hung FMU). The
     signal comes when the parent *thread* that started the worker ends: a pool is used by
-    the thread that made it (the campaign's, or one Dask executor thread)."""
+    the thread that made it (the study's, or one Dask executor thread)."""
     if sys.platform.startswith("linux"):
         import ctypes
         try:

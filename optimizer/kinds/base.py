@@ -50,7 +50,7 @@ class StudyKind:
     settings_type: ClassVar[type]
     #: What ``--swarm-size`` and ``--iterations`` set in the settings (flag: field).
     budget: ClassVar[dict[str, str]]
-    #: Libraries the kind needs beyond the paper campaign's (the ``studies`` extra).
+    #: Libraries the kind needs beyond the paper's study's (the ``studies`` extra).
     needs: ClassVar[tuple[str, ...]] = ()
     #: The batch's and its member's names in records and tables.
     step_name: ClassVar[str] = "batch"

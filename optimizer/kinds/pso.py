@@ -1,4 +1,4 @@
-"""The paper's campaign: one objective F, the paper's PSO (:mod:`optimizer.pso`)."""
+"""The paper's study: one objective F, the paper's PSO (:mod:`optimizer.pso`)."""
 from __future__ import annotations
 
 import dataclasses

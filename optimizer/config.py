@@ -25,8 +25,6 @@ from .scenarios import Combine, Scenario, check_unique
 from .schema import key
 
 EXECUTORS = ("local", "dask", "serial")
-#: The run settings that name TLS files (paths; relative: to the config file's folder).
-TLS_FIELDS = ("tls_ca_file", "tls_cert", "tls_key")
 #: Address schemes of dask.distributed's comms; only tls:// (and wss://) are encrypted.
 SCHEMES = ("tcp", "tls", "ws", "wss", "ucx")
 ENCRYPTED = ("tls", "wss")
@@ -82,10 +80,15 @@ def _count(value) -> bool:
     return not isinstance(value, bool) and isinstance(value, int) and value >= 0
 
 
+def _scheme(address: str) -> str:
+    """``tls`` of ``tls://host:8786``; ``""`` without one."""
+    return address.partition("://")[0].lower() if "://" in address else ""
+
+
 def _scheduler(value, where, context):
     if not isinstance(value, str):
         raise ConfigError(f"{where} = {value!r} must be an address like tcp://host:8786")
-    scheme = value.partition("://")[0].lower() if "://" in value else ""
+    scheme = _scheme(value)
     if scheme and scheme not in SCHEMES:
         raise ConfigError(f"{where} = {value!r}: unknown scheme {scheme + '://'!r} "
                           f"(one of {', '.join(s + '://' for s in SCHEMES)}; tls:// encrypts)")
@@ -134,10 +137,13 @@ class RunConfig:
             raise ConfigError(f"{where}.{given[0]} is set but {where}.{missing[0]} is not: TLS "
                               f"needs the CA's certificate and this client's certificate (and "
                               f"key)")
-        scheme = self.scheduler.partition("://")[0].lower() if "://" in self.scheduler else ""
-        if self.scheduler and scheme not in ENCRYPTED:
+        if self.scheduler and _scheme(self.scheduler) not in ENCRYPTED:
             raise ConfigError(f"{where}.scheduler = {self.scheduler!r} is not encrypted but "
                               f"{where}.{given[0]} is set: use tls://HOST:PORT")
+
+
+#: The run settings that name TLS files (paths; relative: to the config file's folder).
+TLS_FIELDS = tuple(n for n in schema.keys(RunConfig) if n.startswith("tls_"))
 
 
 #: A signal's ``label`` when not given: its output's name.
@@ -361,14 +367,11 @@ def _scenarios(value, where, context) -> tuple[Scenario, ...]:
         at = f"{where}.{name}"
         params = fixed_parameters(s.get("parameters", {}), f"{at}.parameters", names,
                                   "a scenario")
+        weight = schema.positive(s.get("weight", 1.0), f"{at}.weight")
+        stop = schema.positive(s["stop_time"], f"{at}.stop_time") if "stop_time" in s else None
         try:
-            out.append(Scenario(
-                name, schema.number(s.get("weight", 1.0), f"{at}.weight", lo=0.0, open_lo=True),
-                params, (schema.positive(s["stop_time"], f"{at}.stop_time")
-                         if "stop_time" in s else None)))
-        except ValueError as e:
-            if isinstance(e, ConfigError):
-                raise
+            out.append(Scenario(name, weight, params, stop))
+        except ValueError as e:  # the name's characters
             raise ConfigError(str(e)) from None
     try:
         check_unique(out)

@@ -81,13 +81,15 @@ class _Slave:
     def _set(self, settings) -> None:
         """Set ``settings`` (ordered as given), one call per run of the same type; a call
         that returns an error raises :class:`Refused`."""
-        from fmpy.fmi1 import FMICallException
         for kind, group in itertools.groupby(settings, key=lambda s: s[0]):
             group = list(group)
             try:
                 getattr(self._fmu, self._SET[kind])([s[1] for s in group], [s[2] for s in group])
-            except FMICallException as e:
-                raise Refused(e) from None
+            except Exception as e:
+                from fmpy.fmi1 import FMICallException  # here: nothing on the path that works
+                if isinstance(e, FMICallException):
+                    raise Refused(e) from None
+                raise
 
     def get(self, kind: str, vrs: list[int]) -> list:
         if not vrs:

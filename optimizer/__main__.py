@@ -7,6 +7,7 @@ your own: PSO, Pareto, sensitivity, sweep, over scenarios), resume a run, or sim
     python -m optimizer run FILE.toml         # a study from a config file
     python -m optimizer resume RUN_DIR        # continue an interrupted run
     python -m optimizer simulate [FILE.toml|NAME] [name=value ...] [scenario=S]   # one design
+    python -m optimizer simulate [FILE.toml|NAME] --ssv best.ssv   # an SSP parameter set
     python -m optimizer config [NAME] > my.toml   # a shipped config, to edit into your own
 
 Flags override the config: --seed, --swarm-size, --iterations, --workers, --out,
@@ -14,7 +15,7 @@ Flags override the config: --seed, --swarm-size, --iterations, --workers, --out,
 budget of any study kind: PSO particles and iterations, Pareto population and
 generations, Sobol base samples N, sweep points. A resume takes only --workers, --executor,
 --scheduler, --tls-*, --fmu (the run's FMU: a resume runs no FMU the run folder names
-unless given --trust-fmu) and --trust-fmu; simulate only --fmu and --time-limit; config and
+unless given --trust-fmu) and --trust-fmu; simulate only --fmu, --time-limit and --ssv; config and
 studies none. --quiet is accepted everywhere.
 """
 from __future__ import annotations
@@ -91,6 +92,8 @@ class Command:
     name: ClassVar[str]
     #: A Ctrl-C before it has a run folder is "interrupted during start-up".
     starts_up: ClassVar[bool] = False
+    #: For a flag only this command takes: what the others do instead (in their refusal).
+    elsewhere: ClassVar[dict[str, str]] = {}
 
     def add_arguments(self, parser) -> None:
         """The command's flags (``parser.add_argument``)."""
@@ -107,9 +110,15 @@ class Command:
     def refuse(self, flag: str) -> str:
         """The one line refusing ``flag`` (``swarm_size``), which the command does not take."""
         option = "--" + flag.replace("_", "-")
-        takers = [c.name for c in COMMANDS.values() if flag in c().flags()]
+        takers = [c for c in COMMANDS.values() if flag in c().flags()]
         if len(takers) == 1:
-            return f"{option} does not apply to {self.name} (only to {takers[0]})"
+            hint = takers[0].elsewhere.get(flag)
+            return (f"{option} does not apply to {self.name} (only to {takers[0].name}"
+                    f"{'; ' + hint if hint else ''})")
+        return self.refuse_shared(option)
+
+    def refuse_shared(self, option: str) -> str:
+        """The one line refusing ``option``, a flag other commands take."""
         takes = ", ".join("--" + f.replace("_", "-") for f in self.flags()) or "no flags"
         return f"{option} does not apply to {self.name} (it takes {takes})"
 
@@ -161,10 +170,10 @@ class Resume(Command):
         p.add_argument("--trust-fmu", action="store_true",
                        help="resume: load the FMU the run folder names (its code runs)")
 
-    def refuse(self, flag: str) -> str:
-        return (f"resume: --{flag.replace('_', '-')} cannot apply (a run continues as it "
-                f"started); a resume takes --workers, --executor, --scheduler, --tls-*, --fmu, "
-                f"--trust-fmu, --quiet")
+    def refuse_shared(self, option: str) -> str:
+        return (f"resume: {option} cannot apply (a run continues as it started); a resume "
+                f"takes --workers, --executor, --scheduler, --tls-*, --fmu, --trust-fmu, "
+                f"--quiet")
 
     def take_action(self, args: argparse.Namespace) -> int:
         if len(args.args) != 1:
@@ -177,10 +186,14 @@ class Resume(Command):
 class Simulate(Command):
     """One design of any FMU (see :meth:`take_action`)."""
     name = "simulate"
+    elsewhere = {"ssv": 'a study reads a design as [baseline] ssv = "FILE.ssv"'}
 
     def add_arguments(self, p) -> None:
         _fmu_flag(p)
         _time_limit_flag(p)
+        p.add_argument("--ssv", help="simulate: the values of an SSP parameter set (.ssv: a "
+                                     "run folder's best.ssv, or one from another tool), in its "
+                                     "units")
 
     def take_action(self, args: argparse.Namespace) -> int:
         """One design of any FMU. ``name=value`` sets a design variable or any parameter of the
@@ -219,6 +232,18 @@ class Simulate(Command):
                   for n in cfg.design_names}
         fixed = dict(cfg.fmu.parameters)
         stop_time = cfg.fmu.stop_time
+        if args.ssv:  # before the name=value pairs, which override it
+            from .ssp import Model, read_parameters
+            for p in read_parameters(args.ssv, Model.read(fmu_path)):
+                if p.name in design:
+                    design[p.name] = float(p.value)
+                else:
+                    try:  # settable, as a fixed value of the config would have to be
+                        info._check_fixed(p.name, p.value,
+                                          f'{args.ssv}: <Parameter name="{p.name}">')
+                    except PlantError as e:
+                        raise ConfigError(str(e)) from None
+                    fixed[p.name] = p.value
         for pair in pairs:
             name, sep, text = pair.partition("=")
             if not sep or not name:

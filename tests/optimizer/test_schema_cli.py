@@ -100,7 +100,7 @@ def test_a_run_folder_that_cannot_be_used_exits_3_not_as_a_config_error(tmp_path
 
 def test_every_command_refuses_the_flags_its_add_arguments_does_not_declare():
     from optimizer.__main__ import COMMANDS
-    assert COMMANDS["simulate"]().flags() == ["fmu", "time_limit"]
+    assert COMMANDS["simulate"]().flags() == ["fmu", "time_limit", "ssv"]
     assert COMMANDS["config"]().flags() == COMMANDS["studies"]().flags() == []
     assert "trust_fmu" in COMMANDS["resume"]().flags()
     assert "seed" not in COMMANDS["resume"]().flags()

@@ -146,17 +146,17 @@ def test_a_refused_setter_is_named_and_carried_to_the_trial_and_the_cli():
 
 def test_the_plant_names_the_fmi_call_that_refused_a_value(fmu_path, monkeypatch):
     from fmpy.fmi1 import FMICallException
-    from fmpy.fmi2 import FMU2Slave
 
+    from optimizer import fmi
     from optimizer.campaign import plant_spec
     from optimizer.plant import FmuPlant
-    setter = FMU2Slave.setReal
+    setter = fmi.Fmi2Instance._set_values
 
-    def refusing(self, vr, value):  # the FMU's setter says no to one value
-        if 12345.0 in list(value):
+    def refusing(self, kind, vrs, values):  # the FMU's setter says no to one value, as fmpy
+        if 12345.0 in list(values):         # reports an error status
             raise FMICallException("fmi2SetReal", 3)
-        return setter(self, vr, value)
-    monkeypatch.setattr(FMU2Slave, "setReal", refusing)
+        return setter(self, kind, vrs, values)
+    monkeypatch.setattr(fmi.Fmi2Instance, "_set_values", refusing)
     cfg = config.paper()
     with FmuPlant(plant_spec(cfg, fmu_path)) as plant:
         refused = plant.evaluate({**cfg.baseline, "k_sf": 12345.0})

@@ -21,12 +21,13 @@ _EXPORTS = {
     "TrialState": ("trial", "TrialState"),
     "resume_campaign": ("campaign", "resume"),
     "run_campaign": ("campaign", "run"),
+    "simulate": ("campaign", "simulate"),
     "CampaignConfig": ("config", "CampaignConfig"),
     "ConfigError": ("config", "ConfigError"),
     "load_config": ("config", "load"),
     "paper_config": ("config", "paper"),
     "study_config": ("config", "named"),
-    "paper_objective": ("halfcar", "paper_objective"),
+    "paper_objective": ("default_fmu", "paper_objective"),
     "Objective": ("objective", "Objective"),
     "ParticleSwarm": ("pso", "ParticleSwarm"),
     "PSOSettings": ("pso", "PSOSettings"),
@@ -44,4 +45,5 @@ def __getattr__(name: str):
 
 __all__ = ["CampaignConfig", "CampaignInterrupted", "CampaignResult", "ConfigError",
            "Objective", "ParticleSwarm", "PSOSettings", "Trial", "TrialState", "load_config",
-           "paper_config", "paper_objective", "resume_campaign", "run_campaign", "study_config"]
+           "paper_config", "paper_objective", "resume_campaign", "run_campaign", "simulate",
+           "study_config"]

@@ -12,50 +12,25 @@ from __future__ import annotations
 import math
 import platform
 import time
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
 from . import config as config_mod
-from . import datafiles, halfcar, kinds, outputs
-from .config import CampaignConfig, ConfigError
+from . import datafiles, default_fmu, kinds, outputs
+from .config import CampaignConfig
 from .datafiles import DataFile
+from .errors import (CampaignFailed, CampaignInterrupted, ConfigError, PlantError,
+                     RunFolderError, RunFolderFull)
 from .executor import Executor, TimeLimit, WorkerPool, make_executor
-from .plant import Condition, ModelInfo, PlantError, PlantSpec
-from .store import CHECKPOINT, CampaignResult, RunFolderError, RunStore
+from .objective import Measure
+from .plant import Condition, ModelInfo, PlantSpec
+from .store import CHECKPOINT, CampaignResult, RunStore
 from .trial import Trial, evaluate
 from .kinds import StudyKind as Study
 from .units import units
-
-
-class CampaignInterrupted(Exception):
-    """Raised on Ctrl-C after the last complete iteration has been saved."""
-
-    def __init__(self, run_dir: Path, iteration: int | None):
-        done = ("while the results were written (the search is complete)" if iteration is None
-                else f"after iteration {iteration}" if iteration >= 0
-                else "before the first iteration completed")
-        super().__init__(f"interrupted {done}; continue with: python -m optimizer resume "
-                         f"{run_dir}")
-        self.run_dir = run_dir
-
-
-class RunFolderFull(OSError):
-    """Writing the run folder failed (a full disk, a folder gone read-only); what was
-    committed before stays resumable."""
-
-    def __init__(self, run_dir: Path, error: OSError):
-        what = f"{Path(error.filename).name}: " if error.filename else ""
-        super().__init__(error.errno, f"run folder {run_dir}: {what}"
-                         f"{error.strerror or error}; the committed batches stay resumable: "
-                         f"python -m optimizer resume {run_dir}")
-        self.run_dir = run_dir
-
-
-class CampaignFailed(ConfigError):
-    """The campaign cannot produce a result (every evaluation of its first iteration failed)."""
 
 
 # -- set-up --------------------------------------------------------------------------------
@@ -70,7 +45,7 @@ def plant_spec(cfg: CampaignConfig, fmu_path: Path) -> PlantSpec:
                      measures=cfg.measures, parameters=tuple(cfg.fmu.parameters.items()),
                      stop_time=cfg.fmu.stop_time, output_interval=cfg.fmu.output_interval,
                      conditions=conditions, tolerance=cfg.fmu.tolerance,
-                     switches=halfcar.output_switches())
+                     switches=default_fmu.output_switches())
 
 
 def check(cfg: CampaignConfig, fmu_path: Path) -> tuple[PlantSpec, ModelInfo]:
@@ -79,11 +54,34 @@ def check(cfg: CampaignConfig, fmu_path: Path) -> tuple[PlantSpec, ModelInfo]:
     return spec, info
 
 
+def simulate(cfg: CampaignConfig, design: Mapping[str, float], outputs: Sequence[Measure] = (),
+             fmu_path: str | Path | None = None) -> Trial:
+    """One design of ``cfg`` (``{name: value}`` of its design variables) simulated in each of
+    its scenarios (once without), in worker processes, and scored as a study scores it.
+    ``outputs``: more measures recorded beside the config's (e.g. an output's ``final``
+    value); ``fmu_path``: the FMU (default: the one ``cfg`` names). A value the FMU refuses
+    is named in the trial's ``refusal``."""
+    from .executor import default_workers
+    fmu_path = Path(fmu_path) if fmu_path else default_fmu.resolve_fmu(cfg)
+    spec, _ = check(cfg, fmu_path)
+    if outputs:
+        spec = replace(spec, measures=tuple(spec.measures) + tuple(outputs))
+    problem = cfg.problem()
+    default_fmu.kernel_warmup(fmu_path)  # a cold kernel: compiled in the background, said
+    pool = WorkerPool(spec, min(problem.simulations_per_design, default_workers()),
+                      TimeLimit.create(cfg.run.time_limit))
+    try:
+        [trial] = evaluate(pool, problem, [[float(design[n]) for n in cfg.design_names]])
+    finally:
+        pool.close()
+    return trial
+
+
 def checked(cfg: CampaignConfig,
             fmu_path: Path) -> tuple[PlantSpec, ModelInfo, tuple[DataFile, ...]]:
     """:func:`check`, and the data files the run reads (read, hashed, and listed in the
     spec: :mod:`optimizer.datafiles`)."""
-    halfcar.check_ride_measures(cfg)
+    default_fmu.check_ride_measures(cfg)
     spec = plant_spec(cfg, fmu_path)
     info = ModelInfo.read(fmu_path)
     try:
@@ -404,7 +402,7 @@ def local_workers(cfg: CampaignConfig, study: Study) -> int:
 
 def _executor(cfg: CampaignConfig, spec: PlantSpec, limit: TimeLimit,
               study: Study) -> Executor:
-    halfcar.kernel_warmup(spec.fmu_path)  # a cold kernel compiles once, beside the workers
+    default_fmu.kernel_warmup(spec.fmu_path)  # a cold kernel compiles once, beside the workers
     dask = cfg.run.executor == "dask" or cfg.run.scheduler
     workers = cfg.run.workers if dask else local_workers(cfg, study)
     return make_executor(spec, cfg.run.executor, workers, cfg.run.scheduler, limit,
@@ -446,7 +444,7 @@ def _in(error: OSError, run_dir: Path) -> bool:
 def run(cfg: CampaignConfig, progress: bool = True) -> CampaignResult:
     """Run a whole campaign from scratch; returns its result (also written to its run folder)."""
     kinds.get(cfg.study.kind).require()
-    fmu_path = halfcar.resolve_fmu(cfg)
+    fmu_path = default_fmu.resolve_fmu(cfg)
     spec, info, files = checked(cfg, fmu_path)
     limit = TimeLimit.create(cfg.run.time_limit)
     study = make_study(cfg)
@@ -477,7 +475,7 @@ def _trusted_fmu(cfg: CampaignConfig, recorded: dict, fmu: str | None,
     if fmu:
         path = Path(fmu)
     elif not cfg.fmu.path:
-        path = halfcar.resolve_fmu(cfg)
+        path = default_fmu.resolve_fmu(cfg)
     elif trust_fmu:
         path = Path(str(recorded["path"]))
     else:

@@ -3,7 +3,8 @@
 Each offers the few calls one evaluation needs, with the same meaning for both
 versions, and collects the FMU's warning and error messages into a list (``log``) as
 ``(status, message)``, formatted with their printf arguments. fmpy raises
-``FMICallException`` for a call that returns an error, and so do these.
+``FMICallException`` for a call that returns an error, and so do these; a setter's error
+is :class:`Refused` (the FMU refuses a value).
 """
 from __future__ import annotations
 
@@ -30,6 +31,16 @@ INTEGER_RANGES = {"Integer": (-2**31, 2**31 - 1), "Enumeration": (-2**63, 2**63 
 #: One value to set: ``(fmpy type name, value reference, value, before)``; ``before``: set
 #: before Initialization Mode (else in it).
 Setting = tuple
+
+
+class Refused(Exception):
+    """An fmiSet call returned an error status: the FMU refuses a value it was given (it
+    knows rules its modelDescription cannot state: a mass must be > 0, not >= 0). The
+    message is fmpy's; ``function`` names the call (``fmi2SetReal``)."""
+
+    def __init__(self, error):
+        super().__init__(str(error))
+        self.function, self.status = error.function, error.status
 
 
 class Instance(Protocol):
@@ -70,14 +81,21 @@ class _Slave:
     def _set(self, settings) -> None:
         """Set ``settings``: one call per type, in the order the types first appear, each
         type's values in the order given (FMI gives the order of values set before or in
-        Initialization Mode no meaning)."""
+        Initialization Mode no meaning). A call that returns an error raises
+        :class:`Refused`."""
         by_kind: dict[str, tuple[list, list]] = {}
         for kind, vr, value, _ in settings:
             vrs, values = by_kind.setdefault(kind, ([], []))
             vrs.append(vr)
             values.append(value)
         for kind, (vrs, values) in by_kind.items():
-            self._set_values(kind, vrs, values)
+            try:
+                self._set_values(kind, vrs, values)
+            except Exception as e:
+                from fmpy.fmi1 import FMICallException  # here: nothing on the path that works
+                if isinstance(e, FMICallException):
+                    raise Refused(e) from None
+                raise
 
     def _set_values(self, kind: str, vrs: list[int], values: list) -> None:
         getattr(self._fmu, self._SET[kind])(vrs, values)

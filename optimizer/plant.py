@@ -26,11 +26,8 @@ import numpy as np
 from . import fmi, pythonfmu_host
 from .fmi import (BINARY_TYPES, BOOLEAN_TYPES, FLOAT_TYPES, INTEGER_RANGES, INTEGER_TYPES,
                   STRING_TYPES)
+from .errors import PlantError
 from .objective import Measure
-
-
-class PlantError(ValueError):
-    """The FMU cannot serve the requested design variables, parameters or measures."""
 
 
 @dataclass(frozen=True)
@@ -91,6 +88,15 @@ class PlantSpec:
 
 
 @dataclass(frozen=True)
+class Refusal:
+    """An FMI setter refused a value: the call (``fmi2SetReal``), the FMU's own message,
+    and the scenario it was set in (``""``: the only condition)."""
+    function: str
+    message: str
+    scenario: str = ""
+
+
+@dataclass(frozen=True)
 class Evaluation:
     """One simulation's outcome. ``status`` is ``ok``, ``fmu_error`` or ``nonfinite`` (and,
     from the executor, ``worker_died`` or ``timeout``)."""
@@ -100,6 +106,8 @@ class Evaluation:
     reason: str = ""
     #: Warnings the FMU logged during this evaluation (e.g. a value outside a design box).
     warnings: tuple[str, ...] = ()
+    #: The FMI call that refused a value it was given, if one did (not recorded).
+    refusal: "Refusal | None" = None
 
     @property
     def ok(self) -> bool:
@@ -250,15 +258,12 @@ class ModelInfo:
             if not (_before(v) or _in_initialization(v)):
                 raise PlantError(f"design: {name!r} cannot be set (FMI allows no fmiSet on a "
                                  f"{v.variability} {v.causality} with initial = {v.initial})")
-        for name, value in spec.parameters:
-            if name in spec.design_names:  # it would be overwritten by every design
-                raise PlantError(f"fmu.parameters.{name}: a design variable cannot be fixed")
-            self._check_fixed(name, value)
-        for c in spec.conditions:
-            for name, value in c.parameters:
-                if name in spec.design_names:
-                    raise PlantError(f"{c.where}.{name}: a design variable cannot be fixed")
-                self._check_fixed(name, value, c.where)
+        for where, parameters in (("fmu.parameters", spec.parameters),
+                                  *((c.where, c.parameters) for c in spec.conditions)):
+            for name, value in parameters:
+                if name in spec.design_names:  # it would be overwritten by every design
+                    raise PlantError(f"{where}.{name}: a design variable cannot be fixed")
+                self._check_fixed(name, value, where)
         for name, (lo, hi) in (bounds or {}).items():
             vmin, vmax = self._range(name)
             if lo < vmin or hi > vmax:
@@ -552,10 +557,11 @@ class FmuPlant:
             if not self._sampled:
                 self._fmu.step(0.0, setup.stop_time)
             metrics.update(zip(self._read_names, self._values(self._read)))
-        except FMICallException as e:
+        except (FMICallException, fmi.Refused) as e:
             reason = _log_reason(self._log)
             self._reinstantiate()
-            return Evaluation(design, {}, "fmu_error", f"{e} {reason}")
+            refusal = Refusal(e.function, reason) if isinstance(e, fmi.Refused) else None
+            return Evaluation(design, {}, "fmu_error", f"{e} {reason}", refusal=refusal)
         except NotHeld as e:
             self._reinstantiate()
             return Evaluation(design, {}, "fmu_error", f"the FMU is unfit: {e}")

@@ -25,7 +25,7 @@ from typing import Any, Iterable, Mapping
 from xml.etree import ElementTree as ET
 
 from .atomic import atomic_write
-from .config import ConfigError
+from .errors import ConfigError
 from .fmi import BINARY_TYPES, BOOLEAN_TYPES, FLOAT_TYPES, INTEGER_TYPES, STRING_TYPES
 
 SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
@@ -495,7 +495,7 @@ def _config_model(d: dict, folder, where: str) -> Model:
             raise SspError(f"{where}.ssv: fmu.path = {path!r} does not exist (a parameter "
                            f"set is read against the FMU's variables and units)")
     else:
-        from .halfcar import project_fmu
+        from .default_fmu import project_fmu
         path = str(project_fmu())
     from .plant import ModelInfo, PlantError
     try:

@@ -342,7 +342,7 @@ def test_an_out_that_is_a_file_is_refused_without_claiming_committed_results(fmu
     not_a_folder.write_text("")
     code = main(["--fmu", str(fmu_path), "--out", str(not_a_folder), "--swarm-size", "2",
                  "--iterations", "1", "--workers", "1", "--quiet"])
-    assert code == 2
+    assert code == 3  # RunFolderError: the run folder cannot be used
     assert capsys.readouterr().err == (f"error: run.out = {str(not_a_folder)!r}: the run folder "
                                        f"cannot be created there (Not a directory)\n")
 
@@ -350,9 +350,9 @@ def test_an_out_that_is_a_file_is_refused_without_claiming_committed_results(fmu
 def test_ctrl_c_in_simulate_says_interrupted_not_start_up(monkeypatch, capsys):
     import optimizer.__main__ as cli
 
-    def interrupted(args):
+    def interrupted(self, args):
         raise KeyboardInterrupt
-    monkeypatch.setattr(cli, "_simulate", interrupted)
+    monkeypatch.setattr(cli.Simulate, "take_action", interrupted)
     assert cli.main(["simulate", "stop_time=1e9"]) == 130
     assert capsys.readouterr().err == "\ninterrupted\n"
 
@@ -493,7 +493,7 @@ def test_a_reference_outside_the_design_box_but_inside_the_fmus_range_is_legal(f
 
 def test_a_relative_fmu_path_is_relative_to_the_config_file(fmu_path, tmp_path, monkeypatch):
     import shutil
-    from optimizer import halfcar
+    from optimizer import default_fmu
     (tmp_path / "x" / "sub").mkdir(parents=True)
     (tmp_path / "x" / "build").mkdir()
     shutil.copy(fmu_path, tmp_path / "x" / "build" / "HalfCarSeat.fmu")
@@ -502,7 +502,7 @@ def test_a_relative_fmu_path_is_relative_to_the_config_file(fmu_path, tmp_path, 
     (tmp_path / "x" / "sub" / "rel.toml").write_text(text)
     monkeypatch.chdir(tmp_path)  # neither the config's folder nor its FMU's
     cfg = config.load("x/sub/rel.toml")
-    assert halfcar.resolve_fmu(cfg) == tmp_path / "x" / "build" / "HalfCarSeat.fmu"
+    assert default_fmu.resolve_fmu(cfg) == tmp_path / "x" / "build" / "HalfCarSeat.fmu"
     # a --fmu flag stays relative to the working directory
     assert cfg.with_overrides(fmu="x/build/HalfCarSeat.fmu").fmu.path == "x/build/HalfCarSeat.fmu"
 

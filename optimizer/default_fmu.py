@@ -1,4 +1,5 @@
-"""The half-car layer: the one place the optimizer knows this project's own FMU.
+"""The default FMU: the one place the optimizer knows this project's own FMU (resolving an
+empty ``fmu.path``, building and caching it, warming its kernel, its ride-measure switch).
 
 The optimizer drives any FMU; a config whose ``fmu.path`` is empty means "the project's
 HalfCarSeat FMU". That FMU is built from ``fmu_src`` once and kept in a per-user cache
@@ -62,7 +63,7 @@ def kernel_warmup(fmu_path: str | Path, say=None):
     of this project's FMUs (its ``halfcar_core`` kernel sources are ``fmu_src``'s) and the
     kernel is not cached on this machine yet; say so. Returns the process, or None.
 
-    The process holds the compile lock from before it starts, so the campaign's workers run
+    The process holds the compile lock from before it starts, so the study's workers run
     the pure-Python path (the same results, bit for bit) until it is done and then switch
     (:mod:`fmu_src.kernel`), instead of each compiling the kernel during an evaluation.
     """
@@ -90,7 +91,7 @@ def kernel_warmup(fmu_path: str | Path, say=None):
         root = str(Path(__file__).resolve().parents[1])
         env = {**os.environ, "PYTHONPATH": os.pathsep.join(
             [root] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p])}
-        # Its own process group: a Ctrl-C of the campaign does not interrupt it with a
+        # Its own process group: a Ctrl-C of the study does not interrupt it with a
         # traceback; it finishes the cache (a few seconds) and exits, releasing the lock.
         return subprocess.Popen([sys.executable, "-c",
                                  "from fmu_src import kernel; kernel.compile_now()"],

@@ -16,6 +16,7 @@ from pathlib import Path
 import pytest
 
 from optimizer.__main__ import main
+from optimizer.errors import RunFolderError
 
 #: The shipped studies at small budgets (as tests/same_outputs.py runs them).
 STUDIES = {
@@ -106,7 +107,8 @@ def test_report_refuses_what_is_not_a_finished_run_folder(paper_run, tmp_path, c
         lines[2] = lines[2].replace('"objective": ', '"objective": 1')
         (folder / "evaluations.jsonl").write_text("".join(lines))
     before = {p.name: p.read_bytes() for p in folder.iterdir()} if folder.exists() else {}
-    assert main(["report", str(folder)]) == 2
+    # a run folder refused, not a config: its own exit code
+    assert main(["report", str(folder)]) == RunFolderError.exit_code == 3
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and err.startswith("error: ") and message in err, err
     if damage != "missing":  # nothing of the report is rewritten from a refused folder

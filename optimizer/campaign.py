@@ -65,10 +65,11 @@ def plant_spec(cfg: CampaignConfig, fmu_path: Path) -> PlantSpec:
     fixed parameters, and one condition per scenario."""
     conditions = tuple(Condition(tuple(s.parameters.items()), s.stop_time,
                                  f"scenarios.{s.name}.parameters") for s in cfg.scenarios)
-    return PlantSpec(fmu_path=str(fmu_path), design_names=cfg.design_names,
+    spec = PlantSpec(fmu_path=str(fmu_path), design_names=cfg.design_names,
                      measures=cfg.measures, parameters=tuple(cfg.fmu.parameters.items()),
                      stop_time=cfg.fmu.stop_time, output_interval=cfg.fmu.output_interval,
                      conditions=conditions, tolerance=cfg.fmu.tolerance)
+    return kinds.get(cfg.study.kind).plant_spec(cfg, spec)
 
 
 def check(cfg: CampaignConfig, fmu_path: Path) -> tuple[PlantSpec, ModelInfo]:
@@ -304,7 +305,7 @@ def _finish(run: _Run, spec: PlantSpec, executor: Executor, store: RunStore) -> 
         history=run.history, provenance=run.provenance(), study=study,
         wall_time=run.elapsed,
         simulations=run.evaluations * problem.simulations_per_design,
-        units=units(names, cfg.measures, ModelInfo.read(spec.fmu_path).variables),
+        units=units(names, cfg.measures, ModelInfo.read(spec.fmu_path).variables, spec.series),
         feasible_evaluations=_feasible(trials, problem))
     study.conclude(result, mine)
     outputs.write_tables(result, trials, problem, store.run_dir)

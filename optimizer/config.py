@@ -156,8 +156,9 @@ class CampaignConfig:
         return figure.scenario or (self.scenarios[0].name if self.scenarios else "")
 
     def problem(self) -> Problem:
-        """The objective and measures over the scenarios, as the study scores designs."""
-        return Problem(self.objective, self.measures, self.scenarios)
+        """The objective and measures over the scenarios, as the study scores designs (a
+        kind may score them its own way: :meth:`StudyKind.problem`)."""
+        return kinds.get(self.study.kind).problem(self)
 
     def with_overrides(self, **overrides: Any) -> "CampaignConfig":
         """Copy with CLI-style overrides: seed, workers, out, executor, scheduler, time_limit,
@@ -184,7 +185,7 @@ class CampaignConfig:
             "name": self.name,
             "fmu": dataclasses.asdict(self.fmu),
             "design": {d.name: [d.lower, d.upper] for d in self.design},
-            "objective": {
+            **({} if not self.objective.terms else {"objective": {
                 "penalty": self.objective.penalty,
                 "terms": [{**_measure_dict(t.measure), "weight": t.weight,
                            **_combine_dict(t.combine)} for t in self.objective.terms],
@@ -192,7 +193,7 @@ class CampaignConfig:
                                  ("limit" if c.sense == "max" else "min"): c.limit,
                                  **_combine_dict(c.combine)}
                                 for c in self.objective.constraints],
-            },
+            }}),
             kinds.DEFAULT: _settings_dict(self.study, kinds.DEFAULT),
             "run": dataclasses.asdict(self.run),
             "references": {k: dict(v) for k, v in self.references.items()},
@@ -212,7 +213,8 @@ class CampaignConfig:
         if self.scenarios:
             d["scenarios"] = [{"name": s.name, "weight": s.weight,
                                "parameters": dict(s.parameters),
-                               **({"stop_time": s.stop_time} if s.stop_time is not None else {})}
+                               **({"stop_time": s.stop_time} if s.stop_time is not None else {}),
+                               **({"data": s.data} if s.data else {})}
                               for s in self.scenarios]
         return d
 
@@ -433,7 +435,7 @@ def _scenarios(d: Any, names: tuple[str, ...]) -> tuple[Scenario, ...]:
     out = []
     for i, s in enumerate(d):
         where = f"scenarios[{i}]"
-        _table(s, where, {"name", "weight", "parameters", "stop_time"})
+        _table(s, where, {"name", "weight", "parameters", "stop_time", "data"})
         name = _name(s, "name", where)
         where = f"scenarios.{name}"
         params = _table(s.get("parameters", {}), f"{where}.parameters",
@@ -447,7 +449,8 @@ def _scenarios(d: Any, names: tuple[str, ...]) -> tuple[Scenario, ...]:
                 name, _number(s.get("weight", 1.0), f"{where}.weight", lo=0.0, open_lo=True),
                 {k: _parameter(v, f"{where}.parameters.{k}") for k, v in params.items()},
                 (_number(s["stop_time"], f"{where}.stop_time", lo=0.0, open_lo=True)
-                 if "stop_time" in s else None)))
+                 if "stop_time" in s else None),
+                _text(s, "data", where, "")))
         except ValueError as e:
             raise ConfigError(str(e)) from None
     try:
@@ -547,9 +550,12 @@ def from_dict(d: dict) -> CampaignConfig:
         if p in names:
             raise ConfigError(f"fmu.parameters.{p}: a design variable cannot be fixed by "
                               f"[fmu.parameters]")
-    if "objective" not in d:
+    if "objective" in d:
+        objective = _objective(d["objective"], scenarios)
+    elif kinds.scores_itself(d.get("study")):  # a calibration: its residuals
+        objective = Objective((), ())
+    else:
         raise ConfigError("objective is missing")
-    objective = _objective(d["objective"], scenarios)
     name = d.get("name", "campaign")
     if not isinstance(name, str) or not name or "/" in name or name.startswith("."):
         raise ConfigError(f"name = {name!r} must be a non-empty name without '/'")
@@ -601,7 +607,8 @@ def _beside(cfg: CampaignConfig, folder: Path) -> CampaignConfig:
         path = beside(path)
     return dataclasses.replace(
         cfg, fmu=dataclasses.replace(cfg.fmu, path=path, parameters=files(cfg.fmu.parameters)),
-        scenarios=tuple(dataclasses.replace(s, parameters=files(s.parameters))
+        scenarios=tuple(dataclasses.replace(s, parameters=files(s.parameters),
+                                            data=beside(s.data) if s.data else "")
                         for s in cfg.scenarios))
 
 
@@ -656,5 +663,9 @@ def shipped_text(name: str) -> str:
 
 
 def named(name: str) -> CampaignConfig:
-    """Shipped study ``name`` (see :func:`shipped`)."""
-    return from_dict(tomllib.loads(shipped_text(name)))
+    """Shipped study ``name`` (see :func:`shipped`); the files it names (a calibration's
+    records) are beside it, in the package's ``studies`` folder."""
+    cfg = from_dict(tomllib.loads(shipped_text(name)))
+    if not any(s.data for s in cfg.scenarios):
+        return cfg
+    return _beside(cfg, Path(str(resources.files(__package__).joinpath("studies"))))

@@ -40,6 +40,9 @@ class Condition:
     parameters: tuple[tuple[str, float | int | str], ...] = ()
     stop_time: float | None = None  # None: the spec's
     where: str = "fmu.parameters"
+    #: Times at which the spec's ``series`` outputs are read (a measured record's, increasing,
+    #: in [0, stop time]); empty: the measures are computed instead.
+    times: tuple[float, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -61,6 +64,8 @@ class PlantSpec:
     #: Data files among the fixed parameters, ``(absolute path, sha256)``: an executor gives
     #: its workers pinned copies (:func:`optimizer.datafiles.pin`).
     data: tuple[tuple[str, str], ...] = ()
+    #: Outputs read at each condition's ``times`` (:attr:`Evaluation.series`).
+    series: tuple[str, ...] = ()
 
     def condition(self, index: int) -> tuple[tuple[tuple[str, float | int | str], ...], float]:
         """Fixed parameters and stop time of condition ``index`` (its values over the spec's)."""
@@ -84,6 +89,8 @@ class Evaluation:
     reason: str = ""
     #: Warnings the FMU logged during this evaluation (e.g. a value outside a design box).
     warnings: tuple[str, ...] = ()
+    #: The spec's ``series`` outputs at the condition's ``times`` (rows: times), or None.
+    series: np.ndarray | None = None
 
     @property
     def ok(self) -> bool:
@@ -248,6 +255,8 @@ class ModelInfo:
             if lo < vmin or hi > vmax:
                 raise PlantError(f"design.{name}: bounds [{lo:g}, {hi:g}] leave the FMU's range "
                                  f"{interval(vmin, vmax)}")
+        for name in spec.series:
+            self.check_signal(name, "calibrate.signals: output")
         for m in spec.measures:
             name = m.running_output or m.output
             what = "running_output" if m.running_output else "output"
@@ -320,6 +329,7 @@ class _Setup:
     settings: list
     names: list
     stop_time: float
+    times: tuple[float, ...] = ()
 
 
 class NotHeld(Exception):
@@ -366,8 +376,9 @@ class FmuPlant:
         """The FMI calls that fix condition ``condition``'s parameters, prepared once."""
         v = self.info.variables
         parameters, stop_time = self.spec.condition(condition)
+        times = self.spec.conditions[condition].times if self.spec.conditions else ()
         return _Setup([_setting(v[n], x) for n, x in parameters], [n for n, _ in parameters],
-                      stop_time)
+                      stop_time, times)
 
     def _probe(self) -> None:
         """Initialize once per condition, the design variables at the FMU's start values, and
@@ -449,6 +460,8 @@ class FmuPlant:
         self._log.clear()
         try:
             self._initialize(values, setup)
+            if setup.times:
+                return self._series(design, setup.times)
             metrics = self._sampled_metrics(setup.stop_time) if self._sampled else {}
             if not self._sampled:
                 self._fmu.step(0.0, setup.stop_time)
@@ -469,6 +482,25 @@ class FmuPlant:
             return Evaluation(design, metrics, "nonfinite", f"non-finite {', '.join(bad)}",
                               warnings)
         return Evaluation(design, metrics, warnings=warnings)
+
+    def _series(self, design: dict[str, float], times: tuple[float, ...]) -> Evaluation:
+        """The spec's ``series`` outputs at ``times``: each a communication point (doStep
+        from the previous one to it), so the outputs are read at the measured times
+        themselves, never interpolated."""
+        names = list(self.spec.series)
+        rows, t = [], 0.0
+        for ti in times:
+            if ti > t:
+                self._fmu.step(t, ti - t)
+                t = ti
+            rows.append(self._values(names))
+        series = np.array(rows, dtype=float).reshape(len(times), len(names))
+        warnings = tuple(m for st, m in self._log if st == 1)
+        bad = [n for n, col in zip(names, series.T) if not np.all(np.isfinite(col))]
+        if bad:
+            return Evaluation(design, {}, "nonfinite", f"non-finite {', '.join(bad)}",
+                              warnings, series)
+        return Evaluation(design, {}, warnings=warnings, series=series)
 
     def _sampled_metrics(self, stop_time: float) -> dict[str, float]:
         rows = self._sample(self._signal_names, stop_time)

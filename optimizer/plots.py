@@ -390,3 +390,32 @@ def plot_sweep(x: np.ndarray, names: Sequence[str], y: Mapping[str, np.ndarray],
             _sweep_scatter(fig, ax, x, v)
             ax.set_ylabel(names[1])
     _save(fig, path, title)
+
+
+# ---------------------------------------------------------------- calibration
+
+def plot_fit(time: np.ndarray, signals: Sequence[tuple[str, str, np.ndarray, Mapping[str,
+             np.ndarray]]], path: Path, title: str) -> None:
+    """One experiment of a calibration: per signal ``(output, unit, measured, {design
+    label: simulated})`` a panel of the measured points and each design's simulation at the
+    measured times, and under it a panel of the first design's residuals (simulated -
+    measured)."""
+    fig = _figure(figsize=(8, 2.4 * 2 * max(len(signals), 1)))
+    axes = fig.subplots(2 * max(len(signals), 1), 1, sharex=True, squeeze=False)[:, 0]
+    for k, (output, unit, measured, simulated) in enumerate(signals):
+        ax, res = axes[2 * k], axes[2 * k + 1]
+        label = f"{output} ({unit})" if unit else output
+        ax.plot(time, measured, ".", markersize=2, color="black", label="measured")
+        for i, (name, sim) in enumerate(simulated.items()):
+            ax.plot(time, sim, linewidth=1, label=name, linestyle="-" if i == 0 else "--")
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+        _legend(ax)
+        first = next(iter(simulated), None)
+        if first is not None:
+            res.plot(time, simulated[first] - measured, linewidth=0.8)
+            res.set_ylabel(f"residual, {first}" + (f" ({unit})" if unit else ""), fontsize=8)
+        res.axhline(0.0, color="gray", linewidth=0.8)
+        res.grid(True, alpha=0.3)
+    axes[-1].set_xlabel("time (s)")
+    _save(fig, path, title)

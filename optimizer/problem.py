@@ -62,8 +62,10 @@ class Problem:
                             tuple(tuple(ev.warnings) for ev in evs))
 
     def rescore(self, design: dict[str, float], metrics: dict[str, float], status: str,
-                reason: str, warnings: tuple[tuple[str, ...], ...] = ()) -> Trial:
-        """A design scored from its (flat) metrics, e.g. as a run folder recorded them."""
+                reason: str, warnings: tuple[tuple[str, ...], ...] = (),
+                residuals: tuple[float, ...] = ()) -> Trial:
+        """A design scored from its (flat) metrics, e.g. as a run folder recorded them
+        (``residuals``: read by a problem that scores by them)."""
         state = TrialState(status)
         o = self.objective
         terms = o.term_values(metrics, self.scenarios)

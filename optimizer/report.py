@@ -51,7 +51,7 @@ def report_markdown(result, cfg, problem, trials=()) -> str:
         lines += _scenarios(problem, cfg.fmu.stop_time)
     if cols:
         lines += _designs(result, cols, problem, report)
-    if problem.scenarios and cols:
+    if problem.scenarios and cols and problem.measures:
         lines += _per_scenario(cols, problem, result.units)
     lines += result.study.report_section(result, cfg, trials)
     if report.figures:
@@ -78,6 +78,8 @@ def _scenarios(problem, stop_time: float) -> list[str]:
         lines.append(f"| `{s.name}` | {s.weight:g} | {stop} | {params} |")
     rules = ", ".join(f"`{x.label}`" for x in list(problem.objective.terms)
                       + list(problem.objective.constraints))
+    if not rules:  # a calibration's residuals: every experiment's, together
+        return lines + [""]
     return lines + ["", f"Each value the objective reads combines the scenarios by its rule "
                     f"(weighted `mean`, `max`, or one scenario's value): {rules}.", ""]
 

@@ -22,6 +22,8 @@ class Scenario:
     weight: float = 1.0
     parameters: Mapping[str, float | int | str] = field(default_factory=dict)
     stop_time: float | None = None  # None: the study's stop time
+    #: A measured record of this condition (a calibration's experiment): a CSV path.
+    data: str = ""
 
     def __post_init__(self):
         if not self.name or not self.name.replace("_", "").replace("-", "").isalnum():

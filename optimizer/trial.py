@@ -55,6 +55,9 @@ class Trial:
     member: int | None = None
     #: The FMU's warnings, one tuple per simulation (scenario order); not recorded.
     warnings: tuple[tuple[str, ...], ...] = ()
+    #: A calibration's weighted residuals (simulated - measured) / sigma, every experiment
+    #: and signal in order; empty for every other kind (and for a failed design).
+    residuals: tuple[float, ...] = ()
 
     @property
     def ok(self) -> bool:
@@ -77,17 +80,20 @@ class Trial:
         """This trial at its place in the study."""
         return Trial(self.design, self.metrics, self.status, self.reason, self.objective,
                      self.objectives, self.constraints, self.violations, index, step, member,
-                     self.warnings)
+                     self.warnings, self.residuals)
 
     # -- the file boundary -----------------------------------------------------------------
 
     def to_record(self) -> dict:
         """Its line in ``evaluations.jsonl`` (the batch and member under the keys format 2
         of the run folder names them for every kind)."""
-        return {"index": self.index, "iteration": self.step, "particle": self.member,
-                "design": self.design, "metrics": named_metrics(self.metrics),
-                "objective": self.objective, "status": self.status.value,
-                "reason": self.reason}
+        r = {"index": self.index, "iteration": self.step, "particle": self.member,
+             "design": self.design, "metrics": named_metrics(self.metrics),
+             "objective": self.objective, "status": self.status.value,
+             "reason": self.reason}
+        if self.residuals:
+            r["residuals"] = list(self.residuals)
+        return r
 
     @classmethod
     def from_record(cls, r: dict, key: Callable[[str], object] = str) -> "Trial":
@@ -98,7 +104,8 @@ class Trial:
         return cls({n: float(v) for n, v in r["design"].items()},
                    {key(k): float(v) for k, v in r["metrics"].items()}, TrialState(r["status"]),
                    r["reason"], float(r["objective"]), index=r["index"], step=r["iteration"],
-                   member=r["particle"])
+                   member=r["particle"],
+                   residuals=tuple(map(float, r.get("residuals", ()))))
 
     def to_dict(self) -> dict:
         """As ``result.json`` holds a design of note."""

@@ -14,10 +14,12 @@ from .objective import Measure
 
 
 def units(design_names: Iterable[str], measures: Iterable[Measure],
-          variables: Mapping[str, Any]) -> dict[str, str]:
-    """``{design variable or measure name: unit}`` from fmpy's model variables."""
+          variables: Mapping[str, Any], signals: Iterable[str] = ()) -> dict[str, str]:
+    """``{design variable, measure or signal name: unit}`` from fmpy's model variables
+    (``signals``: outputs shown as they are, a calibration's)."""
     out = {n: _unit(variables.get(n)) for n in design_names}
     out.update((m.name, _unit(variables.get(m.output))) for m in measures)
+    out.update((s, _unit(variables.get(s))) for s in signals)
     return {k: u for k, u in out.items() if u}
 
 

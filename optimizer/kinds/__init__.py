@@ -8,6 +8,7 @@ never ask which kind it is.
 from __future__ import annotations
 
 from .base import INFEASIBLE_LABEL, Damaged, StudyKind, replay
+from .calibrate import CalibrateStudy
 from .pareto import ParetoStudy
 from .pso import PsoStudy
 from .sensitivity import SensitivityStudy
@@ -16,7 +17,7 @@ from .sweep import SweepStudy
 #: Every kind by its ``[study] kind`` name; the first is the default (a config without
 #: ``[study]``), whose settings table every config holds (the run folder's format 2).
 KINDS: dict[str, type[StudyKind]] = {k.name: k for k in (
-    PsoStudy, ParetoStudy, SensitivityStudy, SweepStudy)}
+    PsoStudy, ParetoStudy, SensitivityStudy, SweepStudy, CalibrateStudy)}
 DEFAULT = next(iter(KINDS))
 
 
@@ -28,6 +29,13 @@ def get(kind: str) -> type[StudyKind]:
     return KINDS[kind]
 
 
+def scores_itself(study_table) -> bool:
+    """Whether the ``[study]`` table (as TOML gives it) names a kind that needs no
+    ``[objective]``."""
+    kind = study_table.get("kind") if isinstance(study_table, dict) else None
+    return isinstance(kind, str) and kind in KINDS and KINDS[kind].own_objective
+
+
 def make(cfg, state: dict | None = None) -> StudyKind:
     """The study of ``cfg`` (a CampaignConfig: its kind, settings and seed), fresh or from a
     checkpoint's ``state`` (then :meth:`~StudyKind.restore` it with the committed records)."""
@@ -36,5 +44,5 @@ def make(cfg, state: dict | None = None) -> StudyKind:
                                cfg.problem(), state)
 
 
-__all__ = ["DEFAULT", "INFEASIBLE_LABEL", "KINDS", "Damaged", "ParetoStudy", "PsoStudy",
+__all__ = ["CalibrateStudy", "DEFAULT", "INFEASIBLE_LABEL", "KINDS", "Damaged", "ParetoStudy", "PsoStudy",
            "SensitivityStudy", "StudyKind", "SweepStudy", "get", "make", "replay"]

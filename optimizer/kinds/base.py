@@ -56,6 +56,9 @@ class StudyKind:
     history_columns: ClassVar[tuple[str, ...]]
     #: History values the progress bar shows.
     progress_keys: ClassVar[tuple[str, ...]] = ()
+    #: Whether the kind scores designs without a config's ``[objective]`` (a calibration's
+    #: residuals).
+    own_objective: ClassVar[bool] = False
 
     def __init__(self, names: Sequence[str], lower, upper, settings, seed: int,
                  problem: Problem, state: dict | None = None):
@@ -122,6 +125,17 @@ class StudyKind:
             return dataclasses.replace(settings, **{cls.budget[k]: v for k, v in budget.items()})
         except ValueError as e:
             raise ConfigError(str(e)) from None
+
+    @classmethod
+    def problem(cls, cfg) -> Problem:
+        """How the study scores designs: the config's objective and measures over its
+        scenarios (``cfg``: a CampaignConfig)."""
+        return Problem(cfg.objective, cfg.measures, cfg.scenarios)
+
+    @classmethod
+    def plant_spec(cls, cfg, spec):
+        """The plant spec the workers get for ``cfg`` (``spec``: the config's own)."""
+        return spec
 
     @classmethod
     def require(cls) -> None:
@@ -253,8 +267,13 @@ def _rescored(r, x: np.ndarray, names: Sequence[str], problem: Problem, where: s
     missing = {metric_name(k) for k in set(problem.metric_keys) - set(metrics)}
     if r["status"] == "ok" and missing:
         raise Damaged(f"{where}: an ok evaluation without {sorted(missing)[0]!r}")
+    extra = {}
+    if "residuals" in r:  # a calibration's: what its solver was told
+        if not isinstance(r["residuals"], list):
+            raise Damaged(f"{where}.residuals is not a list of numbers")
+        extra["residuals"] = tuple(_number(v, f"{where}.residuals") for v in r["residuals"])
     s = problem.rescore({n: float(v) for n, v in zip(names, x)}, metrics, r["status"],
-                        r["reason"])
+                        r["reason"], **extra)
     recorded = _number(r.get("objective"), f"{where}.objective")
     if not (recorded == s.objective or (math.isnan(recorded) and math.isnan(s.objective))):
         raise Damaged(f"{where}: objective {recorded!r} is not what its metrics give "

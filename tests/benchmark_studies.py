@@ -1,5 +1,6 @@
 """Benchmark of the study loop: the shipped robust study on 1 and 2 workers, simulations
-per second, and how the wall time grows with the number of scenarios.
+per second, and how the wall time grows with the number of scenarios; the shipped
+calibrate study's evaluations and wall time on 1 and 2 workers.
 
     python tests/benchmark_studies.py [--quick] [--fmu build/HalfCarSeat.fmu]
 
@@ -36,6 +37,11 @@ def robust(fmu: str, out: str, workers: int, swarm: int, iterations: int, scenar
     if scenarios:
         cfg = dataclasses.replace(cfg, scenarios=cfg.scenarios[:scenarios])
     return cfg
+
+
+def calibrate(fmu: str, out: str, workers: int):
+    """The shipped calibrate study at its own budget."""
+    return config.named("calibrate").with_overrides(fmu=fmu, out=out, workers=workers)
 
 
 def timed(cfg) -> tuple[float, float, int]:
@@ -102,6 +108,21 @@ def main(argv=None) -> int:
                       f"{n / t:6.0f} simulations/s")
             print(f"  parallel efficiency, whole loop: "
                   f"{100 * shipped[1][0] / (2 * shipped[2][0]):.0f} % (target >= 85 %)")
+        cal = {1: [], 2: []}
+        for _ in range(repeats):
+            for w in cal:
+                result = run(calibrate(a.fmu, out, w), progress=False)
+                cal[w].append((result.wall_time, result.evaluations, result.simulations))
+        n_eval, n_sims = cal[1][0][1], cal[1][0][2]
+        assert all(c[1] == n_eval for c in cal[1] + cal[2])  # the same solver path
+        print(f"the shipped calibrate study: {n_eval} evaluations, {n_sims} simulations "
+              f"(medians of {repeats}):")
+        for w, rows in cal.items():
+            t = statistics.median(r[0] for r in rows)
+            print(f"  {w} worker{'s' if w > 1 else ' '}  whole loop {t:6.2f} s   "
+                  f"{n_sims / t:6.0f} simulations/s")
+        t1, t2 = (statistics.median(r[0] for r in cal[w]) for w in (1, 2))
+        print(f"  parallel efficiency, whole loop: {100 * t1 / (2 * t2):.0f} %")
         print("steady-state wall time against the number of scenarios (2 workers, same designs):")
         rows = {n: [] for n in (1, 2, 4, 8, 12)}
         wide = 2 * swarm  # more designs: one scenario's batches are short

@@ -124,7 +124,8 @@ def _toml(fmu: Path, names=SIX, starts: int = 3, iterations: int = 40,
     for e in experiments:
         text += ["[[scenarios]]", f'name = "{e}"', f'data = "{e}.csv"', f"parameters = {params[e]}"]
     text += ["[design]", *(f"{n} = [{box[n][0]!r}, {box[n][1]!r}]" for n in names)]
-    text += ["[calibrate]", "signals = [", '  { output = "a_p", column = "seat_acc", sigma = 0.05 },',
+    text += ["[calibrate]", "signals = [",
+             '  { output = "a_p", column = "seat_acc", sigma = 0.05 },',
              '  { output = "a_v", column = "body_acc", sigma = 0.05 },', "]",
              f"starts = {starts}", f"iterations = {iterations}"]
     text += ["[baseline]", *(f"{n} = {v!r}" for n, v in
@@ -249,7 +250,8 @@ def _toml_edit(old: str, new: str):
 @pytest.mark.parametrize("edit, expected", [
     (lambda d: (d / "bump.csv").unlink(),
      r"scenarios.bump.data = '.*bump.csv': cannot be read \(No such file"),
-    (lambda d: _record(d, "t,seat_acc,body_acc\n0,0,0\n"), r"scenarios.bump.data = .*: no 'time' column"),
+    (lambda d: _record(d, "t,seat_acc,body_acc\n0,0,0\n"),
+     r"scenarios.bump.data = .*: no 'time' column"),
     (lambda d: _record(d, "time,seat_acc,body_acc\n0,0,0\n0.02,0,0\n0.01,0,0\n"),
      r"scenarios.bump.data = .*: time is not increasing at line 4 \(0.02 s, then 0.01 s\)"),
     (lambda d: _record(d, "time,seat_acc,body_acc\n0,0,0\ninf,0,0\n"),

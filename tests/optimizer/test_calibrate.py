@@ -24,10 +24,22 @@ from optimizer.campaign import check, resume as resume_campaign, run as run_camp
 from optimizer.config import ConfigError
 from optimizer.least_squares import LeastSquares, LeastSquaresSettings
 
-from calibrate_record import simulate, times, write_records
 from test_campaign import KILLER
 
-ROOT = Path(__file__).parents[1]
+ROOT = Path(__file__).parents[2]
+
+
+def _module(path: Path, name: str):
+    """A script of tests/ that is not on the path (the records' generator, a reference)."""
+    import importlib.util
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+RECORD = _module(ROOT / "tests" / "scripts" / "calibrate_record.py", "calibrate_record")
+simulate, times, write_records = RECORD.simulate, RECORD.times, RECORD.write_records
 SIX = ("k_sf", "k_sr", "k_p", "c_sf", "c_sr", "c_p")
 #: A design used nowhere else: neither the paper's, Table 2, nor the shipped study's truth.
 NEW = {"k_sf": 22000.0, "k_sr": 47000.0, "k_p": 83000.0, "c_sf": 1150.0, "c_sr": 520.0,
@@ -193,7 +205,7 @@ def test_one_and_two_workers_and_kill_9_then_resume_end_identical(fmu_path, tmp_
     _same(runs[1], runs[2])
     # Killed (SIGKILL, by the process itself) at its 5th commit: its records appended, the
     # checkpoint not; resumed on 2 workers.
-    env = {**os.environ, "PYTHONPATH": f"{ROOT}{os.pathsep}{ROOT / 'tests'}",
+    env = {**os.environ, "PYTHONPATH": str(ROOT),
            "KILL_AT_COMMIT": "5"}
     proc = subprocess.run([sys.executable, "-c", KILLER, "run", str(path), "--workers", "1",
                            "--quiet", "--out", str(tmp_path / "cut")], env=env,
@@ -208,7 +220,7 @@ def test_one_and_two_workers_and_kill_9_then_resume_end_identical(fmu_path, tmp_
 
 def test_a_changed_record_is_refused_on_resume(fmu_path, tmp_path):
     path = _shipped_like(tmp_path, fmu_path)
-    env = {**os.environ, "PYTHONPATH": f"{ROOT}{os.pathsep}{ROOT / 'tests'}",
+    env = {**os.environ, "PYTHONPATH": str(ROOT),
            "KILL_AT_COMMIT": "3"}
     proc = subprocess.run([sys.executable, "-c", KILLER, "run", str(path), "--workers", "1",
                            "--quiet", "--out", str(tmp_path / "cut")], env=env,
@@ -297,10 +309,11 @@ def test_an_optional_signal_may_be_absent(fmu_path, tmp_path):
 def test_records_of_an_independent_integration_are_recovered_within_their_intervals(
         fmu_path, tmp_path):
     """The bump response of a new design integrated by scipy's DOP853 from the equations of
-    MODEL.md (tests/test_independent.py's matrices), sampled at 100 Hz, plus Gaussian noise
+    MODEL.md (tests/fmu_src/test_independent.py's matrices), sampled at 100 Hz, plus Gaussian noise
     of sigma 0.05 m/s2 (seeded): the 95 % intervals hold the design."""
     from scipy.integrate import solve_ivp
-    from test_independent import TABLE1, matrices, road_constants, H
+    ref = _module(ROOT / "tests" / "fmu_src" / "test_independent.py", "independent_reference")
+    TABLE1, matrices, road_constants, H = ref.TABLE1, ref.matrices, ref.road_constants, ref.H
     truth = {"k_sf": 31000.0, "k_sr": 26000.0, "k_p": 90000.0, "c_sf": 700.0, "c_sr": 1100.0,
              "c_p": 300.0}
     q = {**TABLE1, "k_pn": 5.5e6, **truth}

@@ -1,6 +1,6 @@
 """The paper campaign on 10 seeds: prints the README's seed table (not collected by pytest).
 
-    python tests/paper_seeds.py [--seeds 10] [--workers 2] [--out runs/seeds]
+    python tests/scripts/paper_seeds.py [--seeds 10] [--workers 2] [--out runs/seeds]
 
 Each seed is a full campaign (30 particles, 50 iterations, 1530 evaluations) through the
 FMU. Compares every seed's best F with the paper's Table 2 design (2.7422 on eq. 12) and
@@ -13,11 +13,13 @@ import statistics
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout too
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # run from a checkout too
 
+from fmu_src import reference  # noqa: E402
 from optimizer import paper_config, run_campaign  # noqa: E402
 
-F_TABLE2 = 2.7422
+F_TABLE2 = reference.load().numbers("table2")["F"]
+#: MODEL.md, "Reference numbers": the best objective known over the design box
 F_BEST_KNOWN = 1.98867
 
 
@@ -38,7 +40,7 @@ def main() -> None:
         rows.append(f"| {seed} | {f:.5f} | {gap:+.3f} % | {'yes' if f < F_TABLE2 else 'NO'} | "
                     + " | ".join(f"{r.best.design[n]:.4g}" for n in names)
                     + f" | {r.evaluations} | {r.failed_count} | {r.wall_time:.1f} |")
-    print("| seed | best F | vs 1.98867 | beats Table 2 (2.7422) | "
+    print(f"| seed | best F | vs {F_BEST_KNOWN} | beats Table 2 ({F_TABLE2}) | "
           + " | ".join(names) + " | evaluations | failed | loop (s) |")
     print("|" + "---|" * (7 + len(names)))
     print("\n".join(rows))

@@ -4,7 +4,7 @@ the project's FMU at the study's true design (``[references.truth]`` of
 Gaussian noise of each signal's ``sigma`` (seeded), written to the study's
 ``calibrate/<experiment>.csv``.
 
-    python tests/calibrate_record.py [--fmu build/HalfCarSeat.fmu] [--out DIR]
+    python tests/scripts/calibrate_record.py [--fmu build/HalfCarSeat.fmu] [--out DIR]
 
 The samples are the FMU's outputs at communication points at the sampling times, as the
 calibration reads them (:class:`optimizer.plant.Condition` ``times``). :func:`simulate`
@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 from optimizer import config, measured  # noqa: E402
@@ -78,7 +78,7 @@ def write_records(cfg: config.CampaignConfig, fmu: str, design: dict[str, float]
                                                            for sig in signals)
                       + f" (numpy default_rng({noise_seed}))")
         comments = [f"{cfg.name}: experiment {s.name}, {RATE} Hz, made by "
-                    f"tests/calibrate_record.py", f"true design: {truth}", noise_text,
+                    f"tests/scripts/calibrate_record.py", f"true design: {truth}", noise_text,
                     f"parameters: {dict(cfg.fmu.parameters) | dict(s.parameters)}",
                     "columns: time (s), " + ", ".join(f"{sig.column} ({sig.output}, m/s2)"
                                                       for sig in signals)]

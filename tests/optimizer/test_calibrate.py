@@ -194,6 +194,7 @@ def _same(a: Path, b: Path) -> None:
     assert ra == rb
 
 
+@pytest.mark.slow
 def test_one_and_two_workers_and_kill_9_then_resume_end_identical(fmu_path, tmp_path):
     from optimizer.__main__ import main
     path = _shipped_like(tmp_path, fmu_path)
@@ -218,6 +219,7 @@ def test_one_and_two_workers_and_kill_9_then_resume_end_identical(fmu_path, tmp_
     _same(runs[1], cut)
 
 
+@pytest.mark.slow
 def test_a_changed_record_is_refused_on_resume(fmu_path, tmp_path):
     path = _shipped_like(tmp_path, fmu_path)
     env = {**os.environ, "PYTHONPATH": str(ROOT),
@@ -232,6 +234,24 @@ def test_a_changed_record_is_refused_on_resume(fmu_path, tmp_path):
     with pytest.raises(ConfigError, match=r"scenarios\.bump\.data changed since the run "
                                           r"started"):
         resume_campaign(cut, progress=False, fmu=str(fmu_path))
+
+
+@pytest.mark.dask
+def test_a_dask_cluster_ends_as_one_local_worker(fmu_path, tmp_path):
+    pytest.importorskip("distributed")
+    from optimizer.__main__ import main
+    path = _shipped_like(tmp_path, fmu_path)
+    runs = {}
+    for name, flags in (("local", ["--workers", "1"]),
+                        ("dask", ["--executor", "dask", "--workers", "2"])):
+        out = tmp_path / name
+        assert main(["run", str(path), *flags, "--out", str(out), "--quiet"]) == 0
+        [runs[name]] = out.iterdir()
+    for r in runs.values():  # the executor is part of the config it records
+        d = json.loads((r / "result.json").read_text())
+        assert d["config"]["run"].pop("executor") in ("local", "dask")
+        (r / "result.json").write_text(json.dumps(d))
+    _same(runs["local"], runs["dask"])
 
 
 # -- bad input: one line naming the field ----------------------------------------------------

@@ -26,7 +26,7 @@ import re
 import sys
 
 try:  # numpy, fmpy, ... load here: a Ctrl-C meanwhile ends with one line, not a traceback
-    from . import campaign, config, halfcar
+    from . import campaign, config, halfcar, kinds
     from . import executor as executor_mod
     from .config import ConfigError
     from .plant import NUMERIC_TYPES, PlantError
@@ -234,6 +234,8 @@ def _simulate(args: argparse.Namespace) -> int:
             raise ConfigError(f"simulate: scenario = {name!r} must be one of "
                               f"{', '.join(by_name) or '(the config has no scenarios)'}")
         sc = by_name[name]
+        if kinds.get(cfg.study.kind).own_objective:  # one scenario's outputs: no records read
+            cfg = dataclasses.replace(cfg, study=config.StudyConfig())
         cfg = dataclasses.replace(cfg, scenarios=(), fmu=dataclasses.replace(
             cfg.fmu, parameters={**cfg.fmu.parameters, **sc.parameters},
             stop_time=cfg.fmu.stop_time if sc.stop_time is None else sc.stop_time))
@@ -355,7 +357,7 @@ def _simulate_scenarios(cfg: config.CampaignConfig, fmu_path, design: dict) -> i
     _refused(scored)
     for n, v in design.items():
         print(f"{n:22s}{v:14.6g}")
-    names = [m.name for m in problem.measures]
+    names = list(dict.fromkeys(k[1] for k in problem.metric_keys))  # each measure once
     width = max(len(n) for n in names) + 2
     print("\n" + "scenario".ljust(14) + "".join(n.rjust(width) for n in names))
     for sc in cfg.scenarios:

@@ -431,3 +431,17 @@ def test_shipped_study_holds_the_truth_in_its_intervals(fmu_path, tmp_path):
         assert (result.run_dir / f"fit_{e}.png").stat().st_size > 0
     report = (result.run_dir / "report.md").read_text()
     assert "| parameter | un-calibrated | truth | estimate | 95 % interval | verdict |" in report
+
+
+def test_simulate_prints_each_experiments_sums_of_squares(fmu_path, tmp_path, capsys):
+    from optimizer.__main__ import main
+    path = _study(tmp_path, fmu_path, NEW, None)
+    # At the design the noise-free records were made from, every residual is 0.
+    assert main(["simulate", str(path), *(f"{n}={v!r}" for n, v in NEW.items())]) == 0
+    out = capsys.readouterr().out
+    rows = {line.split()[0]: line.split()[1:] for line in out.splitlines() if line.strip()}
+    assert rows["scenario"] == ["a_p_ssr", "a_v_ssr"]
+    assert rows["bump"] == ["0", "0"] and rows["C20"] == ["0", "0"] and rows["F"] == ["0"]
+    # One experiment's outputs, as for any study (no record read).
+    assert main(["simulate", str(path), "scenario=bump"]) == 0
+    assert "a_p " in capsys.readouterr().out

@@ -6,7 +6,7 @@ For each study kind a reference run goes uninterrupted; then each trial starts t
 and sends it SIGKILL, SIGTERM or SIGINT at a random moment, resumes it (``resume --fmu``)
 and interrupts that again at random, up to a few times, until it finishes. A trial counts as
 identical when its tables (evaluations.csv, history.csv and the kind's own: pareto.csv,
-sobol.csv) are byte for byte the reference's and result.json names the same designs. A
+sobol.csv, calibration.csv, agreement.csv) are byte for byte the reference's and result.json names the same designs. A
 kill before the run folder appears (there is nothing to resume) starts the run again.
 Prints, per kind and in all: N tried, N identical.
 """
@@ -34,8 +34,10 @@ KINDS = {
     "sweep": ["run", "seat-sweep", "--swarm-size", "4"],
     "robust": ["run", "robust", "--swarm-size", "4", "--iterations", "2"],
     "sensitivity": None,
+    "calibrate": ["run", "calibrate", "--swarm-size", "2", "--iterations", "8"],
 }
-TABLES = ("evaluations.csv", "history.csv", "pareto.csv", "sobol.csv")
+TABLES = ("evaluations.csv", "history.csv", "pareto.csv", "sobol.csv", "calibration.csv",
+          "agreement.csv")
 
 
 def _folders(out: Path) -> list[Path]:
@@ -84,7 +86,7 @@ def _same(a: Path, b: Path) -> list[str]:
     diff = [n for n in TABLES if (a / n).exists() != (b / n).exists()
             or ((a / n).exists() and (a / n).read_bytes() != (b / n).read_bytes())]
     ra, rb = (json.loads((d / "result.json").read_text()) for d in (a, b))
-    for key in ("best", "front", "knee", "evaluations"):
+    for key in ("best", "front", "knee", "evaluations", "calibration"):
         if json.dumps(ra.get(key), sort_keys=True) != json.dumps(rb.get(key), sort_keys=True):
             diff.append(f"result.json {key}")
     return diff

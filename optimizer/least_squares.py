@@ -6,7 +6,8 @@ finite-difference Jacobian whose columns are asked as one batch of designs.
 thread of its own whose functions hand each request to :meth:`LeastSquares.ask` and wait
 for :meth:`LeastSquares.tell`: a residual vector is a batch of one design, a Jacobian the
 batch of its ``n`` forward-difference designs (so an executor evaluates the columns
-together, on every worker). The two threads never run at once, and the solver is
+together, on every worker); the first batch is every start's first design. The two
+threads never run at once, and the solver is
 deterministic: told the same residuals, it asks the same designs, so replaying the told
 residuals of a run folder continues the solver bit for bit.
 
@@ -123,8 +124,8 @@ class LeastSquares:
 
     @property
     def batch_size(self) -> int:
-        """The largest batch: a Jacobian's ``n`` columns."""
-        return len(self.lower)
+        """The largest batch: a Jacobian's ``n`` columns, or the starts."""
+        return max(len(self.lower), len(self.starts))
 
     def ask(self) -> np.ndarray:
         """The next batch of designs (rows)."""
@@ -150,8 +151,11 @@ class LeastSquares:
 
     def _solve(self) -> None:
         try:
-            for i, u0 in enumerate(self.starts):
-                self.runs.append(self._run(i, u0))
+            # Every start's first design in one batch: the first batch uses the workers, and
+            # it fails as a whole only if every start does.
+            first = self._evaluate(list(self.starts))
+            for i, (u0, r0) in enumerate(zip(self.starts, first)):
+                self.runs.append(self._run(i, u0, r0))
             self._to_host.put(("end", None))
         except BaseException as e:  # handed to the host, which raises it
             self._to_host.put(("error", e))
@@ -160,13 +164,16 @@ class LeastSquares:
         self._to_host.put(("batch", np.array(U, dtype=float)))
         return self._to_solver.get()
 
-    def _run(self, index: int, u0: np.ndarray) -> Start:
+    def _run(self, index: int, u0: np.ndarray, r0: np.ndarray | None) -> Start:
+        """One start from ``u0``, whose residuals ``r0`` are known already."""
         from scipy.optimize import least_squares
         s = self.settings
         told: dict[bytes, np.ndarray] = {}
+        known = {u0.tobytes(): r0}
 
         def fun(u: np.ndarray) -> np.ndarray:
-            [r] = self._evaluate([u.copy()])
+            key = u.tobytes()
+            [r] = [known.pop(key)] if key in known else self._evaluate([u.copy()])
             if r is None or len(r) != self.m:
                 r = np.full(self.m, np.nan)  # trf shrinks its trust region from here
             told[u.tobytes()] = r

@@ -71,8 +71,9 @@ def test_least_squares_recovers_an_exponential_from_every_start_and_replays_bit_
     for s in ls.runs:
         x = ls.lower + s.u * ls.span
         assert abs(x[0] / 2.5 - 1) < 1e-9 and abs(x[1] / 1.3 - 1) < 1e-9
-    # A Jacobian is one batch of n designs: forward steps of one coordinate each.
-    assert {len(X) for X in asked} == {1, 2}
+    # The first batch is every start's first design; a Jacobian is one batch of n designs
+    # (forward steps of one coordinate each); a residual vector, one design.
+    assert len(asked[0]) == 4 and {len(X) for X in asked[1:]} == {1, 2}
     # Told the same residuals, a second solver asks the same designs, bit for bit.
     again = _drive(LeastSquares([0.1, 0.1], [10.0, 5.0], len(t), settings, seed=3), residuals)
     assert len(again) == len(asked) and all(np.array_equal(a, b) for a, b in zip(asked, again))
@@ -445,3 +446,29 @@ def test_simulate_prints_each_experiments_sums_of_squares(fmu_path, tmp_path, ca
     # One experiment's outputs, as for any study (no record read).
     assert main(["simulate", str(path), "scenario=bump"]) == 0
     assert "a_p " in capsys.readouterr().out
+
+
+@pytest.mark.slow
+def test_failing_designs_are_scored_and_the_calibration_goes_on(python_fmus, tmp_path):
+    """``Faulty`` (tests/fmus: y = (x - 0.3)^2, its doStep refused for x > 0.6): a record
+    of y = 0.04 has one answer in [0.3, 1], x = 0.5. One of the three Latin-hypercube starts
+    lies in each third of the box, so the last one, above 0.767, fails at once."""
+    fmu = python_fmus["Faulty"]
+    text = "\n".join([
+        'name = "faulty"', "[study]", 'kind = "calibrate"', "[fmu]", f'path = "{fmu}"',
+        "stop_time = 2.0", "[fmu.parameters]", "mode = 5.0", "threshold = 0.6",
+        "[[scenarios]]", 'name = "rig"', 'data = "rig.csv"', "[design]", "x = [0.3, 1.0]",
+        "[calibrate]", 'signals = [{ output = "y", column = "y", sigma = 0.01 }]',
+        "starts = 3", "iterations = 30"]) + "\n"
+    (tmp_path / "f.toml").write_text(text)
+    from optimizer import measured
+    t = np.array([0.5, 1.0, 1.5, 2.0])
+    measured.write(tmp_path / "rig.csv", t, {"y": np.full(len(t), 0.04)})
+    result = run_campaign(config.load(tmp_path / "f.toml").with_overrides(
+        out=str(tmp_path / "runs"), workers=1), progress=False)
+    assert result.failed_count > 0
+    assert {f["status"] for f in result.failed} == {"fmu_error"}
+    assert all(f["design"]["x"] > 0.6 for f in result.failed)
+    cal = _result(result.run_dir)["calibration"]
+    assert [s["failed"] for s in cal["starts"]].count(True) >= 1
+    assert abs(cal["parameters"]["x"]["estimate"] / 0.5 - 1) < 1e-6

@@ -116,6 +116,8 @@ class Trial:
             d["violations"] = self.violations
         if self.objectives:
             d["objectives"] = list(self.objectives)
+        if self.residuals:  # a calibration's: its figures and statistics are read from them
+            d["residuals"] = list(self.residuals)
         if not self.ok:
             d.update(status=self.status.value, reason=self.reason)
         return d

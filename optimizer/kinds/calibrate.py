@@ -367,6 +367,60 @@ class CalibrateStudy(StudyKind):
             lines += [f"![experiment {ex.name}]({name})", ""]
         return lines
 
+    page_heading = "Calibration"
+
+    def page_section(self, page, result, cfg, trials) -> None:
+        """The estimate's table and agreement, and per experiment the measured and
+        simulated signals at the measured times (report.html)."""
+        import plotly.graph_objects as go
+        from plotly.subplots import make_subplots
+        from ..units import labelled
+        page.heading(self.page_heading)
+        f = self.fit
+        if f is None:
+            page.text("Every start failed: no estimate.")
+            return
+        refs = list(result.references.items())
+        base = result.baseline
+        page.table("calibration",
+                   ["parameter", *([cfg.report.baseline_label] if base else []),
+                    *[cfg.report.label(k) for k, _ in refs], "estimate",
+                    f"{f.confidence * 100:g} % low", f"{f.confidence * 100:g} % high",
+                    "verdict"],
+                   [[labelled(n, result.units), *([base.design[n]] if base else []),
+                     *[t.design[n] for _, t in refs], f.estimate[i], f.low[i], f.high[i],
+                     f.verdict(i)] for i, n in enumerate(f.names)],
+                   caption=f"s^2 = SSR / (m - n) = {f.ssr:.6g} / {f.dof} = {f.s2:.6g}")
+        if self.agreement:
+            cols = list(self.agreement[0])
+            page.table("agreement", cols, [[r[c] for c in cols] for r in self.agreement],
+                       caption="NRMSE: r.m.s. error / measured range; R^2: 1 - SS_res / "
+                               "SS_tot")
+        p = self.problem
+        shown = [("estimate", self.estimate)]
+        if base is not None and base.ok:
+            shown.append((cfg.report.baseline_label, base))
+        sims = {label: p.simulated(t) for label, t in shown}
+        for e, ex in enumerate(p.experiments):
+            js = [j for j, m in enumerate(ex.measured) if m is not None]
+            fig = make_subplots(rows=len(js), cols=1, shared_xaxes=True,
+                                subplot_titles=[p.signals[j].output for j in js])
+            for row, j in enumerate(js, start=1):
+                t = list(map(float, ex.times))
+                fig.add_trace(go.Scatter(x=t, y=list(ex.measured[j]), mode="markers",
+                                         marker=dict(size=3, color="black"), name="measured",
+                                         showlegend=row == 1, legendgroup="measured"),
+                              row=row, col=1)
+                for label, sim in sims.items():
+                    fig.add_trace(go.Scatter(x=t, y=list(sim[e][j]), mode="lines", name=label,
+                                             showlegend=row == 1, legendgroup=label),
+                                  row=row, col=1)
+                fig.update_yaxes(title_text=labelled(p.signals[j].output, result.units),
+                                 row=row, col=1)
+            fig.update_xaxes(title_text="time (s)", row=len(js), col=1)
+            fig.update_layout(title=f"experiment {ex.name}", height=280 * len(js) + 80)
+            page.figure(f"fit-{ex.name}", fig)
+
     def summary_lines(self, result) -> list[str]:
         f = self.fit
         if f is None:

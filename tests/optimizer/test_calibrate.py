@@ -472,3 +472,20 @@ def test_failing_designs_are_scored_and_the_calibration_goes_on(python_fmus, tmp
     cal = _result(result.run_dir)["calibration"]
     assert [s["failed"] for s in cal["starts"]].count(True) >= 1
     assert abs(cal["parameters"]["x"]["estimate"] / 0.5 - 1) < 1e-6
+
+
+@pytest.mark.slow
+def test_the_report_command_rebuilds_a_calibrations_files(fmu_path, tmp_path):
+    from optimizer.__main__ import main
+    path = _shipped_like(tmp_path, fmu_path)
+    assert main(["run", str(path), "--workers", "1", "--out", str(tmp_path / "r"),
+                 "--quiet"]) == 0
+    [run_dir] = (tmp_path / "r").iterdir()
+    names = ("report.md", "calibration.csv", "agreement.csv", "result.json")
+    before = {n: (run_dir / n).read_bytes() for n in names}
+    (run_dir / "report.md").unlink()
+    (run_dir / "fit_bump.png").unlink()
+    assert main(["report", str(run_dir), "--quiet"]) == 0
+    assert {n: (run_dir / n).read_bytes() for n in names} == before
+    assert (run_dir / "fit_bump.png").stat().st_size > 0
+    assert "experiment bump" in (run_dir / "report.html").read_text()

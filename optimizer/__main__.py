@@ -28,7 +28,7 @@ import sys
 from typing import ClassVar
 
 try:  # numpy, fmpy, ... load here: a Ctrl-C meanwhile ends with one line, not a traceback
-    from . import campaign, config, default_fmu
+    from . import campaign, config, default_fmu, kinds
     from .errors import (CampaignFailed, CampaignInterrupted, ConfigError, ExecutorLost,
                          PlantError, RunFolderError, RunFolderFull)
     from .plant import NUMERIC_TYPES
@@ -222,6 +222,8 @@ class Simulate(Command):
                 raise ConfigError(f"simulate: scenario = {name!r} must be one of "
                                   f"{', '.join(by_name) or '(the config has no scenarios)'}")
             sc = by_name[name]
+            if kinds.get(cfg.study.kind).own_objective:  # one scenario's outputs: no records
+                cfg = dataclasses.replace(cfg, study=config.StudyConfig())
             cfg = dataclasses.replace(cfg, scenarios=(), fmu=dataclasses.replace(
                 cfg.fmu, parameters={**cfg.fmu.parameters, **sc.parameters},
                 stop_time=cfg.fmu.stop_time if sc.stop_time is None else sc.stop_time))
@@ -500,7 +502,7 @@ def _print_scenarios(cfg: config.CampaignConfig, design: dict, scored) -> int:
     problem = cfg.problem()
     for n, v in design.items():
         print(f"{n:22s}{v:14.6g}")
-    names = [m.name for m in problem.measures]
+    names = list(dict.fromkeys(k[1] for k in problem.metric_keys))  # each measure once
     width = max(len(n) for n in names) + 2
     print("\n" + "scenario".ljust(14) + "".join(n.rjust(width) for n in names))
     for sc in cfg.scenarios:

@@ -327,7 +327,16 @@ def _constraint(d: dict, where: str, scenarios: tuple[Scenario, ...]) -> Constra
                       _combine(d, where, scenarios), _BOUNDS[bound])
 
 
+#: ``objective`` when the config has none: refused, but by a kind that scores designs
+#: itself (a calibration: its residuals).
+_NO_OBJECTIVE = type("NoObjective", (), {})()
+
+
 def _objective(value, where, context) -> Objective:
+    if value is _NO_OBJECTIVE:
+        if kinds.scores_itself(context[schema.TABLE].get("study")):
+            return Objective((), ())
+        raise ConfigError(f"{where} is missing")
     d = schema.table(value, where, {"penalty", "terms", "constraints"})
     scenarios = context.get("scenarios", ())
     for k in ("terms", "constraints"):
@@ -360,7 +369,7 @@ def _scenarios(value, where, context) -> tuple[Scenario, ...]:
     names, out = _names(context), []
     for i, s in enumerate(value):
         at = f"{where}[{i}]"
-        schema.table(s, at, {"name", "weight", "parameters", "stop_time"})
+        schema.table(s, at, {"name", "weight", "parameters", "stop_time", "data"})
         if "name" not in s:
             raise ConfigError(f"{at}.name is missing")
         name = schema.variable(s["name"], f"{at}.name")
@@ -369,8 +378,9 @@ def _scenarios(value, where, context) -> tuple[Scenario, ...]:
                                   "a scenario")
         weight = schema.positive(s.get("weight", 1.0), f"{at}.weight")
         stop = schema.positive(s["stop_time"], f"{at}.stop_time") if "stop_time" in s else None
+        data = schema.string(s["data"], f"{at}.data") if "data" in s else ""
         try:
-            out.append(Scenario(name, weight, params, stop))
+            out.append(Scenario(name, weight, params, stop, data))
         except ValueError as e:  # the name's characters
             raise ConfigError(str(e)) from None
     try:
@@ -382,7 +392,8 @@ def _scenarios(value, where, context) -> tuple[Scenario, ...]:
 
 def _scenario_dict(s: Scenario) -> dict:
     return {"name": s.name, "weight": s.weight, "parameters": dict(s.parameters),
-            **({"stop_time": s.stop_time} if s.stop_time is not None else {})}
+            **({"stop_time": s.stop_time} if s.stop_time is not None else {}),
+            **({"data": s.data} if s.data else {})}
 
 
 def _point(value, where, context) -> dict[str, float]:
@@ -413,7 +424,8 @@ class CampaignConfig:
     fmu: FmuConfig = key(factory=FmuConfig, read=schema.nested(FmuConfig), needs=("design",))
     design: tuple[DesignVariable, ...] = key(
         read=_design, absent={}, write=lambda ds: {d.name: [d.lower, d.upper] for d in ds})
-    objective: Objective = key(read=_objective, write=_objective_dict, needs=("scenarios",))
+    objective: Objective = key(read=_objective, write=_objective_dict, needs=("scenarios",),
+                               absent=_NO_OBJECTIVE, keep=lambda o: bool(o.terms))
     #: The default kind's settings (``[pso]``): every config holds them, whatever its kind
     #: (format 2 of the run folder writes them; a study of another kind ignores them).
     defaults: Any = key(name=kinds.DEFAULT, factory=lambda: _default_kind().settings_type(),
@@ -457,8 +469,9 @@ class CampaignConfig:
         return figure.scenario or (self.scenarios[0].name if self.scenarios else "")
 
     def problem(self) -> Problem:
-        """The objective and measures over the scenarios, as the study scores designs."""
-        return Problem(self.objective, self.measures, self.scenarios)
+        """The objective and measures over the scenarios, as the study scores designs (a
+        kind may score them its own way: :meth:`StudyKind.problem`)."""
+        return kinds.get(self.study.kind).problem(self)
 
     def with_overrides(self, **overrides: Any) -> "CampaignConfig":
         """Copy with CLI-style overrides: seed, workers, out, executor, scheduler, time_limit,
@@ -531,7 +544,8 @@ def _beside(cfg: CampaignConfig, folder: Path) -> CampaignConfig:
         path = beside(path)
     return dataclasses.replace(
         cfg, fmu=dataclasses.replace(cfg.fmu, path=path, parameters=files(cfg.fmu.parameters)),
-        scenarios=tuple(dataclasses.replace(s, parameters=files(s.parameters))
+        scenarios=tuple(dataclasses.replace(s, parameters=files(s.parameters),
+                                            data=beside(s.data) if s.data else "")
                         for s in cfg.scenarios))
 
 
@@ -586,5 +600,9 @@ def shipped_text(name: str) -> str:
 
 
 def named(name: str) -> CampaignConfig:
-    """Shipped study ``name`` (see :func:`shipped`)."""
-    return from_dict(tomllib.loads(shipped_text(name)))
+    """Shipped study ``name`` (see :func:`shipped`); the files it names (a calibration's
+    records) are beside it, in the package's ``studies`` folder."""
+    cfg = from_dict(tomllib.loads(shipped_text(name)))
+    if not any(s.data for s in cfg.scenarios):
+        return cfg
+    return _beside(cfg, Path(str(resources.files(__package__).joinpath("studies"))))

@@ -233,7 +233,7 @@ def build(result, cfg, problem, trials, series, complete: bool = True) -> Page:
              '<p class="status bad">Unfinished run.</p>')
     page.text(describe_line(result, problem))
     sections = ["Designs of note", "Scenarios" if problem.scenarios else None,
-                "Every measure per scenario" if problem.scenarios else None,
+                "Every measure per scenario" if problem.scenarios and problem.measures else None,
                 result.study.page_title(), "Time histories" if cfg.report.figures else None]
     page.raw("<p>" + " · ".join(f'<a href="#{re.sub(r"[^A-Za-z0-9_-]+", "-", s)}">'
                                 f"{html.escape(s)}</a>" for s in sections if s) + "</p>")
@@ -242,7 +242,7 @@ def build(result, cfg, problem, trials, series, complete: bool = True) -> Page:
         designs_section(page, result, cfg, problem, cols)
     if problem.scenarios:
         scenarios_section(page, problem, cfg.fmu.stop_time)
-        if cols:
+        if cols and problem.measures:  # a calibration has residuals, no measures
             per_scenario_section(page, result, cfg, problem, cols)
     result.study.page_section(page, result, cfg, trials)
     if cfg.report.figures:

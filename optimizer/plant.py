@@ -38,6 +38,9 @@ class Condition:
     parameters: tuple[tuple[str, float | int | str], ...] = ()
     stop_time: float | None = None  # None: the spec's
     where: str = "fmu.parameters"
+    #: Times at which the spec's ``series`` outputs are read (a measured record's, increasing,
+    #: in [0, stop time]); empty: the measures are computed instead.
+    times: tuple[float, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -72,6 +75,8 @@ class PlantSpec:
     #: Data files among the fixed parameters, ``(absolute path, sha256)``: an executor gives
     #: its workers pinned copies (:func:`optimizer.datafiles.pin`).
     data: tuple[tuple[str, str], ...] = ()
+    #: Outputs read at each condition's ``times`` (:attr:`Evaluation.series`).
+    series: tuple[str, ...] = ()
     #: Speed switches the plant may set (:class:`OutputSwitch`).
     switches: tuple[OutputSwitch, ...] = ()
 
@@ -108,6 +113,8 @@ class Evaluation:
     warnings: tuple[str, ...] = ()
     #: The FMI call that refused a value it was given, if one did (not recorded).
     refusal: "Refusal | None" = None
+    #: The spec's ``series`` outputs at the condition's ``times`` (rows: times), or None.
+    series: np.ndarray | None = None
 
     @property
     def ok(self) -> bool:
@@ -269,6 +276,8 @@ class ModelInfo:
             if lo < vmin or hi > vmax:
                 raise PlantError(f"design.{name}: bounds [{lo:g}, {hi:g}] leave the FMU's range "
                                  f"{interval(vmin, vmax)}")
+        for name in spec.series:
+            self.check_signal(name, "calibrate.signals: output")
         for m in spec.measures:
             name = m.running_output or m.output
             what = "running_output" if m.running_output else "output"
@@ -365,6 +374,7 @@ class _Setup:
     #: ``(kind, value references)`` of the fixed values and the design, in that order, where
     #: they are all of one type (read back in one call); None otherwise.
     held: tuple | None = None
+    times: tuple[float, ...] = ()
 
     def switched(self, outputs) -> list:
         """The settings of the switches a simulation that reads ``outputs`` sets: those that
@@ -406,7 +416,8 @@ class FmuPlant:
         self._read = [m.running_output for m in running]
         self._signal_names = sorted({m.output for m in self._sampled})
         #: per condition, the speed switches an evaluation sets (by what it reads)
-        self._switches = [setup.switched(set(self._read) | set(self._signal_names))
+        self._switches = [setup.switched(set(self._read) | set(self._signal_names)
+                                         | set(self.spec.series))
                           for setup in self._setups]
         try:
             self._instantiate()
@@ -432,7 +443,8 @@ class FmuPlant:
         kinds = {st[0] for st in settings} | {ds[0] for ds in self._design_setters}
         held = ((kinds.pop(), [st[1] for st in settings] + [ds[1] for ds in self._design_setters])
                 if len(kinds) == 1 else None)
-        return _Setup(settings, [n for n, _ in parameters], stop_time, switches, held)
+        times = self.spec.conditions[condition].times if self.spec.conditions else ()
+        return _Setup(settings, [n for n, _ in parameters], stop_time, switches, held, times)
 
     def _switchable(self, sw: OutputSwitch) -> bool:
         """Whether the FMU declares ``sw``: its parameter (a settable integer parameter
@@ -553,6 +565,8 @@ class FmuPlant:
         self._log.clear()
         try:
             self._initialize(values, setup, self._switches[condition])
+            if setup.times:
+                return self._series(design, setup.times)
             metrics = self._sampled_metrics(setup.stop_time) if self._sampled else {}
             if not self._sampled:
                 self._fmu.step(0.0, setup.stop_time)
@@ -574,6 +588,25 @@ class FmuPlant:
             return Evaluation(design, metrics, "nonfinite", f"non-finite {', '.join(bad)}",
                               warnings)
         return Evaluation(design, metrics, warnings=warnings)
+
+    def _series(self, design: dict[str, float], times: tuple[float, ...]) -> Evaluation:
+        """The spec's ``series`` outputs at ``times``: each a communication point (doStep
+        from the previous one to it), so the outputs are read at the measured times
+        themselves, never interpolated."""
+        names = list(self.spec.series)
+        rows, t = [], 0.0
+        for ti in times:
+            if ti > t:
+                self._fmu.step(t, ti - t)
+                t = ti
+            rows.append(self._values(names))
+        series = np.array(rows, dtype=float).reshape(len(times), len(names))
+        warnings = tuple(m for st, m in self._log if st == 1)
+        bad = [n for n, col in zip(names, series.T) if not np.all(np.isfinite(col))]
+        if bad:
+            return Evaluation(design, {}, "nonfinite", f"non-finite {', '.join(bad)}",
+                              warnings, series)
+        return Evaluation(design, {}, warnings=warnings, series=series)
 
     def _sampled_metrics(self, stop_time: float) -> dict[str, float]:
         rows = self._sample(self._signal_names, stop_time)

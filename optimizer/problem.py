@@ -65,8 +65,10 @@ class Problem:
         return trial if refusal is None else replace(trial, refusal=refusal)
 
     def rescore(self, design: dict[str, float], metrics: dict[str, float], status: str,
-                reason: str, warnings: tuple[tuple[str, ...], ...] = ()) -> Trial:
-        """A design scored from its (flat) metrics, e.g. as a run folder recorded them."""
+                reason: str, warnings: tuple[tuple[str, ...], ...] = (),
+                residuals: tuple[float, ...] = ()) -> Trial:
+        """A design scored from its (flat) metrics, e.g. as a run folder recorded them
+        (``residuals``: read by a problem that scores by them)."""
         state = TrialState(status)
         o = self.objective
         terms = o.term_values(metrics, self.scenarios)

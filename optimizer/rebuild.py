@@ -92,7 +92,8 @@ def _trial(d: dict, problem, names) -> Trial:
     """A design of note from result.json, scored again from its recorded metrics."""
     design = {n: _number(d["design"][n]) for n in names}
     metrics = {problem.metric_key(str(k)): _number(v) for k, v in d["metrics"].items()}
-    return problem.rescore(design, metrics, d.get("status", "ok"), d.get("reason", ""))
+    extra = {"residuals": tuple(map(_number, d["residuals"]))} if "residuals" in d else {}
+    return problem.rescore(design, metrics, d.get("status", "ok"), d.get("reason", ""), **extra)
 
 
 def _result(cfg, problem, study, store: RunStore, history: list[dict],

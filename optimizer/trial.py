@@ -58,6 +58,9 @@ class Trial:
     #: The FMI setter that refused a value of the failed simulation, if one did
     #: (:class:`~optimizer.plant.Refusal`); not recorded.
     refusal: object = None
+    #: A calibration's weighted residuals (simulated - measured) / sigma, every experiment
+    #: and signal in order; empty for every other kind (and for a failed design).
+    residuals: tuple[float, ...] = ()
 
     @property
     def ok(self) -> bool:
@@ -80,17 +83,20 @@ class Trial:
         """This trial at its place in the study."""
         return Trial(self.design, self.metrics, self.status, self.reason, self.objective,
                      self.objectives, self.constraints, self.violations, index, step, member,
-                     self.warnings)
+                     self.warnings, self.residuals)
 
     # -- the file boundary -----------------------------------------------------------------
 
     def to_record(self) -> dict:
         """Its line in ``evaluations.jsonl`` (the batch and member under the keys format 2
         of the run folder names them for every kind)."""
-        return {"index": self.index, "iteration": self.step, "particle": self.member,
-                "design": self.design, "metrics": named_metrics(self.metrics),
-                "objective": self.objective, "status": self.status.value,
-                "reason": self.reason}
+        r = {"index": self.index, "iteration": self.step, "particle": self.member,
+             "design": self.design, "metrics": named_metrics(self.metrics),
+             "objective": self.objective, "status": self.status.value,
+             "reason": self.reason}
+        if self.residuals:
+            r["residuals"] = list(self.residuals)
+        return r
 
     @classmethod
     def from_record(cls, r: dict, key: Callable[[str], object] = str) -> "Trial":
@@ -101,7 +107,8 @@ class Trial:
         return cls({n: float(v) for n, v in r["design"].items()},
                    {key(k): float(v) for k, v in r["metrics"].items()}, TrialState(r["status"]),
                    r["reason"], float(r["objective"]), index=r["index"], step=r["iteration"],
-                   member=r["particle"])
+                   member=r["particle"],
+                   residuals=tuple(map(float, r.get("residuals", ()))))
 
     def to_dict(self) -> dict:
         """As ``result.json`` holds a design of note."""
@@ -112,6 +119,8 @@ class Trial:
             d["violations"] = self.violations
         if self.objectives:
             d["objectives"] = list(self.objectives)
+        if self.residuals:  # a calibration's: its figures and statistics are read from them
+            d["residuals"] = list(self.residuals)
         if not self.ok:
             d.update(status=self.status.value, reason=self.reason)
         return d

@@ -605,7 +605,7 @@ class FmuPlant:
         bad = [n for n, col in zip(names, series.T) if not np.all(np.isfinite(col))]
         if bad:
             return Evaluation(design, {}, "nonfinite", f"non-finite {', '.join(bad)}",
-                              warnings, series)
+                              warnings, series=series)
         return Evaluation(design, {}, warnings=warnings, series=series)
 
     def _sampled_metrics(self, stop_time: float) -> dict[str, float]:

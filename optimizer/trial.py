@@ -83,7 +83,7 @@ class Trial:
         """This trial at its place in the study."""
         return Trial(self.design, self.metrics, self.status, self.reason, self.objective,
                      self.objectives, self.constraints, self.violations, index, step, member,
-                     self.warnings, self.residuals)
+                     warnings=self.warnings, refusal=self.refusal, residuals=self.residuals)
 
     # -- the file boundary -----------------------------------------------------------------
 

@@ -22,6 +22,7 @@ from optimizer import config
 from optimizer.calibration import fit
 from optimizer.campaign import check, resume as resume_campaign, run as run_campaign
 from optimizer.config import ConfigError
+from optimizer.errors import RunFolderError
 from optimizer.least_squares import LeastSquares, LeastSquaresSettings
 
 from test_campaign import KILLER
@@ -232,8 +233,8 @@ def test_a_changed_record_is_refused_on_resume(fmu_path, tmp_path):
     [cut] = (tmp_path / "cut").iterdir()
     record = tmp_path / "bump.csv"
     record.write_text(record.read_text() + "# a comment more: other bytes, the same values\n")
-    with pytest.raises(ConfigError, match=r"scenarios\.bump\.data changed since the run "
-                                          r"started"):
+    with pytest.raises(RunFolderError, match=r"scenarios\.bump\.data changed since the run "
+                                             r"started"):
         resume_campaign(cut, progress=False, fmu=str(fmu_path))
 
 

@@ -25,6 +25,7 @@ STUDIES = {
     "pareto": ["run", "pareto", "--swarm-size", "12", "--iterations", "4"],
     "sensitivity": ["run", "sensitivity", "--swarm-size", "8"],
     "seat-sweep": ["run", "seat-sweep", "--swarm-size", "4"],
+    "calibrate": ["run", "calibrate", "--swarm-size", "1", "--iterations", "8"],
 }
 #: What the run folder's human-readable files are (rewritten by ``report``).
 REPORT_FILES = ("report.md", "report.html")
@@ -252,6 +253,23 @@ def _sobol(data):
     return [("fig-sobol", check)]
 
 
+def _fit(data):
+    """The first measured sample of the bump record, as the shipped CSV holds it."""
+    from importlib import resources
+    rows = [r for r in resources.files("optimizer").joinpath(
+        "studies", "calibrate", "bump.csv").read_text().splitlines() if not r.startswith("#")]
+    assert rows[0].split(",")[:2] == ["time", "seat_acc"]
+    t0, a0 = map(float, rows[1].split(",")[:2])
+
+    def check(x, y, text):
+        assert (x, y) == (t0, a0), (x, y)
+        # plotly's label: "measured(t, a)", a to its default 8 significant digits
+        assert text.startswith("measured("), text
+        shown = [float(v) for v in text[len("measured("):].rstrip(")").split(",")]
+        assert shown[0] == t0 and abs(shown[1] / a0 - 1) < 1e-7, text
+    return [("fig-fit-bump", check)]
+
+
 def _sweep(data):
     def check(x, y, text):
         assert f"k_p = {x:.6g}" in text and f"c_p = {y:.6g}" in text
@@ -259,7 +277,7 @@ def _sweep(data):
 
 
 _HOVERS = {"paper": _convergence, "robust": lambda d: _convergence(d) + _per_scenario(d),
-           "pareto": _front, "sensitivity": _sobol, "seat-sweep": _sweep}
+           "pareto": _front, "sensitivity": _sobol, "seat-sweep": _sweep, "calibrate": _fit}
 
 
 @pytest.mark.browser

@@ -39,6 +39,7 @@ RUNS = {
     "seat-sweep-serial": ["run", "seat-sweep", "--swarm-size", "5", "--executor", "serial"],
     "robust-dask": ["run", "robust", "--swarm-size", "8", "--iterations", "5",
                     "--executor", "dask", "--workers", "2"],
+    "calibrate": ["run", "calibrate", "--swarm-size", "1", "--iterations", "8", "--workers", "2"],
 }
 MASKS = [
     (re.compile(rb'"(wall_time|elapsed)": [0-9.eE+-]+'), rb'"\1": MASKED'),

@@ -57,6 +57,8 @@ class CalibrateStudy(StudyKind):
     settings_type = CalibrateSettings
     budget = {"swarm_size": "starts", "iterations": "iterations"}
     needs = ("scipy",)
+    #: A calibration hands over its estimate (estimate.ssv, estimate.ssp).
+    handover_stem = "estimate"
     step_name, member_name = "batch", "design"
     history_columns = ("batch", "evaluations", "start", "ssr", "best", "failed")
     progress_keys = ("best",)

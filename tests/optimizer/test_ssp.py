@@ -190,6 +190,19 @@ def test_a_pareto_run_hands_over_its_knee_and_a_sensitivity_run_no_optimum(fmu_p
                                                                    "reference-table2.ssv"]
 
 
+@pytest.mark.slow
+def test_a_calibration_hands_over_its_estimate(fmu_path, tmp_path):
+    cfg = config.named("calibrate").with_overrides(fmu=str(fmu_path), out=str(tmp_path),
+                                                   swarm_size=1, iterations=8, workers=1)
+    result = run_campaign(cfg, progress=False)
+    files = [f.name for f in assert_run_valid(result.run_dir)]
+    assert files == ["baseline.ssv", "estimate.ssv", "reference-truth.ssv", "estimate.ssp"]
+    estimate = json.loads((result.run_dir / "result.json").read_text())["best"]["design"]
+    read = ssp.read_design(result.run_dir / "estimate.ssv", ssp.Model.read(fmu_path),
+                           cfg.design_names, "baseline.ssv")
+    assert read == estimate  # exactly: the file holds each double's shortest repr
+
+
 def test_a_foreign_fmu_s_run_writes_valid_files_fmpy_runs(c_fmus, tmp_path):
     cfg = config.from_dict({
         "name": "early",

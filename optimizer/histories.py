@@ -90,17 +90,19 @@ def envelope(t: np.ndarray, y: np.ndarray, points: int = 2000) -> tuple[np.ndarr
     n = len(t)
     if n <= points:
         return t, y
-    buckets = max(1, points // 2)
-    size = math.ceil(n / buckets)
-    idx = []
-    for start in range(0, n, size):
-        seg = y[start:start + size]
-        finite = np.isfinite(seg)
-        if not finite.any():
-            idx.append(start)
-            continue
-        lo = start + int(np.nanargmin(np.where(finite, seg, np.nan)))
-        hi = start + int(np.nanargmax(np.where(finite, seg, np.nan)))
-        idx += sorted({lo, hi})
-    idx = np.array(idx)
+    size = math.ceil(n / max(1, points // 2))
+    rows = math.ceil(n / size)
+    # one bucket per row (the last padded with NaN); non-finite values never chosen
+    seg = np.concatenate([np.asarray(y, float), np.full(rows * size - n, np.nan)])
+    seg = seg.reshape(rows, size)
+    finite = np.isfinite(seg)
+    start = np.arange(rows) * size
+    lo = start + np.argmin(np.where(finite, seg, np.inf), axis=1)
+    hi = start + np.argmax(np.where(finite, seg, -np.inf), axis=1)
+    empty = ~finite.any(axis=1)  # a bucket of no finite value: its first sample
+    lo[empty] = hi[empty] = start[empty]
+    pairs = np.stack([np.minimum(lo, hi), np.maximum(lo, hi)], axis=1)
+    keep = np.ones(pairs.shape, bool)
+    keep[:, 1] = pairs[:, 1] != pairs[:, 0]
+    idx = pairs[keep]
     return t[idx], y[idx]

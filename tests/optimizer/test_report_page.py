@@ -333,3 +333,34 @@ def test_report_md_shows_every_plot_and_flags_optima_on_the_box(paper_run):
     for name, side in on:
         assert f"`{name}` on its {side} bound" in text
     assert bool(on) == ("The design box, not the physics" in text)
+
+
+def test_the_envelope_keeps_each_bucket_s_finite_minimum_and_maximum_in_time_order():
+    """The page's thinned traces against the rule written here, bucket by bucket."""
+    import math
+
+    import numpy as np
+
+    from optimizer.histories import envelope
+    rng = np.random.default_rng(5)
+    for n, points in ((9001, 2000), (4000, 10), (2001, 2000), (777, 3)):
+        y = rng.normal(size=n)
+        y[rng.integers(0, n, n // 10)] = np.nan
+        y[rng.integers(0, n, n // 50)] = np.inf
+        y[: math.ceil(n / max(1, points // 2))] = np.nan  # a bucket with no finite value
+        t = np.arange(n) * 1e-3
+        size = math.ceil(n / max(1, points // 2))
+        want = []
+        for start in range(0, n, size):
+            seg = y[start:start + size]
+            ok = np.flatnonzero(np.isfinite(seg))
+            if not len(ok):
+                want.append(start)
+                continue
+            lo = start + ok[np.argmin(seg[ok])]
+            hi = start + ok[np.argmax(seg[ok])]
+            want += sorted({int(lo), int(hi)})
+        te, ye = envelope(t, y, points)
+        assert np.array_equal(te, t[want]) and np.array_equal(ye, y[want], equal_nan=True)
+    t = np.arange(50.0)
+    assert envelope(t, t, 2000)[0] is t  # short traces as they are

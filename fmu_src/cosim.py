@@ -231,7 +231,7 @@ class Simulation:
         u = model.road_sample(settings.road, self.r, tab, t0)
         rest = model.rest_state(p, u[0], u[2])
         self.y = tuple(map(operator.add, self.y_start, rest))
-        self.m, self.a = kernel.start(p, settings.road, self.r, tab, t0, self.y)
+        self.m, self.a = kernel.start_exact(p, settings.road, self.r, tab, t0, self.y)
         self.x = None  # Model Exchange takes the initial sample at its first call
 
     def warning(self) -> str:
@@ -240,6 +240,8 @@ class Simulation:
         period; a bump higher than :data:`BUMP_HEIGHT_WARN` (a height in mm); a ``road_file``
         that the road source does not read; a road file flat over the part the run drives."""
         s, t0, t_stop = self.settings, self.t_init, self.t_stop
+        if s.road == ROAD_BUMP and not s.road_file and abs(float(s.h)) <= BUMP_HEIGHT_WARN:
+            return ""  # the common case: none of the cases below
         found = []
         if s.road == ROAD_ISO8608 and t_stop is not None:
             distance = abs(float(s.V)) * (t_stop - t0)
@@ -288,8 +290,10 @@ class Simulation:
         RK4 step from there straddles the bump's kink and moves the peaks by 1e-6. Snapped,
         the run is the one a host that counts its steps (``t = k h``, as fmpy does) gives,
         bit for bit."""
-        limit = tolerance * max(1.0, abs(t))
         t0, dt = self.t_init, float(self.settings.dt)
+        if t == t0 and 0.0 < dt < math.inf:  # the start (an optimizer's one doStep): k = 0
+            return t0 + 0.0
+        limit = tolerance * max(1.0, abs(t))
         grid = t0 + round((t - t0) / dt) * dt
         if abs(t - grid) <= limit:
             return grid
@@ -328,7 +332,7 @@ class Simulation:
         road, tab, h = s.road, self.table(), step_size / n
         if road != ROAD_EXTERNAL and SAMPLED_MIN_STEPS <= n <= SAMPLED_MAX_STEPS:
             samples = _sampled_road(self._road_key(), road, self.r, tab, current_time, h, n)
-            y, m, a, ok = kernel.integrate(self.y, self.m, self.p, samples, h, n)
+            y, m, a, ok = kernel.integrate_exact(self.y, self.m, self.p, samples, h, n)
         else:
             y, m, a, ok = kernel.advance(self.y, self.m, self.p, road, self.r, tab,
                                          current_time, h, n)
@@ -364,17 +368,21 @@ class Simulation:
         return out
 
     def metric_outputs(self) -> dict[str, float]:
-        """The running metrics: co-simulation's (from :attr:`m`), or in Model Exchange those
-        from the ride states over the time since the initial sample and the running extrema
-        over the accepted points (:func:`model.me_record`)."""
+        """The running metrics by name (:meth:`metric_values`)."""
+        return dict(zip(model.METRIC_NAMES, self.metric_values()))
+
+    def metric_values(self) -> tuple:
+        """The values of :data:`model.METRIC_NAMES`: co-simulation's (from :attr:`m`), or in
+        Model Exchange those from the ride states over the time since the initial sample and
+        the running extrema over the accepted points (:func:`model.me_record`)."""
         if self.me:
-            return dict(zip(model.METRIC_NAMES, model.me_metric_values(
-                self.z, self.p, self.time - self.t_init, self.x or model.EMPTY_ME_EXTREMA)))
+            return model.me_metric_values(self.z, self.p, self.time - self.t_init,
+                                          self.x or model.EMPTY_ME_EXTREMA)
         # Without the ride measures the metrics are a square root and copies: fewer
         # operations than the compiled kernel's dispatch of the two tuples costs (1.5 µs).
         values = (model.metric_values if self.p[model.P.ride_measures] == 0.0
                   else kernel.metric_values)
-        return dict(zip(model.METRIC_NAMES, values(self.m, self.p)))
+        return values(self.m, self.p)
 
     def refresh(self, inputs: tuple) -> None:
         """The accelerations at the current time after an input changed."""
@@ -439,8 +447,9 @@ def _flushed(y, m, a) -> tuple:
     """``(y, m, a)`` as tuples, with the state, the accelerations and the decaying metrics
     below :data:`TINY` in magnitude set to zero."""
     m = tuple(m)
-    # their smallest nonzero magnitude (zeros: ride_measures = 0), in C
-    if min(set(map(abs, _PICK_DECAYING(m))) - _ZERO, default=math.inf) < TINY:
+    decaying = _PICK_DECAYING(m)
+    # their smallest nonzero magnitude (all zero: ride_measures = 0), in C
+    if any(decaying) and min(set(map(abs, decaying)) - _ZERO, default=math.inf) < TINY:
         m = tuple(0.0 if i in _DECAYING and -TINY < v < TINY else v for i, v in enumerate(m))
     return _flush(y), m, _flush(a)
 

@@ -265,11 +265,30 @@ def _compile(held: bool = False):
             os.close(lock)
 
 
+#: The functions a simulation calls once per doStep or initialization, also offered as
+#: ``<name>_exact`` (:func:`_exact`).
+EXACT = ("integrate", "start")
+
+
+def _exact(fn):
+    """``fn``'s one compiled overload, called past numba's dispatcher, which types every
+    argument at every call (about 2 of the 3.5 µs of a call of ``integrate`` with its 64
+    floats; the machine code is the same). Its arguments must have the signature's types
+    (:func:`_signatures`: a tuple of another length is refused with a TypeError, an int
+    is converted). ``fn`` itself where it is not a dispatcher of one overload (pure Python)."""
+    overloads = getattr(fn, "overloads", None)
+    if not overloads or len(overloads) != 1:
+        return fn
+    entry = getattr(next(iter(overloads.values())), "entry_point", None)
+    return entry if callable(entry) else fn
+
+
 def _activate(fns: dict, compiled: bool, info: str) -> None:
     """Make ``fns`` (and ``advance`` over them) this module's functions."""
     advance = functools.partial(model.advance, integrate_fn=fns["integrate"],
                                 samples_fn=fns["road_samples"])
     _state.update(fns, advance=advance, COMPILED=compiled, INFO=info)
+    _state.update({f"{name}_exact": _exact(fns[name]) for name in EXACT})
     globals().update(_state)  # later attribute lookups bypass __getattr__
 
 
@@ -300,7 +319,8 @@ def compile_now() -> str:
 
 
 def __getattr__(name):
-    if name in FUNCTIONS or name in ("advance", "COMPILED", "INFO"):
+    if name in FUNCTIONS or name in ("advance", "COMPILED", "INFO") \
+            or name in {f"{n}_exact" for n in EXACT}:
         load()
         return _state[name]
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

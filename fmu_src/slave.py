@@ -169,6 +169,56 @@ def _in_integer_range(value: int, low: int, high: int) -> bool:
     return low <= value <= high
 
 
+def _picker(names: list) -> Callable:
+    """``pick(mapping)``: the values of ``names`` in ``mapping``, as a tuple."""
+    if len(names) == 1:
+        name = names[0]
+        return lambda mapping: (mapping[name],)
+    return operator.itemgetter(*names) if names else (lambda mapping: ())
+
+
+class _ReadPlan:
+    """How a getReal of one list of value references is answered, formed once per list: the
+    parameters and inputs from the slave's ``__dict__``, the outputs from its ``_out``
+    (formed first where missing, as :meth:`SlaveBase.__getattr__` forms them), in the order
+    asked."""
+    __slots__ = ("held", "outputs", "pick_outputs", "order")
+
+    def __init__(self, names: list):
+        held = [n for n in names if n not in _OUTPUT_SET]
+        outputs = [n for n in names if n in _OUTPUT_SET]
+        self.held, self.pick_outputs = _picker(held), _picker(outputs)
+        self.outputs = frozenset(outputs)
+        asked = held + outputs
+        #: where each value asked for is among (held + outputs); None: in that order already
+        self.order = (None if asked == list(names) else
+                      operator.itemgetter(*[asked.index(n) for n in names]))
+
+
+#: :class:`_ReadPlan` by tuple of value references (of Real variables; a host reads a few).
+_READ_PLANS: dict = {}
+_READ_PLANS_KEPT = 256
+
+
+def _read_plan(vrs) -> Optional[_ReadPlan]:
+    """The plan of a getReal of ``vrs``, or None where one is not a Real variable's value
+    reference (the checks' path then names it)."""
+    try:
+        key = tuple(vrs)
+        plan = _READ_PLANS.get(key)
+    except TypeError:  # an unhashable value reference
+        return None
+    if plan is None:
+        names = [_REAL_NAMES[vr] if type(vr) is int and 0 <= vr < len(_REAL_NAMES) else None
+                 for vr in key]
+        if None in names or not names:
+            return None
+        if len(_READ_PLANS) >= _READ_PLANS_KEPT:
+            _READ_PLANS.clear()
+        plan = _READ_PLANS[key] = _ReadPlan(names)
+    return plan
+
+
 #: The parameter tuple's values among the variables (by name).
 _PICK_PARAMETERS = operator.itemgetter(*model.PARAMETER_NAMES)
 #: FMI instances (name, resources) that have logged their first initialization.
@@ -297,33 +347,42 @@ class SlaveBase:
         """Values of ``vrs``: outputs that depend on an input just set are recomputed first."""
         if self._dirty and self._sim.p is not None:
             self._refresh()
-        if not integer:  # the common case, without the checks' calls: Real variables by name
+        plan = None if integer else _read_plan(vrs)
+        if plan is not None:  # the common case, without the checks' calls: Real variables
+            d, out = self.__dict__, self._out
+            if not plan.outputs <= out.keys():
+                missing = plan.outputs - out.keys()
+                if not missing.isdisjoint(_METRIC_SET):
+                    out.update(zip(model.METRIC_NAMES, self._sim.metric_values()))
+                if not missing <= _METRIC_SET:
+                    out.update(self._sim.instant_outputs(self._out_time))
             try:
-                names = [_REAL_NAMES[vr] if vr >= 0 else None for vr in vrs]
-            except (IndexError, TypeError):
-                names = [None]
-            if None not in names:
-                d, out = self.__dict__, self._out
-                return [float(d[n] if n in d else out[n] if n in out else getattr(self, n))
-                        for n in names]
+                values = [*map(float, plan.held(d)), *map(float, plan.pick_outputs(out))]
+            except KeyError:  # not held where expected: the full path below
+                pass
+            else:
+                return values if plan.order is None else list(plan.order(values))
         cast = int if integer else float
         return [cast(getattr(self, self._variable(vr, integer).name)) for vr in vrs]
 
     def _set_values(self, vrs, values, integer: bool) -> None:
         if len(vrs) != len(values):
             raise Refused(f"{len(vrs)} value references but {len(values)} values")
-        fast = None if self._sim.p is not None else (
-            _INTEGER_PARAMETER_RANGES if integer else _REAL_PARAMETER_RANGES)
-        kind, admissible = (int, _in_integer_range) if integer else (float, in_real_range)
-        d = self.__dict__
-        for vr, value in zip(vrs, values):
+        if self._sim.p is None:
             # Real and integer parameters before initialization: an admissible value of the
             # stored type is stored at once; anything else takes the full path, which refuses
             # it with its reason.
-            row = fast.get(vr) if fast is not None and type(vr) is int else None
-            if row is not None and type(value) is kind and admissible(value, *row[1]):
-                d[row[0]] = value
-                continue
+            fast = _INTEGER_PARAMETER_RANGES if integer else _REAL_PARAMETER_RANGES
+            kind, admissible = (int, _in_integer_range) if integer else (float, in_real_range)
+            d = self.__dict__
+            for vr, value in zip(vrs, values):
+                row = fast.get(vr) if type(vr) is int else None
+                if row is not None and type(value) is kind and admissible(value, *row[1]):
+                    d[row[0]] = value
+                else:
+                    self._set_checked(self._variable(vr, integer, settable=True), value)
+            return
+        for vr, value in zip(vrs, values):
             self._set_checked(self._variable(vr, integer, settable=True), value)
 
     def _no_variables_of(self, type_name: str, vrs) -> list:

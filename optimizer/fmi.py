@@ -9,6 +9,7 @@ is :class:`Refused` (the FMU refuses a value).
 from __future__ import annotations
 
 import itertools
+import operator
 from typing import Callable, Protocol
 
 from . import pythonfmu_host
@@ -104,6 +105,21 @@ class _Slave:
         if not vrs:
             return []
         return list(getattr(self._fmu, self._GET[kind])(list(vrs)))
+
+    def reader(self, kind: str, vrs: list[int]) -> Callable[[], list]:
+        """``read()``: ``get(kind, vrs)``, prepared once for repeated reads."""
+        return lambda: self.get(kind, vrs)
+
+    def initializer(self, stop_time: float, layout: list[Setting],
+                    tolerance: float | None = None) -> Callable[[list], None]:
+        """``init(values)``: what ``initialize(stop_time, settings, tolerance)`` does for the
+        settings of ``layout`` (their types, value references and ``before``; their values
+        are ignored) with the values ``values``, in ``layout``'s order. Prepared once for
+        calls that differ only in their values."""
+        def init(values: list) -> None:
+            self.initialize(stop_time, [(kind, vr, value, before) for (kind, vr, _, before), value
+                                        in zip(layout, values)], tolerance)
+        return init
 
 
 def _accessors(version: int) -> tuple[dict, dict]:
@@ -267,6 +283,17 @@ class Fmi2Instance(_Slave):
         _ok(getter, self._c[getter](self._component, refs, n, values))
         return values[:]
 
+    def reader(self, kind, vrs):
+        if kind not in _FMI2_ARRAYS or not vrs:
+            return super().reader(kind, vrs)
+        refs, values, n, getter, _ = self._arrays(kind, vrs)
+        call, component = self._c[getter], self._component
+
+        def read() -> list:
+            _ok(getter, call(component, refs, n, values))
+            return values[:]
+        return read
+
     def _set_values(self, kind: str, vrs: list[int], values: list) -> None:
         if kind not in _FMI2_ARRAYS:
             return super()._set_values(kind, vrs, values)
@@ -276,6 +303,42 @@ class Fmi2Instance(_Slave):
 
     def reset(self) -> None:
         _ok("fmi2Reset", self._c["fmi2Reset"](self._component))
+
+    def initializer(self, stop_time, layout, tolerance=None):
+        # The calls of initialize, each type's values gathered by one itemgetter into a kept
+        # array: an evaluation's set-up without forming and grouping its settings.
+        if any(kind not in _FMI2_ARRAYS for kind, _, _, _ in layout):
+            return super().initializer(stop_time, layout, tolerance)
+        c, component = self._c, self._component
+        setup = (c["fmi2SetupExperiment"], (component, 0 if tolerance is None else 1,
+                 0.0 if tolerance is None else tolerance, 0.0, 0 if stop_time is None else 1,
+                 0.0 if stop_time is None else stop_time))
+        enter, leave = c["fmi2EnterInitializationMode"], c["fmi2ExitInitializationMode"]
+        groups = ([], [])  # before Initialization Mode, in it: (call, arrays, pick)
+        for before, calls in zip((True, False), groups):
+            kinds: dict[str, list[int]] = {}
+            for i, (kind, _, _, b) in enumerate(layout):
+                if bool(b) is before:
+                    kinds.setdefault(kind, []).append(i)
+            for kind, index in kinds.items():
+                refs, buffer, n, _, setter = self._arrays(kind, [layout[i][1] for i in index])
+                pick = (operator.itemgetter(*index) if n > 1
+                        else (lambda values, i=index[0]: (values[i],)))
+                calls.append((setter, c[setter], refs, buffer, n, pick))
+
+        def init(values: list) -> None:
+            _ok("fmi2SetupExperiment", setup[0](*setup[1]))
+            for calls, mode in zip(groups, (("fmi2EnterInitializationMode", enter), None)):
+                for setter, call, refs, buffer, n, pick in calls:
+                    buffer[:] = pick(values)
+                    status = call(component, refs, n, buffer)
+                    if status > 1:
+                        from fmpy.fmi1 import FMICallException
+                        raise Refused(FMICallException(function=setter, status=status))
+                if mode is not None:
+                    _ok(mode[0], mode[1](component))
+            _ok("fmi2ExitInitializationMode", leave(component))
+        return init
 
     def initialize(self, stop_time, settings, tolerance=None):
         # Values go in before enterInitializationMode wherever FMI allows it (fmpy does the

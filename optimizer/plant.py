@@ -14,6 +14,7 @@ never raised.
 """
 from __future__ import annotations
 
+import functools
 import math
 import shutil
 import sys
@@ -119,6 +120,16 @@ class Evaluation:
     @property
     def ok(self) -> bool:
         return self.status == "ok"
+
+    @classmethod
+    def done(cls, design: dict[str, float], metrics: dict[str, float],
+             warnings: tuple[str, ...]) -> "Evaluation":
+        """``Evaluation(design, metrics, warnings=warnings)``, made without the frozen
+        ``__init__``'s seven ``object.__setattr__`` calls (a few µs of every evaluation)."""
+        e = object.__new__(cls)
+        e.__dict__.update(design=design, metrics=metrics, status="ok", reason="",
+                          warnings=warnings, refusal=None, series=None)
+        return e
 
 
 def _one_line(e: BaseException) -> str:
@@ -376,6 +387,11 @@ class _Setup:
     held: tuple | None = None
     times: tuple[float, ...] = ()
 
+    @functools.cached_property
+    def fixed(self) -> list:
+        """The fixed values, in :attr:`settings`' order."""
+        return [st[2] for st in self.settings]
+
     def switched(self, outputs) -> list:
         """The settings of the switches a simulation that reads ``outputs`` sets: those that
         leave none of them uncomputed."""
@@ -398,6 +414,8 @@ class FmuPlant:
 
     def __post_init__(self):
         from fmpy import extract
+        from fmpy.fmi1 import FMICallException
+        self._fmi_error = FMICallException
         self.info = self.info or ModelInfo.read(self.spec.fmu_path)
         self.info.check(self.spec)
         self._dir = tempfile.mkdtemp(prefix="fmu_", dir=self.spec.workdir or None)
@@ -408,6 +426,12 @@ class FmuPlant:
         #: per design variable: its setting without the value, and how it takes a value
         self._design_setters = [(x.type, x.valueReference, _before(x), _conversion(x))
                                 for x in self._design_vars]
+        #: the design's settings without their values (:meth:`fmi.Instance.initializer`)
+        self._design_layout = [(kind, vr, None, before)
+                               for kind, vr, before, _ in self._design_setters]
+        self._converts = [convert for _, _, _, convert in self._design_setters]
+        #: every design variable takes a float as it is (the values evaluate forms)
+        self._as_floats = all(convert is float for convert in self._converts)
         self._setups = [self._setup(i) for i in range(max(1, len(self.spec.conditions)))]
         self._tolerance = self.spec.tolerance or self.info.tolerance
         running = [m for m in self.spec.measures if m.running_output]
@@ -419,6 +443,13 @@ class FmuPlant:
         self._switches = [setup.switched(set(self._read) | set(self._signal_names)
                                          | set(self.spec.series))
                           for setup in self._setups]
+        #: per condition, ``(kind, value references)`` of one getter call after the step that
+        #: reads the values back and the running outputs (all of one type), or None
+        read_kinds = {v[n].type for n in self._read}
+        self._merged = [(setup.held[0], setup.held[1] + [v[n].valueReference for n in self._read])
+                        if setup.held is not None and not self._sampled and not setup.times
+                        and self._read and read_kinds == {setup.held[0]} else None
+                        for setup in self._setups]
         try:
             self._instantiate()
         except Exception as e:  # a missing or broken binary, a refused instantiation
@@ -482,36 +513,78 @@ class FmuPlant:
         self._fmu = fmi.instantiate(self.info.fmi_version, self.info.guid,
                                     self.info.model_identifier, self._dir, self._log)
         self._fresh = True
+        self._inits: dict = {}  # the instance's prepared initializations (:meth:`_initializer`)
+        self._fast: dict = {}   # per condition: evaluate's initialization and read (prepared)
 
     def _reinstantiate(self) -> None:
         """After an error or fatal status FMI allows only freeInstance: start a new instance."""
         self._fmu.free()
         self._instantiate()
 
+    def _initializer(self, setup: "_Setup", switches: list):
+        """The instance's initialization with ``setup``'s fixed values, a design and
+        ``switches`` (:meth:`fmi.Instance.initializer`), prepared once per instance."""
+        key = (id(setup), tuple(switches))
+        init = self._inits.get(key)
+        if init is None:
+            layout = setup.settings + self._design_layout + list(switches)
+            init = self._inits[key] = self._fmu.initializer(setup.stop_time, layout,
+                                                            self._tolerance)
+        return init
+
+    def _prepare_fast(self, condition: int):
+        """The read of :attr:`_merged`'s values of ``condition`` by this instance."""
+        read = self._fast[condition] = self._fmu.reader(*self._merged[condition])
+        return read
+
     def _initialize(self, design_values: list[float], setup: "_Setup",
-                    switches: list = ()) -> None:
+                    switches: list = (), check: bool = True) -> list:
         """Reset, set the condition's fixed values, the design and ``switches`` (settings of
         speed switches), initialize, read the values back (not the switches: one the FMU
-        ignored costs time, never a value)."""
+        ignored costs time, never a value) unless ``check`` is false. Returns the values set
+        that are read back (the fixed values, then the design, as the FMU takes them)."""
         if not self._fresh:
             self._fmu.reset()
         self._fresh = False
-        settings = setup.settings + [
-            (kind, vr, convert(x), before)
-            for (kind, vr, before, convert), x in zip(self._design_setters, design_values)]
-        self._fmu.initialize(setup.stop_time, settings + switches if switches else settings,
-                             self._tolerance)
-        self._check_held(settings, setup.names + self._design_names, setup.held)
+        held = setup.fixed + (design_values if self._as_floats else
+                              [convert(x) for convert, x in zip(self._converts, design_values)])
+        self._initializer(setup, switches)(
+            held + [st[2] for st in switches] if switches else held)
+        if check:
+            self._check_held(held, setup)
+        return held
 
-    def _check_held(self, settings: list, names: list[str], held: tuple | None = None) -> None:
-        """Raise :class:`NotHeld` naming the first value the FMU does not hold after
-        initialization (read back with one getter call per type; ``held``: the one call of
-        values all of one type, :attr:`_Setup.held`)."""
-        if held is not None:
-            values = self._fmu.get(*held)
-            if values == [st[2] for st in settings]:  # each equal: all held (the common case)
+    def _held_first(self, held: list, setup: "_Setup", error: Exception) -> None:
+        """Raise :class:`NotHeld` if the FMU does not hold a value of ``held`` (read back
+        after ``error`` ended the simulation that followed initialization): a value not held
+        is reported ahead of what it caused, as when it is read back before the step. Not
+        after a fatal status (FMI allows no call then); what the read-back logs is dropped."""
+        if getattr(error, "status", 0) >= 4:
+            return
+        logged = len(self._log)
+        try:
+            self._check_held(held, setup)
+        except NotHeld:
+            raise
+        except Exception:  # the FMU cannot be read now: the error is what it reports
+            pass
+        finally:
+            del self._log[logged:]
+
+    def _check_held(self, held: list, setup: "_Setup", read: list | None = None) -> None:
+        """Raise :class:`NotHeld` naming the first value of ``held`` (the values
+        :meth:`_initialize` set, in its order) the FMU does not hold after initialization
+        (read back with one getter call per type; ``read``: :attr:`_Setup.held`'s values,
+        read already)."""
+        if setup.held is not None:
+            values = self._fmu.get(*setup.held) if read is None else read
+            if values == held:  # each equal: all held (the common case)
                 return
-            got = {held[0]: iter(values)}
+        settings = [(kind, vr, value, before) for (kind, vr, _, before), value
+                    in zip(setup.settings + self._design_layout, held)]
+        names = setup.names + self._design_names
+        if setup.held is not None:
+            got = {setup.held[0]: iter(values)}
         else:
             by_kind: dict[str, list] = {}
             for st in settings:
@@ -557,21 +630,36 @@ class FmuPlant:
     def evaluate(self, design: dict[str, float] | list[float], condition: int = 0) -> Evaluation:
         """Simulate one design (``{name: value}`` or values in ``design_names`` order) in
         condition ``condition`` of the spec."""
-        from fmpy.fmi1 import FMICallException
         if not isinstance(design, dict):
-            design = dict(zip(self.spec.design_names, map(float, design)))
-        values = [float(design[n]) for n in self.spec.design_names]
+            values = list(map(float, design))
+            design = dict(zip(self.spec.design_names, values))
+        else:
+            values = [float(design[n]) for n in self.spec.design_names]
         setup = self._setups[condition]
         self._log.clear()
         try:
-            self._initialize(values, setup, self._switches[condition])
-            if setup.times:
-                return self._series(design, setup.times)
-            metrics = self._sampled_metrics(setup.stop_time) if self._sampled else {}
-            if not self._sampled:
-                self._fmu.step(0.0, setup.stop_time)
-            metrics.update(zip(self._read_names, self._values(self._read)))
-        except (FMICallException, fmi.Refused) as e:
+            if self._merged[condition] is not None:  # one doStep, one getter call after it
+                fast = self._fast.get(condition) or self._prepare_fast(condition)
+                held = self._initialize(values, setup, self._switches[condition], check=False)
+                try:
+                    self._fmu.step(0.0, setup.stop_time)
+                    got = fast()
+                except Exception as e:
+                    self._held_first(held, setup, e)
+                    raise
+                n = len(held)
+                if got[:n] != held:
+                    self._check_held(held, setup, got[:n])
+                metrics = dict(zip(self._read_names, map(float, got[n:])))
+            else:
+                self._initialize(values, setup, self._switches[condition])
+                if setup.times:
+                    return self._series(design, setup.times)
+                metrics = self._sampled_metrics(setup.stop_time) if self._sampled else {}
+                if not self._sampled:
+                    self._fmu.step(0.0, setup.stop_time)
+                metrics.update(zip(self._read_names, self._values(self._read)))
+        except (self._fmi_error, fmi.Refused) as e:
             reason = _log_reason(self._log)
             self._reinstantiate()
             refusal = Refusal(e.function, reason) if isinstance(e, fmi.Refused) else None
@@ -582,12 +670,12 @@ class FmuPlant:
         except Exception as e:  # a broken FMU must not end the campaign
             self._reinstantiate()
             return Evaluation(design, {}, "fmu_error", f"{type(e).__name__}: {e}")
-        warnings = tuple(m for st, m in self._log if st == 1)
-        bad = [n for n, x in metrics.items() if not math.isfinite(x)]
-        if bad:
+        warnings = tuple(m for st, m in self._log if st == 1) if self._log else ()
+        if not all(map(math.isfinite, metrics.values())):
+            bad = [n for n, x in metrics.items() if not math.isfinite(x)]
             return Evaluation(design, metrics, "nonfinite", f"non-finite {', '.join(bad)}",
                               warnings)
-        return Evaluation(design, metrics, warnings=warnings)
+        return Evaluation.done(design, metrics, warnings)
 
     def _series(self, design: dict[str, float], times: tuple[float, ...]) -> Evaluation:
         """The spec's ``series`` outputs at ``times``: each a communication point (doStep

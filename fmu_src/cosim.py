@@ -446,11 +446,13 @@ _ZERO = frozenset((0.0,))
 def _flushed(y, m, a) -> tuple:
     """``(y, m, a)`` as tuples, with the state, the accelerations and the decaying metrics
     below :data:`TINY` in magnitude set to zero."""
-    m = tuple(m)
+    y, m, a = tuple(y), tuple(m), tuple(a)
     decaying = _PICK_DECAYING(m)
     # their smallest nonzero magnitude (all zero: ride_measures = 0), in C
     if any(decaying) and min(set(map(abs, decaying)) - _ZERO, default=math.inf) < TINY:
         m = tuple(0.0 if i in _DECAYING and -TINY < v < TINY else v for i, v in enumerate(m))
+    if min(map(abs, y)) >= TINY and min(map(abs, a)) >= TINY:  # the common case
+        return y, m, a
     return _flush(y), m, _flush(a)
 
 

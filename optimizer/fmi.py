@@ -314,11 +314,11 @@ class Fmi2Instance(_Slave):
                  0.0 if tolerance is None else tolerance, 0.0, 0 if stop_time is None else 1,
                  0.0 if stop_time is None else stop_time))
         enter, leave = c["fmi2EnterInitializationMode"], c["fmi2ExitInitializationMode"]
-        groups = ([], [])  # before Initialization Mode, in it: (call, arrays, pick)
-        for before, calls in zip((True, False), groups):
+        groups = ([], [])  # before Initialization Mode, in it: (name, call, arrays, pick)
+        for when, calls in zip((True, False), groups):
             kinds: dict[str, list[int]] = {}
             for i, (kind, _, _, b) in enumerate(layout):
-                if bool(b) is before:
+                if bool(b) is when:
                     kinds.setdefault(kind, []).append(i)
             for kind, index in kinds.items():
                 refs, buffer, n, _, setter = self._arrays(kind, [layout[i][1] for i in index])
@@ -326,17 +326,22 @@ class Fmi2Instance(_Slave):
                         else (lambda values, i=index[0]: (values[i],)))
                 calls.append((setter, c[setter], refs, buffer, n, pick))
 
+        def set_all(calls, values: list) -> None:
+            for setter, call, refs, buffer, n, pick in calls:
+                buffer[:] = pick(values)
+                status = call(component, refs, n, buffer)
+                if status > 1:
+                    from fmpy.fmi1 import FMICallException
+                    raise Refused(FMICallException(function=setter, status=status))
+
+        before, after = groups
+
         def init(values: list) -> None:
             _ok("fmi2SetupExperiment", setup[0](*setup[1]))
-            for calls, mode in zip(groups, (("fmi2EnterInitializationMode", enter), None)):
-                for setter, call, refs, buffer, n, pick in calls:
-                    buffer[:] = pick(values)
-                    status = call(component, refs, n, buffer)
-                    if status > 1:
-                        from fmpy.fmi1 import FMICallException
-                        raise Refused(FMICallException(function=setter, status=status))
-                if mode is not None:
-                    _ok(mode[0], mode[1](component))
+            set_all(before, values)
+            _ok("fmi2EnterInitializationMode", enter(component))
+            if after:
+                set_all(after, values)
             _ok("fmi2ExitInitializationMode", leave(component))
         return init
 

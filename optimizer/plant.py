@@ -532,10 +532,15 @@ class FmuPlant:
                                                             self._tolerance)
         return init
 
-    def _prepare_fast(self, condition: int):
-        """The read of :attr:`_merged`'s values of ``condition`` by this instance."""
-        read = self._fast[condition] = self._fmu.reader(*self._merged[condition])
-        return read
+    def _prepare_fast(self, condition: int) -> tuple:
+        """``(initialization, read, switch values)`` of :meth:`evaluate` in ``condition`` by
+        this instance: :meth:`_initialize`'s calls without the read-back, and the read of
+        :attr:`_merged`'s values."""
+        switches = self._switches[condition]
+        fast = self._fast[condition] = (self._initializer(self._setups[condition], switches),
+                                        self._fmu.reader(*self._merged[condition]),
+                                        [st[2] for st in switches])
+        return fast
 
     def _initialize(self, design_values: list[float], setup: "_Setup",
                     switches: list = (), check: bool = True) -> list:
@@ -639,11 +644,16 @@ class FmuPlant:
         self._log.clear()
         try:
             if self._merged[condition] is not None:  # one doStep, one getter call after it
-                fast = self._fast.get(condition) or self._prepare_fast(condition)
-                held = self._initialize(values, setup, self._switches[condition], check=False)
+                init, read, switched = self._fast.get(condition) or self._prepare_fast(condition)
+                if not self._fresh:
+                    self._fmu.reset()
+                self._fresh = False
+                held = setup.fixed + (values if self._as_floats else
+                                      [convert(x) for convert, x in zip(self._converts, values)])
+                init(held + switched)  # as _initialize does, prepared for this condition
                 try:
                     self._fmu.step(0.0, setup.stop_time)
-                    got = fast()
+                    got = read()
                 except Exception as e:
                     self._held_first(held, setup, e)
                     raise

@@ -30,6 +30,10 @@ from .road import (ROAD_BUMP, ROAD_DISTANCE_MAX, ROAD_EXTERNAL, ROAD_FILE, ROAD_
                    RoadFileError, bump_kinks, read_road_file)
 
 
+#: The roads read from a table along the distance driven.
+_PROFILE_ROADS = (ROAD_ISO8608, ROAD_FILE)
+
+
 class SetupError(ValueError):
     """The road parameters cannot be used (bad file, wheel off the file); a one-line reason."""
 
@@ -177,7 +181,7 @@ class Simulation:
         """``""`` if the front wheel's distance along a profile road at ``t`` is within
         :data:`ROAD_DISTANCE_MAX` (where a double still resolves the road), else the reason."""
         s = self.settings
-        if s.road not in (ROAD_ISO8608, ROAD_FILE):
+        if s.road not in _PROFILE_ROADS:
             return ""
         x0, V = float(s.road_x0), float(s.V)
         x = x0 + V * t
@@ -217,13 +221,14 @@ class Simulation:
         self.time = self.t_init = t0
         self.z = model.ZERO_RIDE
         t_stop = self.t_stop
-        problem = self._check_distance(t0) or (
-            "" if t_stop is None else self._check_distance(t_stop))
-        if problem:
-            raise SetupError(problem)
+        if settings.road in _PROFILE_ROADS:  # (elsewhere _check_distance has nothing to say)
+            problem = self._check_distance(t0) or (
+                "" if t_stop is None else self._check_distance(t_stop))
+            if problem:
+                raise SetupError(problem)
         kernel.refresh()  # the compiled kernel, once another process has finished compiling it
         self.r = self._road_data(t0, inputs)
-        tab = self.table()
+        tab = model.NO_TABLE if settings.road == ROAD_BUMP else self.table()
         if settings.road == ROAD_FILE:
             problem = self._check_file_range(t0, t0 if t_stop is None else t_stop)
             if problem:
@@ -320,18 +325,22 @@ class Simulation:
         """
         s = self.settings
         n = max(1, math.ceil(step_size / s.dt - 1e-9))
-        problem = self._check_distance(current_time + step_size)
-        if problem:
-            return problem
+        if s.road in _PROFILE_ROADS:  # (elsewhere _check_distance has nothing to say)
+            problem = self._check_distance(current_time + step_size)
+            if problem:
+                return problem
         if s.road == ROAD_EXTERNAL:
             self.r = self._road_data(current_time, inputs)
         elif s.road == ROAD_FILE:
             problem = self._check_file_range(current_time, current_time + step_size)
             if problem:
                 return problem
-        road, tab, h = s.road, self.table(), step_size / n
+        road, h = s.road, step_size / n
+        bump = road == ROAD_BUMP  # (no table, nothing besides r its values depend on)
+        tab = model.NO_TABLE if bump else self.table()
         if road != ROAD_EXTERNAL and SAMPLED_MIN_STEPS <= n <= SAMPLED_MAX_STEPS:
-            samples = _sampled_road(self._road_key(), road, self.r, tab, current_time, h, n)
+            samples = _sampled_road(() if bump else self._road_key(), road, self.r, tab,
+                                    current_time, h, n)
             y, m, a, ok = kernel.integrate_exact(self.y, self.m, self.p, samples, h, n)
         else:
             y, m, a, ok = kernel.advance(self.y, self.m, self.p, road, self.r, tab,

@@ -114,7 +114,7 @@ def balance_fatal_release(slave) -> None:
 
 
 #: What the base ``__init__`` of pythonfmu's ``Fmi2Slave`` / pythonfmu3's ``Fmi3SlaveBase``
-#: sets, per slave class and set of keyword names: ``(constants, fresh containers, taken
+#: sets, per slave class and keyword names (in order): ``(constants, fresh containers, taken
 #: from the keywords)``, or None where it sets something else (then it runs every time).
 _BASE_ATTRIBUTES: dict = {}
 #: Values an instance may share with the others of its class (immutable).
@@ -136,7 +136,7 @@ def init_base(slave, base: type, kwargs: dict) -> None:
     constants (the uuid among them, shared by the instances of the process). Later ones set
     the same. Anything else it sets (a newer pythonfmu) makes every construction run it.
     """
-    key = (type(slave), frozenset(kwargs))
+    key = (type(slave), tuple(kwargs))
     if key not in _BASE_ATTRIBUTES:
         base.__init__(slave, **kwargs)
         _BASE_ATTRIBUTES[key] = _recorded(slave.__dict__, kwargs)

@@ -195,51 +195,6 @@ class _ReadPlan:
                       operator.itemgetter(*[asked.index(n) for n in names]))
 
 
-class _SetPlan:
-    """A setReal of Real parameters before initialization, for one list of value
-    references: :func:`variables.in_real_range` over all the values at once, as bounds
-    each value is compared with in one pass (C's, not a call per value)."""
-    __slots__ = ("names", "above", "at_least", "at_most")
-
-    def __init__(self, rows: list):
-        self.names = [name for name, _ in rows]
-        # in_real_range(x, low, low_excluded, high): x > low (excluded) or x >= low, x <= high,
-        # x finite. "x > -inf" is the finite check below (NaN fails it); "x < inf" is max's.
-        self.above = [low if excluded else -math.inf for _, (low, excluded, _) in rows]
-        self.at_least = [-math.inf if excluded else low for _, (low, excluded, _) in rows]
-        self.at_most = [high for _, (_, _, high) in rows]
-
-    def admits(self, values) -> bool:
-        """Whether every one of ``values`` (in the plan's order) is a float its variable's
-        range holds (:func:`variables.in_real_range`)."""
-        return (set(map(type, values)) == _ONLY_FLOAT
-                and all(map(operator.gt, values, self.above))
-                and all(map(operator.ge, values, self.at_least))
-                and all(map(operator.le, values, self.at_most)) and max(values) < math.inf)
-
-
-_ONLY_FLOAT = {float}
-#: :class:`_SetPlan` by tuple of value references (None: not all Real parameters).
-_SET_PLANS: dict = {}
-
-
-def _set_plan(vrs) -> Optional[_SetPlan]:
-    """The plan of a setReal of ``vrs`` before initialization, or None where one is not a
-    Real parameter's value reference (each value then takes its own checks)."""
-    try:
-        key = tuple(vrs)
-        if key in _SET_PLANS:
-            return _SET_PLANS[key]
-    except TypeError:  # an unhashable value reference
-        return None
-    rows = [_REAL_PARAMETER_RANGES.get(vr) if type(vr) is int else None for vr in key]
-    plan = None if None in rows or not rows else _SetPlan(rows)
-    if len(_SET_PLANS) >= _READ_PLANS_KEPT:
-        _SET_PLANS.clear()
-    _SET_PLANS[key] = plan
-    return plan
-
-
 #: :class:`_ReadPlan` by tuple of value references (of Real variables; a host reads a few).
 _READ_PLANS: dict = {}
 _READ_PLANS_KEPT = 256
@@ -414,10 +369,6 @@ class SlaveBase:
         if len(vrs) != len(values):
             raise Refused(f"{len(vrs)} value references but {len(values)} values")
         if self._sim.p is None:
-            plan = None if integer else _set_plan(vrs)
-            if plan is not None and plan.admits(values):  # the common case: all at once
-                self.__dict__.update(zip(plan.names, values))
-                return
             # Real and integer parameters before initialization: an admissible value of the
             # stored type is stored at once; anything else takes the full path, which refuses
             # it with its reason.

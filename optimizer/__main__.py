@@ -32,7 +32,7 @@ try:  # numpy, fmpy, ... load here: a Ctrl-C meanwhile ends with one line, not a
     from .errors import (CampaignFailed, CampaignInterrupted, ConfigError, ExecutorLost,
                          PlantError, RunFolderError, RunFolderFull)
     from .plant import NUMERIC_TYPES
-    from .report import reduction
+    from .report import mixed_units, reduction
     from .units import labelled
 except KeyboardInterrupt:
     print("\ninterrupted during start-up", file=sys.stderr)
@@ -408,18 +408,24 @@ def _summary(result: campaign.CampaignResult, cfg: config.CampaignConfig) -> str
     widths = [max(15, len(label) + 2) for label, _ in cols]
     head = "".ljust(width) + "".join(label.rjust(w) for (label, _), w in zip(cols, widths))
     # a study without a design of note (sensitivity, sweep) and no baseline: no table
-    lines = [head + ("   reduction" if result.baseline and len(cols) > 1 else "")] * bool(cols)
+    reductions = bool(result.baseline and len(cols) > 1)
+    lines = [head + ("   reduction" if reductions else "")] * bool(cols)
+    # F of terms in different units (m/s², a DLC, metres): each term's reduction has its
+    # line, a reduction of their sum means nothing
+    mixed = mixed_units(problem, result.units)
     for n in names if cols else ():
         vals = [d.objective if n == "F" else d.design.get(n, m.get(n))
                 for (_, d), m in zip(cols, values)]
         line = shown_as[n].ljust(width) + "".join(f"{v:{w}.6g}" if v is not None else " " * w
                                                   for v, w in zip(vals, widths))
         base, best = vals[0], vals[-1]
-        if (result.baseline and len(cols) > 1 and n not in result.design_names
+        if (reductions and n not in result.design_names and not (n == "F" and mixed)
                 and base is not None and best is not None):
             r = reduction(best, base)
             line += f"{r:11.1f} %" if r is not None else "          -"
         lines.append(line)
+    if reductions and mixed and cols:
+        lines.append("(no reduction for F: it adds terms of different units)")
     lines += _feasibility(result, cols, problem)
     lines += result.study.summary_lines(result)
     sims = (f" x {len(problem.scenarios)} scenarios = {result.simulations} simulations"

@@ -311,6 +311,7 @@ def _finish(run: _Run, spec: PlantSpec, executor: Executor, store: RunStore) -> 
     outputs.write_tables(result, trials, problem, store.run_dir)
     outputs.write_handover(result, cfg, Path(spec.fmu_path), store.run_dir)
     series = _figure_series(cfg, result, local)
+    study.record_histories(result, cfg, local, store.run_dir)
     outputs.write_report(result, cfg, problem, series, store.run_dir, trials)
     return result
 

@@ -396,17 +396,41 @@ class WorkerPool(Executor):
                 condition: int = 0) -> dict | None:
         """Time series of ``outputs`` for one design in condition ``condition`` (``None`` if
         it fails, dies or hangs)."""
-        w = self._send(self._pool[0], ("signals", 0, design, outputs, condition))
-        # Sampling makes many FMI calls per evaluation: a looser limit than one evaluation's.
-        if not w.conn.poll(10 * self.limit.limit(condition, cold=condition not in w.warm)):
-            self._replace(w)
-            return None
-        try:
-            return w.conn.recv()[2]
-        except (EOFError, OSError):
-            w.join(5)
-            self._replace(w)
-            return None
+        return self.signals_each([(design, outputs, condition)])[0]
+
+    def signals_each(self, requests: Sequence[tuple[dict[str, float], list[str], int]]
+                     ) -> list[dict | None]:
+        """:meth:`signals` of each ``(design, outputs, condition)``, in order, one request
+        per idle worker at a time (``None`` for one that fails, dies or hangs)."""
+        results: list[dict | None] = [None] * len(requests)
+        pending = deque(range(len(requests)))
+        busy: dict[int, tuple[_Worker, float]] = {}  # request -> (worker, deadline)
+        while pending or busy:
+            for w in list(self._pool):
+                if pending and all(w is not b for b, _ in busy.values()):
+                    i = pending.popleft()
+                    design, outputs, c = requests[i]
+                    w = self._send(w, ("signals", i, design, list(outputs), c))
+                    # Sampling makes many FMI calls per evaluation: a looser limit.
+                    busy[i] = (w, time.monotonic()
+                               + 10 * self.limit.limit(c, cold=c not in w.warm))
+            connection.wait([w.conn for w, _ in busy.values()],
+                            max(0.0, min(d for _, d in busy.values()) - time.monotonic()))
+            for i, (w, deadline) in list(busy.items()):
+                try:
+                    if w.conn.poll():
+                        results[i] = w.conn.recv()[2]
+                        del busy[i]
+                        continue
+                except (EOFError, OSError):  # the worker is gone
+                    pass
+                else:
+                    if w.alive() and time.monotonic() <= deadline:
+                        continue
+                w.join(5)
+                self._replace(w)
+                del busy[i]
+        return results
 
     def close(self) -> None:
         """Stop idle workers, kill busy ones (a hung FMU must not delay Ctrl-C)."""

@@ -48,6 +48,7 @@ def report(run_dir: str | Path) -> CampaignResult:
                                  f"({type(e).__name__}: {e})") from None
         try:
             series = histories.read(store.run_dir)
+            study.load_histories(store.run_dir)
         except histories.HistoriesError as e:
             raise RunFolderError(f"{where} is damaged: {e}") from None
         trials = store.trials(problem.metric_key)

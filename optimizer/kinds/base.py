@@ -221,6 +221,16 @@ class StudyKind:
     def write_tables(self, result, run_dir: Path) -> None:
         """The kind's own tables beside evaluations.csv and history.csv."""
 
+    def record_histories(self, result, cfg, pool, run_dir: Path) -> None:
+        """At the end of a run, before the report: time histories the kind's page shows
+        beyond the figures', simulated on ``pool`` (a
+        :class:`~optimizer.executor.WorkerPool`) and written to ``run_dir`` as data, so
+        that ``python -m optimizer report`` redraws the page from the folder alone."""
+
+    def load_histories(self, run_dir: Path) -> None:
+        """Read what :meth:`record_histories` wrote, for the page (a damaged file:
+        :class:`~optimizer.histories.HistoriesError`, one line)."""
+
     def plot(self, result, cfg, trials, run_dir: Path) -> None:
         """The kind's own plots."""
 

@@ -2,6 +2,8 @@
 (:mod:`optimizer.pareto`); the result is the front, an archive over every generation."""
 from __future__ import annotations
 
+import html
+import math
 from pathlib import Path
 from typing import Iterable, Sequence
 
@@ -48,6 +50,8 @@ class ParetoStudy(StudyKind):
         #: The result (:meth:`conclude`): the front's re-simulated designs and the knee.
         self.front: list = []
         self.knee: int | None = None
+        #: The front's time histories (:meth:`record_histories`, :meth:`load_histories`).
+        self.histories = None
 
     @classmethod
     def check(cls, settings: ParetoSettings, objective) -> None:
@@ -144,6 +148,35 @@ class ParetoStudy(StudyKind):
                   ["index", "knee", *names, *labels, *g, *map(metric_name, metric_names),
                    "objective"], rows)
 
+    def record_histories(self, result, cfg, pool, run_dir: Path) -> None:
+        """front_signals.json: the objectives' outputs over time for every front design
+        (thinned to :data:`HISTORY_POINTS` per output) and, with every sample, the knee
+        and the baseline, in the first scenario; simulated on ``pool``'s workers, a
+        design that fails there recorded as having none."""
+        from ..histories import FrontHistories, thinned
+        if not self.front:
+            return
+        outputs = list(dict.fromkeys(t.measure.output for t in self.problem.objective.terms))
+        designs = [d.design for d in self.front]
+        if result.baseline is not None:
+            designs.append(result.baseline.design)
+        got = pool.signals_each([(d, outputs, 0) for d in designs])
+        front = got[:len(self.front)]
+        FrontHistories(
+            cfg.scenarios[0].name if cfg.scenarios else "", tuple(outputs), HISTORY_POINTS,
+            tuple(None if s is None else thinned(s, HISTORY_POINTS) for s in front),
+            front[self.knee], got[-1] if result.baseline is not None else None,
+        ).write(run_dir)
+        self.load_histories(run_dir)  # the page is drawn from the file, as report draws it
+
+    def load_histories(self, run_dir: Path) -> None:
+        from ..histories import FrontHistories, HistoriesError
+        h = FrontHistories.read(run_dir)
+        if h is not None and len(h.front) != len(self.front):
+            raise HistoriesError(f"front_signals.json holds {len(h.front)} designs, the "
+                                 f"front {len(self.front)}")
+        self.histories = h
+
     def plot(self, result, cfg, trials, run_dir: Path) -> None:
         """pareto.png (the baseline and references marked) and hypervolume.png."""
         from .. import plots
@@ -209,6 +242,11 @@ def _reference(F: np.ndarray) -> tuple[float, ...]:
     return tuple(float(x) for x in worst + pad)
 
 
+#: Samples per output of a front design's recorded time history (an envelope: peaks kept).
+HISTORY_POINTS = 300
+#: Significant digits of a front design's time-history values on the page (time: 6).
+PAGE_DIGITS = 4
+
 _PAIRS = {2: [(0, 1)], 3: [(0, 1), (0, 2), (1, 2)]}
 #: Space between the panels (a fraction of the page's width): room for a colour bar.
 _GAP = 0.16
@@ -220,8 +258,6 @@ def _page_section(study: ParetoStudy, page, result, cfg) -> None:
     """The front in pairwise panels (k = 3: each coloured by the third objective), the
     knee, the baseline and the references marked; hovering a point shows its design and
     measures, clicking one selects its row of the front's table; the hypervolume."""
-    import html
-    import math
     import plotly.graph_objects as go
     from plotly.subplots import make_subplots
     from ..html_report import cell, design_text
@@ -234,8 +270,9 @@ def _page_section(study: ParetoStudy, page, result, cfg) -> None:
     F = np.array([d.objectives for d in study.front], dtype=float).reshape(-1, k)
     page.text(f"{len(study.front)} non-dominated feasible designs"
               + (f"; the knee is front index {study.knee}" if study.knee is not None else "")
-              + ". Hover a point for its design and measures; click it to select its row "
-                "in the table below; drag to zoom, double-click to zoom out.")
+              + ". Hover a point for its design and measures; click it (or its row in the "
+                "table below) to select it: its values, its row and its time histories "
+                "beside the knee's are shown; drag to zoom, double-click to zoom out.")
     pairs = _PAIRS[k]
     fig = make_subplots(rows=1, cols=len(pairs), horizontal_spacing=_GAP)
     hover = []
@@ -302,6 +339,7 @@ def _page_section(study: ParetoStudy, page, result, cfg) -> None:
         page.text("Outside the axes (double-click a panel to see everything): "
                   + "; ".join(dict.fromkeys(off)) + ".")
     page.raw('<div id="pareto-selected" class="note">No design selected: click a point.</div>')
+    hid = _histories_figure(study, page, result, cfg)
     from ..units import suffix
     header = ["index", "knee", *[f"`{n}`{suffix(n, units)}" for n in names], *labels, "F"]
     rows = [[cell(i), cell(int(i == study.knee)),
@@ -311,7 +349,8 @@ def _page_section(study: ParetoStudy, page, result, cfg) -> None:
             for i, d in enumerate(study.front)]
     tid = page.table("front", header, rows, caption="The front (`pareto.csv` has every "
                      "measure and constraint value)", row_ids=range(len(rows)))
-    page.on_load(_SELECT.replace("FIG", fid).replace("TABLE", tid))
+    page.on_load(_SELECT.replace("FIG", fid).replace("TABLE", tid)
+                 .replace("HIST", hid or ""))
     h = result.history
     hv = go.Figure(go.Scatter(x=[r["generation"] for r in h], y=[r["hypervolume"] for r in h],
                               mode="lines+markers", name="hypervolume",
@@ -323,15 +362,96 @@ def _page_section(study: ParetoStudy, page, result, cfg) -> None:
     page.figure("hypervolume", hv)
 
 
-#: Clicking a front point selects its table row and shows its values above the table.
+def _histories_figure(study: ParetoStudy, page, result, cfg) -> str | None:
+    """The objectives' outputs over time: the knee's and the baseline's (every sample up
+    to the page's envelope) and a third trace per panel that the glue fills with the
+    selected design's (front_signals.json's thinned samples, rounded); returns the
+    figure's id (``None``: the run recorded none)."""
+    import json
+    import plotly.graph_objects as go
+    from plotly.subplots import make_subplots
+    from ..histories import FRONT_FILE, envelope
+    from ..html_report import TRACE_POINTS
+    from ..units import unit_of
+    h = study.histories
+    page.heading("Time histories of a selected design", level=3)
+    if h is None:
+        page.text(f"This run folder records no front time histories (`{FRONT_FILE}`).")
+        return None
+    units = result.units
+    unit = {t.measure.output: unit_of(t.measure.name, units)
+            for t in reversed(study.problem.objective.terms)}
+    label = {o: f"{o} ({unit[o]})" if unit[o] else o for o in h.outputs}
+    where = f" in scenario `{h.scenario}`" if h.scenario else ""
+    baseline = cfg.report.baseline_label
+    page.text(f"The objectives' outputs over time{where}, simulated at the end of the run "
+              f"and recorded in `{FRONT_FILE}`: the knee's"
+              + (f" and the {baseline} design's" if h.baseline is not None else "")
+              + f" with every sample (drawn as an envelope of at most {TRACE_POINTS}), every "
+              f"front design's as an envelope of at most {h.points} samples per output "
+              f"(minimum and maximum per bucket, so its peaks stay), shown with its values "
+              f"rounded to {PAGE_DIGITS} significant digits.")
+    fig = make_subplots(rows=len(h.outputs), cols=1, shared_xaxes=True, vertical_spacing=0.06)
+    shown = [(f"{baseline}", h.baseline, _MARKS[0], "solid"),
+             (f"knee (front index {study.knee})", h.knee, "red", "solid")]
+    selected = []
+    for r, o in enumerate(h.outputs, start=1):
+        for name, sig, colour, dash in shown:
+            if sig is None:
+                continue
+            t, y = envelope(sig["time"], sig[o], TRACE_POINTS)
+            fig.add_trace(go.Scatter(x=t, y=y, mode="lines", name=name, legendgroup=name,
+                                     showlegend=r == 1, line=dict(width=1, color=colour,
+                                                                  dash=dash),
+                                     hovertemplate=f"{html.escape(name)}<br>t = %{{x:.4g}} s"
+                                                   f"<br>{html.escape(o)} = %{{y:.6g}}"
+                                                   "<extra></extra>"), row=r, col=1)
+        selected.append(len(fig.data))
+        fig.add_trace(go.Scatter(x=[], y=[], mode="lines", name="selected (click a point)",
+                                 legendgroup="selected", showlegend=r == 1,
+                                 visible="legendonly", line=dict(width=1.5, color="#1f77b4"),
+                                 hovertemplate="%{fullData.name}<br>t = %{x:.4g} s<br>"
+                                               f"{html.escape(o)} = %{{y:.4g}}<extra></extra>"),
+                      row=r, col=1)
+        fig.update_yaxes(title_text=label[o], row=r, col=1)
+    fig.update_xaxes(title_text="time (s)", row=len(h.outputs), col=1)
+    fig.update_layout(title="Time histories: the knee, the selected design"
+                            + (f", {baseline}" if h.baseline is not None else ""),
+                      height=200 * len(h.outputs) + 120, hovermode="closest",
+                      legend=dict(orientation="h", y=1.02, yanchor="bottom", x=0,
+                                  xanchor="left"), margin=dict(t=90))
+    hid = page.figure("pareto-histories", fig)
+
+    def rounded(values, digits):
+        return [float(f"{v:.{digits}g}") if math.isfinite(v) else None for v in values]
+    def traces(s):  # each output its own envelope of the recorded samples
+        pairs = [envelope(s["time"], s[o], h.points) for o in h.outputs]
+        return {"t": [rounded(t, 6) for t, _ in pairs],
+                "y": [rounded(y, PAGE_DIGITS) for _, y in pairs]}
+    data = {"traces": selected, "front": [None if s is None else traces(s) for s in h.front]}
+    page.raw(f'<script type="application/json" id="{hid}-data">'
+             + json.dumps(data, separators=(",", ":")).replace("</", "<\\/") + "</script>")
+    return hid
+
+
+#: Selecting a front design (a click on its point or on its row): its row marked, its
+#: values shown above the table, its time histories drawn beside the knee's.
 _SELECT = """
-(function(){var gd=document.getElementById('FIG'),table=document.getElementById('TABLE');
- gd.on('plotly_click',function(ev){var p=ev.points[0];if(p.customdata===undefined)return;
-  var i=p.customdata;table.querySelectorAll('tr.selected').forEach(function(r){
+(function(){var gd=document.getElementById('FIG'),table=document.getElementById('TABLE'),
+ hist=document.getElementById('HIST'),data=hist&&JSON.parse(
+  document.getElementById('HIST-data').textContent);
+ function select(i){table.querySelectorAll('tr.selected').forEach(function(r){
    r.classList.remove('selected');});
   var row=table.tBodies[0].querySelector('tr[data-index="'+i+'"]');
   if(row){row.classList.add('selected');}
   var box=document.getElementById('pareto-selected');box.className='selected-design';
-  box.innerHTML='<b>Selected:</b><br>'+(Array.isArray(p.hovertext)?p.hovertext[0]:
-   (p.hovertext||p.data.hovertext[p.pointNumber]));});})();
+  box.innerHTML='<b>Selected:</b><br>'+gd.data[0].hovertext[i];
+  if(!data)return;var d=data.front[i],n=data.traces.map(function(){return null;});
+  Plotly.restyle(hist,{x:n.map(function(_,r){return d?d.t[r]:[];}),y:n.map(function(_,r){
+   return d?d.y[r]:[];}),visible:n.map(function(){return true;}),name:n.map(function(){
+   return 'front index '+i+(d?'':': its simulation failed');})},data.traces);}
+ gd.on('plotly_click',function(ev){var p=ev.points[0];if(p.customdata!==undefined)
+  select(p.customdata);});
+ table.tBodies[0].addEventListener('click',function(ev){var r=ev.target.closest('tr');
+  if(r&&r.dataset.index!==undefined)select(parseInt(r.dataset.index,10));});})();
 """

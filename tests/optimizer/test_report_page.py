@@ -129,9 +129,15 @@ def test_report_takes_one_folder_and_no_flags(capsys):
 # -- in the browser ---------------------------------------------------------------------------
 
 @pytest.fixture(scope="module")
-def study_runs(fmu_path, tmp_path_factory) -> dict[str, Path]:
+def pareto_run(fmu_path, tmp_path_factory) -> Path:
+    return _run(STUDIES["pareto"], tmp_path_factory.mktemp("pareto"), fmu_path)
+
+
+@pytest.fixture(scope="module")
+def study_runs(fmu_path, tmp_path_factory, pareto_run) -> dict[str, Path]:
     out = tmp_path_factory.mktemp("studies")
-    return {name: _run(args, out / name, fmu_path) for name, args in STUDIES.items()}
+    return {name: pareto_run if name == "pareto" else _run(args, out / name, fmu_path)
+            for name, args in STUDIES.items()}
 
 
 @pytest.fixture(scope="module")
@@ -284,23 +290,13 @@ _HOVERS = {"paper": _convergence, "robust": lambda d: _convergence(d) + _per_sce
 def test_clicking_a_pareto_point_selects_its_design(study_runs, browser):
     """A real click on a front point (at its pixel): the panel shows that design and its
     table row is marked; its values are result.json's front's."""
-    from selenium.webdriver.common.action_chains import ActionChains
     from selenium.webdriver.support.ui import WebDriverWait
     run_dir = study_runs["pareto"]
     data = json.loads((run_dir / "result.json").read_text())
     _open(browser, run_dir / "report.html")
     fid = "fig-pareto"
     i = len(data["front"]) // 2
-    # the point's place on the screen, from the axes plotly drew
-    px, py = browser.execute_script(
-        "var gd=document.getElementById(arguments[0]),t=gd._fullData[0],L=gd._fullLayout;"
-        "var xa=L.xaxis,ya=L.yaxis,x=Array.from(t.x),y=Array.from(t.y);"
-        "return [xa._offset+xa.l2p(x[arguments[1]]),ya._offset+ya.l2p(y[arguments[1]])];",
-        fid, i)
-    svg = browser.find_element("css selector", f"#{fid} .main-svg")
-    origin = svg.rect
-    ActionChains(browser).move_to_element_with_offset(
-        svg, int(px - origin["width"] / 2), int(py - origin["height"] / 2)).click().perform()
+    _click_front_point(browser, fid, i)
     box = WebDriverWait(browser, 30).until(lambda d: d.find_element(
         "id", "pareto-selected") if "Selected" in d.find_element(
         "id", "pareto-selected").text else False)
@@ -317,6 +313,116 @@ def test_clicking_a_pareto_point_selects_its_design(study_runs, browser):
     xs = browser.execute_script("return Array.from(document.getElementById(arguments[0])"
                                 "._fullData[0].x);", fid)
     assert abs(xs[picked] - xs[i]) <= 0.05 * (max(xs) - min(xs) or 1)
+
+
+def _click_front_point(browser, fid: str, i: int) -> None:
+    """A real mouse click at front point ``i``'s pixel (from the axes plotly drew)."""
+    from selenium.webdriver.common.action_chains import ActionChains
+    px, py = browser.execute_script(
+        "var gd=document.getElementById(arguments[0]),t=gd._fullData[0],L=gd._fullLayout;"
+        "var xa=L.xaxis,ya=L.yaxis,x=Array.from(t.x),y=Array.from(t.y);"
+        "return [xa._offset+xa.l2p(x[arguments[1]]),ya._offset+ya.l2p(y[arguments[1]])];",
+        fid, i)
+    svg = browser.find_element("css selector", f"#{fid} .main-svg")
+    origin = svg.rect
+    ActionChains(browser).move_to_element_with_offset(
+        svg, int(px - origin["width"] / 2), int(py - origin["height"] / 2)).click().perform()
+
+
+def _selected_traces(browser, wait_for: str) -> list[dict]:
+    """The time-history panel's traces named ``wait_for`` once drawn (x, y, visible)."""
+    from selenium.webdriver.support.ui import WebDriverWait
+    return WebDriverWait(browser, 30).until(lambda d: d.execute_script(
+        "var n=arguments[0],gd=document.getElementById('fig-pareto-histories');"
+        "var t=gd._fullData.filter(function(t){return t.name===n;});"
+        "return t.length?t.map(function(t){return {x:Array.from(t.x),y:Array.from(t.y),"
+        "visible:t.visible};}):false;", wait_for))
+
+
+def _sig(v: float, digits: int) -> float:
+    return float(f"{v:.{digits}g}")
+
+
+@pytest.mark.browser
+def test_selecting_a_front_design_draws_its_recorded_time_histories(study_runs, browser):
+    """A real click on a front point, then on another design's table row: the time-history
+    panel draws that design's traces beside the knee's, each value one front_signals.json
+    recorded for it (read here as plain JSON), rounded as the page says, peaks kept."""
+    run_dir = study_runs["pareto"]
+    data = json.loads((run_dir / "result.json").read_text())
+    recorded = json.loads((run_dir / "front_signals.json").read_text())
+    outputs, knee = recorded["outputs"], data["knee"]
+    assert outputs == ["a_p_w", "DLC_r", "susp_defl_f"]  # the objectives' outputs
+    assert len(recorded["front"]) == len(data["front"]) and recorded["points"] == 300
+    page = (run_dir / "report.html").read_text()
+    assert "simulated at the end of the run" in page
+    _open(browser, run_dir / "report.html")
+    knee_name = f"knee (front index {knee})"
+    before = _selected_traces(browser, knee_name)
+    assert len(before) == len(outputs) and all(t["visible"] is True for t in before)
+    # the knee's traces hold its own samples (every one, or a 2000-sample envelope of them)
+    for t, o in zip(before, outputs):
+        samples = dict(zip(recorded["knee"]["time"], recorded["knee"][o]))
+        assert len(samples) == 10001 and 1000 < len(t["x"]) <= 2000
+        assert all(samples[x] == y for x, y in zip(t["x"], t["y"]))
+        assert max(t["y"]) == max(samples.values()) and min(t["y"]) == min(samples.values())
+
+    def check(i: int) -> None:
+        name = f"front index {i}"
+        traces = _selected_traces(browser, name)
+        assert len(traces) == len(outputs), traces
+        mine = recorded["front"][i]
+        for t, o in zip(traces, outputs):
+            assert t["visible"] is True and 100 < len(t["x"]) <= 300, (o, len(t["x"]))
+            shown = {_sig(x, 6): v for x, v in zip(mine["time"], mine[o])}
+            assert all(_sig(shown[x], 4) == y for x, y in zip(t["x"], t["y"])), o
+            # its peaks: the largest and smallest recorded values, rounded
+            assert max(t["y"]) == _sig(max(mine[o]), 4)
+            assert min(t["y"]) == _sig(min(mine[o]), 4)
+        # the knee's traces are still drawn beside it
+        assert len(_selected_traces(browser, knee_name)) == len(outputs)
+
+    i = next(j for j in (len(data["front"]) // 2, 0, 1) if j != knee)
+    _click_front_point(browser, "fig-pareto", i)
+    from selenium.webdriver.support.ui import WebDriverWait
+    picked = WebDriverWait(browser, 30).until(lambda d: d.execute_script(
+        "var r=document.querySelector('tr.selected');return r&&parseInt(r.dataset.index);"))
+    check(picked)
+    # a click on another design's row selects that design
+    other = next(j for j in range(len(data["front"])) if j not in (picked, knee))
+    browser.find_element("css selector", f'tr[data-index="{other}"] td').click()
+    check(other)
+    assert [r.get_attribute("data-index") for r in
+            browser.find_elements("css selector", "tr.selected")] == [str(other)]
+    logs = [e for e in browser.get_log("browser") if e["level"] in ("SEVERE", "WARNING")]
+    assert not logs, logs
+
+
+def test_report_on_a_copied_pareto_folder_writes_the_same_bytes(pareto_run, tmp_path):
+    """The Pareto page with its front's time histories comes from the folder alone."""
+    run_dir = pareto_run
+    before = _digests(run_dir)
+    assert "front_signals.json" in before
+    copy = tmp_path / "elsewhere" / run_dir.name
+    shutil.copytree(run_dir, copy)
+    for name in (*REPORT_FILES, "pareto.png", "hypervolume.png"):
+        (copy / name).unlink()
+    assert main(["report", str(copy)]) == 0
+    assert _digests(copy) == before
+
+
+def test_report_refuses_a_damaged_front_signals_json(pareto_run, tmp_path, capsys):
+    run_dir = pareto_run
+    copy = tmp_path / run_dir.name
+    shutil.copytree(run_dir, copy)
+    data = json.loads((copy / "front_signals.json").read_text())
+    data["front"][0]["a_p_w"] = data["front"][0]["a_p_w"][:-1]
+    (copy / "front_signals.json").write_text(json.dumps(data))
+    page = (copy / "report.html").read_bytes()
+    assert main(["report", str(copy)]) == 3
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "front_signals.json" in err and "differ in length" in err
+    assert (copy / "report.html").read_bytes() == page
 
 
 def test_report_md_shows_every_plot_and_flags_optima_on_the_box(paper_run):

@@ -137,11 +137,25 @@ def test_shipped_robust_study_end_to_end_and_one_vs_two_workers(fmu_path, tmp_pa
 PARETO = ["run", "pareto", "--swarm-size", "8", "--iterations", "4"]
 
 
-def test_shipped_pareto_study_end_to_end_and_one_vs_two_workers(fmu_path, tmp_path):
+def test_shipped_pareto_study_end_to_end_and_one_vs_two_workers(fmu_path, tmp_path, capsys):
     one = _run([*PARETO, "--fmu", str(fmu_path), "--workers", "1"], tmp_path / "1")
+    capsys.readouterr()
     two = _run([*PARETO, "--fmu", str(fmu_path), "--workers", "2"], tmp_path / "2")
-    for name in ("evaluations.csv", "pareto.csv", "history.csv"):
+    summary = capsys.readouterr().out
+    # the front's time histories, sampled on both workers, are those one worker samples
+    for name in ("evaluations.csv", "pareto.csv", "history.csv", "front_signals.json"):
         assert (one / name).read_bytes() == (two / name).read_bytes(), name
+    # the summary: each objective's reduction in its own unit, none for F (m/s², 1, m)
+    data = json.loads((two / "result.json").read_text())
+    base, knee = data["baseline"]["metrics"], data["front"][data["knee"]]["metrics"]
+    lines = summary.splitlines()
+    for name in ("a_p_w_rms", "DLC_r_final", "susp_defl_f_absmax"):
+        [line] = [x for x in lines if x.split()[:1] == [name]]
+        assert line.endswith(f"{100 * (base[name] - knee[name]) / base[name]:.1f} %"), line
+    [f_line] = [x for x in lines if x.split()[:1] == ["F"]]
+    assert "%" not in f_line
+    assert f_line.split()[-1] == f"{data['front'][data['knee']]['objective']:.6g}"
+    assert "(no reduction for F: it adds terms of different units)" in lines
     for name in ("pareto.png", "hypervolume.png", "report.md"):
         assert (one / name).stat().st_size > 0
     front = _csv(one / "pareto.csv")
@@ -187,7 +201,7 @@ def test_pareto_kill_9_then_resume_is_identical(fmu_path, tmp_path):
     args = [*PARETO, "--fmu", str(fmu_path)]
     cut = _kill_and_resume(args, tmp_path, kill_at=3)
     full = _run([*args, "--workers", "1"], tmp_path / "full")
-    for name in ("evaluations.csv", "pareto.csv", "history.csv"):
+    for name in ("evaluations.csv", "pareto.csv", "history.csv", "front_signals.json"):
         assert (cut / name).read_bytes() == (full / name).read_bytes(), name
 
 

@@ -254,7 +254,7 @@ def build(result, cfg, problem, trials, series, complete: bool = True) -> Page:
 #: What a run folder holds for a reader, in the order the page lists it (the resumable
 #: state, the lock and the page itself left out).
 _LISTED = ("report.md", "result.json", "evaluations.csv", "history.csv", "*.csv",
-           "signals.json", "*.png", "*.ssv", "*.ssp")
+           "signals.json", "front_signals.json", "*.png", "*.ssv", "*.ssp")
 
 
 def files_section(page: Page, run_dir: Path) -> None:

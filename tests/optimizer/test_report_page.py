@@ -425,6 +425,24 @@ def test_report_refuses_a_damaged_front_signals_json(pareto_run, tmp_path, capsy
     assert (copy / "report.html").read_bytes() == page
 
 
+def test_a_front_design_without_time_histories_is_said_so_on_the_page(pareto_run, tmp_path):
+    """A design whose end-of-run simulation failed is recorded as null: the page still
+    builds, and selecting it names the failure instead of drawing stale traces."""
+    import re
+    copy = tmp_path / pareto_run.name
+    shutil.copytree(pareto_run, copy)
+    data = json.loads((copy / "front_signals.json").read_text())
+    data["front"][1] = None
+    (copy / "front_signals.json").write_text(json.dumps(data))
+    assert main(["report", str(copy)]) == 0
+    page = (copy / "report.html").read_text()
+    [blob] = re.findall(r'<script type="application/json" id="fig-pareto-histories-data">'
+                        r"(.*?)</script>", page)
+    front = json.loads(blob)["front"]
+    assert len(front) == len(data["front"]) and front[1] is None and front[0] is not None
+    assert "its simulation failed" in page
+
+
 def test_report_md_shows_every_plot_and_flags_optima_on_the_box(paper_run):
     """Every PNG of the folder is embedded, and a design of note with a variable on a bound
     of the design box says so (the box, not the physics, stopped it there)."""

@@ -4,7 +4,8 @@
 Runs the paper campaign and each shipped study at a budget of a few minutes in all
 (``BUDGETS``) into a temporary folder, opens each run's page in Debian's headless chromium
 (selenium; ``apt-get install chromium chromium-driver``), scrolls to the study kind's section
-and saves the view as ``report-NAME.png``; prints each page's size and build time (the
+and saves the view as ``report-NAME.png`` (the Pareto page also with a design selected:
+``report-pareto-histories.png``); prints each page's size and build time (the
 ``report`` command on the finished folder). Not a test (pytest collects only ``test_*.py``).
 """
 from __future__ import annotations
@@ -28,6 +29,8 @@ BUDGETS = {
 #: The heading the screenshot starts at, per study (its kind's section).
 SECTION = {"paper": "Time-histories", "robust": "Every-measure-per-scenario",
            "pareto": "Pareto-front", "sensitivity": "Sensitivity", "seat-sweep": "Sweep"}
+#: The Pareto page's heading above a selected design's time histories (a second view).
+HISTORIES = "Time-histories-of-a-selected-design"
 
 
 def _browser():
@@ -67,6 +70,16 @@ def main(out: str = str(ROOT / "docs")) -> None:
             browser.save_screenshot(str(shot))
             print(f"{name}: {page.stat().st_size / 1e6:.2f} MB page, report in {took:.1f} s; "
                   f"{shot}")
+            if name == "pareto":  # a design selected: its time histories beside the knee's
+                browser.execute_script(
+                    "var rows=document.querySelectorAll('#table-front tbody tr');"
+                    "var r=Array.prototype.find.call(rows,function(r){"
+                    "return r.children[1].dataset.value==='0.0';});r.click();"
+                    "document.getElementById(arguments[0]).scrollIntoView();", HISTORIES)
+                time.sleep(0.5)
+                shot = out / "report-pareto-histories.png"
+                browser.save_screenshot(str(shot))
+                print(f"{name}: {shot}")
     finally:
         browser.quit()
         shutil.rmtree(work, ignore_errors=True)

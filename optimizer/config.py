@@ -21,7 +21,7 @@ from . import kinds, schema
 from .errors import ConfigError
 from .objective import Constraint, Measure, Objective, Term
 from .problem import Problem
-from .scenarios import Combine, Scenario, check_unique
+from .scenarios import Combine, Scenario, check_name, check_unique
 from .schema import key
 
 EXECUTORS = ("local", "dask", "serial")
@@ -198,29 +198,77 @@ def _lists(value, where, context) -> list:
     return value
 
 
-def _measure_dict(m: Measure) -> dict:
-    d = {"output": m.output, "reduction": m.reduction}
-    if m.running_output:
-        d["running_output"] = m.running_output
-    return d
+# The objective's and the scenarios' records know no configuration (objective.py and
+# scenarios.py are the algorithm's); their keys are stated here, beside the config's.
 
-
-def _measure(d: Any, where: str, extra: str | None = None, combine: bool = False
-             ) -> tuple[Measure, float]:
-    """``{output, reduction, running_output}`` (and ``extra``, a number, and ``combine``)."""
-    schema.table(d, where, {"output", "reduction", "running_output"}
-                 | ({extra, "combine"} if extra else set()) | ({"combine"} if combine else set()))
-    for k in ("output", "reduction") + ((extra,) if extra else ()):
-        if k not in d:
-            raise ConfigError(f"{where}.{k} is missing")
-    output = schema.variable(d["output"], f"{where}.output")
-    running = (schema.variable(d["running_output"], f"{where}.running_output")
-               if "running_output" in d else "")
+def _combine(value, where, context) -> Combine:
+    """A term's or a constraint's ``combine``: a rule of :mod:`optimizer.scenarios` that
+    names no other scenario than the study's."""
+    scenarios = context.get("scenarios", ())
+    if not scenarios:
+        raise ConfigError(f"{where} needs [[scenarios]] (it says how the scenarios' values "
+                          f"combine)")
+    c = Combine(schema.string(value, where))
     try:
-        m = Measure(output, d["reduction"], running)
+        c.check(list(scenarios), where)
     except ValueError as e:
-        raise ConfigError(f"{where}.{e}") from None
-    return m, (schema.number(d[extra], f"{where}.{extra}") if extra else 0.0)
+        raise ConfigError(str(e)) from None
+    return c
+
+
+schema.describe(Measure,
+                output=key(read=schema.variable),
+                reduction=key(),  # checked by Measure: "reduction = 'x' for output ..."
+                running_output=key(read=schema.variable, keep=bool))
+#: A combine rule is written as its string, and not at all for the default (``mean``).
+_COMBINE = dict(factory=Combine, read=_combine, write=lambda c: c.rule,
+                keep=lambda c: c.rule != Combine().rule)
+schema.describe(Term,
+                measure=key(inline=Measure),
+                weight=key(read=lambda v, where, c: schema.number(v, where)),
+                combine=key(**_COMBINE))
+schema.describe(Constraint,
+                measure=key(inline=Measure),
+                # max = L (or limit = L, the same) an upper limit, min = L a lower one
+                limit=key(name="bound", tags={"limit": "max", "max": "max", "min": "min"},
+                          tag="sense", read=lambda v, where, c: schema.number(v, where),
+                          hint="give exactly one of max = L (measure <= L; limit = L is the "
+                               "same) or min = L (measure >= L)"),
+                combine=key(**_COMBINE))
+schema.describe(Objective,
+                penalty=key(read=lambda v, where, c: schema.number(v, where, lo=0.0)),
+                terms=key(read=schema.tables(Term, empty="must list at least one term"),
+                          absent=[]),
+                constraints=key((), read=schema.tables(Constraint)))
+
+
+def _scenario_name(value, where, context) -> str:
+    name = schema.variable(value, where)
+    try:
+        check_name(name)
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+    return name
+
+
+schema.describe(Scenario,
+                name=key(read=_scenario_name, title=True),
+                weight=key(read=schema.positive),
+                parameters=key(read=lambda v, where, c: fixed_parameters(v, where, _names(c),
+                                                                         "a scenario")),
+                stop_time=key(read=schema.positive, keep=lambda t: t is not None),
+                data=key(read=schema.string, keep=bool))
+
+
+def _scenarios(value, where, context) -> tuple[Scenario, ...]:
+    out = schema.tables(Scenario, "must be a list of tables ([[scenarios]]), at least one",
+                        empty="must be a list of tables ([[scenarios]]), at least one"
+                        )(value, where, context)
+    try:
+        check_unique(out)
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+    return out
 
 
 @dataclass(frozen=True)
@@ -228,9 +276,8 @@ class ReportConfig:
     """What the report shows besides the objective: extra measures, signal plots, labels."""
     #: Recorded for every evaluation and reported, not part of F.
     measures: tuple[Measure, ...] = key(
-        (), read=lambda v, where, c: tuple(_measure(m, f"{where}[{i}]")[0]
-                                           for i, m in enumerate(_lists(v, where, c))),
-        write=lambda ms: [_measure_dict(m) for m in ms])
+        (), read=lambda v, where, c: tuple(schema.load(Measure, m, f"{where}[{i}]")
+                                           for i, m in enumerate(_lists(v, where, c))))
     figures: tuple[Figure, ...] = key(
         (), read=lambda v, where, c: tuple(schema.load(Figure, f, f"{where}[{i}]", c)
                                            for i, f in enumerate(_lists(v, where, c))))
@@ -289,44 +336,6 @@ def _design(value, where, context) -> tuple[DesignVariable, ...]:
     return tuple(out)
 
 
-def _combine(d: dict, where: str, scenarios: tuple[Scenario, ...]) -> Combine:
-    if "combine" not in d:
-        return Combine()
-    if not scenarios:
-        raise ConfigError(f"{where}.combine needs [[scenarios]] (it says how the scenarios' "
-                          f"values combine)")
-    if not isinstance(d["combine"], str):
-        raise ConfigError(f"{where}.combine = {d['combine']!r} must be a string")
-    c = Combine(d["combine"])
-    try:
-        c.check(list(scenarios), where)
-    except ValueError as e:
-        raise ConfigError(str(e)) from None
-    return c
-
-
-def _combine_dict(c: Combine) -> dict:
-    return {"combine": c.rule} if c.rule != "mean" else {}
-
-
-#: A constraint's bound: ``max`` (or ``limit``, the same) an upper limit, ``min`` a lower one.
-_BOUNDS = {"limit": "max", "max": "max", "min": "min"}
-
-
-def _constraint(d: dict, where: str, scenarios: tuple[Scenario, ...]) -> Constraint:
-    """``{output, reduction, max = L}`` (``limit = L`` is the same), or ``min = L``: exactly one."""
-    schema.table(d, where, {"output", "reduction", "running_output", "combine", *_BOUNDS})
-    given = [k for k in _BOUNDS if k in d]
-    if len(given) != 1:
-        what = (f"gives {' and '.join(given)}" if given else "gives no bound")
-        raise ConfigError(f"{where} {what}: give exactly one of max = L (measure <= L; "
-                          f"limit = L is the same) or min = L (measure >= L)")
-    bound = given[0]
-    measure, _ = _measure({k: v for k, v in d.items() if k != bound}, where, None, combine=True)
-    return Constraint(measure, schema.number(d[bound], f"{where}.{bound}"),
-                      _combine(d, where, scenarios), _BOUNDS[bound])
-
-
 #: ``objective`` when the config has none: refused, but by a kind that scores designs
 #: itself (a calibration: its residuals).
 _NO_OBJECTIVE = type("NoObjective", (), {})()
@@ -337,63 +346,7 @@ def _objective(value, where, context) -> Objective:
         if kinds.scores_itself(context[schema.TABLE].get("study")):
             return Objective((), ())
         raise ConfigError(f"{where} is missing")
-    d = schema.table(value, where, {"penalty", "terms", "constraints"})
-    scenarios = context.get("scenarios", ())
-    for k in ("terms", "constraints"):
-        if not isinstance(d.get(k, []), list) or not all(isinstance(x, dict)
-                                                         for x in d.get(k, [])):
-            raise ConfigError(f"{where}.{k} must be a list of tables")
-    terms = tuple(Term(*_measure(t, f"{where}.terms[{i}]", "weight"),
-                       _combine(t, f"{where}.terms[{i}]", scenarios))
-                  for i, t in enumerate(d.get("terms", [])))
-    if not terms:
-        raise ConfigError(f"{where}.terms must list at least one term")
-    constraints = tuple(_constraint(c, f"{where}.constraints[{i}]", scenarios)
-                        for i, c in enumerate(d.get("constraints", [])))
-    penalty = schema.number(d.get("penalty", 1.0), f"{where}.penalty", lo=0.0)
-    return Objective(terms, constraints, penalty)
-
-
-def _objective_dict(o: Objective) -> dict:
-    return {"penalty": o.penalty,
-            "terms": [{**_measure_dict(t.measure), "weight": t.weight, **_combine_dict(t.combine)}
-                      for t in o.terms],
-            "constraints": [{**_measure_dict(c.measure),
-                             ("limit" if c.sense == "max" else "min"): c.limit,
-                             **_combine_dict(c.combine)} for c in o.constraints]}
-
-
-def _scenarios(value, where, context) -> tuple[Scenario, ...]:
-    if not isinstance(value, list) or not value or not all(isinstance(x, dict) for x in value):
-        raise ConfigError(f"{where} must be a list of tables ([[scenarios]]), at least one")
-    names, out = _names(context), []
-    for i, s in enumerate(value):
-        at = f"{where}[{i}]"
-        schema.table(s, at, {"name", "weight", "parameters", "stop_time", "data"})
-        if "name" not in s:
-            raise ConfigError(f"{at}.name is missing")
-        name = schema.variable(s["name"], f"{at}.name")
-        at = f"{where}.{name}"
-        params = fixed_parameters(s.get("parameters", {}), f"{at}.parameters", names,
-                                  "a scenario")
-        weight = schema.positive(s.get("weight", 1.0), f"{at}.weight")
-        stop = schema.positive(s["stop_time"], f"{at}.stop_time") if "stop_time" in s else None
-        data = schema.string(s["data"], f"{at}.data") if "data" in s else ""
-        try:
-            out.append(Scenario(name, weight, params, stop, data))
-        except ValueError as e:  # the name's characters
-            raise ConfigError(str(e)) from None
-    try:
-        check_unique(out)
-    except ValueError as e:
-        raise ConfigError(str(e)) from None
-    return tuple(out)
-
-
-def _scenario_dict(s: Scenario) -> dict:
-    return {"name": s.name, "weight": s.weight, "parameters": dict(s.parameters),
-            **({"stop_time": s.stop_time} if s.stop_time is not None else {}),
-            **({"data": s.data} if s.data else {})}
+    return schema.load(Objective, value, where, context)
 
 
 def _point(value, where, context) -> dict[str, float]:
@@ -424,8 +377,8 @@ class CampaignConfig:
     fmu: FmuConfig = key(factory=FmuConfig, read=schema.nested(FmuConfig), needs=("design",))
     design: tuple[DesignVariable, ...] = key(
         read=_design, absent={}, write=lambda ds: {d.name: [d.lower, d.upper] for d in ds})
-    objective: Objective = key(read=_objective, write=_objective_dict, needs=("scenarios",),
-                               absent=_NO_OBJECTIVE, keep=lambda o: bool(o.terms))
+    objective: Objective = key(read=_objective, needs=("scenarios",), absent=_NO_OBJECTIVE,
+                               keep=lambda o: bool(o.terms))
     #: The default kind's settings (``[pso]``): every config holds them, whatever its kind
     #: (format 2 of the run folder writes them; a study of another kind ignores them).
     defaults: Any = key(name=kinds.DEFAULT, factory=lambda: _default_kind().settings_type(),
@@ -443,8 +396,7 @@ class CampaignConfig:
                              needs=("defaults", "objective"), write=_study_dict,
                              keep=lambda s: s.kind != kinds.DEFAULT)
     #: Every design is evaluated in each; empty: once, with ``[fmu]``'s parameters.
-    scenarios: tuple[Scenario, ...] = key((), read=_scenarios, needs=("design",), keep=bool,
-                                          write=lambda ss: [_scenario_dict(s) for s in ss])
+    scenarios: tuple[Scenario, ...] = key((), read=_scenarios, needs=("design",), keep=bool)
 
     @property
     def settings(self):

@@ -26,12 +26,18 @@ class Scenario:
     data: str = ""
 
     def __post_init__(self):
-        if not self.name or not self.name.replace("_", "").replace("-", "").isalnum():
-            raise ValueError(f"scenarios: name {self.name!r} must be letters, digits, '_' or '-'")
+        check_name(self.name)
         if not (math.isfinite(self.weight) and self.weight > 0):
             raise ValueError(f"scenarios.{self.name}.weight = {self.weight!r} must be > 0")
         if self.stop_time is not None and not (math.isfinite(self.stop_time) and self.stop_time > 0):
             raise ValueError(f"scenarios.{self.name}.stop_time = {self.stop_time!r} must be > 0")
+
+
+def check_name(name: str) -> None:
+    """Refuse a scenario name that is not letters, digits, ``_`` or ``-`` (it names files'
+    columns: ``C20.a_p_w_rms``)."""
+    if not name or not name.replace("_", "").replace("-", "").isalnum():
+        raise ValueError(f"scenarios: name {name!r} must be letters, digits, '_' or '-'")
 
 
 @dataclass(frozen=True)
@@ -40,10 +46,11 @@ class Combine:
     rule: str = "mean"
 
     def check(self, scenarios: list[Scenario], where: str) -> None:
-        """Refuse a rule that names no scenario of the study (one line, naming ``where``)."""
+        """Refuse a rule that names no scenario of the study (one line, naming ``where``, the
+        rule's key)."""
         names = [s.name for s in scenarios]
         if self.rule not in RULES and self.rule not in names:
-            raise ValueError(f"{where}.combine = {self.rule!r} must be one of "
+            raise ValueError(f"{where} = {self.rule!r} must be one of "
                              f"{', '.join(RULES + tuple(names))}")
 
     def apply(self, values: Mapping[str, float], scenarios: list[Scenario]) -> float:

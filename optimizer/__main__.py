@@ -242,8 +242,8 @@ class Simulate(Command):
                     design[p.name] = float(p.value)
                 else:
                     try:  # settable, as a fixed value of the config would have to be
-                        info._check_fixed(p.name, p.value,
-                                          f'{args.ssv}: <Parameter name="{p.name}">')
+                        info.check_fixed(p.name, p.value,
+                                         f'{args.ssv}: <Parameter name="{p.name}">')
                     except PlantError as e:
                         raise ConfigError(str(e)) from None
                     fixed[p.name] = p.value

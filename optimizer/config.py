@@ -210,7 +210,7 @@ def _combine(value, where, context) -> Combine:
                           f"combine)")
     c = Combine(schema.string(value, where))
     try:
-        c.check(list(scenarios), where)
+        c.check(list(scenarios), where.removesuffix(".combine"))  # it names the term
     except ValueError as e:
         raise ConfigError(str(e)) from None
     return c

@@ -207,9 +207,10 @@ class ModelInfo:
                              f"plant sets and reads scalar variables only, so it cannot be {what}")
         return v
 
-    def _check_fixed(self, name: str, value, where: str = "fmu.parameters") -> None:
-        """A fixed parameter: a settable variable of the FMU, given as its type needs, in its
-        range."""
+    def check_fixed(self, name: str, value, where: str = "fmu.parameters") -> None:
+        """Raise :class:`PlantError` unless ``value`` can fix parameter ``name`` (a value from
+        ``where``: ``[fmu.parameters]``, a scenario's, an SSP parameter set's): a settable
+        scalar variable of the FMU, given as its type needs, in its range."""
         v = self._scalar(name, where, "a fixed value")
         kind = _fixed_kind(v)
         if v.causality not in ("parameter", "input") or not kind:
@@ -270,7 +271,7 @@ class ModelInfo:
             for name, value in parameters:
                 if name in spec.design_names:  # it would be overwritten by every design
                     raise PlantError(f"{where}.{name}: a design variable cannot be fixed")
-                self._check_fixed(name, value, where)
+                self.check_fixed(name, value, where)
         for name, (lo, hi) in (bounds or {}).items():
             vmin, vmax = self._range(name)
             if lo < vmin or hi > vmax:

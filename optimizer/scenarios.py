@@ -46,11 +46,10 @@ class Combine:
     rule: str = "mean"
 
     def check(self, scenarios: list[Scenario], where: str) -> None:
-        """Refuse a rule that names no scenario of the study (one line, naming ``where``, the
-        rule's key)."""
+        """Refuse a rule that names no scenario of the study (one line, naming ``where``)."""
         names = [s.name for s in scenarios]
         if self.rule not in RULES and self.rule not in names:
-            raise ValueError(f"{where} = {self.rule!r} must be one of "
+            raise ValueError(f"{where}.combine = {self.rule!r} must be one of "
                              f"{', '.join(RULES + tuple(names))}")
 
     def apply(self, values: Mapping[str, float], scenarios: list[Scenario]) -> float:

@@ -225,13 +225,13 @@ _COMBINE = dict(factory=Combine, read=_combine, write=lambda c: c.rule,
                 keep=lambda c: c.rule != Combine().rule)
 schema.describe(Term,
                 measure=key(inline=Measure),
-                weight=key(read=lambda v, where, c: schema.number(v, where)),
+                weight=key(read=schema.finite),
                 combine=key(**_COMBINE))
 schema.describe(Constraint,
                 measure=key(inline=Measure),
                 # max = L (or limit = L, the same) an upper limit, min = L a lower one
                 limit=key(name="bound", tags={"limit": "max", "max": "max", "min": "min"},
-                          tag="sense", read=lambda v, where, c: schema.number(v, where),
+                          tag="sense", read=schema.finite,
                           hint="give exactly one of max = L (measure <= L; limit = L is the "
                                "same) or min = L (measure >= L)"),
                 combine=key(**_COMBINE))
@@ -260,10 +260,12 @@ schema.describe(Scenario,
                 data=key(read=schema.string, keep=bool))
 
 
+_SCENARIOS = "must be a list of tables ([[scenarios]]), at least one"
+
+
 def _scenarios(value, where, context) -> tuple[Scenario, ...]:
-    out = schema.tables(Scenario, "must be a list of tables ([[scenarios]]), at least one",
-                        empty="must be a list of tables ([[scenarios]]), at least one"
-                        )(value, where, context)
+    """``[[scenarios]]``, each name once."""
+    out = schema.tables(Scenario, _SCENARIOS, empty=_SCENARIOS)(value, where, context)
     try:
         check_unique(out)
     except ValueError as e:

@@ -6,8 +6,9 @@ fields, so the two directions cannot drift apart, and :func:`dump`'s output is w
 
 Every problem is one :class:`~optimizer.errors.ConfigError` naming the key's path
 (``report.figures[0].file``) and what it allows. The readers below (:func:`table`,
-:func:`number`, :func:`integer`, :func:`string`, :func:`variable`, :func:`parameter`) are
-what a field's reader is built from, and what a study kind reads its own table with.
+:func:`number`, :func:`finite`, :func:`integer`, :func:`string`, :func:`variable`,
+:func:`parameter`) are what a field's reader is built from, and what a study kind reads its
+own table with.
 
 A new key is one field; a new table is one dataclass of keys and a field that holds it. A
 dataclass defined where no configuration is known (an objective's term, a scenario) gets its
@@ -257,6 +258,11 @@ def number(value: Any, where: str, *, lo: float = -math.inf, hi: float = math.in
         left = "(" if open_lo else "["
         raise ConfigError(f"{where} = {value!r} must be in {left}{lo:g}, {hi:g}]")
     return float(value)
+
+
+def finite(value: Any, where: str, context: Mapping | None = None) -> float:
+    """A finite number (a reader)."""
+    return number(value, where)
 
 
 def positive(value: Any, where: str, context: Mapping | None = None) -> float:

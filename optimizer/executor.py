@@ -398,10 +398,11 @@ class WorkerPool(Executor):
         it fails, dies or hangs)."""
         return self.signals_each([(design, outputs, condition)])[0]
 
-    def signals_each(self, requests: Sequence[tuple[dict[str, float], list[str], int]]
-                     ) -> list[dict | None]:
+    def signals_each(self, requests: Sequence[tuple[dict[str, float], list[str], int]],
+                     every: int = 1) -> list[dict | None]:
         """:meth:`signals` of each ``(design, outputs, condition)``, in order, one request
-        per idle worker at a time (``None`` for one that fails, dies or hangs)."""
+        per idle worker at a time (``None`` for one that fails, dies or hangs), sampled
+        every ``every`` output intervals."""
         results: list[dict | None] = [None] * len(requests)
         pending = deque(range(len(requests)))
         busy: dict[int, tuple[_Worker, float]] = {}  # request -> (worker, deadline)
@@ -410,7 +411,7 @@ class WorkerPool(Executor):
                 if pending and all(w is not b for b, _ in busy.values()):
                     i = pending.popleft()
                     design, outputs, c = requests[i]
-                    w = self._send(w, ("signals", i, design, list(outputs), c))
+                    w = self._send(w, ("signals", i, design, list(outputs), c, every))
                     # Sampling makes many FMI calls per evaluation: a looser limit.
                     busy[i] = (w, time.monotonic()
                                + 10 * self.limit.limit(c, cold=c not in w.warm))

@@ -118,11 +118,13 @@ def thinned(signals: dict[str, np.ndarray], points: int) -> dict[str, np.ndarray
 @dataclass(frozen=True)
 class FrontHistories:
     """The time histories of a front's designs in one scenario, simulated at the end of
-    the run: every front design's thinned (:func:`thinned` to ``points``; ``None`` where
-    its simulation failed), the knee's and the baseline's with every sample."""
+    the run: every front design's sampled every ``interval`` seconds and thinned
+    (:func:`thinned` to ``points``; ``None`` where its simulation failed), the knee's and
+    the baseline's with every sample."""
     scenario: str  # "" without scenarios
     outputs: tuple[str, ...]
     points: int
+    interval: float  # between a front design's samples (s), before thinning
     front: tuple[dict[str, np.ndarray] | None, ...]
     knee: dict[str, np.ndarray] | None
     baseline: dict[str, np.ndarray] | None
@@ -133,7 +135,8 @@ class FrontHistories:
             return None if s is None else listed(s)
         write_json(Path(run_dir) / FRONT_FILE, {
             "format": FORMAT, "scenario": self.scenario, "outputs": list(self.outputs),
-            "points": self.points, "front": [out(s) for s in self.front],
+            "points": self.points, "interval": self.interval,
+            "front": [out(s) for s in self.front],
             "knee": out(self.knee), "baseline": out(self.baseline)}, indent=None)
 
     @classmethod
@@ -147,10 +150,12 @@ class FrontHistories:
         if not isinstance(data, dict) or data.get("format") != FORMAT:
             raise HistoriesError(f"{f} is not format {FORMAT} of this program")
         outputs, points, front = data.get("outputs"), data.get("points"), data.get("front")
+        interval = data.get("interval")
         if not (isinstance(data.get("scenario"), str) and isinstance(outputs, list)
                 and all(isinstance(o, str) for o in outputs) and isinstance(front, list)
-                and isinstance(points, int) and not isinstance(points, bool) and points > 0):
-            raise HistoriesError(f"{f} lacks its scenario, outputs, points or front")
+                and isinstance(points, int) and not isinstance(points, bool) and points > 0
+                and isinstance(interval, float) and math.isfinite(interval) and interval > 0):
+            raise HistoriesError(f"{f} lacks its scenario, outputs, points, interval or front")
 
         def signals(s, where: str):
             if s is None:
@@ -159,7 +164,7 @@ class FrontHistories:
             if set(arrays) != {"time", *outputs}:
                 raise HistoriesError(f"{f}: {where} does not hold the outputs {outputs}")
             return arrays
-        return cls(data["scenario"], tuple(outputs), points,
+        return cls(data["scenario"], tuple(outputs), points, interval,
                    tuple(signals(s, f"front[{i}]") for i, s in enumerate(front)),
                    signals(data.get("knee"), "knee"), signals(data.get("baseline"), "baseline"))
 

@@ -614,11 +614,11 @@ class FmuPlant:
         signals = dict(zip(self._signal_names, rows.T))
         return {m.name: _reduce(signals[m.output], m.reduction) for m in self._sampled}
 
-    def _sample(self, names: list[str], stop_time: float) -> np.ndarray:
-        """Numeric variables ``names`` at t = 0, h, 2h, ... stop_time (rows), after
-        initialization."""
-        h = self.spec.output_interval
-        n = int(round(stop_time / h))
+    def _sample(self, names: list[str], stop_time: float, every: int = 1) -> np.ndarray:
+        """Numeric variables ``names`` at t = 0, h, 2h, ... up to stop_time (rows), after
+        initialization; h is ``every`` output intervals."""
+        h = self.spec.output_interval * every
+        n = int(round(stop_time / h)) if every == 1 else int(stop_time / h + 1e-9)
         rows = [self._values(names)]
         for i in range(n):
             self._fmu.step(i * h, h)
@@ -626,14 +626,15 @@ class FmuPlant:
         return np.array(rows, dtype=float)
 
     def signals(self, design: dict[str, float], outputs: list[str],
-                condition: int = 0) -> dict[str, np.ndarray]:
+                condition: int = 0, every: int = 1) -> dict[str, np.ndarray]:
         """Time series of ``outputs`` for one design in condition ``condition``, sampled
-        every ``output_interval``."""
+        every ``every`` output intervals (each sample a communication point: coarser
+        sampling costs fewer FMI calls, never an interpolated value)."""
         values = [float(design[n]) for n in self.spec.design_names]
         setup = self._setups[condition]
         self._initialize(values, setup, setup.switched(outputs))
-        rows = self._sample(list(outputs), setup.stop_time)
-        out = {"time": np.arange(rows.shape[0]) * self.spec.output_interval}
+        rows = self._sample(list(outputs), setup.stop_time, every)
+        out = {"time": np.arange(rows.shape[0]) * (self.spec.output_interval * every)}
         out.update(zip(outputs, rows.T))
         return out
 

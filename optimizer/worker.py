@@ -7,7 +7,8 @@ Ctrl-C (the parent's to handle) and ends with ``os._exit`` after freeing its FMU
 that no exit-time code of an FMU binary runs.
 
 Messages (parent -> worker): the :class:`PlantSpec` first, then ``("evaluate", [(index,
-design, condition), ...])``, ``("signals", index, design, outputs, condition)`` or ``("stop",)``. Worker -> parent:
+design, condition), ...])``, ``("signals", index, design, outputs, condition, every)`` or
+``("stop",)``. Worker -> parent:
 ``("ready", pid)`` or ``("init_error", message)``, then ``("results", [(index, Evaluation,
 seconds), ...])`` once per chunk and ``("signals", index, series or None, reason)``. The count
 of evaluations started is kept in a shared 8-byte file instead of a message per evaluation:
@@ -70,9 +71,10 @@ def serve(conn, spec: PlantSpec, parent: int, progress: str) -> None:
                                  time.perf_counter() - t))
                 conn.send(("results", done))  # one message per chunk
             elif msg[0] == "signals":
-                _, index, design, outputs, condition = msg
+                _, index, design, outputs, condition, every = msg
                 try:
-                    conn.send(("signals", index, plant.signals(design, outputs, condition), ""))
+                    conn.send(("signals", index,
+                               plant.signals(design, outputs, condition, every), ""))
                 except Exception as e:  # a failing design simply has no curves
                     plant._reinstantiate()
                     conn.send(("signals", index, None, f"{type(e).__name__}: {e}"))

@@ -157,15 +157,20 @@ class ParetoStudy(StudyKind):
         if not self.front:
             return
         outputs = list(dict.fromkeys(t.measure.output for t in self.problem.objective.terms))
-        designs = [d.design for d in self.front]
-        if result.baseline is not None:
-            designs.append(result.baseline.design)
-        got = pool.signals_each([(d, outputs, 0) for d in designs])
-        front = got[:len(self.front)]
+        # A front design is sampled about twice as finely as its envelope keeps: each FMI
+        # step is a communication point, and a 200-design front at every output interval
+        # would cost minutes; the knee and the baseline keep every sample.
+        stop = (cfg.scenarios[0].stop_time if cfg.scenarios else None) or cfg.fmu.stop_time
+        every = max(1, int(round(stop / cfg.fmu.output_interval)) // (2 * HISTORY_POINTS))
+        front = pool.signals_each([(d.design, outputs, 0) for d in self.front], every)
+        full = pool.signals_each([(self.front[self.knee].design, outputs, 0)]
+                                 + ([(result.baseline.design, outputs, 0)]
+                                    if result.baseline is not None else []))
         FrontHistories(
             cfg.scenarios[0].name if cfg.scenarios else "", tuple(outputs), HISTORY_POINTS,
+            every * cfg.fmu.output_interval,
             tuple(None if s is None else thinned(s, HISTORY_POINTS) for s in front),
-            front[self.knee], got[-1] if result.baseline is not None else None,
+            full[0], full[1] if result.baseline is not None else None,
         ).write(run_dir)
         self.load_histories(run_dir)  # the page is drawn from the file, as report draws it
 
@@ -388,7 +393,8 @@ def _histories_figure(study: ParetoStudy, page, result, cfg) -> str | None:
               f"and recorded in `{FRONT_FILE}`: the knee's"
               + (f" and the {baseline} design's" if h.baseline is not None else "")
               + f" with every sample (drawn as an envelope of at most {TRACE_POINTS}), every "
-              f"front design's as an envelope of at most {h.points} samples per output "
+              f"front design's sampled every {h.interval * 1e3:g} ms and kept as an envelope "
+              f"of at most {h.points} samples per output "
               f"(minimum and maximum per bucket, so its peaks stay), shown with its values "
               f"rounded to {PAGE_DIGITS} significant digits.")
     fig = make_subplots(rows=len(h.outputs), cols=1, shared_xaxes=True, vertical_spacing=0.06)

@@ -33,6 +33,29 @@ def test_signals_of_many_designs_on_two_workers_are_one_plants_in_order(fmu_path
     assert not np.array_equal(got[0]["a_p_w"], got[2]["a_p_w"])
 
 
+def test_coarser_sampling_reads_the_full_records_samples(fmu_path):
+    """Sampling every 16th output interval (a front design's) gives the samples of the full
+    record at those times: each is a communication point of the same fixed-step integration,
+    not an interpolation. Equal to rounding only (1e-12 of the signal's peak; measured 2e-14):
+    the steps' start times are 16 ms sums in one, 1 ms sums in the other. The last sample is
+    within the stop time."""
+    cfg = config.named("pareto")
+    spec, _ = campaign.check(cfg, fmu_path)
+    design = dict(cfg.baseline)
+    with FmuPlant(spec) as plant:
+        full = plant.signals(design, OUTPUTS)
+        coarse = plant.signals(design, OUTPUTS, every=16)
+    n = len(full["time"]) - 1  # output intervals in the record
+    assert len(coarse["time"]) == n // 16 + 1
+    assert coarse["time"][-1] <= cfg.fmu.stop_time
+    assert np.allclose(coarse["time"], full["time"][::16][:len(coarse["time"])], rtol=0,
+                       atol=1e-12)
+    for name in OUTPUTS:
+        expected = full[name][::16][:len(coarse["time"])]
+        assert np.max(np.abs(coarse[name] - expected)) <= 1e-12 * np.max(np.abs(expected))
+        assert not np.array_equal(coarse[name], full[name][:len(coarse["time"])])
+
+
 def test_thinned_keeps_each_outputs_peaks_at_its_recorded_samples():
     rng = np.random.default_rng(3)
     n = 10001

@@ -354,6 +354,9 @@ def test_selecting_a_front_design_draws_its_recorded_time_histories(study_runs, 
     outputs, knee = recorded["outputs"], data["knee"]
     assert outputs == ["a_p_w", "DLC_r", "susp_defl_f"]  # the objectives' outputs
     assert len(recorded["front"]) == len(data["front"]) and recorded["points"] == 300
+    # a front design sampled every 16 ms (10 s at 1 ms, about twice the envelope's 300)
+    assert recorded["interval"] == 0.016 and "sampled every 16 ms" in \
+        (run_dir / "report.html").read_text()
     page = (run_dir / "report.html").read_text()
     assert "simulated at the end of the run" in page
     _open(browser, run_dir / "report.html")

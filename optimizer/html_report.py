@@ -28,7 +28,8 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from .atomic import atomic_write
-from .units import labelled, suffix, unit_of
+from .units import display as pretty_unit
+from .units import display_label, labelled, suffix, unit_of
 
 FILE = "report.html"
 #: The most samples a time-history trace holds on the page (an envelope keeps its peaks).
@@ -208,18 +209,6 @@ def src_of(result, label: str, report) -> tuple:
     return result.study.own_src()
 
 
-_POWER = re.compile(r"(?<=[A-Za-z])([23])(?=$|[/.])")
-_EXPONENT = re.compile(r"(?<=[A-Za-z])(\d+\.\d+)$")
-
-
-def pretty_unit(unit: str) -> str:
-    """A unit as a page shows it: ``m/s2`` as ``m/s²``, ``N.s/m`` as ``N·s/m``, ``m/s1.75``
-    as ``m/s^1.75`` (the figures' labels are written so; the FMU's strings stay in files)."""
-    unit = _EXPONENT.sub(r"^\1", unit)
-    return _POWER.sub(lambda m: "²" if m.group(1) == "2" else "³", unit).replace(".", "·") \
-        if "^" not in unit else unit.replace("N.s", "N·s")
-
-
 def build(result, cfg, problem, trials, series, complete: bool = True) -> Page:
     """The page of a run (``series``: the figures' time histories, as signals.json holds
     them; ``None``: the folder recorded none)."""
@@ -378,9 +367,13 @@ def histories_section(page: Page, result, cfg, series) -> None:
     page.text(f"Each trace holds at most {TRACE_POINTS} samples (per bucket the minimum and "
               f"the maximum, so the peaks stay); drag to zoom into a window, double-click "
               f"to zoom out. Every sample is in `signals.json`.")
+    from .default_fmu import lift_off_levels
+    from .outputs import plotted_designs
+    from .report import lift_off_lines
     for f in cfg.report.figures:
         shown = cfg.figure_scenario(f)
         designs = series.get(f.scenario, {})
+        levels = lift_off_levels(cfg, shown, plotted_designs(result, cfg.report))
         fig = make_subplots(rows=len(f.signals), cols=1, shared_xaxes=True,
                             vertical_spacing=0.06)
         for r, s in enumerate(f.signals, start=1):
@@ -392,9 +385,14 @@ def histories_section(page: Page, result, cfg, series) -> None:
                                          legendgroup=label, showlegend=r == 1,
                                          line=dict(width=1, color=_COLOURS[k % len(_COLOURS)]),
                                          hovertemplate=f"{label}<br>t = %{{x:.4g}} s<br>"
-                                                       f"{html.escape(s.label)} = %{{y:.6g}}"
-                                                       "<extra></extra>"), row=r, col=1)
-            fig.update_yaxes(title_text=s.label, row=r, col=1)
+                                                       f"{html.escape(display_label(s.label))}"
+                                                       " = %{y:.6g}<extra></extra>"),
+                              row=r, col=1)
+            for level, text in lift_off_lines(levels.get(s.output, {})):
+                fig.add_hline(y=level, line=dict(dash="dash", color="black", width=1),
+                              annotation_text=text, annotation_position="bottom left",
+                              row=r, col=1)
+            fig.update_yaxes(title_text=display_label(s.label), row=r, col=1)
         fig.update_xaxes(title_text="time (s)", row=len(f.signals), col=1)
         title = (f.title or f.file) + (f" (scenario {shown})" if shown else "")
         fig.update_layout(title=title, height=230 * len(f.signals) + 120,

@@ -11,6 +11,7 @@ from typing import Iterable
 
 import numpy as np
 
+from . import default_fmu
 from .config import CampaignConfig, ReportConfig
 from .objective import metric_name
 from .problem import Problem
@@ -107,10 +108,12 @@ def write_report(result: CampaignResult, cfg: CampaignConfig, problem: Problem,
     if record_series and series is not None and report.figures:
         histories.write(series, run_dir)
     result.study.plot(result, cfg, trials, run_dir)
+    designs = plotted_designs(result, report)
     for fig in report.figures if series is not None else ():
         shown = cfg.figure_scenario(fig)
         title = f"{fig.title} (scenario {shown})" if shown else fig.title
         plot_signals(series.get(fig.scenario, {}), [(s.output, s.label) for s in fig.signals],
-                     run_dir / fig.file, title.strip())
+                     run_dir / fig.file, title.strip(),
+                     default_fmu.lift_off_levels(cfg, shown, designs))
     atomic_write(run_dir / "report.md", report_markdown(result, cfg, problem, trials))
     html_report.write(result, cfg, problem, trials, series, run_dir)

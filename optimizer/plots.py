@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Mapping, Sequence
 import numpy as np
 
 from .atomic import atomic_write
+from .units import display, display_label
 
 if TYPE_CHECKING:
     # Only for the hints: importing sensitivity pulls in SALib, which a Pareto or sweep
@@ -178,6 +179,7 @@ def plot_pareto(F: np.ndarray, labels: Sequence[str], path: Path,
     k-vector, or ``knee`` is not an index into ``F``.
     """
     F = _front_array(F, labels)
+    labels = [display_label(label) for label in labels]
     k = F.shape[1]
     mk = _mark_arrays(marks, k)
     if knee is not None and not 0 <= int(knee) < len(F):
@@ -325,9 +327,10 @@ def _sweep_inputs(x, names: Sequence[str], y: Mapping[str, np.ndarray]
     return x, ys
 
 
-def _sweep_1d(ax, x: np.ndarray, v: np.ndarray, limit: float | None = None) -> None:
+def _sweep_1d(ax, x: np.ndarray, v: np.ndarray, limit: float | None = None,
+              sense: str = "max") -> None:
     """Measure against the variable, sorted by x, non-finite points dropped; a dashed
-    line at ``limit`` (a constraint's)."""
+    line at ``limit`` (a constraint's), and a note where it holds nowhere or everywhere."""
     ok = np.isfinite(x) & np.isfinite(v)
     order = np.argsort(x[ok], kind="stable")
     if ok.any():
@@ -336,6 +339,8 @@ def _sweep_1d(ax, x: np.ndarray, v: np.ndarray, limit: float | None = None) -> N
         _note(ax, "no finite value")
     if limit is not None:
         ax.axhline(limit, color="red", linestyle="--", linewidth=1, label=f"limit {limit:g}")
+        if ok.any():
+            _limit_note(ax, _violated(v[ok], limit, sense), limit)
     if (~ok).any():
         ax.plot([], [], " ", label=f"{int((~ok).sum())} non-finite dropped")
     if limit is not None or (~ok).any():
@@ -363,11 +368,61 @@ def _norm(v: np.ndarray):
     return None
 
 
+def _edges(values: np.ndarray) -> np.ndarray:
+    """Cell edges around sorted axis values: midway between neighbours, half a step beyond
+    the ends (one value: a unit-wide cell), as ``shading="nearest"`` draws them."""
+    if len(values) == 1:
+        return np.array([values[0] - 0.5, values[0] + 0.5])
+    mid = (values[1:] + values[:-1]) / 2
+    return np.concatenate([[2 * values[0] - mid[0]], mid, [2 * values[-1] - mid[-1]]])
+
+
+def _violated(v, limit: float, sense: str):
+    """Where the limit does not hold (``sense`` ``"max"``: the value must stay below it);
+    False where the value is masked or not finite."""
+    bad = (v > limit) if sense == "max" else (v < limit)
+    return np.ma.filled(bad, False) if np.ma.isMaskedArray(bad) else bad
+
+
+def _limit_note(ax, bad: np.ndarray, limit: float) -> bool:
+    """A note where the limit holds at every point or at none; whether it holds at some."""
+    if not bad.any():
+        _note(ax, f"limit {limit:g} holds at every point", y=0.1)
+    elif bad.all():
+        _note(ax, f"limit {limit:g} holds at no point", y=0.1)
+    return bool(bad.any() and not bad.all())
+
+
+def _feasible_outline(ax, ue: np.ndarray, we: np.ndarray, bad: np.ndarray,
+                      good: np.ndarray) -> None:
+    """The violated cells hatched, and the edges each shares with a cell where the limit
+    holds drawn white: the boundary of the sampled cells themselves, which has no stray
+    pieces an interpolated contour of a coarse grid would."""
+    from matplotlib.collections import LineCollection
+    from matplotlib.patches import Rectangle
+    for r, c in zip(*np.nonzero(bad)):
+        ax.add_patch(Rectangle((ue[c], we[r]), ue[c + 1] - ue[c], we[r + 1] - we[r],
+                               fill=False, hatch="//", edgecolor="black", linewidth=0,
+                               zorder=3))
+    rows, cols = bad.shape
+    segments = []
+    for r, c in zip(*np.nonzero(bad)):
+        if c + 1 < cols and good[r, c + 1]:
+            segments.append([(ue[c + 1], we[r]), (ue[c + 1], we[r + 1])])
+        if c > 0 and good[r, c - 1]:
+            segments.append([(ue[c], we[r]), (ue[c], we[r + 1])])
+        if r + 1 < rows and good[r + 1, c]:
+            segments.append([(ue[c], we[r + 1]), (ue[c + 1], we[r + 1])])
+        if r > 0 and good[r - 1, c]:
+            segments.append([(ue[c], we[r]), (ue[c + 1], we[r])])
+    ax.add_collection(LineCollection(segments, colors="white", linewidths=2, zorder=4))
+
+
 def _sweep_grid(fig, ax, x: np.ndarray, v: np.ndarray, u: np.ndarray, w: np.ndarray,
                 limit: float | None = None, sense: str = "max") -> None:
-    """A pcolormesh of the value on the full grid; non-finite cells stay blank; a white
-    contour where the value crosses ``limit`` (a constraint's), the side where it does
-    not hold hatched, and a note where it holds nowhere (or everywhere)."""
+    """A pcolormesh of the value on the full grid; non-finite cells stay blank. With a
+    constraint's ``limit``: the cells where it does not hold hatched, their border with the
+    cells where it holds white, and a note where it holds nowhere (or everywhere)."""
     z = np.full((len(w), len(u)), np.nan)
     z[np.searchsorted(w, x[:, 1]), np.searchsorted(u, x[:, 0])] = v
     z = np.ma.masked_invalid(z)
@@ -376,29 +431,51 @@ def _sweep_grid(fig, ax, x: np.ndarray, v: np.ndarray, u: np.ndarray, w: np.ndar
         return
     # "nearest" puts cell centres on the sampled points, so uneven grids are drawn right.
     mesh = ax.pcolormesh(u, w, z, shading="nearest", cmap="viridis", norm=_norm(v))
-    fig.colorbar(mesh, ax=ax)
+    _colorbar(fig, mesh, ax)
     if limit is None:
         return
-    bad = (z > limit) if sense == "max" else (z < limit)
-    if not bad.any():
-        _note(ax, f"limit {limit:g} holds at every point", y=0.1)
-    elif bad.all():
-        _note(ax, f"limit {limit:g} holds at no point", y=0.1)
-    elif len(u) > 1 and len(w) > 1:
-        ax.contour(u, w, z, levels=[limit], colors="white", linewidths=1.5)
-        ax.contourf(u, w, np.ma.masked_array(bad.astype(float), z.mask), levels=[0.5, 1.5],
-                    colors="none", hatches=["//"])
+    bad = _violated(z, limit, sense)
+    finite = ~np.ma.getmaskarray(z)
+    if _limit_note(ax, bad[finite], limit) or bad[finite].all():
+        _feasible_outline(ax, _edges(u), _edges(w), bad, finite & ~bad)
         ax.plot([], [], color="white", label=f"limit {limit:g} (hatched: violated)")
         _legend(ax)
 
 
-def _sweep_scatter(fig, ax, x: np.ndarray, v: np.ndarray) -> None:
-    """Points coloured by the value; non-finite values as grey crosses."""
+def _colorbar(fig, mappable, ax) -> None:
+    """A colour bar with plain tick labels (``2``, not ``2 x 10^0``); on a log scale only
+    the ticks at 1, 2 and 5 times a power of ten are labelled, so that none overlap."""
+    from matplotlib.ticker import FuncFormatter
+    bar = fig.colorbar(mappable, ax=ax)
+    if mappable.norm.__class__.__name__ != "LogNorm":
+        return
+
+    def plain(value, _):
+        if value <= 0:
+            return ""
+        mantissa = value / 10 ** math.floor(math.log10(value) + 1e-9)
+        return f"{value:g}" if min(abs(mantissa - m) for m in (1, 2, 5)) < 1e-6 else ""
+    bar.ax.yaxis.set_major_formatter(FuncFormatter(plain))
+    bar.ax.yaxis.set_minor_formatter(FuncFormatter(plain))
+
+
+def _sweep_scatter(fig, ax, x: np.ndarray, v: np.ndarray, limit: float | None = None,
+                   sense: str = "max") -> None:
+    """Points coloured by the value; non-finite values as grey crosses; with a
+    constraint's ``limit``, the points where it does not hold ringed (and a note where it
+    holds nowhere or everywhere)."""
     ok = np.isfinite(v) & np.all(np.isfinite(x), axis=1)
     bad = ~np.isfinite(v) & np.all(np.isfinite(x), axis=1)
     if ok.any():
         sc = ax.scatter(x[ok, 0], x[ok, 1], c=v[ok], s=22, cmap="viridis", norm=_norm(v[ok]))
-        fig.colorbar(sc, ax=ax)
+        _colorbar(fig, sc, ax)
+        if limit is not None:
+            out = _violated(v[ok], limit, sense)
+            _limit_note(ax, out, limit)
+            if out.any():
+                ax.scatter(x[ok][out, 0], x[ok][out, 1], s=70, facecolors="none",
+                           edgecolors="black", label=f"violates limit {limit:g}")
+                _legend(ax)
     else:
         _note(ax, "no finite value")
     if bad.any():
@@ -428,25 +505,29 @@ def plot_sweep(x: np.ndarray, names: Sequence[str], y: Mapping[str, np.ndarray],
     have n values.
     """
     x, ys = _sweep_inputs(x, names, y)
+    names = [display_label(n) for n in names]
     fig, axes = _grid(len(ys))
     if not ys:
         _note(axes[0], "no measures")
     grid = _full_grid(x) if x.shape[1] == 2 else None
     for ax, (name, v) in zip(axes, ys.items()):
-        ax.set_title(name, fontsize=10)
+        ax.set_title(display_label(name), fontsize=10)
         ax.set_xlabel(names[0])
         if x.shape[1] == 1:
-            _sweep_1d(ax, x[:, 0], v, (limits or {}).get(name))
-            ax.set_ylabel(name)
+            _sweep_1d(ax, x[:, 0], v, (limits or {}).get(name),
+                      (senses or {}).get(name, "max"))
+            ax.set_ylabel(display_label(name))
             ax.grid(True, alpha=0.3)
         elif grid is not None:
             _sweep_grid(fig, ax, x, v, *grid, limit=(limits or {}).get(name),
                         sense=(senses or {}).get(name, "max"))
             ax.set_ylabel(names[1])
         else:
-            _sweep_scatter(fig, ax, x, v)
+            _sweep_scatter(fig, ax, x, v, limit=(limits or {}).get(name),
+                           sense=(senses or {}).get(name, "max"))
             ax.set_ylabel(names[1])
         if x.shape[1] == 2:
+            ax.tick_params(axis="x", labelrotation=30)
             for n, (label, at) in enumerate((marks or {}).items()):
                 ax.scatter([at[0]], [at[1]], s=120, marker="*XP"[n % 3], color="tab:red"
                            if n == 0 else "black", edgecolor="white", zorder=6, label=label)
@@ -467,7 +548,7 @@ def plot_fit(time: np.ndarray, signals: Sequence[tuple[str, str, np.ndarray, Map
     axes = fig.subplots(2 * max(len(signals), 1), 1, sharex=True, squeeze=False)[:, 0]
     for k, (output, unit, measured, simulated) in enumerate(signals):
         ax, res = axes[2 * k], axes[2 * k + 1]
-        label = f"{output} ({unit})" if unit else output
+        label = f"{output} ({display(unit)})" if unit else output
         ax.plot(time, measured, ".", markersize=2, color="black", label="measured")
         for i, (name, sim) in enumerate(simulated.items()):
             ax.plot(time, sim, linewidth=1, label=name, linestyle="-" if i == 0 else "--")
@@ -477,7 +558,8 @@ def plot_fit(time: np.ndarray, signals: Sequence[tuple[str, str, np.ndarray, Map
         first = next(iter(simulated), None)
         if first is not None:
             res.plot(time, simulated[first] - measured, linewidth=0.8)
-            res.set_ylabel(f"residual, {first}" + (f" ({unit})" if unit else ""), fontsize=8)
+            res.set_ylabel(f"residual, {first}" + (f" ({display(unit)})" if unit else ""),
+                           fontsize=8)
         res.axhline(0.0, color="gray", linewidth=0.8)
         res.grid(True, alpha=0.3)
     axes[-1].set_xlabel("time (s)")

@@ -102,11 +102,22 @@ def bounds_lines(result, cfg, cols) -> list[str]:
 
 def _figures(cfg) -> list[str]:
     """The configured signal figures, each under the scenario it was simulated in."""
+    from .default_fmu import lift_off_levels
     lines = ["## Figures", ""]
     for f in cfg.report.figures:
-        where = f" (scenario `{cfg.figure_scenario(f)}`)" if cfg.scenarios else ""
+        shown = cfg.figure_scenario(f)
+        where = f" (scenario `{shown}`)" if cfg.scenarios else ""
         lines += [f"`{f.file}`: {f.title or ', '.join(s.label for s in f.signals)}{where}", "",
                   f"![{f.title or f.file}]({f.file})", ""]
+        stop = next((s.stop_time for s in cfg.scenarios if s.name == shown), None)
+        if (cfg.fmu.stop_time if stop is None else stop) > WINDOW:
+            lines += [f"The record is longer than {WINDOW:g} s: the figure shows the "
+                      f"{WINDOW:g} s around the largest excursion of `{f.signals[0].output}` "
+                      f"(its title names them); `report.html` has the whole record.", ""]
+        known = [f"`{s.output}`" for s in f.signals if s.output in lift_off_levels(cfg, shown, {})]
+        if known:
+            lines += [f"Dashed on {', '.join(known)}: where the wheel lifts off (the dynamic tire "
+                      "force at minus the static load, from the run's masses and geometry).", ""]
     return lines
 
 
@@ -267,26 +278,102 @@ def plot_convergence(history: list[dict], path: Path,
     plt.close(fig)
 
 
+#: A signal figure (PNG) of a longer record shows a window this long (s); the page keeps
+#: every sample, zoomable.
+WINDOW = 10.0
+
+
+def record_span(series: dict[str, dict[str, np.ndarray]]) -> tuple[float, float] | None:
+    """The first and last time over the designs' records; ``None`` without samples."""
+    times = [np.asarray(s["time"], float) for s in series.values() if len(s["time"])]
+    if not times:
+        return None
+    return float(min(t[0] for t in times)), float(max(t[-1] for t in times))
+
+
+def window(series: dict[str, dict[str, np.ndarray]], output: str,
+           length: float = WINDOW) -> tuple[float, float] | None:
+    """The ``length`` s a figure of a record longer than that shows: centred on the time of
+    the largest excursion ``|y - mean(y)|`` of ``output`` over the designs (finite samples),
+    moved inside the record; ``None`` for a record no longer than ``length``."""
+    span = record_span(series)
+    if span is None or span[1] - span[0] <= length:
+        return None
+    largest, at = -1.0, span[0] + length / 2
+    for s in series.values():
+        if output not in s:
+            continue
+        y = np.asarray(s[output], float)
+        ok = np.isfinite(y)
+        if not ok.any():
+            continue
+        excursion = np.where(ok, np.abs(y - y[ok].mean()), -1.0)
+        i = int(np.argmax(excursion))
+        if excursion[i] > largest:
+            largest, at = float(excursion[i]), float(np.asarray(s["time"], float)[i])
+    start = min(max(at - length / 2, span[0]), span[1] - length)
+    return start, start + length
+
+
+def lift_off_lines(levels: dict[str, float], unit: str = "N") -> list[tuple[float, str]]:
+    """The lift-off lines of one panel from ``{design label: level}``: one line where every
+    design's static load is the same, else one per level naming its designs."""
+    by_level: dict[float, list[str]] = {}
+    for label, level in levels.items():
+        by_level.setdefault(level, []).append(label)
+    if len(by_level) == 1:
+        level = next(iter(by_level))
+        return [(level, f"wheel lift-off: dynamic force = -static load = {level:.0f} {unit}")]
+    return [(level, f"lift-off of {', '.join(labels)}: {level:.0f} {unit}")
+            for level, labels in by_level.items()]
+
+
 def plot_signals(series: dict[str, dict[str, np.ndarray]], outputs: list[tuple[str, str]],
-                 path: Path, title: str) -> None:
+                 path: Path, title: str,
+                 levels: dict[str, dict[str, float]] | None = None) -> None:
     """One panel per ``(output, label)``, one line per design (as the paper's Figs. 2 and 3);
-    one legend above the panels, where it covers no data."""
+    one legend above the panels, where it covers no data. A record longer than
+    :data:`WINDOW` is shown in the window :func:`window` picks on the first output, named
+    in the title. ``levels``: per output, each design's lift-off level (the static load's
+    negative, :func:`optimizer.default_fmu.lift_off_levels`), drawn as a dashed line and
+    labelled. Dense traces are layered: the first design wide and light underneath, the
+    others thinner on top, so that no curve hides another."""
+    from .units import display_label
     plt = _figure()
     fig, axes = plt.subplots(len(outputs), 1, figsize=(7, 2.6 * len(outputs) + 0.5),
                              sharex=True, squeeze=False)
+    shown = window(series, outputs[0][0]) if outputs else None
     dense = max((len(s["time"]) for s in series.values()), default=0) > 4000
     for ax, (name, label) in zip(axes[:, 0], outputs):
-        for design, s in series.items():
-            if name in s:
-                ax.plot(s["time"], s[name], label=design, linewidth=0.7 if dense else 1.5,
-                        alpha=0.85 if dense else 1.0)
-        ax.set_ylabel(label)
+        for k, (design, s) in enumerate(series.items()):
+            if name not in s:
+                continue
+            t, y = np.asarray(s["time"], float), np.asarray(s[name], float)
+            if shown is not None:
+                inside = (t >= shown[0]) & (t <= shown[1])
+                t, y = t[inside], y[inside]
+            style = ({"linewidth": 1.8, "alpha": 0.45} if k == 0 else
+                     {"linewidth": 0.8, "alpha": 0.9}) if dense else {"linewidth": 1.5, "alpha": 1.0}
+            ax.plot(t, y, label=design, color=f"C{k % 10}", zorder=2 + k, **style)
+        for level, text in lift_off_lines((levels or {}).get(name, {})):
+            ax.axhline(level, color="black", linestyle="--", linewidth=1, zorder=1)
+            ax.annotate(text, (0.01, level), xycoords=("axes fraction", "data"),
+                        xytext=(0, 3), textcoords="offset points", fontsize=7, va="bottom",
+                        zorder=20, bbox={"facecolor": "white", "edgecolor": "none",
+                                         "alpha": 0.8, "pad": 1})
+        ax.set_ylabel(display_label(label))
         ax.grid(True, alpha=0.3)
+    if shown is not None:
+        axes[-1, 0].set_xlim(*shown)
+        start, end = record_span(series)
+        title = (f"{title}\n{shown[1] - shown[0]:g} s of {end - start:g} s: "
+                 f"t = {shown[0]:.4g} to {shown[1]:.4g} s, around the largest excursion of "
+                 f"{display_label(outputs[0][1])}")
     axes[-1, 0].set_xlabel("time (s)")
     handles, labels = axes[0, 0].get_legend_handles_labels()
-    fig.suptitle(title)
+    fig.suptitle(title, **({} if shown is None else {"fontsize": 10}))
     height = 2.6 * len(outputs) + 0.5
-    top = 1 - 0.4 / height
+    top = 1 - (0.4 if shown is None else 0.6) / height
     if handles:
         fig.legend(handles, labels, loc="upper center", ncol=min(len(labels), 3), fontsize=8,
                    bbox_to_anchor=(0.5, top), frameon=False)

@@ -8,6 +8,7 @@ Dimensionless values (unit ``1``) and variables without a unit show none.
 """
 from __future__ import annotations
 
+import re
 from typing import Any, Iterable, Mapping
 
 from .objective import Measure
@@ -50,3 +51,27 @@ def suffix(key: str, table: Mapping[str, str]) -> str:
 def labelled(key: str, table: Mapping[str, str]) -> str:
     """``key (unit)``, or ``key`` alone without a unit."""
     return key + suffix(key, table)
+
+
+_POWER = re.compile(r"(?<=[A-Za-z])([23])(?=$|[/.])")
+_CARET = re.compile(r"\^([23])(?![\d.])")
+_EXPONENT = re.compile(r"(?<=[A-Za-z])(\d+\.\d+)$")
+#: A label's trailing unit, ``"seat acc. (m/s2)"``: one word starting with a letter.
+_LABEL_UNIT = re.compile(r"\(([A-Za-z][A-Za-z0-9./^*·²³-]*)\)$")
+
+
+def display(unit: str) -> str:
+    """A unit as figures and the page show it, one spelling for the FMU's strings and the
+    configs' labels: ``m/s2`` and ``m/s^2`` as ``m/s²``, ``N.s/m`` as ``N·s/m``, ``m/s1.75``
+    as ``m/s^1.75`` (files, tables of numbers and printed lines keep the FMU's strings)."""
+    unit = _CARET.sub(lambda m: "²" if m.group(1) == "2" else "³", unit)
+    unit = _EXPONENT.sub(r"^\1", unit)
+    if "^" in unit:
+        return unit.replace("N.s", "N·s")
+    return _POWER.sub(lambda m: "²" if m.group(1) == "2" else "³", unit).replace(".", "·")
+
+
+def display_label(label: str) -> str:
+    """A label with its trailing ``(unit)`` spelled by :func:`display`: ``"seat acc. (m/s2)"``
+    as ``"seat acc. (m/s²)"``; a label without one as it is."""
+    return _LABEL_UNIT.sub(lambda m: f"({display(m.group(1))})", label.rstrip())

@@ -7,7 +7,6 @@ import dataclasses
 from pathlib import Path
 from types import SimpleNamespace
 
-import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 from matplotlib.collections import LineCollection, QuadMesh
@@ -16,6 +15,7 @@ from matplotlib.patches import Rectangle
 
 from optimizer import config, default_fmu, html_report, plots, report
 from optimizer.units import display, display_label
+from tests.optimizer.test_plots import figures, no_open_figures  # noqa: F401 (fixtures)
 
 STUDIES = Path(config.__file__).parent / "studies"
 
@@ -32,16 +32,9 @@ def static_by_hand(m_p: float = M_P, g: float = G) -> tuple[float, float]:
             g * (M_WR + (M_V * L_F + m_p * (L_F - L_P)) / L))
 
 
-@pytest.fixture(autouse=True)
-def no_open_figures():
-    plt.close("all")
-    yield
-    assert plt.get_fignums() == []
-
-
 @pytest.fixture
 def signal_figures(monkeypatch):
-    """The figures :func:`report.plot_signals` saves."""
+    """The figures :func:`report.plot_signals` saves (``figures``: those of :mod:`plots`)."""
     seen = []
     save = report._save
 
@@ -49,18 +42,6 @@ def signal_figures(monkeypatch):
         seen.append(fig)
         save(fig, path)
     monkeypatch.setattr(report, "_save", spy)
-    return seen
-
-
-@pytest.fixture
-def sweep_figures(monkeypatch):
-    seen = []
-    save = plots._save
-
-    def spy(fig, path, title):
-        seen.append(fig)
-        save(fig, path, title)
-    monkeypatch.setattr(plots, "_save", spy)
     return seen
 
 
@@ -218,14 +199,14 @@ def test_labels_show_their_unit_one_way(label, shown):
     assert display_label(label) == shown
 
 
-def test_pareto_and_sweep_labels_use_the_same_spelling(tmp_path, sweep_figures):
+def test_pareto_and_sweep_labels_use_the_same_spelling(tmp_path, figures):
     plots.plot_pareto([[1.0, 2.0], [2.0, 1.0]], ["a_p_w_rms (m/s2)", "x (N.s/m)"],
                       tmp_path / "p.png")
-    ax = sweep_figures[0].axes[0]
+    ax = figures[0].axes[0]
     assert (ax.get_xlabel(), ax.get_ylabel()) == ("a_p_w_rms (m/s²)", "x (N·s/m)")
     x = np.array([[u, w] for w in (0.0, 1.0) for u in (1.0, 2.0)])
     plots.plot_sweep(x, ["k (N/m)", "c (N.s/m)"], {"a (m/s2)": x[:, 0]}, tmp_path / "s.png")
-    ax = sweep_figures[1].axes[0]
+    ax = figures[1].axes[0]
     assert (ax.get_title(), ax.get_ylabel()) == ("a (m/s²)", "c (N·s/m)")
 
 
@@ -243,12 +224,12 @@ def hatched(ax) -> list[tuple[float, float, float, float]]:
                   for p in ax.patches if isinstance(p, Rectangle) and p.get_hatch() == "//")
 
 
-def test_violated_cells_are_hatched_and_outlined_on_the_cell_edges(tmp_path, sweep_figures):
+def test_violated_cells_are_hatched_and_outlined_on_the_cell_edges(tmp_path, figures):
     # Only the corner (u = 4, w = 30) breaks v <= 5; a contour of this coarse field would
     # cut across cells, the outline follows the cell's own edges (3 to 5, 25 to 35).
     x, v = grid([[1, 2, 3], [2, 3, 4], [3, 4, 9]])
     plots.plot_sweep(x, ["u", "w"], {"v": v}, tmp_path / "s.png", limits={"v": 5.0})
-    ax = sweep_figures[0].axes[0]
+    ax = figures[0].axes[0]
     assert hatched(ax) == [(3.0, 25.0, 2.0, 10.0)]
     outline = [c for c in ax.collections if isinstance(c, LineCollection)
                and not isinstance(c, ContourSet)]
@@ -258,10 +239,10 @@ def test_violated_cells_are_hatched_and_outlined_on_the_cell_edges(tmp_path, swe
     assert any(isinstance(c, QuadMesh) for c in ax.collections)
 
 
-def test_a_violated_cell_inside_is_outlined_on_its_four_edges(tmp_path, sweep_figures):
+def test_a_violated_cell_inside_is_outlined_on_its_four_edges(tmp_path, figures):
     x, v = grid([[1, 1, 1], [1, 9, 1], [1, 1, 1]])
     plots.plot_sweep(x, ["u", "w"], {"v": v}, tmp_path / "s.png", limits={"v": 5.0})
-    ax = sweep_figures[0].axes[0]
+    ax = figures[0].axes[0]
     assert hatched(ax) == [(1.5, 15.0, 1.5, 10.0)]
     outline = [c for c in ax.collections if isinstance(c, LineCollection)
                and not isinstance(c, ContourSet)]
@@ -271,35 +252,35 @@ def test_a_violated_cell_inside_is_outlined_on_its_four_edges(tmp_path, sweep_fi
 
 
 def test_a_limit_that_holds_nowhere_leaves_a_note_and_every_cell_hatched(tmp_path,
-                                                                         sweep_figures):
+                                                                         figures):
     x, v = grid(np.full((3, 3), 10.0))
     plots.plot_sweep(x, ["u", "w"], {"v": v, "m": v}, tmp_path / "s.png",
                      limits={"v": 5.0, "m": 20.0}, senses={"m": "min"})
-    v_ax, m_ax = sweep_figures[0].axes[:2]
+    v_ax, m_ax = figures[0].axes[:2]
     assert (v_ax.get_title(), m_ax.get_title()) == ("v", "m")
     assert [t.get_text() for t in v_ax.texts] == ["limit 5 holds at no point"]
     assert [t.get_text() for t in m_ax.texts] == ["limit 20 holds at no point"]
     assert len(hatched(v_ax)) == len(hatched(m_ax)) == 9
 
 
-def test_a_sense_min_limit_hatches_the_low_side(tmp_path, sweep_figures):
+def test_a_sense_min_limit_hatches_the_low_side(tmp_path, figures):
     x, v = grid([[1, 2, 3], [2, 3, 4], [3, 4, 9]])
     plots.plot_sweep(x, ["u", "w"], {"v": v}, tmp_path / "s.png", limits={"v": 2.5},
                      senses={"v": "min"})
-    ax = sweep_figures[0].axes[0]
+    ax = figures[0].axes[0]
     assert hatched(ax) == [(0.5, 5.0, 1.0, 10.0), (0.5, 15.0, 1.0, 10.0), (1.5, 5.0, 1.5, 10.0)]
 
 
 def test_scattered_and_one_variable_sweeps_note_a_limit_that_holds_nowhere(tmp_path,
-                                                                            sweep_figures):
+                                                                            figures):
     x = np.array([[1.0, 1.0], [2.0, 3.0], [5.0, 2.0]])
     plots.plot_sweep(x, ["u", "w"], {"v": [7.0, 8.0, 9.0]}, tmp_path / "s.png",
                      limits={"v": 5.0})
-    ax = sweep_figures[0].axes[0]
+    ax = figures[0].axes[0]
     assert [t.get_text() for t in ax.texts] == ["limit 5 holds at no point"]
     plots.plot_sweep([1.0, 2.0, 3.0], ["u"], {"v": [7.0, 8.0, 9.0]}, tmp_path / "t.png",
                      limits={"v": 5.0})
-    ax = sweep_figures[1].axes[0]
+    ax = figures[1].axes[0]
     assert [t.get_text() for t in ax.texts] == ["limit 5 holds at no point"]
 
 

@@ -18,7 +18,7 @@ import os
 import sys
 import time
 from pathlib import Path
-from typing import Mapping
+from typing import Iterable, Mapping
 
 from .config import CampaignConfig, ConfigError
 from .config import paper as paper_config
@@ -147,25 +147,33 @@ def check_ride_measures(cfg: CampaignConfig) -> None:
                               f"(the FMU reads 0 there): set ride_measures = 1 or drop them")
 
 
-def lift_off_levels(cfg: CampaignConfig, scenario: str,
-                    designs: Mapping[str, Mapping[str, float]]) -> dict[str, dict[str, float]]:
-    """Where each design's wheels leave the ground, in the outputs that show it:
-    ``{output: {design label: level}}``. The project's FMU declares ``F_tire_f`` and
-    ``F_tire_r`` as the dynamic tire forces (compression positive, the total being the
-    static load plus them), so a wheel lifts off where its dynamic force reaches minus its
-    static load; that load is the model core's (:func:`fmu_src.model.static_loads`) for the
-    parameters the run set in ``scenario`` (``[fmu.parameters]``, the scenario's over them,
-    then the design's). Another FMU's static load is not known: ``{}``."""
-    if cfg.fmu.path:
+#: The project's FMU's dynamic tire forces (``fmu_src.model.TIRE_FORCE_NAMES``, named here so
+#: that a figure without them does not import the model core and numba).
+TIRE_FORCES = ("F_tire_f", "F_tire_r")
+
+
+def lift_off_levels(cfg: CampaignConfig, scenario: str, designs: Mapping[str, Mapping[str, float]],
+                    outputs: Iterable[str]) -> dict[str, dict[str, float]]:
+    """Where each design's wheels leave the ground, in those of ``outputs`` that show it:
+    ``{output: {design label: level}}`` (without designs, ``{output: {}}`` still names the
+    outputs that have one). The project's FMU declares ``F_tire_f`` and ``F_tire_r`` as the
+    dynamic tire forces (compression positive, the total being the static load plus them),
+    so a wheel lifts off where its dynamic force reaches minus its static load; that load is
+    the model core's (:func:`fmu_src.model.static_loads`) for the parameters the run set in
+    ``scenario`` (``[fmu.parameters]``, the scenario's over them, then the design's).
+    Another FMU's static load is not known: ``{}``."""
+    shown = [name for name in TIRE_FORCES if name in set(outputs)]
+    if cfg.fmu.path or not shown:
         return {}
     from fmu_src.model import TIRE_FORCE_NAMES, parameter_tuple, static_loads
     fixed = dict(cfg.fmu.parameters)
     for s in cfg.scenarios:
         if s.name == scenario:
             fixed.update(s.parameters)
-    out: dict[str, dict[str, float]] = {name: {} for name in TIRE_FORCE_NAMES}
+    out: dict[str, dict[str, float]] = {name: {} for name in shown}
     for label, design in designs.items():
         values = {k: v for k, v in {**fixed, **design}.items() if not isinstance(v, str)}
         for name, load in zip(TIRE_FORCE_NAMES, static_loads(parameter_tuple(values))):
-            out[name][label] = -float(load)
+            if name in out:
+                out[name][label] = -float(load)
     return out

@@ -373,7 +373,8 @@ def histories_section(page: Page, result, cfg, series) -> None:
     for f in cfg.report.figures:
         shown = cfg.figure_scenario(f)
         designs = series.get(f.scenario, {})
-        levels = lift_off_levels(cfg, shown, plotted_designs(result, cfg.report))
+        levels = lift_off_levels(cfg, shown, plotted_designs(result, cfg.report),
+                                 [s.output for s in f.signals])
         fig = make_subplots(rows=len(f.signals), cols=1, shared_xaxes=True,
                             vertical_spacing=0.06)
         for r, s in enumerate(f.signals, start=1):

@@ -114,6 +114,7 @@ def write_report(result: CampaignResult, cfg: CampaignConfig, problem: Problem,
         title = f"{fig.title} (scenario {shown})" if shown else fig.title
         plot_signals(series.get(fig.scenario, {}), [(s.output, s.label) for s in fig.signals],
                      run_dir / fig.file, title.strip(),
-                     default_fmu.lift_off_levels(cfg, shown, designs))
+                     default_fmu.lift_off_levels(cfg, shown, designs,
+                                                 [s.output for s in fig.signals]))
     atomic_write(run_dir / "report.md", report_markdown(result, cfg, problem, trials))
     html_report.write(result, cfg, problem, trials, series, run_dir)

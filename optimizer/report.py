@@ -114,7 +114,8 @@ def _figures(cfg) -> list[str]:
             lines += [f"The record is longer than {WINDOW:g} s: the figure shows the "
                       f"{WINDOW:g} s around the largest excursion of `{f.signals[0].output}` "
                       f"(its title names them); `report.html` has the whole record.", ""]
-        known = [f"`{s.output}`" for s in f.signals if s.output in lift_off_levels(cfg, shown, {})]
+        levels = lift_off_levels(cfg, shown, {}, [s.output for s in f.signals])
+        known = [f"`{s.output}`" for s in f.signals if s.output in levels]
         if known:
             lines += [f"Dashed on {', '.join(known)}: where the wheel lifts off (the dynamic tire "
                       "force at minus the static load, from the run's masses and geometry).", ""]

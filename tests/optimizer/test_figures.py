@@ -59,14 +59,17 @@ def test_the_printed_table1_loads_are_the_hand_computation():
 
 def test_lift_off_level_is_minus_the_static_load_of_the_scenario_and_design():
     cfg = robust()
-    levels = default_fmu.lift_off_levels(cfg, "C20_light", {"a": {}, "b": {"m_p": 120.0}})
+    levels = default_fmu.lift_off_levels(cfg, "C20_light", {"a": {}, "b": {"m_p": 120.0}},
+                                         ["a_p_w", "F_tire_f", "F_tire_r"])
     f75, r75 = static_by_hand(m_p=75.0)           # C20_light sets m_p = 75
     f120, r120 = static_by_hand(m_p=120.0)        # a design value wins over the scenario's
     assert levels["F_tire_f"]["a"] == pytest.approx(-f75, rel=1e-12)
     assert levels["F_tire_r"]["a"] == pytest.approx(-r75, rel=1e-12)
     assert levels["F_tire_f"]["b"] == pytest.approx(-f120, rel=1e-12)
     assert levels["F_tire_r"]["b"] == pytest.approx(-r120, rel=1e-12)
-    heavy = default_fmu.lift_off_levels(cfg, "C20_heavy", {"a": {}})
+    assert set(levels) == {"F_tire_f", "F_tire_r"}
+    heavy = default_fmu.lift_off_levels(cfg, "C20_heavy", {"a": {}}, ["F_tire_r"])
+    assert set(heavy) == {"F_tire_r"}
     assert heavy["F_tire_r"]["a"] == pytest.approx(-static_by_hand(m_p=115.0)[1], rel=1e-12)
 
 
@@ -74,14 +77,20 @@ def test_lift_off_level_takes_the_fixed_parameters():
     cfg = robust()
     cfg = dataclasses.replace(cfg, fmu=dataclasses.replace(
         cfg.fmu, parameters={**cfg.fmu.parameters, "g": 9.0}))
-    levels = default_fmu.lift_off_levels(cfg, "C20_light", {"a": {}})
+    levels = default_fmu.lift_off_levels(cfg, "C20_light", {"a": {}}, ["F_tire_r"])
     assert levels["F_tire_r"]["a"] == pytest.approx(-static_by_hand(75.0, g=9.0)[1], rel=1e-12)
 
 
 def test_another_fmus_static_load_is_not_guessed():
     cfg = robust()
     cfg = dataclasses.replace(cfg, fmu=dataclasses.replace(cfg.fmu, path="/x/Other.fmu"))
-    assert default_fmu.lift_off_levels(cfg, "C20_light", {"a": {}}) == {}
+    assert default_fmu.lift_off_levels(cfg, "C20_light", {"a": {}}, ["F_tire_r"]) == {}
+
+
+def test_the_tire_forces_are_the_model_cores_and_no_other_output_has_a_level():
+    from fmu_src.model import TIRE_FORCE_NAMES
+    assert default_fmu.TIRE_FORCES == TIRE_FORCE_NAMES
+    assert default_fmu.lift_off_levels(robust(), "C20_light", {"a": {}}, ["a_p", "x_v"]) == {}
 
 
 def series_of(t, **outputs):

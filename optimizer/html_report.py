@@ -392,7 +392,7 @@ def histories_section(page: Page, result, cfg, series) -> None:
             for level, text in lift_off_lines(levels.get(s.output, {})):
                 fig.add_hline(y=level, line=dict(dash="dash", color="black", width=1),
                               annotation_text=text, annotation_position="bottom left",
-                              row=r, col=1)
+                              annotation_bgcolor="rgba(255,255,255,0.8)", row=r, col=1)
             fig.update_yaxes(title_text=display_label(s.label), row=r, col=1)
         fig.update_xaxes(title_text="time (s)", row=len(f.signals), col=1)
         title = (f.title or f.file) + (f" (scenario {shown})" if shown else "")

@@ -218,9 +218,10 @@ class ModelInfo:
                              f"plant sets and reads scalar variables only, so it cannot be {what}")
         return v
 
-    def _check_fixed(self, name: str, value, where: str = "fmu.parameters") -> None:
-        """A fixed parameter: a settable variable of the FMU, given as its type needs, in its
-        range."""
+    def check_fixed(self, name: str, value, where: str = "fmu.parameters") -> None:
+        """Raise :class:`PlantError` unless ``value`` can fix parameter ``name`` (a value from
+        ``where``: ``[fmu.parameters]``, a scenario's, an SSP parameter set's): a settable
+        scalar variable of the FMU, given as its type needs, in its range."""
         v = self._scalar(name, where, "a fixed value")
         kind = _fixed_kind(v)
         if v.causality not in ("parameter", "input") or not kind:
@@ -281,7 +282,7 @@ class ModelInfo:
             for name, value in parameters:
                 if name in spec.design_names:  # it would be overwritten by every design
                     raise PlantError(f"{where}.{name}: a design variable cannot be fixed")
-                self._check_fixed(name, value, where)
+                self.check_fixed(name, value, where)
         for name, (lo, hi) in (bounds or {}).items():
             vmin, vmax = self._range(name)
             if lo < vmin or hi > vmax:
@@ -711,11 +712,11 @@ class FmuPlant:
         signals = dict(zip(self._signal_names, rows.T))
         return {m.name: _reduce(signals[m.output], m.reduction) for m in self._sampled}
 
-    def _sample(self, names: list[str], stop_time: float) -> np.ndarray:
-        """Numeric variables ``names`` at t = 0, h, 2h, ... stop_time (rows), after
-        initialization."""
-        h = self.spec.output_interval
-        n = int(round(stop_time / h))
+    def _sample(self, names: list[str], stop_time: float, every: int = 1) -> np.ndarray:
+        """Numeric variables ``names`` at t = 0, h, 2h, ... up to stop_time (rows), after
+        initialization; h is ``every`` output intervals."""
+        h = self.spec.output_interval * every
+        n = int(round(stop_time / h)) if every == 1 else int(stop_time / h + 1e-9)
         rows = [self._values(names)]
         for i in range(n):
             self._fmu.step(i * h, h)
@@ -723,14 +724,15 @@ class FmuPlant:
         return np.array(rows, dtype=float)
 
     def signals(self, design: dict[str, float], outputs: list[str],
-                condition: int = 0) -> dict[str, np.ndarray]:
+                condition: int = 0, every: int = 1) -> dict[str, np.ndarray]:
         """Time series of ``outputs`` for one design in condition ``condition``, sampled
-        every ``output_interval``."""
+        every ``every`` output intervals (each sample a communication point: coarser
+        sampling costs fewer FMI calls, never an interpolated value)."""
         values = [float(design[n]) for n in self.spec.design_names]
         setup = self._setups[condition]
         self._initialize(values, setup, setup.switched(outputs))
-        rows = self._sample(list(outputs), setup.stop_time)
-        out = {"time": np.arange(rows.shape[0]) * self.spec.output_interval}
+        rows = self._sample(list(outputs), setup.stop_time, every)
+        out = {"time": np.arange(rows.shape[0]) * (self.spec.output_interval * every)}
         out.update(zip(outputs, rows.T))
         return out
 

@@ -67,38 +67,24 @@ class _OnFirstUse(dict):
 
 
 @pytest.fixture(scope="session")
-def python_fmus(tmp_path_factory) -> dict[str, Path]:
-    """Test FMUs written in Python (``tests/fmus/<Name>.py``), built by pythonfmu once per
-    session, on first use: ``python_fmus["Oscillator"]`` (a damped oscillator, not our model),
-    ``"Faulty"`` (crashes, exits or hangs as a parameter says), ``"Slow"`` (slow on a cold
-    process). Shared by the session: tests read them, never change them.
-    """
-    build = _test_fmus_build()
-    out = tmp_path_factory.mktemp("python_fmus")
-    return _OnFirstUse(lambda name: build.build_python(name, out))
+def test_fmus(tmp_path_factory) -> dict[str, Path]:
+    """The test FMUs of ``tests/fmus``, name -> built FMU, each built on first use, once per
+    session (per worker process under xdist, into its own temp folder). Shared by the
+    session: tests read them, never change them.
 
-
-@pytest.fixture(scope="session")
-def c_fmus(tmp_path_factory) -> dict[str, Path]:
-    """Test FMUs written in C (``tests/fmus``), compiled with the system ``cc``:
-
+    Written in C, compiled with the system ``cc``:
     ``early`` (FMI 2.0): reads its parameters only at enterInitializationMode, as Hopsan's;
     ``typed`` (FMI 3.0): every scalar type and an array in its interface;
     ``adaptive`` (FMI 2.0): a variable-step solver run to the tolerance it is given
     (DefaultExperiment tolerance 1e-9), FMU state get/set;
-    ``slow``: ``typed`` with a default stop time of 1e8 s (1e11 internal steps);
-    ``strict``: ``adaptive`` whose DefaultExperiment asks 1e-14 and steps of 3 s: one such
-    doStep is too much work for its solver.
+    ``typed_endless``: ``typed`` with a default stop time of 1e8 s (1e11 internal steps);
+    ``adaptive_strict``: ``adaptive`` whose DefaultExperiment asks 1e-14 and steps of 3 s: one
+    such doStep is too much work for its solver.
+
+    Written in Python, built by pythonfmu:
+    ``Oscillator`` (a damped oscillator, not our model); ``Faulty`` (crashes, exits or hangs
+    as a parameter says); ``Slow`` (slow on a cold process).
     """
     build = _test_fmus_build()
-    out = tmp_path_factory.mktemp("c_fmus")
-    fmus = {name: build.build(name, out) for name in ("early", "typed", "adaptive")}
-    typed = (build.HERE / "typed" / "modelDescription.xml").read_text()
-    adaptive = (build.HERE / "adaptive" / "modelDescription.xml").read_text()
-    variants = {"slow": ("typed", typed.replace('stopTime="10"', 'stopTime="1e8"')),
-                "strict": ("adaptive", adaptive.replace('tolerance="1e-9" stepSize="0.01"',
-                                                    'tolerance="1e-14" stepSize="3"'))}
-    for name, (source, xml) in variants.items():
-        assert xml != {"typed": typed, "adaptive": adaptive}[source]
-        fmus[name] = build.build(source, out / name, xml)
-    return fmus
+    out = tmp_path_factory.mktemp("test_fmus")
+    return _OnFirstUse(lambda name: build.build_named(name, out))

@@ -252,10 +252,10 @@ def test_a_python_host_too_old_for_the_fmu_is_refused_at_instantiate(fmu3_path, 
 
 
 def test_generic_validation_of_a_foreign_pythonfmu_fmu_before_and_after_the_shim(tmp_path,
-                                                                                python_fmus):
+                                                                                test_fmus):
     """``validate --generic`` on a user's FMU: pythonfmu's own binary fails in a C host (it needs
     a Python process); the same FMU finished by ``build.finish`` passes, = fmpy bit for bit."""
-    raw = python_fmus["Oscillator"]
+    raw = test_fmus["Oscillator"]
     finished = tmp_path / "Oscillator.fmu"
     (tmp_path / "work").mkdir()
     assert build.finish(raw, finished, 2, tmp_path / "work") is None

@@ -1,5 +1,7 @@
-"""Build the test FMUs of this folder: ``<name>/<name>.c`` + ``modelDescription.xml`` compiled
-with the system C compiler (``build``), ``<Name>.py`` built by pythonfmu (``build_python``).
+"""Build the test FMUs of this folder by name (``build_named``): ``<name>/<name>.c`` +
+``modelDescription.xml`` compiled with the system C compiler (``build``), a variant of one of
+them with a changed modelDescription.xml (``VARIANTS``), ``<Name>.py`` built by pythonfmu
+(``build_python``).
 
 Each C FMU's C file defines the FMI functions its model needs; every other function of the
 FMI version's standard header gets a stub that returns ``Error`` (fmpy loads every
@@ -103,11 +105,42 @@ def build_python(name: str, out: Path) -> Path:
     return Path(FmuBuilder.build_FMU(src / f"{name}.py", dest=out))
 
 
+#: name -> (C FMU it is built from, text of its modelDescription.xml, the text that replaces it).
+VARIANTS = {
+    # typed with a default stop time of 1e8 s (1e11 internal steps): never ends
+    "typed_endless": ("typed", 'stopTime="10"', 'stopTime="1e8"'),
+    # adaptive asked 1e-14 over steps of 3 s: one such doStep is too much work for its solver
+    "adaptive_strict": ("adaptive", 'tolerance="1e-9" stepSize="0.01"',
+                        'tolerance="1e-14" stepSize="3"'),
+}
+
+
+def names() -> list[str]:
+    """Every test FMU ``build_named`` builds: the C folders, their variants, the scripts."""
+    c = sorted(p.name for p in HERE.iterdir() if (p / "modelDescription.xml").is_file())
+    python = sorted(p.stem for p in HERE.glob("*.py") if p.stem[0].isupper())
+    return [*c, *VARIANTS, *python]
+
+
+def build_named(name: str, out: Path) -> Path:
+    """``out/<name>.fmu``, the test FMU ``name`` (one of ``names()``); a variant goes into
+    ``out/<name>/`` under its source's name."""
+    if name in VARIANTS:
+        source, old, new = VARIANTS[name]
+        xml = (HERE / source / "modelDescription.xml").read_text()
+        if old not in xml:
+            raise RuntimeError(f"{source}/modelDescription.xml has no {old} for {name}")
+        return build(source, out / name, xml.replace(old, new))
+    if (HERE / name / "modelDescription.xml").is_file():
+        return build(name, out)
+    if (HERE / f"{name}.py").is_file() and name[0].isupper():
+        return build_python(name, out)
+    raise KeyError(f"no test FMU {name!r} in {HERE} (there are {', '.join(names())})")
+
+
 if __name__ == "__main__":  # python tests/fmus/build.py OUT_DIR: every FMU of this folder
     import sys
     if len(sys.argv) != 2:
         sys.exit("usage: python tests/fmus/build.py OUT_DIR")
-    for folder in sorted(p for p in HERE.iterdir() if (p / "modelDescription.xml").is_file()):
-        print(build(folder.name, Path(sys.argv[1])))
-    for script in sorted(p for p in HERE.glob("*.py") if p.stem[0].isupper()):
-        print(build_python(script.stem, Path(sys.argv[1])))
+    for fmu_name in names():
+        print(build_named(fmu_name, Path(sys.argv[1])))

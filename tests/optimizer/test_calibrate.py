@@ -385,11 +385,11 @@ def test_records_of_an_independent_integration_are_recovered_within_their_interv
 
 
 @pytest.mark.slow
-def test_a_foreign_c_fmu_is_calibrated_from_its_own_trajectory(c_fmus, tmp_path):
+def test_a_foreign_c_fmu_is_calibrated_from_its_own_trajectory(test_fmus, tmp_path):
     """``adaptive`` (tests/fmus: a variable-step Bogacki-Shampine oscillator in C): its
     ``k`` and ``c`` from 10 s of ``x`` at 20 Hz that it simulated itself at k = 2.3,
     c = 0.37."""
-    fmu = c_fmus["adaptive"]
+    fmu = test_fmus["adaptive"]
     text = "\n".join([
         'name = "oscillator"', "[study]", 'kind = "calibrate"', "[fmu]", f'path = "{fmu}"',
         "stop_time = 10.0", "[[scenarios]]", 'name = "free"', 'data = "free.csv"',
@@ -450,11 +450,11 @@ def test_simulate_prints_each_experiments_sums_of_squares(fmu_path, tmp_path, ca
 
 
 @pytest.mark.slow
-def test_failing_designs_are_scored_and_the_calibration_goes_on(python_fmus, tmp_path):
+def test_failing_designs_are_scored_and_the_calibration_goes_on(test_fmus, tmp_path):
     """``Faulty`` (tests/fmus: y = (x - 0.3)^2, its doStep refused for x > 0.6): a record
     of y = 0.04 has one answer in [0.3, 1], x = 0.5. One of the three Latin-hypercube starts
     lies in each third of the box, so the last one, above 0.767, fails at once."""
-    fmu = python_fmus["Faulty"]
+    fmu = test_fmus["Faulty"]
     text = "\n".join([
         'name = "faulty"', "[study]", 'kind = "calibrate"', "[fmu]", f'path = "{fmu}"',
         "stop_time = 2.0", "[fmu.parameters]", "mode = 5.0", "threshold = 0.6",

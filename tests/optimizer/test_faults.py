@@ -37,8 +37,8 @@ ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
 
 
 @pytest.fixture(scope="module")
-def faulty(python_fmus) -> Path:
-    return python_fmus["Faulty"]
+def faulty(test_fmus) -> Path:
+    return test_fmus["Faulty"]
 
 
 def study(fmu: Path, out: Path, mode: float, workers: int = 2, threshold: float = 0.8,

@@ -22,8 +22,8 @@ pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
-def oscillator(python_fmus):
-    return python_fmus["Oscillator"]
+def oscillator(test_fmus):
+    return test_fmus["Oscillator"]
 
 
 def ise_optimal_damping(m: float, k: float) -> float:
@@ -129,7 +129,7 @@ def test_simulate_fails_when_a_measure_of_the_config_is_not_finite(oscillator, t
     assert failed.startswith("simulation failed (nonfinite): non-finite x_rms"), failed
 
 
-# -- FMUs written in C (tests/fmus, built by the c_fmus fixture) ----------------------------
+# -- FMUs written in C (tests/fmus, built by the test_fmus fixture) -------------------------
 #
 # The truth is computed here, independently of the FMUs: the integral of x**2 of the damped
 # oscillator m x'' + c x' + k x = 0, x(0) = 1, x'(0) = 0, over [0, T] from the Lyapunov
@@ -173,11 +173,11 @@ def early_config(fmu, tmp_path, **extra) -> dict:
     }
 
 
-def test_an_fmu_that_reads_values_only_before_initialization_gets_them(c_fmus, tmp_path):
+def test_an_fmu_that_reads_values_only_before_initialization_gets_them(test_fmus, tmp_path):
     # The early FMU uses a value only if it was set before enterInitializationMode (as
     # Hopsan's FMUs): set later, a fresh instance runs its defaults and a reset one the
     # previous design's, and the campaign reports another design's F.
-    result = run_campaign(config.from_dict(early_config(c_fmus["early"], tmp_path)),
+    result = run_campaign(config.from_dict(early_config(test_fmus["early"], tmp_path)),
                           progress=False)
     c_star = minimize_scalar(lambda c: ise(1.0, 4.0, c, 20.0), bounds=(0.3, 8.0),
                              method="bounded", options={"xatol": 1e-9}).x
@@ -188,18 +188,18 @@ def test_an_fmu_that_reads_values_only_before_initialization_gets_them(c_fmus, t
                                                   rel=1e-9)
     assert result.failed_count == 0
     # one design through simulate, k as a parameter: what fmpy gives (it sets values early)
-    p = run_cli("-m", "optimizer", "simulate", "--fmu", str(c_fmus["early"]), "k=4", "c=2",
+    p = run_cli("-m", "optimizer", "simulate", "--fmu", str(test_fmus["early"]), "k=4", "c=2",
                 "stop_time=20")
     assert p.returncode == 0, p.stderr
     assert float(printed(p.stdout)["ise"]) == pytest.approx(ise(1.0, 4.0, 2.0, 20.0), rel=1e-5)
 
 
-def test_serial_and_parallel_runs_agree_on_the_early_fmu(c_fmus, tmp_path):
+def test_serial_and_parallel_runs_agree_on_the_early_fmu(test_fmus, tmp_path):
     # Values that reach the FMU one run late make a score depend on which design the worker
     # ran before: serial and two-worker runs then disagree.
     runs = []
     for executor, workers in (("serial", 1), ("local", 2)):
-        d = early_config(c_fmus["early"], tmp_path / executor)
+        d = early_config(test_fmus["early"], tmp_path / executor)
         d["run"].update(executor=executor, workers=workers)
         d["pso"] = {"swarm_size": 6, "iterations": 4}
         runs.append(run_campaign(config.from_dict(d), progress=False))
@@ -209,14 +209,14 @@ def test_serial_and_parallel_runs_agree_on_the_early_fmu(c_fmus, tmp_path):
     assert serial.history == local.history
 
 
-def test_the_plant_refuses_an_fmu_that_does_not_hold_a_value_it_was_given(c_fmus, monkeypatch):
+def test_the_plant_refuses_an_fmu_that_does_not_hold_a_value_it_was_given(test_fmus, monkeypatch):
     # Set in Initialization Mode (too late for this FMU), k reads back as its default: the
     # read-back after initialization refuses the FMU in one line before any design runs.
     from optimizer import plant as plant_mod
     from optimizer.objective import Measure
     from optimizer.plant import FmuPlant, PlantError, PlantSpec
     monkeypatch.setattr(plant_mod, "_before", lambda v: False)
-    spec = PlantSpec(str(c_fmus["early"]), ("c",), (Measure("ise", "final", "ise"),),
+    spec = PlantSpec(str(test_fmus["early"]), ("c",), (Measure("ise", "final", "ise"),),
                      parameters=(("k", 4.0),), stop_time=1.0)
     with pytest.raises(PlantError, match=r"is refused: k = 4.0 set in Initialization Mode reads "
                                          r"1.0 after initialization"):
@@ -232,9 +232,9 @@ def test_the_plant_refuses_an_fmu_that_does_not_hold_a_value_it_was_given(c_fmus
     assert "c = 3.0 set in Initialization Mode reads 0.5" in second.reason
 
 
-def test_simulate_another_fmu_without_a_config_runs_its_defaults(c_fmus):
+def test_simulate_another_fmu_without_a_config_runs_its_defaults(test_fmus):
     # no config: the FMU's own defaults (m = 1, k = 1, c = 0.5) over its DefaultExperiment (20 s)
-    p = run_cli("-m", "optimizer", "simulate", "--fmu", str(c_fmus["early"]))
+    p = run_cli("-m", "optimizer", "simulate", "--fmu", str(test_fmus["early"]))
     assert p.returncode == 0, p.stderr
     values = printed(p.stdout)
     assert float(values["stop_time"]) == 20.0
@@ -242,12 +242,12 @@ def test_simulate_another_fmu_without_a_config_runs_its_defaults(c_fmus):
     assert "F" not in values   # no objective, no F
 
 
-def test_a_sensitivity_study_without_baseline_prints_its_indices(c_fmus, tmp_path):
+def test_a_sensitivity_study_without_baseline_prints_its_indices(test_fmus, tmp_path):
     study = tmp_path / "sens.toml"
     study.write_text(textwrap.dedent(f'''
         name = "early-sensitivity"
         [fmu]
-        path = "{c_fmus["early"]}"
+        path = "{test_fmus["early"]}"
         stop_time = 20.0
         [design]
         c = [0.3, 8.0]
@@ -288,11 +288,11 @@ def typed_config(fmu, tmp_path, **extra) -> dict:
     }
 
 
-def test_every_fmi3_scalar_type_as_fixed_value_measure_and_design_variable(c_fmus, tmp_path):
+def test_every_fmi3_scalar_type_as_fixed_value_measure_and_design_variable(test_fmus, tmp_path):
     # a: Float32 design variable, n: Int32 design variable (rounded to the nearest integer);
     # Boolean, Float32 input, Enumeration, String, Binary and every sized integer as fixed
     # values; Float32 and Int32 outputs as measures, sampled Float32 and Int64 ones reported.
-    cfg = config.from_dict(typed_config(c_fmus["typed"], tmp_path, report={"measures": [
+    cfg = config.from_dict(typed_config(test_fmus["typed"], tmp_path, report={"measures": [
         {"output": "x", "reduction": "max"}, {"output": "int_sum", "reduction": "final"},
         {"output": "tag_len", "reduction": "final"}, {"output": "blob_len", "reduction": "final"}]}))
     result = run_campaign(cfg, progress=False)
@@ -315,14 +315,14 @@ def test_every_fmi3_scalar_type_as_fixed_value_measure_and_design_variable(c_fmu
     assert result.failed_count == 0
 
 
-def test_scenario_values_of_any_type(c_fmus, tmp_path):
+def test_scenario_values_of_any_type(test_fmus, tmp_path):
     from optimizer import campaign
     from optimizer.plant import FmuPlant
-    d = typed_config(c_fmus["typed"], tmp_path)
+    d = typed_config(test_fmus["typed"], tmp_path)
     del d["fmu"]["parameters"]["on"]
     d["scenarios"] = [{"name": "off", "parameters": {"on": False, "tag": "x"}},
                       {"name": "on", "parameters": {"on": True, "u": 1.0, "mode": 1, "i8": 5}}]
-    spec, _ = campaign.check(config.from_dict(d), c_fmus["typed"])
+    spec, _ = campaign.check(config.from_dict(d), test_fmus["typed"])
     with FmuPlant(spec) as plant:
         off, on = plant.evaluate([2.0, 3.0], 0), plant.evaluate([2.0, 3.0], 1)
     assert off.ok and on.ok
@@ -331,8 +331,8 @@ def test_scenario_values_of_any_type(c_fmus, tmp_path):
     assert on.metrics["err_final"] == pytest.approx((x_end - 1.0) ** 2, rel=1e-6)
 
 
-def test_simulate_sets_any_type_by_name(c_fmus):
-    p = run_cli("-m", "optimizer", "simulate", "--fmu", str(c_fmus["typed"]), "on=true", "u=2",
+def test_simulate_sets_any_type_by_name(test_fmus):
+    p = run_cli("-m", "optimizer", "simulate", "--fmu", str(test_fmus["typed"]), "on=true", "u=2",
                 "a=2", "tag=hello", "n=5", "i8=-7", "u64=9")
     assert p.returncode == 0, p.stderr
     values = printed(p.stdout)
@@ -342,7 +342,7 @@ def test_simulate_sets_any_type_by_name(c_fmus):
     assert float(values["dev"]) == 4.0 and float(values["int_sum"]) == 2.0
     assert float(values["tag_len"]) == 5.0
     # FMI 2.0: Boolean, Integer and String parameters of the early FMU (flip starts at -x0)
-    p = run_cli("-m", "optimizer", "simulate", "--fmu", str(c_fmus["early"]), "flip=true",
+    p = run_cli("-m", "optimizer", "simulate", "--fmu", str(test_fmus["early"]), "flip=true",
                 "substeps=3", "label=hello", "k=4", "c=2")
     assert p.returncode == 0, p.stderr
     values = printed(p.stdout)
@@ -350,7 +350,7 @@ def test_simulate_sets_any_type_by_name(c_fmus):
     x_end = -(expm(np.array([[0.0, 1.0], [-4.0, -2.0]]) * 20.0) @ [1.0, 0.0])[0]
     assert values["flip"] == "true" and float(values["label_len"]) == 5.0
     assert float(values["x"]) == pytest.approx(x_end, abs=1e-12) and x_end > 0
-    p = run_cli("-m", "optimizer", "simulate", "--fmu", str(c_fmus["typed"]), "on=maybe")
+    p = run_cli("-m", "optimizer", "simulate", "--fmu", str(test_fmus["typed"]), "on=maybe")
     assert p.returncode == 2 and p.stderr.strip() == "error: simulate: on = 'maybe' is not a valid Boolean"
 
 
@@ -373,14 +373,14 @@ def test_simulate_sets_any_type_by_name(c_fmus):
      "objective: output of measure tag_final: 'tag' is String; signals are numeric variables "
      "(Float64, Float32, Int8..UInt64, FMI 2.0 Real and Integer)"),
 ])
-def test_what_cannot_apply_is_refused_in_one_line_before_anything_runs(c_fmus, tmp_path, change,
+def test_what_cannot_apply_is_refused_in_one_line_before_anything_runs(test_fmus, tmp_path, change,
                                                                        message):
     from optimizer import campaign
     from optimizer.config import ConfigError
-    d = typed_config(c_fmus["typed"], tmp_path)
+    d = typed_config(test_fmus["typed"], tmp_path)
     change(d)
     with pytest.raises(ConfigError) as refused:
-        campaign.check(config.from_dict(d), c_fmus["typed"])
+        campaign.check(config.from_dict(d), test_fmus["typed"])
     assert str(refused.value) == message
 
 
@@ -399,28 +399,29 @@ def test_what_cannot_apply_is_refused_in_one_line_before_anything_runs(c_fmus, t
      "report.figures: 'xs' is an FMI 3.0 array (Float64[2]); the plant sets and reads scalar "
      "variables only, so it cannot be read as a signal"),
 ])
-def test_fmi3_arrays_are_refused_before_anything_runs(c_fmus, tmp_path, change, message):
+def test_fmi3_arrays_are_refused_before_anything_runs(test_fmus, tmp_path, change, message):
     # wherever an array is named (a Float64 parameter A[2], a Float64 output xs[2]), in a
     # config of nothing but Float64 scalars otherwise
     from optimizer import campaign
     from optimizer.config import ConfigError
-    d = {"name": "arrays", "fmu": {"path": str(c_fmus["typed"]), "stop_time": 1.0, "parameters": {}},
+    d = {"name": "arrays",
+         "fmu": {"path": str(test_fmus["typed"]), "stop_time": 1.0, "parameters": {}},
          "design": {"r": [0.0, 2.0]},
          "objective": {"terms": [{"output": "x64", "reduction": "final", "weight": 1.0}]}}
     change(d)
     with pytest.raises(ConfigError) as refused:
-        campaign.check(config.from_dict(d), c_fmus["typed"])
+        campaign.check(config.from_dict(d), test_fmus["typed"])
     assert str(refused.value) == message
 
 
-def test_a_variable_step_fmu_gets_its_tolerance(c_fmus, tmp_path):
+def test_a_variable_step_fmu_gets_its_tolerance(test_fmus, tmp_path):
     # The adaptive FMU's solver runs to the tolerance given at set-up (its rtol shows it),
     # else to a coarse 1e-2. Its DefaultExperiment asks 1e-9; [fmu] tolerance overrides.
     from optimizer import campaign
     from optimizer.plant import FmuPlant
     d = {
         "name": "adaptive",
-        "fmu": {"path": str(c_fmus["adaptive"]), "stop_time": 40.0, "output_interval": 0.5,
+        "fmu": {"path": str(test_fmus["adaptive"]), "stop_time": 40.0, "output_interval": 0.5,
                 "parameters": {"k": 4.0}},
         "design": {"c": [0.3, 8.0]},
         "objective": {"terms": [{"output": "ise", "reduction": "final", "weight": 1.0,
@@ -428,13 +429,13 @@ def test_a_variable_step_fmu_gets_its_tolerance(c_fmus, tmp_path):
         "report": {"measures": [{"output": "rtol", "reduction": "final"}]},
     }
     truth = ise(1.0, 4.0, 2.0, 40.0)
-    spec, _ = campaign.check(config.from_dict(d), c_fmus["adaptive"])
+    spec, _ = campaign.check(config.from_dict(d), test_fmus["adaptive"])
     with FmuPlant(spec) as plant:
         ev = plant.evaluate([2.0])
     assert ev.ok and ev.metrics["rtol_final"] == 1e-9
     assert ev.metrics["ise_final"] == pytest.approx(truth, rel=1e-8)
     d["fmu"]["tolerance"] = 1e-3
-    spec, _ = campaign.check(config.from_dict(d), c_fmus["adaptive"])
+    spec, _ = campaign.check(config.from_dict(d), test_fmus["adaptive"])
     with FmuPlant(spec) as plant:
         ev = plant.evaluate([2.0])
     assert ev.ok and ev.metrics["rtol_final"] == 1e-3
@@ -450,27 +451,28 @@ def generic(path) -> dict:
     return {r.check: r for r in validate(path, echo=None, generic=True)}
 
 
-def test_generic_validation_takes_the_time_after_a_step_within_rounding(c_fmus):
+def test_generic_validation_takes_the_time_after_a_step_within_rounding(test_fmus):
     # typed counts its time in 1 ms steps: after the step to 0.7 s it reports
     # 0.70000000000000007, one rounding unit off t + h, as the Reference FMUs do
-    r = generic(c_fmus["typed"])["c-host-outputs"]
+    r = generic(test_fmus["typed"])["c-host-outputs"]
     assert r.status == "PASS", r.detail
 
 
-def test_generic_validation_compares_a_restored_state_within_the_solver_tolerance(c_fmus):
+def test_generic_validation_compares_a_restored_state_within_the_solver_tolerance(test_fmus):
     # adaptive's step size is not part of its FMU state: a continuation agrees to within
     # its tolerance, not bit for bit
-    r = generic(c_fmus["adaptive"])["state-roundtrip (CS)"]
+    r = generic(test_fmus["adaptive"])["state-roundtrip (CS)"]
     assert r.status == "PASS", r.detail
     assert "outputs agree within" in r.detail and "<= 1e-08" in r.detail
 
 
-def test_generic_validation_limits_each_check_and_leaves_no_files(c_fmus, tmp_path):
-    # slow's default experiment (1e8 s of 1 ms steps) never ends: the check is killed at
+def test_generic_validation_limits_each_check_and_leaves_no_files(test_fmus, tmp_path):
+    # typed_endless's default experiment (1e8 s of 1 ms steps) never ends: the check is killed at
     # its limit, the others run, and nothing is left in the temporary folder
     scratch = tmp_path / "tmp"
     scratch.mkdir()
-    p = run_cli("-m", "fmu_src", "validate", "--generic", "--time-limit", "3", str(c_fmus["slow"]),
+    p = run_cli("-m", "fmu_src", "validate", "--generic", "--time-limit", "3",
+                str(test_fmus["typed_endless"]),
                 env={"TMPDIR": str(scratch)}, timeout=200)
     assert p.returncode == 1, p.stderr
     lines = {line.split(":")[0]: line for line in p.stdout.splitlines()}
@@ -479,9 +481,9 @@ def test_generic_validation_limits_each_check_and_leaves_no_files(c_fmus, tmp_pa
     assert list(scratch.iterdir()) == []
 
 
-def test_generic_validation_says_when_the_simulation_not_the_exit_failed(c_fmus):
-    # strict asks 1e-14 over its 3 s output interval: one doStep is too much work for it
-    r = generic(c_fmus["strict"])["host-exit"]
+def test_generic_validation_says_when_the_simulation_not_the_exit_failed(test_fmus):
+    # adaptive_strict asks 1e-14 over its 3 s output interval: one doStep is too much work for it
+    r = generic(test_fmus["adaptive_strict"])["host-exit"]
     assert r.status == "FAIL"
     assert r.detail.startswith("fmpy.simulate_fmu (3 s) failed in 2 of 2 processes, before the "
                                "exit was reached: CoSimulation: FMICallException: fmi2DoStep failed")

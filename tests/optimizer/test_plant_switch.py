@@ -60,8 +60,8 @@ def test_a_ride_measures_value_the_config_fixes_is_left_as_it_is(fmu_path):
         assert _switch_settings(plant) == []
 
 
-def test_a_foreign_fmu_without_the_parameter_gets_no_switch(c_fmus):
-    spec = PlantSpec(str(c_fmus["early"]), ("c",), (Measure("ise", "final", "ise"),),
+def test_a_foreign_fmu_without_the_parameter_gets_no_switch(test_fmus):
+    spec = PlantSpec(str(test_fmus["early"]), ("c",), (Measure("ise", "final", "ise"),),
                      stop_time=1.0,
                      switches=(OutputSwitch("ride_measures", 0, frozenset({"a_p_w_rms"})),))
     with FmuPlant(spec) as plant:

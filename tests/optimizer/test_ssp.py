@@ -203,10 +203,10 @@ def test_a_calibration_hands_over_its_estimate(fmu_path, tmp_path):
     assert read == estimate  # exactly: the file holds each double's shortest repr
 
 
-def test_a_foreign_fmu_s_run_writes_valid_files_fmpy_runs(c_fmus, tmp_path):
+def test_a_foreign_fmu_s_run_writes_valid_files_fmpy_runs(test_fmus, tmp_path):
     cfg = config.from_dict({
         "name": "early",
-        "fmu": {"path": str(c_fmus["early"]), "stop_time": 20.0, "parameters": {"k": 4.0}},
+        "fmu": {"path": str(test_fmus["early"]), "stop_time": 20.0, "parameters": {"k": 4.0}},
         "design": {"c": [0.3, 8.0]},
         "objective": {"terms": [{"output": "ise", "reduction": "final", "weight": 1.0,
                                  "running_output": "ise"}]},
@@ -224,8 +224,8 @@ def test_a_foreign_fmu_s_run_writes_valid_files_fmpy_runs(c_fmus, tmp_path):
     assert rel(got["ise"], recorded[cfg.measures[0].name]) <= 1e-9
 
 
-def test_every_fmi3_scalar_type_is_written_and_read_back(c_fmus, tmp_path):
-    model = ssp.Model.read(c_fmus["typed"])
+def test_every_fmi3_scalar_type_is_written_and_read_back(test_fmus, tmp_path):
+    model = ssp.Model.read(test_fmus["typed"])
     values = {"a": 0.5, "n": 3, "on": True, "r": 2.0, "mode": 1, "tag": "text",
               "blob": "0aff", "i8": -3, "u8": 7, "i16": -300, "u16": 600, "i32": -7,
               "u32": 8, "i64": -9, "u64": 10, "u": 0.25, "hold": False}

@@ -402,8 +402,8 @@ def test_workers_read_the_road_files_bytes_not_the_path(road_config, tmp_path):
 
 
 @pytest.fixture(scope="module")
-def slow_fmu(python_fmus) -> Path:
-    return python_fmus["Slow"]
+def slow_fmu(test_fmus) -> Path:
+    return test_fmus["Slow"]
 
 
 def slow_study(fmu: Path, out: Path, **parameters) -> dict:

@@ -36,9 +36,15 @@ def best_of(result):
     return result.best.design, result.best.objective, result.history
 
 
-def test_end_to_end_campaign_writes_a_complete_run_folder(fmu_path, tmp_path):
-    result = run_campaign(small(fmu_path, tmp_path), progress=False)
-    d = result.run_dir
+@pytest.fixture(scope="module")
+def small_run(fmu_path, tmp_path_factory):
+    """One run of ``small``'s defaults (FMI 2.0, one worker, seed 5), which the tests below
+    only read; a test that compares it with another run makes that other run itself."""
+    return run_campaign(small(fmu_path, tmp_path_factory.mktemp("small")), progress=False)
+
+
+def test_end_to_end_campaign_writes_a_complete_run_folder(small_run):
+    d = small_run.run_dir
     for name in ("result.json", "history.csv", "evaluations.csv", "report.md", "checkpoint.json",
                  "convergence.png", "accelerations.png", "displacements.png"):
         assert (d / name).stat().st_size > 0, name
@@ -91,20 +97,20 @@ def test_report_shows_the_known_values_and_reductions(fmu_path, tmp_path):
     assert names["a_p_rms"] == "`a_p_rms` (m/s2)"
 
 
-def test_one_and_two_workers_give_the_identical_result(fmu_path, tmp_path):
-    one = run_campaign(small(fmu_path, tmp_path / "1", workers=1), progress=False)
+def test_one_and_two_workers_give_the_identical_result(small_run, fmu_path, tmp_path):
+    one = small_run
     two = run_campaign(small(fmu_path, tmp_path / "2", workers=2), progress=False)
     assert best_of(one) == best_of(two)
 
 
-def test_campaign_on_the_fmi3_fmu_equals_the_fmi2_one(fmu_path, fmu3_path, tmp_path):
-    two = run_campaign(small(fmu_path, tmp_path / "2"), progress=False)
+def test_campaign_on_the_fmi3_fmu_equals_the_fmi2_one(small_run, fmu3_path, tmp_path):
+    two = small_run
     three = run_campaign(small(fmu3_path, tmp_path / "3"), progress=False)
     assert best_of(two) == best_of(three)
 
 
-def test_same_seed_same_result_other_seed_differs(fmu_path, tmp_path):
-    a = run_campaign(small(fmu_path, tmp_path / "a"), progress=False)
+def test_same_seed_same_result_other_seed_differs(small_run, fmu_path, tmp_path):
+    a = small_run
     again = run_campaign(small(fmu_path, tmp_path / "again"), progress=False)
     b = run_campaign(small(fmu_path, tmp_path / "b", seed=6), progress=False)
     assert best_of(again) == best_of(a)

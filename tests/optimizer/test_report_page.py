@@ -129,9 +129,12 @@ def test_report_takes_one_folder_and_no_flags(capsys):
 # -- in the browser ---------------------------------------------------------------------------
 
 @pytest.fixture(scope="module")
-def study_runs(fmu_path, tmp_path_factory) -> dict[str, Path]:
+def study_runs(paper_run, fmu_path, tmp_path_factory) -> dict[str, Path]:
+    """One run of each shipped study; the paper's is ``paper_run`` (the same command), which
+    every test here only reads or copies."""
     out = tmp_path_factory.mktemp("studies")
-    return {name: _run(args, out / name, fmu_path) for name, args in STUDIES.items()}
+    return {"paper": paper_run, **{name: _run(args, out / name, fmu_path)
+                                   for name, args in STUDIES.items() if name != "paper"}}
 
 
 @pytest.fixture(scope="module")

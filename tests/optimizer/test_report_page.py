@@ -134,9 +134,12 @@ def pareto_run(fmu_path, tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="module")
-def study_runs(fmu_path, tmp_path_factory, pareto_run) -> dict[str, Path]:
+def study_runs(fmu_path, tmp_path_factory, paper_run, pareto_run) -> dict[str, Path]:
+    """One run of each shipped study; the paper's and the Pareto study's are ``paper_run``
+    and ``pareto_run`` (the same commands), which every test here only reads or copies."""
     out = tmp_path_factory.mktemp("studies")
-    return {name: pareto_run if name == "pareto" else _run(args, out / name, fmu_path)
+    shared = {"paper": paper_run, "pareto": pareto_run}
+    return {name: shared[name] if name in shared else _run(args, out / name, fmu_path)
             for name, args in STUDIES.items()}
 
 

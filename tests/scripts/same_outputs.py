@@ -12,7 +12,8 @@ shipped study at a small budget (local, serial and Dask). Capture the tree befor
 (a ``git worktree`` of it) and after, then ``compare``: arrays with ``np.array_equal`` (NaN
 where NaN), every other file byte for byte, masking only what differs between any two runs or
 sources: wall times, the checkpoint's digest (it covers them), absolute paths, the FMU's
-identity (GUID, sha256: the FMU holds its sources) and the pid in ``lock``.
+identity (GUID, sha256: the FMU holds its sources; an SSP's FMU is compared by name) and the
+pid in ``lock``.
 """
 from __future__ import annotations
 
@@ -45,6 +46,7 @@ MASKS = [
     (re.compile(rb'"(wall_time|elapsed)": [0-9.eE+-]+'), rb'"\1": MASKED'),
     (re.compile(rb'"(digest|out|path|guid|sha256)": "[^"]*"'), rb'"\1": "MASKED"'),
     (re.compile(rb'FMU `[^`]*` \(sha256 [0-9a-f]+\)'), rb'FMU MASKED'),
+    (re.compile(rb'FMU <code>[^<]*</code> \(sha256 [0-9a-f]+\)'), rb'FMU MASKED'),
     (re.compile(rb'in [0-9.]+ s; results in \S+'), rb'in MASKED s; results in MASKED'),
 ]
 
@@ -124,10 +126,29 @@ def capture_runs(out: Path) -> None:
 
 def masked(path: Path) -> bytes:
     data = path.read_bytes()
-    if path.suffix in (".json", ".out", ".md"):
-        for pattern, replacement in MASKS:
-            data = pattern.sub(replacement, data)
+    if path.suffix == ".ssp":
+        return masked_ssp(data)
+    if path.suffix in (".json", ".out", ".md", ".html"):
+        data = masked_text(data)
     return data
+
+
+def masked_text(data: bytes) -> bytes:
+    for pattern, replacement in MASKS:
+        data = pattern.sub(replacement, data)
+    return data
+
+
+def masked_ssp(data: bytes) -> bytes:
+    """An SSP's entries, each masked, the FMU inside by name only: its identity changes
+    with its sources, and its outputs are captured apart."""
+    import io
+    import zipfile
+    with zipfile.ZipFile(io.BytesIO(data)) as z:
+        return b"\0".join(
+            name.encode() + b"\0" + (b"FMU" if name.endswith(".fmu") else
+                                     masked_text(z.read(name)))
+            for name in sorted(z.namelist()))
 
 
 def same(a: Path, b: Path) -> bool:

@@ -33,23 +33,23 @@ def _plant(fmu, late: bool, monkeypatch):
 
 
 @pytest.mark.parametrize("status", [2, 3])
-def test_a_value_not_held_is_reported_ahead_of_a_failed_step(c_fmus, monkeypatch, status):
-    with _plant(c_fmus["early"], True, monkeypatch) as plant:
+def test_a_value_not_held_is_reported_ahead_of_a_failed_step(test_fmus, monkeypatch, status):
+    with _plant(test_fmus["early"], True, monkeypatch) as plant:
         _failing_step(monkeypatch, status)
         e = plant.evaluate([2.0])
     assert e.status == "fmu_error" and e.reason == UNFIT
 
 
-def test_after_a_fatal_step_nothing_is_read_back(c_fmus, monkeypatch):
+def test_after_a_fatal_step_nothing_is_read_back(test_fmus, monkeypatch):
     # FMI allows no call after fmi2Fatal: the step's error is the reason
-    with _plant(c_fmus["early"], True, monkeypatch) as plant:
+    with _plant(test_fmus["early"], True, monkeypatch) as plant:
         _failing_step(monkeypatch, 4)
         e = plant.evaluate([2.0])
     assert e.status == "fmu_error" and e.reason.startswith("fmi2DoStep failed with status 4")
 
 
-def test_a_failed_step_of_an_fmu_that_holds_its_values_is_the_reason(c_fmus, monkeypatch):
-    with _plant(c_fmus["early"], False, monkeypatch) as plant:
+def test_a_failed_step_of_an_fmu_that_holds_its_values_is_the_reason(test_fmus, monkeypatch):
+    with _plant(test_fmus["early"], False, monkeypatch) as plant:
         held = plant.evaluate([2.0])
         _failing_step(monkeypatch, 2)
         failed = plant.evaluate([2.0])
@@ -58,9 +58,9 @@ def test_a_failed_step_of_an_fmu_that_holds_its_values_is_the_reason(c_fmus, mon
         "fmi2DoStep failed with status 2")
 
 
-def test_a_value_not_held_after_a_successful_step(c_fmus, monkeypatch):
+def test_a_value_not_held_after_a_successful_step(test_fmus, monkeypatch):
     # the getter call after the step reads it: the same reason as a read-back before the step
-    with _plant(c_fmus["early"], True, monkeypatch) as plant:
+    with _plant(test_fmus["early"], True, monkeypatch) as plant:
         assert plant._merged == [("Real", [plant.info.variables["c"].valueReference,
                                            plant.info.variables["ise"].valueReference])]
         e = plant.evaluate([2.0])

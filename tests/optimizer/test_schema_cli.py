@@ -144,23 +144,17 @@ def test_a_refused_setter_is_named_and_carried_to_the_trial_and_the_cli():
     _refused(ok[0])  # nothing refused: no error
 
 
-def test_the_plant_names_the_fmi_call_that_refused_a_value(fmu_path, monkeypatch):
-    from fmpy.fmi1 import FMICallException
-
-    from optimizer import fmi
+def test_the_plant_names_the_fmi_call_that_refused_a_value(fmu_path):
+    """The FMU itself refuses k_sf = -1 in fmi2SetReal (Fatal: the only status a pythonfmu
+    slave's exception can give); the plant names that call and the FMU's reason, and the
+    next design runs on a new instance."""
     from optimizer.campaign import plant_spec
     from optimizer.plant import FmuPlant
-    setter = fmi.Fmi2Instance._set_values
-
-    def refusing(self, kind, vrs, values):  # the FMU's setter says no to one value, as fmpy
-        if 12345.0 in list(values):         # reports an error status
-            raise FMICallException("fmi2SetReal", 3)
-        return setter(self, kind, vrs, values)
-    monkeypatch.setattr(fmi.Fmi2Instance, "_set_values", refusing)
     cfg = config.paper()
     with FmuPlant(plant_spec(cfg, fmu_path)) as plant:
-        refused = plant.evaluate({**cfg.baseline, "k_sf": 12345.0})
+        refused = plant.evaluate({**cfg.baseline, "k_sf": -1.0})
         simulated = plant.evaluate(cfg.baseline)
     assert refused.status == "fmu_error" and refused.refusal.function == "fmi2SetReal"
-    assert refused.reason.startswith("fmi2SetReal failed with status 3 (error).")
+    assert refused.refusal.message == "k_sf = -1 is outside the allowed range (0, inf) N/m"
+    assert refused.reason.startswith("fmi2SetReal failed with status 4 (fatal).")
     assert simulated.ok and simulated.refusal is None

@@ -71,7 +71,8 @@ def key(default: Any = MISSING, *, factory: Any = MISSING, read: Reader | None =
     term's ``output`` and ``reduction``, its measure's). ``tags``: the key is given under
     exactly one of these names, and the name sets field ``tag`` to ``tags[name]``; it is
     written under the first name of the tag's value; given under none or several:
-    ``PATH gives no NAME: hint`` (``name``: what the key is). ``title``: the value names
+    ``PATH gives no NAME: hint`` (``name``: what the key is); a required key's ``hint``
+    says what it is where it is missing (``PATH is missing (hint)``). ``title``: the value names
     the table in the paths of the keys read after it (a list's entry: ``scenarios.C20.weight``
     rather than ``scenarios[0].weight``).
     """
@@ -129,12 +130,14 @@ def _allowed(cls) -> set[str]:
 
 
 def load(cls, d: Any, where: str = "", context: Mapping[str, Any] | None = None, *,
-         also: Iterable[str] = (), inline: bool = False):
+         also: Iterable[str] = (), inline: bool = False, given_order: bool = False):
     """``cls`` from TOML table ``d`` at path ``where`` (``""``: the file itself): unknown keys
     refused (but ``also``, read by another key; none with ``inline``: the enclosing table's
-    keys, checked there), each field read in order (after the fields it needs), then the
-    instance's ``validate(where)``, if it has one (rules across keys). A ``ValueError`` of
-    the class itself (``reduction = 'x' ... must be one of``) is said at ``where``."""
+    keys, checked there), each field read in order (after the fields it needs; with
+    ``given_order``, the keys ``d`` gives first, in its order), then the instance's
+    ``validate(where)``, if it has one (rules across keys). A ``ValueError`` of the class
+    itself (``reduction = 'x' ... must be one of``) is said at ``where``, unless it names a
+    key there already (an algorithm's settings: ``pso.w_min = 1.2 must be ...``)."""
     fields = keys(cls)
     if not inline:
         table(d, where or "config", _allowed(cls) | set(also))
@@ -150,6 +153,9 @@ def load(cls, d: Any, where: str = "", context: Mapping[str, Any] | None = None,
             given[name] = names[0]
             values[k.tag] = k.tags[names[0]]
     todo = list(fields.items())
+    if given_order:
+        rank = {name: i for i, name in enumerate(d)}
+        todo.sort(key=lambda item: rank.get(item[0], len(rank)))
     while todo:
         i = next(i for i, (_, f) in enumerate(todo) if all(n in values for n in _key(f).needs))
         name, f = todo.pop(i)
@@ -171,7 +177,7 @@ def load(cls, d: Any, where: str = "", context: Mapping[str, Any] | None = None,
             values[f.name] = f.default_factory()
             continue
         else:
-            raise ConfigError(f"{path} is missing")
+            raise ConfigError(f"{path} is missing" + (f" ({k.hint})" if k.hint else ""))
         values[f.name] = (k.read(raw, path, {**(context or {}), **values, TABLE: d}) if k.read
                           else raw)
         if k.title:
@@ -179,7 +185,8 @@ def load(cls, d: Any, where: str = "", context: Mapping[str, Any] | None = None,
     try:
         obj = cls(**values)
     except ValueError as e:
-        raise ConfigError(f"{where}.{e}") from None
+        said = str(e)
+        raise ConfigError(said if said.startswith(f"{where}.") else f"{where}.{said}") from None
     if hasattr(obj, "validate"):
         obj.validate(where)
     return obj
@@ -270,8 +277,8 @@ def positive(value: Any, where: str, context: Mapping | None = None) -> float:
     return number(value, where, lo=0.0, open_lo=True)
 
 
-def integer(value: Any, where: str) -> int:
-    """An integer (not a Boolean)."""
+def integer(value: Any, where: str, context: Mapping | None = None) -> int:
+    """An integer (not a Boolean; a reader)."""
     if isinstance(value, bool) or not isinstance(value, int):
         raise ConfigError(f"{where} = {value!r} must be an integer")
     return value

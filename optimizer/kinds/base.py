@@ -75,36 +75,16 @@ class StudyKind:
 
     @classmethod
     def parse_settings(cls, d: Any, section: str):
-        """The kind's settings table as TOML gives it, checked (one-line ConfigErrors):
-        integers, a ``reference`` list of numbers, a ``kind`` string."""
-        fields = {f.name for f in dataclasses.fields(cls.settings_type)}
-        d = schema.table(d, section, fields)
-        values = {}
-        for k, v in d.items():
-            if k == "reference":
-                if not isinstance(v, list) or not v:
-                    raise ConfigError(f"{section}.reference = {v!r} must be a list of numbers, "
-                                      f"one per objective")
-                values[k] = tuple(schema.number(x, f"{section}.reference") for x in v)
-            elif k == "kind":
-                values[k] = v
-            else:
-                values[k] = schema.integer(v, f"{section}.{k}")
-        return cls.make_settings(values)
-
-    @classmethod
-    def make_settings(cls, values: dict):
-        try:
-            return cls.settings_type(**values)
-        except ValueError as e:
-            raise ConfigError(str(e)) from None
+        """The kind's settings table as TOML gives it, read by the keys of
+        :attr:`settings_type` (:func:`schema.describe` beside the kind) in the order the
+        table gives them, then checked by the settings themselves (one-line ConfigErrors)."""
+        return schema.load(cls.settings_type, d, section, given_order=True)
 
     @classmethod
     def settings_dict(cls, settings) -> dict:
-        """The settings as the config's plain data holds them (an empty tuple left out)."""
-        d = dataclasses.asdict(settings)
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in d.items()
-                if not (isinstance(v, tuple) and not v)}
+        """The settings as the config's plain data holds them (what :meth:`parse_settings`
+        reads back)."""
+        return schema.dump(settings)
 
     @classmethod
     def check(cls, settings, objective) -> None:

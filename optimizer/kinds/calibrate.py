@@ -14,7 +14,7 @@ import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import Iterable, Sequence
 
 import numpy as np
 
@@ -50,6 +50,41 @@ class CalibrateSettings(LeastSquaresSettings):
         return LeastSquaresSettings(**{k: getattr(self, k) for k in _SOLVER})
 
 
+def _sigma(value, where, context) -> float:
+    if schema.number(value, where) <= 0:
+        raise ConfigError(f"{where} = {value!r} must be > 0")
+    return float(value)
+
+
+def _flag(value, where, context) -> bool:
+    if not isinstance(value, bool):
+        raise ConfigError(f"{where} = {value!r} must be true or false")
+    return value
+
+
+#: ``column`` when it is not given: the output's name.
+_AS_OUTPUT = object()
+
+#: A signal: ``{output, column, sigma, optional}``; ``sigma`` and ``optional`` are read
+#: first, so that theirs is the error said where several keys are wrong.
+schema.describe(
+    Signal, output=schema.key(read=schema.variable, needs=("sigma", "optional")),
+    column=schema.key(absent=_AS_OUTPUT, needs=("output",), read=lambda v, where, c: (
+        c["output"] if v is _AS_OUTPUT else schema.variable(v, where))),
+    sigma=schema.key(read=_sigma, hint="the measurement's standard deviation, in the "
+                                       "output's unit"),
+    optional=schema.key(read=_flag))
+
+#: ``[calibrate]``: integers ``starts`` and ``iterations``, numbers ``ftol xtol gtol
+#: fd_step`` (LeastSquaresSettings checks their ranges), then ``signals``.
+schema.describe(
+    CalibrateSettings, starts=schema.key(read=schema.integer),
+    iterations=schema.key(read=schema.integer),
+    **{name: schema.key(read=schema.finite) for name in ("ftol", "xtol", "gtol", "fd_step")},
+    signals=schema.key(needs=_SOLVER,
+                       read=schema.tables(Signal, "must be a list of {output, column, sigma}")))
+
+
 class CalibrateStudy(StudyKind):
     """Multi-start bounded least squares of the weighted residuals over every experiment
     and signal; the result is the estimate and its statistics."""
@@ -75,55 +110,6 @@ class CalibrateStudy(StudyKind):
         self.agreement: list[dict] = []
 
     # -- settings and the problem ------------------------------------------------------
-
-    @classmethod
-    def parse_settings(cls, d: Any, section: str) -> CalibrateSettings:
-        """``[calibrate]``: ``signals = [{output, column, sigma, optional}, ...]``, integers
-        ``starts`` and ``iterations``, numbers ``ftol xtol gtol fd_step``."""
-        d = schema.table(d, section, {*_SOLVER, "signals"})
-        values: dict = {}
-        for k, v in d.items():
-            if k in ("starts", "iterations"):
-                values[k] = schema.integer(v, f"{section}.{k}")
-            elif k != "signals":
-                values[k] = schema.number(v, f"{section}.{k}")
-        signals = d.get("signals", [])
-        if not isinstance(signals, list) or not all(isinstance(s, dict) for s in signals):
-            raise ConfigError(f"{section}.signals must be a list of {{output, column, sigma}}")
-        out = []
-        for i, s in enumerate(signals):
-            where = f"{section}.signals[{i}]"
-            schema.table(s, where, {"output", "column", "sigma", "optional"})
-            if "sigma" not in s:
-                raise ConfigError(f"{where}.sigma is missing (the measurement's standard "
-                                  f"deviation, in the output's unit)")
-            sigma = schema.number(s["sigma"], f"{where}.sigma")
-            if sigma <= 0:
-                raise ConfigError(f"{where}.sigma = {s['sigma']!r} must be > 0")
-            optional = s.get("optional", False)
-            if not isinstance(optional, bool):
-                raise ConfigError(f"{where}.optional = {optional!r} must be true or false")
-            if "output" not in s:
-                raise ConfigError(f"{where}.output is missing")
-            output = schema.variable(s["output"], f"{where}.output")
-            column = (schema.variable(s["column"], f"{where}.column") if "column" in s
-                      else output)
-            out.append(Signal(output, column, sigma, optional))
-        values["signals"] = tuple(out)
-        return cls.make_settings(values)
-
-    @classmethod
-    def settings_dict(cls, settings: CalibrateSettings) -> dict:
-        d = {k: getattr(settings, k) for k in _SOLVER}
-        d["signals"] = [dataclasses.asdict(s) for s in settings.signals]
-        return d
-
-    @classmethod
-    def make_settings(cls, values: dict):
-        if isinstance(values.get("signals"), list):  # as settings_dict wrote them
-            values = {**values, "signals": tuple(
-                s if isinstance(s, Signal) else Signal(**s) for s in values["signals"])}
-        return super().make_settings(values)
 
     @classmethod
     def check(cls, settings, objective) -> None:

@@ -9,6 +9,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
+from .. import schema
 from ..errors import ConfigError
 from ..objective import metric_name
 from ..pareto import ParetoSettings
@@ -27,6 +28,19 @@ def objective_labels(problem: Problem, units: dict[str, str] | None = None) -> l
         name = labelled(name, units) if units else name
         labels.append(name if t.weight == 1 else f"{t.weight:g} {name}")
     return labels
+
+
+def _reference(value, where, context) -> tuple[float, ...]:
+    if not isinstance(value, list) or not value:
+        raise ConfigError(f"{where} = {value!r} must be a list of numbers, one per objective")
+    return tuple(schema.number(x, where) for x in value)
+
+
+#: ``[pareto]``: integers and the hypervolume's ``reference`` (written only if given);
+#: ParetoSettings checks their ranges.
+schema.describe(ParetoSettings, population=schema.key(read=schema.integer),
+                generations=schema.key(read=schema.integer),
+                reference=schema.key(read=_reference, keep=bool))
 
 
 class ParetoStudy(StudyKind):

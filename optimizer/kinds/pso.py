@@ -4,7 +4,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import Iterable, Sequence
 
 import numpy as np
 
@@ -13,6 +13,25 @@ from ..errors import ConfigError
 from ..trial import Trial
 from ..pso import CONSTRAINT_HANDLING, ParticleSwarm, PSOSettings
 from .base import Damaged, StudyKind, canonical, finite_mean, replay
+
+
+def _number(value, where, context):
+    """A number, kept as given (an integer ``swarm_size`` is written back as one)."""
+    schema.number(value, where)
+    return value
+
+
+def _handling(value, where, context):
+    if not isinstance(value, str):
+        raise ConfigError(f"{where} = {value!r} must be one of {', '.join(CONSTRAINT_HANDLING)}")
+    return value
+
+
+#: ``[pso]``: numbers, and ``constraint_handling`` by name; PSOSettings checks their ranges.
+schema.describe(PSOSettings, **{f.name: schema.key(read=_number)
+                                for f in dataclasses.fields(PSOSettings)
+                                if f.name != "constraint_handling"},
+                constraint_handling=schema.key(read=_handling))
 
 
 class PsoStudy(StudyKind):
@@ -27,19 +46,6 @@ class PsoStudy(StudyKind):
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
         self.swarm = ParticleSwarm(self.lower, self.upper, self.settings, seed=self.seed)
-
-    @classmethod
-    def parse_settings(cls, d: Any, section: str) -> PSOSettings:
-        """``[pso]``: numbers, and ``constraint_handling`` by name."""
-        schema.table(d, section, {f.name for f in dataclasses.fields(PSOSettings)})
-        for k, v in d.items():
-            if k == "constraint_handling":
-                if not isinstance(v, str):
-                    raise ConfigError(f"{section}.constraint_handling = {v!r} must be one of "
-                                      f"{', '.join(CONSTRAINT_HANDLING)}")
-            else:
-                schema.number(v, f"{section}.{k}")
-        return cls.make_settings(d)
 
     @property
     def done(self) -> bool:

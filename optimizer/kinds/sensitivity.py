@@ -4,9 +4,15 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from .. import schema
 from ..objective import metric_name
 from ..sensitivity import SobolSettings
 from .batched import Batched
+
+
+#: ``[sensitivity]``: integers; SobolSettings checks their ranges.
+schema.describe(SobolSettings, base=schema.key(read=schema.integer),
+                batch=schema.key(read=schema.integer))
 
 
 class SensitivityStudy(Batched):

@@ -6,8 +6,14 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import schema
 from ..sweep import SweepSettings
 from .batched import Batched
+
+
+#: ``[sweep]``: the design's ``kind`` by name and integers; SweepSettings checks them.
+schema.describe(SweepSettings, kind=schema.key(), points=schema.key(read=schema.integer),
+                batch=schema.key(read=schema.integer))
 
 
 class SweepStudy(Batched):

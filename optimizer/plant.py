@@ -515,7 +515,7 @@ class FmuPlant:
                                     self.info.model_identifier, self._dir, self._log)
         self._fresh = True
         self._inits: dict = {}  # the instance's prepared initializations (:meth:`_initializer`)
-        self._fast: dict = {}   # per condition: evaluate's initialization and read (prepared)
+        self._reads: dict = {}  # per condition: evaluate's read after the step (prepared)
 
     def _reinstantiate(self) -> None:
         """After an error or fatal status FMI allows only freeInstance: start a new instance."""
@@ -533,15 +533,10 @@ class FmuPlant:
                                                             self._tolerance)
         return init
 
-    def _prepare_fast(self, condition: int) -> tuple:
-        """``(initialization, read, switch values)`` of :meth:`evaluate` in ``condition`` by
-        this instance: :meth:`_initialize`'s calls without the read-back, and the read of
-        :attr:`_merged`'s values."""
-        switches = self._switches[condition]
-        fast = self._fast[condition] = (self._initializer(self._setups[condition], switches),
-                                        self._fmu.reader(*self._merged[condition]),
-                                        [st[2] for st in switches])
-        return fast
+    def _prepare_read(self, condition: int):
+        """The read of :attr:`_merged`'s values of ``condition`` by this instance."""
+        read = self._reads[condition] = self._fmu.reader(*self._merged[condition])
+        return read
 
     def _initialize(self, design_values: list[float], setup: "_Setup",
                     switches: list = (), check: bool = True) -> list:
@@ -645,13 +640,8 @@ class FmuPlant:
         self._log.clear()
         try:
             if self._merged[condition] is not None:  # one doStep, one getter call after it
-                init, read, switched = self._fast.get(condition) or self._prepare_fast(condition)
-                if not self._fresh:
-                    self._fmu.reset()
-                self._fresh = False
-                held = setup.fixed + (values if self._as_floats else
-                                      [convert(x) for convert, x in zip(self._converts, values)])
-                init(held + switched)  # as _initialize does, prepared for this condition
+                read = self._reads.get(condition) or self._prepare_read(condition)
+                held = self._initialize(values, setup, self._switches[condition], check=False)
                 try:
                     self._fmu.step(0.0, setup.stop_time)
                     got = read()
@@ -716,7 +706,7 @@ class FmuPlant:
         """Numeric variables ``names`` at t = 0, h, 2h, ... up to stop_time (rows), after
         initialization; h is ``every`` output intervals."""
         h = self.spec.output_interval * every
-        n = int(round(stop_time / h)) if every == 1 else int(stop_time / h + 1e-9)
+        n = int(stop_time / h + 1e-9)  # the last step ends within the stop time
         rows = [self._values(names)]
         for i in range(n):
             self._fmu.step(i * h, h)

@@ -2,6 +2,8 @@
 none, the others are unaffected), thinned to each output's envelope of recorded samples."""
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from optimizer import campaign, config
@@ -38,18 +40,24 @@ def test_coarser_sampling_reads_the_full_records_samples(fmu_path):
     record at those times: each is a communication point of the same fixed-step integration,
     not an interpolation. Equal to rounding only (1e-12 of the signal's peak; measured 2e-14):
     the steps' start times are 16 ms sums in one, 1 ms sums in the other. The last sample is
-    within the stop time."""
+    within the stop time, also where the step does not divide it."""
     cfg = config.named("pareto")
     spec, _ = campaign.check(cfg, fmu_path)
     design = dict(cfg.baseline)
     with FmuPlant(spec) as plant:
         full = plant.signals(design, OUTPUTS)
         coarse = plant.signals(design, OUTPUTS, every=16)
+        odd = plant.signals(design, OUTPUTS, every=7)  # 10 s is no multiple of 7 ms
     n = len(full["time"]) - 1  # output intervals in the record
     assert len(coarse["time"]) == n // 16 + 1
     assert coarse["time"][-1] <= cfg.fmu.stop_time
     assert np.allclose(coarse["time"], full["time"][::16][:len(coarse["time"])], rtol=0,
                        atol=1e-12)
+    assert odd["time"][-1] <= cfg.fmu.stop_time < odd["time"][-1] + 0.007
+    assert len(odd["time"]) == n // 7 + 1
+    with FmuPlant(dataclasses.replace(spec, output_interval=1.5e-3)) as plant:
+        t = plant.signals(design, OUTPUTS)["time"]  # 10 s over 1.5 ms: 6666.7 intervals
+    assert len(t) == 6667 and t[-1] <= cfg.fmu.stop_time
     for name in OUTPUTS:
         expected = full[name][::16][:len(coarse["time"])]
         assert np.max(np.abs(coarse[name] - expected)) <= 1e-12 * np.max(np.abs(expected))

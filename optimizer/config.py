@@ -422,6 +422,12 @@ class CampaignConfig:
         scenarios)."""
         return figure.scenario or (self.scenarios[0].name if self.scenarios else "")
 
+    def stop_time_of(self, scenario: str) -> float:
+        """The stop time of scenario ``scenario``: its own, else ``[fmu] stop_time`` (also
+        for ``""``, a study without scenarios)."""
+        own = next((s.stop_time for s in self.scenarios if s.name == scenario), None)
+        return self.fmu.stop_time if own is None else own
+
     def problem(self) -> Problem:
         """The objective and measures over the scenarios, as the study scores designs (a
         kind may score them its own way: :meth:`StudyKind.problem`)."""

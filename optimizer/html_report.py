@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from .atomic import atomic_write
-from .units import display as pretty_unit
+from .units import display
 from .units import display_label, labelled, suffix, unit_of
 
 FILE = "report.html"
@@ -214,7 +214,7 @@ def build(result, cfg, problem, trials, series, complete: bool = True) -> Page:
     them; ``None``: the folder recorded none)."""
     import dataclasses
     from .report import describe_line
-    result = dataclasses.replace(result, units={k: pretty_unit(u) for k, u in
+    result = dataclasses.replace(result, units={k: display(u) for k, u in
                                                 result.units.items()})
     page = Page(f"Study {result.config['name']} ({result.kind}), seed {result.seed}")
     page.raw('<p class="status">Complete run: every batch committed, the designs of note '

@@ -109,8 +109,7 @@ def _figures(cfg) -> list[str]:
         where = f" (scenario `{shown}`)" if cfg.scenarios else ""
         lines += [f"`{f.file}`: {f.title or ', '.join(s.label for s in f.signals)}{where}", "",
                   f"![{f.title or f.file}]({f.file})", ""]
-        stop = next((s.stop_time for s in cfg.scenarios if s.name == shown), None)
-        if (cfg.fmu.stop_time if stop is None else stop) > WINDOW:
+        if cfg.stop_time_of(shown) > WINDOW:
             lines += [f"The record is longer than {WINDOW:g} s: the figure shows the "
                       f"{WINDOW:g} s around the largest excursion of `{f.signals[0].output}` "
                       f"(its title names them); `report.html` has the whole record.", ""]

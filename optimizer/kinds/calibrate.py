@@ -136,7 +136,7 @@ class CalibrateStudy(StudyKind):
                 raise ConfigError(f"{where} is missing (the experiment's measured record, "
                                   f"a CSV file)")
             record = measured.read(s.data, where)
-            stop = cfg.fmu.stop_time if s.stop_time is None else s.stop_time
+            stop = cfg.stop_time_of(s.name)
             if record.time[-1] > stop:
                 raise ConfigError(f"{where} = {s.data!r}: its last time {record.time[-1]:g} s "
                                   f"is after the experiment's stop time {stop:g} s")

@@ -174,14 +174,15 @@ class ParetoStudy(StudyKind):
         # A front design is sampled about twice as finely as its envelope keeps: each FMI
         # step is a communication point, and a 200-design front at every output interval
         # would cost minutes; the knee and the baseline keep every sample.
-        stop = (cfg.scenarios[0].stop_time if cfg.scenarios else None) or cfg.fmu.stop_time
-        every = max(1, int(round(stop / cfg.fmu.output_interval)) // (2 * HISTORY_POINTS))
+        scenario = cfg.scenarios[0].name if cfg.scenarios else ""
+        samples = int(round(cfg.stop_time_of(scenario) / cfg.fmu.output_interval))
+        every = max(1, samples // (2 * HISTORY_POINTS))
         front = pool.signals_each([(d.design, outputs, 0) for d in self.front], every)
         full = pool.signals_each([(self.front[self.knee].design, outputs, 0)]
                                  + ([(result.baseline.design, outputs, 0)]
                                     if result.baseline is not None else []))
         FrontHistories(
-            cfg.scenarios[0].name if cfg.scenarios else "", tuple(outputs), HISTORY_POINTS,
+            scenario, tuple(outputs), HISTORY_POINTS,
             every * cfg.fmu.output_interval,
             tuple(None if s is None else thinned(s, HISTORY_POINTS) for s in front),
             full[0], full[1] if result.baseline is not None else None,
